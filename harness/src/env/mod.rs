@@ -1,0 +1,150 @@
+//! Environments with Gymnasium's semantics, and the scripted experts that stand in for humans.
+//!
+//! Every environment implements [`Env`]; every expert implements [`Expert`]. Both are object-safe so
+//! the learning loop can hold a `Box<dyn Env>` chosen at run time by [`EnvKind`].
+
+use std::fmt;
+use std::str::FromStr;
+
+/// One environment transition, as returned by [`Env::step`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    /// The observation after the step (length [`Env::obs_dim`]).
+    pub obs: Vec<f32>,
+    /// The reward for this step.
+    pub reward: f32,
+    /// The episode ended by the task's own rules (crash, landing, success...).
+    pub terminated: bool,
+    /// The episode ended by the time limit.
+    pub truncated: bool,
+    /// Whether the task counts as solved at this step (for episode-level success, see each env).
+    pub success: bool,
+}
+
+/// Errors an environment returns for bad input. Never a panic.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum EnvError {
+    /// The action has the wrong number of values.
+    #[error("action has {got} values, expected {expected}")]
+    ActionDim {
+        /// Expected length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+    /// The action contains NaN or an infinity.
+    #[error("action value {index} is not finite ({value})")]
+    NonFiniteAction {
+        /// Index of the offending value.
+        index: usize,
+        /// The value.
+        value: f32,
+    },
+    /// `step` was called after the episode terminated or was truncated, or before `reset`.
+    #[error("the episode has ended (or was never started): call reset first")]
+    EpisodeOver,
+}
+
+/// Validates an action's length and finiteness; shared by every environment.
+pub fn check_action(action: &[f32], expected: usize) -> Result<(), EnvError> {
+    if action.len() != expected {
+        return Err(EnvError::ActionDim { expected, got: action.len() });
+    }
+    if let Some((index, &value)) = action.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(EnvError::NonFiniteAction { index, value });
+    }
+    Ok(())
+}
+
+/// A single (non-vectorised) environment with Gymnasium's reset/step semantics.
+///
+/// Same seed and same action sequence give bit-identical observations.
+pub trait Env: Send {
+    /// Length of the observation vector returned by `reset` and `step`.
+    fn obs_dim(&self) -> usize;
+    /// Length of the prefix of the observation that policies take as input. Defaults to
+    /// `obs_dim()`. (Panda: observation + desired goal, without the achieved goal.)
+    fn policy_obs_dim(&self) -> usize {
+        self.obs_dim()
+    }
+    /// Length of the action vector.
+    fn act_dim(&self) -> usize;
+    /// Lower and upper bounds of each action value (actions are clipped to these).
+    fn action_bounds(&self) -> (Vec<f32>, Vec<f32>) {
+        (vec![-1.0; self.act_dim()], vec![1.0; self.act_dim()])
+    }
+    /// Steps after which an episode is truncated.
+    fn max_episode_steps(&self) -> usize;
+    /// Starts a new episode from `seed` and returns the first observation.
+    fn reset(&mut self, seed: u64) -> Vec<f32>;
+    /// Applies `action` for one step.
+    fn step(&mut self, action: &[f32]) -> Result<Step, EnvError>;
+    /// Whether a finished episode with this return and final step counts as a success.
+    /// Default: the last step's `success` flag.
+    fn episode_success(&self, episode_return: f64, last: &Step) -> bool {
+        let _ = episode_return;
+        last.success
+    }
+}
+
+/// A scripted expert: a stateless, pure function of the observation.
+pub trait Expert: Send + Sync {
+    /// The expert's action for the full observation `obs` (length [`Env::obs_dim`]).
+    fn act(&self, obs: &[f32]) -> Vec<f32>;
+    /// The phase of the task the expert is in at `obs`, an index into [`Expert::phase_names`].
+    /// Used as the label for supervised contrastive pre-training of the segment encoder.
+    fn phase(&self, obs: &[f32]) -> usize {
+        let _ = obs;
+        0
+    }
+    /// Names of the phases, indexed by [`Expert::phase`].
+    fn phase_names(&self) -> &'static [&'static str] {
+        &["all"]
+    }
+}
+
+/// The environments the harness ships.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EnvKind {
+    /// Gymnasium's LunarLanderContinuous-v3, rebuilt on Rapier.
+    Lander,
+    /// panda-gym's PandaPickAndPlace-v3, rebuilt on Rapier.
+    Panda,
+}
+
+impl EnvKind {
+    /// Every environment, in a fixed order.
+    pub const ALL: [EnvKind; 2] = [EnvKind::Lander, EnvKind::Panda];
+
+    /// The command-line / config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            EnvKind::Lander => "lander",
+            EnvKind::Panda => "panda",
+        }
+    }
+}
+
+impl fmt::Display for EnvKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// An unknown environment name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown environment {0:?} (expected lander or panda)")]
+pub struct UnknownEnv(pub String);
+
+impl FromStr for EnvKind {
+    type Err = UnknownEnv;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "lander" => Ok(EnvKind::Lander),
+            "panda" => Ok(EnvKind::Panda),
+            other => Err(UnknownEnv(other.to_string())),
+        }
+    }
+}

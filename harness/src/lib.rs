@@ -1,0 +1,10 @@
+//! # harness
+//!
+//! Everything needed to run Consistency-IL experiments end to end: Rapier environments (lunar lander,
+//! Panda pick-and-place) with scripted experts, Candle models, the ThriftyDAgger loop with the
+//! consistency filter from [`consistency_core`], the experiment runner and the report generator.
+//!
+//! The `consistency-il` binary is a thin command-line layer over this library.
+#![warn(missing_docs)]
+
+pub mod env;
