@@ -8,3 +8,5 @@
 #![warn(missing_docs)]
 
 pub mod env;
+pub mod noise;
+pub mod run;

@@ -1,0 +1,105 @@
+use crate::env::EnvKind;
+use crate::noise::NoiseSpec;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::str::FromStr;
+
+/// The compared methods (paper §5.3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Behavioural cloning on the bootstrap demonstrations only.
+    Bc,
+    /// ThriftyDAgger: novelty/risk switching, every expert label admitted.
+    Thrifty,
+    /// Consistency-IL with `SimilarityGate` (similarity only, no conflict handling).
+    SimilarityOnly,
+    /// Consistency-IL with `ConsistencyRule`, requeried blocks dropped.
+    NoRequery,
+    /// Consistency-IL with `ConsistencyRule`, requery substitutes the memory proposal.
+    Full,
+}
+
+impl Method {
+    /// Every method, in the paper's table order.
+    pub const ALL: [Method; 5] = [Method::Bc, Method::Thrifty, Method::SimilarityOnly, Method::NoRequery, Method::Full];
+
+    /// The command-line / config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Bc => "bc",
+            Method::Thrifty => "thrifty",
+            Method::SimilarityOnly => "similarity-only",
+            Method::NoRequery => "no-requery",
+            Method::Full => "full",
+        }
+    }
+
+    /// Whether the method collects online feedback (everything but BC).
+    pub fn is_online(self) -> bool {
+        !matches!(self, Method::Bc)
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// An unknown method name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown method {0:?} (expected bc, thrifty, similarity-only, no-requery or full)")]
+pub struct UnknownMethod(pub String);
+
+impl FromStr for Method {
+    type Err = UnknownMethod;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Method::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| UnknownMethod(s.to_string()))
+    }
+}
+
+/// Budget profile: `paper` is the documented default budget; `quick` shrinks budgets and episode
+/// counts for smoke runs and CI.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Profile {
+    /// Small budgets for smoke runs.
+    Quick,
+    /// The documented default budget.
+    #[default]
+    Paper,
+}
+
+/// How a `Requery` decision is resolved in the `full` method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RequeryMode {
+    /// Substitute the memory's proposed chunk (the paper's automatic requery).
+    #[default]
+    Proposal,
+    /// Ask the (noisy) expert again; those steps count as expert steps.
+    Expert,
+}
+
+/// The complete, resolved configuration of one run. Serialised in full into the result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Environment.
+    pub env: EnvKind,
+    /// Method.
+    pub method: Method,
+    /// Number of bootstrap demonstrations (episodes).
+    pub demos: usize,
+    /// Noise on bootstrap demonstration labels.
+    pub demo_noise: NoiseSpec,
+    /// Noise on online expert feedback.
+    pub feedback_noise: NoiseSpec,
+    /// Requery resolution (used by `full`).
+    pub requery: RequeryMode,
+    /// Budget profile.
+    pub profile: Profile,
+    /// Seed fixing every random choice of the run.
+    pub seed: u64,
+}

@@ -1,0 +1,95 @@
+use super::RunConfig;
+use serde::{Deserialize, Serialize};
+
+/// Switches between robot and expert control, summed over the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Switches {
+    /// Switches to the expert because novelty exceeded its threshold.
+    pub novelty: u64,
+    /// Switches to the expert because the risk critic's Q fell below its threshold.
+    pub risk: u64,
+    /// Switches back to the robot.
+    pub back: u64,
+}
+
+/// The consistency filter's counts, summed over the run (all zero for BC and ThriftyDAgger).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct FilterCounts {
+    /// Blocks kept unchanged.
+    pub kept: u64,
+    /// Blocks with a few steps corrected.
+    pub corrected: u64,
+    /// Blocks requeried (proposal substituted, expert asked again, or dropped).
+    pub requeried: u64,
+    /// Blocks discarded.
+    pub discarded: u64,
+    /// Expert blocks shorter than the segment length, admitted unfiltered.
+    pub passed_through: u64,
+    /// Steps whose action the filter changed.
+    pub steps_changed: u64,
+}
+
+/// Quality of the labels admitted to the human buffer, measured against the clean expert action.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct LabelQuality {
+    /// Mean ‖admitted action − clean expert action‖₂ over every label in the human buffer.
+    pub label_error_mean: f64,
+    /// Online labels that were corrupted by noise.
+    pub noisy_labels: u64,
+    /// Corrupted online labels admitted unchanged.
+    pub noisy_admitted: u64,
+    /// Corrupted online labels whose action the filter changed.
+    pub noisy_corrected: u64,
+    /// Corrupted online labels the filter dropped.
+    pub noisy_discarded: u64,
+    /// Labels in the human buffer at the end of the run.
+    pub buffer_size: u64,
+}
+
+/// One iteration of the interactive loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IterationRecord {
+    /// Iteration index (0 = after bootstrap training).
+    pub iteration: usize,
+    /// Episodes collected in this iteration.
+    pub episodes: u64,
+    /// Of those, successful ones.
+    pub successes: u64,
+    /// Expert-labelled steps in this iteration.
+    pub expert_steps: u64,
+    /// Robot-controlled steps in this iteration.
+    pub robot_steps: u64,
+    /// Switches in this iteration.
+    pub switches: Switches,
+    /// Filter counts in this iteration.
+    pub filter: FilterCounts,
+    /// Robot-only evaluation success rate after this iteration's training.
+    pub eval_success_rate: f64,
+    /// Robot-only evaluation mean return after this iteration's training.
+    pub eval_mean_return: f64,
+}
+
+/// The JSON result of one run. Same config and seed give the same result apart from `wall_seconds`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunResult {
+    /// The resolved configuration.
+    pub config: RunConfig,
+    /// Robot-only evaluation success rate at the end of the run, in [0, 1].
+    pub success_rate: f64,
+    /// Robot-only evaluation mean return at the end of the run.
+    pub mean_return: f64,
+    /// Expert-labelled steps during online collection (plus requery steps with `requery = expert`).
+    pub expert_steps: u64,
+    /// Robot-controlled steps during online collection.
+    pub robot_steps: u64,
+    /// Switches, summed.
+    pub switches: Switches,
+    /// Filter counts, summed.
+    pub filter: FilterCounts,
+    /// Label quality of the final human buffer.
+    pub labels: LabelQuality,
+    /// Per-iteration records.
+    pub iterations: Vec<IterationRecord>,
+    /// Wall-clock seconds of the run (the only field that differs between identical runs).
+    pub wall_seconds: f64,
+}
