@@ -1,7 +1,20 @@
 //! The `consistency-il` command-line program.
 
-use anyhow::Result;
+use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
+use harness::experiment::plan::PlanManifest;
+use harness::experiment::report::write_report;
+use harness::experiment::synthetic::synthetic_result;
+use harness::experiment::{
+    config_hash, plan_jobs, run_jobs, write_manifest, ExperimentKind, ExperimentPlan, GridObserver, Job, JobOutcome,
+    Shard,
+};
+use harness::run::{Profile, RunConfig, RunResult};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::collections::HashMap;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 /// Consistency-IL: a consistency-aware filter for interactive imitation learning.
 #[derive(Debug, Parser)]
@@ -12,9 +25,305 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Run the paper's experiments (resumable: finished runs are skipped).
+    ///
+    /// Results go to OUT/<experiment>/<config hash>.json, one file per run, written atomically.
+    /// Set CONSISTENCY_IL_FAKE_RUNS=1 to replace the learner by the deterministic synthetic fixture
+    /// (a test aid, see docs/cluster.md).
+    Reproduce {
+        /// ablation, noise-grid, frequency, demo-count or all (omit when --config is given).
+        experiment: Option<String>,
+        /// Run an experiment config file instead of an embedded one (repeatable).
+        #[arg(long = "config", value_name = "FILE")]
+        configs: Vec<PathBuf>,
+        /// Seeds per cell (default: the config's, 3 as in the paper).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        seeds: Option<u64>,
+        /// Parallel runs (default: all cores).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        jobs: Option<u64>,
+        /// Output folder.
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+        /// Run only every N-th run starting at I (0-based), e.g. 0/4 ... 3/4.
+        #[arg(long, default_value = "0/1")]
+        shard: Shard,
+        /// Budget profile: quick (smoke runs) or paper.
+        #[arg(long, default_value = "paper", value_parser = parse_profile)]
+        profile: Profile,
+        /// Print the plan (runs of this shard and their hashes) and exit.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// Tables, figures and hypothesis verdicts from the results under DIR.
+    Report {
+        /// Results folder (as given to `reproduce --out`).
+        dir: PathBuf,
+        /// Output folder (default DIR/report).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Exit with an error unless every planned run has exactly one readable result.
+        #[arg(long)]
+        require_complete: bool,
+    },
+}
+
+fn parse_profile(s: &str) -> Result<Profile, String> {
+    match s {
+        "quick" => Ok(Profile::Quick),
+        "paper" => Ok(Profile::Paper),
+        other => Err(format!("unknown profile {other:?} (expected quick or paper)")),
+    }
+}
+
+/// The real learner. The learning loop (issue 5) is not on this branch yet: replace the body by
+/// `harness::run::execute(config, ...)` once it lands on main.
+fn real_run(config: &RunConfig) -> Result<RunResult, String> {
+    let _ = config;
+    Err("the learning loop (harness::run::execute) is not available in this build; \
+         set CONSISTENCY_IL_FAKE_RUNS=1 for the synthetic test fixture"
+        .to_string())
+}
+
+/// The synthetic fixture: `synthetic_result` after `CONSISTENCY_IL_FAKE_SLEEP_MS` (default 20) ms,
+/// appending `start <hash>` / `end <hash>` lines to `CONSISTENCY_IL_FAKE_LOG` if set.
+fn fake_run(config: &RunConfig) -> Result<RunResult, String> {
+    let sleep_ms: u64 = std::env::var("CONSISTENCY_IL_FAKE_SLEEP_MS").ok().and_then(|v| v.parse().ok()).unwrap_or(20);
+    let log = std::env::var_os("CONSISTENCY_IL_FAKE_LOG").map(PathBuf::from);
+    let hash = config_hash(config);
+    let note = |what: &str| -> Result<(), String> {
+        if let Some(path) = &log {
+            let mut f = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(path)
+                .map_err(|e| format!("fake log {}: {e}", path.display()))?;
+            f.write_all(format!("{what} {hash}\n").as_bytes()).map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    };
+    note("start")?;
+    std::thread::sleep(std::time::Duration::from_millis(sleep_ms));
+    let mut r = synthetic_result(config);
+    r.wall_seconds = sleep_ms as f64 / 1000.0;
+    note("end")?;
+    Ok(r)
+}
+
+struct Progress {
+    multi: MultiProgress,
+    bars: Mutex<HashMap<String, ProgressBar>>,
+    failed: Mutex<HashMap<String, usize>>,
+    plain: bool,
+}
+
+impl Progress {
+    fn new() -> Self {
+        let plain = !std::io::stderr().is_terminal();
+        let multi =
+            if plain { MultiProgress::with_draw_target(ProgressDrawTarget::hidden()) } else { MultiProgress::new() };
+        Progress { multi, bars: Mutex::new(HashMap::new()), failed: Mutex::new(HashMap::new()), plain }
+    }
+}
+
+impl GridObserver for Progress {
+    fn planned(&self, group: &str, total: usize, done: usize) {
+        let style = ProgressStyle::with_template("{prefix:>11} [{elapsed_precise}] {bar:30} {pos}/{len} ETA {eta} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar());
+        let bar = self.multi.add(ProgressBar::new(total as u64));
+        bar.set_style(style);
+        bar.set_prefix(group.to_string());
+        bar.set_position(done as u64);
+        bar.reset_eta();
+        if self.plain {
+            eprintln!("{group}: {total} runs in this shard, {done} already done");
+        }
+        self.bars.lock().unwrap_or_else(|p| p.into_inner()).insert(group.to_string(), bar);
+    }
+
+    fn finished(&self, job: &Job, outcome: &JobOutcome) {
+        if matches!(outcome, JobOutcome::Skipped) {
+            return;
+        }
+        let bars = self.bars.lock().unwrap_or_else(|p| p.into_inner());
+        let Some(bar) = bars.get(&job.group) else { return };
+        bar.inc(1);
+        let hash = config_hash(&job.config);
+        match outcome {
+            JobOutcome::Failed { message } => {
+                let mut f = self.failed.lock().unwrap_or_else(|p| p.into_inner());
+                let n = f.entry(job.group.clone()).or_default();
+                *n += 1;
+                bar.set_message(format!("{n} failed"));
+                let line = format!("{}: run {hash} failed: {message}", job.group);
+                if self.plain {
+                    eprintln!("{line}");
+                } else {
+                    bar.println(line);
+                }
+            }
+            JobOutcome::Finished { seconds } if self.plain => {
+                eprintln!("{}: {}/{} done ({hash}, {seconds:.1} s)", job.group, bar.position(), bar.length().unwrap_or(0));
+            }
+            _ => {}
+        }
+        if bar.position() >= bar.length().unwrap_or(0) {
+            bar.finish();
+        }
+    }
+}
+
+fn load_plans(experiment: Option<&str>, configs: &[PathBuf]) -> Result<Vec<ExperimentPlan>> {
+    let mut plans = Vec::new();
+    match experiment {
+        Some("all") => {
+            for kind in ExperimentKind::ALL {
+                plans.push(ExperimentPlan::builtin(kind)?);
+            }
+        }
+        Some(name) => plans.push(ExperimentPlan::builtin(name.parse::<ExperimentKind>()?)?),
+        None if configs.is_empty() => bail!("name an experiment (ablation, noise-grid, frequency, demo-count, all) or pass --config FILE"),
+        None => {}
+    }
+    for path in configs {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        plans.push(ExperimentPlan::from_toml(&text).with_context(|| format!("in {}", path.display()))?);
+    }
+    let mut names: Vec<&str> = plans.iter().map(|p| p.name()).collect();
+    names.sort();
+    if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+        bail!("two plans write to the same folder {:?}; set `name = \"...\"` in one config", w[0]);
+    }
+    Ok(plans)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn reproduce(
+    experiment: Option<&str>,
+    configs: &[PathBuf],
+    seeds: Option<u64>,
+    jobs: Option<u64>,
+    out: &Path,
+    shard: Shard,
+    profile: Profile,
+    dry_run: bool,
+) -> Result<()> {
+    let plans = load_plans(experiment, configs)?;
+    let mut all_jobs = Vec::new();
+    let mut manifests = Vec::new();
+    for plan in &plans {
+        let runs = plan.runs(seeds, profile);
+        manifests.push(PlanManifest {
+            experiment: plan.kind(),
+            name: plan.name().to_string(),
+            seeds: seeds.unwrap_or(plan.default_seeds()),
+            profile,
+            runs: runs.iter().map(config_hash).collect(),
+        });
+        all_jobs.extend(plan_jobs(out, plan.name(), &runs));
+    }
+    if dry_run {
+        let mine: Vec<&Job> = all_jobs.iter().enumerate().filter(|(i, _)| shard.contains(*i)).map(|(_, j)| j).collect();
+        for m in &manifests {
+            println!("{}: {} runs planned", m.name, m.runs.len());
+        }
+        println!("shard {shard}: {} runs", mine.len());
+        for j in mine {
+            let c = &j.config;
+            println!(
+                "{} {} env={} method={} demos={} demo_noise=({},{}) feedback_noise=({},{}) seed={}",
+                j.group,
+                config_hash(c),
+                c.env,
+                c.method,
+                c.demos,
+                c.demo_noise.sigma,
+                c.demo_noise.p,
+                c.feedback_noise.sigma,
+                c.feedback_noise.p,
+                c.seed
+            );
+        }
+        return Ok(());
+    }
+    for m in &manifests {
+        write_manifest(out, m)?;
+    }
+    let threads = match jobs {
+        Some(j) => usize::try_from(j).unwrap_or(usize::MAX),
+        None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+    };
+    let fake = std::env::var("CONSISTENCY_IL_FAKE_RUNS").is_ok_and(|v| v == "1");
+    let runner: &(dyn Fn(&RunConfig) -> Result<RunResult, String> + Sync) = if fake { &fake_run } else { &real_run };
+    if fake {
+        eprintln!("CONSISTENCY_IL_FAKE_RUNS=1: using the synthetic learner (test fixture; its numbers mean nothing)");
+    }
+    let progress = Progress::new();
+    let summary = run_jobs(&all_jobs, threads, shard, runner, &progress)?;
+    drop(progress);
+    for g in &summary.groups {
+        println!(
+            "{}: {} runs in shard {shard}: {} already done (skipped), {} finished now, {} failed",
+            g.group,
+            g.in_shard,
+            g.skipped,
+            g.finished,
+            g.failed.len()
+        );
+    }
+    if summary.failures() > 0 {
+        for g in &summary.groups {
+            for (hash, msg) in g.failed.iter().take(5) {
+                eprintln!("{}: {hash}: {msg}", g.group);
+            }
+        }
+        bail!("{} runs failed; rerun the same command to retry only those", summary.failures());
+    }
+    Ok(())
+}
+
+fn report(dir: &Path, out: Option<&Path>, require_complete: bool) -> Result<()> {
+    let out = out.map(Path::to_path_buf).unwrap_or_else(|| dir.join("report"));
+    let summary = write_report(dir, &out)?;
+    let mut incomplete = Vec::new();
+    for (name, kind, c) in &summary.experiments {
+        let planned = c.planned.map(|p| p.to_string()).unwrap_or_else(|| "?".into());
+        println!(
+            "coverage {name} ({kind}): planned {planned}, found {}, missing {}, unplanned {}, duplicates {}, misnamed {}, unreadable {}",
+            c.found,
+            c.missing,
+            c.unplanned,
+            c.duplicates,
+            c.misnamed,
+            c.unreadable.len()
+        );
+        if !c.is_complete() {
+            incomplete.push(name.clone());
+        }
+    }
+    for v in &summary.verdicts {
+        println!("{}: {}", v.id, v.verdict.label());
+    }
+    for w in &summary.warnings {
+        eprintln!("warning: {w}");
+    }
+    println!("wrote {} files under {}", summary.files.len(), out.display());
+    if summary.experiments.is_empty() {
+        bail!("no experiment folders under {}", dir.display());
+    }
+    if require_complete && !incomplete.is_empty() {
+        bail!("incomplete experiments: {}", incomplete.join(", "));
+    }
+    Ok(())
+}
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    match cli.command {}
+    match cli.command {
+        Command::Reproduce { experiment, configs, seeds, jobs, out, shard, profile, dry_run } => {
+            reproduce(experiment.as_deref(), &configs, seeds, jobs, &out, shard, profile, dry_run)
+        }
+        Command::Report { dir, out, require_complete } => report(&dir, out.as_deref(), require_complete),
+    }
 }

@@ -1,0 +1,321 @@
+//! Experiment configs (TOML) and their expansion into runs.
+//!
+//! A config names the experiment (which fixes the table and figure layout of the report), the
+//! number of seeds per cell and one or more `[[grid]]` blocks. Each block is a Cartesian product of
+//! environments × methods × demo counts × demo noise × feedback noise; the seeds `seed_base ..
+//! seed_base + seeds` are crossed with every cell. Noise values are a level name (`"none"`, `"low"`,
+//! `"medium"`, `"high"`: σ of the level with p = 1) or a table `{ sigma = 0.3, p = 0.25 }`. Unknown
+//! keys are errors.
+//!
+//! ```
+//! use harness::experiment::{ExperimentKind, ExperimentPlan};
+//! use harness::run::Profile;
+//! let plan = ExperimentPlan::builtin(ExperimentKind::Ablation)?;
+//! assert_eq!(plan.runs(None, Profile::Quick).len(), 30);
+//! assert_eq!(plan.runs(Some(1), Profile::Quick).len(), 10);
+//! # Ok::<(), harness::experiment::PlanError>(())
+//! ```
+
+use crate::env::EnvKind;
+use crate::noise::{NoiseLevel, NoiseSpec};
+use crate::run::{Method, Profile, RequeryMode, RunConfig};
+use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
+use std::fmt;
+use std::str::FromStr;
+
+/// The four experiments of the paper; each fixes a report layout (tables and figures).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ExperimentKind {
+    /// Component ablation at medium noise (Table 2, Figure 1).
+    Ablation,
+    /// Demo noise × feedback noise grid (Table 3, Figure 2).
+    NoiseGrid,
+    /// Feedback-noise probability sweep at σ = 0.3 (Table 4, Figure 3).
+    Frequency,
+    /// Bootstrap demonstration count sweep (Table 5, Figure 4).
+    DemoCount,
+}
+
+impl ExperimentKind {
+    /// Every experiment, in the paper's order.
+    pub const ALL: [ExperimentKind; 4] =
+        [ExperimentKind::Ablation, ExperimentKind::NoiseGrid, ExperimentKind::Frequency, ExperimentKind::DemoCount];
+
+    /// The command-line / config / folder name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ExperimentKind::Ablation => "ablation",
+            ExperimentKind::NoiseGrid => "noise-grid",
+            ExperimentKind::Frequency => "frequency",
+            ExperimentKind::DemoCount => "demo-count",
+        }
+    }
+
+    /// The embedded default config (the files in `harness/configs/`).
+    pub fn default_config(self) -> &'static str {
+        match self {
+            ExperimentKind::Ablation => include_str!("../../configs/ablation.toml"),
+            ExperimentKind::NoiseGrid => include_str!("../../configs/noise-grid.toml"),
+            ExperimentKind::Frequency => include_str!("../../configs/frequency.toml"),
+            ExperimentKind::DemoCount => include_str!("../../configs/demo-count.toml"),
+        }
+    }
+}
+
+impl fmt::Display for ExperimentKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for ExperimentKind {
+    type Err = PlanError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        ExperimentKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| PlanError::UnknownExperiment(s.to_string()))
+    }
+}
+
+/// Errors in an experiment config.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlanError {
+    /// The TOML does not parse or has unknown / missing / mistyped keys.
+    #[error("invalid experiment config: {0}")]
+    Toml(String),
+    /// An experiment name that is not one of the four.
+    #[error("unknown experiment {0:?} (expected ablation, noise-grid, frequency or demo-count)")]
+    UnknownExperiment(String),
+    /// `seeds` must be at least 1.
+    #[error("seeds must be at least 1")]
+    NoSeeds,
+    /// The config has no `[[grid]]` block.
+    #[error("the config has no [[grid]] block")]
+    NoGrid,
+    /// A list in a `[[grid]]` block is empty.
+    #[error("grid block {block}: {field} is empty")]
+    EmptyList {
+        /// Index of the block (0-based).
+        block: usize,
+        /// The empty key.
+        field: &'static str,
+    },
+    /// A demo count of zero.
+    #[error("grid block {block}: demos must be at least 1")]
+    ZeroDemos {
+        /// Index of the block (0-based).
+        block: usize,
+    },
+    /// A noise value with σ < 0, p outside [0, 1] or a non-finite number.
+    #[error("grid block {block}: invalid noise sigma = {sigma}, p = {p} (need sigma >= 0, 0 <= p <= 1)")]
+    BadNoise {
+        /// Index of the block (0-based).
+        block: usize,
+        /// The given σ.
+        sigma: f32,
+        /// The given p.
+        p: f32,
+    },
+    /// The folder name is empty or contains characters other than `[A-Za-z0-9_-]`.
+    #[error("invalid experiment name {0:?}: use letters, digits, '-' and '_'")]
+    BadName(String),
+}
+
+/// A noise value in a config: a named level or an explicit `{ sigma, p }`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum NoiseValue {
+    /// A named level (σ of the level, p = 1).
+    Level(NoiseLevel),
+    /// An explicit specification.
+    Spec(NoiseSpec),
+}
+
+impl NoiseValue {
+    /// The resolved noise process. `none` resolves to [`NoiseSpec::CLEAN`] (σ = 0, p = 0).
+    pub fn resolve(self) -> NoiseSpec {
+        match self {
+            NoiseValue::Level(NoiseLevel::None) => NoiseSpec::CLEAN,
+            NoiseValue::Level(level) => NoiseSpec::level(level),
+            NoiseValue::Spec(spec) => spec,
+        }
+    }
+}
+
+/// One `[[grid]]` block: a Cartesian product of run settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridBlock {
+    /// Environments.
+    pub envs: Vec<EnvKind>,
+    /// Methods.
+    pub methods: Vec<Method>,
+    /// Bootstrap demonstration counts (episodes, ≥ 1).
+    pub demos: Vec<usize>,
+    /// Noise on the bootstrap demonstrations.
+    pub demo_noise: Vec<NoiseValue>,
+    /// Noise on online feedback.
+    pub feedback_noise: Vec<NoiseValue>,
+    /// Requery resolution for `full` (default `proposal`).
+    #[serde(default)]
+    pub requery: RequeryMode,
+}
+
+/// An experiment config file, as written in TOML.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Which paper experiment this is (fixes the report layout).
+    pub experiment: ExperimentKind,
+    /// Output folder name under the results directory (default: the experiment's name).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Seeds per cell (default 3, as in the paper; `--seeds` overrides).
+    #[serde(default = "default_seeds")]
+    pub seeds: u64,
+    /// First seed (default 0): cells use seeds `seed_base .. seed_base + seeds`.
+    #[serde(default)]
+    pub seed_base: u64,
+    /// The grid blocks.
+    pub grid: Vec<GridBlock>,
+}
+
+fn default_seeds() -> u64 {
+    3
+}
+
+/// A validated experiment config, ready to expand into runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExperimentPlan {
+    config: ExperimentConfig,
+    name: String,
+}
+
+impl ExperimentPlan {
+    /// Parses and validates a TOML config.
+    pub fn from_toml(text: &str) -> Result<Self, PlanError> {
+        let config: ExperimentConfig = toml::from_str(text).map_err(|e| PlanError::Toml(e.to_string()))?;
+        Self::new(config)
+    }
+
+    /// The embedded default plan of an experiment.
+    pub fn builtin(kind: ExperimentKind) -> Result<Self, PlanError> {
+        Self::from_toml(kind.default_config())
+    }
+
+    /// Validates a parsed config.
+    pub fn new(config: ExperimentConfig) -> Result<Self, PlanError> {
+        if config.seeds == 0 {
+            return Err(PlanError::NoSeeds);
+        }
+        if config.grid.is_empty() {
+            return Err(PlanError::NoGrid);
+        }
+        for (block, g) in config.grid.iter().enumerate() {
+            let lists: [(&'static str, bool); 5] = [
+                ("envs", g.envs.is_empty()),
+                ("methods", g.methods.is_empty()),
+                ("demos", g.demos.is_empty()),
+                ("demo_noise", g.demo_noise.is_empty()),
+                ("feedback_noise", g.feedback_noise.is_empty()),
+            ];
+            if let Some((field, _)) = lists.iter().find(|(_, empty)| *empty) {
+                return Err(PlanError::EmptyList { block, field });
+            }
+            if g.demos.contains(&0) {
+                return Err(PlanError::ZeroDemos { block });
+            }
+            for n in g.demo_noise.iter().chain(&g.feedback_noise) {
+                let s = n.resolve();
+                let ok = s.sigma.is_finite() && s.p.is_finite() && s.sigma >= 0.0 && (0.0..=1.0).contains(&s.p);
+                if !ok {
+                    return Err(PlanError::BadNoise { block, sigma: s.sigma, p: s.p });
+                }
+            }
+        }
+        let name = config.name.clone().unwrap_or_else(|| config.experiment.name().to_string());
+        let valid = !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !valid || name == "report" {
+            return Err(PlanError::BadName(name));
+        }
+        Ok(ExperimentPlan { config, name })
+    }
+
+    /// The experiment (report layout).
+    pub fn kind(&self) -> ExperimentKind {
+        self.config.experiment
+    }
+
+    /// The output folder name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The config's own seeds per cell.
+    pub fn default_seeds(&self) -> u64 {
+        self.config.seeds
+    }
+
+    /// The parsed config.
+    pub fn config(&self) -> &ExperimentConfig {
+        &self.config
+    }
+
+    /// Expands the plan into runs, in a fixed order (blocks, then env, method, demos, demo noise,
+    /// feedback noise, seed). `seeds` overrides the config's seeds per cell (`None`: the config's;
+    /// `Some(0)` is treated as 1). Identical configurations are listed once.
+    pub fn runs(&self, seeds: Option<u64>, profile: Profile) -> Vec<RunConfig> {
+        let seeds = seeds.unwrap_or(self.config.seeds).max(1);
+        let mut seen = HashSet::new();
+        let mut out = Vec::new();
+        for g in &self.config.grid {
+            for &env in &g.envs {
+                for &method in &g.methods {
+                    for &demos in &g.demos {
+                        for dn in &g.demo_noise {
+                            for fb in &g.feedback_noise {
+                                for s in 0..seeds {
+                                    let cfg = RunConfig {
+                                        env,
+                                        method,
+                                        demos,
+                                        demo_noise: dn.resolve(),
+                                        feedback_noise: fb.resolve(),
+                                        requery: g.requery,
+                                        profile,
+                                        seed: self.config.seed_base.wrapping_add(s),
+                                    };
+                                    if seen.insert(super::config_hash(&cfg)) {
+                                        out.push(cfg);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The plan written beside the results (`<out>/<name>/plan.json`) so the report knows the layout and
+/// which runs to expect.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanManifest {
+    /// The experiment (report layout).
+    pub experiment: ExperimentKind,
+    /// The folder name.
+    pub name: String,
+    /// Seeds per cell used for this plan.
+    pub seeds: u64,
+    /// The budget profile.
+    pub profile: Profile,
+    /// Config hashes of every planned run (all shards), in plan order.
+    pub runs: Vec<String>,
+}

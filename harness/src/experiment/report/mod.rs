@@ -1,0 +1,430 @@
+//! `consistency-il report DIR`: tables, figures and hypothesis verdicts from the results under DIR.
+//!
+//! DIR holds one folder per experiment (`DIR/<name>/<hash>.json`, plus the `plan.json` manifest the
+//! runner writes). Each folder's layout comes from its manifest, or from its name if it is one of
+//! the four experiments; other folders are skipped. [`write_report`] writes, under the output
+//! folder (default `DIR/report`):
+//!
+//! - `report.md`: coverage (planned / found / missing runs), Tables 2–5, the label-quality tables,
+//!   verdicts for H1–H4 with the numbers behind them, and the list of figures;
+//! - `tables/<id>.csv`: every table, each cell as mean, 95% bootstrap interval and n;
+//! - `figures/<stem>.svg` and `.png`: Figures 1–4;
+//! - `hypotheses.json`: the verdicts.
+
+pub mod figures;
+pub mod hypotheses;
+pub mod stats;
+pub mod tables;
+
+use super::plan::{ExperimentKind, PlanManifest};
+use super::runner::{config_hash, write_atomic, RunnerError};
+use crate::env::EnvKind;
+use crate::run::{Method, RunResult};
+use figures::{Bars, Figure, Heat, Lines, Panel};
+use std::collections::{BTreeSet, HashSet};
+use std::fmt::Write as _;
+use std::fs;
+use std::path::{Path, PathBuf};
+use tables::{distinct, env_label, method_label, method_short, NoiseKey, Table};
+
+/// Errors that stop the report (unreadable single results do not: they are counted).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReportError {
+    /// Reading a folder failed.
+    #[error("reading {path}: {source}")]
+    Read {
+        /// The folder or file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// Writing an output failed.
+    #[error(transparent)]
+    Write(#[from] RunnerError),
+}
+
+/// How complete an experiment folder is.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Coverage {
+    /// Runs in the manifest (`None` without `plan.json`).
+    pub planned: Option<usize>,
+    /// Distinct results found.
+    pub found: usize,
+    /// Planned runs without a result.
+    pub missing: usize,
+    /// Results not in the manifest (e.g. from a run with other `--seeds`); they are included.
+    pub unplanned: usize,
+    /// Files holding a config already seen in another file (left out).
+    pub duplicates: usize,
+    /// Files whose name is not the hash of the config they hold (included).
+    pub misnamed: usize,
+    /// `.json` files that do not parse as a result.
+    pub unreadable: Vec<PathBuf>,
+}
+
+impl Coverage {
+    /// Every planned run is present exactly once and nothing is unreadable, duplicated or misnamed.
+    pub fn is_complete(&self) -> bool {
+        self.planned.is_some()
+            && self.missing == 0
+            && self.duplicates == 0
+            && self.misnamed == 0
+            && self.unreadable.is_empty()
+    }
+}
+
+/// The results of one experiment folder.
+#[derive(Debug, Clone)]
+pub struct LoadedExperiment {
+    /// Folder name.
+    pub name: String,
+    /// Layout.
+    pub kind: ExperimentKind,
+    /// The distinct results, sorted by config hash.
+    pub runs: Vec<RunResult>,
+    /// Completeness.
+    pub coverage: Coverage,
+}
+
+fn read_dir_sorted(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    let rd = fs::read_dir(dir).map_err(|source| ReportError::Read { path: dir.to_path_buf(), source })?;
+    let mut v: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    v.sort();
+    Ok(v)
+}
+
+/// Loads one experiment folder (`None` if its layout cannot be told).
+pub fn load_experiment(dir: &Path) -> Result<Option<LoadedExperiment>, ReportError> {
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let manifest: Option<PlanManifest> =
+        fs::read(dir.join("plan.json")).ok().and_then(|b| serde_json::from_slice(&b).ok());
+    let Some(kind) = manifest.as_ref().map(|m| m.experiment).or_else(|| name.parse().ok()) else {
+        return Ok(None);
+    };
+    let mut coverage = Coverage { planned: manifest.as_ref().map(|m| m.runs.len()), ..Default::default() };
+    let mut seen = HashSet::new();
+    let mut runs = Vec::new();
+    for path in read_dir_sorted(dir)? {
+        let file = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if !file.ends_with(".json") || file.starts_with('.') || file == "plan.json" || !path.is_file() {
+            continue;
+        }
+        let parsed = fs::read(&path).ok().and_then(|b| serde_json::from_slice::<RunResult>(&b).ok());
+        let Some(result) = parsed else {
+            coverage.unreadable.push(path);
+            continue;
+        };
+        let hash = config_hash(&result.config);
+        if !seen.insert(hash.clone()) {
+            coverage.duplicates += 1;
+            continue;
+        }
+        if file != format!("{hash}.json") {
+            coverage.misnamed += 1;
+        }
+        runs.push((hash, result));
+    }
+    runs.sort_by(|a, b| a.0.cmp(&b.0));
+    coverage.found = runs.len();
+    if let Some(m) = &manifest {
+        let planned: HashSet<&String> = m.runs.iter().collect();
+        coverage.missing = planned.iter().filter(|h| !seen.contains(h.as_str())).count();
+        coverage.unplanned = seen.iter().filter(|h| !planned.contains(h)).count();
+    }
+    Ok(Some(LoadedExperiment { name, kind, runs: runs.into_iter().map(|(_, r)| r).collect(), coverage }))
+}
+
+/// Loads every experiment folder under `dir`, in name order.
+pub fn load(dir: &Path) -> Result<Vec<LoadedExperiment>, ReportError> {
+    let mut out = Vec::new();
+    for path in read_dir_sorted(dir)? {
+        if path.is_dir() {
+            if let Some(e) = load_experiment(&path)? {
+                out.push(e);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Tables of one experiment, in paper order, label-quality table last.
+pub fn experiment_tables(e: &LoadedExperiment) -> Vec<Table> {
+    let mut t = match e.kind {
+        ExperimentKind::Ablation => tables::ablation(&e.runs),
+        ExperimentKind::NoiseGrid => tables::noise_grid(&e.runs),
+        ExperimentKind::Frequency => tables::frequency(&e.runs),
+        ExperimentKind::DemoCount => tables::demo_count(&e.runs),
+    };
+    if !e.runs.is_empty() {
+        t.push(tables::label_quality(&e.name, &e.runs));
+    }
+    if e.name != e.kind.name() {
+        for table in &mut t {
+            table.id = format!("{}_{}", e.name, table.id);
+            table.title = format!("[{}] {}", e.name, table.title);
+        }
+    }
+    t
+}
+
+fn method_color(m: Method) -> usize {
+    Method::ALL.iter().position(|x| *x == m).unwrap_or(0)
+}
+
+fn envs_panda_first(runs: &[RunResult]) -> Vec<EnvKind> {
+    let mut e = distinct(runs, |r| r.config.env);
+    e.sort_by_key(|e| *e != EnvKind::Panda);
+    e
+}
+
+fn success_summary(runs: &[RunResult], keep: impl Fn(&RunResult) -> bool) -> Option<stats::Summary> {
+    tables::cell(runs, keep, tables::success)
+}
+
+fn lines_by(runs: &[RunResult], e: EnvKind, title: String, x_desc: &str, x: impl Fn(&RunResult) -> f64) -> Panel {
+    let sub: Vec<RunResult> = runs.iter().filter(|r| r.config.env == e).cloned().collect();
+    let series = distinct(&sub, |r| r.config.method)
+        .into_iter()
+        .map(|m| {
+            let mut xs: Vec<f64> = sub.iter().filter(|r| r.config.method == m).map(&x).collect();
+            xs.sort_by(f64::total_cmp);
+            xs.dedup();
+            let points = xs
+                .into_iter()
+                .filter_map(|xv| success_summary(&sub, |r| r.config.method == m && x(r) == xv).map(|s| (xv, s)))
+                .collect();
+            (method_label(m).to_string(), method_color(m), points)
+        })
+        .collect();
+    Panel::Lines(Lines { title, x_desc: x_desc.to_string(), series })
+}
+
+/// Figures of one experiment.
+pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
+    let runs = &e.runs;
+    if runs.is_empty() {
+        return vec![];
+    }
+    let prefix = if e.name != e.kind.name() { format!("{}_", e.name) } else { String::new() };
+    let envs = envs_panda_first(runs);
+    match e.kind {
+        ExperimentKind::Ablation => {
+            let mut panels = Vec::new();
+            for env in distinct(runs, |r| r.config.env) {
+                let methods = distinct(runs, |r| r.config.method);
+                panels.push(Panel::Bars(Bars {
+                    title: format!("Figure 1: ablation, {}", env_label(env)),
+                    labels: methods.iter().map(|m| method_short(*m).to_string()).collect(),
+                    colors: methods.iter().map(|m| method_color(*m)).collect(),
+                    values: methods
+                        .iter()
+                        .map(|&m| success_summary(runs, |r| r.config.env == env && r.config.method == m))
+                        .collect(),
+                }));
+            }
+            vec![Figure { stem: format!("{prefix}figure1_ablation"), panels }]
+        }
+        ExperimentKind::NoiseGrid => {
+            let env = envs[0];
+            let sub: Vec<RunResult> = runs.iter().filter(|r| r.config.env == env).cloned().collect();
+            let fb = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
+            let dm = distinct(&sub, |r| NoiseKey(r.config.demo_noise));
+            distinct(&sub, |r| r.config.method)
+                .into_iter()
+                .map(|m| {
+                    let cells = dm
+                        .iter()
+                        .map(|&d| {
+                            fb.iter()
+                                .map(|&f| {
+                                    success_summary(&sub, |r| {
+                                        r.config.method == m
+                                            && NoiseKey(r.config.demo_noise) == d
+                                            && NoiseKey(r.config.feedback_noise) == f
+                                    })
+                                })
+                                .collect()
+                        })
+                        .collect();
+                    Figure {
+                        stem: format!("{prefix}figure2_noise_grid_{}_{}", env.name(), m.name()),
+                        panels: vec![Panel::Heat(Heat {
+                            title: format!("Figure 2: {} success, {}", env_label(env), method_label(m)),
+                            x_desc: "Feedback noise".into(),
+                            y_desc: "Demo noise".into(),
+                            x_names: fb.iter().map(|k| k.short()).collect(),
+                            y_names: dm.iter().map(|k| k.short()).collect(),
+                            cells,
+                        })],
+                    }
+                })
+                .collect()
+        }
+        ExperimentKind::Frequency => vec![Figure {
+            stem: format!("{prefix}figure3_frequency"),
+            panels: envs
+                .iter()
+                .map(|&env| {
+                    lines_by(runs, env, format!("Figure 3: {}", env_label(env)), "Feedback noise probability p", |r| {
+                        f64::from(r.config.feedback_noise.p)
+                    })
+                })
+                .collect(),
+        }],
+        ExperimentKind::DemoCount => vec![Figure {
+            stem: format!("{prefix}figure4_demo_count"),
+            panels: envs
+                .iter()
+                .map(|&env| {
+                    lines_by(runs, env, format!("Figure 4: {}", env_label(env)), "Bootstrap demonstrations", |r| {
+                        r.config.demos as f64
+                    })
+                })
+                .collect(),
+        }],
+    }
+}
+
+/// What [`write_report`] produced.
+#[derive(Debug, Clone, Default)]
+pub struct ReportSummary {
+    /// `(folder name, layout, coverage)` per experiment.
+    pub experiments: Vec<(String, ExperimentKind, Coverage)>,
+    /// Every file written.
+    pub files: Vec<PathBuf>,
+    /// Problems that did not stop the report (figures that failed, mixed profiles, no font).
+    pub warnings: Vec<String>,
+    /// The hypothesis verdicts.
+    pub verdicts: Vec<hypotheses::Verdict>,
+}
+
+fn coverage_markdown(exps: &[LoadedExperiment]) -> String {
+    let mut s = String::from(
+        "| Experiment | Layout | Planned | Found | Missing | Unplanned | Duplicates | Misnamed | Unreadable |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
+    );
+    for e in exps {
+        let c = &e.coverage;
+        let planned = c.planned.map(|p| p.to_string()).unwrap_or_else(|| "—".into());
+        let _ = writeln!(
+            s,
+            "| {} | {} | {planned} | {} | {} | {} | {} | {} | {} |",
+            e.name,
+            e.kind,
+            c.found,
+            c.missing,
+            c.unplanned,
+            c.duplicates,
+            c.misnamed,
+            c.unreadable.len()
+        );
+    }
+    s
+}
+
+/// Writes the report for the results under `dir` into `out` (see the module docs).
+pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError> {
+    let exps = load(dir)?;
+    let mut summary = ReportSummary::default();
+    let mut md = format!("# Consistency-IL reproduction report\n\nResults read from `{}`.\n\n", dir.display());
+    md.push_str(
+        "Cells: mean over runs, 95% percentile-bootstrap confidence interval over runs \
+         (2,000 resamples, fixed seed) and n = number of runs. Success = robot-only evaluation success \
+         rate after training, in percent.\n\n## Coverage\n\n",
+    );
+    md.push_str(&coverage_markdown(&exps));
+    for e in &exps {
+        let profiles: BTreeSet<String> = e.runs.iter().map(|r| format!("{:?}", r.config.profile)).collect();
+        if profiles.len() > 1 {
+            summary.warnings.push(format!(
+                "{}: results of several profiles are mixed ({}); use one output folder per profile",
+                e.name,
+                profiles.into_iter().collect::<Vec<_>>().join(", ")
+            ));
+        }
+        for p in &e.coverage.unreadable {
+            summary.warnings.push(format!("{}: unreadable result {}", e.name, p.display()));
+        }
+        summary.experiments.push((e.name.clone(), e.kind, e.coverage.clone()));
+    }
+
+    let tables_dir = out.join("tables");
+    let mut label_tables = Vec::new();
+    md.push_str("\n## Tables\n\n");
+    for e in &exps {
+        for t in experiment_tables(e) {
+            let path = tables_dir.join(format!("{}.csv", t.id));
+            write_atomic(&path, t.to_csv().as_bytes())?;
+            summary.files.push(path);
+            if t.id.contains("label_quality") {
+                label_tables.push(t);
+            } else {
+                md.push_str(&t.to_markdown());
+                md.push('\n');
+            }
+        }
+    }
+    md.push_str("## Label quality\n\n");
+    for t in &label_tables {
+        md.push_str(&t.to_markdown());
+        md.push('\n');
+    }
+
+    let inputs = hypotheses::Inputs { experiments: exps.iter().map(|e| (e.kind, e.runs.as_slice())).collect() };
+    let verdicts = hypotheses::all(&inputs);
+    md.push_str(
+        "## Hypotheses\n\nEach hypothesis is reduced to differences of mean success it predicts to be positive \
+         (percentage points, 95% bootstrap interval, n = runs in both groups). Judged on Panda when it has runs.\n\n",
+    );
+    for v in &verdicts {
+        md.push_str(&v.to_markdown());
+        md.push('\n');
+    }
+    let hyp_path = out.join("hypotheses.json");
+    let hyp_json = serde_json::to_string_pretty(&verdicts).unwrap_or_else(|_| "[]".into());
+    write_atomic(&hyp_path, hyp_json.as_bytes())?;
+    summary.files.push(hyp_path);
+    summary.verdicts = verdicts;
+
+    let fig_dir = out.join("figures");
+    md.push_str("## Figures\n\n");
+    match figures::font() {
+        Some(p) => {
+            let _ = writeln!(md, "Text font: `{}`.\n", p.display());
+        }
+        None => {
+            let w = "no TrueType font found: figures are drawn without text (install fonts-dejavu-core or set \
+                     CONSISTENCY_IL_FONT=/path/to/font.ttf)";
+            summary.warnings.push(w.to_string());
+            let _ = writeln!(md, "Warning: {w}.\n");
+        }
+    }
+    if let Err(source) = fs::create_dir_all(&fig_dir) {
+        return Err(RunnerError::Io { action: "creating", path: fig_dir, source }.into());
+    }
+    for e in &exps {
+        for f in experiment_figures(e) {
+            match f.write(&fig_dir) {
+                Ok(files) => {
+                    for p in files {
+                        let rel = p.strip_prefix(out).unwrap_or(&p).display().to_string();
+                        let _ = writeln!(md, "- [{rel}]({rel})");
+                        summary.files.push(p);
+                    }
+                }
+                Err(message) => summary.warnings.push(format!("figure {}: {message}", f.stem)),
+            }
+        }
+    }
+    if !summary.warnings.is_empty() {
+        md.push_str("\n## Warnings\n\n");
+        for w in &summary.warnings {
+            let _ = writeln!(md, "- {w}");
+        }
+    }
+    let md_path = out.join("report.md");
+    write_atomic(&md_path, md.as_bytes())?;
+    summary.files.push(md_path);
+    Ok(summary)
+}

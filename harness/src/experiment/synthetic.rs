@@ -1,0 +1,114 @@
+//! A deterministic synthetic learner: a test fixture for the runner and the report.
+//!
+//! [`synthetic_result`] builds a plausible [`RunResult`] from a [`RunConfig`] alone, in microseconds,
+//! without any environment or model. Success probabilities follow a fixed made-up response surface
+//! (online methods beat BC, the consistency filter loses less to feedback noise, more demos help)
+//! and are sampled over 20 evaluation episodes with a generator seeded from the config hash, so the
+//! same config always gives the same result. Its numbers mean nothing about Consistency-IL; the
+//! binary uses it only when `CONSISTENCY_IL_FAKE_RUNS=1` is set (see `docs/cluster.md`).
+
+use super::runner::config_hash;
+use crate::env::EnvKind;
+use crate::run::{FilterCounts, IterationRecord, LabelQuality, Method, RunConfig, RunResult, Switches};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+/// Evaluation episodes the synthetic learner pretends to run.
+pub const EVAL_EPISODES: u64 = 20;
+
+fn seed_of(config: &RunConfig) -> u64 {
+    u64::from_str_radix(&config_hash(config), 16).unwrap_or(0)
+}
+
+/// The synthetic result of `config` (deterministic; `wall_seconds` is 0).
+pub fn synthetic_result(config: &RunConfig) -> RunResult {
+    let mut rng = StdRng::seed_from_u64(seed_of(config));
+    let demo = f64::from(config.demo_noise.sigma) * f64::from(config.demo_noise.p);
+    let fb = f64::from(config.feedback_noise.sigma) * f64::from(config.feedback_noise.p);
+    let filtered = matches!(config.method, Method::NoRequery | Method::Full);
+    let base = match config.env {
+        EnvKind::Lander => 0.7,
+        EnvKind::Panda => 0.4,
+    };
+    let method_gain = match config.method {
+        Method::Bc => -0.3,
+        Method::Thrifty => 0.0,
+        Method::SimilarityOnly => 0.02,
+        Method::NoRequery => 0.08,
+        Method::Full => 0.1,
+    };
+    let fb_cost = if config.method.is_online() { if filtered { 0.5 } else { 1.0 } } else { 0.0 };
+    let demo_gain = 0.05 * (config.demos as f64).ln();
+    let p = (base + method_gain + demo_gain - 0.3 * demo - fb_cost * fb).clamp(0.02, 0.98);
+    let successes = (0..EVAL_EPISODES).filter(|_| rng.random::<f64>() < p).count() as u64;
+    let success_rate = successes as f64 / EVAL_EPISODES as f64;
+    let mean_return = match config.env {
+        EnvKind::Lander => -150.0 + 400.0 * success_rate + rng.random_range(-20.0..20.0),
+        EnvKind::Panda => -50.0 + 20.0 * success_rate + rng.random_range(-2.0..2.0),
+    };
+    let (expert_steps, robot_steps): (u64, u64) =
+        if config.method.is_online() { (rng.random_range(400..800), rng.random_range(3000..5000)) } else { (0, 0) };
+    let switches = if config.method.is_online() {
+        Switches { novelty: rng.random_range(5..30), risk: rng.random_range(5..30), back: rng.random_range(10..60) }
+    } else {
+        Switches::default()
+    };
+    let blocks = expert_steps / 10;
+    let filter = match config.method {
+        Method::Bc | Method::Thrifty => FilterCounts::default(),
+        _ => {
+            let discarded = (blocks as f64 * fb * 0.4) as u64;
+            let corrected = if filtered { (blocks as f64 * fb * 0.3) as u64 } else { 0 };
+            let requeried = if config.method == Method::Full { rng.random_range(0..3) } else { 0 };
+            FilterCounts {
+                kept: blocks.saturating_sub(discarded + corrected + requeried),
+                corrected,
+                requeried,
+                discarded,
+                passed_through: rng.random_range(0..5),
+                steps_changed: corrected * 3,
+            }
+        }
+    };
+    let noisy = (expert_steps as f64 * f64::from(config.feedback_noise.p.min(1.0))) as u64;
+    let noisy = if fb > 0.0 { noisy } else { 0 };
+    let (noisy_discarded, noisy_corrected) = if config.method.is_online() && config.method != Method::Thrifty {
+        ((noisy as f64 * 0.3) as u64, if filtered { (noisy as f64 * 0.2) as u64 } else { 0 })
+    } else {
+        (0, 0)
+    };
+    let buffer = expert_steps.saturating_sub(filter.discarded * 10);
+    let labels = LabelQuality {
+        label_error_mean: fb * if filtered { 0.6 } else { 1.0 } * (1.0 + rng.random_range(-0.1..0.1)),
+        noisy_labels: noisy,
+        noisy_admitted: noisy - noisy_discarded - noisy_corrected,
+        noisy_corrected,
+        noisy_discarded,
+        buffer_size: buffer,
+    };
+    let iterations = (0..3)
+        .map(|i| IterationRecord {
+            iteration: i,
+            episodes: if i == 0 { 0 } else { 5 },
+            successes: if i == 0 { 0 } else { rng.random_range(0..=5) },
+            expert_steps: expert_steps / 3,
+            robot_steps: robot_steps / 3,
+            switches: Switches::default(),
+            filter: FilterCounts::default(),
+            eval_success_rate: success_rate * (i as f64 + 1.0) / 3.0,
+            eval_mean_return: mean_return,
+        })
+        .collect();
+    RunResult {
+        config: config.clone(),
+        success_rate,
+        mean_return,
+        expert_steps,
+        robot_steps,
+        switches,
+        filter,
+        labels,
+        iterations,
+        wall_seconds: 0.0,
+    }
+}
