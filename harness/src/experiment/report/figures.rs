@@ -3,12 +3,13 @@
 //! Text needs a TrueType font (plotters' `ab_glyph` backend measures every label). None is bundled;
 //! [`font`] looks, once per process, at `$CONSISTENCY_IL_FONT`, then at the usual DejaVu / Liberation
 //! / FreeFont paths of Debian, Fedora and Arch (Debian: package `fonts-dejavu-core`). Without a font
-//! the figures are still drawn (bars, lines, error bars, heat cells, axes) but without any text, and
-//! the report says so. Nothing here panics on missing fonts or odd data.
+//! the figures are still drawn (bars, lines, error bars, heat cells) but without axes or any text,
+//! and the report says so. `CONSISTENCY_IL_FONT=none` forces that mode. Nothing here panics on missing fonts or odd data.
 
 use super::stats::Summary;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -29,6 +30,9 @@ pub fn font() -> Option<&'static Path> {
     static FONT: OnceLock<Option<PathBuf>> = OnceLock::new();
     FONT.get_or_init(|| {
         let from_env = std::env::var_os("CONSISTENCY_IL_FONT").map(PathBuf::from);
+        if from_env.as_deref() == Some(Path::new("none")) {
+            return None;
+        }
         let candidates = from_env.into_iter().chain(FONT_CANDIDATES.iter().map(PathBuf::from));
         for path in candidates {
             let Ok(bytes) = std::fs::read(&path) else { continue };
@@ -174,8 +178,8 @@ fn pct(v: f64) -> f64 {
 /// Draws a vertical error bar (stem from lo to hi, 10-pixel caps) at `x` into a chart whose y axis
 /// is success in percent.
 macro_rules! error_bar {
-    ($chart:expr, $x:expr, $v:expr) => {{
-        let style = ShapeStyle::from(BLACK).stroke_width(2);
+    ($chart:expr, $x:expr, $v:expr, $color:expr) => {{
+        let style = ShapeStyle::from($color).stroke_width(2);
         let (lo, hi) = (pct($v.lo), pct($v.hi));
         $chart.draw_series(std::iter::once(PathElement::new(vec![($x.clone(), lo), ($x.clone(), hi)], style))).map_err(s)?;
         for y in [lo, hi] {
@@ -187,7 +191,7 @@ macro_rules! error_bar {
 
 fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars, text: bool) -> Result<(), String> {
     let n = b.labels.len().max(1) as i32;
-    let mut chart = builder(area, &b.title, text).build_cartesian_2d((0..n).into_segmented(), 0.0..105.0).map_err(s)?;
+    let mut chart = builder(area, &b.title, text).build_cartesian_2d((0..n - 1).into_segmented(), 0.0..105.0).map_err(s)?;
     if text {
         let labels = b.labels.clone();
         chart
@@ -199,10 +203,10 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars, text: 
                 _ => String::new(),
             })
             .y_desc("Success (%)")
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .light_line_style(RGBColor(240, 240, 240))
             .draw()
             .map_err(s)?;
-    } else {
-        chart.plotting_area().draw(&Rectangle::new([(SegmentValue::Exact(0), 0.0), (SegmentValue::Exact(n), 105.0)], BLACK)).map_err(s)?;
     }
     for (i, v) in b.values.iter().enumerate() {
         let Some(v) = v else { continue };
@@ -212,7 +216,7 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars, text: 
         bar.set_margin(0, 0, 8, 8);
         chart.draw_series(std::iter::once(bar)).map_err(s)?;
         let x = SegmentValue::CenterOf(i);
-        error_bar!(chart, x, v);
+        error_bar!(chart, x, v, BLACK);
     }
     Ok(())
 }
@@ -226,9 +230,14 @@ fn draw_lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines, text
     let pad = ((x1 - x0) * 0.08).max(0.05);
     let mut chart = builder(area, &l.title, text).build_cartesian_2d((x0 - pad)..(x1 + pad), 0.0..105.0).map_err(s)?;
     if text {
-        chart.configure_mesh().x_desc(l.x_desc.as_str()).y_desc("Success (%)").draw().map_err(s)?;
-    } else {
-        chart.plotting_area().draw(&Rectangle::new([(x0 - pad, 0.0), (x1 + pad, 105.0)], BLACK)).map_err(s)?;
+        chart
+            .configure_mesh()
+            .x_desc(l.x_desc.as_str())
+            .y_desc("Success (%)")
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .light_line_style(RGBColor(240, 240, 240))
+            .draw()
+            .map_err(s)?;
     }
     for (name, ci, points) in &l.series {
         let c = color(*ci);
@@ -239,7 +248,7 @@ fn draw_lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines, text
         }
         chart.draw_series(points.iter().map(|(x, v)| Circle::new((*x, pct(v.mean)), 4, c.filled()))).map_err(s)?;
         for (x, v) in points {
-            error_bar!(chart, *x, v);
+            error_bar!(chart, *x, v, c);
         }
     }
     if text && !l.series.is_empty() {
@@ -265,7 +274,7 @@ fn draw_heat<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &Heat, text: 
     let nx = h.x_names.len().max(1) as i32;
     let ny = h.y_names.len().max(1) as i32;
     let mut chart =
-        builder(area, &h.title, text).build_cartesian_2d((0..nx).into_segmented(), (0..ny).into_segmented()).map_err(s)?;
+        builder(area, &h.title, text).build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented()).map_err(s)?;
     if text {
         let (xn, yn) = (h.x_names.clone(), h.y_names.clone());
         chart
@@ -298,13 +307,14 @@ fn draw_heat<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &Heat, text: 
             chart.draw_series(std::iter::once(Rectangle::new(corners, ShapeStyle::from(WHITE).stroke_width(2)))).map_err(s)?;
             if let (true, Some(v)) = (text, cell) {
                 let ink = if v.mean > 0.5 { WHITE } else { BLACK };
-                let style = TextStyle::from(("sans-serif", 15).into_font()).color(&ink).pos(plotters::style::text_anchor::Pos::new(
-                    plotters::style::text_anchor::HPos::Center,
-                    plotters::style::text_anchor::VPos::Center,
-                ));
-                let label = format!("{:.0}% [{:.0}, {:.0}] n={}", pct(v.mean), pct(v.lo), pct(v.hi), v.n);
+                let anchor = Pos::new(HPos::Center, VPos::Center);
+                let big = TextStyle::from(("sans-serif", 17).into_font()).color(&ink).pos(anchor);
+                let small = TextStyle::from(("sans-serif", 12).into_font()).color(&ink).pos(anchor);
                 let at = (SegmentValue::CenterOf(c), SegmentValue::CenterOf(r));
-                chart.draw_series(std::iter::once(Text::new(label, at, style))).map_err(s)?;
+                let label = EmptyElement::at(at)
+                    + Text::new(format!("{:.0}%", pct(v.mean)), (0, -9), big)
+                    + Text::new(format!("[{:.0}, {:.0}] n={}", pct(v.lo), pct(v.hi), v.n), (0, 10), small);
+                chart.draw_series(std::iter::once(label)).map_err(s)?;
             }
         }
     }

@@ -1,0 +1,129 @@
+//! `report` turns a folder of results into Tables 2–5 (mean, 95% bootstrap CI, n), label-quality
+//! tables, Figures 1–4 (SVG and PNG) and H1–H4 verdicts; missing runs show in the coverage.
+
+use harness::experiment::plan::PlanManifest;
+use harness::experiment::report::write_report;
+use harness::experiment::synthetic::synthetic_result;
+use harness::experiment::{config_hash, plan_jobs, run_jobs, write_manifest, ExperimentKind, ExperimentPlan, Shard, Silent};
+use harness::env::EnvKind;
+use harness::run::{Method, Profile, RunConfig, RunResult};
+use std::fs;
+use std::path::{Path, PathBuf};
+
+fn grid(dir: &Path) {
+    for kind in ExperimentKind::ALL {
+        let plan = ExperimentPlan::builtin(kind).unwrap();
+        let runs = plan.runs(None, Profile::Quick);
+        let manifest = PlanManifest {
+            experiment: kind,
+            name: plan.name().into(),
+            seeds: 3,
+            profile: Profile::Quick,
+            runs: runs.iter().map(config_hash).collect(),
+        };
+        write_manifest(dir, &manifest).unwrap();
+        let runner = |c: &RunConfig| -> Result<RunResult, String> { Ok(synthetic_result(c)) };
+        let s = run_jobs(&plan_jobs(dir, plan.name(), &runs), 2, Shard::ALL, &runner, &Silent).unwrap();
+        assert_eq!(s.failures(), 0);
+    }
+}
+
+fn csv(path: PathBuf) -> Vec<Vec<String>> {
+    fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .lines()
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect()
+}
+
+fn column(rows: &[Vec<String>], name: &str) -> usize {
+    rows[0].iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name} in {:?}", rows[0]))
+}
+
+#[test]
+fn report_writes_tables_figures_and_verdicts() {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("report-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    grid(&dir);
+    let out = dir.join("report");
+    let summary = write_report(&dir, &out).unwrap();
+    assert_eq!(summary.experiments.len(), 4);
+    for (name, _, c) in &summary.experiments {
+        assert!(c.is_complete(), "{name}: {c:?}");
+    }
+
+    // Table 2: one row per method; the BC/Panda cell equals the mean of its three runs.
+    let t2 = csv(out.join("tables/table2_ablation.csv"));
+    assert_eq!(t2.len(), 1 + 5);
+    let (m, lo, hi, n) = (
+        column(&t2, "panda_success_pct_mean"),
+        column(&t2, "panda_success_pct_lo"),
+        column(&t2, "panda_success_pct_hi"),
+        column(&t2, "panda_success_pct_n"),
+    );
+    let bc = t2.iter().find(|r| r[0] == "BC").unwrap();
+    let plan = ExperimentPlan::builtin(ExperimentKind::Ablation).unwrap().runs(None, Profile::Quick);
+    let vals: Vec<f64> = plan
+        .iter()
+        .filter(|c| c.method == Method::Bc && c.env == EnvKind::Panda)
+        .map(|c| 100.0 * synthetic_result(c).success_rate)
+        .collect();
+    let expected = vals.iter().sum::<f64>() / vals.len() as f64;
+    let got: f64 = bc[m].parse().unwrap();
+    assert!((got - expected).abs() < 1e-9, "{got} vs {expected}");
+    assert_eq!(bc[n], "3");
+    for row in &t2[1..] {
+        let (m, lo, hi): (f64, f64, f64) = (row[m].parse().unwrap(), row[lo].parse().unwrap(), row[hi].parse().unwrap());
+        assert!(lo <= m && m <= hi, "{row:?}");
+    }
+
+    // Table 3 (Panda): feedback levels as rows, each online cell pools 4 demo levels x 3 seeds.
+    let t3 = csv(out.join("tables/table3_noise_grid_panda.csv"));
+    assert_eq!(t3.len(), 1 + 4);
+    for row in &t3[1..] {
+        assert_eq!(row[column(&t3, "thrifty_success_pct_n")], "12");
+        assert_eq!(row[column(&t3, "full_return_n")], "12");
+    }
+    // Table 4: the four probabilities; Table 5: three methods by four demo counts.
+    assert_eq!(csv(out.join("tables/table4_frequency_panda.csv")).len(), 1 + 4);
+    let t5 = csv(out.join("tables/table5_demo_count_panda_success.csv"));
+    assert_eq!(t5.len(), 1 + 3);
+    assert_eq!(t5[0].len(), 1 + 4 * 4);
+    // Label quality: one row per env x method.
+    assert_eq!(csv(out.join("tables/label_quality_ablation.csv")).len(), 1 + 10);
+
+    for stem in ["figure1_ablation", "figure2_noise_grid_panda_full", "figure2_noise_grid_panda_thrifty", "figure3_frequency", "figure4_demo_count"] {
+        for ext in ["svg", "png"] {
+            let p = out.join(format!("figures/{stem}.{ext}"));
+            assert!(fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{}", p.display());
+        }
+    }
+    let png = fs::read(out.join("figures/figure1_ablation.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+
+    let md = fs::read_to_string(out.join("report.md")).unwrap();
+    for needle in ["Table 2", "Table 3 (Panda)", "Table 4 (Panda)", "Table 5 (Panda)", "Label quality", "### H1", "### H2", "### H3", "### H4", "(n=3)"] {
+        assert!(md.contains(needle), "report.md lacks {needle}");
+    }
+    let verdicts: serde_json::Value = serde_json::from_str(&fs::read_to_string(out.join("hypotheses.json")).unwrap()).unwrap();
+    let verdicts = verdicts.as_array().unwrap();
+    assert_eq!(verdicts.len(), 4);
+    for v in verdicts {
+        assert_eq!(v["env"], "panda");
+        assert!(!v["comparisons"].as_array().unwrap().is_empty(), "{v}");
+    }
+
+    // Same results, same report.
+    let again = dir.join("report2");
+    write_report(&dir, &again).unwrap();
+    assert_eq!(md.replace("report/", ""), fs::read_to_string(again.join("report.md")).unwrap().replace("report2/", ""));
+
+    // A missing run shows in the coverage.
+    let victim = fs::read_dir(dir.join("frequency")).unwrap().filter_map(|e| e.ok()).find(|e| e.file_name() != "plan.json").unwrap();
+    fs::remove_file(victim.path()).unwrap();
+    let s = write_report(&dir, &dir.join("report3")).unwrap();
+    let (_, _, c) = s.experiments.iter().find(|(n, _, _)| n == "frequency").unwrap();
+    assert_eq!((c.planned, c.found, c.missing), (Some(48), 47, 1));
+    assert!(!c.is_complete());
+    let _ = fs::remove_dir_all(&dir);
+}
