@@ -28,7 +28,7 @@ struct Cli {
 enum Command {
     /// Run the paper's experiments (resumable: finished runs are skipped).
     ///
-    /// Results go to OUT/<experiment>/<config hash>.json, one file per run, written atomically.
+    /// Results go to `OUT/<experiment>/<config hash>.json`, one file per run, written atomically.
     /// Set CONSISTENCY_IL_FAKE_RUNS=1 to replace the learner by the deterministic synthetic fixture
     /// (a test aid, see docs/cluster.md).
     Reproduce {
@@ -89,7 +89,10 @@ fn real_run(config: &RunConfig) -> Result<RunResult, String> {
 /// The synthetic fixture: `synthetic_result` after `CONSISTENCY_IL_FAKE_SLEEP_MS` (default 20) ms,
 /// appending `start <hash>` / `end <hash>` lines to `CONSISTENCY_IL_FAKE_LOG` if set.
 fn fake_run(config: &RunConfig) -> Result<RunResult, String> {
-    let sleep_ms: u64 = std::env::var("CONSISTENCY_IL_FAKE_SLEEP_MS").ok().and_then(|v| v.parse().ok()).unwrap_or(20);
+    let sleep_ms: u64 = std::env::var("CONSISTENCY_IL_FAKE_SLEEP_MS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20);
     let log = std::env::var_os("CONSISTENCY_IL_FAKE_LOG").map(PathBuf::from);
     let hash = config_hash(config);
     let note = |what: &str| -> Result<(), String> {
@@ -129,8 +132,9 @@ impl Progress {
 
 impl GridObserver for Progress {
     fn planned(&self, group: &str, total: usize, done: usize) {
-        let style = ProgressStyle::with_template("{prefix:>11} [{elapsed_precise}] {bar:30} {pos}/{len} ETA {eta} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar());
+        let style =
+            ProgressStyle::with_template("{prefix:>11} [{elapsed_precise}] {bar:30} {pos}/{len} ETA {eta} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar());
         let bar = self.multi.add(ProgressBar::new(total as u64));
         bar.set_style(style);
         bar.set_prefix(group.to_string());
@@ -139,7 +143,10 @@ impl GridObserver for Progress {
         if self.plain {
             eprintln!("{group}: {total} runs in this shard, {done} already done");
         }
-        self.bars.lock().unwrap_or_else(|p| p.into_inner()).insert(group.to_string(), bar);
+        self.bars
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .insert(group.to_string(), bar);
     }
 
     fn finished(&self, job: &Job, outcome: &JobOutcome) {
@@ -164,7 +171,12 @@ impl GridObserver for Progress {
                 }
             }
             JobOutcome::Finished { seconds } if self.plain => {
-                eprintln!("{}: {}/{} done ({hash}, {seconds:.1} s)", job.group, bar.position(), bar.length().unwrap_or(0));
+                eprintln!(
+                    "{}: {}/{} done ({hash}, {seconds:.1} s)",
+                    job.group,
+                    bar.position(),
+                    bar.length().unwrap_or(0)
+                );
             }
             _ => {}
         }
@@ -183,7 +195,9 @@ fn load_plans(experiment: Option<&str>, configs: &[PathBuf]) -> Result<Vec<Exper
             }
         }
         Some(name) => plans.push(ExperimentPlan::builtin(name.parse::<ExperimentKind>()?)?),
-        None if configs.is_empty() => bail!("name an experiment (ablation, noise-grid, frequency, demo-count, all) or pass --config FILE"),
+        None if configs.is_empty() => {
+            bail!("name an experiment (ablation, noise-grid, frequency, demo-count, all) or pass --config FILE")
+        }
         None => {}
     }
     for path in configs {
@@ -224,7 +238,12 @@ fn reproduce(
         all_jobs.extend(plan_jobs(out, plan.name(), &runs));
     }
     if dry_run {
-        let mine: Vec<&Job> = all_jobs.iter().enumerate().filter(|(i, _)| shard.contains(*i)).map(|(_, j)| j).collect();
+        let mine: Vec<&Job> = all_jobs
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| shard.contains(*i))
+            .map(|(_, j)| j)
+            .collect();
         for m in &manifests {
             println!("{}: {} runs planned", m.name, m.runs.len());
         }

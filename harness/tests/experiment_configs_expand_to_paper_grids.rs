@@ -16,7 +16,12 @@ fn count(kind: ExperimentKind, seeds: Option<u64>) -> usize {
 fn builtin_grids_have_the_issue_sizes() {
     // ablation: 5 methods x 2 envs; noise grid: (2 methods x 16 + BC x 4) x 2 envs;
     // frequency: 4 p x 2 methods x 2 envs; demo count: 4 counts x 3 methods x 2 envs.
-    let cells = [(ExperimentKind::Ablation, 10), (ExperimentKind::NoiseGrid, 72), (ExperimentKind::Frequency, 16), (ExperimentKind::DemoCount, 24)];
+    let cells = [
+        (ExperimentKind::Ablation, 10),
+        (ExperimentKind::NoiseGrid, 72),
+        (ExperimentKind::Frequency, 16),
+        (ExperimentKind::DemoCount, 24),
+    ];
     for (kind, n) in cells {
         assert_eq!(count(kind, None), 3 * n, "{kind}");
         assert_eq!(count(kind, Some(1)), n, "{kind}");
@@ -35,26 +40,42 @@ fn runs_are_distinct_and_carry_the_profile() {
         assert!(runs.iter().all(|r| r.profile == Profile::Quick));
         assert!(hashes.iter().all(|h| h.len() == 16 && h.chars().all(|c| c.is_ascii_hexdigit())));
     }
-    let paper: HashSet<String> =
-        ExperimentPlan::builtin(ExperimentKind::Ablation).unwrap().runs(None, Profile::Paper).iter().map(config_hash).collect();
-    let quick: HashSet<String> =
-        ExperimentPlan::builtin(ExperimentKind::Ablation).unwrap().runs(None, Profile::Quick).iter().map(config_hash).collect();
+    let paper: HashSet<String> = ExperimentPlan::builtin(ExperimentKind::Ablation)
+        .unwrap()
+        .runs(None, Profile::Paper)
+        .iter()
+        .map(config_hash)
+        .collect();
+    let quick: HashSet<String> = ExperimentPlan::builtin(ExperimentKind::Ablation)
+        .unwrap()
+        .runs(None, Profile::Quick)
+        .iter()
+        .map(config_hash)
+        .collect();
     assert!(paper.is_disjoint(&quick), "profiles must not share result files");
 }
 
 #[test]
 fn grids_hold_the_paper_settings() {
-    let grid = ExperimentPlan::builtin(ExperimentKind::NoiseGrid).unwrap().runs(Some(1), Profile::Paper);
+    let grid = ExperimentPlan::builtin(ExperimentKind::NoiseGrid)
+        .unwrap()
+        .runs(Some(1), Profile::Paper);
     let bc: Vec<_> = grid.iter().filter(|r| r.method == Method::Bc).collect();
     assert_eq!(bc.len(), 8);
     assert!(bc.iter().all(|r| r.feedback_noise == NoiseSpec::CLEAN));
     let sigmas: HashSet<u32> = grid.iter().map(|r| r.feedback_noise.sigma.to_bits()).collect();
     assert_eq!(sigmas.len(), 4);
-    let freq = ExperimentPlan::builtin(ExperimentKind::Frequency).unwrap().runs(Some(1), Profile::Paper);
-    assert!(freq.iter().all(|r| r.feedback_noise.sigma == 0.3 && r.demo_noise == NoiseSpec { sigma: 0.3, p: 1.0 }));
+    let freq = ExperimentPlan::builtin(ExperimentKind::Frequency)
+        .unwrap()
+        .runs(Some(1), Profile::Paper);
+    assert!(freq
+        .iter()
+        .all(|r| r.feedback_noise.sigma == 0.3 && r.demo_noise == NoiseSpec { sigma: 0.3, p: 1.0 }));
     let ps: HashSet<u32> = freq.iter().map(|r| r.feedback_noise.p.to_bits()).collect();
     assert_eq!(ps, [0.25f32, 0.5, 0.75, 1.0].iter().map(|p| p.to_bits()).collect());
-    let dc = ExperimentPlan::builtin(ExperimentKind::DemoCount).unwrap().runs(Some(1), Profile::Paper);
+    let dc = ExperimentPlan::builtin(ExperimentKind::DemoCount)
+        .unwrap()
+        .runs(Some(1), Profile::Paper);
     let demos: HashSet<usize> = dc.iter().map(|r| r.demos).collect();
     assert_eq!(demos, [1, 3, 5, 10].into_iter().collect());
     assert!(dc.iter().any(|r| r.env == EnvKind::Panda) && dc.iter().any(|r| r.env == EnvKind::Lander));

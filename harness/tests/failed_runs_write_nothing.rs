@@ -12,7 +12,9 @@ use std::sync::Mutex;
 fn failures_are_reported_and_retried() {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("failures-{}", std::process::id()));
     let _ = fs::remove_dir_all(&dir);
-    let runs = ExperimentPlan::builtin(ExperimentKind::Ablation).unwrap().runs(Some(1), Profile::Quick);
+    let runs = ExperimentPlan::builtin(ExperimentKind::Ablation)
+        .unwrap()
+        .runs(Some(1), Profile::Quick);
     let jobs = plan_jobs(&dir, "ablation", &runs);
     let flaky = |c: &RunConfig| -> Result<RunResult, String> {
         match c.method {
@@ -46,7 +48,10 @@ fn failures_are_reported_and_retried() {
     assert_eq!((s.failures(), s.groups[0].skipped, s.groups[0].finished), (0, 4, 6));
     let mut got = retried.lock().unwrap().clone();
     got.sort();
-    assert_eq!(got, vec![Method::Bc, Method::Bc, Method::Thrifty, Method::Thrifty, Method::SimilarityOnly, Method::SimilarityOnly]);
+    assert_eq!(
+        got,
+        vec![Method::Bc, Method::Bc, Method::Thrifty, Method::Thrifty, Method::SimilarityOnly, Method::SimilarityOnly]
+    );
     // A file that is not a complete result for its config is rerun, not trusted.
     fs::write(&jobs[0].path, "{ truncated").unwrap();
     let s = run_jobs(&jobs, 1, Shard::ALL, &good, &Silent).unwrap();

@@ -1,11 +1,13 @@
 //! `report` turns a folder of results into Tables 2–5 (mean, 95% bootstrap CI, n), label-quality
 //! tables, Figures 1–4 (SVG and PNG) and H1–H4 verdicts; missing runs show in the coverage.
 
+use harness::env::EnvKind;
 use harness::experiment::plan::PlanManifest;
 use harness::experiment::report::write_report;
 use harness::experiment::synthetic::synthetic_result;
-use harness::experiment::{config_hash, plan_jobs, run_jobs, write_manifest, ExperimentKind, ExperimentPlan, Shard, Silent};
-use harness::env::EnvKind;
+use harness::experiment::{
+    config_hash, plan_jobs, run_jobs, write_manifest, ExperimentKind, ExperimentPlan, Shard, Silent,
+};
 use harness::run::{Method, Profile, RunConfig, RunResult};
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -37,7 +39,10 @@ fn csv(path: PathBuf) -> Vec<Vec<String>> {
 }
 
 fn column(rows: &[Vec<String>], name: &str) -> usize {
-    rows[0].iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name} in {:?}", rows[0]))
+    rows[0]
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name} in {:?}", rows[0]))
 }
 
 #[test]
@@ -62,7 +67,9 @@ fn report_writes_tables_figures_and_verdicts() {
         column(&t2, "panda_success_pct_n"),
     );
     let bc = t2.iter().find(|r| r[0] == "BC").unwrap();
-    let plan = ExperimentPlan::builtin(ExperimentKind::Ablation).unwrap().runs(None, Profile::Quick);
+    let plan = ExperimentPlan::builtin(ExperimentKind::Ablation)
+        .unwrap()
+        .runs(None, Profile::Quick);
     let vals: Vec<f64> = plan
         .iter()
         .filter(|c| c.method == Method::Bc && c.env == EnvKind::Panda)
@@ -73,7 +80,8 @@ fn report_writes_tables_figures_and_verdicts() {
     assert!((got - expected).abs() < 1e-9, "{got} vs {expected}");
     assert_eq!(bc[n], "3");
     for row in &t2[1..] {
-        let (m, lo, hi): (f64, f64, f64) = (row[m].parse().unwrap(), row[lo].parse().unwrap(), row[hi].parse().unwrap());
+        let (m, lo, hi): (f64, f64, f64) =
+            (row[m].parse().unwrap(), row[lo].parse().unwrap(), row[hi].parse().unwrap());
         assert!(lo <= m && m <= hi, "{row:?}");
     }
 
@@ -92,7 +100,13 @@ fn report_writes_tables_figures_and_verdicts() {
     // Label quality: one row per env x method.
     assert_eq!(csv(out.join("tables/label_quality_ablation.csv")).len(), 1 + 10);
 
-    for stem in ["figure1_ablation", "figure2_noise_grid_panda_full", "figure2_noise_grid_panda_thrifty", "figure3_frequency", "figure4_demo_count"] {
+    for stem in [
+        "figure1_ablation",
+        "figure2_noise_grid_panda_full",
+        "figure2_noise_grid_panda_thrifty",
+        "figure3_frequency",
+        "figure4_demo_count",
+    ] {
         for ext in ["svg", "png"] {
             let p = out.join(format!("figures/{stem}.{ext}"));
             assert!(fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{}", p.display());
@@ -102,10 +116,22 @@ fn report_writes_tables_figures_and_verdicts() {
     assert_eq!(&png[1..4], b"PNG");
 
     let md = fs::read_to_string(out.join("report.md")).unwrap();
-    for needle in ["Table 2", "Table 3 (Panda)", "Table 4 (Panda)", "Table 5 (Panda)", "Label quality", "### H1", "### H2", "### H3", "### H4", "(n=3)"] {
+    for needle in [
+        "Table 2",
+        "Table 3 (Panda)",
+        "Table 4 (Panda)",
+        "Table 5 (Panda)",
+        "Label quality",
+        "### H1",
+        "### H2",
+        "### H3",
+        "### H4",
+        "(n=3)",
+    ] {
         assert!(md.contains(needle), "report.md lacks {needle}");
     }
-    let verdicts: serde_json::Value = serde_json::from_str(&fs::read_to_string(out.join("hypotheses.json")).unwrap()).unwrap();
+    let verdicts: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("hypotheses.json")).unwrap()).unwrap();
     let verdicts = verdicts.as_array().unwrap();
     assert_eq!(verdicts.len(), 4);
     for v in verdicts {
@@ -119,7 +145,11 @@ fn report_writes_tables_figures_and_verdicts() {
     assert_eq!(md.replace("report/", ""), fs::read_to_string(again.join("report.md")).unwrap().replace("report2/", ""));
 
     // A missing run shows in the coverage.
-    let victim = fs::read_dir(dir.join("frequency")).unwrap().filter_map(|e| e.ok()).find(|e| e.file_name() != "plan.json").unwrap();
+    let victim = fs::read_dir(dir.join("frequency"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .find(|e| e.file_name() != "plan.json")
+        .unwrap();
     fs::remove_file(victim.path()).unwrap();
     let s = write_report(&dir, &dir.join("report3")).unwrap();
     let (_, _, c) = s.experiments.iter().find(|(n, _, _)| n == "frequency").unwrap();

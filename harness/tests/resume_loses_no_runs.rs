@@ -85,7 +85,11 @@ fn planned(dir: &Path) -> BTreeSet<String> {
     String::from_utf8(out.stdout)
         .unwrap()
         .lines()
-        .filter_map(|l| l.strip_prefix("killgrid ").and_then(|r| r.split_whitespace().next()).map(str::to_string))
+        .filter_map(|l| {
+            l.strip_prefix("killgrid ")
+                .and_then(|r| r.split_whitespace().next())
+                .map(str::to_string)
+        })
         .collect()
 }
 
@@ -121,7 +125,11 @@ fn killed_grid_restarts_without_losing_or_repeating_runs() {
     let out = command(&dir, &log).output().unwrap();
     assert!(out.status.success());
     let stdout = String::from_utf8_lossy(&out.stdout);
-    let expected = format!("{TOTAL} runs in shard 0/1: {} already done (skipped), {} finished now, 0 failed", done_before.len(), TOTAL - done_before.len());
+    let expected = format!(
+        "{TOTAL} runs in shard 0/1: {} already done (skipped), {} finished now, 0 failed",
+        done_before.len(),
+        TOTAL - done_before.len()
+    );
     assert!(stdout.contains(&expected), "{stdout}");
     let starts: HashSet<String> = started(&log).into_iter().collect();
     assert!(starts.is_disjoint(&done_before.iter().cloned().collect()), "the restart repeated finished runs");
@@ -136,7 +144,12 @@ fn killed_grid_restarts_without_losing_or_repeating_runs() {
     assert!(started(&log).is_empty());
 
     // The report sees every run exactly once.
-    let rep = Command::new(BIN).arg("report").arg(dir.join("out")).arg("--require-complete").output().unwrap();
+    let rep = Command::new(BIN)
+        .arg("report")
+        .arg(dir.join("out"))
+        .arg("--require-complete")
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&rep.stdout);
     assert!(rep.status.success(), "{text}");
     assert!(

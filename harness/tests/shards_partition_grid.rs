@@ -60,7 +60,10 @@ fn shards_are_disjoint_and_cover_the_plan() {
         }
         let union: BTreeSet<String> = seen.into_iter().flatten().collect();
         assert_eq!(union, all);
-        let on_disk: BTreeSet<String> = files(&dir.join("ablation")).into_iter().map(|f| f.replace(".json", "")).collect();
+        let on_disk: BTreeSet<String> = files(&dir.join("ablation"))
+            .into_iter()
+            .map(|f| f.replace(".json", ""))
+            .collect();
         assert_eq!(on_disk, all);
         // Rerunning any shard finds everything done.
         let runner = |_: &RunConfig| -> Result<RunResult, String> { Err("must not run".into()) };
@@ -87,7 +90,19 @@ fn binary_shards_into_one_folder_give_a_complete_report() {
     let bin = env!("CARGO_BIN_EXE_consistency-il");
     for shard in ["0/3", "1/3", "2/3"] {
         let st = Command::new(bin)
-            .args(["reproduce", "frequency", "--seeds", "2", "--profile", "quick", "--jobs", "2", "--shard", shard, "--out"])
+            .args([
+                "reproduce",
+                "frequency",
+                "--seeds",
+                "2",
+                "--profile",
+                "quick",
+                "--jobs",
+                "2",
+                "--shard",
+                shard,
+                "--out",
+            ])
             .arg(dir.join("out"))
             .env("CONSISTENCY_IL_FAKE_RUNS", "1")
             .env("CONSISTENCY_IL_FAKE_SLEEP_MS", "0")
@@ -97,7 +112,12 @@ fn binary_shards_into_one_folder_give_a_complete_report() {
         let text = String::from_utf8_lossy(&st.stdout);
         assert!(text.contains("0 already done (skipped)"), "shard {shard} repeated or skipped work: {text}");
     }
-    let rep = Command::new(bin).arg("report").arg(dir.join("out")).arg("--require-complete").output().unwrap();
+    let rep = Command::new(bin)
+        .arg("report")
+        .arg(dir.join("out"))
+        .arg("--require-complete")
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&rep.stdout);
     assert!(rep.status.success(), "{text}");
     assert!(text.contains("planned 32, found 32, missing 0, unplanned 0, duplicates 0"), "{text}");

@@ -22,6 +22,6 @@ pub mod synthetic;
 
 pub use plan::{ExperimentConfig, ExperimentKind, ExperimentPlan, PlanError};
 pub use runner::{
-    config_hash, is_done, plan_jobs, run_jobs, write_atomic, write_manifest, GridObserver, GridSummary, GroupSummary, Job,
-    JobOutcome, RunnerError, Shard, ShardError, Silent,
+    config_hash, is_done, plan_jobs, run_jobs, write_atomic, write_manifest, GridObserver, GridSummary, GroupSummary,
+    Job, JobOutcome, RunnerError, Shard, ShardError, Silent,
 };

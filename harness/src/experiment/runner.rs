@@ -232,7 +232,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunnerError> {
 /// Whether `job` already has a complete result (the file parses and holds the job's config).
 pub fn is_done(job: &Job) -> bool {
     match fs::read(&job.path) {
-        Ok(bytes) => serde_json::from_slice::<RunResult>(&bytes).map(|r| r.config == job.config).unwrap_or(false),
+        Ok(bytes) => serde_json::from_slice::<RunResult>(&bytes)
+            .map(|r| r.config == job.config)
+            .unwrap_or(false),
         Err(_) => false,
     }
 }
@@ -351,7 +353,12 @@ pub fn run_jobs<E: fmt::Display>(
     if threads == 0 {
         return Err(RunnerError::NoThreads);
     }
-    let mine: Vec<&Job> = jobs.iter().enumerate().filter(|(i, _)| shard.contains(*i)).map(|(_, j)| j).collect();
+    let mine: Vec<&Job> = jobs
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| shard.contains(*i))
+        .map(|(_, j)| j)
+        .collect();
     let mut groups: Vec<GroupSummary> = Vec::new();
     let mut todo: Vec<(&Job, usize)> = Vec::new();
     let mut done_flags = Vec::with_capacity(mine.len());
@@ -394,7 +401,9 @@ pub fn run_jobs<E: fmt::Display>(
                     let mut g = groups.lock().unwrap_or_else(|p| p.into_inner());
                     match &outcome {
                         JobOutcome::Finished { .. } => g[gi].finished += 1,
-                        JobOutcome::Failed { message } => g[gi].failed.push((config_hash(&job.config), message.clone())),
+                        JobOutcome::Failed { message } => {
+                            g[gi].failed.push((config_hash(&job.config), message.clone()))
+                        }
                         JobOutcome::Skipped => {}
                     }
                 }

@@ -37,7 +37,15 @@ pub fn synthetic_result(config: &RunConfig) -> RunResult {
         Method::NoRequery => 0.08,
         Method::Full => 0.1,
     };
-    let fb_cost = if config.method.is_online() { if filtered { 0.5 } else { 1.0 } } else { 0.0 };
+    let fb_cost = if config.method.is_online() {
+        if filtered {
+            0.5
+        } else {
+            1.0
+        }
+    } else {
+        0.0
+    };
     let demo_gain = 0.05 * (config.demos as f64).ln();
     let p = (base + method_gain + demo_gain - 0.3 * demo - fb_cost * fb).clamp(0.02, 0.98);
     let successes = (0..EVAL_EPISODES).filter(|_| rng.random::<f64>() < p).count() as u64;

@@ -73,6 +73,9 @@ pub struct Bars {
     pub values: Vec<Option<Summary>>,
 }
 
+/// One line: name, colour index ([`color`]) and points `(x, success summary)`.
+pub type Series = (String, usize, Vec<(f64, Summary)>);
+
 /// A line chart panel: success vs a numeric x, one line per series.
 #[derive(Debug, Clone)]
 pub struct Lines {
@@ -80,8 +83,8 @@ pub struct Lines {
     pub title: String,
     /// X axis description.
     pub x_desc: String,
-    /// Series: name, colour index, points `(x, success summary)`.
-    pub series: Vec<(String, usize, Vec<(f64, Summary)>)>,
+    /// Series, drawn in order.
+    pub series: Vec<Series>,
 }
 
 /// A heat map panel: success per (column, row) cell.
@@ -162,7 +165,11 @@ impl Figure {
     }
 }
 
-fn builder<'a, 'b, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>, title: &str, text: bool) -> ChartBuilder<'a, 'b, DB> {
+fn builder<'a, 'b, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    text: bool,
+) -> ChartBuilder<'a, 'b, DB> {
     let mut b = ChartBuilder::on(area);
     b.margin(12);
     if text {
@@ -181,7 +188,9 @@ macro_rules! error_bar {
     ($chart:expr, $x:expr, $v:expr, $color:expr) => {{
         let style = ShapeStyle::from($color).stroke_width(2);
         let (lo, hi) = (pct($v.lo), pct($v.hi));
-        $chart.draw_series(std::iter::once(PathElement::new(vec![($x.clone(), lo), ($x.clone(), hi)], style))).map_err(s)?;
+        $chart
+            .draw_series(std::iter::once(PathElement::new(vec![($x.clone(), lo), ($x.clone(), hi)], style)))
+            .map_err(s)?;
         for y in [lo, hi] {
             let cap = EmptyElement::at(($x.clone(), y)) + PathElement::new(vec![(-5, 0), (5, 0)], style);
             $chart.draw_series(std::iter::once(cap)).map_err(s)?;
@@ -191,7 +200,9 @@ macro_rules! error_bar {
 
 fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars, text: bool) -> Result<(), String> {
     let n = b.labels.len().max(1) as i32;
-    let mut chart = builder(area, &b.title, text).build_cartesian_2d((0..n - 1).into_segmented(), 0.0..105.0).map_err(s)?;
+    let mut chart = builder(area, &b.title, text)
+        .build_cartesian_2d((0..n - 1).into_segmented(), 0.0..105.0)
+        .map_err(s)?;
     if text {
         let labels = b.labels.clone();
         chart
@@ -212,7 +223,8 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars, text: 
         let Some(v) = v else { continue };
         let c = color(b.colors.get(i).copied().unwrap_or(i));
         let i = i as i32;
-        let mut bar = Rectangle::new([(SegmentValue::Exact(i), 0.0), (SegmentValue::Exact(i + 1), pct(v.mean))], c.filled());
+        let mut bar =
+            Rectangle::new([(SegmentValue::Exact(i), 0.0), (SegmentValue::Exact(i + 1), pct(v.mean))], c.filled());
         bar.set_margin(0, 0, 8, 8);
         chart.draw_series(std::iter::once(bar)).map_err(s)?;
         let x = SegmentValue::CenterOf(i);
@@ -223,12 +235,16 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars, text: 
 
 fn draw_lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines, text: bool) -> Result<(), String> {
     let xs: Vec<f64> = l.series.iter().flat_map(|(_, _, p)| p.iter().map(|(x, _)| *x)).collect();
-    let (mut x0, mut x1) = xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+    let (mut x0, mut x1) = xs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
     if !x0.is_finite() || !x1.is_finite() {
         (x0, x1) = (0.0, 1.0);
     }
     let pad = ((x1 - x0) * 0.08).max(0.05);
-    let mut chart = builder(area, &l.title, text).build_cartesian_2d((x0 - pad)..(x1 + pad), 0.0..105.0).map_err(s)?;
+    let mut chart = builder(area, &l.title, text)
+        .build_cartesian_2d((x0 - pad)..(x1 + pad), 0.0..105.0)
+        .map_err(s)?;
     if text {
         chart
             .configure_mesh()
@@ -242,11 +258,17 @@ fn draw_lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines, text
     for (name, ci, points) in &l.series {
         let c = color(*ci);
         let style = ShapeStyle::from(c).stroke_width(2);
-        let series = chart.draw_series(LineSeries::new(points.iter().map(|(x, v)| (*x, pct(v.mean))), style)).map_err(s)?;
+        let series = chart
+            .draw_series(LineSeries::new(points.iter().map(|(x, v)| (*x, pct(v.mean))), style))
+            .map_err(s)?;
         if text {
-            series.label(name.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            series
+                .label(name.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         }
-        chart.draw_series(points.iter().map(|(x, v)| Circle::new((*x, pct(v.mean)), 4, c.filled()))).map_err(s)?;
+        chart
+            .draw_series(points.iter().map(|(x, v)| Circle::new((*x, pct(v.mean)), 4, c.filled())))
+            .map_err(s)?;
         for (x, v) in points {
             error_bar!(chart, *x, v, c);
         }
@@ -273,8 +295,9 @@ fn heat_color(v: f64) -> RGBColor {
 fn draw_heat<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &Heat, text: bool) -> Result<(), String> {
     let nx = h.x_names.len().max(1) as i32;
     let ny = h.y_names.len().max(1) as i32;
-    let mut chart =
-        builder(area, &h.title, text).build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented()).map_err(s)?;
+    let mut chart = builder(area, &h.title, text)
+        .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())
+        .map_err(s)?;
     if text {
         let (xn, yn) = (h.x_names.clone(), h.y_names.clone());
         chart
@@ -298,13 +321,20 @@ fn draw_heat<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &Heat, text: 
     for (row, cells) in h.cells.iter().enumerate() {
         for (col, cell) in cells.iter().enumerate() {
             let (c, r) = (col as i32, row as i32);
-            let corners = [(SegmentValue::Exact(c), SegmentValue::Exact(r)), (SegmentValue::Exact(c + 1), SegmentValue::Exact(r + 1))];
+            let corners = [
+                (SegmentValue::Exact(c), SegmentValue::Exact(r)),
+                (SegmentValue::Exact(c + 1), SegmentValue::Exact(r + 1)),
+            ];
             let fill = match cell {
                 Some(v) => heat_color(v.mean).filled(),
                 None => RGBColor(225, 225, 225).filled(),
             };
-            chart.draw_series(std::iter::once(Rectangle::new(corners.clone(), fill))).map_err(s)?;
-            chart.draw_series(std::iter::once(Rectangle::new(corners, ShapeStyle::from(WHITE).stroke_width(2)))).map_err(s)?;
+            chart
+                .draw_series(std::iter::once(Rectangle::new(corners.clone(), fill)))
+                .map_err(s)?;
+            chart
+                .draw_series(std::iter::once(Rectangle::new(corners, ShapeStyle::from(WHITE).stroke_width(2))))
+                .map_err(s)?;
             if let (true, Some(v)) = (text, cell) {
                 let ink = if v.mean > 0.5 { WHITE } else { BLACK };
                 let anchor = Pos::new(HPos::Center, VPos::Center);

@@ -106,7 +106,11 @@ pub struct Inputs<'a> {
 
 impl Inputs<'_> {
     fn runs(&self, kind: ExperimentKind) -> Vec<RunResult> {
-        self.experiments.iter().filter(|(k, _)| *k == kind).flat_map(|(_, r)| r.iter().cloned()).collect()
+        self.experiments
+            .iter()
+            .filter(|(k, _)| *k == kind)
+            .flat_map(|(_, r)| r.iter().cloned())
+            .collect()
     }
 }
 
@@ -152,7 +156,8 @@ fn verdict(
             out.comparisons = comparisons;
             out.context.extend(context);
         } else {
-            out.context.extend(comparisons.iter().map(|c| format!("{}: {}", c.label, pts(&c.diff))));
+            out.context
+                .extend(comparisons.iter().map(|c| format!("{}: {}", c.label, pts(&c.diff))));
             out.context.extend(context);
         }
     }
@@ -210,7 +215,11 @@ pub fn h1(inputs: &Inputs<'_>) -> Verdict {
                 &g(Method::Bc, false),
             ));
             let a = |m: Method| values(&abl, |r| r.config.env == e && r.config.method == m, succ);
-            c.extend(diff_of(format!("{}, ablation: full − ThriftyDAgger", env_label(e)), &a(Method::Full), &a(Method::Thrifty)));
+            c.extend(diff_of(
+                format!("{}, ablation: full − ThriftyDAgger", env_label(e)),
+                &a(Method::Full),
+                &a(Method::Thrifty),
+            ));
             c.extend(diff_of(format!("{}, ablation: full − BC", env_label(e)), &a(Method::Full), &a(Method::Bc)));
             let ctx = expert_steps_line(&all, e, &[Method::Thrifty, Method::Full], "noise grid + ablation")
                 .into_iter()
@@ -224,8 +233,11 @@ pub fn h1(inputs: &Inputs<'_>) -> Verdict {
 /// drop from the cleanest to the noisiest feedback level exceeds the drop from the cleanest to the
 /// noisiest demo level.
 pub fn h2(inputs: &Inputs<'_>) -> Verdict {
-    let grid: Vec<RunResult> =
-        inputs.runs(ExperimentKind::NoiseGrid).into_iter().filter(|r| r.config.method.is_online()).collect();
+    let grid: Vec<RunResult> = inputs
+        .runs(ExperimentKind::NoiseGrid)
+        .into_iter()
+        .filter(|r| r.config.method.is_online())
+        .collect();
     verdict(
         "H2",
         "Feedback noise during online takeover is more damaging than noise in the initial bootstrap demonstrations.",
@@ -274,10 +286,22 @@ pub fn h2(inputs: &Inputs<'_>) -> Verdict {
             }
             let mut ctx = Vec::new();
             if let Some(s) = difference(&a, &b) {
-                ctx.push(format!("{}: drop with feedback noise {} → {}: {}", env_label(e), f0.short(), f1.short(), pts(&s)));
+                ctx.push(format!(
+                    "{}: drop with feedback noise {} → {}: {}",
+                    env_label(e),
+                    f0.short(),
+                    f1.short(),
+                    pts(&s)
+                ));
             }
             if let Some(s) = difference(&c, &d) {
-                ctx.push(format!("{}: drop with demo noise {} → {}: {}", env_label(e), d0.short(), d1.short(), pts(&s)));
+                ctx.push(format!(
+                    "{}: drop with demo noise {} → {}: {}",
+                    env_label(e),
+                    d0.short(),
+                    d1.short(),
+                    pts(&s)
+                ));
             }
             (comps, ctx)
         },

@@ -97,8 +97,9 @@ fn read_dir_sorted(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
 /// Loads one experiment folder (`None` if its layout cannot be told).
 pub fn load_experiment(dir: &Path) -> Result<Option<LoadedExperiment>, ReportError> {
     let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let manifest: Option<PlanManifest> =
-        fs::read(dir.join("plan.json")).ok().and_then(|b| serde_json::from_slice(&b).ok());
+    let manifest: Option<PlanManifest> = fs::read(dir.join("plan.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok());
     let Some(kind) = manifest.as_ref().map(|m| m.experiment).or_else(|| name.parse().ok()) else {
         return Ok(None);
     };

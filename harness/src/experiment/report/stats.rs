@@ -56,7 +56,10 @@ fn mean(values: &[f64]) -> f64 {
 /// replacement (same size), takes each group's mean and applies `stat` to the vector of means.
 /// Non-finite values are dropped first. `None` if any group is empty after that.
 pub fn bootstrap(groups: &[&[f64]], stat: impl Fn(&[f64]) -> f64, resamples: usize, seed: u64) -> Option<Summary> {
-    let clean: Vec<Vec<f64>> = groups.iter().map(|g| g.iter().copied().filter(|v| v.is_finite()).collect()).collect();
+    let clean: Vec<Vec<f64>> = groups
+        .iter()
+        .map(|g| g.iter().copied().filter(|v| v.is_finite()).collect())
+        .collect();
     if clean.is_empty() || clean.iter().any(|g| g.is_empty()) {
         return None;
     }

@@ -50,14 +50,7 @@ impl Metric {
 
 /// Formats a summary as `mean [lo, hi] (n=..)`.
 pub fn format_cell(s: &Summary, metric: Metric) -> String {
-    format!(
-        "{}{} [{}, {}] (n={})",
-        metric.format(s.mean),
-        metric.unit(),
-        metric.format(s.lo),
-        metric.format(s.hi),
-        s.n
-    )
+    format!("{}{} [{}, {}] (n={})", metric.format(s.mean), metric.unit(), metric.format(s.lo), metric.format(s.hi), s.n)
 }
 
 /// One column of a table.
@@ -245,7 +238,11 @@ pub fn distinct<K: Ord + Clone>(runs: &[RunResult], key: impl Fn(&RunResult) -> 
 }
 
 /// Summary of `metric` over the runs matching `keep`.
-pub fn cell(runs: &[RunResult], keep: impl Fn(&RunResult) -> bool, metric: impl Fn(&RunResult) -> f64) -> Option<Summary> {
+pub fn cell(
+    runs: &[RunResult],
+    keep: impl Fn(&RunResult) -> bool,
+    metric: impl Fn(&RunResult) -> f64,
+) -> Option<Summary> {
     let values: Vec<f64> = runs.iter().filter(|r| keep(r)).map(metric).collect();
     summarize(&values)
 }
@@ -306,18 +303,28 @@ pub fn ablation(runs: &[RunResult]) -> Vec<Table> {
 
 /// Methods of `runs` other than BC (the online methods), in table order.
 fn online_methods(runs: &[RunResult]) -> Vec<Method> {
-    distinct(runs, |r| r.config.method).into_iter().filter(|m| m.is_online()).collect()
+    distinct(runs, |r| r.config.method)
+        .into_iter()
+        .filter(|m| m.is_online())
+        .collect()
 }
 
 /// Rows keyed by feedback noise; columns success per online method, then return per method.
 fn by_feedback(runs: &[RunResult], env: EnvKind, id: String, title: String, note: &str, row_header: &str) -> Table {
     let methods = online_methods(runs);
-    let env_runs: Vec<RunResult> =
-        runs.iter().filter(|r| r.config.env == env && r.config.method.is_online()).cloned().collect();
+    let env_runs: Vec<RunResult> = runs
+        .iter()
+        .filter(|r| r.config.env == env && r.config.method.is_online())
+        .cloned()
+        .collect();
     let levels = distinct(&env_runs, |r| NoiseKey(r.config.feedback_noise));
     let mut columns = Vec::new();
     for &m in &methods {
-        columns.push(col(format!("{} success", method_label(m)), format!("{}_success_pct", snake(m.name())), Metric::Success));
+        columns.push(col(
+            format!("{} success", method_label(m)),
+            format!("{}_success_pct", snake(m.name())),
+            Metric::Success,
+        ));
     }
     for &m in &methods {
         columns.push(col(format!("{} return", method_label(m)), format!("{}_return", snake(m.name())), Metric::Return));
@@ -328,7 +335,11 @@ fn by_feedback(runs: &[RunResult], env: EnvKind, id: String, title: String, note
             let mut row = Vec::new();
             for metric in [success as fn(&RunResult) -> f64, ret] {
                 for &m in &methods {
-                    row.push(cell(&env_runs, |r| r.config.method == m && NoiseKey(r.config.feedback_noise) == lv, metric));
+                    row.push(cell(
+                        &env_runs,
+                        |r| r.config.method == m && NoiseKey(r.config.feedback_noise) == lv,
+                        metric,
+                    ));
                 }
             }
             row
@@ -356,20 +367,32 @@ pub fn noise_grid(runs: &[RunResult]) -> Vec<Table> {
             runs,
             e,
             format!("table3_noise_grid_{}", e.name()),
-            format!("Table 3 ({}): success and return by feedback noise, averaged over demo-noise levels", env_label(e)),
+            format!(
+                "Table 3 ({}): success and return by feedback noise, averaged over demo-noise levels",
+                env_label(e)
+            ),
             "Each cell pools every demo-noise level of the grid (n = levels × seeds).",
             "Feedback noise",
         ));
     }
     for &e in &envs {
         for m in distinct(runs, |r| r.config.method) {
-            let sub: Vec<RunResult> =
-                runs.iter().filter(|r| r.config.env == e && r.config.method == m).cloned().collect();
+            let sub: Vec<RunResult> = runs
+                .iter()
+                .filter(|r| r.config.env == e && r.config.method == m)
+                .cloned()
+                .collect();
             let demo_levels = distinct(&sub, |r| NoiseKey(r.config.demo_noise));
             let fb_levels = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
             let columns = fb_levels
                 .iter()
-                .map(|l| col(format!("feedback {}", l.short()), format!("feedback_{}_success_pct", snake(&l.short())), Metric::Success))
+                .map(|l| {
+                    col(
+                        format!("feedback {}", l.short()),
+                        format!("feedback_{}_success_pct", snake(&l.short())),
+                        Metric::Success,
+                    )
+                })
                 .collect();
             let cells = demo_levels
                 .iter()
@@ -377,14 +400,22 @@ pub fn noise_grid(runs: &[RunResult]) -> Vec<Table> {
                     fb_levels
                         .iter()
                         .map(|&f| {
-                            cell(&sub, |r| NoiseKey(r.config.demo_noise) == d && NoiseKey(r.config.feedback_noise) == f, success)
+                            cell(
+                                &sub,
+                                |r| NoiseKey(r.config.demo_noise) == d && NoiseKey(r.config.feedback_noise) == f,
+                                success,
+                            )
                         })
                         .collect()
                 })
                 .collect();
             tables.push(Table {
                 id: format!("table3_grid_{}_{}", e.name(), snake(m.name())),
-                title: format!("Noise grid ({}, {}): success by demo noise (rows) × feedback noise", env_label(e), method_label(m)),
+                title: format!(
+                    "Noise grid ({}, {}): success by demo noise (rows) × feedback noise",
+                    env_label(e),
+                    method_label(m)
+                ),
                 notes: vec![],
                 row_header: "Demo noise".into(),
                 rows: demo_levels.iter().map(|l| l.label()).collect(),
@@ -436,7 +467,12 @@ pub fn demo_count(runs: &[RunResult]) -> Vec<Table> {
                 .collect();
             let cells = methods
                 .iter()
-                .map(|&m| counts.iter().map(|&d| cell(&sub, |r| r.config.method == m && r.config.demos == d, f)).collect())
+                .map(|&m| {
+                    counts
+                        .iter()
+                        .map(|&d| cell(&sub, |r| r.config.method == m && r.config.demos == d, f))
+                        .collect()
+                })
                 .collect();
             tables.push(Table {
                 id: format!("table5_demo_count_{}_{}", e.name(), what),
@@ -472,7 +508,10 @@ pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
     let cells = pairs
         .iter()
         .map(|&(e, m)| {
-            metrics.iter().map(|(_, _, _, f)| cell(runs, |r| r.config.env == e && r.config.method == m, f)).collect()
+            metrics
+                .iter()
+                .map(|(_, _, _, f)| cell(runs, |r| r.config.env == e && r.config.method == m, f))
+                .collect()
         })
         .collect();
     Table {
@@ -484,7 +523,10 @@ pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
                 .into(),
         ],
         row_header: "Env / method".into(),
-        rows: pairs.iter().map(|&(e, m)| format!("{} / {}", env_label(e), method_label(m))).collect(),
+        rows: pairs
+            .iter()
+            .map(|&(e, m)| format!("{} / {}", env_label(e), method_label(m)))
+            .collect(),
         columns: metrics.iter().map(|&(n, k, m, _)| col(n.into(), k.into(), m)).collect(),
         cells,
     }
