@@ -1,1 +1,91 @@
-//! placeholder
+//! # consistency-core
+//!
+//! The embeddable part of **Consistency-IL**: a consistency-aware filter for interactive imitation
+//! learning from noisy demonstrations. After each episode of an interactive learner (DAgger,
+//! ThriftyDAgger, HG-DAgger...), every contiguous block of expert control is encoded, compared with
+//! similar accepted segments, and **kept**, **discarded**, **corrected** or **re-queried** when its
+//! actions conflict with how the expert acted in similar contexts.
+//!
+//! The crate is for authors of imitation-learning systems who want that filter without adopting a
+//! framework: it depends only on `thiserror` (and `serde` behind the `serde` feature), knows nothing
+//! about tensors or simulators, and speaks in plain `f32` slices.
+//!
+//! ## Pieces
+//! - [`Segment`] and [`Episode`]: checked containers of states, actions, rewards (flat, row-major).
+//! - [`SegmentEncoder`]: segments → embeddings. [`MeanPoolEncoder`] is a simple non-learned one; the
+//!   harness's LSTM encoder implements the same trait.
+//! - [`SegmentMemory`] and [`CosineMemory`]: top-k retrieval by cosine similarity (highest first, ties
+//!   by lower id), optional capacity with oldest-first eviction, snapshots with `serde`.
+//! - [`AdmissionRule`]: [`AdmitAll`] (ThriftyDAgger), [`SimilarityGate`] (the "similarity only"
+//!   ablation) and [`ConsistencyRule`] (the paper's rule). Each [`Decision`] carries its [`Evidence`].
+//! - [`resolve`] applies a decision with the caller's [`RequeryPolicy`] and [`RequeryOracle`].
+//! - [`ConsistencyFilter`] runs the whole post-episode pipeline.
+//!
+//! ## Calling the filter after each episode
+//!
+//! ```
+//! use consistency_core::*;
+//!
+//! # fn main() -> Result<()> {
+//! // Set up once: an encoder, a memory, the rule and the requery policy.
+//! let (state_dim, action_dim) = (2, 1);
+//! let encoder = MeanPoolEncoder::new(state_dim, action_dim).with_action_weight(0.0)?;
+//! let memory = CosineMemory::with_capacity(encoder.dim(), 10_000)?;
+//! let rule = ConsistencyRule::new(ConsistencyConfig { tau_sim: 0.95, tau_a: 0.3, tau_frac: 0.5, k: 5, rho: 0.25, tau_r: None })?;
+//! let config = FilterConfig { segment_len: 4, requery: RequeryPolicy::AskExpert };
+//! let mut filter = ConsistencyFilter::new(encoder, memory, rule, config)?;
+//!
+//! // Seed the memory with bootstrap demonstrations (every step is the expert's).
+//! let demo_states: Vec<f32> = (0..12).flat_map(|t| [t as f32 * 0.1, 1.0]).collect();
+//! filter.seed_demo(&Episode::demonstration(0, demo_states.clone(), state_dim, vec![0.5; 12], action_dim, vec![0.0; 12])?)?;
+//!
+//! // ... your learner runs an episode; the expert takes over for steps 4..12 ...
+//! let expert_in_control: Vec<bool> = (0..12).map(|t| t >= 4).collect();
+//! let mut actions = vec![0.5; 12];
+//! (4..12).for_each(|t| actions[t] = (t % 2) as f32); // jittery labels: 0, 1, 0, 1, ...
+//! let episode = Episode::new(1, demo_states, state_dim, actions, action_dim, vec![0.0; 12], expert_in_control)?;
+//!
+//! // Filter it; a requeried block is labelled again by your expert (here: a stand-in returning 0.5).
+//! let mut expert_steps = 0;
+//! let mut ask_expert = |seg: &Segment, _proposal: &[f32]| {
+//!     expert_steps += seg.len();
+//!     Some(vec![0.5; seg.len() * seg.action_dim()])
+//! };
+//! let out = filter.filter_episode(&episode, &mut ask_expert)?;
+//! for step in &out.admitted {
+//!     // human_buffer.push(state_at(step.index), step.action.clone());
+//!     assert!((step.action[0] - 0.5).abs() < 1e-6);
+//! }
+//! assert_eq!(out.stats.requeried, 1);
+//! assert_eq!(expert_steps, 8);
+//! # Ok(()) }
+//! ```
+//!
+//! ## Stability
+//! The decision rules are specified exactly (see [`ConsistencyRule`]) and property-tested; their
+//! semantics only change with a major version. Error enums are `#[non_exhaustive]`.
+#![warn(missing_docs)]
+#![deny(unsafe_op_in_unsafe_fn)]
+
+mod decision;
+mod encoder;
+mod error;
+mod filter;
+mod kernel;
+mod memory;
+mod requery;
+mod rule;
+mod segment;
+
+pub use decision::{Decision, DecisionKind, DiscardReason, Evidence, KeepReason, Neighbour};
+pub use encoder::{MeanPoolEncoder, SegmentEncoder};
+pub use error::{Error, Result};
+pub use filter::{
+    AdmittedStep, BlockReport, ConsistencyFilter, FilterConfig, FilterOutput, FilterStats,
+};
+pub use memory::{
+    cosine_similarity, CosineMemory, MemorySnapshot, SegmentId, SegmentMemory, SnapshotEntry,
+};
+pub use requery::{resolve, NoOracle, Outcome, RequeryOracle, RequeryPolicy, Resolved};
+pub use rule::{AdmissionRule, AdmitAll, ConsistencyConfig, ConsistencyRule, SimilarityGate};
+pub use segment::{Episode, Origin, Segment, Source};

@@ -21,7 +21,12 @@ pub enum NoiseLevel {
 
 impl NoiseLevel {
     /// Every level, from clean to noisiest.
-    pub const ALL: [NoiseLevel; 4] = [NoiseLevel::None, NoiseLevel::Low, NoiseLevel::Medium, NoiseLevel::High];
+    pub const ALL: [NoiseLevel; 4] = [
+        NoiseLevel::None,
+        NoiseLevel::Low,
+        NoiseLevel::Medium,
+        NoiseLevel::High,
+    ];
 
     /// The level's magnitude σ.
     pub fn sigma(self) -> f32 {
@@ -81,6 +86,9 @@ impl NoiseSpec {
 
     /// The named level: σ of the level with p = 1.
     pub fn level(level: NoiseLevel) -> Self {
-        NoiseSpec { sigma: level.sigma(), p: 1.0 }
+        NoiseSpec {
+            sigma: level.sigma(),
+            p: 1.0,
+        }
     }
 }

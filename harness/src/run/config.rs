@@ -22,7 +22,13 @@ pub enum Method {
 
 impl Method {
     /// Every method, in the paper's table order.
-    pub const ALL: [Method; 5] = [Method::Bc, Method::Thrifty, Method::SimilarityOnly, Method::NoRequery, Method::Full];
+    pub const ALL: [Method; 5] = [
+        Method::Bc,
+        Method::Thrifty,
+        Method::SimilarityOnly,
+        Method::NoRequery,
+        Method::Full,
+    ];
 
     /// The command-line / config name.
     pub fn name(self) -> &'static str {
@@ -55,7 +61,10 @@ pub struct UnknownMethod(pub String);
 impl FromStr for Method {
     type Err = UnknownMethod;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Method::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| UnknownMethod(s.to_string()))
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| UnknownMethod(s.to_string()))
     }
 }
 

@@ -1,0 +1,157 @@
+//! Admission decisions and the evidence behind them.
+
+use crate::memory::SegmentId;
+
+/// The four outcomes of an admission rule, without their evidence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum DecisionKind {
+    /// Admit the segment unchanged.
+    Keep,
+    /// Drop the whole segment.
+    Discard,
+    /// Replace a few outlier steps' actions, then admit.
+    Correct,
+    /// Re-label the whole segment (see [`RequeryPolicy`](crate::RequeryPolicy)).
+    Requery,
+}
+
+impl DecisionKind {
+    /// Lower-case name: `keep`, `discard`, `correct`, `requery`.
+    pub fn name(self) -> &'static str {
+        match self {
+            DecisionKind::Keep => "keep",
+            DecisionKind::Discard => "discard",
+            DecisionKind::Correct => "correct",
+            DecisionKind::Requery => "requery",
+        }
+    }
+}
+
+/// Why a segment was kept.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+#[non_exhaustive]
+pub enum KeepReason {
+    /// The rule admits everything ([`AdmitAll`](crate::AdmitAll)).
+    AdmitAll,
+    /// The memory is empty: no reference to compare with.
+    EmptyMemory,
+    /// No stored segment is similar enough (ŝ < τ_sim): a novel context.
+    NovelContext,
+    /// Similar context, and every step agrees with the reference within τ_a.
+    Consistent,
+    /// A conflict exists but the candidate's mean reward beats the reference's by more than τ_r.
+    RewardJustified,
+    /// [`SimilarityGate`](crate::SimilarityGate): the context is supported by memory (ŝ ≥ τ_sim).
+    SupportedContext,
+}
+
+/// Why a segment was discarded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+#[non_exhaustive]
+pub enum DiscardReason {
+    /// A fraction ≥ τ_frac of similar neighbours have a mean action gap above τ_a.
+    Conflict,
+    /// [`SimilarityGate`](crate::SimilarityGate): no trusted context (ŝ < τ_sim).
+    Unsupported,
+}
+
+/// One retrieved neighbour and how the candidate compares with it.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Neighbour {
+    /// The stored segment.
+    pub id: SegmentId,
+    /// Cosine similarity of the embeddings, in [−1, 1].
+    pub similarity: f32,
+    /// ‖mean_t a_cand − mean_t a_nbr‖₂.
+    pub action_gap: f32,
+    /// |mean_t r_cand − mean_t r_nbr|.
+    pub reward_gap: f32,
+    /// Whether `action_gap > τ_a`.
+    pub conflicting: bool,
+}
+
+/// What a rule saw when it decided.
+#[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Evidence {
+    /// ŝ, the highest similarity to any stored segment (`None` when the memory is empty or the rule
+    /// does not look).
+    pub max_similarity: Option<f32>,
+    /// The similar neighbours N (similarity ≥ τ_sim), most similar first.
+    pub neighbours: Vec<Neighbour>,
+    /// Fraction of N whose mean action gap exceeds τ_a (0 when N is empty).
+    pub conflict_fraction: f32,
+    /// The reference segment (most similar neighbour), when one was used.
+    pub reference: Option<SegmentId>,
+    /// Per-step distance ‖a_t − ref_t‖₂ to the time-aligned reference (empty without a reference).
+    pub step_gaps: Vec<f32>,
+}
+
+/// The decision of an [`AdmissionRule`](crate::AdmissionRule) for one candidate segment, with its
+/// evidence. A table row or a log line can be built from it without recomputing anything.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(tag = "decision", rename_all = "snake_case"))]
+pub enum Decision {
+    /// Admit unchanged.
+    Keep {
+        /// Why.
+        reason: KeepReason,
+        /// What the rule saw.
+        evidence: Evidence,
+    },
+    /// Drop the whole segment.
+    Discard {
+        /// Why.
+        reason: DiscardReason,
+        /// What the rule saw.
+        evidence: Evidence,
+    },
+    /// Replace the actions of `steps` with `replacement`, then admit.
+    Correct {
+        /// What the rule saw.
+        evidence: Evidence,
+        /// Indices of the replaced steps, ascending.
+        steps: Vec<usize>,
+        /// The new actions of those steps, flat (|steps| × A), in the order of `steps`.
+        replacement: Vec<f32>,
+    },
+    /// Too many outliers to correct: re-label the whole segment.
+    Requery {
+        /// What the rule saw.
+        evidence: Evidence,
+        /// The outlier steps, ascending.
+        outliers: Vec<usize>,
+        /// The proposed chunk from the reference, flat (L × A): `ref_t` for every step.
+        proposal: Vec<f32>,
+    },
+}
+
+impl Decision {
+    /// The outcome without its evidence.
+    pub fn kind(&self) -> DecisionKind {
+        match self {
+            Decision::Keep { .. } => DecisionKind::Keep,
+            Decision::Discard { .. } => DecisionKind::Discard,
+            Decision::Correct { .. } => DecisionKind::Correct,
+            Decision::Requery { .. } => DecisionKind::Requery,
+        }
+    }
+
+    /// The evidence behind the decision.
+    pub fn evidence(&self) -> &Evidence {
+        match self {
+            Decision::Keep { evidence, .. }
+            | Decision::Discard { evidence, .. }
+            | Decision::Correct { evidence, .. }
+            | Decision::Requery { evidence, .. } => evidence,
+        }
+    }
+}

@@ -1,0 +1,336 @@
+//! The post-episode filter pipeline (the paper's Algorithm 1).
+
+use crate::decision::Decision;
+use crate::encoder::SegmentEncoder;
+use crate::error::{Error, Result};
+use crate::memory::{SegmentId, SegmentMemory};
+use crate::requery::{resolve, Outcome, RequeryOracle, RequeryPolicy};
+use crate::rule::AdmissionRule;
+use crate::segment::{Episode, Segment, Source};
+
+/// Configuration of a [`ConsistencyFilter`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct FilterConfig {
+    /// Segment length L ≥ 1: expert blocks shorter than this pass through unfiltered; bootstrap demos
+    /// seed the memory in windows of this length.
+    pub segment_len: usize,
+    /// How requery decisions are resolved.
+    pub requery: RequeryPolicy,
+}
+
+impl Default for FilterConfig {
+    /// L = 8, requery by substitution.
+    fn default() -> Self {
+        FilterConfig {
+            segment_len: 8,
+            requery: RequeryPolicy::Substitute,
+        }
+    }
+}
+
+/// Counts of what the filter did. Each filtered block is counted once, in one of the first five
+/// fields; `requeried` counts every Requery decision however it was resolved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct FilterStats {
+    /// Blocks kept unchanged.
+    pub kept: u64,
+    /// Blocks with a few steps corrected.
+    pub corrected: u64,
+    /// Blocks that got a Requery decision (substituted, answered or dropped).
+    pub requeried: u64,
+    /// Blocks discarded.
+    pub discarded: u64,
+    /// Expert blocks shorter than the segment length, admitted unfiltered.
+    pub passed_through: u64,
+    /// Steps whose admitted action differs from the candidate's.
+    pub steps_changed: u64,
+    /// Requeried blocks that were dropped (policy `Drop`, or the oracle declined).
+    pub requery_dropped: u64,
+    /// Steps the expert labelled again through the requery oracle.
+    pub requery_expert_steps: u64,
+}
+
+impl FilterStats {
+    /// Adds `other` into `self`.
+    pub fn add(&mut self, other: &FilterStats) {
+        self.kept += other.kept;
+        self.corrected += other.corrected;
+        self.requeried += other.requeried;
+        self.discarded += other.discarded;
+        self.passed_through += other.passed_through;
+        self.steps_changed += other.steps_changed;
+        self.requery_dropped += other.requery_dropped;
+        self.requery_expert_steps += other.requery_expert_steps;
+    }
+
+    fn count(&mut self, outcome: Outcome, steps_changed: usize, len: usize) {
+        match outcome {
+            Outcome::Kept => self.kept += 1,
+            Outcome::Corrected => self.corrected += 1,
+            Outcome::RequerySubstituted => self.requeried += 1,
+            Outcome::RequeryAnswered => {
+                self.requeried += 1;
+                self.requery_expert_steps += len as u64;
+            }
+            Outcome::RequeryDropped => {
+                self.requeried += 1;
+                self.requery_dropped += 1;
+            }
+            Outcome::Discarded => self.discarded += 1,
+            Outcome::PassedThrough => self.passed_through += 1,
+        }
+        self.steps_changed += steps_changed as u64;
+    }
+}
+
+/// One expert-labelled step that reaches the human buffer.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct AdmittedStep {
+    /// Index of the step in the episode.
+    pub index: usize,
+    /// The admitted action (length A): the expert's own, or the filter's replacement.
+    pub action: Vec<f32>,
+    /// Whether the filter changed the action.
+    pub changed: bool,
+}
+
+/// What happened to one expert block of an episode.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct BlockReport {
+    /// First step of the block in the episode.
+    pub start: usize,
+    /// Number of steps.
+    pub len: usize,
+    /// The rule's decision (`None` for a block that passed through unfiltered).
+    pub decision: Option<Decision>,
+    /// What became of the block.
+    pub outcome: Outcome,
+    /// Memory id of the admitted block (`None` when dropped or passed through).
+    pub stored_as: Option<SegmentId>,
+}
+
+/// The filter's output for one episode.
+#[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct FilterOutput {
+    /// The admitted expert steps, in episode order. Robot-controlled steps never appear.
+    pub admitted: Vec<AdmittedStep>,
+    /// One report per expert block, in episode order.
+    pub blocks: Vec<BlockReport>,
+    /// This episode's counts.
+    pub stats: FilterStats,
+}
+
+/// Encoder + memory + admission rule + requery policy: the post-episode filter of Consistency-IL.
+///
+/// After each episode, call [`filter_episode`](ConsistencyFilter::filter_episode) with the episode's
+/// steps and per-step "expert in control" flags; add the returned
+/// [`admitted`](FilterOutput::admitted) steps to the human buffer instead of the raw expert labels.
+///
+/// ```
+/// use consistency_core::*;
+///
+/// // Bootstrap demo: 1-D state, 1-D action; the expert pushes +1 everywhere.
+/// let demo = Episode::demonstration(0, vec![0.5; 16], 1, vec![1.0; 16], 1, vec![0.0; 16])?;
+/// let rule = ConsistencyRule::new(ConsistencyConfig { tau_sim: 0.9, tau_a: 0.3, tau_frac: 0.5, k: 5, rho: 0.25, tau_r: None })?;
+/// let encoder = MeanPoolEncoder::new(1, 1).with_action_weight(0.0)?; // embed the context only
+/// let mut filter = ConsistencyFilter::new(encoder, CosineMemory::new(2)?, rule, FilterConfig { segment_len: 8, requery: RequeryPolicy::Substitute })?;
+/// assert_eq!(filter.seed_demo(&demo)?, 2); // two windows of 8 steps
+///
+/// // An online episode: robot for 2 steps, then the expert for 8 steps, one of them a noisy label.
+/// let mut actions = vec![1.0; 10];
+/// actions[0] = 0.0;
+/// actions[1] = 0.0;
+/// actions[6] = -1.0;
+/// let expert: Vec<bool> = (0..10).map(|t| t >= 2).collect();
+/// let episode = Episode::new(1, vec![0.5; 10], 1, actions, 1, vec![0.0; 10], expert)?;
+/// let out = filter.filter_episode(&episode, &mut NoOracle)?;
+/// assert_eq!(out.stats.corrected, 1);
+/// assert_eq!(out.admitted.len(), 8);                     // robot steps are not labels
+/// assert!(out.admitted.iter().all(|s| s.action == [1.0])); // the -1.0 became the reference's 1.0
+/// assert_eq!(out.admitted.iter().filter(|s| s.changed).map(|s| s.index).collect::<Vec<_>>(), vec![6]);
+/// # Ok::<(), consistency_core::Error>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct ConsistencyFilter<E, M, R> {
+    encoder: E,
+    memory: M,
+    rule: R,
+    config: FilterConfig,
+    stats: FilterStats,
+}
+
+impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E, M, R> {
+    /// Assembles a filter.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for `segment_len` 0, [`Error::DimensionMismatch`] when the encoder's
+    /// and the memory's dimensions differ.
+    pub fn new(encoder: E, memory: M, rule: R, config: FilterConfig) -> Result<Self> {
+        if config.segment_len == 0 {
+            return Err(Error::config("segment_len", 0, "segment_len >= 1"));
+        }
+        if encoder.dim() != memory.dim() {
+            return Err(Error::DimensionMismatch {
+                what: "encoder output",
+                expected: memory.dim(),
+                got: encoder.dim(),
+            });
+        }
+        Ok(ConsistencyFilter {
+            encoder,
+            memory,
+            rule,
+            config,
+            stats: FilterStats::default(),
+        })
+    }
+
+    /// The memory of accepted segments.
+    pub fn memory(&self) -> &M {
+        &self.memory
+    }
+
+    /// Mutable access to the memory (for example to load a snapshot into it).
+    pub fn memory_mut(&mut self) -> &mut M {
+        &mut self.memory
+    }
+
+    /// The encoder.
+    pub fn encoder(&self) -> &E {
+        &self.encoder
+    }
+
+    /// The admission rule.
+    pub fn rule(&self) -> &R {
+        &self.rule
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &FilterConfig {
+        &self.config
+    }
+
+    /// Counts summed over every [`filter_episode`](ConsistencyFilter::filter_episode) call.
+    pub fn stats(&self) -> FilterStats {
+        self.stats
+    }
+
+    /// Stores a trusted segment in memory without deciding it.
+    ///
+    /// # Errors
+    /// Encoder and memory errors.
+    pub fn seed_segment(&mut self, segment: Segment) -> Result<SegmentId> {
+        let z = self.encoder.encode(&segment)?;
+        self.memory.insert(segment, &z)
+    }
+
+    /// Seeds the memory from a bootstrap demonstration: every window of `segment_len` steps, back to
+    /// back from step 0 (a final remainder shorter than L is not stored). Every step is used whatever
+    /// the episode's expert flags say. Returns the number of windows stored.
+    ///
+    /// # Errors
+    /// Encoder and memory errors.
+    pub fn seed_demo(&mut self, demo: &Episode) -> Result<usize> {
+        let l = self.config.segment_len;
+        let windows: Vec<Segment> = (0..demo.len() / l)
+            .map(|w| demo.segment(w * l, l, Source::Bootstrap))
+            .collect::<Result<_>>()?;
+        let embeddings = self.encoder.encode_batch(&windows)?;
+        if embeddings.len() != windows.len() {
+            return Err(Error::encoder(format!(
+                "encode_batch returned {} embeddings for {} segments",
+                embeddings.len(),
+                windows.len()
+            )));
+        }
+        let n = windows.len();
+        for (seg, z) in windows.into_iter().zip(embeddings) {
+            self.memory.insert(seg, &z)?;
+        }
+        Ok(n)
+    }
+
+    /// Decides one candidate segment against the memory without changing anything.
+    ///
+    /// # Errors
+    /// Encoder, memory and rule errors.
+    pub fn decide(&self, candidate: &Segment) -> Result<Decision> {
+        let z = self.encoder.encode(candidate)?;
+        self.rule.decide(candidate, &z, &self.memory)
+    }
+
+    /// Filters one episode (Algorithm 1): every maximal expert block of at least `segment_len` steps is
+    /// encoded, decided, resolved (requery through `oracle` under
+    /// [`RequeryPolicy::AskExpert`]) and, when admitted, stored in memory. Shorter blocks pass through.
+    /// Blocks are processed in episode order, so a later block is compared with an earlier one admitted
+    /// from the same episode.
+    ///
+    /// # Errors
+    /// Encoder, memory and rule errors; a misbehaving oracle ([`Error::BadRequery`]). On error, blocks
+    /// before the failing one have already been stored in memory.
+    pub fn filter_episode(
+        &mut self,
+        episode: &Episode,
+        oracle: &mut dyn RequeryOracle,
+    ) -> Result<FilterOutput> {
+        let mut out = FilterOutput::default();
+        let a_dim = episode.action_dim();
+        for (start, len) in episode.expert_blocks() {
+            if len < self.config.segment_len {
+                out.admitted
+                    .extend((start..start + len).map(|t| AdmittedStep {
+                        index: t,
+                        action: episode.action(t).to_vec(),
+                        changed: false,
+                    }));
+                out.stats.count(Outcome::PassedThrough, 0, len);
+                out.blocks.push(BlockReport {
+                    start,
+                    len,
+                    decision: None,
+                    outcome: Outcome::PassedThrough,
+                    stored_as: None,
+                });
+                continue;
+            }
+            let candidate = episode.segment(start, len, Source::Online)?;
+            let z = self.encoder.encode(&candidate)?;
+            let decision = self.rule.decide(&candidate, &z, &self.memory)?;
+            let resolved = resolve(&decision, &candidate, self.config.requery, oracle)?;
+            let changed = resolved.changed.iter().filter(|&&c| c).count();
+            out.stats.count(resolved.outcome, changed, len);
+            let stored_as = match resolved.segment {
+                Some(seg) => {
+                    out.admitted.extend((0..len).map(|i| AdmittedStep {
+                        index: start + i,
+                        action: seg.actions()[i * a_dim..(i + 1) * a_dim].to_vec(),
+                        changed: resolved.changed[i],
+                    }));
+                    // Changed actions change an action-aware embedding: re-encode before storing.
+                    let z = if changed > 0 {
+                        self.encoder.encode(&seg)?
+                    } else {
+                        z
+                    };
+                    Some(self.memory.insert(seg, &z)?)
+                }
+                None => None,
+            };
+            out.blocks.push(BlockReport {
+                start,
+                len,
+                decision: Some(decision),
+                outcome: resolved.outcome,
+                stored_as,
+            });
+        }
+        self.stats.add(&out.stats);
+        Ok(out)
+    }
+}

@@ -1,0 +1,400 @@
+//! Segment memories: stored segments with their embeddings, retrieved by cosine similarity.
+
+use crate::error::{check_finite, Error, Result};
+use crate::kernel;
+use crate::segment::Segment;
+
+/// Handle of a stored segment, handed out by [`SegmentMemory::insert`]. Ids increase by one per
+/// insertion and are never reused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(transparent))]
+pub struct SegmentId(pub u64);
+
+/// A store of accepted segments that answers top-k cosine-similarity queries.
+///
+/// Retrieval order is part of the contract: highest similarity first, ties broken by lower id.
+pub trait SegmentMemory {
+    /// Embedding dimension D.
+    fn dim(&self) -> usize;
+
+    /// Number of stored segments.
+    fn len(&self) -> usize;
+
+    /// Whether the memory holds no segment.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Stores `segment` with its `embedding` and returns its id.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for an embedding of another dimension, [`Error::ZeroNorm`] for a
+    /// zero embedding, [`Error::NonFinite`] for NaN or ±∞.
+    fn insert(&mut self, segment: Segment, embedding: &[f32]) -> Result<SegmentId>;
+
+    /// The `min(k, len)` stored segments most similar to `query`, as `(id, cosine similarity)`,
+    /// highest similarity first, ties broken by lower id.
+    ///
+    /// # Errors
+    /// As [`insert`](SegmentMemory::insert), for the query.
+    fn top_k(&self, query: &[f32], k: usize) -> Result<Vec<(SegmentId, f32)>>;
+
+    /// The stored segment with this id, if it is still stored.
+    fn get(&self, id: SegmentId) -> Option<&Segment>;
+}
+
+impl<T: SegmentMemory + ?Sized> SegmentMemory for Box<T> {
+    fn dim(&self) -> usize {
+        (**self).dim()
+    }
+    fn len(&self) -> usize {
+        (**self).len()
+    }
+    fn insert(&mut self, segment: Segment, embedding: &[f32]) -> Result<SegmentId> {
+        (**self).insert(segment, embedding)
+    }
+    fn top_k(&self, query: &[f32], k: usize) -> Result<Vec<(SegmentId, f32)>> {
+        (**self).top_k(query, k)
+    }
+    fn get(&self, id: SegmentId) -> Option<&Segment> {
+        (**self).get(id)
+    }
+}
+
+/// Checks dimension and finiteness of `v` and returns it scaled to unit L2 norm.
+pub(crate) fn normalised(what: &'static str, v: &[f32], dim: usize) -> Result<Vec<f32>> {
+    if v.len() != dim {
+        return Err(Error::DimensionMismatch {
+            what,
+            expected: dim,
+            got: v.len(),
+        });
+    }
+    check_finite(what, v)?;
+    let norm = v
+        .iter()
+        .map(|&x| f64::from(x) * f64::from(x))
+        .sum::<f64>()
+        .sqrt();
+    if !(norm > 0.0) || !norm.is_finite() {
+        return Err(Error::ZeroNorm);
+    }
+    let out: Vec<f32> = v.iter().map(|&x| (f64::from(x) / norm) as f32).collect();
+    if out.iter().all(|&x| x == 0.0) {
+        return Err(Error::ZeroNorm);
+    }
+    Ok(out)
+}
+
+/// Is `a` (similarity, id) ranked before `b`? Higher similarity first, then lower id.
+#[inline]
+fn ranks_before(a: (f32, u64), b: (f32, u64)) -> bool {
+    a.0 > b.0 || (a.0 == b.0 && a.1 < b.1)
+}
+
+/// The reference [`SegmentMemory`]: brute-force cosine similarity over embeddings stored
+/// contiguously and pre-normalised, with optional capacity and oldest-first eviction.
+///
+/// ```
+/// use consistency_core::{CosineMemory, Origin, Segment, SegmentId, SegmentMemory};
+/// let seg = Segment::from_rows(&[vec![0.0]], &[vec![1.0]], &[0.0], Origin::default())?;
+/// let mut memory = CosineMemory::with_capacity(2, 2)?;
+/// let a = memory.insert(seg.clone(), &[1.0, 0.0])?;
+/// let b = memory.insert(seg.clone(), &[0.0, 3.0])?;
+/// let hits = memory.top_k(&[1.0, 1.0], 5)?;
+/// assert_eq!(hits.iter().map(|h| h.0).collect::<Vec<_>>(), vec![a, b]); // equal similarity: lower id first
+/// memory.insert(seg, &[1.0, 1.0])?;                                   // evicts the oldest (a)
+/// assert!(memory.get(a).is_none() && memory.len() == 2);
+/// # Ok::<(), consistency_core::Error>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(
+    feature = "serde",
+    serde(try_from = "MemorySnapshot", into = "MemorySnapshot")
+)]
+pub struct CosineMemory {
+    dim: usize,
+    capacity: Option<usize>,
+    next_id: u64,
+    /// Slot-major unit-norm embeddings (slots × dim).
+    embeddings: Vec<f32>,
+    /// Segment of each slot.
+    segments: Vec<Segment>,
+    /// Id of each slot.
+    ids: Vec<u64>,
+}
+
+impl CosineMemory {
+    /// An unbounded memory for embeddings of dimension `dim`.
+    ///
+    /// # Errors
+    /// [`Error::ZeroDim`] when `dim` is 0.
+    pub fn new(dim: usize) -> Result<Self> {
+        if dim == 0 {
+            return Err(Error::ZeroDim {
+                what: "embedding dim",
+            });
+        }
+        Ok(CosineMemory {
+            dim,
+            capacity: None,
+            next_id: 0,
+            embeddings: Vec::new(),
+            segments: Vec::new(),
+            ids: Vec::new(),
+        })
+    }
+
+    /// A memory holding at most `capacity` segments; inserting into a full memory evicts the oldest.
+    ///
+    /// # Errors
+    /// [`Error::ZeroDim`] when `dim` or `capacity` is 0.
+    pub fn with_capacity(dim: usize, capacity: usize) -> Result<Self> {
+        if capacity == 0 {
+            return Err(Error::ZeroDim { what: "capacity" });
+        }
+        let mut m = CosineMemory::new(dim)?;
+        m.capacity = Some(capacity);
+        m.embeddings.reserve(capacity.min(1 << 20) * dim);
+        Ok(m)
+    }
+
+    /// The capacity, if bounded.
+    pub fn capacity(&self) -> Option<usize> {
+        self.capacity
+    }
+
+    /// The stored unit-norm embedding of `id`, if still stored.
+    pub fn embedding(&self, id: SegmentId) -> Option<&[f32]> {
+        self.slot(id)
+            .map(|s| &self.embeddings[s * self.dim..(s + 1) * self.dim])
+    }
+
+    /// Ids of the stored segments, oldest first.
+    pub fn ids(&self) -> Vec<SegmentId> {
+        let first = self.next_id - self.ids.len() as u64;
+        (first..self.next_id).map(SegmentId).collect()
+    }
+
+    fn slot(&self, id: SegmentId) -> Option<usize> {
+        let first = self.next_id - self.ids.len() as u64;
+        if id.0 < first || id.0 >= self.next_id {
+            return None;
+        }
+        let slot = match self.capacity {
+            Some(c) => (id.0 % c as u64) as usize,
+            None => id.0 as usize,
+        };
+        debug_assert_eq!(self.ids.get(slot), Some(&id.0));
+        Some(slot)
+    }
+
+    fn insert_normalised(&mut self, segment: Segment, unit: &[f32]) -> SegmentId {
+        let id = self.next_id;
+        self.next_id += 1;
+        match self.capacity {
+            Some(c) if self.ids.len() == c => {
+                let slot = (id % c as u64) as usize;
+                self.embeddings[slot * self.dim..(slot + 1) * self.dim].copy_from_slice(unit);
+                self.segments[slot] = segment;
+                self.ids[slot] = id;
+            }
+            _ => {
+                self.embeddings.extend_from_slice(unit);
+                self.segments.push(segment);
+                self.ids.push(id);
+            }
+        }
+        SegmentId(id)
+    }
+}
+
+impl SegmentMemory for CosineMemory {
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    fn insert(&mut self, segment: Segment, embedding: &[f32]) -> Result<SegmentId> {
+        let unit = normalised("embedding", embedding, self.dim)?;
+        Ok(self.insert_normalised(segment, &unit))
+    }
+
+    fn top_k(&self, query: &[f32], k: usize) -> Result<Vec<(SegmentId, f32)>> {
+        let q = normalised("query embedding", query, self.dim)?;
+        let k = k.min(self.ids.len());
+        if k == 0 {
+            return Ok(Vec::new());
+        }
+        // `best` is kept sorted in retrieval order; `floor` is its last entry once full.
+        let mut best: Vec<(f32, u64)> = Vec::with_capacity(k + 1);
+        let ids = &self.ids;
+        kernel::scan(&q, &self.embeddings, self.dim, &mut |slot, sim| {
+            let cand = (sim, ids[slot]);
+            if best.len() == k && !ranks_before(cand, best[k - 1]) {
+                return;
+            }
+            let pos = best.partition_point(|&b| ranks_before(b, cand));
+            best.insert(pos, cand);
+            best.truncate(k);
+        });
+        Ok(best
+            .into_iter()
+            .map(|(s, id)| (SegmentId(id), s.clamp(-1.0, 1.0)))
+            .collect())
+    }
+
+    fn get(&self, id: SegmentId) -> Option<&Segment> {
+        self.slot(id).map(|s| &self.segments[s])
+    }
+}
+
+/// Serialisable snapshot of a [`CosineMemory`]: its configuration and entries, oldest first.
+/// Loading re-validates everything (dimensions, finiteness, norms, ids, capacity).
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct MemorySnapshot {
+    /// Format version (currently 1).
+    pub version: u32,
+    /// Embedding dimension.
+    pub dim: usize,
+    /// Capacity, if bounded.
+    pub capacity: Option<usize>,
+    /// The id the next insertion gets.
+    pub next_id: u64,
+    /// Entries, oldest first (ids `next_id - len .. next_id`).
+    pub entries: Vec<SnapshotEntry>,
+}
+
+/// One stored segment in a [`MemorySnapshot`].
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct SnapshotEntry {
+    /// The segment's id.
+    pub id: SegmentId,
+    /// Its unit-norm embedding.
+    pub embedding: Vec<f32>,
+    /// The segment.
+    pub segment: Segment,
+}
+
+impl From<CosineMemory> for MemorySnapshot {
+    fn from(m: CosineMemory) -> Self {
+        MemorySnapshot::from(&m)
+    }
+}
+
+impl From<&CosineMemory> for MemorySnapshot {
+    fn from(m: &CosineMemory) -> Self {
+        let entries = m
+            .ids()
+            .into_iter()
+            .filter_map(|id| {
+                let slot = m.slot(id)?;
+                Some(SnapshotEntry {
+                    id,
+                    embedding: m.embeddings[slot * m.dim..(slot + 1) * m.dim].to_vec(),
+                    segment: m.segments[slot].clone(),
+                })
+            })
+            .collect();
+        MemorySnapshot {
+            version: 1,
+            dim: m.dim,
+            capacity: m.capacity,
+            next_id: m.next_id,
+            entries,
+        }
+    }
+}
+
+impl TryFrom<MemorySnapshot> for CosineMemory {
+    type Error = Error;
+    fn try_from(s: MemorySnapshot) -> Result<Self> {
+        let bad = |msg: String| Err(Error::InvalidSnapshot(msg));
+        if s.version != 1 {
+            return bad(format!("unsupported version {}", s.version));
+        }
+        let mut m = match s.capacity {
+            Some(c) => CosineMemory::with_capacity(s.dim, c)?,
+            None => CosineMemory::new(s.dim)?,
+        };
+        let n = s.entries.len();
+        let Some(first) = s.next_id.checked_sub(n as u64) else {
+            return bad(format!(
+                "next_id {} is below the number of entries {n}",
+                s.next_id
+            ));
+        };
+        match s.capacity {
+            Some(c) if n > c => return bad(format!("{n} entries exceed capacity {c}")),
+            // Eviction only happens when full, and a full memory stays full.
+            Some(c) if first > 0 && n != c => {
+                return bad("a bounded memory that has evicted must be full".into())
+            }
+            None if first != 0 => return bad("an unbounded memory holds every id from 0".into()),
+            _ => {}
+        }
+        // Slot layout as built by insertion: slot = id (unbounded or not yet full) or id % capacity.
+        let mut slots: Vec<Option<(Segment, Vec<f32>)>> = vec![None; n];
+        for (i, e) in s.entries.into_iter().enumerate() {
+            let id = first + i as u64;
+            if e.id.0 != id {
+                return bad(format!("entry {i} has id {}, expected {id}", e.id.0));
+            }
+            let norm = e
+                .embedding
+                .iter()
+                .map(|&x| f64::from(x) * f64::from(x))
+                .sum::<f64>()
+                .sqrt();
+            let unit = if e.embedding.len() == s.dim && (norm - 1.0).abs() < 1e-6 {
+                check_finite("snapshot embedding", &e.embedding)?;
+                e.embedding
+            } else {
+                normalised("snapshot embedding", &e.embedding, s.dim)?
+            };
+            let slot = match s.capacity {
+                Some(c) => (id % c as u64) as usize,
+                None => id as usize,
+            };
+            slots[slot] = Some((e.segment, unit));
+        }
+        for (slot, entry) in slots.into_iter().enumerate() {
+            let Some((segment, unit)) = entry else {
+                return bad(format!("slot {slot} is empty"));
+            };
+            m.embeddings.extend_from_slice(&unit);
+            m.segments.push(segment);
+        }
+        m.ids = (0..n)
+            .map(|slot| match s.capacity {
+                Some(c) if first > 0 => {
+                    // The id in `slot` is the one in first..next_id congruent to slot modulo c.
+                    let c = c as u64;
+                    first + (slot as u64 + c - first % c) % c
+                }
+                _ => slot as u64,
+            })
+            .collect();
+        m.next_id = s.next_id;
+        Ok(m)
+    }
+}
+
+/// Cosine similarity of two vectors of equal dimension.
+///
+/// # Errors
+/// [`Error::DimensionMismatch`], [`Error::NonFinite`] or [`Error::ZeroNorm`].
+pub fn cosine_similarity(a: &[f32], b: &[f32]) -> Result<f32> {
+    let ua = normalised("a", a, a.len().max(1))?;
+    let ub = normalised("b", b, ua.len())?;
+    Ok(kernel::dot(&ua, &ub).clamp(-1.0, 1.0))
+}
