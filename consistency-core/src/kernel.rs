@@ -1,9 +1,9 @@
-//! The similarity scan: dot products of one query against many contiguous rows.
+//! The similarity scans: dot products of one query against many contiguous rows.
 //!
-//! The portable body is written with eight independent accumulators so the compiler vectorises it;
-//! on x86-64 the same body is compiled a second time with AVX2 enabled and picked at run time. Both
-//! versions perform the same operations in the same order (no fused multiply-add), so the scores are
-//! bit-identical whichever runs.
+//! Each portable body is written so the compiler vectorises it; on x86-64 the same body is compiled
+//! a second time with AVX2 enabled and picked at run time. Both versions perform the same operations
+//! in the same order (no fused multiply-add; integer sums are exact), so the scores are bit-identical
+//! whichever runs.
 
 /// Dot product with 8 interleaved accumulators, reduced in a fixed order.
 #[inline(always)]
@@ -23,38 +23,241 @@ fn dot_body(a: &[f32], b: &[f32]) -> f32 {
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
-/// Calls `visit(row, score)` for every row of `data` (rows of `dim` values) in order.
 #[inline(always)]
-fn scan_body(query: &[f32], data: &[f32], dim: usize, visit: &mut dyn FnMut(usize, f32)) {
-    for (row, v) in data.chunks_exact(dim).enumerate() {
-        visit(row, dot_body(query, v));
+fn scores_f32_body(query: &[f32], data: &[f32], dim: usize, out: &mut [f32]) {
+    for (o, row) in out.iter_mut().zip(data.chunks_exact(dim)) {
+        *o = dot_body(query, row);
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn scan_avx2(query: &[f32], data: &[f32], dim: usize, visit: &mut dyn FnMut(usize, f32)) {
-    scan_body(query, data, dim, visit)
+fn scores_f32_avx2(query: &[f32], data: &[f32], dim: usize, out: &mut [f32]) {
+    scores_f32_body(query, data, dim, out)
 }
 
-/// Scores every row of `data` against `query` (both of dimension `dim`, `dim ≥ 1`).
-pub(crate) fn scan(query: &[f32], data: &[f32], dim: usize, visit: &mut dyn FnMut(usize, f32)) {
-    if dim == 0 {
-        return;
-    }
+#[cfg(target_arch = "x86_64")]
+fn has_avx2() -> bool {
+    std::arch::is_x86_feature_detected!("avx2")
+}
+
+/// `out[r] = query · data[r]` for every row `r` of `data` (rows of `dim ≥ 1` values).
+pub(crate) fn scores_f32(query: &[f32], data: &[f32], dim: usize, out: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above); the function has no other
-            // precondition.
-            unsafe { scan_avx2(query, data, dim, visit) };
+        if has_avx2() {
+            // SAFETY: the CPU supports AVX2 (checked just above); there is no other precondition.
+            unsafe { scores_f32_avx2(query, data, dim, out) };
             return;
         }
     }
-    scan_body(query, data, dim, visit)
+    scores_f32_body(query, data, dim, out)
 }
 
-/// Dot product of two equal-length vectors (same arithmetic as [`scan`]).
+/// Dot product of two equal-length vectors (the same arithmetic as [`scores_f32`]).
 pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     dot_body(a, b)
+}
+
+/// Symmetric 8-bit quantisation of a unit vector: `x ≈ scale · code`. Returns the scale and an upper
+/// bound on the L2 norm of the quantisation error `‖x − scale · code‖₂`.
+pub(crate) fn quantise(x: &[f32], codes: &mut Vec<i8>) -> (f32, f32) {
+    let max = x.iter().fold(0f32, |m, v| m.max(v.abs()));
+    let scale = if max > 0.0 { max / 127.0 } else { 1.0 };
+    let mut err = 0f64;
+    for &v in x {
+        let c = (v / scale).round().clamp(-127.0, 127.0);
+        codes.push(c as i8);
+        err += (f64::from(v) - f64::from(scale) * f64::from(c)).powi(2);
+    }
+    // Round the bound up a little so it stays an upper bound after conversion to f32.
+    (scale, (err.sqrt() * (1.0 + 1e-6) + 1e-12) as f32)
+}
+
+/// Rows per block of the quantised layout.
+pub(crate) const BLOCK: usize = 16;
+
+/// The code dimension: `dim` rounded up to a multiple of 4 (padding codes are 0).
+pub(crate) fn padded(dim: usize) -> usize {
+    dim.div_ceil(4) * 4
+}
+
+/// Writes the 8-bit `code` (length ≤ `dim4`) of `slot` into the blocked layout.
+///
+/// Layout: blocks of [`BLOCK`] rows; inside a block, groups of 4 dimensions; inside a group, the
+/// 4 bytes of each of the 16 rows. Bytes hold `code + 128` (unsigned), so one AVX-512 VNNI
+/// instruction multiplies a group of 16 rows by 4 query values.
+pub(crate) fn write_code(blocks: &mut [u8], dim4: usize, slot: usize, code: &[i8]) {
+    let base = (slot / BLOCK) * BLOCK * dim4;
+    let r = slot % BLOCK;
+    for d in 0..dim4 {
+        let c = code.get(d).copied().unwrap_or(0);
+        blocks[base + (d / 4) * 4 * BLOCK + r * 4 + d % 4] = (i16::from(c) + 128) as u8;
+    }
+}
+
+/// For every row of the blocked layout (`blocks.len() / dim4` rows, a multiple of [`BLOCK`]):
+/// `out[row] = scales[row] · Σ_d code[row][d] · query[d]` (the integer sum is exact), and
+/// `block_max[b]` = the largest `out` of block `b`.
+pub(crate) fn approx_scores(
+    query: &[i8],
+    blocks: &[u8],
+    dim4: usize,
+    scales: &[f32],
+    out: &mut [f32],
+    block_max: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vnni")
+            && query.len() == dim4
+            && blocks.len() == out.len() * dim4
+            && scales.len() == out.len()
+            && block_max.len() * BLOCK == out.len()
+        {
+            // SAFETY: the CPU supports AVX-512F and VNNI (checked just above), and every buffer has
+            // the length the unchecked loads and stores below rely on (also checked above).
+            unsafe { approx_scores_vnni(query, blocks, dim4, scales, out, block_max) };
+            return;
+        }
+    }
+    approx_scores_portable(query, blocks, dim4, scales, out, block_max)
+}
+
+fn correction(query: &[i8]) -> i32 {
+    128 * query.iter().map(|&q| i32::from(q)).sum::<i32>()
+}
+
+fn approx_scores_portable(
+    query: &[i8],
+    blocks: &[u8],
+    dim4: usize,
+    scales: &[f32],
+    out: &mut [f32],
+    block_max: &mut [f32],
+) {
+    let corr = correction(query);
+    let groups = dim4 / 4;
+    for (b, (block, (outs, bmax))) in blocks
+        .chunks_exact(BLOCK * dim4)
+        .zip(out.chunks_exact_mut(BLOCK).zip(block_max.iter_mut()))
+        .enumerate()
+    {
+        let mut acc = [0i32; BLOCK];
+        for g in 0..groups {
+            let bytes = &block[g * 4 * BLOCK..(g + 1) * 4 * BLOCK];
+            let qg = &query[g * 4..g * 4 + 4];
+            for (r, a) in acc.iter_mut().enumerate() {
+                for j in 0..4 {
+                    *a += i32::from(bytes[r * 4 + j]) * i32::from(qg[j]);
+                }
+            }
+        }
+        let mut m = f32::NEG_INFINITY;
+        for (r, o) in outs.iter_mut().enumerate() {
+            *o = (acc[r] - corr) as f32 * scales[b * BLOCK + r];
+            m = m.max(*o);
+        }
+        *bmax = m;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vnni")]
+unsafe fn approx_scores_vnni(
+    query: &[i8],
+    blocks: &[u8],
+    dim4: usize,
+    scales: &[f32],
+    out: &mut [f32],
+    block_max: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let corr = _mm512_set1_epi32(correction(query));
+    let groups = dim4 / 4;
+    let qb: Vec<__m512i> = query
+        .chunks_exact(4)
+        .map(|q| {
+            _mm512_set1_epi32(i32::from_le_bytes([
+                q[0] as u8, q[1] as u8, q[2] as u8, q[3] as u8,
+            ]))
+        })
+        .collect();
+    for (b, bmax) in block_max.iter_mut().enumerate() {
+        // SAFETY: the caller guarantees blocks.len() == block_max.len() · BLOCK · dim4 and
+        // scales.len() == out.len() == block_max.len() · BLOCK, so every load and store below reads or
+        // writes inside its buffer (64 bytes = one group of 16 rows; 16 floats = one block).
+        unsafe {
+            let base = blocks.as_ptr().add(b * BLOCK * dim4);
+            // Two independent accumulators halve the dependency chain (integer sums are exact, so
+            // the split does not change the result).
+            let (mut acc0, mut acc1) = (_mm512_setzero_si512(), _mm512_setzero_si512());
+            let mut g = 0;
+            while g + 1 < groups {
+                let a0 = _mm512_loadu_si512(base.add(g * 4 * BLOCK) as *const __m512i);
+                let a1 = _mm512_loadu_si512(base.add((g + 1) * 4 * BLOCK) as *const __m512i);
+                acc0 = _mm512_dpbusd_epi32(acc0, a0, qb[g]);
+                acc1 = _mm512_dpbusd_epi32(acc1, a1, qb[g + 1]);
+                g += 2;
+            }
+            if g < groups {
+                let a0 = _mm512_loadu_si512(base.add(g * 4 * BLOCK) as *const __m512i);
+                acc0 = _mm512_dpbusd_epi32(acc0, a0, qb[g]);
+            }
+            let acc = _mm512_add_epi32(acc0, acc1);
+            let dots = _mm512_cvtepi32_ps(_mm512_sub_epi32(acc, corr));
+            let f = _mm512_mul_ps(dots, _mm512_loadu_ps(scales.as_ptr().add(b * BLOCK)));
+            _mm512_storeu_ps(out.as_mut_ptr().add(b * BLOCK), f);
+            *bmax = _mm512_reduce_max_ps(f);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dispatched_and_portable_scans_agree_bit_for_bit() {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut rnd = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+        };
+        for dim in [1usize, 3, 4, 7, 64, 65] {
+            let dim4 = padded(dim);
+            let rows = 3 * BLOCK;
+            let mut blocks = vec![128u8; rows * dim4];
+            let mut scales = vec![0f32; rows];
+            for (slot, scale) in scales.iter_mut().enumerate() {
+                let v: Vec<f32> = (0..dim).map(|_| rnd()).collect();
+                let mut code = Vec::new();
+                *scale = quantise(&v, &mut code).0;
+                write_code(&mut blocks, dim4, slot, &code);
+            }
+            let mut q = Vec::new();
+            quantise(&(0..dim).map(|_| rnd()).collect::<Vec<_>>(), &mut q);
+            q.resize(dim4, 0);
+            let (mut a, mut am) = (vec![0f32; rows], vec![0f32; rows / BLOCK]);
+            let (mut b, mut bm) = (vec![0f32; rows], vec![0f32; rows / BLOCK]);
+            approx_scores(&q, &blocks, dim4, &scales, &mut a, &mut am);
+            approx_scores_portable(&q, &blocks, dim4, &scales, &mut b, &mut bm);
+            assert_eq!(
+                a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                b.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+            assert_eq!(am, bm);
+            let (u, w): (Vec<f32>, Vec<f32>) = (
+                (0..dim).map(|_| rnd()).collect(),
+                (0..dim * 5).map(|_| rnd()).collect(),
+            );
+            let mut s1 = vec![0f32; 5];
+            scores_f32(&u, &w, dim, &mut s1);
+            let s2: Vec<f32> = w.chunks_exact(dim).map(|r| dot(&u, r)).collect();
+            assert_eq!(s1, s2);
+        }
+    }
 }

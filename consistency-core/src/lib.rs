@@ -84,7 +84,8 @@ pub use filter::{
     AdmittedStep, BlockReport, ConsistencyFilter, FilterConfig, FilterOutput, FilterStats,
 };
 pub use memory::{
-    cosine_similarity, CosineMemory, MemorySnapshot, SegmentId, SegmentMemory, SnapshotEntry,
+    cosine_similarity, CosineMemory, MemorySnapshot, ScanStrategy, SegmentId, SegmentMemory,
+    SnapshotEntry,
 };
 pub use requery::{resolve, NoOracle, Outcome, RequeryOracle, RequeryPolicy, Resolved};
 pub use rule::{AdmissionRule, AdmitAll, ConsistencyConfig, ConsistencyRule, SimilarityGate};

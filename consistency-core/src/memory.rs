@@ -77,7 +77,7 @@ pub(crate) fn normalised(what: &'static str, v: &[f32], dim: usize) -> Result<Ve
         .map(|&x| f64::from(x) * f64::from(x))
         .sum::<f64>()
         .sqrt();
-    if !(norm > 0.0) || !norm.is_finite() {
+    if norm.is_nan() || norm <= 0.0 || !norm.is_finite() {
         return Err(Error::ZeroNorm);
     }
     let out: Vec<f32> = v.iter().map(|&x| (f64::from(x) / norm) as f32).collect();
@@ -124,6 +124,49 @@ pub struct CosineMemory {
     segments: Vec<Segment>,
     /// Id of each slot.
     ids: Vec<u64>,
+    /// How `top_k` scans.
+    scan: ScanStrategy,
+    /// 8-bit codes of the embeddings in the blocked layout of the quantised pre-scan (slots rounded
+    /// up to a whole block × padded dim).
+    codes: Vec<u8>,
+    /// Per-slot quantisation scale (slots rounded up to a whole block; padding is 0).
+    scales: Vec<f32>,
+    /// Per-slot bound on the quantisation error's L2 norm.
+    errs: Vec<f32>,
+    /// Maximum of `errs`.
+    err_max: f32,
+}
+
+/// How [`CosineMemory::top_k`](SegmentMemory::top_k) scans the stored embeddings. Every strategy
+/// returns exactly the same results; they differ only in speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum ScanStrategy {
+    /// Exact f32 dot products against every stored embedding.
+    Exact,
+    /// A pre-scan over 8-bit codes of the embeddings (a quarter of the memory traffic) with a
+    /// rigorous bound on the quantisation error, then exact f32 re-scoring of every segment that the
+    /// bound cannot rule out. Exact results.
+    Quantised,
+    /// `Exact` below 256 stored segments, `Quantised` from there on.
+    #[default]
+    Auto,
+}
+
+/// Below this many segments `Auto` scans exactly.
+const AUTO_QUANTISED_MIN: usize = 256;
+
+/// Per-thread scratch of the quantised scan (approximate scores, block maxima, candidates).
+#[derive(Default)]
+struct Scratch {
+    approx: Vec<f32>,
+    block_max: Vec<f32>,
+    cands: Vec<usize>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
 }
 
 impl CosineMemory {
@@ -144,6 +187,11 @@ impl CosineMemory {
             embeddings: Vec::new(),
             segments: Vec::new(),
             ids: Vec::new(),
+            scan: ScanStrategy::Auto,
+            codes: Vec::new(),
+            scales: Vec::new(),
+            errs: Vec::new(),
+            err_max: 0.0,
         })
     }
 
@@ -194,21 +242,150 @@ impl CosineMemory {
     fn insert_normalised(&mut self, segment: Segment, unit: &[f32]) -> SegmentId {
         let id = self.next_id;
         self.next_id += 1;
-        match self.capacity {
+        let mut code = Vec::with_capacity(self.dim);
+        let (scale, err) = kernel::quantise(unit, &mut code);
+        let dim4 = kernel::padded(self.dim);
+        let slot = match self.capacity {
             Some(c) if self.ids.len() == c => {
                 let slot = (id % c as u64) as usize;
+                let evicted_err = self.errs[slot];
                 self.embeddings[slot * self.dim..(slot + 1) * self.dim].copy_from_slice(unit);
                 self.segments[slot] = segment;
                 self.ids[slot] = id;
+                self.errs[slot] = err;
+                if evicted_err >= self.err_max {
+                    self.err_max = self.errs.iter().fold(0f32, |m, &e| m.max(e));
+                }
+                slot
             }
             _ => {
+                let slot = self.ids.len();
+                if slot.is_multiple_of(kernel::BLOCK) {
+                    self.codes
+                        .resize(self.codes.len() + kernel::BLOCK * dim4, 128);
+                    self.scales.resize(self.scales.len() + kernel::BLOCK, 0.0);
+                }
                 self.embeddings.extend_from_slice(unit);
                 self.segments.push(segment);
                 self.ids.push(id);
+                self.errs.push(err);
+                slot
             }
-        }
+        };
+        kernel::write_code(&mut self.codes, dim4, slot, &code);
+        self.scales[slot] = scale;
+        self.err_max = self.err_max.max(err);
         SegmentId(id)
     }
+
+    /// Sets how [`top_k`](SegmentMemory::top_k) scans (results are identical; only speed differs).
+    pub fn with_scan(mut self, scan: ScanStrategy) -> Self {
+        self.scan = scan;
+        self
+    }
+
+    /// The scan strategy.
+    pub fn scan(&self) -> ScanStrategy {
+        self.scan
+    }
+
+    /// Exact top-k of the unit query `q`, in retrieval order.
+    fn top_k_exact(&self, q: &[f32], k: usize) -> Vec<(f32, u64)> {
+        let mut scores = vec![0f32; self.ids.len()];
+        kernel::scores_f32(q, &self.embeddings, self.dim, &mut scores);
+        select(
+            scores
+                .iter()
+                .enumerate()
+                .map(|(slot, &s)| (s, self.ids[slot])),
+            k,
+        )
+    }
+
+    /// Top-k of the unit query `q` by an 8-bit pre-scan and exact re-scoring of the candidates.
+    fn top_k_quantised(&self, q: &[f32], k: usize) -> Vec<(f32, u64)> {
+        let n = self.ids.len();
+        let dim4 = kernel::padded(self.dim);
+        let mut qcode = Vec::with_capacity(dim4);
+        let (q_scale, q_err) = kernel::quantise(q, &mut qcode);
+        qcode.resize(dim4, 0);
+        // |cos − approx| ≤ ‖x̃‖‖e_q‖ + ‖e_x‖‖q̃‖ + ‖e_x‖‖e_q‖ with ‖x̃‖ ≤ 1 + ‖e_x‖, plus slack for
+        // floating-point rounding in both the approximate and the exact scores.
+        let (ex, eq) = (f64::from(self.err_max), f64::from(q_err));
+        let eps = (1.0 + ex) * eq + ex * (1.0 + eq) + ex * eq + 1e-5;
+        // The pre-scan works in units of approx / q_scale. If the k-th best approximate score is A,
+        // the k-th best exact score is at least A − ε, so any member of the exact top-k has an
+        // approximate score of at least A − 2ε: `band` is 2ε in pre-scan units.
+        let band = (2.0 * eps / f64::from(q_scale)) as f32;
+        SCRATCH.with(|cell| {
+            let mut guard = cell.borrow_mut();
+            let Scratch {
+                approx,
+                block_max,
+                cands,
+            } = &mut *guard;
+            let rows = self.scales.len();
+            approx.clear();
+            approx.resize(rows, 0.0);
+            block_max.clear();
+            block_max.resize(rows / kernel::BLOCK, 0.0);
+            kernel::approx_scores(&qcode, &self.codes, dim4, &self.scales, approx, block_max);
+            cands.clear();
+            let mut best = vec![f32::NEG_INFINITY; k]; // the k best approximate scores, descending
+            let mut floor = f32::NEG_INFINITY;
+            for (b, &m) in block_max.iter().enumerate() {
+                if m < floor {
+                    continue;
+                }
+                let end = ((b + 1) * kernel::BLOCK).min(n);
+                let start = b * kernel::BLOCK;
+                for (slot, &a) in approx[start..end]
+                    .iter()
+                    .enumerate()
+                    .map(|(i, a)| (start + i, a))
+                {
+                    if a >= floor {
+                        cands.push(slot);
+                        if a > best[k - 1] {
+                            let pos = best.partition_point(|&x| x >= a);
+                            best.insert(pos, a);
+                            best.truncate(k);
+                            floor = best[k - 1] - band;
+                        }
+                    }
+                }
+            }
+            select(
+                cands
+                    .iter()
+                    .filter(|&&slot| approx[slot] >= floor)
+                    .map(|&slot| {
+                        (
+                            kernel::dot(
+                                q,
+                                &self.embeddings[slot * self.dim..(slot + 1) * self.dim],
+                            ),
+                            self.ids[slot],
+                        )
+                    }),
+                k,
+            )
+        })
+    }
+}
+
+/// The `k` best `(similarity, id)` pairs in retrieval order.
+fn select(items: impl Iterator<Item = (f32, u64)>, k: usize) -> Vec<(f32, u64)> {
+    let mut best: Vec<(f32, u64)> = Vec::with_capacity(k + 1);
+    for cand in items {
+        if best.len() == k && !ranks_before(cand, best[k - 1]) {
+            continue;
+        }
+        let pos = best.partition_point(|&b| ranks_before(b, cand));
+        best.insert(pos, cand);
+        best.truncate(k);
+    }
+    best
 }
 
 impl SegmentMemory for CosineMemory {
@@ -231,18 +408,16 @@ impl SegmentMemory for CosineMemory {
         if k == 0 {
             return Ok(Vec::new());
         }
-        // `best` is kept sorted in retrieval order; `floor` is its last entry once full.
-        let mut best: Vec<(f32, u64)> = Vec::with_capacity(k + 1);
-        let ids = &self.ids;
-        kernel::scan(&q, &self.embeddings, self.dim, &mut |slot, sim| {
-            let cand = (sim, ids[slot]);
-            if best.len() == k && !ranks_before(cand, best[k - 1]) {
-                return;
-            }
-            let pos = best.partition_point(|&b| ranks_before(b, cand));
-            best.insert(pos, cand);
-            best.truncate(k);
-        });
+        let quantised = match self.scan {
+            ScanStrategy::Exact => false,
+            ScanStrategy::Quantised => true,
+            ScanStrategy::Auto => self.ids.len() >= AUTO_QUANTISED_MIN,
+        };
+        let best = if quantised {
+            self.top_k_quantised(&q, k)
+        } else {
+            self.top_k_exact(&q, k)
+        };
         Ok(best
             .into_iter()
             .map(|(s, id)| (SegmentId(id), s.clamp(-1.0, 1.0)))
@@ -371,8 +546,7 @@ impl TryFrom<MemorySnapshot> for CosineMemory {
             let Some((segment, unit)) = entry else {
                 return bad(format!("slot {slot} is empty"));
             };
-            m.embeddings.extend_from_slice(&unit);
-            m.segments.push(segment);
+            m.insert_normalised(segment, &unit);
         }
         m.ids = (0..n)
             .map(|slot| match s.capacity {

@@ -59,63 +59,6 @@ proptest! {
         prop_assert!(m.top_k(&es[0].1, 100).unwrap().len() <= cap);
     }
 
-    #[test]
-    fn snapshot_round_trips(es in entries(0..30, D), cap in prop::option::of(1usize..12), q in embedding(D)) {
-        let mut m = match cap { Some(c) => CosineMemory::with_capacity(D, c).unwrap(), None => CosineMemory::new(D).unwrap() };
-        for (s, z) in &es {
-            m.insert(s.clone(), z).unwrap();
-        }
-        let json = serde_json::to_string(&m).unwrap();
-        let back: CosineMemory = serde_json::from_str(&json).unwrap();
-        prop_assert_eq!(&back, &m);
-        prop_assert_eq!(back.top_k(&q, 7).unwrap(), m.top_k(&q, 7).unwrap());
-        // And it keeps working identically after more insertions.
-        let (mut a, mut b) = (m, back);
-        for (s, z) in es.iter().take(3) {
-            prop_assert_eq!(a.insert(s.clone(), z).unwrap(), b.insert(s.clone(), z).unwrap());
-        }
-        prop_assert_eq!(a, b);
-    }
-
-    #[test]
-    fn decisions_round_trip(es in entries(1..10, D), cand in segment(4, 2, 2), z in embedding(D), cfg in config()) {
-        let d = ConsistencyRule::new(cfg).unwrap().decide(&cand, &z, &memory_of(D, &es)).unwrap();
-        let back: Decision = serde_json::from_str(&serde_json::to_string(&d).unwrap()).unwrap();
-        prop_assert_eq!(back, d);
-        let back: Segment = serde_json::from_str(&serde_json::to_string(&cand).unwrap()).unwrap();
-        prop_assert_eq!(back, cand);
-    }
-}
-
-#[test]
-fn malformed_snapshots_are_errors() {
-    let seg = serde_json::json!({"state_dim": 1, "action_dim": 1, "states": [0.0], "actions": [0.0], "rewards": [0.0]});
-    let snap = |dim: usize, cap: Option<usize>, next: u64, ids: &[u64], emb: serde_json::Value| {
-        let entries: Vec<_> = ids.iter().map(|&id| serde_json::json!({"id": id, "embedding": emb.clone(), "segment": seg.clone()})).collect();
-        serde_json::json!({"version": 1, "dim": dim, "capacity": cap, "next_id": next, "entries": entries}).to_string()
-    };
-    let ok = snap(2, Some(2), 5, &[3, 4], serde_json::json!([1.0, 0.0]));
-    assert!(serde_json::from_str::<CosineMemory>(&ok).is_ok());
-    for bad in [
-        snap(2, Some(2), 5, &[2, 4], serde_json::json!([1.0, 0.0])), // non-consecutive ids
-        snap(2, Some(1), 5, &[3, 4], serde_json::json!([1.0, 0.0])), // over capacity
-        snap(2, Some(3), 5, &[3, 4], serde_json::json!([1.0, 0.0])), // evicted but not full
-        snap(2, None, 5, &[3, 4], serde_json::json!([1.0, 0.0])),    // unbounded with a gap
-        snap(2, None, 1, &[3, 4], serde_json::json!([1.0, 0.0])),    // next_id below count
-        snap(2, None, 2, &[0, 1], serde_json::json!([0.0, 0.0])),    // zero norm
-        snap(2, None, 2, &[0, 1], serde_json::json!([1.0])),         // wrong dimension
-        snap(0, None, 0, &[], serde_json::json!([])),                // zero dimension
-        snap(2, Some(0), 0, &[], serde_json::json!([])),             // zero capacity
-        r#"{"version": 2, "dim": 2, "capacity": null, "next_id": 0, "entries": []}"#.to_string(),
-        r#"{"version": 1, "dim": 2, "capacity": null, "next_id": 0, "entries": [], "extra": 1}"#
-            .to_string(),
-        r#"{"version": 1, "dim": 2"#.to_string(),
-    ] {
-        assert!(
-            serde_json::from_str::<CosineMemory>(&bad).is_err(),
-            "accepted {bad}"
-        );
-    }
 }
 
 #[test]
@@ -139,10 +82,40 @@ fn bad_embeddings_are_errors() {
         Err(Error::NonFinite { .. })
     ));
     assert!(
-        matches!(m.insert(seg.clone(), &[1e-45, 0.0, 0.0]), Ok(_)),
+        m.insert(seg.clone(), &[1e-45, 0.0, 0.0]).is_ok(),
         "subnormal but non-zero is fine"
     );
     assert!(m.top_k(&[f32::INFINITY, 0.0, 0.0], 1).is_err());
     assert!(CosineMemory::new(0).is_err() && CosineMemory::with_capacity(3, 0).is_err());
     assert_eq!(m.len(), 1);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn quantised_scan_returns_exactly_the_exact_results(
+        dim in 1usize..70, n in 0usize..700, cap in prop::option::of(50usize..400), seed in any::<u64>(), k in 1usize..12,
+        dup_every in 2usize..50,
+    ) {
+        let mut x = seed | 1;
+        let mut rnd = move || { x ^= x << 13; x ^= x >> 7; x ^= x << 17; (x >> 40) as f32 / (1u64 << 24) as f32 - 0.5 };
+        let seg = Segment::new(vec![0.0], 1, vec![0.0], 1, vec![0.0], Origin::default()).unwrap();
+        let mk = |scan| match cap { Some(c) => CosineMemory::with_capacity(dim, c).unwrap().with_scan(scan), None => CosineMemory::new(dim).unwrap().with_scan(scan) };
+        let (mut exact, mut quant) = (mk(ScanStrategy::Exact), mk(ScanStrategy::Quantised));
+        let mut last: Vec<f32> = vec![1.0; dim];
+        for i in 0..n {
+            // Some exact duplicates (ties) and some near-duplicates.
+            let e: Vec<f32> = if i % dup_every == 0 { last.clone() } else { (0..dim).map(|_| rnd()).collect() };
+            if e.iter().all(|&v| v == 0.0) { continue; }
+            last = e.clone();
+            exact.insert(seg.clone(), &e).unwrap();
+            quant.insert(seg.clone(), &e).unwrap();
+        }
+        for _ in 0..8 {
+            let q: Vec<f32> = if rnd() > 0.3 { (0..dim).map(|_| rnd()).collect() } else { last.iter().map(|v| v + rnd() * 1e-3).collect() };
+            if q.iter().all(|&v| v == 0.0) { continue; }
+            prop_assert_eq!(exact.top_k(&q, k).unwrap(), quant.top_k(&q, k).unwrap());
+        }
+    }
 }

@@ -7,6 +7,7 @@
 //! The `consistency-il` binary is a thin command-line layer over this library.
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod env;
 pub mod noise;
 pub mod run;

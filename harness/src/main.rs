@@ -12,9 +12,53 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Print benchmark tables (run with --release on an idle machine).
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchWhat {
+    /// Decision latency and insert throughput of consistency-core.
+    Core {
+        /// Memory sizes to time.
+        #[arg(long, value_delimiter = ',', default_value = "1000,10000,100000")]
+        sizes: Vec<usize>,
+        /// Embedding dimension.
+        #[arg(long, default_value_t = 64)]
+        dim: usize,
+        /// Neighbours retrieved.
+        #[arg(long, default_value_t = 5)]
+        k: usize,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    match cli.command {}
+    match cli.command {
+        Command::Bench {
+            what:
+                BenchWhat::Core {
+                    sizes,
+                    dim,
+                    k,
+                    json,
+                },
+        } => {
+            anyhow::ensure!(dim > 0 && k > 0, "--dim and --k must be at least 1");
+            let rows = harness::bench::bench_core(&sizes, dim, k, 0);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows)?);
+            } else {
+                print!("{}", harness::bench::core_table(&rows));
+            }
+        }
+    }
+    Ok(())
 }
