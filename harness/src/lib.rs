@@ -10,4 +10,5 @@
 pub mod bench;
 pub mod env;
 pub mod noise;
+pub mod protocol;
 pub mod run;

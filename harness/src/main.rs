@@ -13,11 +13,75 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Serve the consistency filter over JSON Lines on stdin/stdout (see `harness::protocol`).
+    Filter(FilterArgs),
     /// Print benchmark tables (run with --release on an idle machine).
     Bench {
         #[command(subcommand)]
         what: BenchWhat,
     },
+}
+
+#[derive(Debug, clap::Args)]
+struct FilterArgs {
+    /// TOML settings file (keys: rule, encoder, capacity, requery, [consistency] tau_sim, tau_a,
+    /// tau_frac, k, rho, tau_r). Flags override it.
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+    /// Admission rule.
+    #[arg(long, value_enum)]
+    rule: Option<harness::protocol::RuleKind>,
+    /// Built-in encoder for requests without an embedding.
+    #[arg(long, value_enum)]
+    encoder: Option<harness::protocol::EncoderKind>,
+    /// Requery resolution.
+    #[arg(long, value_enum)]
+    requery: Option<harness::protocol::ServiceRequery>,
+    /// Memory capacity (oldest-first eviction).
+    #[arg(long)]
+    capacity: Option<usize>,
+    /// Similarity threshold τ_sim.
+    #[arg(long)]
+    tau_sim: Option<f32>,
+    /// Action threshold τ_a.
+    #[arg(long)]
+    tau_a: Option<f32>,
+    /// Conflict fraction τ_frac.
+    #[arg(long)]
+    tau_frac: Option<f32>,
+    /// Neighbours k.
+    #[arg(long)]
+    k: Option<usize>,
+    /// Correctable fraction ρ.
+    #[arg(long)]
+    rho: Option<f32>,
+    /// Reward exemption τ_r.
+    #[arg(long)]
+    tau_r: Option<f32>,
+}
+
+fn filter_settings(a: FilterArgs) -> Result<harness::protocol::FilterSettings> {
+    use anyhow::Context;
+    let mut s = match &a.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            harness::protocol::FilterSettings::from_toml(&text)?
+        }
+        None => harness::protocol::FilterSettings::default(),
+    };
+    s.rule = a.rule.unwrap_or(s.rule);
+    s.encoder = a.encoder.unwrap_or(s.encoder);
+    s.requery = a.requery.unwrap_or(s.requery);
+    s.capacity = a.capacity.or(s.capacity);
+    let c = &mut s.consistency;
+    c.tau_sim = a.tau_sim.unwrap_or(c.tau_sim);
+    c.tau_a = a.tau_a.unwrap_or(c.tau_a);
+    c.tau_frac = a.tau_frac.unwrap_or(c.tau_frac);
+    c.k = a.k.unwrap_or(c.k);
+    c.rho = a.rho.unwrap_or(c.rho);
+    c.tau_r = a.tau_r.or(c.tau_r);
+    Ok(s)
 }
 
 #[derive(Debug, Subcommand)]
@@ -42,6 +106,10 @@ enum BenchWhat {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Filter(args) => {
+            let mut service = harness::protocol::FilterService::new(filter_settings(args)?)?;
+            service.serve(std::io::stdin().lock(), std::io::stdout().lock())?;
+        }
         Command::Bench {
             what:
                 BenchWhat::Core {
