@@ -7,7 +7,9 @@
 //! The `consistency-il` binary is a thin command-line layer over this library.
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod env;
 pub mod experiment;
 pub mod noise;
+pub mod protocol;
 pub mod run;

@@ -6,8 +6,8 @@ use harness::experiment::plan::PlanManifest;
 use harness::experiment::report::write_report;
 use harness::experiment::synthetic::synthetic_result;
 use harness::experiment::{
-    config_hash, plan_jobs, run_jobs, write_manifest, ExperimentKind, ExperimentPlan, GridObserver, Job, JobOutcome,
-    Shard,
+    config_hash, plan_jobs, run_jobs, write_manifest, ExperimentKind, ExperimentPlan, GridObserver,
+    Job, JobOutcome, Shard,
 };
 use harness::run::{Profile, RunConfig, RunResult};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -26,6 +26,13 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Serve the consistency filter over JSON Lines on stdin/stdout (see `harness::protocol`).
+    Filter(FilterArgs),
+    /// Print benchmark tables (run with --release on an idle machine).
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
     /// Run the paper's experiments (resumable: finished runs are skipped).
     ///
     /// Results go to `OUT/<experiment>/<config hash>.json`, one file per run, written atomically.
@@ -69,11 +76,94 @@ enum Command {
     },
 }
 
+#[derive(Debug, clap::Args)]
+struct FilterArgs {
+    /// TOML settings file (keys: rule, encoder, capacity, requery, [consistency] tau_sim, tau_a,
+    /// tau_frac, k, rho, tau_r). Flags override it.
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+    /// Admission rule.
+    #[arg(long, value_enum)]
+    rule: Option<harness::protocol::RuleKind>,
+    /// Built-in encoder for requests without an embedding.
+    #[arg(long, value_enum)]
+    encoder: Option<harness::protocol::EncoderKind>,
+    /// Requery resolution.
+    #[arg(long, value_enum)]
+    requery: Option<harness::protocol::ServiceRequery>,
+    /// Memory capacity (oldest-first eviction).
+    #[arg(long)]
+    capacity: Option<usize>,
+    /// Similarity threshold τ_sim.
+    #[arg(long)]
+    tau_sim: Option<f32>,
+    /// Action threshold τ_a.
+    #[arg(long)]
+    tau_a: Option<f32>,
+    /// Conflict fraction τ_frac.
+    #[arg(long)]
+    tau_frac: Option<f32>,
+    /// Neighbours k.
+    #[arg(long)]
+    k: Option<usize>,
+    /// Correctable fraction ρ.
+    #[arg(long)]
+    rho: Option<f32>,
+    /// Reward exemption τ_r.
+    #[arg(long)]
+    tau_r: Option<f32>,
+}
+
+fn filter_settings(a: FilterArgs) -> Result<harness::protocol::FilterSettings> {
+    use anyhow::Context;
+    let mut s = match &a.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            harness::protocol::FilterSettings::from_toml(&text)?
+        }
+        None => harness::protocol::FilterSettings::default(),
+    };
+    s.rule = a.rule.unwrap_or(s.rule);
+    s.encoder = a.encoder.unwrap_or(s.encoder);
+    s.requery = a.requery.unwrap_or(s.requery);
+    s.capacity = a.capacity.or(s.capacity);
+    let c = &mut s.consistency;
+    c.tau_sim = a.tau_sim.unwrap_or(c.tau_sim);
+    c.tau_a = a.tau_a.unwrap_or(c.tau_a);
+    c.tau_frac = a.tau_frac.unwrap_or(c.tau_frac);
+    c.k = a.k.unwrap_or(c.k);
+    c.rho = a.rho.unwrap_or(c.rho);
+    c.tau_r = a.tau_r.or(c.tau_r);
+    Ok(s)
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchWhat {
+    /// Decision latency and insert throughput of consistency-core.
+    Core {
+        /// Memory sizes to time.
+        #[arg(long, value_delimiter = ',', default_value = "1000,10000,100000")]
+        sizes: Vec<usize>,
+        /// Embedding dimension.
+        #[arg(long, default_value_t = 64)]
+        dim: usize,
+        /// Neighbours retrieved.
+        #[arg(long, default_value_t = 5)]
+        k: usize,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
 fn parse_profile(s: &str) -> Result<Profile, String> {
     match s {
         "quick" => Ok(Profile::Quick),
         "paper" => Ok(Profile::Paper),
-        other => Err(format!("unknown profile {other:?} (expected quick or paper)")),
+        other => Err(format!(
+            "unknown profile {other:?} (expected quick or paper)"
+        )),
     }
 }
 
@@ -81,9 +171,11 @@ fn parse_profile(s: &str) -> Result<Profile, String> {
 /// `harness::run::execute(config, ...)` once it lands on main.
 fn real_run(config: &RunConfig) -> Result<RunResult, String> {
     let _ = config;
-    Err("the learning loop (harness::run::execute) is not available in this build; \
+    Err(
+        "the learning loop (harness::run::execute) is not available in this build; \
          set CONSISTENCY_IL_FAKE_RUNS=1 for the synthetic test fixture"
-        .to_string())
+            .to_string(),
+    )
 }
 
 /// The synthetic fixture: `synthetic_result` after `CONSISTENCY_IL_FAKE_SLEEP_MS` (default 20) ms,
@@ -102,7 +194,8 @@ fn fake_run(config: &RunConfig) -> Result<RunResult, String> {
                 .append(true)
                 .open(path)
                 .map_err(|e| format!("fake log {}: {e}", path.display()))?;
-            f.write_all(format!("{what} {hash}\n").as_bytes()).map_err(|e| e.to_string())?;
+            f.write_all(format!("{what} {hash}\n").as_bytes())
+                .map_err(|e| e.to_string())?;
         }
         Ok(())
     };
@@ -124,17 +217,26 @@ struct Progress {
 impl Progress {
     fn new() -> Self {
         let plain = !std::io::stderr().is_terminal();
-        let multi =
-            if plain { MultiProgress::with_draw_target(ProgressDrawTarget::hidden()) } else { MultiProgress::new() };
-        Progress { multi, bars: Mutex::new(HashMap::new()), failed: Mutex::new(HashMap::new()), plain }
+        let multi = if plain {
+            MultiProgress::with_draw_target(ProgressDrawTarget::hidden())
+        } else {
+            MultiProgress::new()
+        };
+        Progress {
+            multi,
+            bars: Mutex::new(HashMap::new()),
+            failed: Mutex::new(HashMap::new()),
+            plain,
+        }
     }
 }
 
 impl GridObserver for Progress {
     fn planned(&self, group: &str, total: usize, done: usize) {
-        let style =
-            ProgressStyle::with_template("{prefix:>11} [{elapsed_precise}] {bar:30} {pos}/{len} ETA {eta} {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar());
+        let style = ProgressStyle::with_template(
+            "{prefix:>11} [{elapsed_precise}] {bar:30} {pos}/{len} ETA {eta} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
         let bar = self.multi.add(ProgressBar::new(total as u64));
         bar.set_style(style);
         bar.set_prefix(group.to_string());
@@ -154,7 +256,9 @@ impl GridObserver for Progress {
             return;
         }
         let bars = self.bars.lock().unwrap_or_else(|p| p.into_inner());
-        let Some(bar) = bars.get(&job.group) else { return };
+        let Some(bar) = bars.get(&job.group) else {
+            return;
+        };
         bar.inc(1);
         let hash = config_hash(&job.config);
         match outcome {
@@ -201,13 +305,19 @@ fn load_plans(experiment: Option<&str>, configs: &[PathBuf]) -> Result<Vec<Exper
         None => {}
     }
     for path in configs {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        plans.push(ExperimentPlan::from_toml(&text).with_context(|| format!("in {}", path.display()))?);
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        plans.push(
+            ExperimentPlan::from_toml(&text).with_context(|| format!("in {}", path.display()))?,
+        );
     }
     let mut names: Vec<&str> = plans.iter().map(|p| p.name()).collect();
     names.sort();
     if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-        bail!("two plans write to the same folder {:?}; set `name = \"...\"` in one config", w[0]);
+        bail!(
+            "two plans write to the same folder {:?}; set `name = \"...\"` in one config",
+            w[0]
+        );
     }
     Ok(plans)
 }
@@ -271,10 +381,13 @@ fn reproduce(
     }
     let threads = match jobs {
         Some(j) => usize::try_from(j).unwrap_or(usize::MAX),
-        None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        None => std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
     };
     let fake = std::env::var("CONSISTENCY_IL_FAKE_RUNS").is_ok_and(|v| v == "1");
-    let runner: &(dyn Fn(&RunConfig) -> Result<RunResult, String> + Sync) = if fake { &fake_run } else { &real_run };
+    let runner: &(dyn Fn(&RunConfig) -> Result<RunResult, String> + Sync) =
+        if fake { &fake_run } else { &real_run };
     if fake {
         eprintln!("CONSISTENCY_IL_FAKE_RUNS=1: using the synthetic learner (test fixture; its numbers mean nothing)");
     }
@@ -297,17 +410,25 @@ fn reproduce(
                 eprintln!("{}: {hash}: {msg}", g.group);
             }
         }
-        bail!("{} runs failed; rerun the same command to retry only those", summary.failures());
+        bail!(
+            "{} runs failed; rerun the same command to retry only those",
+            summary.failures()
+        );
     }
     Ok(())
 }
 
 fn report(dir: &Path, out: Option<&Path>, require_complete: bool) -> Result<()> {
-    let out = out.map(Path::to_path_buf).unwrap_or_else(|| dir.join("report"));
+    let out = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| dir.join("report"));
     let summary = write_report(dir, &out)?;
     let mut incomplete = Vec::new();
     for (name, kind, c) in &summary.experiments {
-        let planned = c.planned.map(|p| p.to_string()).unwrap_or_else(|| "?".into());
+        let planned = c
+            .planned
+            .map(|p| p.to_string())
+            .unwrap_or_else(|| "?".into());
         println!(
             "coverage {name} ({kind}): planned {planned}, found {}, missing {}, unplanned {}, duplicates {}, misnamed {}, unreadable {}",
             c.found,
@@ -327,7 +448,11 @@ fn report(dir: &Path, out: Option<&Path>, require_complete: bool) -> Result<()> 
     for w in &summary.warnings {
         eprintln!("warning: {w}");
     }
-    println!("wrote {} files under {}", summary.files.len(), out.display());
+    println!(
+        "wrote {} files under {}",
+        summary.files.len(),
+        out.display()
+    );
     if summary.experiments.is_empty() {
         bail!("no experiment folders under {}", dir.display());
     }
@@ -340,9 +465,51 @@ fn report(dir: &Path, out: Option<&Path>, require_complete: bool) -> Result<()> 
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Reproduce { experiment, configs, seeds, jobs, out, shard, profile, dry_run } => {
-            reproduce(experiment.as_deref(), &configs, seeds, jobs, &out, shard, profile, dry_run)
+        Command::Reproduce {
+            experiment,
+            configs,
+            seeds,
+            jobs,
+            out,
+            shard,
+            profile,
+            dry_run,
+        } => reproduce(
+            experiment.as_deref(),
+            &configs,
+            seeds,
+            jobs,
+            &out,
+            shard,
+            profile,
+            dry_run,
+        )?,
+        Command::Report {
+            dir,
+            out,
+            require_complete,
+        } => report(&dir, out.as_deref(), require_complete)?,
+        Command::Filter(args) => {
+            let mut service = harness::protocol::FilterService::new(filter_settings(args)?)?;
+            service.serve(std::io::stdin().lock(), std::io::stdout().lock())?;
         }
-        Command::Report { dir, out, require_complete } => report(&dir, out.as_deref(), require_complete),
+        Command::Bench {
+            what:
+                BenchWhat::Core {
+                    sizes,
+                    dim,
+                    k,
+                    json,
+                },
+        } => {
+            anyhow::ensure!(dim > 0 && k > 0, "--dim and --k must be at least 1");
+            let rows = harness::bench::bench_core(&sizes, dim, k, 0);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows)?);
+            } else {
+                print!("{}", harness::bench::core_table(&rows));
+            }
+        }
     }
+    Ok(())
 }

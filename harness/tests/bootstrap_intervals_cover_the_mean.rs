@@ -15,7 +15,10 @@ fn intervals_behave() {
 
     let many: Vec<f64> = v.iter().cycle().take(60).copied().collect();
     let b = summarize(&many).unwrap();
-    assert!((b.hi - b.lo) < 0.6 * (a.hi - a.lo), "ten times the runs should narrow the interval: {a:?} {b:?}");
+    assert!(
+        (b.hi - b.lo) < 0.6 * (a.hi - a.lo),
+        "ten times the runs should narrow the interval: {a:?} {b:?}"
+    );
 
     let c = summarize(&[0.3, 0.3, 0.3]).unwrap();
     assert_eq!((c.lo, c.mean, c.hi), (0.3, 0.3, 0.3));

@@ -2,7 +2,9 @@
 //! go on, and a rerun retries exactly the failed ones.
 
 use harness::experiment::synthetic::synthetic_result;
-use harness::experiment::{config_hash, plan_jobs, run_jobs, ExperimentKind, ExperimentPlan, Shard, Silent};
+use harness::experiment::{
+    config_hash, plan_jobs, run_jobs, ExperimentKind, ExperimentPlan, Shard, Silent,
+};
 use harness::run::{Method, Profile, RunConfig, RunResult};
 use std::fs;
 use std::path::Path;
@@ -10,7 +12,8 @@ use std::sync::Mutex;
 
 #[test]
 fn failures_are_reported_and_retried() {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("failures-{}", std::process::id()));
+    let dir =
+        Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("failures-{}", std::process::id()));
     let _ = fs::remove_dir_all(&dir);
     let runs = ExperimentPlan::builtin(ExperimentKind::Ablation)
         .unwrap()
@@ -33,7 +36,9 @@ fn failures_are_reported_and_retried() {
     assert_eq!(s.groups[0].finished, 4);
     let messages: Vec<&str> = s.groups[0].failed.iter().map(|(_, m)| m.as_str()).collect();
     assert!(messages.contains(&"bc broke"));
-    assert!(messages.iter().any(|m| m.contains("panicked: thrifty panicked")));
+    assert!(messages
+        .iter()
+        .any(|m| m.contains("panicked: thrifty panicked")));
     assert!(messages.iter().any(|m| m.contains("differs")));
     for j in &jobs {
         let expect = matches!(j.config.method, Method::NoRequery | Method::Full);
@@ -45,18 +50,29 @@ fn failures_are_reported_and_retried() {
         Ok(synthetic_result(c))
     };
     let s = run_jobs(&jobs, 2, Shard::ALL, &good, &Silent).unwrap();
-    assert_eq!((s.failures(), s.groups[0].skipped, s.groups[0].finished), (0, 4, 6));
+    assert_eq!(
+        (s.failures(), s.groups[0].skipped, s.groups[0].finished),
+        (0, 4, 6)
+    );
     let mut got = retried.lock().unwrap().clone();
     got.sort();
     assert_eq!(
         got,
-        vec![Method::Bc, Method::Bc, Method::Thrifty, Method::Thrifty, Method::SimilarityOnly, Method::SimilarityOnly]
+        vec![
+            Method::Bc,
+            Method::Bc,
+            Method::Thrifty,
+            Method::Thrifty,
+            Method::SimilarityOnly,
+            Method::SimilarityOnly
+        ]
     );
     // A file that is not a complete result for its config is rerun, not trusted.
     fs::write(&jobs[0].path, "{ truncated").unwrap();
     let s = run_jobs(&jobs, 1, Shard::ALL, &good, &Silent).unwrap();
     assert_eq!(s.groups[0].finished, 1);
-    let back: RunResult = serde_json::from_str(&fs::read_to_string(&jobs[0].path).unwrap()).unwrap();
+    let back: RunResult =
+        serde_json::from_str(&fs::read_to_string(&jobs[0].path).unwrap()).unwrap();
     assert_eq!(config_hash(&back.config), config_hash(&jobs[0].config));
     let _ = fs::remove_dir_all(&dir);
 }

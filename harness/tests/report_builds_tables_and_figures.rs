@@ -25,7 +25,14 @@ fn grid(dir: &Path) {
         };
         write_manifest(dir, &manifest).unwrap();
         let runner = |c: &RunConfig| -> Result<RunResult, String> { Ok(synthetic_result(c)) };
-        let s = run_jobs(&plan_jobs(dir, plan.name(), &runs), 2, Shard::ALL, &runner, &Silent).unwrap();
+        let s = run_jobs(
+            &plan_jobs(dir, plan.name(), &runs),
+            2,
+            Shard::ALL,
+            &runner,
+            &Silent,
+        )
+        .unwrap();
         assert_eq!(s.failures(), 0);
     }
 }
@@ -80,8 +87,11 @@ fn report_writes_tables_figures_and_verdicts() {
     assert!((got - expected).abs() < 1e-9, "{got} vs {expected}");
     assert_eq!(bc[n], "3");
     for row in &t2[1..] {
-        let (m, lo, hi): (f64, f64, f64) =
-            (row[m].parse().unwrap(), row[lo].parse().unwrap(), row[hi].parse().unwrap());
+        let (m, lo, hi): (f64, f64, f64) = (
+            row[m].parse().unwrap(),
+            row[lo].parse().unwrap(),
+            row[hi].parse().unwrap(),
+        );
         assert!(lo <= m && m <= hi, "{row:?}");
     }
 
@@ -93,12 +103,18 @@ fn report_writes_tables_figures_and_verdicts() {
         assert_eq!(row[column(&t3, "full_return_n")], "12");
     }
     // Table 4: the four probabilities; Table 5: three methods by four demo counts.
-    assert_eq!(csv(out.join("tables/table4_frequency_panda.csv")).len(), 1 + 4);
+    assert_eq!(
+        csv(out.join("tables/table4_frequency_panda.csv")).len(),
+        1 + 4
+    );
     let t5 = csv(out.join("tables/table5_demo_count_panda_success.csv"));
     assert_eq!(t5.len(), 1 + 3);
     assert_eq!(t5[0].len(), 1 + 4 * 4);
     // Label quality: one row per env x method.
-    assert_eq!(csv(out.join("tables/label_quality_ablation.csv")).len(), 1 + 10);
+    assert_eq!(
+        csv(out.join("tables/label_quality_ablation.csv")).len(),
+        1 + 10
+    );
 
     for stem in [
         "figure1_ablation",
@@ -109,7 +125,11 @@ fn report_writes_tables_figures_and_verdicts() {
     ] {
         for ext in ["svg", "png"] {
             let p = out.join(format!("figures/{stem}.{ext}"));
-            assert!(fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{}", p.display());
+            assert!(
+                fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false),
+                "{}",
+                p.display()
+            );
         }
     }
     let png = fs::read(out.join("figures/figure1_ablation.png")).unwrap();
@@ -142,7 +162,12 @@ fn report_writes_tables_figures_and_verdicts() {
     // Same results, same report.
     let again = dir.join("report2");
     write_report(&dir, &again).unwrap();
-    assert_eq!(md.replace("report/", ""), fs::read_to_string(again.join("report.md")).unwrap().replace("report2/", ""));
+    assert_eq!(
+        md.replace("report/", ""),
+        fs::read_to_string(again.join("report.md"))
+            .unwrap()
+            .replace("report2/", "")
+    );
 
     // A missing run shows in the coverage.
     let victim = fs::read_dir(dir.join("frequency"))
@@ -152,7 +177,11 @@ fn report_writes_tables_figures_and_verdicts() {
         .unwrap();
     fs::remove_file(victim.path()).unwrap();
     let s = write_report(&dir, &dir.join("report3")).unwrap();
-    let (_, _, c) = s.experiments.iter().find(|(n, _, _)| n == "frequency").unwrap();
+    let (_, _, c) = s
+        .experiments
+        .iter()
+        .find(|(n, _, _)| n == "frequency")
+        .unwrap();
     assert_eq!((c.planned, c.found, c.missing), (Some(48), 47, 1));
     assert!(!c.is_complete());
     let _ = fs::remove_dir_all(&dir);

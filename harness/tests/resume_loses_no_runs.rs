@@ -48,7 +48,9 @@ fn command(dir: &Path, log: &Path) -> Command {
 
 /// Hashes of complete result files (`<hash>.json`, not the manifest, not temporary files).
 fn finished(dir: &Path) -> BTreeSet<String> {
-    let Ok(rd) = fs::read_dir(dir.join("out/killgrid")) else { return BTreeSet::new() };
+    let Ok(rd) = fs::read_dir(dir.join("out/killgrid")) else {
+        return BTreeSet::new();
+    };
     rd.filter_map(|e| e.ok())
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .filter(|n| n.ends_with(".json") && !n.starts_with('.') && n != "plan.json")
@@ -68,7 +70,10 @@ fn kill_after(mut child: Child, dir: &Path, at_least: usize) {
     let deadline = Instant::now() + Duration::from_secs(60);
     while finished(dir).len() < at_least {
         assert!(Instant::now() < deadline, "grid made no progress");
-        assert!(child.try_wait().unwrap().is_none(), "the grid finished before it could be killed");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the grid finished before it could be killed"
+        );
         std::thread::sleep(Duration::from_millis(5));
     }
     child.kill().unwrap(); // SIGKILL on Unix
@@ -106,17 +111,26 @@ fn killed_grid_restarts_without_losing_or_repeating_runs() {
         let log = dir.join(format!("log{pass}"));
         kill_after(command(&dir, &log).spawn().unwrap(), &dir, at_least);
         let done_now = finished(&dir);
-        assert!(done_now.len() < TOTAL, "pass {pass}: killed too late to test anything");
+        assert!(
+            done_now.len() < TOTAL,
+            "pass {pass}: killed too late to test anything"
+        );
         // Every result present is complete and is the run its name says.
         for h in &done_now {
             let text = fs::read_to_string(dir.join(format!("out/killgrid/{h}.json"))).unwrap();
             let r: harness::run::RunResult = serde_json::from_str(&text).unwrap();
             assert_eq!(&harness::experiment::config_hash(&r.config), h);
         }
-        assert!(done_now.is_superset(&done_before), "pass {pass}: a finished run disappeared");
+        assert!(
+            done_now.is_superset(&done_before),
+            "pass {pass}: a finished run disappeared"
+        );
         let starts = started(&log);
         let again: Vec<&String> = starts.iter().filter(|h| done_before.contains(*h)).collect();
-        assert!(again.is_empty(), "pass {pass}: finished runs were started again: {again:?}");
+        assert!(
+            again.is_empty(),
+            "pass {pass}: finished runs were started again: {again:?}"
+        );
         starts_total += starts.len();
         done_before = done_now;
     }
@@ -132,11 +146,22 @@ fn killed_grid_restarts_without_losing_or_repeating_runs() {
     );
     assert!(stdout.contains(&expected), "{stdout}");
     let starts: HashSet<String> = started(&log).into_iter().collect();
-    assert!(starts.is_disjoint(&done_before.iter().cloned().collect()), "the restart repeated finished runs");
-    assert_eq!(starts.len() + done_before.len(), TOTAL, "the restart skipped unfinished runs");
+    assert!(
+        starts.is_disjoint(&done_before.iter().cloned().collect()),
+        "the restart repeated finished runs"
+    );
+    assert_eq!(
+        starts.len() + done_before.len(),
+        TOTAL,
+        "the restart skipped unfinished runs"
+    );
     assert_eq!(finished(&dir), plan, "result files differ from the plan");
     // At most the runs in flight at each kill (2 workers) were started twice in all.
-    assert!(starts_total + starts.len() <= TOTAL + 3 * 2, "{starts_total} + {} starts", starts.len());
+    assert!(
+        starts_total + starts.len() <= TOTAL + 3 * 2,
+        "{starts_total} + {} starts",
+        starts.len()
+    );
 
     // A third invocation has nothing to do.
     let log = dir.join("log-noop");

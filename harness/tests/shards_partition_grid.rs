@@ -49,7 +49,11 @@ fn shards_are_disjoint_and_cover_the_plan() {
             let summary = run_jobs(&jobs, 3, Shard::new(i, n).unwrap(), &runner, &Silent).unwrap();
             let executed = executed.into_inner().unwrap();
             let set: BTreeSet<String> = executed.iter().cloned().collect();
-            assert_eq!(set.len(), executed.len(), "a run executed twice in one shard");
+            assert_eq!(
+                set.len(),
+                executed.len(),
+                "a run executed twice in one shard"
+            );
             let expected = (0..runs.len()).filter(|p| p % n == i).count();
             assert_eq!(set.len(), expected);
             assert_eq!(summary.failures(), 0);
@@ -77,11 +81,17 @@ fn shards_are_disjoint_and_cover_the_plan() {
 #[test]
 fn shard_syntax_is_checked() {
     assert_eq!("2/5".parse::<Shard>(), Ok(Shard { index: 2, count: 5 }));
-    assert_eq!("5/5".parse::<Shard>(), Err(ShardError::IndexOutOfRange { index: 5, count: 5 }));
+    assert_eq!(
+        "5/5".parse::<Shard>(),
+        Err(ShardError::IndexOutOfRange { index: 5, count: 5 })
+    );
     assert_eq!("0/0".parse::<Shard>(), Err(ShardError::ZeroCount));
     assert!(matches!("3".parse::<Shard>(), Err(ShardError::Syntax(_))));
     assert!(matches!("a/2".parse::<Shard>(), Err(ShardError::Syntax(_))));
-    assert!(matches!("-1/2".parse::<Shard>(), Err(ShardError::Syntax(_))));
+    assert!(matches!(
+        "-1/2".parse::<Shard>(),
+        Err(ShardError::Syntax(_))
+    ));
 }
 
 #[test]
@@ -108,9 +118,16 @@ fn binary_shards_into_one_folder_give_a_complete_report() {
             .env("CONSISTENCY_IL_FAKE_SLEEP_MS", "0")
             .output()
             .unwrap();
-        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
         let text = String::from_utf8_lossy(&st.stdout);
-        assert!(text.contains("0 already done (skipped)"), "shard {shard} repeated or skipped work: {text}");
+        assert!(
+            text.contains("0 already done (skipped)"),
+            "shard {shard} repeated or skipped work: {text}"
+        );
     }
     let rep = Command::new(bin)
         .arg("report")
@@ -120,6 +137,9 @@ fn binary_shards_into_one_folder_give_a_complete_report() {
         .unwrap();
     let text = String::from_utf8_lossy(&rep.stdout);
     assert!(rep.status.success(), "{text}");
-    assert!(text.contains("planned 32, found 32, missing 0, unplanned 0, duplicates 0"), "{text}");
+    assert!(
+        text.contains("planned 32, found 32, missing 0, unplanned 0, duplicates 0"),
+        "{text}"
+    );
     let _ = fs::remove_dir_all(&dir);
 }

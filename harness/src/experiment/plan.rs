@@ -40,8 +40,12 @@ pub enum ExperimentKind {
 
 impl ExperimentKind {
     /// Every experiment, in the paper's order.
-    pub const ALL: [ExperimentKind; 4] =
-        [ExperimentKind::Ablation, ExperimentKind::NoiseGrid, ExperimentKind::Frequency, ExperimentKind::DemoCount];
+    pub const ALL: [ExperimentKind; 4] = [
+        ExperimentKind::Ablation,
+        ExperimentKind::NoiseGrid,
+        ExperimentKind::Frequency,
+        ExperimentKind::DemoCount,
+    ];
 
     /// The command-line / config / folder name.
     pub fn name(self) -> &'static str {
@@ -111,7 +115,9 @@ pub enum PlanError {
         block: usize,
     },
     /// A noise value with σ < 0, p outside [0, 1] or a non-finite number.
-    #[error("grid block {block}: invalid noise sigma = {sigma}, p = {p} (need sigma >= 0, 0 <= p <= 1)")]
+    #[error(
+        "grid block {block}: invalid noise sigma = {sigma}, p = {p} (need sigma >= 0, 0 <= p <= 1)"
+    )]
     BadNoise {
         /// Index of the block (0-based).
         block: usize,
@@ -198,7 +204,8 @@ pub struct ExperimentPlan {
 impl ExperimentPlan {
     /// Parses and validates a TOML config.
     pub fn from_toml(text: &str) -> Result<Self, PlanError> {
-        let config: ExperimentConfig = toml::from_str(text).map_err(|e| PlanError::Toml(e.to_string()))?;
+        let config: ExperimentConfig =
+            toml::from_str(text).map_err(|e| PlanError::Toml(e.to_string()))?;
         Self::new(config)
     }
 
@@ -231,14 +238,27 @@ impl ExperimentPlan {
             }
             for n in g.demo_noise.iter().chain(&g.feedback_noise) {
                 let s = n.resolve();
-                let ok = s.sigma.is_finite() && s.p.is_finite() && s.sigma >= 0.0 && (0.0..=1.0).contains(&s.p);
+                let ok = s.sigma.is_finite()
+                    && s.p.is_finite()
+                    && s.sigma >= 0.0
+                    && (0.0..=1.0).contains(&s.p);
                 if !ok {
-                    return Err(PlanError::BadNoise { block, sigma: s.sigma, p: s.p });
+                    return Err(PlanError::BadNoise {
+                        block,
+                        sigma: s.sigma,
+                        p: s.p,
+                    });
                 }
             }
         }
-        let name = config.name.clone().unwrap_or_else(|| config.experiment.name().to_string());
-        let valid = !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        let name = config
+            .name
+            .clone()
+            .unwrap_or_else(|| config.experiment.name().to_string());
+        let valid = !name.is_empty()
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
         if !valid || name == "report" {
             return Err(PlanError::BadName(name));
         }

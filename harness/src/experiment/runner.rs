@@ -50,8 +50,15 @@ pub enum RunnerError {
     },
 }
 
-fn io_err<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> RunnerError + 'a {
-    move |source| RunnerError::Io { action, path: path.to_path_buf(), source }
+fn io_err<'a>(
+    action: &'static str,
+    path: &'a Path,
+) -> impl FnOnce(std::io::Error) -> RunnerError + 'a {
+    move |source| RunnerError::Io {
+        action,
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// The canonical JSON of a value: object keys sorted, no whitespace, numbers as serde_json prints
@@ -167,9 +174,17 @@ pub enum ShardError {
 impl FromStr for Shard {
     type Err = ShardError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let (i, n) = s.split_once('/').ok_or_else(|| ShardError::Syntax(s.to_string()))?;
-        let i = i.trim().parse().map_err(|_| ShardError::Syntax(s.to_string()))?;
-        let n = n.trim().parse().map_err(|_| ShardError::Syntax(s.to_string()))?;
+        let (i, n) = s
+            .split_once('/')
+            .ok_or_else(|| ShardError::Syntax(s.to_string()))?;
+        let i = i
+            .trim()
+            .parse()
+            .map_err(|_| ShardError::Syntax(s.to_string()))?;
+        let n = n
+            .trim()
+            .parse()
+            .map_err(|_| ShardError::Syntax(s.to_string()))?;
         Shard::new(i, n)
     }
 }
@@ -188,21 +203,32 @@ pub struct Job {
 impl Job {
     /// The job of `config` in experiment `group` under `out`.
     pub fn new(out: &Path, group: &str, config: RunConfig) -> Self {
-        let path = out.join(group).join(format!("{}.json", config_hash(&config)));
-        Job { group: group.to_string(), config, path }
+        let path = out
+            .join(group)
+            .join(format!("{}.json", config_hash(&config)));
+        Job {
+            group: group.to_string(),
+            config,
+            path,
+        }
     }
 }
 
 /// The jobs of a whole plan, in plan order.
 pub fn plan_jobs(out: &Path, group: &str, configs: &[RunConfig]) -> Vec<Job> {
-    configs.iter().map(|c| Job::new(out, group, c.clone())).collect()
+    configs
+        .iter()
+        .map(|c| Job::new(out, group, c.clone()))
+        .collect()
 }
 
 /// Writes `<out>/<name>/plan.json` (atomically).
 pub fn write_manifest(out: &Path, manifest: &PlanManifest) -> Result<(), RunnerError> {
     let path = out.join(&manifest.name).join("plan.json");
-    let text = serde_json::to_string_pretty(manifest)
-        .map_err(|e| RunnerError::Serialise { path: path.clone(), message: e.to_string() })?;
+    let text = serde_json::to_string_pretty(manifest).map_err(|e| RunnerError::Serialise {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
     write_atomic(&path, text.as_bytes())
 }
 
@@ -213,7 +239,10 @@ static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunnerError> {
     let dir = path.parent().unwrap_or_else(|| Path::new("."));
     fs::create_dir_all(dir).map_err(io_err("creating", dir))?;
-    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let unique = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
     let tmp = dir.join(format!(".{file_name}.{}-{unique}.tmp", std::process::id()));
     let result = (|| {
@@ -317,23 +346,44 @@ fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
     }
 }
 
-fn execute_one<E: fmt::Display>(job: &Job, runner: &(dyn Fn(&RunConfig) -> Result<RunResult, E> + Sync)) -> JobOutcome {
+fn execute_one<E: fmt::Display>(
+    job: &Job,
+    runner: &(dyn Fn(&RunConfig) -> Result<RunResult, E> + Sync),
+) -> JobOutcome {
     let start = std::time::Instant::now();
     let result = match catch_unwind(AssertUnwindSafe(|| runner(&job.config))) {
         Ok(Ok(r)) => r,
-        Ok(Err(e)) => return JobOutcome::Failed { message: e.to_string() },
-        Err(payload) => return JobOutcome::Failed { message: format!("panicked: {}", panic_message(&*payload)) },
+        Ok(Err(e)) => {
+            return JobOutcome::Failed {
+                message: e.to_string(),
+            }
+        }
+        Err(payload) => {
+            return JobOutcome::Failed {
+                message: format!("panicked: {}", panic_message(&*payload)),
+            }
+        }
     };
     if result.config != job.config {
-        return JobOutcome::Failed { message: "the result's config differs from the run's config".to_string() };
+        return JobOutcome::Failed {
+            message: "the result's config differs from the run's config".to_string(),
+        };
     }
     let text = match serde_json::to_string_pretty(&result) {
         Ok(t) => t,
-        Err(e) => return JobOutcome::Failed { message: format!("serialising the result: {e}") },
+        Err(e) => {
+            return JobOutcome::Failed {
+                message: format!("serialising the result: {e}"),
+            }
+        }
     };
     match write_atomic(&job.path, text.as_bytes()) {
-        Ok(()) => JobOutcome::Finished { seconds: start.elapsed().as_secs_f64() },
-        Err(e) => JobOutcome::Failed { message: e.to_string() },
+        Ok(()) => JobOutcome::Finished {
+            seconds: start.elapsed().as_secs_f64(),
+        },
+        Err(e) => JobOutcome::Failed {
+            message: e.to_string(),
+        },
     }
 }
 
@@ -366,7 +416,10 @@ pub fn run_jobs<E: fmt::Display>(
         let gi = match groups.iter().position(|g| g.group == job.group) {
             Some(i) => i,
             None => {
-                groups.push(GroupSummary { group: job.group.clone(), ..Default::default() });
+                groups.push(GroupSummary {
+                    group: job.group.clone(),
+                    ..Default::default()
+                });
                 groups.len() - 1
             }
         };
@@ -401,9 +454,9 @@ pub fn run_jobs<E: fmt::Display>(
                     let mut g = groups.lock().unwrap_or_else(|p| p.into_inner());
                     match &outcome {
                         JobOutcome::Finished { .. } => g[gi].finished += 1,
-                        JobOutcome::Failed { message } => {
-                            g[gi].failed.push((config_hash(&job.config), message.clone()))
-                        }
+                        JobOutcome::Failed { message } => g[gi]
+                            .failed
+                            .push((config_hash(&job.config), message.clone())),
                         JobOutcome::Skipped => {}
                     }
                 }
@@ -411,5 +464,7 @@ pub fn run_jobs<E: fmt::Display>(
             });
         }
     });
-    Ok(GridSummary { groups: groups.into_inner().unwrap_or_else(|p| p.into_inner()) })
+    Ok(GridSummary {
+        groups: groups.into_inner().unwrap_or_else(|p| p.into_inner()),
+    })
 }

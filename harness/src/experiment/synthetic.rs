@@ -9,7 +9,9 @@
 
 use super::runner::config_hash;
 use crate::env::EnvKind;
-use crate::run::{FilterCounts, IterationRecord, LabelQuality, Method, RunConfig, RunResult, Switches};
+use crate::run::{
+    FilterCounts, IterationRecord, LabelQuality, Method, RunConfig, RunResult, Switches,
+};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -48,16 +50,25 @@ pub fn synthetic_result(config: &RunConfig) -> RunResult {
     };
     let demo_gain = 0.05 * (config.demos as f64).ln();
     let p = (base + method_gain + demo_gain - 0.3 * demo - fb_cost * fb).clamp(0.02, 0.98);
-    let successes = (0..EVAL_EPISODES).filter(|_| rng.random::<f64>() < p).count() as u64;
+    let successes = (0..EVAL_EPISODES)
+        .filter(|_| rng.random::<f64>() < p)
+        .count() as u64;
     let success_rate = successes as f64 / EVAL_EPISODES as f64;
     let mean_return = match config.env {
         EnvKind::Lander => -150.0 + 400.0 * success_rate + rng.random_range(-20.0..20.0),
         EnvKind::Panda => -50.0 + 20.0 * success_rate + rng.random_range(-2.0..2.0),
     };
-    let (expert_steps, robot_steps): (u64, u64) =
-        if config.method.is_online() { (rng.random_range(400..800), rng.random_range(3000..5000)) } else { (0, 0) };
+    let (expert_steps, robot_steps): (u64, u64) = if config.method.is_online() {
+        (rng.random_range(400..800), rng.random_range(3000..5000))
+    } else {
+        (0, 0)
+    };
     let switches = if config.method.is_online() {
-        Switches { novelty: rng.random_range(5..30), risk: rng.random_range(5..30), back: rng.random_range(10..60) }
+        Switches {
+            novelty: rng.random_range(5..30),
+            risk: rng.random_range(5..30),
+            back: rng.random_range(10..60),
+        }
     } else {
         Switches::default()
     };
@@ -66,8 +77,16 @@ pub fn synthetic_result(config: &RunConfig) -> RunResult {
         Method::Bc | Method::Thrifty => FilterCounts::default(),
         _ => {
             let discarded = (blocks as f64 * fb * 0.4) as u64;
-            let corrected = if filtered { (blocks as f64 * fb * 0.3) as u64 } else { 0 };
-            let requeried = if config.method == Method::Full { rng.random_range(0..3) } else { 0 };
+            let corrected = if filtered {
+                (blocks as f64 * fb * 0.3) as u64
+            } else {
+                0
+            };
+            let requeried = if config.method == Method::Full {
+                rng.random_range(0..3)
+            } else {
+                0
+            };
             FilterCounts {
                 kept: blocks.saturating_sub(discarded + corrected + requeried),
                 corrected,
@@ -80,14 +99,24 @@ pub fn synthetic_result(config: &RunConfig) -> RunResult {
     };
     let noisy = (expert_steps as f64 * f64::from(config.feedback_noise.p.min(1.0))) as u64;
     let noisy = if fb > 0.0 { noisy } else { 0 };
-    let (noisy_discarded, noisy_corrected) = if config.method.is_online() && config.method != Method::Thrifty {
-        ((noisy as f64 * 0.3) as u64, if filtered { (noisy as f64 * 0.2) as u64 } else { 0 })
-    } else {
-        (0, 0)
-    };
+    let (noisy_discarded, noisy_corrected) =
+        if config.method.is_online() && config.method != Method::Thrifty {
+            (
+                (noisy as f64 * 0.3) as u64,
+                if filtered {
+                    (noisy as f64 * 0.2) as u64
+                } else {
+                    0
+                },
+            )
+        } else {
+            (0, 0)
+        };
     let buffer = expert_steps.saturating_sub(filter.discarded * 10);
     let labels = LabelQuality {
-        label_error_mean: fb * if filtered { 0.6 } else { 1.0 } * (1.0 + rng.random_range(-0.1..0.1)),
+        label_error_mean: fb
+            * if filtered { 0.6 } else { 1.0 }
+            * (1.0 + rng.random_range(-0.1..0.1)),
         noisy_labels: noisy,
         noisy_admitted: noisy - noisy_discarded - noisy_corrected,
         noisy_corrected,

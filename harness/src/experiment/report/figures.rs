@@ -33,9 +33,13 @@ pub fn font() -> Option<&'static Path> {
         if from_env.as_deref() == Some(Path::new("none")) {
             return None;
         }
-        let candidates = from_env.into_iter().chain(FONT_CANDIDATES.iter().map(PathBuf::from));
+        let candidates = from_env
+            .into_iter()
+            .chain(FONT_CANDIDATES.iter().map(PathBuf::from));
         for path in candidates {
-            let Ok(bytes) = std::fs::read(&path) else { continue };
+            let Ok(bytes) = std::fs::read(&path) else {
+                continue;
+            };
             // plotters keeps fonts for the whole process; leak once (guarded by the OnceLock).
             let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
             if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
@@ -151,7 +155,11 @@ impl Figure {
         Ok(vec![svg, png])
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, text: bool) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        text: bool,
+    ) -> Result<(), String> {
         root.fill(&WHITE).map_err(s)?;
         let areas = root.split_evenly((1, self.panels.len().max(1)));
         for (panel, area) in self.panels.iter().zip(&areas) {
@@ -173,7 +181,9 @@ fn builder<'a, 'b, DB: DrawingBackend>(
     let mut b = ChartBuilder::on(area);
     b.margin(12);
     if text {
-        b.caption(title, ("sans-serif", 18)).x_label_area_size(45).y_label_area_size(55);
+        b.caption(title, ("sans-serif", 18))
+            .x_label_area_size(45)
+            .y_label_area_size(55);
     }
     b
 }
@@ -189,16 +199,24 @@ macro_rules! error_bar {
         let style = ShapeStyle::from($color).stroke_width(2);
         let (lo, hi) = (pct($v.lo), pct($v.hi));
         $chart
-            .draw_series(std::iter::once(PathElement::new(vec![($x.clone(), lo), ($x.clone(), hi)], style)))
+            .draw_series(std::iter::once(PathElement::new(
+                vec![($x.clone(), lo), ($x.clone(), hi)],
+                style,
+            )))
             .map_err(s)?;
         for y in [lo, hi] {
-            let cap = EmptyElement::at(($x.clone(), y)) + PathElement::new(vec![(-5, 0), (5, 0)], style);
+            let cap =
+                EmptyElement::at(($x.clone(), y)) + PathElement::new(vec![(-5, 0), (5, 0)], style);
             $chart.draw_series(std::iter::once(cap)).map_err(s)?;
         }
     }};
 }
 
-fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars, text: bool) -> Result<(), String> {
+fn draw_bars<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    b: &Bars,
+    text: bool,
+) -> Result<(), String> {
     let n = b.labels.len().max(1) as i32;
     let mut chart = builder(area, &b.title, text)
         .build_cartesian_2d((0..n - 1).into_segmented(), 0.0..105.0)
@@ -223,8 +241,13 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars, text: 
         let Some(v) = v else { continue };
         let c = color(b.colors.get(i).copied().unwrap_or(i));
         let i = i as i32;
-        let mut bar =
-            Rectangle::new([(SegmentValue::Exact(i), 0.0), (SegmentValue::Exact(i + 1), pct(v.mean))], c.filled());
+        let mut bar = Rectangle::new(
+            [
+                (SegmentValue::Exact(i), 0.0),
+                (SegmentValue::Exact(i + 1), pct(v.mean)),
+            ],
+            c.filled(),
+        );
         bar.set_margin(0, 0, 8, 8);
         chart.draw_series(std::iter::once(bar)).map_err(s)?;
         let x = SegmentValue::CenterOf(i);
@@ -233,11 +256,21 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, b: &Bars, text: 
     Ok(())
 }
 
-fn draw_lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines, text: bool) -> Result<(), String> {
-    let xs: Vec<f64> = l.series.iter().flat_map(|(_, _, p)| p.iter().map(|(x, _)| *x)).collect();
+fn draw_lines<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    l: &Lines,
+    text: bool,
+) -> Result<(), String> {
+    let xs: Vec<f64> = l
+        .series
+        .iter()
+        .flat_map(|(_, _, p)| p.iter().map(|(x, _)| *x))
+        .collect();
     let (mut x0, mut x1) = xs
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
     if !x0.is_finite() || !x1.is_finite() {
         (x0, x1) = (0.0, 1.0);
     }
@@ -259,7 +292,10 @@ fn draw_lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines, text
         let c = color(*ci);
         let style = ShapeStyle::from(c).stroke_width(2);
         let series = chart
-            .draw_series(LineSeries::new(points.iter().map(|(x, v)| (*x, pct(v.mean))), style))
+            .draw_series(LineSeries::new(
+                points.iter().map(|(x, v)| (*x, pct(v.mean))),
+                style,
+            ))
             .map_err(s)?;
         if text {
             series
@@ -267,7 +303,11 @@ fn draw_lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, l: &Lines, text
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         }
         chart
-            .draw_series(points.iter().map(|(x, v)| Circle::new((*x, pct(v.mean)), 4, c.filled())))
+            .draw_series(
+                points
+                    .iter()
+                    .map(|(x, v)| Circle::new((*x, pct(v.mean)), 4, c.filled())),
+            )
             .map_err(s)?;
         for (x, v) in points {
             error_bar!(chart, *x, v, c);
@@ -292,7 +332,11 @@ fn heat_color(v: f64) -> RGBColor {
     RGBColor(lerp(247.0, 8.0), lerp(251.0, 48.0), lerp(255.0, 107.0))
 }
 
-fn draw_heat<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &Heat, text: bool) -> Result<(), String> {
+fn draw_heat<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    h: &Heat,
+    text: bool,
+) -> Result<(), String> {
     let nx = h.x_names.len().max(1) as i32;
     let ny = h.y_names.len().max(1) as i32;
     let mut chart = builder(area, &h.title, text)
@@ -333,17 +377,28 @@ fn draw_heat<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, h: &Heat, text: 
                 .draw_series(std::iter::once(Rectangle::new(corners.clone(), fill)))
                 .map_err(s)?;
             chart
-                .draw_series(std::iter::once(Rectangle::new(corners, ShapeStyle::from(WHITE).stroke_width(2))))
+                .draw_series(std::iter::once(Rectangle::new(
+                    corners,
+                    ShapeStyle::from(WHITE).stroke_width(2),
+                )))
                 .map_err(s)?;
             if let (true, Some(v)) = (text, cell) {
                 let ink = if v.mean > 0.5 { WHITE } else { BLACK };
                 let anchor = Pos::new(HPos::Center, VPos::Center);
-                let big = TextStyle::from(("sans-serif", 17).into_font()).color(&ink).pos(anchor);
-                let small = TextStyle::from(("sans-serif", 12).into_font()).color(&ink).pos(anchor);
+                let big = TextStyle::from(("sans-serif", 17).into_font())
+                    .color(&ink)
+                    .pos(anchor);
+                let small = TextStyle::from(("sans-serif", 12).into_font())
+                    .color(&ink)
+                    .pos(anchor);
                 let at = (SegmentValue::CenterOf(c), SegmentValue::CenterOf(r));
                 let label = EmptyElement::at(at)
                     + Text::new(format!("{:.0}%", pct(v.mean)), (0, -9), big)
-                    + Text::new(format!("[{:.0}, {:.0}] n={}", pct(v.lo), pct(v.hi), v.n), (0, 10), small);
+                    + Text::new(
+                        format!("[{:.0}, {:.0}] n={}", pct(v.lo), pct(v.hi), v.n),
+                        (0, 10),
+                        small,
+                    );
                 chart.draw_series(std::iter::once(label)).map_err(s)?;
             }
         }

@@ -80,14 +80,28 @@ fn judge(c: &[Comparison]) -> VerdictKind {
 }
 
 fn pts(s: &Summary) -> String {
-    format!("{:+.1} pts [{:+.1}, {:+.1}] (n={})", 100.0 * s.mean, 100.0 * s.lo, 100.0 * s.hi, s.n)
+    format!(
+        "{:+.1} pts [{:+.1}, {:+.1}] (n={})",
+        100.0 * s.mean,
+        100.0 * s.lo,
+        100.0 * s.hi,
+        s.n
+    )
 }
 
 impl Verdict {
     /// The verdict in markdown.
     pub fn to_markdown(&self) -> String {
-        let env = self.env.map(|e| format!(" (judged on {})", env_label(e))).unwrap_or_default();
-        let mut s = format!("### {}: {}\n\n**Verdict: {}**{env}\n\n", self.id, self.statement, self.verdict.label());
+        let env = self
+            .env
+            .map(|e| format!(" (judged on {})", env_label(e)))
+            .unwrap_or_default();
+        let mut s = format!(
+            "### {}: {}\n\n**Verdict: {}**{env}\n\n",
+            self.id,
+            self.statement,
+            self.verdict.label()
+        );
         for c in &self.comparisons {
             let _ = writeln!(s, "- {}: {}", c.label, pts(&c.diff));
         }
@@ -156,8 +170,11 @@ fn verdict(
             out.comparisons = comparisons;
             out.context.extend(context);
         } else {
-            out.context
-                .extend(comparisons.iter().map(|c| format!("{}: {}", c.label, pts(&c.diff))));
+            out.context.extend(
+                comparisons
+                    .iter()
+                    .map(|c| format!("{}: {}", c.label, pts(&c.diff))),
+            );
             out.context.extend(context);
         }
     }
@@ -173,18 +190,31 @@ fn mean_of(v: &[f64]) -> Option<f64> {
     }
 }
 
-fn expert_steps_line(runs: &[RunResult], env: EnvKind, methods: &[Method], what: &str) -> Option<String> {
+fn expert_steps_line(
+    runs: &[RunResult],
+    env: EnvKind,
+    methods: &[Method],
+    what: &str,
+) -> Option<String> {
     let parts: Vec<String> = methods
         .iter()
         .filter_map(|&m| {
-            let v = values(runs, |r| r.config.env == env && r.config.method == m, |r| r.expert_steps as f64);
+            let v = values(
+                runs,
+                |r| r.config.env == env && r.config.method == m,
+                |r| r.expert_steps as f64,
+            );
             mean_of(&v).map(|x| format!("{} {x:.0}", method_label(m)))
         })
         .collect();
     if parts.is_empty() {
         None
     } else {
-        Some(format!("{}, {what}: mean expert steps per run: {}", env_label(env), parts.join(", ")))
+        Some(format!(
+            "{}, {what}: mean expert steps per run: {}",
+            env_label(env),
+            parts.join(", ")
+        ))
     }
 }
 

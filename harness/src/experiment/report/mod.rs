@@ -88,7 +88,10 @@ pub struct LoadedExperiment {
 }
 
 fn read_dir_sorted(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
-    let rd = fs::read_dir(dir).map_err(|source| ReportError::Read { path: dir.to_path_buf(), source })?;
+    let rd = fs::read_dir(dir).map_err(|source| ReportError::Read {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let mut v: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
     v.sort();
     Ok(v)
@@ -96,22 +99,41 @@ fn read_dir_sorted(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
 
 /// Loads one experiment folder (`None` if its layout cannot be told).
 pub fn load_experiment(dir: &Path) -> Result<Option<LoadedExperiment>, ReportError> {
-    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let manifest: Option<PlanManifest> = fs::read(dir.join("plan.json"))
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok());
-    let Some(kind) = manifest.as_ref().map(|m| m.experiment).or_else(|| name.parse().ok()) else {
+    let Some(kind) = manifest
+        .as_ref()
+        .map(|m| m.experiment)
+        .or_else(|| name.parse().ok())
+    else {
         return Ok(None);
     };
-    let mut coverage = Coverage { planned: manifest.as_ref().map(|m| m.runs.len()), ..Default::default() };
+    let mut coverage = Coverage {
+        planned: manifest.as_ref().map(|m| m.runs.len()),
+        ..Default::default()
+    };
     let mut seen = HashSet::new();
     let mut runs = Vec::new();
     for path in read_dir_sorted(dir)? {
-        let file = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        if !file.ends_with(".json") || file.starts_with('.') || file == "plan.json" || !path.is_file() {
+        let file = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if !file.ends_with(".json")
+            || file.starts_with('.')
+            || file == "plan.json"
+            || !path.is_file()
+        {
             continue;
         }
-        let parsed = fs::read(&path).ok().and_then(|b| serde_json::from_slice::<RunResult>(&b).ok());
+        let parsed = fs::read(&path)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<RunResult>(&b).ok());
         let Some(result) = parsed else {
             coverage.unreadable.push(path);
             continue;
@@ -130,10 +152,18 @@ pub fn load_experiment(dir: &Path) -> Result<Option<LoadedExperiment>, ReportErr
     coverage.found = runs.len();
     if let Some(m) = &manifest {
         let planned: HashSet<&String> = m.runs.iter().collect();
-        coverage.missing = planned.iter().filter(|h| !seen.contains(h.as_str())).count();
+        coverage.missing = planned
+            .iter()
+            .filter(|h| !seen.contains(h.as_str()))
+            .count();
         coverage.unplanned = seen.iter().filter(|h| !planned.contains(h)).count();
     }
-    Ok(Some(LoadedExperiment { name, kind, runs: runs.into_iter().map(|(_, r)| r).collect(), coverage }))
+    Ok(Some(LoadedExperiment {
+        name,
+        kind,
+        runs: runs.into_iter().map(|(_, r)| r).collect(),
+        coverage,
+    }))
 }
 
 /// Loads every experiment folder under `dir`, in name order.
@@ -179,26 +209,45 @@ fn envs_panda_first(runs: &[RunResult]) -> Vec<EnvKind> {
     e
 }
 
-fn success_summary(runs: &[RunResult], keep: impl Fn(&RunResult) -> bool) -> Option<stats::Summary> {
+fn success_summary(
+    runs: &[RunResult],
+    keep: impl Fn(&RunResult) -> bool,
+) -> Option<stats::Summary> {
     tables::cell(runs, keep, tables::success)
 }
 
-fn lines_by(runs: &[RunResult], e: EnvKind, title: String, x_desc: &str, x: impl Fn(&RunResult) -> f64) -> Panel {
+fn lines_by(
+    runs: &[RunResult],
+    e: EnvKind,
+    title: String,
+    x_desc: &str,
+    x: impl Fn(&RunResult) -> f64,
+) -> Panel {
     let sub: Vec<RunResult> = runs.iter().filter(|r| r.config.env == e).cloned().collect();
     let series = distinct(&sub, |r| r.config.method)
         .into_iter()
         .map(|m| {
-            let mut xs: Vec<f64> = sub.iter().filter(|r| r.config.method == m).map(&x).collect();
+            let mut xs: Vec<f64> = sub
+                .iter()
+                .filter(|r| r.config.method == m)
+                .map(&x)
+                .collect();
             xs.sort_by(f64::total_cmp);
             xs.dedup();
             let points = xs
                 .into_iter()
-                .filter_map(|xv| success_summary(&sub, |r| r.config.method == m && x(r) == xv).map(|s| (xv, s)))
+                .filter_map(|xv| {
+                    success_summary(&sub, |r| r.config.method == m && x(r) == xv).map(|s| (xv, s))
+                })
                 .collect();
             (method_label(m).to_string(), method_color(m), points)
         })
         .collect();
-    Panel::Lines(Lines { title, x_desc: x_desc.to_string(), series })
+    Panel::Lines(Lines {
+        title,
+        x_desc: x_desc.to_string(),
+        series,
+    })
 }
 
 /// Figures of one experiment.
@@ -207,7 +256,11 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
     if runs.is_empty() {
         return vec![];
     }
-    let prefix = if e.name != e.kind.name() { format!("{}_", e.name) } else { String::new() };
+    let prefix = if e.name != e.kind.name() {
+        format!("{}_", e.name)
+    } else {
+        String::new()
+    };
     let envs = envs_panda_first(runs);
     match e.kind {
         ExperimentKind::Ablation => {
@@ -216,19 +269,31 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                 let methods = distinct(runs, |r| r.config.method);
                 panels.push(Panel::Bars(Bars {
                     title: format!("Figure 1: ablation, {}", env_label(env)),
-                    labels: methods.iter().map(|m| method_short(*m).to_string()).collect(),
+                    labels: methods
+                        .iter()
+                        .map(|m| method_short(*m).to_string())
+                        .collect(),
                     colors: methods.iter().map(|m| method_color(*m)).collect(),
                     values: methods
                         .iter()
-                        .map(|&m| success_summary(runs, |r| r.config.env == env && r.config.method == m))
+                        .map(|&m| {
+                            success_summary(runs, |r| r.config.env == env && r.config.method == m)
+                        })
                         .collect(),
                 }));
             }
-            vec![Figure { stem: format!("{prefix}figure1_ablation"), panels }]
+            vec![Figure {
+                stem: format!("{prefix}figure1_ablation"),
+                panels,
+            }]
         }
         ExperimentKind::NoiseGrid => {
             let env = envs[0];
-            let sub: Vec<RunResult> = runs.iter().filter(|r| r.config.env == env).cloned().collect();
+            let sub: Vec<RunResult> = runs
+                .iter()
+                .filter(|r| r.config.env == env)
+                .cloned()
+                .collect();
             let fb = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
             let dm = distinct(&sub, |r| NoiseKey(r.config.demo_noise));
             distinct(&sub, |r| r.config.method)
@@ -251,7 +316,11 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                     Figure {
                         stem: format!("{prefix}figure2_noise_grid_{}_{}", env.name(), m.name()),
                         panels: vec![Panel::Heat(Heat {
-                            title: format!("Figure 2: {} success, {}", env_label(env), method_label(m)),
+                            title: format!(
+                                "Figure 2: {} success, {}",
+                                env_label(env),
+                                method_label(m)
+                            ),
                             x_desc: "Feedback noise".into(),
                             y_desc: "Demo noise".into(),
                             x_names: fb.iter().map(|k| k.short()).collect(),
@@ -267,9 +336,13 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
             panels: envs
                 .iter()
                 .map(|&env| {
-                    lines_by(runs, env, format!("Figure 3: {}", env_label(env)), "Feedback noise probability p", |r| {
-                        f64::from(r.config.feedback_noise.p)
-                    })
+                    lines_by(
+                        runs,
+                        env,
+                        format!("Figure 3: {}", env_label(env)),
+                        "Feedback noise probability p",
+                        |r| f64::from(r.config.feedback_noise.p),
+                    )
                 })
                 .collect(),
         }],
@@ -278,9 +351,13 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
             panels: envs
                 .iter()
                 .map(|&env| {
-                    lines_by(runs, env, format!("Figure 4: {}", env_label(env)), "Bootstrap demonstrations", |r| {
-                        r.config.demos as f64
-                    })
+                    lines_by(
+                        runs,
+                        env,
+                        format!("Figure 4: {}", env_label(env)),
+                        "Bootstrap demonstrations",
+                        |r| r.config.demos as f64,
+                    )
                 })
                 .collect(),
         }],
@@ -307,7 +384,10 @@ fn coverage_markdown(exps: &[LoadedExperiment]) -> String {
     );
     for e in exps {
         let c = &e.coverage;
-        let planned = c.planned.map(|p| p.to_string()).unwrap_or_else(|| "—".into());
+        let planned = c
+            .planned
+            .map(|p| p.to_string())
+            .unwrap_or_else(|| "—".into());
         let _ = writeln!(
             s,
             "| {} | {} | {planned} | {} | {} | {} | {} | {} | {} |",
@@ -328,7 +408,10 @@ fn coverage_markdown(exps: &[LoadedExperiment]) -> String {
 pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError> {
     let exps = load(dir)?;
     let mut summary = ReportSummary::default();
-    let mut md = format!("# Consistency-IL reproduction report\n\nResults read from `{}`.\n\n", dir.display());
+    let mut md = format!(
+        "# Consistency-IL reproduction report\n\nResults read from `{}`.\n\n",
+        dir.display()
+    );
     md.push_str(
         "Cells: mean over runs, 95% percentile-bootstrap confidence interval over runs \
          (2,000 resamples, fixed seed) and n = number of runs. Success = robot-only evaluation success \
@@ -336,7 +419,11 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
     );
     md.push_str(&coverage_markdown(&exps));
     for e in &exps {
-        let profiles: BTreeSet<String> = e.runs.iter().map(|r| format!("{:?}", r.config.profile)).collect();
+        let profiles: BTreeSet<String> = e
+            .runs
+            .iter()
+            .map(|r| format!("{:?}", r.config.profile))
+            .collect();
         if profiles.len() > 1 {
             summary.warnings.push(format!(
                 "{}: results of several profiles are mixed ({}); use one output folder per profile",
@@ -345,9 +432,13 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
             ));
         }
         for p in &e.coverage.unreadable {
-            summary.warnings.push(format!("{}: unreadable result {}", e.name, p.display()));
+            summary
+                .warnings
+                .push(format!("{}: unreadable result {}", e.name, p.display()));
         }
-        summary.experiments.push((e.name.clone(), e.kind, e.coverage.clone()));
+        summary
+            .experiments
+            .push((e.name.clone(), e.kind, e.coverage.clone()));
     }
 
     let tables_dir = out.join("tables");
@@ -372,7 +463,9 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
         md.push('\n');
     }
 
-    let inputs = hypotheses::Inputs { experiments: exps.iter().map(|e| (e.kind, e.runs.as_slice())).collect() };
+    let inputs = hypotheses::Inputs {
+        experiments: exps.iter().map(|e| (e.kind, e.runs.as_slice())).collect(),
+    };
     let verdicts = hypotheses::all(&inputs);
     md.push_str(
         "## Hypotheses\n\nEach hypothesis is reduced to differences of mean success it predicts to be positive \
@@ -402,7 +495,12 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
         }
     }
     if let Err(source) = fs::create_dir_all(&fig_dir) {
-        return Err(RunnerError::Io { action: "creating", path: fig_dir, source }.into());
+        return Err(RunnerError::Io {
+            action: "creating",
+            path: fig_dir,
+            source,
+        }
+        .into());
     }
     for e in &exps {
         for f in experiment_figures(e) {
@@ -414,7 +512,9 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
                         summary.files.push(p);
                     }
                 }
-                Err(message) => summary.warnings.push(format!("figure {}: {message}", f.stem)),
+                Err(message) => summary
+                    .warnings
+                    .push(format!("figure {}: {message}", f.stem)),
             }
         }
     }

@@ -55,7 +55,12 @@ fn mean(values: &[f64]) -> f64 {
 /// Bootstraps a statistic of several independent groups: each resample draws every group with
 /// replacement (same size), takes each group's mean and applies `stat` to the vector of means.
 /// Non-finite values are dropped first. `None` if any group is empty after that.
-pub fn bootstrap(groups: &[&[f64]], stat: impl Fn(&[f64]) -> f64, resamples: usize, seed: u64) -> Option<Summary> {
+pub fn bootstrap(
+    groups: &[&[f64]],
+    stat: impl Fn(&[f64]) -> f64,
+    resamples: usize,
+    seed: u64,
+) -> Option<Summary> {
     let clean: Vec<Vec<f64>> = groups
         .iter()
         .map(|g| g.iter().copied().filter(|v| v.is_finite()).collect())
@@ -82,7 +87,12 @@ pub fn bootstrap(groups: &[&[f64]], stat: impl Fn(&[f64]) -> f64, resamples: usi
     let alpha = (1.0 - LEVEL) / 2.0;
     let lo = quantile(&stats, alpha)?;
     let hi = quantile(&stats, 1.0 - alpha)?;
-    Some(Summary { n: clean.iter().map(Vec::len).sum(), mean: estimate, lo, hi })
+    Some(Summary {
+        n: clean.iter().map(Vec::len).sum(),
+        mean: estimate,
+        lo,
+        hi,
+    })
 }
 
 /// Mean of `values` with its 95% bootstrap interval. `None` if there is no finite value.

@@ -50,7 +50,14 @@ impl Metric {
 
 /// Formats a summary as `mean [lo, hi] (n=..)`.
 pub fn format_cell(s: &Summary, metric: Metric) -> String {
-    format!("{}{} [{}, {}] (n={})", metric.format(s.mean), metric.unit(), metric.format(s.lo), metric.format(s.hi), s.n)
+    format!(
+        "{}{} [{}, {}] (n={})",
+        metric.format(s.mean),
+        metric.unit(),
+        metric.format(s.lo),
+        metric.format(s.hi),
+        s.n
+    )
 }
 
 /// One column of a table.
@@ -195,7 +202,10 @@ impl NoiseKey {
         if sigma == 0.0 {
             return "none".to_string();
         }
-        match NoiseLevel::ALL.into_iter().find(|l| l.sigma() == sigma && p == 1.0) {
+        match NoiseLevel::ALL
+            .into_iter()
+            .find(|l| l.sigma() == sigma && p == 1.0)
+        {
             Some(level) => format!("{} (σ={})", level.name(), level.sigma()),
             None => format!("σ={sigma}, p={p}"),
         }
@@ -207,7 +217,10 @@ impl NoiseKey {
         if sigma == 0.0 {
             return "none".to_string();
         }
-        match NoiseLevel::ALL.into_iter().find(|l| l.sigma() == sigma && p == 1.0) {
+        match NoiseLevel::ALL
+            .into_iter()
+            .find(|l| l.sigma() == sigma && p == 1.0)
+        {
             Some(level) => level.name().to_string(),
             None => format!("σ={sigma},p={p}"),
         }
@@ -248,7 +261,11 @@ pub fn cell(
 }
 
 /// Values of `metric` over the runs matching `keep`.
-pub fn values(runs: &[RunResult], keep: impl Fn(&RunResult) -> bool, metric: impl Fn(&RunResult) -> f64) -> Vec<f64> {
+pub fn values(
+    runs: &[RunResult],
+    keep: impl Fn(&RunResult) -> bool,
+    metric: impl Fn(&RunResult) -> f64,
+) -> Vec<f64> {
     runs.iter().filter(|r| keep(r)).map(metric).collect()
 }
 
@@ -276,8 +293,16 @@ pub fn ablation(runs: &[RunResult]) -> Vec<Table> {
     let envs = distinct(runs, |r| r.config.env);
     let mut columns = Vec::new();
     for &e in &envs {
-        columns.push(col(format!("{} success", env_label(e)), format!("{}_success_pct", e.name()), Metric::Success));
-        columns.push(col(format!("{} return", env_label(e)), format!("{}_return", e.name()), Metric::Return));
+        columns.push(col(
+            format!("{} success", env_label(e)),
+            format!("{}_success_pct", e.name()),
+            Metric::Success,
+        ));
+        columns.push(col(
+            format!("{} return", env_label(e)),
+            format!("{}_return", e.name()),
+            Metric::Return,
+        ));
     }
     let cells = methods
         .iter()
@@ -292,10 +317,14 @@ pub fn ablation(runs: &[RunResult]) -> Vec<Table> {
         .collect();
     vec![Table {
         id: "table2_ablation".into(),
-        title: "Table 2: ablation (success = robot-only evaluation success rate after training)".into(),
+        title: "Table 2: ablation (success = robot-only evaluation success rate after training)"
+            .into(),
         notes: vec![],
         row_header: "Method".into(),
-        rows: methods.iter().map(|&m| method_label(m).to_string()).collect(),
+        rows: methods
+            .iter()
+            .map(|&m| method_label(m).to_string())
+            .collect(),
         columns,
         cells,
     }]
@@ -310,7 +339,14 @@ fn online_methods(runs: &[RunResult]) -> Vec<Method> {
 }
 
 /// Rows keyed by feedback noise; columns success per online method, then return per method.
-fn by_feedback(runs: &[RunResult], env: EnvKind, id: String, title: String, note: &str, row_header: &str) -> Table {
+fn by_feedback(
+    runs: &[RunResult],
+    env: EnvKind,
+    id: String,
+    title: String,
+    note: &str,
+    row_header: &str,
+) -> Table {
     let methods = online_methods(runs);
     let env_runs: Vec<RunResult> = runs
         .iter()
@@ -327,7 +363,11 @@ fn by_feedback(runs: &[RunResult], env: EnvKind, id: String, title: String, note
         ));
     }
     for &m in &methods {
-        columns.push(col(format!("{} return", method_label(m)), format!("{}_return", snake(m.name())), Metric::Return));
+        columns.push(col(
+            format!("{} return", method_label(m)),
+            format!("{}_return", snake(m.name())),
+            Metric::Return,
+        ));
     }
     let cells = levels
         .iter()
@@ -345,7 +385,11 @@ fn by_feedback(runs: &[RunResult], env: EnvKind, id: String, title: String, note
             row
         })
         .collect();
-    let notes = if note.is_empty() { vec![] } else { vec![note.to_string()] };
+    let notes = if note.is_empty() {
+        vec![]
+    } else {
+        vec![note.to_string()]
+    };
     Table {
         id,
         title,
@@ -402,7 +446,10 @@ pub fn noise_grid(runs: &[RunResult]) -> Vec<Table> {
                         .map(|&f| {
                             cell(
                                 &sub,
-                                |r| NoiseKey(r.config.demo_noise) == d && NoiseKey(r.config.feedback_noise) == f,
+                                |r| {
+                                    NoiseKey(r.config.demo_noise) == d
+                                        && NoiseKey(r.config.feedback_noise) == f
+                                },
                                 success,
                             )
                         })
@@ -437,7 +484,10 @@ pub fn frequency(runs: &[RunResult]) -> Vec<Table> {
                 runs,
                 e,
                 format!("table4_frequency_{}", e.name()),
-                format!("Table 4 ({}): feedback-noise probability sweep", env_label(e)),
+                format!(
+                    "Table 4 ({}): feedback-noise probability sweep",
+                    env_label(e)
+                ),
                 "",
                 "Feedback noise",
             )
@@ -454,14 +504,23 @@ pub fn demo_count(runs: &[RunResult]) -> Vec<Table> {
         let sub: Vec<RunResult> = runs.iter().filter(|r| r.config.env == e).cloned().collect();
         let methods = distinct(&sub, |r| r.config.method);
         let counts = distinct(&sub, |r| r.config.demos);
-        for (what, metric, f) in
-            [("success", Metric::Success, success as fn(&RunResult) -> f64), ("return", Metric::Return, ret)]
-        {
-            let suffix = if metric == Metric::Success { "_pct" } else { "" };
+        for (what, metric, f) in [
+            ("success", Metric::Success, success as fn(&RunResult) -> f64),
+            ("return", Metric::Return, ret),
+        ] {
+            let suffix = if metric == Metric::Success {
+                "_pct"
+            } else {
+                ""
+            };
             let columns = counts
                 .iter()
                 .map(|&d| {
-                    let name = if d == 1 { "1 demo".to_string() } else { format!("{d} demos") };
+                    let name = if d == 1 {
+                        "1 demo".to_string()
+                    } else {
+                        format!("{d} demos")
+                    };
                     col(name, format!("demos_{d}_{what}{suffix}"), metric)
                 })
                 .collect();
@@ -476,10 +535,16 @@ pub fn demo_count(runs: &[RunResult]) -> Vec<Table> {
                 .collect();
             tables.push(Table {
                 id: format!("table5_demo_count_{}_{}", e.name(), what),
-                title: format!("Table 5 ({}): {what} by number of bootstrap demonstrations", env_label(e)),
+                title: format!(
+                    "Table 5 ({}): {what} by number of bootstrap demonstrations",
+                    env_label(e)
+                ),
                 notes: vec![],
                 row_header: "Method".into(),
-                rows: methods.iter().map(|&m| method_label(m).to_string()).collect(),
+                rows: methods
+                    .iter()
+                    .map(|&m| method_label(m).to_string())
+                    .collect(),
                 columns,
                 cells,
             });
@@ -493,16 +558,36 @@ pub fn demo_count(runs: &[RunResult]) -> Vec<Table> {
 pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
     type Getter = fn(&RunResult) -> f64;
     let metrics: [(&str, &str, Metric, Getter); 10] = [
-        ("Label error", "label_error", Metric::Error, |r| r.labels.label_error_mean),
-        ("Noisy labels", "noisy_labels", Metric::Count, |r| r.labels.noisy_labels as f64),
-        ("Noisy admitted", "noisy_admitted", Metric::Count, |r| r.labels.noisy_admitted as f64),
-        ("Noisy corrected", "noisy_corrected", Metric::Count, |r| r.labels.noisy_corrected as f64),
-        ("Noisy discarded", "noisy_discarded", Metric::Count, |r| r.labels.noisy_discarded as f64),
-        ("Blocks kept", "blocks_kept", Metric::Count, |r| r.filter.kept as f64),
-        ("Blocks corrected", "blocks_corrected", Metric::Count, |r| r.filter.corrected as f64),
-        ("Blocks requeried", "blocks_requeried", Metric::Count, |r| r.filter.requeried as f64),
-        ("Blocks discarded", "blocks_discarded", Metric::Count, |r| r.filter.discarded as f64),
-        ("Expert steps", "expert_steps", Metric::Count, |r| r.expert_steps as f64),
+        ("Label error", "label_error", Metric::Error, |r| {
+            r.labels.label_error_mean
+        }),
+        ("Noisy labels", "noisy_labels", Metric::Count, |r| {
+            r.labels.noisy_labels as f64
+        }),
+        ("Noisy admitted", "noisy_admitted", Metric::Count, |r| {
+            r.labels.noisy_admitted as f64
+        }),
+        ("Noisy corrected", "noisy_corrected", Metric::Count, |r| {
+            r.labels.noisy_corrected as f64
+        }),
+        ("Noisy discarded", "noisy_discarded", Metric::Count, |r| {
+            r.labels.noisy_discarded as f64
+        }),
+        ("Blocks kept", "blocks_kept", Metric::Count, |r| {
+            r.filter.kept as f64
+        }),
+        ("Blocks corrected", "blocks_corrected", Metric::Count, |r| {
+            r.filter.corrected as f64
+        }),
+        ("Blocks requeried", "blocks_requeried", Metric::Count, |r| {
+            r.filter.requeried as f64
+        }),
+        ("Blocks discarded", "blocks_discarded", Metric::Count, |r| {
+            r.filter.discarded as f64
+        }),
+        ("Expert steps", "expert_steps", Metric::Count, |r| {
+            r.expert_steps as f64
+        }),
     ];
     let pairs = distinct(runs, |r| (r.config.env, r.config.method));
     let cells = pairs
