@@ -201,7 +201,7 @@ fn fake_run(config: &RunConfig) -> Result<RunResult, String> {
     };
     note("start")?;
     std::thread::sleep(std::time::Duration::from_millis(sleep_ms));
-    let mut r = synthetic_result(config);
+    let mut r = synthetic_result(config).map_err(|e| e.to_string())?;
     r.wall_seconds = sleep_ms as f64 / 1000.0;
     note("end")?;
     Ok(r)

@@ -24,11 +24,11 @@ fn failures_are_reported_and_retried() {
             Method::Bc => Err("bc broke".into()),
             Method::Thrifty => panic!("thrifty panicked"),
             Method::SimilarityOnly => {
-                let mut r = synthetic_result(c);
+                let mut r = synthetic_result(c).unwrap();
                 r.config.seed += 1;
                 Ok(r)
             }
-            _ => Ok(synthetic_result(c)),
+            _ => synthetic_result(c).map_err(|e| e.to_string()),
         }
     };
     let s = run_jobs(&jobs, 2, Shard::ALL, &flaky, &Silent).unwrap();
@@ -47,7 +47,7 @@ fn failures_are_reported_and_retried() {
     let retried = Mutex::new(Vec::new());
     let good = |c: &RunConfig| -> Result<RunResult, String> {
         retried.lock().unwrap().push(c.method);
-        Ok(synthetic_result(c))
+        synthetic_result(c).map_err(|e| e.to_string())
     };
     let s = run_jobs(&jobs, 2, Shard::ALL, &good, &Silent).unwrap();
     assert_eq!(

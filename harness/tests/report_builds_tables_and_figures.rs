@@ -24,7 +24,9 @@ fn grid(dir: &Path) {
             runs: runs.iter().map(config_hash).collect(),
         };
         write_manifest(dir, &manifest).unwrap();
-        let runner = |c: &RunConfig| -> Result<RunResult, String> { Ok(synthetic_result(c)) };
+        let runner = |c: &RunConfig| -> Result<RunResult, String> {
+            synthetic_result(c).map_err(|e| e.to_string())
+        };
         let s = run_jobs(
             &plan_jobs(dir, plan.name(), &runs),
             2,
@@ -80,7 +82,7 @@ fn report_writes_tables_figures_and_verdicts() {
     let vals: Vec<f64> = plan
         .iter()
         .filter(|c| c.method == Method::Bc && c.env == EnvKind::Panda)
-        .map(|c| 100.0 * synthetic_result(c).success_rate)
+        .map(|c| 100.0 * synthetic_result(c).unwrap().success_rate)
         .collect();
     let expected = vals.iter().sum::<f64>() / vals.len() as f64;
     let got: f64 = bc[m].parse().unwrap();

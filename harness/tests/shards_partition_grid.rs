@@ -44,7 +44,7 @@ fn shards_are_disjoint_and_cover_the_plan() {
             let executed = Mutex::new(Vec::new());
             let runner = |c: &RunConfig| -> Result<RunResult, String> {
                 executed.lock().unwrap().push(config_hash(c));
-                Ok(synthetic_result(c))
+                synthetic_result(c).map_err(|e| e.to_string())
             };
             let summary = run_jobs(&jobs, 3, Shard::new(i, n).unwrap(), &runner, &Silent).unwrap();
             let executed = executed.into_inner().unwrap();

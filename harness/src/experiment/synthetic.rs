@@ -22,8 +22,13 @@ fn seed_of(config: &RunConfig) -> u64 {
     u64::from_str_radix(&config_hash(config), 16).unwrap_or(0)
 }
 
+/// The synthetic result could not be assembled (only if [`RunResult`] gained a required field).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("building the synthetic result: {0}")]
+pub struct SyntheticError(pub String);
+
 /// The synthetic result of `config` (deterministic; `wall_seconds` is 0).
-pub fn synthetic_result(config: &RunConfig) -> RunResult {
+pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError> {
     let mut rng = StdRng::seed_from_u64(seed_of(config));
     let demo = f64::from(config.demo_noise.sigma) * f64::from(config.demo_noise.p);
     let fb = f64::from(config.feedback_noise.sigma) * f64::from(config.feedback_noise.p);
@@ -123,7 +128,7 @@ pub fn synthetic_result(config: &RunConfig) -> RunResult {
         noisy_discarded,
         buffer_size: buffer,
     };
-    let iterations = (0..3)
+    let iterations: Vec<IterationRecord> = (0..3)
         .map(|i| IterationRecord {
             iteration: i,
             episodes: if i == 0 { 0 } else { 5 },
@@ -136,16 +141,19 @@ pub fn synthetic_result(config: &RunConfig) -> RunResult {
             eval_mean_return: mean_return,
         })
         .collect();
-    RunResult {
-        config: config.clone(),
-        success_rate,
-        mean_return,
-        expert_steps,
-        robot_steps,
-        switches,
-        filter,
-        labels,
-        iterations,
-        wall_seconds: 0.0,
-    }
+    // Built through JSON so that result fields added later (all optional) default instead of
+    // breaking this fixture.
+    let value = serde_json::json!({
+        "config": config,
+        "success_rate": success_rate,
+        "mean_return": mean_return,
+        "expert_steps": expert_steps,
+        "robot_steps": robot_steps,
+        "switches": switches,
+        "filter": filter,
+        "labels": labels,
+        "iterations": iterations,
+        "wall_seconds": 0.0,
+    });
+    serde_json::from_value(value).map_err(|e| SyntheticError(e.to_string()))
 }
