@@ -166,8 +166,12 @@ pub fn load_experiment(dir: &Path) -> Result<Option<LoadedExperiment>, ReportErr
     }))
 }
 
-/// Loads every experiment folder under `dir`, in name order.
+/// Loads every experiment folder under `dir`, in paper order (then by name). If `dir` itself is an experiment
+/// folder (it holds a `plan.json`), only that one.
 pub fn load(dir: &Path) -> Result<Vec<LoadedExperiment>, ReportError> {
+    if dir.join("plan.json").is_file() {
+        return Ok(load_experiment(dir)?.into_iter().collect());
+    }
     let mut out = Vec::new();
     for path in read_dir_sorted(dir)? {
         if path.is_dir() {
@@ -176,6 +180,7 @@ pub fn load(dir: &Path) -> Result<Vec<LoadedExperiment>, ReportError> {
             }
         }
     }
+    out.sort_by(|a, b| (a.kind, &a.name).cmp(&(b.kind, &b.name)));
     Ok(out)
 }
 
