@@ -188,3 +188,56 @@ fn report_writes_tables_figures_and_verdicts() {
     assert!(!c.is_complete());
     let _ = fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn without_a_font_figures_are_still_written_and_the_report_says_so() {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("nofont-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    let bin = env!("CARGO_BIN_EXE_consistency-il");
+    let run = std::process::Command::new(bin)
+        .args([
+            "reproduce",
+            "demo-count",
+            "--seeds",
+            "1",
+            "--profile",
+            "quick",
+            "--out",
+        ])
+        .arg(&dir)
+        .env("CONSISTENCY_IL_FAKE_RUNS", "1")
+        .env("CONSISTENCY_IL_FAKE_SLEEP_MS", "0")
+        .output()
+        .unwrap();
+    assert!(run.status.success());
+    let rep = std::process::Command::new(bin)
+        .arg("report")
+        .arg(&dir)
+        .env("CONSISTENCY_IL_FONT", "none")
+        .output()
+        .unwrap();
+    assert!(
+        rep.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rep.stderr)
+    );
+    assert!(String::from_utf8_lossy(&rep.stderr).contains("no TrueType font found"));
+    for ext in ["svg", "png"] {
+        let p = dir.join(format!("report/figures/figure4_demo_count.{ext}"));
+        assert!(
+            fs::metadata(&p).map(|m| m.len() > 500).unwrap_or(false),
+            "{}",
+            p.display()
+        );
+    }
+    let svg = fs::read_to_string(dir.join("report/figures/figure4_demo_count.svg")).unwrap();
+    assert!(!svg.contains("<text"), "no text without a font");
+    assert!(
+        svg.contains("<polyline") || svg.contains("<path") || svg.contains("<line"),
+        "the data is drawn"
+    );
+    assert!(fs::read_to_string(dir.join("report/report.md"))
+        .unwrap()
+        .contains("no TrueType font found"));
+    let _ = fs::remove_dir_all(&dir);
+}
