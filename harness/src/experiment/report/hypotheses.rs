@@ -391,7 +391,7 @@ pub fn h4(inputs: &Inputs<'_>) -> Verdict {
             }
             for &d in &counts {
                 c.extend(diff_of(
-                    format!("{}, {d} demos: full − ThriftyDAgger", env_label(e)),
+                    format!("{}, {d} demo{}: full − ThriftyDAgger", env_label(e), if d == 1 { "" } else { "s" }),
                     &v(Method::Full, d),
                     &v(Method::Thrifty, d),
                 ));
