@@ -318,3 +318,28 @@ fn mismatched_action_dimensions_are_an_error() {
         Err(Error::ZeroNorm)
     ));
 }
+
+#[test]
+fn the_generators_reach_every_outcome() {
+    use proptest::strategy::ValueTree;
+    use proptest::test_runner::TestRunner;
+    // The property tests above are only as good as the cases they see: check that the set-up of
+    // `correct_changes_only_flagged_steps_and_lands_within_tau_a` produces all four outcomes.
+    let mut runner = TestRunner::deterministic();
+    let strategy = (
+        config(),
+        (1usize..10).prop_flat_map(|l| segment(l, 2, 2)),
+        (1usize..10).prop_flat_map(|l| segment(l, 2, 2)),
+        embedding(D),
+    );
+    let mut seen = std::collections::BTreeMap::new();
+    for _ in 0..3000 {
+        let (cfg, reference, cand, z) = strategy.new_tree(&mut runner).unwrap().current();
+        let mut m = CosineMemory::new(D).unwrap();
+        m.insert(reference, &z).unwrap();
+        let cfg = ConsistencyConfig { tau_frac: 1.0, tau_sim: 0.5, ..cfg };
+        *seen.entry(decide(cfg, &cand, &z, &m).kind()).or_insert(0) += 1;
+    }
+    assert_eq!(seen.len(), 4, "outcomes seen: {seen:?}");
+    assert!(seen.values().all(|&n| n >= 30), "outcomes seen: {seen:?}");
+}

@@ -24,7 +24,7 @@ enum Command {
 
 #[derive(Debug, clap::Args)]
 struct FilterArgs {
-    /// TOML settings file (keys: rule, encoder, capacity, requery, [consistency] tau_sim, tau_a,
+    /// TOML settings file (keys: rule, encoder, capacity, requery, and under `[consistency]`: tau_sim, tau_a,
     /// tau_frac, k, rho, tau_r). Flags override it.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
