@@ -3,6 +3,8 @@
 //! Every environment implements [`Env`]; every expert implements [`Expert`]. Both are object-safe so
 //! the learning loop can hold a `Box<dyn Env>` chosen at run time by [`EnvKind`].
 
+pub mod panda;
+
 use std::fmt;
 use std::str::FromStr;
 
