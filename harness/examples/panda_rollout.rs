@@ -31,12 +31,24 @@ fn main() {
     f("FM", &mut cfg.finger_mass);
     f("FA", &mut cfg.finger_armature);
     f("AA", &mut cfg.arm_armature);
-    if let Some(n) = std::env::var("SUB").ok().and_then(|s| s.parse::<usize>().ok()) {
+    if let Some(n) = std::env::var("SUB")
+        .ok()
+        .and_then(|s| s.parse::<usize>().ok())
+    {
         cfg.substeps = n;
         cfg.dt = 0.04 / n as f32;
     }
-    if let Some(n) = std::env::var("IT").ok().and_then(|s| s.parse::<usize>().ok()) {
+    if let Some(n) = std::env::var("IT")
+        .ok()
+        .and_then(|s| s.parse::<usize>().ok())
+    {
         cfg.solver_iterations = n;
+    }
+    if let Some(n) = std::env::var("PGS")
+        .ok()
+        .and_then(|s| s.parse::<usize>().ok())
+    {
+        cfg.pgs_iterations = n;
     }
     let mut env = PandaPickAndPlace::with_config(cfg).expect("valid config");
     let expert = PandaExpert::default();
@@ -73,7 +85,11 @@ fn main() {
                     successes += 1;
                 }
                 if verbose {
-                    println!("ep {ep} end success {} steps {}", step.success, env.episode_steps());
+                    println!(
+                        "ep {ep} end success {} steps {}",
+                        step.success,
+                        env.episode_steps()
+                    );
                 }
                 break;
             }

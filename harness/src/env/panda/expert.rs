@@ -76,21 +76,53 @@ impl PandaExpert {
         };
         let xy = ((ee[0] - obj[0]).powi(2) + (ee[1] - obj[1]).powi(2)).sqrt();
         let above = ee[2] - obj[2];
-        let holding = dist(ee, obj) < self.hold_distance && width > self.hold_width.0 && width < self.hold_width.1;
+        let holding = dist(ee, obj) < self.hold_distance
+            && width > self.hold_width.0
+            && width < self.hold_width.1;
         let (mut a, phase) = if holding {
-            ([k * (goal[0] - obj[0]), k * (goal[1] - obj[1]), k * (goal[2] - obj[2]), -1.0], PandaPhase::Carry)
+            (
+                [
+                    k * (goal[0] - obj[0]),
+                    k * (goal[1] - obj[1]),
+                    k * (goal[2] - obj[2]),
+                    -1.0,
+                ],
+                PandaPhase::Carry,
+            )
         } else if xy > self.xy_tolerance {
             let target = [obj[0], obj[1], obj[2] + self.hover_height];
-            ([k * (target[0] - ee[0]), k * (target[1] - ee[1]), k * (target[2] - ee[2]), 1.0], PandaPhase::Approach)
+            (
+                [
+                    k * (target[0] - ee[0]),
+                    k * (target[1] - ee[1]),
+                    k * (target[2] - ee[2]),
+                    1.0,
+                ],
+                PandaPhase::Approach,
+            )
         } else if above > self.z_tolerance {
             if width > self.open_width {
-                ([k * (obj[0] - ee[0]), k * (obj[1] - ee[1]), k * (obj[2] - ee[2]), 1.0], PandaPhase::Descend)
+                (
+                    [
+                        k * (obj[0] - ee[0]),
+                        k * (obj[1] - ee[1]),
+                        k * (obj[2] - ee[2]),
+                        1.0,
+                    ],
+                    PandaPhase::Descend,
+                )
             } else {
                 // Over the cube with a closed gripper: open before going down.
-                ([k * (obj[0] - ee[0]), k * (obj[1] - ee[1]), 0.0, 1.0], PandaPhase::Descend)
+                (
+                    [k * (obj[0] - ee[0]), k * (obj[1] - ee[1]), 0.0, 1.0],
+                    PandaPhase::Descend,
+                )
             }
         } else {
-            ([k * (obj[0] - ee[0]), k * (obj[1] - ee[1]), 0.0, -1.0], PandaPhase::Grasp)
+            (
+                [k * (obj[0] - ee[0]), k * (obj[1] - ee[1]), 0.0, -1.0],
+                PandaPhase::Grasp,
+            )
         };
         for v in a.iter_mut() {
             *v = v.clamp(-1.0, 1.0);
@@ -102,7 +134,8 @@ impl PandaExpert {
 impl Expert for PandaExpert {
     /// The expert action; a zero action for an observation it cannot read.
     fn act(&self, obs: &[f32]) -> Vec<f32> {
-        self.decide(obs).map_or_else(|| vec![0.0; ACT_DIM], |(a, _)| a.to_vec())
+        self.decide(obs)
+            .map_or_else(|| vec![0.0; ACT_DIM], |(a, _)| a.to_vec())
     }
 
     fn phase(&self, obs: &[f32]) -> usize {

@@ -22,13 +22,41 @@ const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
 
 /// The Franka Panda's modified DH table (public Franka documentation), joints 1 to 7.
 pub const DH: [DhRow; ARM_DOF] = [
-    DhRow { a: 0.0, d: 0.333, alpha: 0.0 },
-    DhRow { a: 0.0, d: 0.0, alpha: -HALF_PI },
-    DhRow { a: 0.0, d: 0.316, alpha: HALF_PI },
-    DhRow { a: 0.0825, d: 0.0, alpha: HALF_PI },
-    DhRow { a: -0.0825, d: 0.384, alpha: -HALF_PI },
-    DhRow { a: 0.0, d: 0.0, alpha: HALF_PI },
-    DhRow { a: 0.088, d: 0.0, alpha: HALF_PI },
+    DhRow {
+        a: 0.0,
+        d: 0.333,
+        alpha: 0.0,
+    },
+    DhRow {
+        a: 0.0,
+        d: 0.0,
+        alpha: -HALF_PI,
+    },
+    DhRow {
+        a: 0.0,
+        d: 0.316,
+        alpha: HALF_PI,
+    },
+    DhRow {
+        a: 0.0825,
+        d: 0.0,
+        alpha: HALF_PI,
+    },
+    DhRow {
+        a: -0.0825,
+        d: 0.384,
+        alpha: -HALF_PI,
+    },
+    DhRow {
+        a: 0.0,
+        d: 0.0,
+        alpha: HALF_PI,
+    },
+    DhRow {
+        a: 0.088,
+        d: 0.0,
+        alpha: HALF_PI,
+    },
 ];
 
 /// Distance from joint 7's frame to the flange along its z axis (m).
@@ -39,7 +67,9 @@ pub const HAND_YAW: f64 = -std::f64::consts::FRAC_PI_4;
 pub const TCP_D: f64 = 0.1034;
 
 /// Lower joint limits (rad), joints 1 to 7.
-pub const Q_MIN: [f64; ARM_DOF] = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973];
+pub const Q_MIN: [f64; ARM_DOF] = [
+    -2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973,
+];
 /// Upper joint limits (rad), joints 1 to 7.
 pub const Q_MAX: [f64; ARM_DOF] = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973];
 /// panda-gym's neutral joint configuration (rad).
@@ -56,23 +86,35 @@ pub struct Frame {
 
 impl Frame {
     /// The identity transform.
-    pub const IDENTITY: Frame = Frame { r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], p: [0.0; 3] };
+    pub const IDENTITY: Frame = Frame {
+        r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        p: [0.0; 3],
+    };
 
     /// A pure translation.
     pub fn translation(p: [f64; 3]) -> Frame {
-        Frame { p, ..Frame::IDENTITY }
+        Frame {
+            p,
+            ..Frame::IDENTITY
+        }
     }
 
     /// A rotation by `angle` about the z axis.
     pub fn rot_z(angle: f64) -> Frame {
         let (s, c) = angle.sin_cos();
-        Frame { r: [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], p: [0.0; 3] }
+        Frame {
+            r: [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]],
+            p: [0.0; 3],
+        }
     }
 
     /// A rotation by `angle` about the x axis.
     pub fn rot_x(angle: f64) -> Frame {
         let (s, c) = angle.sin_cos();
-        Frame { r: [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]], p: [0.0; 3] }
+        Frame {
+            r: [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]],
+            p: [0.0; 3],
+        }
     }
 
     /// The transform of one modified-DH row at joint angle `theta`.
@@ -80,7 +122,11 @@ impl Frame {
         let (sa, ca) = row.alpha.sin_cos();
         let (st, ct) = theta.sin_cos();
         // RotX(alpha) · RotZ(theta)
-        let r = [[ct, -st, 0.0], [ca * st, ca * ct, -sa], [sa * st, sa * ct, ca]];
+        let r = [
+            [ct, -st, 0.0],
+            [ca * st, ca * ct, -sa],
+            [sa * st, sa * ct, ca],
+        ];
         // (a, 0, 0) + RotX(alpha) · (0, 0, d)
         let p = [row.a, -sa * row.d, ca * row.d];
         Frame { r, p }
@@ -114,7 +160,11 @@ impl Frame {
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -154,19 +204,29 @@ pub struct IkParams {
 
 impl Default for IkParams {
     fn default() -> Self {
-        IkParams { max_iters: 20, damping: 0.02, tolerance_sq: 1e-10, rotation_weight: 0.5, null_gain: 0.05 }
+        IkParams {
+            max_iters: 20,
+            damping: 0.02,
+            tolerance_sq: 1e-10,
+            rotation_weight: 0.5,
+            null_gain: 0.05,
+        }
     }
 }
 
 impl PandaKinematics {
     /// A Panda whose base frame sits at `base_position` (m) with the world's orientation.
     pub fn at(base_position: [f64; 3]) -> Self {
-        PandaKinematics { base: Frame::translation(base_position) }
+        PandaKinematics {
+            base: Frame::translation(base_position),
+        }
     }
 
     /// The flange-to-grasp-target transform.
     pub fn flange_to_tcp() -> Frame {
-        Frame::translation([0.0, 0.0, FLANGE_D]).mul(&Frame::rot_z(HAND_YAW)).mul(&Frame::translation([0.0, 0.0, TCP_D]))
+        Frame::translation([0.0, 0.0, FLANGE_D])
+            .mul(&Frame::rot_z(HAND_YAW))
+            .mul(&Frame::translation([0.0, 0.0, TCP_D]))
     }
 
     /// Forward kinematics of every link frame and of the grasp target.
@@ -216,7 +276,10 @@ impl PandaKinematics {
             // Orientation error 0.5 Σ_k r_k × r_k^target (small-angle axis-angle).
             let mut er = [0.0; 3];
             for k in 0..3 {
-                let c = cross(fk.tcp.axis(k), [target_rot[0][k], target_rot[1][k], target_rot[2][k]]);
+                let c = cross(
+                    fk.tcp.axis(k),
+                    [target_rot[0][k], target_rot[1][k], target_rot[2][k]],
+                );
                 for m in 0..3 {
                     er[m] += 0.5 * c[m];
                 }
@@ -318,7 +381,10 @@ mod tests {
         let kin = PandaKinematics::at([-0.6, 0.0, 0.0]);
         let fk = kin.forward(&Q_NEUTRAL);
         let p = fk.tcp.p;
-        assert!((p[0] - 0.038).abs() < 0.01 && p[1].abs() < 0.01 && (p[2] - 0.197).abs() < 0.01, "{p:?}");
+        assert!(
+            (p[0] - 0.038).abs() < 0.01 && p[1].abs() < 0.01 && (p[2] - 0.197).abs() < 0.01,
+            "{p:?}"
+        );
         // Pointing down.
         assert!(fk.tcp.axis(2)[2] < -0.99, "{:?}", fk.tcp.r);
     }
@@ -330,7 +396,10 @@ mod tests {
         let target = [0.1, -0.1, 0.05];
         let q = kin.inverse(&Q_NEUTRAL, target, &down, &IkParams::default());
         let p = kin.forward(&q).tcp.p;
-        let err: f64 = (0..3).map(|k| (p[k] - target[k]).powi(2)).sum::<f64>().sqrt();
+        let err: f64 = (0..3)
+            .map(|k| (p[k] - target[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
         assert!(err < 1e-3, "{p:?}");
     }
 }

@@ -92,6 +92,11 @@ pub mod obs_index {
 
 /// Physics and controller settings. The defaults are the tuned values every documented number
 /// was measured with.
+///
+/// panda-gym runs PyBullet at 1/500 s with 20 steps per environment step. The default here is two
+/// Rapier steps of 0.02 s, each solved with 4 TGS substeps (so 8 solver substeps of 5 ms, with
+/// collision detection every 20 ms). It tracks actions like 20 steps of 1/500 s
+/// (`examples/panda_probe.rs` prints the comparison) at about a tenth of the cost.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PandaConfig {
     /// Physics timestep (s). `dt * substeps` must equal [`STEP_SECONDS`].
@@ -100,7 +105,13 @@ pub struct PandaConfig {
     pub substeps: usize,
     /// Rapier solver iterations (internal TGS substeps) per physics step.
     pub solver_iterations: usize,
-    /// Arm joint motor stiffness (acceleration-based, 1/s^2).
+    /// Projected Gauss–Seidel sweeps per TGS substep (Rapier's `num_internal_pgs_iterations`).
+    /// Two sweeps let the motor chain hold a 1 kg load without creeping.
+    pub pgs_iterations: usize,
+    /// Arm joint motor stiffness (acceleration-based, 1/s^2). With a damping this large the
+    /// motor is a near-rigid first-order servo, like PyBullet's position control: the joint
+    /// velocity is driven to about `stiffness / damping` (1/s) times the position error,
+    /// within the torque limits.
     pub arm_stiffness: f32,
     /// Arm joint motor damping (acceleration-based, 1/s).
     pub arm_damping: f32,
@@ -127,11 +138,12 @@ pub struct PandaConfig {
 impl Default for PandaConfig {
     fn default() -> Self {
         PandaConfig {
-            dt: 0.01,
-            substeps: 4,
+            dt: 0.02,
+            substeps: 2,
             solver_iterations: 4,
-            arm_stiffness: 3000.0,
-            arm_damping: 110.0,
+            pgs_iterations: 2,
+            arm_stiffness: 300_000.0,
+            arm_damping: 10_000.0,
             arm_armature: 0.1,
             arm_joint_damping: 0.5,
             finger_stiffness: 20_000.0,
@@ -175,6 +187,9 @@ impl PandaConfig {
         if self.solver_iterations == 0 {
             return bad("solver_iterations", "must be at least 1");
         }
+        if self.pgs_iterations == 0 {
+            return bad("pgs_iterations", "must be at least 1");
+        }
         let gains = [
             ("arm_stiffness", self.arm_stiffness),
             ("arm_damping", self.arm_damping),
@@ -200,8 +215,14 @@ impl PandaConfig {
         if ik.max_iters == 0 || !(ik.damping.is_finite() && ik.damping > 0.0) {
             return bad("ik", "needs max_iters >= 1 and a positive damping");
         }
-        if !(ik.tolerance_sq.is_finite() && ik.rotation_weight.is_finite() && ik.null_gain.is_finite()) {
-            return bad("ik", "tolerance, rotation weight and null gain must be finite");
+        if !(ik.tolerance_sq.is_finite()
+            && ik.rotation_weight.is_finite()
+            && ik.null_gain.is_finite())
+        {
+            return bad(
+                "ik",
+                "tolerance, rotation weight and null gain must be finite",
+            );
         }
         Ok(())
     }
@@ -273,7 +294,10 @@ impl PandaPickAndPlace {
     /// sampling them (for tests and demonstrations). Returns the first observation.
     pub fn reset_with_layout(&mut self, cube_xy: [f32; 2], goal: [f32; 3]) -> Vec<f32> {
         let sane = |v: f32| if v.is_finite() { v } else { 0.0 };
-        let cube_xy = [sane(cube_xy[0]).clamp(-0.8, 0.2), sane(cube_xy[1]).clamp(-0.3, 0.3)];
+        let cube_xy = [
+            sane(cube_xy[0]).clamp(-0.8, 0.2),
+            sane(cube_xy[1]).clamp(-0.3, 0.3),
+        ];
         self.goal = goal.map(sane);
         self.scene = Some(scene::build(&self.cfg, &Q_NEUTRAL, cube_xy));
         self.steps = 0;
@@ -330,7 +354,10 @@ impl PandaPickAndPlace {
 }
 
 fn read_joints(scene: &Scene) -> JointState {
-    let mut js = JointState { q: [0.0; 9], qd: [0.0; 9] };
+    let mut js = JointState {
+        q: [0.0; 9],
+        qd: [0.0; 9],
+    };
     if let Some(mb) = scene.world.multibody_joints.get_multibody(scene.arm) {
         let vel = mb.generalized_velocity();
         for (k, &id) in scene.link_ids.iter().enumerate() {
@@ -381,7 +408,10 @@ impl Env for PandaPickAndPlace {
             goal[2] = 0.0;
         }
         goal[2] += scene::CUBE_HALF;
-        let cube = [rng.random_range(-SPAWN_RANGE..SPAWN_RANGE), rng.random_range(-SPAWN_RANGE..SPAWN_RANGE)];
+        let cube = [
+            rng.random_range(-SPAWN_RANGE..SPAWN_RANGE),
+            rng.random_range(-SPAWN_RANGE..SPAWN_RANGE),
+        ];
         self.reset_with_layout(cube, goal)
     }
 
@@ -406,7 +436,8 @@ impl Env for PandaPickAndPlace {
         target[2] = target[2].max(0.0);
         let q_target = self.kin.inverse(&q, target, &DOWN, &self.cfg.ik);
         let width = (js.q[7] + js.q[8]) as f32;
-        let finger_target = ((width + FINGER_ACTION_SCALE * a[3]) / 2.0).clamp(0.0, scene::FINGER_MAX);
+        let finger_target =
+            ((width + FINGER_ACTION_SCALE * a[3]) / 2.0).clamp(0.0, scene::FINGER_MAX);
 
         if let Some(mb) = scene.world.multibody_joints.get_multibody_mut(scene.arm) {
             for (k, &id) in scene.link_ids.iter().enumerate() {
@@ -436,11 +467,22 @@ impl Env for PandaPickAndPlace {
         let obs = self.observation();
         self.steps += 1;
         let achieved = &obs[obs_index::ACHIEVED..obs_index::ACHIEVED + 3];
-        let d = achieved.iter().zip(self.goal.iter()).map(|(a, g)| (a - g) * (a - g)).sum::<f32>().sqrt();
+        let d = achieved
+            .iter()
+            .zip(self.goal.iter())
+            .map(|(a, g)| (a - g) * (a - g))
+            .sum::<f32>()
+            .sqrt();
         let success = d < SUCCESS_DISTANCE;
         let terminated = success;
         let truncated = self.steps >= MAX_EPISODE_STEPS;
         self.done = terminated || truncated;
-        Ok(Step { obs, reward: if success { 0.0 } else { -1.0 }, terminated, truncated, success })
+        Ok(Step {
+            obs,
+            reward: if success { 0.0 } else { -1.0 },
+            terminated,
+            truncated,
+            success,
+        })
     }
 }

@@ -30,7 +30,10 @@ const HAND_MASS: f32 = 0.73;
 const LINK_CAPSULES: [&[([f32; 3], [f32; 3], f32)]; 7] = [
     &[([0.0, 0.0, -0.19], [0.0, 0.0, 0.0], 0.06)],
     &[([0.0, 0.0, 0.0], [0.0, -0.19, 0.0], 0.06)],
-    &[([0.0, 0.0, -0.12], [0.0, 0.0, 0.0], 0.06), ([0.0, 0.0, 0.0], [0.0825, 0.0, 0.0], 0.055)],
+    &[
+        ([0.0, 0.0, -0.12], [0.0, 0.0, 0.0], 0.06),
+        ([0.0, 0.0, 0.0], [0.0825, 0.0, 0.0], 0.055),
+    ],
     &[([0.0, 0.0, 0.0], [-0.0825, 0.12, 0.0], 0.055)],
     &[([0.0, 0.0, -0.26], [0.0, 0.0, 0.0], 0.05)],
     &[([0.0, 0.0, 0.0], [0.088, 0.0, 0.0], 0.05)],
@@ -55,7 +58,8 @@ fn v(a: [f32; 3]) -> Vector {
 
 fn combine(c: ColliderBuilder, friction: f32) -> ColliderBuilder {
     // PyBullet multiplies the two friction coefficients of a contact pair.
-    c.friction(friction).friction_combine_rule(CoefficientCombineRule::Multiply)
+    c.friction(friction)
+        .friction_combine_rule(CoefficientCombineRule::Multiply)
 }
 
 /// Rotation mapping the joint-local x axis (Rapier's motor axis) onto the DH z axis.
@@ -70,19 +74,35 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
     let ip = &mut world.integration_parameters;
     ip.dt = cfg.dt;
     ip.num_solver_iterations = cfg.solver_iterations;
+    ip.num_internal_pgs_iterations = cfg.pgs_iterations;
     ip.normalized_allowed_linear_error = 0.001;
     ip.normalized_prediction_distance = 0.01;
     ip.contact_softness = SpringCoefficients::new(cfg.contact_frequency, cfg.contact_damping_ratio);
 
     // Table: 1.1 x 0.7 x 0.4, top at z = 0, x in [-0.85, 0.25].
-    let table = world.bodies.insert(RigidBodyBuilder::fixed().translation(Vector::new(-0.3, 0.0, -0.2)));
-    world.colliders.insert_with_parent(combine(ColliderBuilder::cuboid(0.55, 0.35, 0.2), 0.5), table, &mut world.bodies);
+    let table = world
+        .bodies
+        .insert(RigidBodyBuilder::fixed().translation(Vector::new(-0.3, 0.0, -0.2)));
+    world.colliders.insert_with_parent(
+        combine(ColliderBuilder::cuboid(0.55, 0.35, 0.2), 0.5),
+        table,
+        &mut world.bodies,
+    );
 
     // Fixed base (the multibody's root link).
-    let base_pos = Vector::new(BASE_POSITION[0] as f32, BASE_POSITION[1] as f32, BASE_POSITION[2] as f32);
-    let base = world.bodies.insert(RigidBodyBuilder::fixed().translation(base_pos));
+    let base_pos = Vector::new(
+        BASE_POSITION[0] as f32,
+        BASE_POSITION[1] as f32,
+        BASE_POSITION[2] as f32,
+    );
+    let base = world
+        .bodies
+        .insert(RigidBodyBuilder::fixed().translation(base_pos));
     world.colliders.insert_with_parent(
-        combine(ColliderBuilder::capsule_z(0.04, 0.07).translation(Vector::new(0.0, 0.0, 0.07)), 0.5),
+        combine(
+            ColliderBuilder::capsule_z(0.04, 0.07).translation(Vector::new(0.0, 0.0, 0.07)),
+            0.5,
+        ),
         base,
         &mut world.bodies,
     );
@@ -90,7 +110,12 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
     let mut parent = base;
     let mut handles = Vec::with_capacity(9);
     for i in 0..7 {
-        let body = world.bodies.insert(RigidBodyBuilder::dynamic().translation(base_pos).can_sleep(false).gravity_scale(0.0));
+        let body = world.bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .translation(base_pos)
+                .can_sleep(false)
+                .gravity_scale(0.0),
+        );
         let caps = LINK_CAPSULES[i];
         let per = LINK_MASS[i] / caps.len() as f32;
         for &(a, b, r) in caps {
@@ -124,7 +149,13 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
             .build();
         joint
             .set_motor_model(JointAxis::AngX, MotorModel::AccelerationBased)
-            .set_motor(JointAxis::AngX, q_arm[i] as f32, 0.0, cfg.arm_stiffness, cfg.arm_damping)
+            .set_motor(
+                JointAxis::AngX,
+                q_arm[i] as f32,
+                0.0,
+                cfg.arm_stiffness,
+                cfg.arm_damping,
+            )
             .set_motor_max_force(JointAxis::AngX, ARM_MAX_TORQUE[i]);
         handles.push(
             world
@@ -138,7 +169,12 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
 
     // Fingers: prismatic along the hand's +y / -y, each 0 to 0.04 m.
     for side in [1.0f32, -1.0] {
-        let body = world.bodies.insert(RigidBodyBuilder::dynamic().translation(base_pos).can_sleep(false).gravity_scale(0.0));
+        let body = world.bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .translation(base_pos)
+                .can_sleep(false)
+                .gravity_scale(0.0),
+        );
         // Finger frame: x = opening direction, z = hand z (towards the fingertips).
         // The pad's inner face is at x = 0 (the joint coordinate is the face's offset).
         world.colliders.insert_with_parent(
@@ -160,7 +196,13 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
             .build();
         joint
             .set_motor_model(JointAxis::LinX, MotorModel::ForceBased)
-            .set_motor(JointAxis::LinX, 0.0, 0.0, cfg.finger_stiffness, cfg.finger_damping)
+            .set_motor(
+                JointAxis::LinX,
+                0.0,
+                0.0,
+                cfg.finger_stiffness,
+                cfg.finger_damping,
+            )
             .set_motor_max_force(JointAxis::LinX, FINGER_MAX_FORCE);
         handles.push(
             world
@@ -171,13 +213,24 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
     }
 
     // Put the arm in its initial configuration.
-    let arm = world.multibody_joints.rigid_body_link(base).expect("the base is the multibody root").multibody;
+    let arm = world
+        .multibody_joints
+        .rigid_body_link(base)
+        .expect("the base is the multibody root")
+        .multibody;
     let mut link_ids = [0usize; 9];
     for (k, h) in handles.iter().enumerate() {
-        link_ids[k] = world.multibody_joints.get(*h).map(|(_, id)| id).expect("joint was just inserted");
+        link_ids[k] = world
+            .multibody_joints
+            .get(*h)
+            .map(|(_, id)| id)
+            .expect("joint was just inserted");
     }
     {
-        let mb = world.multibody_joints.get_multibody_mut(arm).expect("multibody exists");
+        let mb = world
+            .multibody_joints
+            .get_multibody_mut(arm)
+            .expect("multibody exists");
         mb.set_self_contacts_enabled(false);
         // Collapse the fixed root to zero degrees of freedom before indexing the coordinates.
         mb.forward_kinematics(&world.bodies, true);
@@ -191,7 +244,11 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
         for (k, &id) in link_ids.iter().enumerate() {
             let link = mb.link(id).expect("link exists");
             let a = link.assembly_id();
-            mb.armature_mut()[a] = if k < 7 { cfg.arm_armature } else { cfg.finger_armature };
+            mb.armature_mut()[a] = if k < 7 {
+                cfg.arm_armature
+            } else {
+                cfg.finger_armature
+            };
             mb.damping_mut()[a] = if k < 7 { cfg.arm_joint_damping } else { 0.0 };
         }
         mb.forward_kinematics(&world.bodies, false);
@@ -200,18 +257,32 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
 
     // The cube: a free dynamic body, never attached.
     let cube = world.bodies.insert(
-        RigidBodyBuilder::dynamic().translation(Vector::new(cube_xy[0], cube_xy[1], CUBE_HALF)).can_sleep(false),
+        RigidBodyBuilder::dynamic()
+            .translation(Vector::new(cube_xy[0], cube_xy[1], CUBE_HALF))
+            .can_sleep(false),
     );
     world.colliders.insert_with_parent(
-        combine(ColliderBuilder::cuboid(CUBE_HALF, CUBE_HALF, CUBE_HALF), 0.5).mass(CUBE_MASS),
+        combine(
+            ColliderBuilder::cuboid(CUBE_HALF, CUBE_HALF, CUBE_HALF),
+            0.5,
+        )
+        .mass(CUBE_MASS),
         cube,
         &mut world.bodies,
     );
 
-    Scene { world, arm, link_ids, cube }
+    Scene {
+        world,
+        arm,
+        link_ids,
+        cube,
+    }
 }
 
 /// The hand frame in link 7's frame: the flange offset then -45 degrees about z.
 pub fn hand_pose() -> Pose {
-    Pose::from_parts(Vector::new(0.0, 0.0, FLANGE_D as f32), Rotation::from_rotation_z(HAND_YAW as f32))
+    Pose::from_parts(
+        Vector::new(0.0, 0.0, FLANGE_D as f32),
+        Rotation::from_rotation_z(HAND_YAW as f32),
+    )
 }
