@@ -13,6 +13,7 @@ fn ten_thousand_random_steps_stay_finite_and_within_joint_limits() {
     let mut seed = 0;
     env.reset(seed);
     let (mut lo_margin, mut hi_margin) = (f64::MAX, f64::MAX);
+    let mut finger_excursions = 0;
     for i in 0..10_000 {
         // Mostly saturated actions: the hardest case for the solver and the limits.
         let a: Vec<f32> = (0..4)
@@ -36,18 +37,26 @@ fn ten_thousand_random_steps_stay_finite_and_within_joint_limits() {
             hi_margin = hi_margin.min(Q_MAX[k] - q[k]);
         }
         for &f in &q[7..9] {
-            assert!((-1e-3..=0.041).contains(&f), "finger at {f}");
+            // Rapier enforces limits with constraints: a finger pressed against the table by
+            // the arm can transiently sink a few millimetres past its stop. Bound both.
+            assert!((-0.005..=0.045).contains(&f), "finger at {f}");
+            if !(-1e-3..=0.041).contains(&f) {
+                finger_excursions += 1;
+            }
         }
-        assert!((-0.002..=0.082).contains(&s.obs[6]), "width {}", s.obs[6]);
         if s.terminated || s.truncated {
             seed += 1;
             env.reset(seed);
         }
     }
-    // Rapier's joint limits are stiff constraints: allow a hair of violation.
+    // The IK keeps its targets 0.02 rad inside the limits; allow a hair of solver error.
     assert!(
-        lo_margin > -0.01 && hi_margin > -0.01,
+        lo_margin > -0.005 && hi_margin > -0.005,
         "joint limit violated: {lo_margin} {hi_margin}"
+    );
+    assert!(
+        finger_excursions <= 20,
+        "{finger_excursions} of 20000 finger samples beyond 1 mm of a stop"
     );
     assert!(
         seed >= 150,

@@ -4,6 +4,9 @@
 //! Everything here is plain `f64` code on fixed-size arrays: the IK system is 6 × 7, so a
 //! hand-written 6 × 6 Cholesky solve is both the simplest and the fastest option.
 
+// Index loops read like the matrix formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 /// Number of arm joints.
 pub const ARM_DOF: usize = 7;
 
@@ -200,6 +203,9 @@ pub struct IkParams {
     pub rotation_weight: f64,
     /// Gain of a null-space pull towards the neutral pose, per iteration (0 disables it).
     pub null_gain: f64,
+    /// Margin (rad) kept from each joint limit by the IK solution, so that the joint servos never
+    /// drive a joint into its limit stop.
+    pub limit_margin: f64,
 }
 
 impl Default for IkParams {
@@ -210,6 +216,7 @@ impl Default for IkParams {
             tolerance_sq: 1e-10,
             rotation_weight: 0.5,
             null_gain: 0.05,
+            limit_margin: 0.02,
         }
     }
 }
@@ -265,9 +272,12 @@ impl PandaKinematics {
         target_rot: &[[f64; 3]; 3],
         params: &IkParams,
     ) -> [f64; ARM_DOF] {
+        let m = params.limit_margin.max(0.0);
+        let lo: [f64; ARM_DOF] = std::array::from_fn(|i| Q_MIN[i] + m);
+        let hi: [f64; ARM_DOF] = std::array::from_fn(|i| (Q_MAX[i] - m).max(lo[i]));
         let mut q = *q0;
-        for (v, (&lo, &hi)) in q.iter_mut().zip(Q_MIN.iter().zip(Q_MAX.iter())) {
-            *v = v.clamp(lo, hi);
+        for i in 0..ARM_DOF {
+            q[i] = q[i].clamp(lo[i], hi[i]);
         }
         let w = params.rotation_weight;
         for _ in 0..params.max_iters {
@@ -312,7 +322,7 @@ impl PandaKinematics {
                 }
             }
             for i in 0..ARM_DOF {
-                q[i] = (q[i] + dq[i]).clamp(Q_MIN[i], Q_MAX[i]);
+                q[i] = (q[i] + dq[i]).clamp(lo[i], hi[i]);
             }
         }
         q

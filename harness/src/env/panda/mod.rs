@@ -94,9 +94,14 @@ pub mod obs_index {
 /// was measured with.
 ///
 /// panda-gym runs PyBullet at 1/500 s with 20 steps per environment step. The default here is two
-/// Rapier steps of 0.02 s, each solved with 4 TGS substeps (so 8 solver substeps of 5 ms, with
-/// collision detection every 20 ms). It tracks actions like 20 steps of 1/500 s
-/// (`examples/panda_probe.rs` prints the comparison) at about a tenth of the cost.
+/// Rapier steps of 0.02 s, each solved with 3 TGS substeps of 2 projected Gauss–Seidel sweeps (6
+/// solver substeps of 6.7 ms per environment step, collision detection every 20 ms). It tracks
+/// actions like 20 Rapier steps of 1/500 s (`SUB=20 IT=1 cargo run --release -p harness
+/// --example panda_probe` prints the comparison: end-effector travel per step within 1.5 mm,
+/// same gripper widths, same grasp) at about a fifth of the cost.
+///
+/// The arm links are gravity compensated (gravity scale 0), as the Franka controller does;
+/// the cube is not.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PandaConfig {
     /// Physics timestep (s). `dt * substeps` must equal [`STEP_SECONDS`].
@@ -140,7 +145,7 @@ impl Default for PandaConfig {
         PandaConfig {
             dt: 0.02,
             substeps: 2,
-            solver_iterations: 4,
+            solver_iterations: 3,
             pgs_iterations: 2,
             arm_stiffness: 300_000.0,
             arm_damping: 10_000.0,
