@@ -376,6 +376,39 @@ fn read_joints(scene: &Scene) -> JointState {
     js
 }
 
+/// Velocities below this (m/s or rad/s) are set to zero before each physics step.
+const TINY_VELOCITY: f32 = 1e-9;
+
+/// Zeroes vanishing joint and cube velocities. A resting arm's velocities otherwise decay into
+/// subnormal floats, which make Rapier's multibody mass-matrix update several times slower.
+fn flush_tiny_velocities(scene: &mut Scene) {
+    if let Some(mb) = scene.world.multibody_joints.get_multibody_mut(scene.arm) {
+        let mut vel = mb.generalized_velocity_mut();
+        for v in vel.iter_mut() {
+            if v.abs() < TINY_VELOCITY {
+                *v = 0.0;
+            }
+        }
+    }
+    if let Some(cube) = scene.world.bodies.get_mut(scene.cube) {
+        let flush = |v: Vector| {
+            Vector::new(
+                if v.x.abs() < TINY_VELOCITY { 0.0 } else { v.x },
+                if v.y.abs() < TINY_VELOCITY { 0.0 } else { v.y },
+                if v.z.abs() < TINY_VELOCITY { 0.0 } else { v.z },
+            )
+        };
+        let (lv, av) = (cube.linvel(), cube.angvel());
+        let (flv, fav) = (flush(lv), flush(av));
+        if flv != lv {
+            cube.set_linvel(flv, false);
+        }
+        if fav != av {
+            cube.set_angvel(fav, false);
+        }
+    }
+}
+
 /// Roll, pitch, yaw (x-y-z extrinsic, PyBullet's `getEulerFromQuaternion`) of a unit quaternion.
 fn quat_to_euler(x: f32, y: f32, z: f32, w: f32) -> [f32; 3] {
     let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
@@ -466,6 +499,7 @@ impl Env for PandaPickAndPlace {
             }
         }
         for _ in 0..self.cfg.substeps {
+            flush_tiny_velocities(scene);
             scene.world.step();
         }
 
