@@ -297,6 +297,9 @@ impl PandaPickAndPlace {
 
     /// Starts an episode with the cube centre at `(cube_xy, 0.02)` and the given goal, instead of
     /// sampling them (for tests and demonstrations). Returns the first observation.
+    ///
+    /// `cube_xy` is clamped onto the table (x in [-0.8, 0.2], y in [-0.3, 0.3]); non-finite
+    /// coordinates of either argument are replaced by 0.
     pub fn reset_with_layout(&mut self, cube_xy: [f32; 2], goal: [f32; 3]) -> Vec<f32> {
         let sane = |v: f32| if v.is_finite() { v } else { 0.0 };
         let cube_xy = [
