@@ -29,6 +29,28 @@
 //! Policies take the first 22 values ([`Env::policy_obs_dim`]). The reward is sparse: 0 when the
 //! cube is within 0.05 m of the goal, else -1. The episode terminates on success and is truncated
 //! after 50 steps.
+//!
+//! ```
+//! use harness::env::panda::{PandaExpert, PandaPickAndPlace};
+//! use harness::env::{Env, Expert};
+//!
+//! let mut env = PandaPickAndPlace::new();
+//! let expert = PandaExpert::default();
+//! let mut obs = env.reset(0);
+//! assert_eq!(obs.len(), 25);
+//! let mut steps = 0;
+//! loop {
+//!     let step = env.step(&expert.act(&obs))?;
+//!     steps += 1;
+//!     obs = step.obs;
+//!     if step.terminated || step.truncated {
+//!         assert!(step.success, "the expert solves seed 0");
+//!         break;
+//!     }
+//! }
+//! assert!(steps < 50);
+//! # Ok::<(), harness::env::EnvError>(())
+//! ```
 
 mod expert;
 pub mod kinematics;
