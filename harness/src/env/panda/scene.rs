@@ -88,6 +88,13 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
         table,
         &mut world.bodies,
     );
+    // The floor 0.4 m below the table top (panda-gym's plane), where a dropped cube comes to rest.
+    world.colliders.insert_with_parent(
+        combine(ColliderBuilder::cuboid(3.0, 3.0, 0.1), 0.5)
+            .translation(Vector::new(0.3, 0.0, -0.3)),
+        table,
+        &mut world.bodies,
+    );
 
     // Fixed base (the multibody's root link).
     let base_pos = Vector::new(
