@@ -201,7 +201,8 @@ pub struct IkParams {
     pub tolerance_sq: f64,
     /// Weight of the rotation error against the position error (m / rad).
     pub rotation_weight: f64,
-    /// Gain of a null-space pull towards the neutral pose, per iteration (0 disables it).
+    /// Gain of a null-space pull towards the neutral pose, applied in the first iteration of each
+    /// solve (0 disables it); the later iterations remove the task error it leaves.
     pub null_gain: f64,
     /// Margin (rad) kept from each joint limit by the IK solution, so that the joint servos never
     /// drive a joint into its limit stop.
@@ -215,7 +216,7 @@ impl Default for IkParams {
             damping: 0.02,
             tolerance_sq: 1e-10,
             rotation_weight: 0.5,
-            null_gain: 0.05,
+            null_gain: 0.5,
             limit_margin: 0.02,
         }
     }
@@ -280,7 +281,7 @@ impl PandaKinematics {
             q[i] = q[i].clamp(lo[i], hi[i]);
         }
         let w = params.rotation_weight;
-        for _ in 0..params.max_iters {
+        for iter in 0..params.max_iters {
             let fk = self.forward(&q);
             let ep = sub(target, fk.tcp.p);
             // Orientation error 0.5 Σ_k r_k × r_k^target (small-angle axis-angle).
@@ -296,7 +297,7 @@ impl PandaKinematics {
             }
             let e = [ep[0], ep[1], ep[2], w * er[0], w * er[1], w * er[2]];
             let err_sq: f64 = e.iter().map(|v| v * v).sum();
-            if err_sq < params.tolerance_sq {
+            if err_sq < params.tolerance_sq && iter > 0 {
                 break;
             }
             let mut jac = Self::jacobian(&fk);
@@ -306,7 +307,7 @@ impl PandaKinematics {
                 }
             }
             let mut dq = dls_step(&jac, &e, params.damping);
-            if params.null_gain > 0.0 {
+            if params.null_gain > 0.0 && iter == 0 {
                 let mut z = [0.0; ARM_DOF];
                 for i in 0..ARM_DOF {
                     z[i] = params.null_gain * (Q_NEUTRAL[i] - q[i]);
