@@ -550,3 +550,88 @@ impl Env for PandaPickAndPlace {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Rapier multibody and the analytic DH model agree on where link 7 is, so the reported
+    /// grasp target is where the simulated fingers are.
+    #[test]
+    fn multibody_matches_the_dh_model() {
+        let mut env = PandaPickAndPlace::new();
+        env.reset_with_layout([0.1, 0.1], [-0.3, 0.3, 0.3]);
+        let actions = [
+            [1.0, -0.5, 0.3, 1.0],
+            [-0.4, 1.0, -1.0, 0.0],
+            [0.2, 0.2, 1.0, -1.0],
+        ];
+        for a in actions.iter().cycle().take(12) {
+            env.step(a).expect("step");
+            let scene = env.scene.as_ref().expect("reset");
+            let js = read_joints(scene);
+            let q: [f64; ARM_DOF] = std::array::from_fn(|i| js.q[i]);
+            let fk = env.kin.forward(&q);
+            let link7 = scene
+                .world
+                .multibody_joints
+                .get_multibody(scene.arm)
+                .and_then(|mb| mb.link(scene.link_ids[6]));
+            let body = &scene.world.bodies[link7.expect("link 7").rigid_body_handle()];
+            let p = body.translation();
+            let want = fk.links[6].p;
+            let err = ((f64::from(p.x) - want[0]).powi(2)
+                + (f64::from(p.y) - want[1]).powi(2)
+                + (f64::from(p.z) - want[2]).powi(2))
+            .sqrt();
+            assert!(err < 1e-4, "link 7 at {p:?}, DH model says {want:?}");
+            // The z axis of link 7 matches too.
+            let z = body.rotation() * Vector::Z;
+            let wz = fk.links[6].axis(2);
+            let dot = f64::from(z.x) * wz[0] + f64::from(z.y) * wz[1] + f64::from(z.z) * wz[2];
+            assert!(dot > 0.9999, "link 7 z axis {z:?} vs {wz:?}");
+        }
+    }
+
+    #[test]
+    fn euler_angles_follow_pybullet() {
+        // 90 degrees about z: yaw = pi/2.
+        let h = std::f32::consts::FRAC_1_SQRT_2;
+        let e = quat_to_euler(0.0, 0.0, h, h);
+        assert!(
+            e[0].abs() < 1e-6
+                && e[1].abs() < 1e-6
+                && (e[2] - std::f32::consts::FRAC_PI_2).abs() < 1e-6
+        );
+        // 90 degrees about x: roll = pi/2.
+        let e = quat_to_euler(h, 0.0, 0.0, h);
+        assert!(
+            (e[0] - std::f32::consts::FRAC_PI_2).abs() < 1e-6
+                && e[1].abs() < 1e-6
+                && e[2].abs() < 1e-6
+        );
+    }
+
+    #[test]
+    fn invalid_configs_are_rejected() {
+        let bad_dt = PandaConfig {
+            dt: 0.03,
+            ..PandaConfig::default()
+        };
+        assert!(matches!(
+            PandaPickAndPlace::with_config(bad_dt),
+            Err(PandaConfigError::Invalid { field: "dt", .. })
+        ));
+        let nan = PandaConfig {
+            arm_stiffness: f32::NAN,
+            ..PandaConfig::default()
+        };
+        assert!(PandaPickAndPlace::with_config(nan).is_err());
+        let zero = PandaConfig {
+            solver_iterations: 0,
+            ..PandaConfig::default()
+        };
+        assert!(PandaPickAndPlace::with_config(zero).is_err());
+        assert!(PandaConfig::default().validate().is_ok());
+    }
+}
