@@ -6,6 +6,12 @@
 use std::fmt;
 use std::str::FromStr;
 
+pub mod evaluate;
+pub mod lander;
+
+pub use evaluate::{evaluate, EnvReport, EvaluateError, Policy, PolicyKind};
+pub use lander::{LanderExpert, LunarLander};
+
 /// One environment transition, as returned by [`Env::step`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Step {
@@ -44,6 +50,12 @@ pub enum EnvError {
     /// `step` was called after the episode terminated or was truncated, or before `reset`.
     #[error("the episode has ended (or was never started): call reset first")]
     EpisodeOver,
+    /// The environment is not built into this version of the harness.
+    #[error("environment {kind} is not available in this build")]
+    Unavailable {
+        /// The requested environment.
+        kind: EnvKind,
+    },
 }
 
 /// Validates an action's length and finiteness; shared by every environment.
@@ -146,5 +158,27 @@ impl FromStr for EnvKind {
             "panda" => Ok(EnvKind::Panda),
             other => Err(UnknownEnv(other.to_string())),
         }
+    }
+}
+
+/// A fresh environment of `kind` (call [`Env::reset`] before stepping).
+///
+/// Errors with [`EnvError::Unavailable`] for an environment not built into this harness.
+pub fn make_env(kind: EnvKind) -> Result<Box<dyn Env>, EnvError> {
+    match kind {
+        EnvKind::Lander => Ok(Box::new(LunarLander::new())),
+        // Wired to `panda::PandaPickAndPlace` when the Panda environment is merged.
+        EnvKind::Panda => Err(EnvError::Unavailable { kind }),
+    }
+}
+
+/// The scripted expert of environment `kind`.
+///
+/// Errors with [`EnvError::Unavailable`] for an environment not built into this harness.
+pub fn make_expert(kind: EnvKind) -> Result<Box<dyn Expert>, EnvError> {
+    match kind {
+        EnvKind::Lander => Ok(Box::new(LanderExpert)),
+        // Wired to `panda::PandaExpert` when the Panda environment is merged.
+        EnvKind::Panda => Err(EnvError::Unavailable { kind }),
     }
 }

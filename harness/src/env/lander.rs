@@ -1,0 +1,630 @@
+//! Gymnasium's `LunarLanderContinuous-v3`, rebuilt on Rapier (`rapier2d`), and its scripted expert.
+//!
+//! The task, observation, action semantics, terrain, reward shaping, fuel costs and termination rules
+//! follow Gymnasium 1.4.0's `lunar_lander.py` (facts in `shared/reference/lunar-lander.md`). The
+//! physics engine differs (Rapier instead of Box2D), so the trajectories are not bit-identical to
+//! Gymnasium's; where the engines differ, this module defines the equivalent and documents it:
+//!
+//! * **At rest** (Box2D's "lander not awake", worth +100): Rapier's sleeping uses other thresholds and
+//!   timings, so it is switched off and Box2D's own rule is applied instead: every body of the lander
+//!   (hull and both legs) has a linear speed below [`REST_LINEAR_SPEED`] and an angular speed below
+//!   [`REST_ANGULAR_SPEED`] for [`REST_STEPS`] consecutive steps (Box2D's `b2_linearSleepTolerance`,
+//!   `b2_angularSleepTolerance` and `b2_timeToSleep` = 0.5 s at 50 Hz).
+//! * **Contacts** (Box2D's begin/end-contact callbacks): a collider pair is *touching* when its
+//!   narrow-phase contact manifolds hold a point at a signed distance of at most
+//!   [`CONTACT_DISTANCE`]. Rapier, like Box2D, runs collision detection at the start of a step, so the
+//!   contact flags of an observation describe the configuration at the start of the step that produced
+//!   it, exactly as in Gymnasium. Rapier's contact recycling (which may leave distances stale) is
+//!   disabled so the flags are exact.
+//! * **Skins**: Box2D rounds polygons and edges with a 0.01 skin; Rapier's shapes here are sharp, so
+//!   resting bodies sit 0.02 lower (0.6 pixels) than in Box2D.
+//! * **Solver**: one env step is one Rapier step of 1/50 s with [`SOLVER_ITERATIONS`] substeps (Rapier's
+//!   TGS-soft solver), in place of Box2D's 180 velocity and 60 position iterations.
+//! * **Legs at reset**: Box2D creates each leg 18/30 above its joint-consistent place, at an angle that
+//!   violates its joint limit, and its position solver snaps the leg onto the joint during the reset
+//!   step without adding momentum. Rapier's soft joints would pull the legs over several steps, adding
+//!   momentum, so the legs are created where Box2D's reset step leaves them: on their joint anchor, at
+//!   their resting joint limit (±0.4 rad).
+//! * **Leg motors**: Box2D's velocity motor (speed ±0.3 rad/s, torque at most 40) is a Rapier velocity
+//!   motor with a stiff gain ([`LEG_MOTOR_GAIN`]) and the same torque bound.
+//! * **Friction** combines by the geometric mean, as in Box2D (legs keep Box2D's default 0.2).
+//! * **Angle**: the observed angle is unwrapped (continuous over full turns), like Box2D's body angle.
+//!
+//! Everything else (constants, the engines' impulses and dispersion, the order of random draws) is
+//! Gymnasium's.
+
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rapier2d::prelude::*;
+
+use super::{check_action, Env, EnvError, Expert, Step};
+
+/// Env steps per second of simulated time (one Rapier step per env step).
+pub const FPS: f32 = 50.0;
+/// Pixels per world unit.
+pub const SCALE: f32 = 30.0;
+/// Impulse scale of the main engine.
+pub const MAIN_ENGINE_POWER: f32 = 13.0;
+/// Impulse scale of the side engines.
+pub const SIDE_ENGINE_POWER: f32 = 0.6;
+/// Bound of each component of the random force applied at reset (N, uniform in ±).
+pub const INITIAL_RANDOM: f32 = 1000.0;
+/// World width (viewport 600 px).
+pub const W: f32 = 600.0 / SCALE;
+/// World height (viewport 400 px).
+pub const H: f32 = 400.0 / SCALE;
+/// Height of the helipad (world units).
+pub const HELIPAD_Y: f32 = H / 4.0;
+/// Left end of the helipad (world units).
+pub const HELIPAD_X1: f32 = W / 10.0 * 4.0;
+/// Right end of the helipad (world units).
+pub const HELIPAD_X2: f32 = W / 10.0 * 6.0;
+/// Gravity (world units / s², downwards).
+pub const GRAVITY: f32 = -10.0;
+/// Steps after which an episode is truncated.
+pub const MAX_EPISODE_STEPS: usize = 1000;
+/// Episode return at which the task counts as solved (Gymnasium's `reward_threshold`).
+pub const SUCCESS_RETURN: f64 = 200.0;
+
+/// Solver substeps per env step (Rapier's `num_solver_iterations`).
+pub const SOLVER_ITERATIONS: usize = 8;
+/// Contact distance (world units) at or below which two colliders count as touching.
+pub const CONTACT_DISTANCE: f32 = 0.005;
+/// Linear speed (world units / s) below which a body may come to rest (Box2D's sleep tolerance).
+pub const REST_LINEAR_SPEED: f32 = 0.01;
+/// Angular speed (rad / s) below which a body may come to rest (Box2D's 2 degrees / s).
+pub const REST_ANGULAR_SPEED: f32 = 2.0 * std::f32::consts::PI / 180.0;
+/// Consecutive steps below both speeds after which the lander is at rest (0.5 s).
+pub const REST_STEPS: u32 = 25;
+/// Fold angle (rad) over which the leg spring torque ramps from 0 (at the resting limit) to 40.
+pub const LEG_SPRING_RAMP: f32 = 0.02;
+/// Damping gain (N·m·s/rad) of a leg's relative rotation while it touches the ground.
+pub const LEG_DAMPING_GROUND: f32 = 40.0;
+/// Damping gain (N·m·s/rad) of a leg's relative rotation in the air.
+pub const LEG_DAMPING_AIR: f32 = 2.0;
+
+const LANDER_POLY: [(f32, f32); 6] =
+    [(-14.0, 17.0), (-17.0, 0.0), (-17.0, -10.0), (17.0, -10.0), (17.0, 0.0), (14.0, 17.0)];
+const LEG_AWAY: f32 = 20.0;
+const LEG_DOWN: f32 = 18.0;
+const LEG_W: f32 = 2.0;
+const LEG_H: f32 = 8.0;
+const LEG_SPRING_TORQUE: f32 = 40.0;
+const LEG_REST_ANGLE: f32 = 0.4;
+const LEG_MAX_ANGLE: f32 = 0.9;
+const SIDE_ENGINE_HEIGHT: f32 = 14.0;
+const SIDE_ENGINE_AWAY: f32 = 12.0;
+const MAIN_ENGINE_Y_LOCATION: f32 = 4.0;
+const CHUNKS: usize = 11;
+
+/// Length of the observation.
+pub const OBS_DIM: usize = 8;
+/// Length of the action.
+pub const ACT_DIM: usize = 2;
+
+/// How a lander episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[non_exhaustive]
+pub enum LanderOutcome {
+    /// The hull touched the ground (reward −100).
+    Crashed,
+    /// The lander left the screen sideways, `|x_obs| ≥ 1` (reward −100).
+    OutOfBounds,
+    /// The lander came to rest (reward +100).
+    Landed,
+    /// The episode reached [`MAX_EPISODE_STEPS`] without terminating.
+    TimeLimit,
+}
+
+/// The Rapier world of one episode.
+struct Sim {
+    world: PhysicsWorld,
+    lander: RigidBodyHandle,
+    legs: [RigidBodyHandle; 2],
+    hull: ColliderHandle,
+    leg_colliders: [ColliderHandle; 2],
+    ground: ColliderHandle,
+}
+
+impl Sim {
+    /// Builds the world: terrain polyline through `(chunk_x[i], smooth_y[i])`, the hull at the top
+    /// centre and the two legs on their joints.
+    fn new(smooth_y: &[f32; CHUNKS]) -> Self {
+        let mut world = PhysicsWorld::default();
+        world.gravity = Vector::new(0.0, GRAVITY);
+        let params = &mut world.integration_parameters;
+        params.dt = 1.0 / FPS;
+        params.num_solver_iterations = tune("IT", SOLVER_ITERATIONS as f32) as usize;
+        params.contact_recycling = false;
+
+        let ground_groups =
+            InteractionGroups::new(Group::GROUP_1, Group::ALL, InteractionTestMode::And);
+        let lander_groups =
+            InteractionGroups::new(Group::GROUP_2, Group::GROUP_1, InteractionTestMode::And);
+
+        // Terrain: Gymnasium's bottom edge plus one edge per chunk, as one static polyline.
+        let mut vertices = Vec::with_capacity(CHUNKS + 2);
+        vertices.push(Vector::new(W, 0.0));
+        vertices.push(Vector::new(0.0, 0.0));
+        for (i, &y) in smooth_y.iter().enumerate() {
+            vertices.push(Vector::new(W / (CHUNKS as f32 - 1.0) * i as f32, y));
+        }
+        let ground_body = world.insert_body(RigidBodyBuilder::fixed());
+        let ground = world.insert_collider(
+            ColliderBuilder::polyline(vertices, None)
+                .friction(0.1)
+                .friction_combine_rule(CoefficientCombineRule::GeometricMean)
+                .restitution(0.0)
+                .collision_groups(ground_groups),
+            Some(ground_body),
+        );
+
+        let (x0, y0) = (W / 2.0, H);
+        let hull_points: Vec<Vector> =
+            LANDER_POLY.iter().map(|&(x, y)| Vector::new(x / SCALE, y / SCALE)).collect();
+        // The hull polygon is a fixed convex polygon, so this cannot fail.
+        let hull_shape =
+            ColliderBuilder::convex_polyline(hull_points).expect("the lander polygon is convex");
+        let (lander, hull) = world.insert(
+            RigidBodyBuilder::dynamic().translation(Vector::new(x0, y0)).can_sleep(false),
+            hull_shape
+                .density(5.0)
+                .friction(0.1)
+                .friction_combine_rule(CoefficientCombineRule::GeometricMean)
+                .restitution(0.0)
+                .collision_groups(lander_groups),
+        );
+
+        let mut legs = [lander; 2];
+        let mut leg_colliders = [hull; 2];
+        for (k, side) in [-1.0f32, 1.0].into_iter().enumerate() {
+            // Joint angle (leg minus hull) at rest: +0.4 for side -1, -0.4 for side +1.
+            let angle = -side * LEG_REST_ANGLE;
+            let anchor2 = Vector::new(side * LEG_AWAY / SCALE, LEG_DOWN / SCALE);
+            let centre = Vector::new(x0, y0) - Rotation::new(angle) * anchor2;
+            let (leg, leg_collider) = world.insert(
+                RigidBodyBuilder::dynamic().translation(centre).rotation(angle).can_sleep(false),
+                ColliderBuilder::cuboid(LEG_W / SCALE, LEG_H / SCALE)
+                    .density(1.0)
+                    .friction(0.2)
+                    .friction_combine_rule(CoefficientCombineRule::GeometricMean)
+                    .restitution(0.0)
+                    .collision_groups(lander_groups),
+            );
+            let limits = if side < 0.0 {
+                [LEG_REST_ANGLE, LEG_MAX_ANGLE]
+            } else {
+                [-LEG_MAX_ANGLE, -LEG_REST_ANGLE]
+            };
+            let joint = RevoluteJointBuilder::new()
+                .local_anchor1(Vector::ZERO)
+                .local_anchor2(anchor2)
+                .contacts_enabled(false)
+                .limits(limits);
+            world.insert_impulse_joint(lander, leg, joint);
+            legs[k] = leg;
+            leg_colliders[k] = leg_collider;
+        }
+
+        Sim { world, lander, legs, hull, leg_colliders, ground }
+    }
+
+    /// Box2D's leg motors (target speed 0.3 rad/s towards the resting limit, torque at most 40),
+    /// as an explicit torque pair: full torque towards the resting limit, none while the leg already
+    /// swings towards it faster than the motor speed.
+    fn apply_leg_springs(&mut self, leg_contact: [bool; 2]) {
+        let hull = &self.world.bodies[self.lander];
+        let (hull_angle, hull_omega) = (hull.rotation().angle(), hull.angvel());
+        let mut hull_torque = 0.0;
+        for (k, side) in [-1.0f32, 1.0].into_iter().enumerate() {
+            let leg = &mut self.world.bodies[self.legs[k]];
+            leg.reset_torques(false);
+            // How far the leg is folded past its resting limit (rad, >= 0 when folded).
+            let joint_angle = wrap_angle(leg.rotation().angle() - hull_angle);
+            let folded = -side * joint_angle - LEG_REST_ANGLE;
+            let spring = side * LEG_SPRING_TORQUE * (folded / tune("RAMP", LEG_SPRING_RAMP)).clamp(0.0, 1.0);
+            let gain = if leg_contact[k] { tune("DG", LEG_DAMPING_GROUND) } else { tune("DA", LEG_DAMPING_AIR) };
+            let damping = -gain * (leg.angvel() - hull_omega);
+            let torque = (spring + damping).clamp(-LEG_SPRING_TORQUE, LEG_SPRING_TORQUE);
+            leg.add_torque(torque, true);
+            hull_torque -= torque;
+        }
+        let hull = &mut self.world.bodies[self.lander];
+        hull.add_torque(hull_torque, true);
+        let damping = if leg_contact[0] || leg_contact[1] { tune("HD", 0.0) } else { 0.0 };
+        hull.set_linear_damping(damping);
+        hull.set_angular_damping(damping);
+    }
+
+    /// Whether collider `a` touches the ground (a contact point within [`CONTACT_DISTANCE`]).
+    fn touches_ground(&self, a: ColliderHandle) -> bool {
+        self.world.narrow_phase.contact_pair(a, self.ground).is_some_and(|pair| {
+            pair.manifolds()
+                .iter()
+                .any(|m| m.points.iter().any(|p| p.dist <= CONTACT_DISTANCE))
+        })
+    }
+
+    /// Whether every body of the lander is below both rest speeds.
+    fn below_rest_speeds(&self) -> bool {
+        [self.lander, self.legs[0], self.legs[1]].iter().all(|&h| {
+            let body = &self.world.bodies[h];
+            body.linvel().length() < tune("RL", REST_LINEAR_SPEED) && body.angvel().abs() < tune("RA", REST_ANGULAR_SPEED)
+        })
+    }
+}
+
+/// Gymnasium's `LunarLanderContinuous-v3` on Rapier.
+///
+/// Observation (8 values): `(x − 10)/10`, `(y − (H/4 + 18/30))/(H/2)`, `vx·(W/2)/50`,
+/// `vy·(H/2)/50`, angle (rad, unwrapped), `20·ω/50`, leg contact of the leg on joint side −1
+/// (placed at `+x`, Gymnasium's `legs[0]`), leg contact of the leg on joint side +1 (0 or 1).
+/// Action (2 values, clipped to [−1, 1]): main engine fires with throttle `(a0 + 1)/2` when
+/// `a0 > 0`; the side engine on the `sign(a1)` side fires with throttle `|a1|` when `|a1| > 0.5`,
+/// exactly as in Gymnasium.
+///
+/// Reward: shaping difference minus fuel (0.3 per main-engine throttle unit, 0.03 per side-engine
+/// unit); −100 on crash or leaving the screen, +100 on coming to rest. Episodes are truncated at
+/// [`MAX_EPISODE_STEPS`] steps. An episode is a success when its return is at least
+/// [`SUCCESS_RETURN`] (200).
+///
+/// See the [module docs](self) for how the Box2D behaviour is reproduced on Rapier.
+pub struct LunarLander {
+    sim: Option<Sim>,
+    rng: StdRng,
+    smooth_y: [f32; CHUNKS],
+    steps: usize,
+    done: bool,
+    outcome: Option<LanderOutcome>,
+    prev_shaping: Option<f32>,
+    rest_steps: u32,
+    leg_contact: [bool; 2],
+    raw_angle: f32,
+    turns: f32,
+}
+
+impl Default for LunarLander {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl std::fmt::Debug for LunarLander {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LunarLander")
+            .field("steps", &self.steps)
+            .field("done", &self.done)
+            .field("outcome", &self.outcome)
+            .finish_non_exhaustive()
+    }
+}
+
+impl LunarLander {
+    /// A lander environment; call [`Env::reset`] before stepping.
+    pub fn new() -> Self {
+        LunarLander {
+            sim: None,
+            rng: StdRng::seed_from_u64(0),
+            smooth_y: [0.0; CHUNKS],
+            steps: 0,
+            done: true,
+            outcome: None,
+            prev_shaping: None,
+            rest_steps: 0,
+            leg_contact: [false; 2],
+            raw_angle: 0.0,
+            turns: 0.0,
+        }
+    }
+
+    /// Terrain heights at `x = W/10 · i`, `i = 0..11` (world units); the helipad spans
+    /// [`HELIPAD_X1`]..[`HELIPAD_X2`].
+    pub fn terrain(&self) -> [f32; CHUNKS] {
+        self.smooth_y
+    }
+
+    /// How the current episode ended, or `None` while it runs (or before the first reset).
+    pub fn outcome(&self) -> Option<LanderOutcome> {
+        self.outcome
+    }
+
+    /// Steps taken in the current episode (the internal no-op step of `reset` not counted).
+    pub fn elapsed_steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Lander hull position (body origin, world units), or `None` before the first reset.
+    pub fn hull_position(&self) -> Option<(f32, f32)> {
+        self.sim.as_ref().map(|s| {
+            let t = s.world.bodies[s.lander].translation();
+            (t.x, t.y)
+        })
+    }
+
+    #[doc(hidden)]
+    pub fn debug_masses(&self) -> [f32; 3] {
+        let Some(s) = self.sim.as_ref() else { return [0.0; 3] };
+        [s.world.bodies[s.lander].mass(), s.world.bodies[s.legs[0]].mass(), s.world.bodies[s.legs[1]].mass()]
+    }
+
+    #[doc(hidden)]
+    pub fn debug_speeds(&self) -> [f32; 6] {
+        let Some(s) = self.sim.as_ref() else { return [0.0; 6] };
+        let b = |h: RigidBodyHandle| &s.world.bodies[h];
+        [b(s.lander).linvel().length(), b(s.lander).angvel(), b(s.legs[0]).linvel().length(), b(s.legs[0]).angvel(), b(s.legs[1]).linvel().length(), b(s.legs[1]).angvel()]
+    }
+
+    #[doc(hidden)]
+    pub fn debug_leg_angles(&self) -> [f32; 2] {
+        let Some(s) = self.sim.as_ref() else { return [0.0; 2] };
+        let a = s.world.bodies[s.lander].rotation().angle();
+        [s.world.bodies[s.legs[0]].rotation().angle() - a, s.world.bodies[s.legs[1]].rotation().angle() - a]
+    }
+
+    /// Applies the (finite, clipped) action, advances the world one step and returns the
+    /// observation, the reward, the fuel cost and whether the hull touched the ground.
+    fn physics_step(&mut self, a0: f32, a1: f32, initial_force: Option<Vector>) -> Step {
+        // Dispersion is drawn every step, before the engines (Gymnasium's order).
+        let d0 = self.rng.random_range(-1.0f32..1.0) / SCALE;
+        let d1 = self.rng.random_range(-1.0f32..1.0) / SCALE;
+        let Some(sim) = self.sim.as_mut() else {
+            // Unreachable through the public API (reset builds the world first).
+            return Step { obs: vec![0.0; OBS_DIM], reward: 0.0, terminated: true, truncated: false, success: false };
+        };
+        let body = &mut sim.world.bodies[sim.lander];
+        let pos = body.translation();
+        let (sin, cos) = body.rotation().angle().sin_cos();
+        let tip = Vector::new(sin, cos);
+        let side = Vector::new(-tip.y, tip.x);
+
+        let mut m_power = 0.0;
+        if a0 > 0.0 {
+            m_power = (a0.clamp(0.0, 1.0) + 1.0) * 0.5;
+            let off = MAIN_ENGINE_Y_LOCATION / SCALE + 2.0 * d0;
+            let ox = tip.x * off + side.x * d1;
+            let oy = -tip.y * off - side.y * d1;
+            let impulse = Vector::new(-ox, -oy) * (MAIN_ENGINE_POWER * m_power);
+            body.apply_impulse_at_point(impulse, pos + Vector::new(ox, oy), true);
+        }
+        let mut s_power = 0.0;
+        if a1.abs() > 0.5 {
+            let direction = a1.signum();
+            s_power = a1.abs().clamp(0.5, 1.0);
+            let off = 3.0 * d1 + direction * SIDE_ENGINE_AWAY / SCALE;
+            let ox = tip.x * d0 + side.x * off;
+            let oy = -tip.y * d0 - side.y * off;
+            let point = Vector::new(
+                pos.x + ox - tip.x * 17.0 / SCALE,
+                pos.y + oy + tip.y * SIDE_ENGINE_HEIGHT / SCALE,
+            );
+            let impulse = Vector::new(-ox, -oy) * (SIDE_ENGINE_POWER * s_power);
+            body.apply_impulse_at_point(impulse, point, true);
+        }
+        // User forces persist in Rapier (Box2D clears them after every step): set them afresh.
+        body.reset_forces(false);
+        body.reset_torques(false);
+        if let Some(force) = initial_force {
+            body.add_force(force, true);
+        }
+        sim.apply_leg_springs(self.leg_contact);
+        sim.world.step();
+
+        let hull_contact = sim.touches_ground(sim.hull);
+        let leg_contact = [sim.touches_ground(sim.leg_colliders[0]), sim.touches_ground(sim.leg_colliders[1])];
+        self.leg_contact = leg_contact;
+        let at_rest_now = sim.below_rest_speeds();
+
+        let body = &sim.world.bodies[sim.lander];
+        let pos = body.translation();
+        let vel = body.linvel();
+        let raw = body.rotation().angle();
+        let omega = body.angvel();
+
+        // Unwrap the angle across ±π, like Box2D's cumulative body angle.
+        let delta = raw - self.raw_angle;
+        if delta > std::f32::consts::PI {
+            self.turns -= 1.0;
+        } else if delta < -std::f32::consts::PI {
+            self.turns += 1.0;
+        }
+        self.raw_angle = raw;
+        let angle = raw + self.turns * std::f32::consts::TAU;
+
+        let obs = vec![
+            (pos.x - W / 2.0) / (W / 2.0),
+            (pos.y - (HELIPAD_Y + LEG_DOWN / SCALE)) / (H / 2.0),
+            vel.x * (W / 2.0) / FPS,
+            vel.y * (H / 2.0) / FPS,
+            angle,
+            20.0 * omega / FPS,
+            if leg_contact[0] { 1.0 } else { 0.0 },
+            if leg_contact[1] { 1.0 } else { 0.0 },
+        ];
+
+        let shaping = shaping(&obs);
+        let mut reward = match self.prev_shaping {
+            Some(prev) => shaping - prev,
+            None => 0.0,
+        };
+        self.prev_shaping = Some(shaping);
+        reward -= m_power * 0.30;
+        reward -= s_power * 0.03;
+
+        self.rest_steps = if at_rest_now { self.rest_steps + 1 } else { 0 };
+
+        let mut terminated = false;
+        let mut success = false;
+        if hull_contact || obs[0].abs() >= 1.0 {
+            terminated = true;
+            reward = -100.0;
+            self.outcome =
+                Some(if hull_contact { LanderOutcome::Crashed } else { LanderOutcome::OutOfBounds });
+        }
+        if self.rest_steps >= REST_STEPS {
+            terminated = true;
+            reward = 100.0;
+            success = true;
+            self.outcome = Some(LanderOutcome::Landed);
+        }
+        Step { obs, reward, terminated, truncated: false, success }
+    }
+}
+
+fn tune(name: &str, default: f32) -> f32 {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+/// `a` wrapped to [−π, π].
+fn wrap_angle(a: f32) -> f32 {
+    let t = std::f32::consts::TAU;
+    a - t * (a / t).round()
+}
+
+/// Gymnasium's potential: `−100·|pos| − 100·|vel| − 100·|angle| + 10·(leg contacts)`, on the
+/// observation. Values past the 8th are ignored; missing values count as 0.
+pub fn shaping(obs: &[f32]) -> f32 {
+    let s = |i: usize| obs.get(i).copied().unwrap_or(0.0);
+    -100.0 * (s(0) * s(0) + s(1) * s(1)).sqrt() - 100.0 * (s(2) * s(2) + s(3) * s(3)).sqrt()
+        - 100.0 * s(4).abs()
+        + 10.0 * s(6)
+        + 10.0 * s(7)
+}
+
+/// The fuel cost of an action (clipped to [−1, 1] first): `0.3·m_power + 0.03·s_power`, where
+/// `m_power = (a0 + 1)/2` if `a0 > 0` and `s_power = max(|a1|, 0.5)` if `|a1| > 0.5`.
+pub fn fuel_cost(action: &[f32]) -> f32 {
+    let a0 = action.first().copied().unwrap_or(0.0).clamp(-1.0, 1.0);
+    let a1 = action.get(1).copied().unwrap_or(0.0).clamp(-1.0, 1.0);
+    let m = if a0 > 0.0 { (a0 + 1.0) * 0.5 } else { 0.0 };
+    let s = if a1.abs() > 0.5 { a1.abs().clamp(0.5, 1.0) } else { 0.0 };
+    0.3 * m + 0.03 * s
+}
+
+impl Env for LunarLander {
+    fn obs_dim(&self) -> usize {
+        OBS_DIM
+    }
+
+    fn act_dim(&self) -> usize {
+        ACT_DIM
+    }
+
+    fn max_episode_steps(&self) -> usize {
+        MAX_EPISODE_STEPS
+    }
+
+    /// Draws the terrain (12 heights), the initial force (2 values) and then, every step, the
+    /// engine dispersion (2 values) from `StdRng::seed_from_u64(seed)`; returns the observation
+    /// after one no-op step, as Gymnasium does.
+    fn reset(&mut self, seed: u64) -> Vec<f32> {
+        self.rng = StdRng::seed_from_u64(seed);
+        let mut height = [0.0f32; CHUNKS + 1];
+        for h in height.iter_mut() {
+            *h = self.rng.random_range(0.0..H / 2.0);
+        }
+        for h in &mut height[CHUNKS / 2 - 2..=CHUNKS / 2 + 2] {
+            *h = HELIPAD_Y;
+        }
+        for i in 0..CHUNKS {
+            let prev = if i == 0 { height[CHUNKS] } else { height[i - 1] };
+            self.smooth_y[i] = 0.33 * (prev + height[i] + height[i + 1]);
+        }
+        let fx = self.rng.random_range(-INITIAL_RANDOM..INITIAL_RANDOM);
+        let fy = self.rng.random_range(-INITIAL_RANDOM..INITIAL_RANDOM);
+
+        self.sim = Some(Sim::new(&self.smooth_y));
+        self.steps = 0;
+        self.done = false;
+        self.outcome = None;
+        self.prev_shaping = None;
+        self.rest_steps = 0;
+        self.leg_contact = [false; 2];
+        self.raw_angle = 0.0;
+        self.turns = 0.0;
+        let step = self.physics_step(0.0, 0.0, Some(Vector::new(fx, fy)));
+        step.obs
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
+        check_action(action, ACT_DIM)?;
+        if self.done {
+            return Err(EnvError::EpisodeOver);
+        }
+        let a0 = action[0].clamp(-1.0, 1.0);
+        let a1 = action[1].clamp(-1.0, 1.0);
+        let mut step = self.physics_step(a0, a1, None);
+        self.steps += 1;
+        if self.steps >= MAX_EPISODE_STEPS {
+            step.truncated = true;
+            if self.outcome.is_none() {
+                self.outcome = Some(LanderOutcome::TimeLimit);
+            }
+        }
+        self.done = step.terminated || step.truncated;
+        Ok(step)
+    }
+
+    /// Success means an episode return of at least [`SUCCESS_RETURN`] (Gymnasium's "solved").
+    fn episode_success(&self, episode_return: f64, _last: &Step) -> bool {
+        episode_return >= SUCCESS_RETURN
+    }
+}
+
+/// Gymnasium's scripted `heuristic` controller for the continuous lander.
+///
+/// ```text
+/// angle_targ = clip(0.5·s0 + 1.0·s2, −0.4, 0.4)
+/// hover_targ = 0.55·|s0|
+/// angle_todo = 0.5·(angle_targ − s4) − 1.0·s5
+/// hover_todo = 0.5·(hover_targ − s1) − 0.5·s3
+/// if s6 or s7: angle_todo = 0; hover_todo = −0.5·s3
+/// action = clip([20·hover_todo − 1, −20·angle_todo], −1, 1)
+/// ```
+///
+/// Phases (for contrastive pre-training), in [`LANDER_PHASES`] order:
+/// 0 `descending` (no leg touches and the side engines are idle), 1 `correcting-angle` (no leg touches
+/// and the expert fires a side engine, `|a1| > 0.5`), 2 `touched-down` (a leg touches the ground).
+///
+/// An observation shorter than 8 values is read as zero-padded; extra values are ignored.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LanderExpert;
+
+/// Names of the [`LanderExpert`] phases.
+pub const LANDER_PHASES: [&str; 3] = ["descending", "correcting-angle", "touched-down"];
+
+impl LanderExpert {
+    fn action(obs: &[f32]) -> [f32; 2] {
+        let s = |i: usize| obs.get(i).copied().unwrap_or(0.0);
+        let angle_targ = (0.5 * s(0) + 1.0 * s(2)).clamp(-0.4, 0.4);
+        let hover_targ = 0.55 * s(0).abs();
+        let mut angle_todo = 0.5 * (angle_targ - s(4)) - 1.0 * s(5);
+        let mut hover_todo = 0.5 * (hover_targ - s(1)) - 0.5 * s(3);
+        if s(6) != 0.0 || s(7) != 0.0 {
+            angle_todo = 0.0;
+            hover_todo = -0.5 * s(3);
+        }
+        [(20.0 * hover_todo - 1.0).clamp(-1.0, 1.0), (-20.0 * angle_todo).clamp(-1.0, 1.0)]
+    }
+}
+
+impl Expert for LanderExpert {
+    fn act(&self, obs: &[f32]) -> Vec<f32> {
+        Self::action(obs).to_vec()
+    }
+
+    fn phase(&self, obs: &[f32]) -> usize {
+        let s = |i: usize| obs.get(i).copied().unwrap_or(0.0);
+        if s(6) != 0.0 || s(7) != 0.0 {
+            2
+        } else if Self::action(obs)[1].abs() > 0.5 {
+            1
+        } else {
+            0
+        }
+    }
+
+    fn phase_names(&self) -> &'static [&'static str] {
+        &LANDER_PHASES
+    }
+}
