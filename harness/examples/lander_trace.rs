@@ -1,31 +1,43 @@
-//! Prints one lander episode under the expert, step by step (debugging aid).
+//! Prints one lunar-lander episode under the scripted expert, step by step.
+//!
+//! `cargo run --release -p harness --example lander_trace -- [SEED]`
+
 use harness::env::{Env, Expert, LanderExpert, LunarLander};
 
 fn main() {
-    let seed: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(0);
+    let seed: u64 = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
     let mut env = LunarLander::new();
     let expert = LanderExpert;
     let mut obs = env.reset(seed);
-    println!("masses {:?}", env.debug_masses());
-    let mut ret = 0.0f64;
-    for t in 0..1000 {
-        let a = expert.act(&obs);
-        let s = env.step(&a).expect("valid action");
-        ret += f64::from(s.reward);
+    let mut episode_return = 0.0f64;
+    loop {
+        let action = expert.act(&obs);
+        let phase = expert.phase_names()[expert.phase(&obs)];
+        let step = match env.step(&action) {
+            Ok(step) => step,
+            Err(e) => {
+                eprintln!("step failed: {e}");
+                return;
+            }
+        };
+        episode_return += f64::from(step.reward);
+        let values: Vec<String> = step.obs.iter().map(|v| format!("{v:7.3}")).collect();
         println!(
-            "{t:4} sp={:.3?} legs={:.3?} a=[{:5.2} {:5.2}] obs=[{}] r={:8.3} ret={:8.2}",
-            env.debug_speeds(),
-            env.debug_leg_angles(),
-            a[0],
-            a[1],
-            s.obs.iter().map(|v| format!("{v:7.3}")).collect::<Vec<_>>().join(" "),
-            s.reward,
-            ret
+            "{:4} {phase:16} a=[{:5.2} {:5.2}] obs=[{}] r={:8.3} return={:8.2}",
+            env.elapsed_steps(),
+            action[0],
+            action[1],
+            values.join(" "),
+            step.reward,
+            episode_return
         );
-        if s.terminated || s.truncated {
-            println!("outcome {:?}", env.outcome());
+        if step.terminated || step.truncated {
+            println!("outcome {:?}, return {episode_return:.2}", env.outcome());
             break;
         }
-        obs = s.obs;
+        obs = step.obs;
     }
 }

@@ -46,7 +46,14 @@ fn main() -> Result<()> {
 fn run_env(args: &EnvArgs) -> Result<()> {
     let report = evaluate_kind(args.env, args.policy, args.episodes, args.seed)?;
     if args.json {
-        println!("{}", serde_json::to_string(&EnvJson { env: args.env, policy: args.policy, report: &report })?);
+        println!(
+            "{}",
+            serde_json::to_string(&EnvJson {
+                env: args.env,
+                policy: args.policy,
+                report: &report
+            })?
+        );
     } else {
         print_report(args, &report);
     }
@@ -63,10 +70,19 @@ struct EnvJson<'a> {
 }
 
 fn print_report(args: &EnvArgs, r: &EnvReport) {
-    println!("env {} / policy {} / {} episodes from seed {}", args.env, args.policy, r.episodes, r.seed);
+    println!(
+        "env {} / policy {} / {} episodes from seed {}",
+        args.env, args.policy, r.episodes, r.seed
+    );
     println!("success rate     {:.1}%", 100.0 * r.success_rate);
-    println!("mean return      {:.2} (std {:.2})", r.mean_return, r.std_return);
+    println!(
+        "mean return      {:.2} (std {:.2})",
+        r.mean_return, r.std_return
+    );
     println!("median return    {:.2}", r.median_return);
     println!("mean length      {:.1} steps", r.mean_length);
-    println!("steps per second {:.0} ({} steps in {:.3} s)", r.steps_per_second, r.total_steps, r.elapsed_seconds);
+    println!(
+        "steps per second {:.0} ({} steps in {:.3} s)",
+        r.steps_per_second, r.total_steps, r.elapsed_seconds
+    );
 }

@@ -43,7 +43,11 @@ impl RandomPolicy {
     ///
     /// The generator is `StdRng::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15)`.
     pub fn new(low: Vec<f32>, high: Vec<f32>, seed: u64) -> Self {
-        RandomPolicy { rng: StdRng::seed_from_u64(seed ^ RANDOM_POLICY_SEED_MIX), low, high }
+        RandomPolicy {
+            rng: StdRng::seed_from_u64(seed ^ RANDOM_POLICY_SEED_MIX),
+            low,
+            high,
+        }
     }
 
     /// A random policy over `env`'s action bounds.
@@ -208,7 +212,12 @@ pub fn evaluate(
 
     let n = episodes as f64;
     let mean_return = returns.iter().sum::<f64>() / n;
-    let std_return = (returns.iter().map(|r| (r - mean_return).powi(2)).sum::<f64>() / n).sqrt();
+    let std_return = (returns
+        .iter()
+        .map(|r| (r - mean_return).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
     let mut sorted = returns.clone();
     sorted.sort_by(f64::total_cmp);
     let median_return = if episodes % 2 == 1 {
@@ -226,7 +235,11 @@ pub fn evaluate(
         mean_length: total_steps as f64 / n,
         total_steps,
         elapsed_seconds,
-        steps_per_second: if elapsed_seconds > 0.0 { total_steps as f64 / elapsed_seconds } else { 0.0 },
+        steps_per_second: if elapsed_seconds > 0.0 {
+            total_steps as f64 / elapsed_seconds
+        } else {
+            0.0
+        },
         returns,
         lengths,
     })
@@ -256,7 +269,12 @@ pub fn evaluate_kind(
     let report = match policy {
         PolicyKind::Expert => {
             let expert = make_expert(kind)?;
-            evaluate(env.as_mut(), &mut ExpertPolicy(expert.as_ref()), episodes, seed)?
+            evaluate(
+                env.as_mut(),
+                &mut ExpertPolicy(expert.as_ref()),
+                episodes,
+                seed,
+            )?
         }
         PolicyKind::Random => {
             let mut random = RandomPolicy::for_env(env.as_ref(), seed);

@@ -25,8 +25,22 @@
 //!   step without adding momentum. Rapier's soft joints would pull the legs over several steps, adding
 //!   momentum, so the legs are created where Box2D's reset step leaves them: on their joint anchor, at
 //!   their resting joint limit (±0.4 rad).
-//! * **Leg motors**: Box2D's velocity motor (speed ±0.3 rad/s, torque at most 40) is a Rapier velocity
-//!   motor with a stiff gain ([`LEG_MOTOR_GAIN`]) and the same torque bound.
+//! * **Leg motors**: Box2D holds each leg against its resting limit with a velocity motor (speed
+//!   0.3 rad/s towards the limit, torque at most 40), solved together with the contacts. Rapier's
+//!   solver (0.36) solves joints before contacts and lets the contacts win, so a torque-bounded motor
+//!   on a leg that touches the ground gives no support at all (the legs fold flat under the hull). The
+//!   leg joints are therefore Rapier revolute joints with Box2D's limits but no motor, and the motor is
+//!   an explicit torque pair between hull and leg, applied every step:
+//!   * a spring holding the leg at its limit: 40 · clamp(fold / [`LEG_SPRING_RAMP`], 0, 1), where
+//!     `fold` is how far the leg is folded past its resting limit; the ramp keeps the torque from
+//!     fighting the limit at rest. As in Box2D, a leg folds once the load exceeds 40 N·m;
+//!   * damping of the leg's rotation relative to the hull ([`LEG_DAMPING_AIR`],
+//!     [`LEG_DAMPING_GROUND`]), which with the spring is clamped to ±40 N·m;
+//!   * Box2D's stiff motor also damps the lander's bouncing and rocking on its legs, which explicit
+//!     torques cannot do stably at 50 Hz; the hull gets [`HULL_GROUND_DAMPING`] linear and angular
+//!     damping while a leg touches the ground (none in flight).
+//!
+//!   With these, the scripted expert lands as in Gymnasium (see `docs/environments.md`).
 //! * **Friction** combines by the geometric mean, as in Box2D (legs keep Box2D's default 0.2).
 //! * **Angle**: the observed angle is unwrapped (continuous over full turns), like Box2D's body angle.
 //!
@@ -67,7 +81,7 @@ pub const MAX_EPISODE_STEPS: usize = 1000;
 pub const SUCCESS_RETURN: f64 = 200.0;
 
 /// Solver substeps per env step (Rapier's `num_solver_iterations`).
-pub const SOLVER_ITERATIONS: usize = 8;
+pub const SOLVER_ITERATIONS: usize = 2;
 /// Contact distance (world units) at or below which two colliders count as touching.
 pub const CONTACT_DISTANCE: f32 = 0.005;
 /// Linear speed (world units / s) below which a body may come to rest (Box2D's sleep tolerance).
@@ -77,14 +91,22 @@ pub const REST_ANGULAR_SPEED: f32 = 2.0 * std::f32::consts::PI / 180.0;
 /// Consecutive steps below both speeds after which the lander is at rest (0.5 s).
 pub const REST_STEPS: u32 = 25;
 /// Fold angle (rad) over which the leg spring torque ramps from 0 (at the resting limit) to 40.
-pub const LEG_SPRING_RAMP: f32 = 0.02;
+pub const LEG_SPRING_RAMP: f32 = 0.05;
 /// Damping gain (N·m·s/rad) of a leg's relative rotation while it touches the ground.
-pub const LEG_DAMPING_GROUND: f32 = 40.0;
+pub const LEG_DAMPING_GROUND: f32 = 5.0;
 /// Damping gain (N·m·s/rad) of a leg's relative rotation in the air.
 pub const LEG_DAMPING_AIR: f32 = 2.0;
+/// Linear and angular damping (1/s) of the hull while a leg touches the ground.
+pub const HULL_GROUND_DAMPING: f32 = 10.0;
 
-const LANDER_POLY: [(f32, f32); 6] =
-    [(-14.0, 17.0), (-17.0, 0.0), (-17.0, -10.0), (17.0, -10.0), (17.0, 0.0), (14.0, 17.0)];
+const LANDER_POLY: [(f32, f32); 6] = [
+    (-14.0, 17.0),
+    (-17.0, 0.0),
+    (-17.0, -10.0),
+    (17.0, -10.0),
+    (17.0, 0.0),
+    (14.0, 17.0),
+];
 const LEG_AWAY: f32 = 20.0;
 const LEG_DOWN: f32 = 18.0;
 const LEG_W: f32 = 2.0;
@@ -131,12 +153,17 @@ impl Sim {
     /// Builds the world: terrain polyline through `(chunk_x[i], smooth_y[i])`, the hull at the top
     /// centre and the two legs on their joints.
     fn new(smooth_y: &[f32; CHUNKS]) -> Self {
-        let mut world = PhysicsWorld::default();
-        world.gravity = Vector::new(0.0, GRAVITY);
-        let params = &mut world.integration_parameters;
-        params.dt = 1.0 / FPS;
-        params.num_solver_iterations = tune("IT", SOLVER_ITERATIONS as f32) as usize;
-        params.contact_recycling = false;
+        let integration_parameters = IntegrationParameters {
+            dt: 1.0 / FPS,
+            num_solver_iterations: SOLVER_ITERATIONS,
+            contact_recycling: false,
+            ..IntegrationParameters::default()
+        };
+        let mut world = PhysicsWorld {
+            gravity: Vector::new(0.0, GRAVITY),
+            integration_parameters,
+            ..PhysicsWorld::default()
+        };
 
         let ground_groups =
             InteractionGroups::new(Group::GROUP_1, Group::ALL, InteractionTestMode::And);
@@ -161,13 +188,17 @@ impl Sim {
         );
 
         let (x0, y0) = (W / 2.0, H);
-        let hull_points: Vec<Vector> =
-            LANDER_POLY.iter().map(|&(x, y)| Vector::new(x / SCALE, y / SCALE)).collect();
+        let hull_points: Vec<Vector> = LANDER_POLY
+            .iter()
+            .map(|&(x, y)| Vector::new(x / SCALE, y / SCALE))
+            .collect();
         // The hull polygon is a fixed convex polygon, so this cannot fail.
         let hull_shape =
             ColliderBuilder::convex_polyline(hull_points).expect("the lander polygon is convex");
         let (lander, hull) = world.insert(
-            RigidBodyBuilder::dynamic().translation(Vector::new(x0, y0)).can_sleep(false),
+            RigidBodyBuilder::dynamic()
+                .translation(Vector::new(x0, y0))
+                .can_sleep(false),
             hull_shape
                 .density(5.0)
                 .friction(0.1)
@@ -184,7 +215,10 @@ impl Sim {
             let anchor2 = Vector::new(side * LEG_AWAY / SCALE, LEG_DOWN / SCALE);
             let centre = Vector::new(x0, y0) - Rotation::new(angle) * anchor2;
             let (leg, leg_collider) = world.insert(
-                RigidBodyBuilder::dynamic().translation(centre).rotation(angle).can_sleep(false),
+                RigidBodyBuilder::dynamic()
+                    .translation(centre)
+                    .rotation(angle)
+                    .can_sleep(false),
                 ColliderBuilder::cuboid(LEG_W / SCALE, LEG_H / SCALE)
                     .density(1.0)
                     .friction(0.2)
@@ -207,12 +241,18 @@ impl Sim {
             leg_colliders[k] = leg_collider;
         }
 
-        Sim { world, lander, legs, hull, leg_colliders, ground }
+        Sim {
+            world,
+            lander,
+            legs,
+            hull,
+            leg_colliders,
+            ground,
+        }
     }
 
-    /// Box2D's leg motors (target speed 0.3 rad/s towards the resting limit, torque at most 40),
-    /// as an explicit torque pair: full torque towards the resting limit, none while the leg already
-    /// swings towards it faster than the motor speed.
+    /// Box2D's leg motors as an explicit torque pair (see the module docs), and the hull's damping
+    /// while a leg touches the ground. `leg_contact` is the contact state of the previous step.
     fn apply_leg_springs(&mut self, leg_contact: [bool; 2]) {
         let hull = &self.world.bodies[self.lander];
         let (hull_angle, hull_omega) = (hull.rotation().angle(), hull.angvel());
@@ -223,8 +263,12 @@ impl Sim {
             // How far the leg is folded past its resting limit (rad, >= 0 when folded).
             let joint_angle = wrap_angle(leg.rotation().angle() - hull_angle);
             let folded = -side * joint_angle - LEG_REST_ANGLE;
-            let spring = side * LEG_SPRING_TORQUE * (folded / tune("RAMP", LEG_SPRING_RAMP)).clamp(0.0, 1.0);
-            let gain = if leg_contact[k] { tune("DG", LEG_DAMPING_GROUND) } else { tune("DA", LEG_DAMPING_AIR) };
+            let spring = side * LEG_SPRING_TORQUE * (folded / LEG_SPRING_RAMP).clamp(0.0, 1.0);
+            let gain = if leg_contact[k] {
+                LEG_DAMPING_GROUND
+            } else {
+                LEG_DAMPING_AIR
+            };
             let damping = -gain * (leg.angvel() - hull_omega);
             let torque = (spring + damping).clamp(-LEG_SPRING_TORQUE, LEG_SPRING_TORQUE);
             leg.add_torque(torque, true);
@@ -232,25 +276,32 @@ impl Sim {
         }
         let hull = &mut self.world.bodies[self.lander];
         hull.add_torque(hull_torque, true);
-        let damping = if leg_contact[0] || leg_contact[1] { tune("HD", 0.0) } else { 0.0 };
+        let damping = if leg_contact[0] || leg_contact[1] {
+            HULL_GROUND_DAMPING
+        } else {
+            0.0
+        };
         hull.set_linear_damping(damping);
         hull.set_angular_damping(damping);
     }
 
     /// Whether collider `a` touches the ground (a contact point within [`CONTACT_DISTANCE`]).
     fn touches_ground(&self, a: ColliderHandle) -> bool {
-        self.world.narrow_phase.contact_pair(a, self.ground).is_some_and(|pair| {
-            pair.manifolds()
-                .iter()
-                .any(|m| m.points.iter().any(|p| p.dist <= CONTACT_DISTANCE))
-        })
+        self.world
+            .narrow_phase
+            .contact_pair(a, self.ground)
+            .is_some_and(|pair| {
+                pair.manifolds()
+                    .iter()
+                    .any(|m| m.points.iter().any(|p| p.dist <= CONTACT_DISTANCE))
+            })
     }
 
     /// Whether every body of the lander is below both rest speeds.
     fn below_rest_speeds(&self) -> bool {
         [self.lander, self.legs[0], self.legs[1]].iter().all(|&h| {
             let body = &self.world.bodies[h];
-            body.linvel().length() < tune("RL", REST_LINEAR_SPEED) && body.angvel().abs() < tune("RA", REST_ANGULAR_SPEED)
+            body.linvel().length() < REST_LINEAR_SPEED && body.angvel().abs() < REST_ANGULAR_SPEED
         })
     }
 }
@@ -342,26 +393,6 @@ impl LunarLander {
         })
     }
 
-    #[doc(hidden)]
-    pub fn debug_masses(&self) -> [f32; 3] {
-        let Some(s) = self.sim.as_ref() else { return [0.0; 3] };
-        [s.world.bodies[s.lander].mass(), s.world.bodies[s.legs[0]].mass(), s.world.bodies[s.legs[1]].mass()]
-    }
-
-    #[doc(hidden)]
-    pub fn debug_speeds(&self) -> [f32; 6] {
-        let Some(s) = self.sim.as_ref() else { return [0.0; 6] };
-        let b = |h: RigidBodyHandle| &s.world.bodies[h];
-        [b(s.lander).linvel().length(), b(s.lander).angvel(), b(s.legs[0]).linvel().length(), b(s.legs[0]).angvel(), b(s.legs[1]).linvel().length(), b(s.legs[1]).angvel()]
-    }
-
-    #[doc(hidden)]
-    pub fn debug_leg_angles(&self) -> [f32; 2] {
-        let Some(s) = self.sim.as_ref() else { return [0.0; 2] };
-        let a = s.world.bodies[s.lander].rotation().angle();
-        [s.world.bodies[s.legs[0]].rotation().angle() - a, s.world.bodies[s.legs[1]].rotation().angle() - a]
-    }
-
     /// Applies the (finite, clipped) action, advances the world one step and returns the
     /// observation, the reward, the fuel cost and whether the hull touched the ground.
     fn physics_step(&mut self, a0: f32, a1: f32, initial_force: Option<Vector>) -> Step {
@@ -370,7 +401,13 @@ impl LunarLander {
         let d1 = self.rng.random_range(-1.0f32..1.0) / SCALE;
         let Some(sim) = self.sim.as_mut() else {
             // Unreachable through the public API (reset builds the world first).
-            return Step { obs: vec![0.0; OBS_DIM], reward: 0.0, terminated: true, truncated: false, success: false };
+            return Step {
+                obs: vec![0.0; OBS_DIM],
+                reward: 0.0,
+                terminated: true,
+                truncated: false,
+                success: false,
+            };
         };
         let body = &mut sim.world.bodies[sim.lander];
         let pos = body.translation();
@@ -411,7 +448,10 @@ impl LunarLander {
         sim.world.step();
 
         let hull_contact = sim.touches_ground(sim.hull);
-        let leg_contact = [sim.touches_ground(sim.leg_colliders[0]), sim.touches_ground(sim.leg_colliders[1])];
+        let leg_contact = [
+            sim.touches_ground(sim.leg_colliders[0]),
+            sim.touches_ground(sim.leg_colliders[1]),
+        ];
         self.leg_contact = leg_contact;
         let at_rest_now = sim.below_rest_speeds();
 
@@ -458,8 +498,11 @@ impl LunarLander {
         if hull_contact || obs[0].abs() >= 1.0 {
             terminated = true;
             reward = -100.0;
-            self.outcome =
-                Some(if hull_contact { LanderOutcome::Crashed } else { LanderOutcome::OutOfBounds });
+            self.outcome = Some(if hull_contact {
+                LanderOutcome::Crashed
+            } else {
+                LanderOutcome::OutOfBounds
+            });
         }
         if self.rest_steps >= REST_STEPS {
             terminated = true;
@@ -467,12 +510,14 @@ impl LunarLander {
             success = true;
             self.outcome = Some(LanderOutcome::Landed);
         }
-        Step { obs, reward, terminated, truncated: false, success }
+        Step {
+            obs,
+            reward,
+            terminated,
+            truncated: false,
+            success,
+        }
     }
-}
-
-fn tune(name: &str, default: f32) -> f32 {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
 
 /// `a` wrapped to [−π, π].
@@ -485,7 +530,8 @@ fn wrap_angle(a: f32) -> f32 {
 /// observation. Values past the 8th are ignored; missing values count as 0.
 pub fn shaping(obs: &[f32]) -> f32 {
     let s = |i: usize| obs.get(i).copied().unwrap_or(0.0);
-    -100.0 * (s(0) * s(0) + s(1) * s(1)).sqrt() - 100.0 * (s(2) * s(2) + s(3) * s(3)).sqrt()
+    -100.0 * (s(0) * s(0) + s(1) * s(1)).sqrt()
+        - 100.0 * (s(2) * s(2) + s(3) * s(3)).sqrt()
         - 100.0 * s(4).abs()
         + 10.0 * s(6)
         + 10.0 * s(7)
@@ -497,7 +543,11 @@ pub fn fuel_cost(action: &[f32]) -> f32 {
     let a0 = action.first().copied().unwrap_or(0.0).clamp(-1.0, 1.0);
     let a1 = action.get(1).copied().unwrap_or(0.0).clamp(-1.0, 1.0);
     let m = if a0 > 0.0 { (a0 + 1.0) * 0.5 } else { 0.0 };
-    let s = if a1.abs() > 0.5 { a1.abs().clamp(0.5, 1.0) } else { 0.0 };
+    let s = if a1.abs() > 0.5 {
+        a1.abs().clamp(0.5, 1.0)
+    } else {
+        0.0
+    };
     0.3 * m + 0.03 * s
 }
 
@@ -527,7 +577,11 @@ impl Env for LunarLander {
             *h = HELIPAD_Y;
         }
         for i in 0..CHUNKS {
-            let prev = if i == 0 { height[CHUNKS] } else { height[i - 1] };
+            let prev = if i == 0 {
+                height[CHUNKS]
+            } else {
+                height[i - 1]
+            };
             self.smooth_y[i] = 0.33 * (prev + height[i] + height[i + 1]);
         }
         let fx = self.rng.random_range(-INITIAL_RANDOM..INITIAL_RANDOM);
@@ -604,7 +658,10 @@ impl LanderExpert {
             angle_todo = 0.0;
             hover_todo = -0.5 * s(3);
         }
-        [(20.0 * hover_todo - 1.0).clamp(-1.0, 1.0), (-20.0 * angle_todo).clamp(-1.0, 1.0)]
+        [
+            (20.0 * hover_todo - 1.0).clamp(-1.0, 1.0),
+            (-20.0 * angle_todo).clamp(-1.0, 1.0),
+        ]
     }
 }
 

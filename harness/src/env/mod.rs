@@ -61,7 +61,10 @@ pub enum EnvError {
 /// Validates an action's length and finiteness; shared by every environment.
 pub fn check_action(action: &[f32], expected: usize) -> Result<(), EnvError> {
     if action.len() != expected {
-        return Err(EnvError::ActionDim { expected, got: action.len() });
+        return Err(EnvError::ActionDim {
+            expected,
+            got: action.len(),
+        });
     }
     if let Some((index, &value)) = action.iter().enumerate().find(|(_, v)| !v.is_finite()) {
         return Err(EnvError::NonFiniteAction { index, value });
@@ -117,7 +120,9 @@ pub trait Expert: Send + Sync {
 }
 
 /// The environments the harness ships.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum EnvKind {
     /// Gymnasium's LunarLanderContinuous-v3, rebuilt on Rapier.
