@@ -318,7 +318,24 @@ impl Sim {
 /// Reward: shaping difference minus fuel (0.3 per main-engine throttle unit, 0.03 per side-engine
 /// unit); −100 on crash or leaving the screen, +100 on coming to rest. Episodes are truncated at
 /// [`MAX_EPISODE_STEPS`] steps. An episode is a success when its return is at least
-/// [`SUCCESS_RETURN`] (200).
+/// [`SUCCESS_RETURN`] (200); [`Step::success`] is set on the step at which the lander comes to rest.
+///
+/// ```
+/// use harness::env::{Env, Expert, LanderExpert, LunarLander};
+///
+/// let mut env = LunarLander::new();
+/// let mut obs = env.reset(42);
+/// let mut episode_return = 0.0;
+/// loop {
+///     let step = env.step(&LanderExpert.act(&obs)).unwrap();
+///     episode_return += f64::from(step.reward);
+///     if step.terminated || step.truncated {
+///         break;
+///     }
+///     obs = step.obs;
+/// }
+/// println!("return {episode_return:.1}, outcome {:?}", env.outcome());
+/// ```
 ///
 /// See the [module docs](self) for how the Box2D behaviour is reproduced on Rapier.
 pub struct LunarLander {
@@ -393,8 +410,8 @@ impl LunarLander {
         })
     }
 
-    /// Applies the (finite, clipped) action, advances the world one step and returns the
-    /// observation, the reward, the fuel cost and whether the hull touched the ground.
+    /// Applies the (finite, clipped) action (and, on the reset step, the initial force), advances
+    /// the world one step and returns the resulting step (truncation is left to the caller).
     fn physics_step(&mut self, a0: f32, a1: f32, initial_force: Option<Vector>) -> Step {
         // Dispersion is drawn every step, before the engines (Gymnasium's order).
         let d0 = self.rng.random_range(-1.0f32..1.0) / SCALE;

@@ -1,7 +1,23 @@
 //! Environments with Gymnasium's semantics, and the scripted experts that stand in for humans.
 //!
 //! Every environment implements [`Env`]; every expert implements [`Expert`]. Both are object-safe so
-//! the learning loop can hold a `Box<dyn Env>` chosen at run time by [`EnvKind`].
+//! the learning loop can hold a `Box<dyn Env>` chosen at run time by [`EnvKind`]: build them with
+//! [`make_env`] and [`make_expert`], and run a policy for a number of episodes with [`evaluate`].
+//!
+//! ```
+//! use harness::env::evaluate::{evaluate, ExpertPolicy};
+//! use harness::env::{make_env, make_expert, EnvKind};
+//!
+//! let mut env = make_env(EnvKind::Lander)?;
+//! let expert = make_expert(EnvKind::Lander)?;
+//! // Episodes use seeds 0, 1 and 2.
+//! let report = evaluate(env.as_mut(), &mut ExpertPolicy(expert.as_ref()), 3, 0)?;
+//! assert_eq!(report.episodes, 3);
+//! assert!(report.mean_return > 0.0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! Environments: [`lander`] (Gymnasium's continuous lunar lander on Rapier).
 
 use std::fmt;
 use std::str::FromStr;
