@@ -35,7 +35,7 @@ impl Env for Countdown {
             reward: self.seed as f32,
             terminated: self.left == 0,
             truncated: false,
-            success: self.seed % 2 == 0,
+            success: self.seed.is_multiple_of(2),
         })
     }
 }

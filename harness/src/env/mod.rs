@@ -2,7 +2,7 @@
 //!
 //! Every environment implements [`Env`]; every expert implements [`Expert`]. Both are object-safe so
 //! the learning loop can hold a `Box<dyn Env>` chosen at run time by [`EnvKind`]: build them with
-//! [`make_env`] and [`make_expert`], and run a policy for a number of episodes with [`evaluate`].
+//! [`make_env`] and [`make_expert`], and run a policy for a number of episodes with [`evaluate()`].
 //!
 //! ```
 //! use harness::env::evaluate::{evaluate, ExpertPolicy};
