@@ -8,5 +8,6 @@
 #![warn(missing_docs)]
 
 pub mod env;
+pub mod models;
 pub mod noise;
 pub mod run;

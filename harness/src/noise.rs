@@ -84,3 +84,150 @@ impl NoiseSpec {
         NoiseSpec { sigma: level.sigma(), p: 1.0 }
     }
 }
+
+/// A noise specification that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum NoiseError {
+    /// σ is negative or not finite.
+    #[error("noise magnitude sigma must be finite and >= 0, got {0}")]
+    Sigma(f32),
+    /// p is outside [0, 1] or not finite.
+    #[error("noise probability p must be in [0, 1], got {0}")]
+    Probability(f32),
+    /// A noise argument is neither a level name nor a number.
+    #[error("noise {0:?} is neither a level (none, low, medium, high) nor a magnitude sigma")]
+    Parse(String),
+    /// The action and the bounds have different lengths.
+    #[error("action has {action} values but the bounds have {bounds}")]
+    Bounds {
+        /// Action length.
+        action: usize,
+        /// Bounds length.
+        bounds: usize,
+    },
+}
+
+/// One expert label after noise: the (possibly corrupted) action and whether noise was applied.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoisyLabel {
+    /// The label as given (clipped to the bounds), length = action dimension.
+    pub action: Vec<f32>,
+    /// Whether this label was drawn as corrupted (p-coin came up and σ > 0).
+    pub corrupted: bool,
+}
+
+impl NoiseSpec {
+    /// Checks σ ≥ 0 and p ∈ [0, 1], both finite.
+    pub fn validate(&self) -> Result<(), NoiseError> {
+        if !self.sigma.is_finite() || self.sigma < 0.0 {
+            return Err(NoiseError::Sigma(self.sigma));
+        }
+        if !self.p.is_finite() || !(0.0..=1.0).contains(&self.p) {
+            return Err(NoiseError::Probability(self.p));
+        }
+        Ok(())
+    }
+
+    /// Whether this process never changes a label.
+    pub fn is_clean(&self) -> bool {
+        self.sigma == 0.0 || self.p == 0.0
+    }
+
+    /// Parses a command-line noise argument: a level name (`none|low|medium|high`, p = 1) or a
+    /// magnitude σ given directly (p = 1). The result is validated.
+    pub fn parse(s: &str) -> Result<NoiseSpec, NoiseError> {
+        let spec = match s.parse::<NoiseLevel>() {
+            Ok(level) => NoiseSpec::level(level),
+            Err(_) => {
+                let sigma: f32 = s.trim().parse().map_err(|_| NoiseError::Parse(s.to_string()))?;
+                NoiseSpec { sigma, p: 1.0 }
+            }
+        };
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Corrupts one clean expert action: with probability `p`, adds N(0, σ²) to every dimension;
+    /// then clips to `[low, high]`. The random draws depend only on `rng`, so a seeded generator
+    /// gives a reproducible sequence. When the process is clean no random number is consumed.
+    pub fn corrupt<R: rand::Rng + ?Sized>(
+        &self,
+        clean: &[f32],
+        low: &[f32],
+        high: &[f32],
+        rng: &mut R,
+    ) -> Result<NoisyLabel, NoiseError> {
+        self.validate()?;
+        if low.len() != clean.len() || high.len() != clean.len() {
+            return Err(NoiseError::Bounds { action: clean.len(), bounds: low.len().min(high.len()) });
+        }
+        let mut action = clean.to_vec();
+        let mut corrupted = false;
+        if !self.is_clean() && rng.random::<f32>() < self.p {
+            corrupted = true;
+            for a in action.iter_mut() {
+                let z: f32 = rng.sample(rand_distr::StandardNormal);
+                *a += self.sigma * z;
+            }
+        }
+        for ((a, &lo), &hi) in action.iter_mut().zip(low).zip(high) {
+            *a = a.clamp(lo, hi);
+        }
+        Ok(NoisyLabel { action, corrupted })
+    }
+}
+
+impl fmt::Display for NoiseSpec {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "sigma={} p={}", self.sigma, self.p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn levels_parse_and_numbers_parse() {
+        assert_eq!(NoiseSpec::parse("medium").unwrap(), NoiseSpec { sigma: 0.3, p: 1.0 });
+        assert_eq!(NoiseSpec::parse("0.25").unwrap(), NoiseSpec { sigma: 0.25, p: 1.0 });
+        assert!(matches!(NoiseSpec::parse("-0.1"), Err(NoiseError::Sigma(_))));
+        assert!(matches!(NoiseSpec::parse("loud"), Err(NoiseError::Parse(_))));
+        assert!(matches!(NoiseSpec { sigma: 0.1, p: 1.5 }.validate(), Err(NoiseError::Probability(_))));
+    }
+
+    #[test]
+    fn corruption_rate_and_magnitude_follow_the_spec() {
+        let spec = NoiseSpec { sigma: 0.3, p: 0.5 };
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let (lo, hi) = (vec![-10.0; 2], vec![10.0; 2]);
+        let n = 20_000;
+        let mut hits = 0usize;
+        let mut sq = 0.0f64;
+        for _ in 0..n {
+            let l = spec.corrupt(&[0.0, 0.0], &lo, &hi, &mut rng).unwrap();
+            if l.corrupted {
+                hits += 1;
+                sq += l.action.iter().map(|&a| (a as f64).powi(2)).sum::<f64>();
+            } else {
+                assert_eq!(l.action, vec![0.0, 0.0]);
+            }
+        }
+        let rate = hits as f64 / n as f64;
+        assert!((rate - 0.5).abs() < 0.02, "rate {rate}");
+        let var = sq / (2.0 * hits as f64);
+        assert!((var - 0.09).abs() < 0.01, "variance {var}");
+    }
+
+    #[test]
+    fn corrupted_labels_are_clipped() {
+        let spec = NoiseSpec { sigma: 5.0, p: 1.0 };
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        for _ in 0..100 {
+            let l = spec.corrupt(&[0.9, -0.9], &[-1.0, -1.0], &[1.0, 1.0], &mut rng).unwrap();
+            assert!(l.action.iter().all(|a| (-1.0..=1.0).contains(a)));
+        }
+    }
+}

@@ -1,0 +1,53 @@
+//! A fused Adam optimiser: Candle's `AdamW` runs a dozen tensor ops per variable per step, which
+//! dominates the step time of these small networks on one CPU core; this one updates every
+//! parameter in a single pass over plain slices. Same algorithm (Kingma & Ba), no weight decay.
+
+use candle_core::backprop::GradStore;
+use candle_core::{Tensor, Var};
+
+/// Adam state for a fixed list of variables.
+pub(crate) struct Adam {
+    vars: Vec<Var>,
+    m: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
+    t: i32,
+    lr: f32,
+    beta1: f32,
+    beta2: f32,
+    eps: f32,
+}
+
+impl Adam {
+    /// Adam with β = (0.9, 0.999), ε = 1e-8.
+    pub(crate) fn new(vars: Vec<Var>, lr: f64) -> Self {
+        let m = vars.iter().map(|v| vec![0.0; v.elem_count()]).collect();
+        let v = vars.iter().map(|v| vec![0.0; v.elem_count()]).collect();
+        Adam { vars, m, v, t: 0, lr: lr as f32, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+    }
+
+    /// One step from the gradients of `loss`.
+    pub(crate) fn backward_step(&mut self, loss: &Tensor) -> candle_core::Result<()> {
+        let grads = loss.backward()?;
+        self.step(&grads)
+    }
+
+    /// One step from precomputed gradients.
+    pub(crate) fn step(&mut self, grads: &GradStore) -> candle_core::Result<()> {
+        self.t += 1;
+        let c1 = 1.0 / (1.0 - self.beta1.powi(self.t));
+        let c2 = 1.0 / (1.0 - self.beta2.powi(self.t));
+        for (k, var) in self.vars.iter().enumerate() {
+            let Some(g) = grads.get(var) else { continue };
+            let g: Vec<f32> = g.flatten_all()?.to_vec1()?;
+            let mut theta: Vec<f32> = var.as_tensor().flatten_all()?.to_vec1()?;
+            let (m, v) = (&mut self.m[k], &mut self.v[k]);
+            for i in 0..theta.len() {
+                m[i] = self.beta1 * m[i] + (1.0 - self.beta1) * g[i];
+                v[i] = self.beta2 * v[i] + (1.0 - self.beta2) * g[i] * g[i];
+                theta[i] -= self.lr * (m[i] * c1) / ((v[i] * c2).sqrt() + self.eps);
+            }
+            var.set(&Tensor::from_vec(theta, var.shape(), var.device())?)?;
+        }
+        Ok(())
+    }
+}

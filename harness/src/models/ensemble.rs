@@ -1,0 +1,205 @@
+//! The ThriftyDAgger policy: an ensemble of MLPs trained by behavioural cloning on bootstrap
+//! resamples of the human buffer.
+
+use super::mlp::StackedMlp;
+use super::{check_len, ModelError, Result};
+use candle_core::{Device, Tensor};
+use super::adam::Adam;
+use candle_nn::VarMap;
+use rand::rngs::StdRng;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Architecture and optimiser of the ensemble.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnsembleConfig {
+    /// Number of members (reference: 5).
+    pub members: usize,
+    /// Width of both hidden layers (reference: 256).
+    pub hidden: usize,
+    /// Adam learning rate (reference: 1e-3).
+    pub lr: f64,
+    /// Minibatch size per member (reference: 100).
+    pub batch: usize,
+}
+
+impl Default for EnsembleConfig {
+    fn default() -> Self {
+        EnsembleConfig { members: 5, hidden: 256, lr: 1e-3, batch: 100 }
+    }
+}
+
+/// The ensemble's answer for a batch of observations.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnsembleOutput {
+    /// Mean action over members, flat `N × act_dim`.
+    pub mean: Vec<f32>,
+    /// Novelty per observation (`N`): variance across members, averaged over action dimensions.
+    pub novelty: Vec<f32>,
+}
+
+/// An ensemble of `obs → H → H → act` MLPs (ReLU hidden, tanh output scaled to the action bounds).
+/// The robot acts with the member mean; novelty is the across-member variance averaged over action
+/// dimensions (the reference's definition).
+pub struct EnsemblePolicy {
+    config: EnsembleConfig,
+    varmap: VarMap,
+    net: StackedMlp,
+    obs_dim: usize,
+    act_dim: usize,
+    scale: Tensor,
+    offset: Tensor,
+}
+
+impl std::fmt::Debug for EnsemblePolicy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EnsemblePolicy").field("obs_dim", &self.obs_dim).field("act_dim", &self.act_dim).field("config", &self.config).finish_non_exhaustive()
+    }
+}
+
+impl EnsemblePolicy {
+    /// A fresh ensemble with weights drawn from `rng`. `low`/`high` are the action bounds.
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        low: &[f32],
+        high: &[f32],
+        config: EnsembleConfig,
+        rng: &mut StdRng,
+    ) -> Result<Self> {
+        if config.members == 0 || config.hidden == 0 || config.batch == 0 || obs_dim == 0 || act_dim == 0 {
+            return Err(ModelError::Config(format!("ensemble needs non-zero sizes, got {config:?}")));
+        }
+        check_len("action lower bounds", low, act_dim)?;
+        check_len("action upper bounds", high, act_dim)?;
+        let varmap = VarMap::new();
+        let net = StackedMlp::new(&varmap, "policy", config.members, [obs_dim, config.hidden, config.hidden, act_dim], rng)?;
+        let scale: Vec<f32> = low.iter().zip(high).map(|(l, h)| (h - l) / 2.0).collect();
+        let offset: Vec<f32> = low.iter().zip(high).map(|(l, h)| (h + l) / 2.0).collect();
+        Ok(EnsemblePolicy {
+            config,
+            varmap,
+            net,
+            obs_dim,
+            act_dim,
+            scale: Tensor::from_vec(scale, (1, 1, act_dim), &Device::Cpu)?,
+            offset: Tensor::from_vec(offset, (1, 1, act_dim), &Device::Cpu)?,
+        })
+    }
+
+    /// Observation length.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Action length.
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnsembleConfig {
+        &self.config
+    }
+
+    /// Member outputs for `x: [M, B, obs]` → `[M, B, act]` in action units.
+    fn members_forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        self.net.forward(x)?.tanh()?.broadcast_mul(&self.scale)?.broadcast_add(&self.offset)
+    }
+
+    /// Evaluates every member on a batch of observations (flat `N × obs_dim`).
+    pub fn predict(&self, obs: &[f32]) -> Result<EnsembleOutput> {
+        if obs.len() % self.obs_dim != 0 || obs.is_empty() {
+            return Err(ModelError::Dim { what: "observation batch", expected: self.obs_dim, got: obs.len() });
+        }
+        check_len("observation batch", obs, obs.len())?;
+        let n = obs.len() / self.obs_dim;
+        let m = self.config.members;
+        let x = Tensor::from_slice(obs, (1, n, self.obs_dim), &Device::Cpu)?.broadcast_as((m, n, self.obs_dim))?;
+        let out = self.members_forward(&x)?; // [M, N, A]
+        let mean = out.mean(0)?; // [N, A]
+        let var = out.broadcast_sub(&mean.unsqueeze(0)?)?.sqr()?.mean(0)?; // [N, A]
+        let novelty = var.mean(1)?;
+        Ok(EnsembleOutput { mean: mean.flatten_all()?.to_vec1()?, novelty: novelty.to_vec1()? })
+    }
+
+    /// The robot's action (member mean) and the novelty at one observation.
+    pub fn act(&self, obs: &[f32]) -> Result<(Vec<f32>, f32)> {
+        check_len("observation", obs, self.obs_dim)?;
+        let out = self.predict(obs)?;
+        Ok((out.mean, out.novelty[0]))
+    }
+
+    /// Trains every member by BC for `steps` gradient steps: each member draws its own bootstrap
+    /// resample (with replacement, size N) of the data, then minibatches uniformly from it. Loss per
+    /// member: batch mean of the summed squared action error; Adam (no weight decay).
+    /// Returns the mean per-member loss of every step.
+    pub fn train(&mut self, obs: &[f32], actions: &[f32], steps: usize, rng: &mut StdRng) -> Result<Vec<f32>> {
+        let n = obs.len() / self.obs_dim;
+        if n == 0 {
+            return Err(ModelError::Empty("behavioural cloning"));
+        }
+        check_len("training observations", obs, n * self.obs_dim)?;
+        check_len("training actions", actions, n * self.act_dim)?;
+        let m = self.config.members;
+        let b = self.config.batch;
+        let resamples: Vec<Vec<usize>> = (0..m).map(|_| (0..n).map(|_| rng.random_range(0..n)).collect()).collect();
+        let mut opt = Adam::new(self.net.vars(), self.config.lr);
+        let mut losses = Vec::with_capacity(steps);
+        let mut xb = vec![0f32; m * b * self.obs_dim];
+        let mut yb = vec![0f32; m * b * self.act_dim];
+        for _ in 0..steps {
+            for (k, res) in resamples.iter().enumerate() {
+                for j in 0..b {
+                    let i = res[rng.random_range(0..n)];
+                    let row = k * b + j;
+                    xb[row * self.obs_dim..(row + 1) * self.obs_dim]
+                        .copy_from_slice(&obs[i * self.obs_dim..(i + 1) * self.obs_dim]);
+                    yb[row * self.act_dim..(row + 1) * self.act_dim]
+                        .copy_from_slice(&actions[i * self.act_dim..(i + 1) * self.act_dim]);
+                }
+            }
+            let x = Tensor::from_slice(&xb, (m, b, self.obs_dim), &Device::Cpu)?;
+            let y = Tensor::from_slice(&yb, (m, b, self.act_dim), &Device::Cpu)?;
+            let pred = self.members_forward(&x)?;
+            // Sum over members of (batch mean of summed squared error).
+            let loss = (pred - y)?.sqr()?.sum_all()?.affine(1.0 / b as f64, 0.0)?;
+            opt.backward_step(&loss)?;
+            losses.push(loss.to_scalar::<f32>()? / m as f32);
+        }
+        Ok(losses)
+    }
+
+    /// Mean over the data of ‖π̄(s) − a‖² (the reference's initial switch-back threshold β_R).
+    pub fn mean_squared_error(&self, obs: &[f32], actions: &[f32]) -> Result<f32> {
+        let n = obs.len() / self.obs_dim;
+        if n == 0 {
+            return Err(ModelError::Empty("mean squared error"));
+        }
+        check_len("actions", actions, n * self.act_dim)?;
+        let mut total = 0.0f64;
+        for chunk in (0..n).collect::<Vec<_>>().chunks(4096) {
+            let (s, e) = (chunk[0], chunk[chunk.len() - 1] + 1);
+            let out = self.predict(&obs[s * self.obs_dim..e * self.obs_dim])?;
+            for (p, a) in out.mean.iter().zip(&actions[s * self.act_dim..e * self.act_dim]) {
+                total += ((p - a) as f64).powi(2);
+            }
+        }
+        Ok((total / n as f64) as f32)
+    }
+
+    /// Saves the weights as safetensors.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
+        self.varmap.save(path)?;
+        Ok(())
+    }
+
+    /// Loads weights saved by [`EnsemblePolicy::save`] into this (same-shaped) ensemble.
+    pub fn load(&mut self, path: impl AsRef<Path>) -> Result<()> {
+        self.varmap.load(path)?;
+        self.net = StackedMlp::from_varmap(&self.varmap, "policy")?;
+        Ok(())
+    }
+}
