@@ -277,7 +277,7 @@ impl LstmEncoder {
     /// Loads weights saved by [`LstmEncoder::save`] into this (same-shaped) encoder.
     pub fn load(&mut self, path: impl AsRef<Path>) -> Result<()> {
         self.varmap.load(path)?;
-        let varmap = std::mem::take(&mut self.varmap);
+        let varmap = std::mem::replace(&mut self.varmap, VarMap::new());
         *self = Self::assemble(varmap, self.config, self.state_dim, self.action_dim)?;
         Ok(())
     }

@@ -9,9 +9,6 @@ use rand::rngs::StdRng;
 /// stacked weights `w1: [M, in, H]`, `b1: [M, 1, H]`, `w2: [M, H, H]`, `b2`, `w3: [M, H, out]`, `b3`.
 #[derive(Debug, Clone)]
 pub(crate) struct StackedMlp {
-    pub(crate) members: usize,
-    pub(crate) input: usize,
-    pub(crate) output: usize,
     vars: Vec<Var>,
 }
 
@@ -39,7 +36,7 @@ impl StackedMlp {
         for (name, (shape, fan_in)) in NAMES.iter().zip(shapes) {
             vars.push(init::uniform(varmap, &format!("{prefix}.{name}"), &shape, init::linear_bound(fan_in), rng)?);
         }
-        Ok(StackedMlp { members, input: i, output: o, vars })
+        Ok(StackedMlp { vars })
     }
 
     /// Re-reads the variables from `varmap` (after a load).
@@ -48,9 +45,7 @@ impl StackedMlp {
             .iter()
             .map(|n| init::get(varmap, &format!("{prefix}.{n}")))
             .collect::<candle_core::Result<Vec<_>>>()?;
-        let (members, input, _) = vars[0].as_tensor().dims3()?;
-        let (_, _, output) = vars[4].as_tensor().dims3()?;
-        Ok(StackedMlp { members, input, output, vars })
+        Ok(StackedMlp { vars })
     }
 
     /// The trainable variables.

@@ -12,11 +12,11 @@ mod critic;
 mod mlp;
 mod ensemble;
 mod init;
-//TMP mod lstm_encoder;
+mod lstm_encoder;
 
 pub use critic::{CriticConfig, QData, TwinCritic};
 pub use ensemble::{EnsembleConfig, EnsembleOutput, EnsemblePolicy};
-//TMP pub use lstm_encoder::{LstmEncoder, LstmEncoderConfig};
+pub use lstm_encoder::{LstmEncoder, LstmEncoderConfig};
 
 /// Errors of the models. Candle failures are wrapped; shape and data errors are structured.
 #[derive(Debug, thiserror::Error)]

@@ -1,5 +1,7 @@
 use crate::env::EnvKind;
-use crate::noise::NoiseSpec;
+use super::settings::{Overrides, Settings};
+use super::RunError;
+use crate::noise::{NoiseLevel, NoiseSpec};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -111,4 +113,47 @@ pub struct RunConfig {
     pub profile: Profile,
     /// Seed fixing every random choice of the run.
     pub seed: u64,
+    /// Optional overrides of the profile's budgets and thresholds (omitted from JSON when empty).
+    #[serde(default, skip_serializing_if = "Overrides::is_empty")]
+    pub overrides: Overrides,
+}
+
+impl RunConfig {
+    /// A config with the documented defaults: 10 demos, medium noise (σ = 0.3, p = 1) on demos and
+    /// feedback, requery by proposal, profile `paper`, seed 0, no overrides.
+    pub fn new(env: EnvKind, method: Method) -> Self {
+        RunConfig {
+            env,
+            method,
+            demos: 10,
+            demo_noise: NoiseSpec::level(NoiseLevel::Medium),
+            feedback_noise: NoiseSpec::level(NoiseLevel::Medium),
+            requery: RequeryMode::Proposal,
+            profile: Profile::Paper,
+            seed: 0,
+            overrides: Overrides::default(),
+        }
+    }
+
+    /// Checks the config: valid noise specs, at least one demo (online methods also need the demos to
+    /// train the first policy and to set the first thresholds), valid resolved settings.
+    pub fn validate(&self) -> Result<(), RunError> {
+        self.demo_noise.validate().map_err(|source| RunError::Noise { which: "demo", source })?;
+        self.feedback_noise
+            .validate()
+            .map_err(|source| RunError::Noise { which: "feedback", source })?;
+        if self.demos == 0 {
+            return Err(RunError::Config(if self.method.is_online() {
+                format!("method {} is online and needs at least one bootstrap demo (demos = 0)", self.method)
+            } else {
+                "bc needs at least one bootstrap demo (demos = 0)".to_string()
+            }));
+        }
+        self.settings().validate()
+    }
+
+    /// The resolved settings: the environment's and profile's defaults with the overrides applied.
+    pub fn settings(&self) -> Settings {
+        Settings::defaults(self.env, self.profile).with_overrides(&self.overrides)
+    }
 }

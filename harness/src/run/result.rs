@@ -1,3 +1,5 @@
+use super::settings::Settings;
+use super::thrifty::Thresholds;
 use super::RunConfig;
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +46,27 @@ pub struct LabelQuality {
     pub noisy_discarded: u64,
     /// Labels in the human buffer at the end of the run.
     pub buffer_size: u64,
+    /// Mean ‖admitted action − clean expert action‖₂ over the online labels only.
+    #[serde(default)]
+    pub online_label_error_mean: f64,
+    /// Online labels in the human buffer at the end of the run.
+    #[serde(default)]
+    pub online_labels: u64,
+}
+
+/// Training diagnostics of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Diagnostics {
+    /// Mean per-member BC loss of the first bootstrap gradient step.
+    pub bc_loss_first: f32,
+    /// Mean per-member BC loss of the last bootstrap gradient step.
+    pub bc_loss_last: f32,
+    /// Contrastive loss of the encoder's first pre-training step (consistency methods).
+    pub encoder_loss_first: Option<f32>,
+    /// Contrastive loss of the encoder's last pre-training step (consistency methods).
+    pub encoder_loss_last: Option<f32>,
+    /// Switching thresholds at the end of the run (online methods).
+    pub final_thresholds: Option<Thresholds>,
 }
 
 /// One iteration of the interactive loop.
@@ -90,6 +113,12 @@ pub struct RunResult {
     pub labels: LabelQuality,
     /// Per-iteration records.
     pub iterations: Vec<IterationRecord>,
+    /// Training diagnostics.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diagnostics: Option<Diagnostics>,
+    /// The resolved budgets, thresholds and model sizes of the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settings: Option<Settings>,
     /// Wall-clock seconds of the run (the only field that differs between identical runs).
     pub wall_seconds: f64,
 }
