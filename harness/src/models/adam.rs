@@ -31,13 +31,19 @@ impl Adam {
         self.step(&grads)
     }
 
-    /// One step from precomputed gradients.
+    /// One step from an autograd gradient store.
     pub(crate) fn step(&mut self, grads: &GradStore) -> candle_core::Result<()> {
+        let g: Vec<Option<Tensor>> = self.vars.iter().map(|v| grads.get(v).cloned()).collect();
+        self.step_with(&g)
+    }
+
+    /// One step from gradients given in the order of the variables (`None` = no gradient).
+    pub(crate) fn step_with(&mut self, grads: &[Option<Tensor>]) -> candle_core::Result<()> {
         self.t += 1;
         let c1 = 1.0 / (1.0 - self.beta1.powi(self.t));
         let c2 = 1.0 / (1.0 - self.beta2.powi(self.t));
         for (k, var) in self.vars.iter().enumerate() {
-            let Some(g) = grads.get(var) else { continue };
+            let Some(Some(g)) = grads.get(k) else { continue };
             let g: Vec<f32> = g.flatten_all()?.to_vec1()?;
             let mut theta: Vec<f32> = var.as_tensor().flatten_all()?.to_vec1()?;
             let (m, v) = (&mut self.m[k], &mut self.v[k]);

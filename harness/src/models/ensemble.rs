@@ -163,10 +163,10 @@ impl EnsemblePolicy {
             }
             let x = Tensor::from_slice(&xb, (m, b, self.obs_dim), &Device::Cpu)?;
             let y = Tensor::from_slice(&yb, (m, b, self.act_dim), &Device::Cpu)?;
-            let pred = self.members_forward(&x)?;
-            // Sum over members of (batch mean of summed squared error).
-            let loss = (pred - y)?.sqr()?.sum_all()?.affine(1.0 / b as f64, 0.0)?;
-            opt.backward_step(&loss)?;
+            // Sum over members of (batch mean of summed squared error); hand-written backward.
+            let (loss, grads) = self.net.tanh_mse_grads(&x, &y, &self.scale, &self.offset)?;
+            let grads: Vec<Option<Tensor>> = grads.into_iter().map(Some).collect();
+            opt.step_with(&grads)?;
             losses.push(loss.to_scalar::<f32>()? / m as f32);
         }
         Ok(losses)

@@ -1,5 +1,5 @@
 use crate::env::EnvKind;
-use super::settings::{Overrides, Settings};
+use super::settings::Settings;
 use super::RunError;
 use crate::noise::{NoiseLevel, NoiseSpec};
 use serde::{Deserialize, Serialize};
@@ -113,14 +113,11 @@ pub struct RunConfig {
     pub profile: Profile,
     /// Seed fixing every random choice of the run.
     pub seed: u64,
-    /// Optional overrides of the profile's budgets and thresholds (omitted from JSON when empty).
-    #[serde(default, skip_serializing_if = "Overrides::is_empty")]
-    pub overrides: Overrides,
 }
 
 impl RunConfig {
     /// A config with the documented defaults: 10 demos, medium noise (σ = 0.3, p = 1) on demos and
-    /// feedback, requery by proposal, profile `paper`, seed 0, no overrides.
+    /// feedback, requery by proposal, profile `paper`, seed 0.
     pub fn new(env: EnvKind, method: Method) -> Self {
         RunConfig {
             env,
@@ -131,7 +128,6 @@ impl RunConfig {
             requery: RequeryMode::Proposal,
             profile: Profile::Paper,
             seed: 0,
-            overrides: Overrides::default(),
         }
     }
 
@@ -152,8 +148,8 @@ impl RunConfig {
         self.settings().validate()
     }
 
-    /// The resolved settings: the environment's and profile's defaults with the overrides applied.
+    /// The default settings of this config's environment and profile.
     pub fn settings(&self) -> Settings {
-        Settings::defaults(self.env, self.profile).with_overrides(&self.overrides)
+        Settings::defaults(self.env, self.profile)
     }
 }

@@ -2,6 +2,7 @@
 //! Consistency-IL post-episode filter in front of the human buffer.
 
 use super::progress::{ProgressEvent, Stage};
+use super::settings::Settings;
 use super::thrifty::{quantile, Thresholds};
 use super::{
     FilterCounts, IterationRecord, LabelQuality, Method, RequeryMode, RunConfig, RunError, RunResult,
@@ -156,12 +157,7 @@ impl HumanBuffer {
     fn errors(&self, a_dim: usize) -> (f64, f64, u64) {
         let (mut all, mut online, mut n_online) = (0.0, 0.0, 0u64);
         for i in 0..self.len() {
-            let e: f64 = self.labels[i * a_dim..(i + 1) * a_dim]
-                .iter()
-                .zip(&self.clean[i * a_dim..(i + 1) * a_dim])
-                .map(|(a, c)| ((a - c) as f64).powi(2))
-                .sum::<f64>()
-                .sqrt();
+            let e = l2(&self.labels[i * a_dim..(i + 1) * a_dim], &self.clean[i * a_dim..(i + 1) * a_dim]);
             all += e;
             if self.online[i] {
                 online += e;
@@ -308,6 +304,10 @@ impl Ctx<'_> {
     }
 }
 
+fn l2(a: &[f32], b: &[f32]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>().sqrt()
+}
+
 fn counts(s: &FilterStats) -> FilterCounts {
     FilterCounts {
         kept: s.kept,
@@ -366,14 +366,15 @@ fn phase_segments(demos: &[Rollout], expert: &dyn Expert, len: usize, s_dim: usi
 /// reproducible result). See [`super::execute`] for the entry point that builds them from the config.
 pub fn execute_with(
     config: &RunConfig,
+    settings: &Settings,
     env: &mut dyn Env,
     expert: &dyn Expert,
     progress: &dyn Fn(ProgressEvent),
 ) -> Result<RunResult, RunError> {
     let started = Instant::now();
     config.validate()?;
-    let settings = config.settings();
     settings.validate()?;
+    let settings = settings.clone();
     let seed = config.seed;
     let (low, high) = env.action_bounds();
     let mut ctx = Ctx {
@@ -529,6 +530,10 @@ pub fn execute_with(
                 r.add_to(&mut qdata, s_dim, a_dim);
                 let noisy = r.corrupted.iter().zip(&r.expert).filter(|(c, e)| **c && **e).count() as u64;
                 totals.labels.noisy_labels += noisy;
+                for t in (0..r.len()).filter(|&t| r.expert[t]) {
+                    totals.raw_error_sum += l2(&r.actions[t * a_dim..(t + 1) * a_dim], &r.clean[t * a_dim..(t + 1) * a_dim]);
+                    totals.raw_labels += 1;
+                }
                 match filter.as_mut() {
                     None => {
                         for t in (0..r.len()).filter(|&t| r.expert[t]) {
@@ -608,8 +613,6 @@ pub fn execute_with(
     let (err_all, err_online, n_online) = human.errors(a_dim);
     let mut labels = totals.labels;
     labels.label_error_mean = err_all;
-    labels.online_label_error_mean = err_online;
-    labels.online_labels = n_online;
     labels.buffer_size = human.len() as u64;
     report(Stage::Done, if online { settings.iterations } else { 0 }, Some(success_rate));
     Ok(RunResult {
@@ -627,6 +630,9 @@ pub fn execute_with(
             bc_loss_last: bc_losses.last().copied().unwrap_or(0.0),
             encoder_loss_first: encoder_loss.map(|l| l.0),
             encoder_loss_last: encoder_loss.map(|l| l.1),
+            online_label_error_mean: err_online,
+            online_labels: n_online,
+            raw_online_label_error_mean: totals.raw_error_sum / totals.raw_labels.max(1) as f64,
             final_thresholds: online.then_some(thresholds),
         }),
         settings: Some(settings),
@@ -641,4 +647,6 @@ struct Totals {
     switches: Switches,
     filter: FilterCounts,
     labels: LabelQuality,
+    raw_error_sum: f64,
+    raw_labels: u64,
 }

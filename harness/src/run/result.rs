@@ -46,12 +46,6 @@ pub struct LabelQuality {
     pub noisy_discarded: u64,
     /// Labels in the human buffer at the end of the run.
     pub buffer_size: u64,
-    /// Mean ‖admitted action − clean expert action‖₂ over the online labels only.
-    #[serde(default)]
-    pub online_label_error_mean: f64,
-    /// Online labels in the human buffer at the end of the run.
-    #[serde(default)]
-    pub online_labels: u64,
 }
 
 /// Training diagnostics of a run.
@@ -65,6 +59,13 @@ pub struct Diagnostics {
     pub encoder_loss_first: Option<f32>,
     /// Contrastive loss of the encoder's last pre-training step (consistency methods).
     pub encoder_loss_last: Option<f32>,
+    /// Mean ‖admitted action − clean expert action‖₂ over the online labels of the human buffer only.
+    pub online_label_error_mean: f64,
+    /// Online labels in the human buffer at the end of the run.
+    pub online_labels: u64,
+    /// Mean ‖label − clean‖₂ over every online expert label before filtering (what ThriftyDAgger
+    /// would have admitted).
+    pub raw_online_label_error_mean: f64,
     /// Switching thresholds at the end of the run (online methods).
     pub final_thresholds: Option<Thresholds>,
 }
