@@ -17,7 +17,33 @@ mod thrifty;
 pub use config::{Method, Profile, RequeryMode, RunConfig, UnknownMethod};
 pub use error::RunError;
 pub use learner::{derive_seed, execute_with};
+
+use crate::env::{Env, Expert};
 pub use progress::{ProgressEvent, Stage};
 pub use result::{Diagnostics, FilterCounts, IterationRecord, LabelQuality, RunResult, Switches};
 pub use settings::{Overrides, Settings};
 pub use thrifty::{quantile, Thresholds};
+
+/// Runs `config` with the default settings of its environment and profile, on the environment and
+/// expert built from `config.env`. `progress` receives a report at every stage.
+pub fn execute(config: &RunConfig, progress: &dyn Fn(ProgressEvent)) -> Result<RunResult, RunError> {
+    execute_with_overrides(config, &Overrides::default(), progress)
+}
+
+/// As [`execute`], with some settings overridden (budgets, thresholds; recorded in the result's
+/// `settings`).
+pub fn execute_with_overrides(
+    config: &RunConfig,
+    overrides: &Overrides,
+    progress: &dyn Fn(ProgressEvent),
+) -> Result<RunResult, RunError> {
+    config.validate()?;
+    let settings = config.settings().with_overrides(overrides);
+    let (mut env, expert) = environment(config.env)?;
+    execute_with(config, &settings, env.as_mut(), expert.as_ref(), progress)
+}
+
+/// The environment and its scripted expert.
+fn environment(kind: crate::env::EnvKind) -> Result<(Box<dyn Env>, Box<dyn Expert>), RunError> {
+    Err(RunError::Config(format!("environment {kind} is not built into this binary yet")))
+}
