@@ -22,6 +22,8 @@ enum Command {
     },
     /// One learning run (BC, ThriftyDAgger or a Consistency-IL variant); prints or writes its JSON result.
     Run(run_cmd::RunArgs),
+    /// Calibrate α, L, τ_sim and τ_a on seeds >= 1000 (the procedure of docs/method.md).
+    Calibrate(run_cmd::CalibrateArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -68,6 +70,7 @@ fn main() -> Result<()> {
             }
         }
         Command::Run(args) => run_cmd::run(args)?,
+        Command::Calibrate(args) => run_cmd::calibrate(args)?,
     }
     Ok(())
 }

@@ -142,3 +142,112 @@ pub fn run(args: RunArgs) -> Result<()> {
     }
     Ok(())
 }
+
+/// Arguments of `consistency-il calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// Environment: lander or panda.
+    #[arg(long)]
+    env: EnvKind,
+    /// Calibration seeds start here (must be >= 1000: evaluation uses seeds 0, 1, 2, ...).
+    #[arg(long, default_value_t = 1000)]
+    first_seed: u64,
+    /// Number of calibration seeds.
+    #[arg(long, default_value_t = 2)]
+    seeds: u64,
+    /// Budget profile of the calibration runs.
+    #[arg(long, default_value = "paper", value_parser = parse_profile)]
+    profile: Profile,
+    /// Candidate target intervention rates α (stage 1).
+    #[arg(long, value_delimiter = ',', default_value = "0.02,0.05,0.1")]
+    rates: Vec<f32>,
+    /// Candidate segment lengths L (stage 1).
+    #[arg(long, value_delimiter = ',', default_value = "5,8")]
+    lens: Vec<usize>,
+    /// Candidate similarity thresholds τ_sim (stage 2).
+    #[arg(long, value_delimiter = ',', default_value = "0.8,0.9,0.95")]
+    tau_sims: Vec<f32>,
+    /// Candidate action thresholds τ_a (stage 2).
+    #[arg(long, value_delimiter = ',', default_value = "0.3,0.5")]
+    tau_as: Vec<f32>,
+}
+
+struct Score {
+    success: f64,
+    label_error: f64,
+    expert_steps: f64,
+}
+
+fn score(config: &RunConfig, overrides: &Overrides, first: u64, n: u64) -> Result<Score> {
+    let (mut success, mut label_error, mut expert_steps) = (0.0, 0.0, 0.0);
+    for seed in first..first + n {
+        let mut c = config.clone();
+        c.seed = seed;
+        let r = execute_with_overrides(&c, overrides, &|_| {})?;
+        success += r.success_rate;
+        label_error += r.labels.label_error_mean;
+        expert_steps += r.expert_steps as f64;
+    }
+    let n = n as f64;
+    Ok(Score { success: success / n, label_error: label_error / n, expert_steps: expert_steps / n })
+}
+
+/// `consistency-il calibrate`: the documented two-stage calibration on seeds >= 1000.
+///
+/// Stage 1 (α, L): ThriftyDAgger with medium demo and feedback noise; pick the pair with the highest
+/// mean success (ties: fewer expert steps). Stage 2 (τ_sim, τ_a with τ_frac, k, ρ at their defaults):
+/// the `full` method under the same noise with stage 1's α and L; pick the highest mean success
+/// (ties: lower label error). Prints one line per candidate and the chosen values.
+pub fn calibrate(args: CalibrateArgs) -> Result<()> {
+    if args.first_seed < 1000 {
+        bail!("calibration seeds must be >= 1000 (evaluation uses 0, 1, 2, ...), got {}", args.first_seed);
+    }
+    let (first, n) = (args.first_seed, args.seeds.max(1));
+    let mut base = RunConfig::new(args.env, Method::Thrifty);
+    base.profile = args.profile;
+    println!("stage 1: thrifty, medium demo and feedback noise, seeds {first}..{}", first + n - 1);
+    println!("{:>8} {:>4} {:>9} {:>12} {:>12}", "alpha", "L", "success", "label_error", "expert_steps");
+    let mut best: Option<(f32, usize, Score)> = None;
+    for &rate in &args.rates {
+        for &len in &args.lens {
+            let o = Overrides { target_rate: Some(rate), segment_len: Some(len), ..Default::default() };
+            let s = score(&base, &o, first, n)?;
+            println!("{rate:>8} {len:>4} {:>9.3} {:>12.4} {:>12.1}", s.success, s.label_error, s.expert_steps);
+            let better = best.as_ref().is_none_or(|(_, _, b)| {
+                s.success > b.success || (s.success == b.success && s.expert_steps < b.expert_steps)
+            });
+            if better {
+                best = Some((rate, len, s));
+            }
+        }
+    }
+    let Some((rate, len, _)) = best else { bail!("no stage-1 candidates") };
+    println!("chosen: target_rate = {rate}, segment_len = {len}");
+    let mut full = base.clone();
+    full.method = Method::Full;
+    println!("stage 2: full, same noise, target_rate {rate}, segment_len {len}");
+    println!("{:>8} {:>6} {:>9} {:>12} {:>12}", "tau_sim", "tau_a", "success", "label_error", "expert_steps");
+    let mut best2: Option<(f32, f32, Score)> = None;
+    for &tau_sim in &args.tau_sims {
+        for &tau_a in &args.tau_as {
+            let o = Overrides {
+                target_rate: Some(rate),
+                segment_len: Some(len),
+                tau_sim: Some(tau_sim),
+                tau_a: Some(tau_a),
+                ..Default::default()
+            };
+            let s = score(&full, &o, first, n)?;
+            println!("{tau_sim:>8} {tau_a:>6} {:>9.3} {:>12.4} {:>12.1}", s.success, s.label_error, s.expert_steps);
+            let better = best2.as_ref().is_none_or(|(_, _, b)| {
+                s.success > b.success || (s.success == b.success && s.label_error < b.label_error)
+            });
+            if better {
+                best2 = Some((tau_sim, tau_a, s));
+            }
+        }
+    }
+    let Some((tau_sim, tau_a, _)) = best2 else { bail!("no stage-2 candidates") };
+    println!("chosen: tau_sim = {tau_sim}, tau_a = {tau_a}");
+    Ok(())
+}
