@@ -176,9 +176,10 @@ impl TwinCritic {
             let not_done = Tensor::from_slice(&d, (b, 1), &Device::Cpu)?.affine(-1.0, 1.0)?;
             let y = (r_t + (not_done * q_next)?.affine(gamma, 0.0)?)?.detach();
             let x = self.input(&s, &a, b)?;
-            let q = candle_nn::ops::sigmoid(&self.net.forward(&x)?)?; // [2,B,1]
-            let loss = q.broadcast_sub(&y.unsqueeze(0)?)?.sqr()?.mean_all()?.affine(2.0, 0.0)?;
-            self.opt.backward_step(&loss)?;
+            // Σ over both critics of the batch-mean squared error; hand-written backward.
+            let (loss, grads) = self.net.sigmoid_mse_grads(&x, &y)?;
+            let grads: Vec<Option<Tensor>> = grads.into_iter().map(Some).collect();
+            self.opt.step_with(&grads)?;
             losses.push(loss.to_scalar::<f32>()?);
             let live = self.net.snapshot()?;
             for (t, l) in self.target.iter_mut().zip(live) {

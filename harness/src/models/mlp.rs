@@ -71,11 +71,36 @@ impl StackedMlp {
         Self::forward_with(&w, x)
     }
 
-    /// Forward and hand-written backward pass for a tanh output head scaled by `scale`, offset by
-    /// `offset` (both `[1, 1, out]`) and the loss Σ (y − target)² / `batch`, where `x: [M, B, in]`,
-    /// `target: [M, B, out]`. Returns the loss and the gradients of the six weights (in variable
-    /// order). Equivalent to autograd on the same graph (tested) but skips the input gradient and the
-    /// graph bookkeeping, which halves the step time on one core.
+    /// Forward pass keeping the activations for [`StackedMlp::backward`]: returns `(h1, h2, z3)`.
+    pub(crate) fn forward_cached(&self, x: &Tensor) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+        let w: Vec<Tensor> = self.vars.iter().map(|v| v.as_tensor().detach()).collect();
+        let h1 = x.matmul(&w[0])?.broadcast_add(&w[1])?.relu()?;
+        let h2 = h1.matmul(&w[2])?.broadcast_add(&w[3])?.relu()?;
+        let z3 = h2.matmul(&w[4])?.broadcast_add(&w[5])?;
+        Ok((h1, h2, z3))
+    }
+
+    /// Hand-written backward pass from the gradient `dz3` of the loss with respect to the
+    /// pre-activation output: the gradients of the six weights, in variable order. Equivalent to
+    /// autograd on the same graph (tested) but skips the input gradient and the graph bookkeeping,
+    /// which halves the step time on one core.
+    pub(crate) fn backward(&self, x: &Tensor, h1: &Tensor, h2: &Tensor, dz3: &Tensor) -> candle_core::Result<Vec<Tensor>> {
+        let f32 = candle_core::DType::F32;
+        let w2 = self.vars[2].as_tensor().detach();
+        let w3 = self.vars[4].as_tensor().detach();
+        let dw3 = h2.t()?.matmul(dz3)?;
+        let db3 = dz3.sum_keepdim(1)?;
+        let dz2 = dz3.matmul(&w3.t()?)?.mul(&h2.gt(0f32)?.to_dtype(f32)?)?;
+        let dw2 = h1.t()?.matmul(&dz2)?;
+        let db2 = dz2.sum_keepdim(1)?;
+        let dz1 = dz2.matmul(&w2.t()?)?.mul(&h1.gt(0f32)?.to_dtype(f32)?)?;
+        let dw1 = x.t()?.matmul(&dz1)?;
+        let db1 = dz1.sum_keepdim(1)?;
+        Ok(vec![dw1, db1, dw2, db2, dw3, db3])
+    }
+
+    /// Loss Σ (tanh(z3)·scale + offset − target)² / B and its weight gradients, for `x: [M, B, in]`,
+    /// `target: [M, B, out]`, `scale`/`offset: [1, 1, out]`.
     pub(crate) fn tanh_mse_grads(
         &self,
         x: &Tensor,
@@ -83,27 +108,24 @@ impl StackedMlp {
         scale: &Tensor,
         offset: &Tensor,
     ) -> candle_core::Result<(Tensor, Vec<Tensor>)> {
-        let w: Vec<Tensor> = self.vars.iter().map(|v| v.as_tensor().detach()).collect();
         let b = x.dim(1)? as f64;
-        let h1 = x.matmul(&w[0])?.broadcast_add(&w[1])?.relu()?;
-        let h2 = h1.matmul(&w[2])?.broadcast_add(&w[3])?.relu()?;
-        let th = h2.matmul(&w[4])?.broadcast_add(&w[5])?.tanh()?;
-        let y = th.broadcast_mul(scale)?.broadcast_add(offset)?;
-        let err = (y - target)?;
+        let (h1, h2, z3) = self.forward_cached(x)?;
+        let th = z3.tanh()?;
+        let err = (th.broadcast_mul(scale)?.broadcast_add(offset)? - target)?;
         let loss = err.sqr()?.sum_all()?.affine(1.0 / b, 0.0)?;
-        let dy = err.affine(2.0 / b, 0.0)?;
-        let dz3 = dy.broadcast_mul(scale)?.mul(&th.sqr()?.affine(-1.0, 1.0)?)?;
-        let dw3 = h2.t()?.matmul(&dz3)?;
-        let db3 = dz3.sum_keepdim(1)?;
-        let dh2 = dz3.matmul(&w[4].t()?)?;
-        let dz2 = dh2.mul(&h2.gt(0f32)?.to_dtype(candle_core::DType::F32)?)?;
-        let dw2 = h1.t()?.matmul(&dz2)?;
-        let db2 = dz2.sum_keepdim(1)?;
-        let dh1 = dz2.matmul(&w[2].t()?)?;
-        let dz1 = dh1.mul(&h1.gt(0f32)?.to_dtype(candle_core::DType::F32)?)?;
-        let dw1 = x.t()?.matmul(&dz1)?;
-        let db1 = dz1.sum_keepdim(1)?;
-        Ok((loss, vec![dw1, db1, dw2, db2, dw3, db3]))
+        let dz3 = err.affine(2.0 / b, 0.0)?.broadcast_mul(scale)?.mul(&th.sqr()?.affine(-1.0, 1.0)?)?;
+        Ok((loss, self.backward(x, &h1, &h2, &dz3)?))
+    }
+
+    /// Loss Σ (sigmoid(z3) − target)² / B and its weight gradients (`target` broadcast to `[M, B, 1]`).
+    pub(crate) fn sigmoid_mse_grads(&self, x: &Tensor, target: &Tensor) -> candle_core::Result<(Tensor, Vec<Tensor>)> {
+        let b = x.dim(1)? as f64;
+        let (h1, h2, z3) = self.forward_cached(x)?;
+        let q = candle_nn::ops::sigmoid(&z3)?;
+        let err = q.broadcast_sub(target)?;
+        let loss = err.sqr()?.sum_all()?.affine(1.0 / b, 0.0)?;
+        let dz3 = err.affine(2.0 / b, 0.0)?.mul(&q.mul(&q.affine(-1.0, 1.0)?)?)?;
+        Ok((loss, self.backward(x, &h1, &h2, &dz3)?))
     }
 }
 
@@ -133,6 +155,20 @@ mod tests {
             let auto = store.get(&v).unwrap();
             let diff = (g - auto).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
             assert!(diff < 1e-5, "gradient differs by {diff}");
+        }
+
+        // Sigmoid head (the critic's).
+        let net = StackedMlp::new(&varmap, "q", 2, [5, 16, 16, 1], &mut rng).unwrap();
+        let x = Tensor::randn(0f32, 1.0, (2, 7, 5), &dev).unwrap();
+        let y = Tensor::rand(0f32, 1.0, (7, 1), &dev).unwrap();
+        let (loss, grads) = net.sigmoid_mse_grads(&x, &y).unwrap();
+        let q = candle_nn::ops::sigmoid(&net.forward(&x).unwrap()).unwrap();
+        let auto_loss = q.broadcast_sub(&y).unwrap().sqr().unwrap().sum_all().unwrap().affine(1.0 / 7.0, 0.0).unwrap();
+        let store = auto_loss.backward().unwrap();
+        assert!((loss.to_scalar::<f32>().unwrap() - auto_loss.to_scalar::<f32>().unwrap()).abs() < 1e-5);
+        for (g, v) in grads.iter().zip(net.vars()) {
+            let diff = (g - store.get(&v).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(diff < 1e-5, "critic gradient differs by {diff}");
         }
     }
 }
