@@ -11,4 +11,5 @@ pub mod bench;
 pub mod env;
 pub mod models;
 pub mod noise;
+pub mod protocol;
 pub mod run;
