@@ -124,3 +124,8 @@ pub fn phase_windows(
 pub fn test_env() -> (Box<dyn Env>, Box<dyn Expert>) {
     (Box::new(PointEnv::default()), Box::new(PointExpert))
 }
+
+/// The environment kind recorded in configs of tests that use [`test_env`].
+pub fn test_env_kind() -> harness::env::EnvKind {
+    harness::env::EnvKind::Lander
+}

@@ -1,0 +1,44 @@
+//! Same config and seed → the same JSON result apart from `wall_seconds`; another seed → another one.
+
+mod support;
+
+use harness::noise::NoiseSpec;
+use harness::run::{execute_with, Method, Overrides, RunConfig, RunResult};
+
+fn short_run(method: Method, seed: u64) -> RunResult {
+    let mut config = RunConfig::new(support::test_env_kind(), method);
+    config.seed = seed;
+    config.feedback_noise = NoiseSpec { sigma: 0.3, p: 0.5 };
+    let overrides = Overrides {
+        iterations: Some(2),
+        steps_per_iteration: Some(120),
+        eval_episodes: Some(2),
+        bc_initial_steps: Some(40),
+        bc_steps_per_iteration: Some(20),
+        critic_initial_steps: Some(20),
+        critic_steps_per_iteration: Some(10),
+        encoder_steps: Some(10),
+        ..Default::default()
+    };
+    let settings = config.settings().with_overrides(&overrides);
+    let (mut env, expert) = support::test_env();
+    execute_with(&config, &settings, env.as_mut(), expert.as_ref(), &|_| {}).unwrap()
+}
+
+fn json_without_wall_clock(r: &RunResult) -> serde_json::Value {
+    let mut v = serde_json::to_value(r).unwrap();
+    v.as_object_mut().unwrap().remove("wall_seconds");
+    v
+}
+
+#[test]
+fn a_short_run_reproduces_bit_for_bit() {
+    for method in [Method::Thrifty, Method::Full] {
+        let a = short_run(method, 3);
+        let b = short_run(method, 3);
+        assert!(a.expert_steps > 0, "{method}: the short run collected no expert labels");
+        assert_eq!(json_without_wall_clock(&a), json_without_wall_clock(&b), "{method} is not deterministic");
+        let c = short_run(method, 4);
+        assert_ne!(json_without_wall_clock(&a), json_without_wall_clock(&c), "{method}: the seed changes nothing");
+    }
+}
