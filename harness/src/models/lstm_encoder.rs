@@ -38,7 +38,7 @@ impl std::fmt::Debug for LstmEncoder {
 
 impl Default for LstmEncoderConfig {
     fn default() -> Self {
-        LstmEncoderConfig { hidden: 64, embed_dim: 32, lr: 3e-3, temperature: 0.1, batch: 64 }
+        LstmEncoderConfig { hidden: 64, embed_dim: 32, lr: 3e-3, temperature: 1.0, batch: 64 }
     }
 }
 

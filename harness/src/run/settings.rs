@@ -83,6 +83,8 @@ pub struct Overrides {
     pub k: Option<usize>,
     /// Overrides [`ConsistencyConfig::rho`].
     pub rho: Option<f32>,
+    /// Overrides [`LstmEncoderConfig::temperature`].
+    pub encoder_temperature: Option<f32>,
 }
 
 impl Overrides {
@@ -164,6 +166,9 @@ impl Settings {
         }
         if let Some(v) = o.rho {
             self.rule.rho = v;
+        }
+        if let Some(v) = o.encoder_temperature {
+            self.encoder.temperature = v;
         }
         self
     }
