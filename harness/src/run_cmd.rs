@@ -165,7 +165,7 @@ pub struct CalibrateArgs {
     #[arg(long, value_delimiter = ',', default_value = "5,8")]
     lens: Vec<usize>,
     /// Candidate similarity thresholds τ_sim (stage 2).
-    #[arg(long, value_delimiter = ',', default_value = "0.8,0.9,0.95")]
+    #[arg(long, value_delimiter = ',', default_value = "0.9,0.97,0.99")]
     tau_sims: Vec<f32>,
     /// Candidate action thresholds τ_a (stage 2).
     #[arg(long, value_delimiter = ',', default_value = "0.3,0.5")]

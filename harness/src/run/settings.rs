@@ -98,12 +98,14 @@ impl Settings {
     /// The documented defaults for an environment and profile (see docs/method.md).
     pub fn defaults(env: EnvKind, profile: Profile) -> Settings {
         let rule = ConsistencyConfig { tau_sim: 0.9, tau_a: 0.3, tau_frac: 0.5, k: 5, rho: 0.25, tau_r: None };
+        // Panda defaults; the lander (saturated by BC on clean demos, longer episodes) gets fewer,
+        // longer iterations and fewer gradient steps to stay within its time budget.
         let base = Settings {
-            iterations: 4,
+            iterations: 6,
             steps_per_iteration: 400,
             eval_episodes: 10,
             bc_initial_steps: 500,
-            bc_steps_per_iteration: 150,
+            bc_steps_per_iteration: 300,
             critic_initial_steps: 300,
             critic_steps_per_iteration: 150,
             encoder_steps: 150,
@@ -120,7 +122,16 @@ impl Settings {
         };
         let mut s = match env {
             EnvKind::Panda => base,
-            EnvKind::Lander => Settings { steps_per_iteration: 1000, eval_episodes: 5, ..base },
+            EnvKind::Lander => Settings {
+                iterations: 3,
+                steps_per_iteration: 1000,
+                eval_episodes: 5,
+                bc_initial_steps: 400,
+                bc_steps_per_iteration: 150,
+                critic_initial_steps: 200,
+                critic_steps_per_iteration: 100,
+                ..base
+            },
         };
         if profile == Profile::Quick {
             s.iterations = 2;
