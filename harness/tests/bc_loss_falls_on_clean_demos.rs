@@ -1,15 +1,16 @@
-//! Behavioural cloning of the ensemble on clean expert demonstrations: the loss falls, the policy
+//! Behavioural cloning of the ensemble on clean Panda expert demonstrations: the loss falls, the policy
 //! fits the labels, and seeded initialisation is reproducible.
 
 mod support;
 
+use harness::env::EnvKind;
 use harness::models::{EnsembleConfig, EnsemblePolicy};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 
 #[test]
 fn bc_loss_falls_and_seeded_weights_reproduce() {
-    let (mut env, expert) = support::test_env();
+    let (mut env, expert) = support::env(EnvKind::Panda);
     let demos = support::expert_demos(env.as_mut(), expert.as_ref(), 10, 0);
     let s_dim = env.policy_obs_dim();
     let (mut obs, mut act) = (Vec::new(), Vec::new());

@@ -1,16 +1,17 @@
 //! The LSTM segment encoder's supervised contrastive pre-training: the loss falls, same-phase
-//! segments end up more similar than cross-phase ones, and weights round-trip through safetensors.
+//! segments of Panda demos end up more similar than cross-phase ones, and weights round-trip through safetensors.
 
 mod support;
 
 use consistency_core::SegmentEncoder;
+use harness::env::EnvKind;
 use harness::models::{LstmEncoder, LstmEncoderConfig};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 
 #[test]
 fn contrastive_pretraining_separates_expert_phases() {
-    let (mut env, expert) = support::test_env();
+    let (mut env, expert) = support::env(EnvKind::Panda);
     let demos = support::expert_demos(env.as_mut(), expert.as_ref(), 10, 0);
     let (segs, labels) = support::phase_windows(&demos, expert.as_ref(), env.policy_obs_dim(), 8, 4);
     let classes: std::collections::BTreeSet<usize> = labels.iter().copied().collect();
@@ -23,7 +24,7 @@ fn contrastive_pretraining_separates_expert_phases() {
     let head: f32 = losses[..10].iter().sum::<f32>() / 10.0;
     let tail: f32 = losses[losses.len() - 10..].iter().sum::<f32>() / 10.0;
     // With many positives per anchor the supervised contrastive loss is bounded below by about
-    // log(positives per anchor) (≈ 3.4 for two balanced phases in a batch of 64), so the fall is
+    // log(positives per anchor) (≈ 3.0 for three balanced phases in a batch of 64), so the fall is
     // measured in absolute terms.
     assert!(tail < head - 0.25, "contrastive loss did not fall: {head} -> {tail}");
     let (same, cross) = enc.similarity_by_label(&segs, &labels).unwrap();

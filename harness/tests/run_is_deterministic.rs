@@ -1,17 +1,16 @@
 //! Same config and seed → the same JSON result apart from `wall_seconds`; another seed → another one.
 
-mod support;
-
 use harness::noise::NoiseSpec;
-use harness::run::{execute_with, Method, Overrides, RunConfig, RunResult};
+use harness::env::EnvKind;
+use harness::run::{execute_with_overrides, Method, Overrides, RunConfig, RunResult};
 
 fn short_run(method: Method, seed: u64) -> RunResult {
-    let mut config = RunConfig::new(support::test_env_kind(), method);
+    let mut config = RunConfig::new(EnvKind::Lander, method);
     config.seed = seed;
     config.feedback_noise = NoiseSpec { sigma: 0.3, p: 0.5 };
     let overrides = Overrides {
         iterations: Some(2),
-        steps_per_iteration: Some(120),
+        steps_per_iteration: Some(300),
         eval_episodes: Some(2),
         bc_initial_steps: Some(40),
         bc_steps_per_iteration: Some(20),
@@ -20,9 +19,7 @@ fn short_run(method: Method, seed: u64) -> RunResult {
         encoder_steps: Some(10),
         ..Default::default()
     };
-    let settings = config.settings().with_overrides(&overrides);
-    let (mut env, expert) = support::test_env();
-    execute_with(&config, &settings, env.as_mut(), expert.as_ref(), &|_| {}).unwrap()
+    execute_with_overrides(&config, &overrides, &|_| {}).unwrap()
 }
 
 fn json_without_wall_clock(r: &RunResult) -> serde_json::Value {

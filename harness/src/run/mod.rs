@@ -43,7 +43,7 @@ pub fn execute_with_overrides(
     execute_with(config, &settings, env.as_mut(), expert.as_ref(), progress)
 }
 
-/// The environment and its scripted expert.
-fn environment(kind: crate::env::EnvKind) -> Result<(Box<dyn Env>, Box<dyn Expert>), RunError> {
+/// The environment of `kind` and its scripted expert.
+pub fn environment(kind: crate::env::EnvKind) -> Result<(Box<dyn Env>, Box<dyn Expert>), RunError> {
     Err(RunError::Config(format!("environment {kind} is not built into this binary yet")))
 }

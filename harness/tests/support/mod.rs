@@ -1,75 +1,11 @@
-//! A tiny test-only environment: a point in the plane that must reach a goal, with a proportional
-//! expert and two phases ("far", "near").
+//! Helpers shared by the learning tests.
 #![allow(dead_code)]
 
-use harness::env::{check_action, Env, EnvError, Expert, Step};
-use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use harness::env::{Env, EnvKind, Expert};
 
-/// State (x, y, gx, gy); action (dx, dy) in [-1, 1]², x += 0.1·a; success within 0.05 of the goal.
-#[derive(Debug, Default)]
-pub struct PointEnv {
-    state: [f32; 4],
-    t: usize,
-    done: bool,
-}
-
-impl Env for PointEnv {
-    fn obs_dim(&self) -> usize {
-        4
-    }
-    fn act_dim(&self) -> usize {
-        2
-    }
-    fn max_episode_steps(&self) -> usize {
-        40
-    }
-    fn reset(&mut self, seed: u64) -> Vec<f32> {
-        let mut rng = StdRng::seed_from_u64(seed);
-        self.state = [
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        ];
-        self.t = 0;
-        self.done = false;
-        self.state.to_vec()
-    }
-    fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
-        check_action(action, 2)?;
-        if self.done {
-            return Err(EnvError::EpisodeOver);
-        }
-        self.state[0] += 0.1 * action[0].clamp(-1.0, 1.0);
-        self.state[1] += 0.1 * action[1].clamp(-1.0, 1.0);
-        self.t += 1;
-        let d = dist(&self.state);
-        let success = d < 0.05;
-        let truncated = self.t >= 40 && !success;
-        self.done = success || truncated;
-        Ok(Step { obs: self.state.to_vec(), reward: -d, terminated: success, truncated, success })
-    }
-}
-
-fn dist(s: &[f32]) -> f32 {
-    ((s[2] - s[0]).powi(2) + (s[3] - s[1]).powi(2)).sqrt()
-}
-
-/// Proportional expert.
-#[derive(Debug, Default)]
-pub struct PointExpert;
-
-impl Expert for PointExpert {
-    fn act(&self, obs: &[f32]) -> Vec<f32> {
-        vec![(5.0 * (obs[2] - obs[0])).clamp(-1.0, 1.0), (5.0 * (obs[3] - obs[1])).clamp(-1.0, 1.0)]
-    }
-    fn phase(&self, obs: &[f32]) -> usize {
-        usize::from(dist(obs) < 0.6)
-    }
-    fn phase_names(&self) -> &'static [&'static str] {
-        &["far", "near"]
-    }
+/// The real environment of `kind` and its expert.
+pub fn env(kind: EnvKind) -> (Box<dyn Env>, Box<dyn Expert>) {
+    harness::run::environment(kind).expect("environment available")
 }
 
 /// Expert demonstrations: per episode the full observations (T + 1 rows) and clean actions (T rows).
@@ -118,14 +54,4 @@ pub fn phase_windows(
         }
     }
     (segs, labels)
-}
-
-/// The environment the model tests use.
-pub fn test_env() -> (Box<dyn Env>, Box<dyn Expert>) {
-    (Box::new(PointEnv::default()), Box::new(PointExpert))
-}
-
-/// The environment kind recorded in configs of tests that use [`test_env`].
-pub fn test_env_kind() -> harness::env::EnvKind {
-    harness::env::EnvKind::Lander
 }
