@@ -117,6 +117,18 @@ impl Rollout {
         }
     }
 
+    /// Steps `start..start + len` as an all-expert episode (one filter candidate).
+    fn chunk(&self, id: u64, start: usize, len: usize, s_dim: usize, a_dim: usize) -> Result<Episode, RunError> {
+        Ok(Episode::demonstration(
+            id,
+            self.pobs[start * s_dim..(start + len) * s_dim].to_vec(),
+            s_dim,
+            self.actions[start * a_dim..(start + len) * a_dim].to_vec(),
+            a_dim,
+            self.rewards[start..start + len].to_vec(),
+        )?)
+    }
+
     fn episode(&self, id: u64, s_dim: usize, a_dim: usize) -> Result<Episode, RunError> {
         let t = self.len();
         Ok(Episode::new(
@@ -302,6 +314,41 @@ impl Ctx<'_> {
         }
         Ok(r)
     }
+}
+
+/// The admitted steps of one episode after filtering all its segments.
+struct FilterOutputSteps {
+    admitted: Vec<consistency_core::AdmittedStep>,
+}
+
+/// Candidate segments of an episode: every maximal run of expert steps, cut into pieces of `len`
+/// steps with the remainder joined to the last piece (runs shorter than `len` stay whole and pass
+/// through the filter). Returns `(start, length)` pairs in episode order.
+pub(crate) fn segments_of(expert: &[bool], len: usize) -> Vec<(usize, usize)> {
+    let len = len.max(1);
+    let mut out = Vec::new();
+    let mut t = 0;
+    while t < expert.len() {
+        if !expert[t] {
+            t += 1;
+            continue;
+        }
+        let start = t;
+        while t < expert.len() && expert[t] {
+            t += 1;
+        }
+        let run = t - start;
+        if run < len {
+            out.push((start, run));
+            continue;
+        }
+        let pieces = run / len;
+        for p in 0..pieces {
+            let piece_len = if p + 1 == pieces { run - p * len } else { len };
+            out.push((start + p * len, piece_len));
+        }
+    }
+    out
 }
 
 fn l2(a: &[f32], b: &[f32]) -> f64 {
@@ -542,24 +589,35 @@ pub fn execute_with(
                         totals.labels.noisy_admitted += noisy;
                     }
                     Some(f) => {
-                        let ep = r.episode(episode_id, s_dim, a_dim)?;
+                        let mut out_admitted = Vec::new();
                         let mut asked = 0u64;
                         let (ctx_expert, low, high) = (ctx.expert, ctx.low.clone(), ctx.high.clone());
                         let full_obs = &r.full_obs;
                         let fb = &config.feedback_noise;
-                        let frng = &mut feedback_rng;
-                        let mut oracle = |seg: &Segment, _proposal: &[f32]| -> Option<Vec<f32>> {
-                            let start = seg.origin().start;
-                            let mut out = Vec::with_capacity(seg.len() * a_dim);
-                            for t in start..start + seg.len() {
-                                let clean = ctx_expert.act(full_obs.get(t)?);
-                                out.extend(fb.corrupt(&clean, &low, &high, frng).ok()?.action);
-                                asked += 1;
-                            }
-                            Some(out)
-                        };
-                        let out = f.filter_episode(&ep, &mut oracle as &mut dyn RequeryOracle)?;
+                        // Each takeover is cut into segments of L steps (the last one takes the
+                        // remainder, so L ≤ length < 2L); each segment is one candidate (paper §3).
+                        for (offset, len) in segments_of(&r.expert, settings.segment_len) {
+                            let chunk = r.chunk(episode_id, offset, len, s_dim, a_dim)?;
+                            let frng = &mut feedback_rng;
+                            let mut oracle = |seg: &Segment, _proposal: &[f32]| -> Option<Vec<f32>> {
+                                let start = offset + seg.origin().start;
+                                let mut out = Vec::with_capacity(seg.len() * a_dim);
+                                for t in start..start + seg.len() {
+                                    let clean = ctx_expert.act(full_obs.get(t)?);
+                                    out.extend(fb.corrupt(&clean, &low, &high, frng).ok()?.action);
+                                    asked += 1;
+                                }
+                                Some(out)
+                            };
+                            let out = f.filter_episode(&chunk, &mut oracle as &mut dyn RequeryOracle)?;
+                            add_counts(&mut it_filter, &counts(&out.stats));
+                            out_admitted.extend(out.admitted.into_iter().map(|mut a| {
+                                a.index += offset;
+                                a
+                            }));
+                        }
                         requery_steps += asked;
+                        let out = FilterOutputSteps { admitted: out_admitted };
                         let mut admitted = vec![false; r.len()];
                         for step in &out.admitted {
                             let t = step.index;
@@ -574,7 +632,6 @@ pub fn execute_with(
                             }
                         }
                         totals.labels.noisy_discarded += (0..r.len()).filter(|&t| r.expert[t] && r.corrupted[t] && !admitted[t]).count() as u64;
-                        add_counts(&mut it_filter, &counts(&out.stats));
                     }
                 }
                 episode_id += 1;
@@ -649,4 +706,18 @@ struct Totals {
     labels: LabelQuality,
     raw_error_sum: f64,
     raw_labels: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::segments_of;
+
+    #[test]
+    fn takeovers_are_cut_into_segments_of_l_to_2l_steps() {
+        let flags: Vec<bool> = "..EEE.EEEEEEEEEEEEE..EEEEEEEE".chars().map(|c| c == 'E').collect();
+        // Runs: 2..5 (3 steps, short), 6..19 (13 steps → 5 + 8), 21..29 (8 steps → 8).
+        assert_eq!(segments_of(&flags, 5), vec![(2, 3), (6, 5), (11, 8), (21, 8)]);
+        assert_eq!(segments_of(&flags, 100), vec![(2, 3), (6, 13), (21, 8)]);
+        assert!(segments_of(&[false; 4], 3).is_empty());
+    }
 }
