@@ -158,6 +158,12 @@ pub struct CalibrateArgs {
     /// Budget profile of the calibration runs.
     #[arg(long, default_value = "paper", value_parser = parse_profile)]
     profile: Profile,
+    /// Bootstrap-demo noise of the calibration runs.
+    #[arg(long, default_value = "medium", value_parser = parse_noise)]
+    demo_noise: NoiseSpec,
+    /// Online-feedback noise of the calibration runs.
+    #[arg(long, default_value = "medium", value_parser = parse_noise)]
+    feedback_noise: NoiseSpec,
     /// Candidate target intervention rates α (stage 1).
     #[arg(long, value_delimiter = ',', default_value = "0.02,0.05,0.1")]
     rates: Vec<f32>,
@@ -194,7 +200,7 @@ fn score(config: &RunConfig, overrides: &Overrides, first: u64, n: u64) -> Resul
 
 /// `consistency-il calibrate`: the documented two-stage calibration on seeds >= 1000.
 ///
-/// Stage 1 (α, L): ThriftyDAgger with medium demo and feedback noise; pick the pair with the highest
+/// Stage 1 (α, L): ThriftyDAgger under the given noise (default medium demo and feedback noise); pick the pair with the highest
 /// mean success (ties: fewer expert steps). Stage 2 (τ_sim, τ_a with τ_frac, k, ρ at their defaults):
 /// the `full` method under the same noise with stage 1's α and L; pick the highest mean success
 /// (ties: lower label error). Prints one line per candidate and the chosen values.
@@ -205,7 +211,14 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     let (first, n) = (args.first_seed, args.seeds.max(1));
     let mut base = RunConfig::new(args.env, Method::Thrifty);
     base.profile = args.profile;
-    println!("stage 1: thrifty, medium demo and feedback noise, seeds {first}..{}", first + n - 1);
+    base.demo_noise = args.demo_noise;
+    base.feedback_noise = args.feedback_noise;
+    println!(
+        "stage 1: thrifty, demo noise {}, feedback noise {}, seeds {first}..{}",
+        base.demo_noise,
+        base.feedback_noise,
+        first + n - 1
+    );
     println!("{:>8} {:>4} {:>9} {:>12} {:>12}", "alpha", "L", "success", "label_error", "expert_steps");
     let mut best: Option<(f32, usize, Score)> = None;
     for &rate in &args.rates {
