@@ -148,7 +148,10 @@ impl NoiseSpec {
         let spec = match s.parse::<NoiseLevel>() {
             Ok(level) => NoiseSpec::level(level),
             Err(_) => {
-                let sigma: f32 = s.trim().parse().map_err(|_| NoiseError::Parse(s.to_string()))?;
+                let sigma: f32 = s
+                    .trim()
+                    .parse()
+                    .map_err(|_| NoiseError::Parse(s.to_string()))?;
                 NoiseSpec { sigma, p: 1.0 }
             }
         };
@@ -168,7 +171,10 @@ impl NoiseSpec {
     ) -> Result<NoisyLabel, NoiseError> {
         self.validate()?;
         if low.len() != clean.len() || high.len() != clean.len() {
-            return Err(NoiseError::Bounds { action: clean.len(), bounds: low.len().min(high.len()) });
+            return Err(NoiseError::Bounds {
+                action: clean.len(),
+                bounds: low.len().min(high.len()),
+            });
         }
         let mut action = clean.to_vec();
         let mut corrupted = false;
@@ -199,11 +205,29 @@ mod tests {
 
     #[test]
     fn levels_parse_and_numbers_parse() {
-        assert_eq!(NoiseSpec::parse("medium").unwrap(), NoiseSpec { sigma: 0.3, p: 1.0 });
-        assert_eq!(NoiseSpec::parse("0.25").unwrap(), NoiseSpec { sigma: 0.25, p: 1.0 });
-        assert!(matches!(NoiseSpec::parse("-0.1"), Err(NoiseError::Sigma(_))));
-        assert!(matches!(NoiseSpec::parse("loud"), Err(NoiseError::Parse(_))));
-        assert!(matches!(NoiseSpec { sigma: 0.1, p: 1.5 }.validate(), Err(NoiseError::Probability(_))));
+        assert_eq!(
+            NoiseSpec::parse("medium").unwrap(),
+            NoiseSpec { sigma: 0.3, p: 1.0 }
+        );
+        assert_eq!(
+            NoiseSpec::parse("0.25").unwrap(),
+            NoiseSpec {
+                sigma: 0.25,
+                p: 1.0
+            }
+        );
+        assert!(matches!(
+            NoiseSpec::parse("-0.1"),
+            Err(NoiseError::Sigma(_))
+        ));
+        assert!(matches!(
+            NoiseSpec::parse("loud"),
+            Err(NoiseError::Parse(_))
+        ));
+        assert!(matches!(
+            NoiseSpec { sigma: 0.1, p: 1.5 }.validate(),
+            Err(NoiseError::Probability(_))
+        ));
     }
 
     #[test]
@@ -234,7 +258,9 @@ mod tests {
         let spec = NoiseSpec { sigma: 5.0, p: 1.0 };
         let mut rng = rand::rngs::StdRng::seed_from_u64(1);
         for _ in 0..100 {
-            let l = spec.corrupt(&[0.9, -0.9], &[-1.0, -1.0], &[1.0, 1.0], &mut rng).unwrap();
+            let l = spec
+                .corrupt(&[0.9, -0.9], &[-1.0, -1.0], &[1.0, 1.0], &mut rng)
+                .unwrap();
             assert!(l.action.iter().all(|a| (-1.0..=1.0).contains(a)));
         }
     }

@@ -4,7 +4,10 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use harness::env::EnvKind;
 use harness::noise::NoiseSpec;
-use harness::run::{execute_with_overrides, Method, Overrides, Profile, ProgressEvent, RequeryMode, RunConfig, Stage};
+use harness::run::{
+    execute_with_overrides, Method, Overrides, Profile, ProgressEvent, RequeryMode, RunConfig,
+    Stage,
+};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::PathBuf;
 
@@ -57,7 +60,9 @@ fn parse_requery(s: &str) -> Result<RequeryMode, String> {
     match s {
         "proposal" => Ok(RequeryMode::Proposal),
         "expert" => Ok(RequeryMode::Expert),
-        other => Err(format!("unknown requery mode {other:?} (expected proposal or expert)")),
+        other => Err(format!(
+            "unknown requery mode {other:?} (expected proposal or expert)"
+        )),
     }
 }
 
@@ -65,7 +70,9 @@ fn parse_profile(s: &str) -> Result<Profile, String> {
     match s {
         "quick" => Ok(Profile::Quick),
         "paper" => Ok(Profile::Paper),
-        other => Err(format!("unknown profile {other:?} (expected quick or paper)")),
+        other => Err(format!(
+            "unknown profile {other:?} (expected quick or paper)"
+        )),
     }
 }
 
@@ -73,9 +80,11 @@ fn parse_profile(s: &str) -> Result<Profile, String> {
 pub fn parse_overrides(pairs: &[String]) -> Result<Overrides> {
     let mut map = serde_json::Map::new();
     for pair in pairs {
-        let Some((k, v)) = pair.split_once('=') else { bail!("--set expects KEY=VALUE, got {pair:?}") };
-        let value: serde_json::Value =
-            serde_json::from_str(v.trim()).with_context(|| format!("--set {k}: {v:?} is not a number"))?;
+        let Some((k, v)) = pair.split_once('=') else {
+            bail!("--set expects KEY=VALUE, got {pair:?}")
+        };
+        let value: serde_json::Value = serde_json::from_str(v.trim())
+            .with_context(|| format!("--set {k}: {v:?} is not a number"))?;
         map.insert(k.trim().to_string(), value);
     }
     serde_json::from_value(serde_json::Value::Object(map)).context("--set")
@@ -99,8 +108,14 @@ fn progress_bar(label: String) -> (ProgressBar, impl Fn(ProgressEvent)) {
             Stage::Evaluate => "evaluate",
             _ => "done",
         };
-        let sr = e.success_rate.map(|s| format!(" success {:.0}%", s * 100.0)).unwrap_or_default();
-        b.set_message(format!("iteration {}/{} {stage}{sr}", e.iteration, e.iterations));
+        let sr = e
+            .success_rate
+            .map(|s| format!(" success {:.0}%", s * 100.0))
+            .unwrap_or_default();
+        b.set_message(format!(
+            "iteration {}/{} {stage}{sr}",
+            e.iteration, e.iterations
+        ));
     };
     (bar, report)
 }
@@ -122,7 +137,10 @@ pub fn run(args: RunArgs) -> Result<()> {
     config.seed = args.seed;
     let overrides = parse_overrides(&args.set)?;
     config.validate()?;
-    let (bar, report) = progress_bar(format!("{} {} seed {}", config.env, config.method, config.seed));
+    let (bar, report) = progress_bar(format!(
+        "{} {} seed {}",
+        config.env, config.method, config.seed
+    ));
     let result = execute_with_overrides(&config, &overrides, &report)?;
     bar.finish_and_clear();
     eprintln!(
@@ -137,7 +155,8 @@ pub fn run(args: RunArgs) -> Result<()> {
     );
     let json = serde_json::to_string_pretty(&result)?;
     match args.out {
-        Some(path) => std::fs::write(&path, json + "\n").with_context(|| format!("writing {}", path.display()))?,
+        Some(path) => std::fs::write(&path, json + "\n")
+            .with_context(|| format!("writing {}", path.display()))?,
         None => println!("{json}"),
     }
     Ok(())
@@ -195,7 +214,11 @@ fn score(config: &RunConfig, overrides: &Overrides, first: u64, n: u64) -> Resul
         expert_steps += r.expert_steps as f64;
     }
     let n = n as f64;
-    Ok(Score { success: success / n, label_error: label_error / n, expert_steps: expert_steps / n })
+    Ok(Score {
+        success: success / n,
+        label_error: label_error / n,
+        expert_steps: expert_steps / n,
+    })
 }
 
 /// `consistency-il calibrate`: the documented two-stage calibration on seeds >= 1000.
@@ -206,7 +229,10 @@ fn score(config: &RunConfig, overrides: &Overrides, first: u64, n: u64) -> Resul
 /// (ties: lower label error). Prints one line per candidate and the chosen values.
 pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     if args.first_seed < 1000 {
-        bail!("calibration seeds must be >= 1000 (evaluation uses 0, 1, 2, ...), got {}", args.first_seed);
+        bail!(
+            "calibration seeds must be >= 1000 (evaluation uses 0, 1, 2, ...), got {}",
+            args.first_seed
+        );
     }
     let (first, n) = (args.first_seed, args.seeds.max(1));
     let mut base = RunConfig::new(args.env, Method::Thrifty);
@@ -219,13 +245,23 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
         base.feedback_noise,
         first + n - 1
     );
-    println!("{:>8} {:>4} {:>9} {:>12} {:>12}", "alpha", "L", "success", "label_error", "expert_steps");
+    println!(
+        "{:>8} {:>4} {:>9} {:>12} {:>12}",
+        "alpha", "L", "success", "label_error", "expert_steps"
+    );
     let mut best: Option<(f32, usize, Score)> = None;
     for &rate in &args.rates {
         for &len in &args.lens {
-            let o = Overrides { target_rate: Some(rate), segment_len: Some(len), ..Default::default() };
+            let o = Overrides {
+                target_rate: Some(rate),
+                segment_len: Some(len),
+                ..Default::default()
+            };
             let s = score(&base, &o, first, n)?;
-            println!("{rate:>8} {len:>4} {:>9.3} {:>12.4} {:>12.1}", s.success, s.label_error, s.expert_steps);
+            println!(
+                "{rate:>8} {len:>4} {:>9.3} {:>12.4} {:>12.1}",
+                s.success, s.label_error, s.expert_steps
+            );
             let better = best.as_ref().is_none_or(|(_, _, b)| {
                 s.success > b.success || (s.success == b.success && s.expert_steps < b.expert_steps)
             });
@@ -234,12 +270,17 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
             }
         }
     }
-    let Some((rate, len, _)) = best else { bail!("no stage-1 candidates") };
+    let Some((rate, len, _)) = best else {
+        bail!("no stage-1 candidates")
+    };
     println!("chosen: target_rate = {rate}, segment_len = {len}");
     let mut full = base.clone();
     full.method = Method::Full;
     println!("stage 2: full, same noise, target_rate {rate}, segment_len {len}");
-    println!("{:>8} {:>6} {:>9} {:>12} {:>12}", "tau_sim", "tau_a", "success", "label_error", "expert_steps");
+    println!(
+        "{:>8} {:>6} {:>9} {:>12} {:>12}",
+        "tau_sim", "tau_a", "success", "label_error", "expert_steps"
+    );
     let mut best2: Option<(f32, f32, Score)> = None;
     for &tau_sim in &args.tau_sims {
         for &tau_a in &args.tau_as {
@@ -251,7 +292,10 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
                 ..Default::default()
             };
             let s = score(&full, &o, first, n)?;
-            println!("{tau_sim:>8} {tau_a:>6} {:>9.3} {:>12.4} {:>12.1}", s.success, s.label_error, s.expert_steps);
+            println!(
+                "{tau_sim:>8} {tau_a:>6} {:>9.3} {:>12.4} {:>12.1}",
+                s.success, s.label_error, s.expert_steps
+            );
             let better = best2.as_ref().is_none_or(|(_, _, b)| {
                 s.success > b.success || (s.success == b.success && s.label_error < b.label_error)
             });
@@ -260,7 +304,9 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
             }
         }
     }
-    let Some((tau_sim, tau_a, _)) = best2 else { bail!("no stage-2 candidates") };
+    let Some((tau_sim, tau_a, _)) = best2 else {
+        bail!("no stage-2 candidates")
+    };
     println!("chosen: tau_sim = {tau_sim}, tau_a = {tau_a}");
     Ok(())
 }

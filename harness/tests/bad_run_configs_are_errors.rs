@@ -7,7 +7,10 @@ use harness::run::{Method, Overrides, RunConfig, RunError};
 #[test]
 fn unknown_method_is_rejected_by_name_and_by_json() {
     let err = "dagger".parse::<Method>().unwrap_err();
-    assert!(err.to_string().contains("unknown method \"dagger\""), "{err}");
+    assert!(
+        err.to_string().contains("unknown method \"dagger\""),
+        "{err}"
+    );
     let mut json = serde_json::to_value(RunConfig::new(EnvKind::Lander, Method::Full)).unwrap();
     json["method"] = serde_json::Value::String("dagger".into());
     let err = serde_json::from_value::<RunConfig>(json).unwrap_err();
@@ -16,25 +19,51 @@ fn unknown_method_is_rejected_by_name_and_by_json() {
 
 #[test]
 fn negative_sigma_is_rejected() {
-    assert!(matches!(NoiseSpec::parse("-0.5"), Err(NoiseError::Sigma(_))));
+    assert!(matches!(
+        NoiseSpec::parse("-0.5"),
+        Err(NoiseError::Sigma(_))
+    ));
     let mut c = RunConfig::new(EnvKind::Lander, Method::Thrifty);
-    c.feedback_noise = NoiseSpec { sigma: -0.5, p: 1.0 };
+    c.feedback_noise = NoiseSpec {
+        sigma: -0.5,
+        p: 1.0,
+    };
     let err = c.validate().unwrap_err();
-    assert!(matches!(err, RunError::Noise { which: "feedback", .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            RunError::Noise {
+                which: "feedback",
+                ..
+            }
+        ),
+        "{err}"
+    );
     assert!(err.to_string().contains("sigma"), "{err}");
     c.feedback_noise = NoiseSpec::CLEAN;
     c.demo_noise = NoiseSpec { sigma: 0.1, p: 2.0 };
-    assert!(matches!(c.validate(), Err(RunError::Noise { which: "demo", .. })));
+    assert!(matches!(
+        c.validate(),
+        Err(RunError::Noise { which: "demo", .. })
+    ));
 }
 
 #[test]
 fn zero_demos_for_an_online_method_is_rejected() {
-    for method in [Method::Thrifty, Method::SimilarityOnly, Method::NoRequery, Method::Full] {
+    for method in [
+        Method::Thrifty,
+        Method::SimilarityOnly,
+        Method::NoRequery,
+        Method::Full,
+    ] {
         let mut c = RunConfig::new(EnvKind::Panda, method);
         c.demos = 0;
         let err = c.validate().unwrap_err();
         assert!(matches!(err, RunError::Config(_)), "{err}");
-        assert!(err.to_string().contains("at least one bootstrap demo"), "{err}");
+        assert!(
+            err.to_string().contains("at least one bootstrap demo"),
+            "{err}"
+        );
     }
 }
 
@@ -42,13 +71,28 @@ fn zero_demos_for_an_online_method_is_rejected() {
 fn out_of_range_overrides_are_rejected() {
     let c = RunConfig::new(EnvKind::Lander, Method::Full);
     for o in [
-        Overrides { segment_len: Some(0), ..Default::default() },
-        Overrides { target_rate: Some(1.5), ..Default::default() },
-        Overrides { tau_sim: Some(2.0), ..Default::default() },
-        Overrides { k: Some(0), ..Default::default() },
+        Overrides {
+            segment_len: Some(0),
+            ..Default::default()
+        },
+        Overrides {
+            target_rate: Some(1.5),
+            ..Default::default()
+        },
+        Overrides {
+            tau_sim: Some(2.0),
+            ..Default::default()
+        },
+        Overrides {
+            k: Some(0),
+            ..Default::default()
+        },
     ] {
         let s = c.settings().with_overrides(&o);
-        assert!(matches!(s.validate(), Err(RunError::Config(_))), "{o:?} accepted");
+        assert!(
+            matches!(s.validate(), Err(RunError::Config(_))),
+            "{o:?} accepted"
+        );
     }
     let unknown = serde_json::from_str::<Overrides>(r#"{"iteratons": 3}"#).unwrap_err();
     assert!(unknown.to_string().contains("iteratons"), "{unknown}");

@@ -10,7 +10,12 @@ fn run(method: Method) -> RunResult {
     config.demo_noise = NoiseSpec::CLEAN;
     config.feedback_noise = NoiseSpec { sigma: 0.5, p: 0.5 };
     config.seed = 1;
-    let overrides = Overrides { iterations: Some(2), steps_per_iteration: Some(800), eval_episodes: Some(2), ..Default::default() };
+    let overrides = Overrides {
+        iterations: Some(2),
+        steps_per_iteration: Some(800),
+        eval_episodes: Some(2),
+        ..Default::default()
+    };
     execute_with_overrides(&config, &overrides, &|_| {}).unwrap()
 }
 
@@ -18,7 +23,10 @@ fn run(method: Method) -> RunResult {
 fn full_method_has_lower_label_error_than_thrifty() {
     let thrifty = run(Method::Thrifty);
     let full = run(Method::Full);
-    eprintln!("label error: thrifty {:.4}, full {:.4}; filter {:?}", thrifty.labels.label_error_mean, full.labels.label_error_mean, full.filter);
+    eprintln!(
+        "label error: thrifty {:.4}, full {:.4}; filter {:?}",
+        thrifty.labels.label_error_mean, full.labels.label_error_mean, full.filter
+    );
     assert!(thrifty.labels.noisy_labels > 0 && full.labels.noisy_labels > 0);
     assert!(
         full.labels.label_error_mean < thrifty.labels.label_error_mean,
@@ -29,8 +37,23 @@ fn full_method_has_lower_label_error_than_thrifty() {
     // ThriftyDAgger admits every noisy label; the filter accounts for every one of its noisy labels.
     assert_eq!(thrifty.labels.noisy_admitted, thrifty.labels.noisy_labels);
     let l = full.labels;
-    assert_eq!(l.noisy_admitted + l.noisy_corrected + l.noisy_discarded, l.noisy_labels);
+    assert_eq!(
+        l.noisy_admitted + l.noisy_corrected + l.noisy_discarded,
+        l.noisy_labels
+    );
     let f = full.filter;
-    assert!(f.kept + f.corrected + f.requeried + f.discarded > 0, "the filter decided nothing: {f:?}");
-    assert_eq!(f.kept + f.corrected + f.requeried + f.discarded + f.passed_through, full.iterations.iter().map(|i| { let c = i.filter; c.kept + c.corrected + c.requeried + c.discarded + c.passed_through }).sum::<u64>());
+    assert!(
+        f.kept + f.corrected + f.requeried + f.discarded > 0,
+        "the filter decided nothing: {f:?}"
+    );
+    assert_eq!(
+        f.kept + f.corrected + f.requeried + f.discarded + f.passed_through,
+        full.iterations
+            .iter()
+            .map(|i| {
+                let c = i.filter;
+                c.kept + c.corrected + c.requeried + c.discarded + c.passed_through
+            })
+            .sum::<u64>()
+    );
 }

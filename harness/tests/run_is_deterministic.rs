@@ -1,7 +1,7 @@
 //! Same config and seed → the same JSON result apart from `wall_seconds`; another seed → another one.
 
-use harness::noise::NoiseSpec;
 use harness::env::EnvKind;
+use harness::noise::NoiseSpec;
 use harness::run::{execute_with_overrides, Method, Overrides, RunConfig, RunResult};
 
 fn short_run(method: Method, seed: u64) -> RunResult {
@@ -33,9 +33,20 @@ fn a_short_run_reproduces_bit_for_bit() {
     for method in [Method::Thrifty, Method::Full] {
         let a = short_run(method, 3);
         let b = short_run(method, 3);
-        assert!(a.expert_steps > 0, "{method}: the short run collected no expert labels");
-        assert_eq!(json_without_wall_clock(&a), json_without_wall_clock(&b), "{method} is not deterministic");
+        assert!(
+            a.expert_steps > 0,
+            "{method}: the short run collected no expert labels"
+        );
+        assert_eq!(
+            json_without_wall_clock(&a),
+            json_without_wall_clock(&b),
+            "{method} is not deterministic"
+        );
         let c = short_run(method, 4);
-        assert_ne!(json_without_wall_clock(&a), json_without_wall_clock(&c), "{method}: the seed changes nothing");
+        assert_ne!(
+            json_without_wall_clock(&a),
+            json_without_wall_clock(&c),
+            "{method}: the seed changes nothing"
+        );
     }
 }

@@ -10,15 +10,25 @@ fn thrifty_lands_the_lander_with_clean_feedback() {
     let mut config = RunConfig::new(EnvKind::Lander, Method::Thrifty);
     config.demo_noise = NoiseSpec::CLEAN;
     config.feedback_noise = NoiseSpec::CLEAN;
-    let overrides = Overrides { iterations: Some(1), steps_per_iteration: Some(600), ..Default::default() };
+    let overrides = Overrides {
+        iterations: Some(1),
+        steps_per_iteration: Some(600),
+        ..Default::default()
+    };
     let r = execute_with_overrides(&config, &overrides, &|_| {}).unwrap();
-    eprintln!("success {} return {:.1} expert {} robot {}", r.success_rate, r.mean_return, r.expert_steps, r.robot_steps);
+    eprintln!(
+        "success {} return {:.1} expert {} robot {}",
+        r.success_rate, r.mean_return, r.expert_steps, r.robot_steps
+    );
     assert!(r.success_rate >= 0.5, "success rate {}", r.success_rate);
     assert_eq!(r.iterations.len(), 2);
     let online = &r.iterations[1];
     assert_eq!(r.expert_steps, online.expert_steps);
     assert_eq!(r.robot_steps, online.robot_steps);
-    assert!(online.expert_steps + online.robot_steps >= 600, "iteration collected too few steps");
+    assert!(
+        online.expert_steps + online.robot_steps >= 600,
+        "iteration collected too few steps"
+    );
     // Every switch to the expert is by novelty or risk; switches back never exceed switches to.
     assert!(r.switches.back <= r.switches.novelty + r.switches.risk);
     // Clean feedback: no corrupted labels, and every online expert label is in the buffer.

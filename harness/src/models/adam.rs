@@ -22,7 +22,16 @@ impl Adam {
     pub(crate) fn new(vars: Vec<Var>, lr: f64) -> Self {
         let m = vars.iter().map(|v| vec![0.0; v.elem_count()]).collect();
         let v = vars.iter().map(|v| vec![0.0; v.elem_count()]).collect();
-        Adam { vars, m, v, t: 0, lr: lr as f32, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+        Adam {
+            vars,
+            m,
+            v,
+            t: 0,
+            lr: lr as f32,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        }
     }
 
     /// One step from the gradients of `loss`.
@@ -43,7 +52,9 @@ impl Adam {
         let c1 = 1.0 / (1.0 - self.beta1.powi(self.t));
         let c2 = 1.0 / (1.0 - self.beta2.powi(self.t));
         for (k, var) in self.vars.iter().enumerate() {
-            let Some(Some(g)) = grads.get(k) else { continue };
+            let Some(Some(g)) = grads.get(k) else {
+                continue;
+            };
             let g: Vec<f32> = g.flatten_all()?.to_vec1()?;
             let mut theta: Vec<f32> = var.as_tensor().flatten_all()?.to_vec1()?;
             let (m, v) = (&mut self.m[k], &mut self.v[k]);

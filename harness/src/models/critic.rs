@@ -1,10 +1,10 @@
 //! The risk critic: twin Q networks with sigmoid outputs trained with the reference's success backup.
 
+use super::adam::Adam;
 use super::ensemble::EnsemblePolicy;
 use super::mlp::StackedMlp;
 use super::{check_len, ModelError, Result};
 use candle_core::{Device, Tensor};
-use super::adam::Adam;
 use candle_nn::VarMap;
 use rand::rngs::StdRng;
 use rand::Rng;
@@ -31,7 +31,14 @@ pub struct CriticConfig {
 
 impl Default for CriticConfig {
     fn default() -> Self {
-        CriticConfig { hidden: 256, lr: 1e-3, batch: 50, success_fraction: 0.1, gamma: 0.9999, polyak: 0.995 }
+        CriticConfig {
+            hidden: 256,
+            lr: 1e-3,
+            batch: 50,
+            success_fraction: 0.1,
+            gamma: 0.9999,
+            polyak: 0.995,
+        }
     }
 }
 
@@ -86,27 +93,54 @@ pub struct TwinCritic {
 
 impl std::fmt::Debug for TwinCritic {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("TwinCritic").field("obs_dim", &self.obs_dim).field("act_dim", &self.act_dim).field("config", &self.config).finish_non_exhaustive()
+        f.debug_struct("TwinCritic")
+            .field("obs_dim", &self.obs_dim)
+            .field("act_dim", &self.act_dim)
+            .field("config", &self.config)
+            .finish_non_exhaustive()
     }
 }
 
 impl TwinCritic {
     /// Fresh critic with weights drawn from `rng`; targets start equal to the online networks.
-    pub fn new(obs_dim: usize, act_dim: usize, config: CriticConfig, rng: &mut StdRng) -> Result<Self> {
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        config: CriticConfig,
+        rng: &mut StdRng,
+    ) -> Result<Self> {
         if config.hidden == 0 || config.batch == 0 || obs_dim == 0 || act_dim == 0 {
-            return Err(ModelError::Config(format!("critic needs non-zero sizes, got {config:?}")));
+            return Err(ModelError::Config(format!(
+                "critic needs non-zero sizes, got {config:?}"
+            )));
         }
         let varmap = VarMap::new();
-        let net = StackedMlp::new(&varmap, "critic", 2, [obs_dim + act_dim, config.hidden, config.hidden, 1], rng)?;
+        let net = StackedMlp::new(
+            &varmap,
+            "critic",
+            2,
+            [obs_dim + act_dim, config.hidden, config.hidden, 1],
+            rng,
+        )?;
         let target = net.snapshot()?;
         let opt = Adam::new(net.vars(), config.lr);
-        Ok(TwinCritic { config, varmap, net, target, opt, obs_dim, act_dim })
+        Ok(TwinCritic {
+            config,
+            varmap,
+            net,
+            target,
+            opt,
+            obs_dim,
+            act_dim,
+        })
     }
 
     fn input(&self, obs: &[f32], actions: &[f32], n: usize) -> candle_core::Result<Tensor> {
         let s = Tensor::from_slice(obs, (n, self.obs_dim), &Device::Cpu)?;
         let a = Tensor::from_slice(actions, (n, self.act_dim), &Device::Cpu)?;
-        Tensor::cat(&[s, a], 1)?.unsqueeze(0)?.broadcast_as((2, n, self.obs_dim + self.act_dim))
+        Tensor::cat(&[s, a], 1)?
+            .unsqueeze(0)?
+            .broadcast_as((2, n, self.obs_dim + self.act_dim))
     }
 
     /// `min(q1, q2)` for a batch (flat `N × obs_dim`, `N × act_dim`).
@@ -133,23 +167,41 @@ impl TwinCritic {
     /// (MSE on both critics), batches with at least `success_fraction` success transitions when any
     /// exist, Polyak-averaged targets. π̄(s') is evaluated once for all of `data` with `policy`.
     /// Returns the loss of every step.
-    pub fn train(&mut self, data: &QData, policy: &EnsemblePolicy, steps: usize, rng: &mut StdRng) -> Result<Vec<f32>> {
+    pub fn train(
+        &mut self,
+        data: &QData,
+        policy: &EnsemblePolicy,
+        steps: usize,
+        rng: &mut StdRng,
+    ) -> Result<Vec<f32>> {
         let n = data.len();
         if n == 0 {
             return Err(ModelError::Empty("critic"));
         }
         check_len("critic data observations", &data.obs, n * self.obs_dim)?;
-        check_len("critic data next observations", &data.next_obs, n * self.obs_dim)?;
+        check_len(
+            "critic data next observations",
+            &data.next_obs,
+            n * self.obs_dim,
+        )?;
         check_len("critic data actions", &data.actions, n * self.act_dim)?;
         check_len("critic data done flags", &data.done, n)?;
         let mut next_act = Vec::with_capacity(n * self.act_dim);
         for start in (0..n).step_by(4096) {
             let end = (start + 4096).min(n);
-            next_act.extend(policy.predict(&data.next_obs[start * self.obs_dim..end * self.obs_dim])?.mean);
+            next_act.extend(
+                policy
+                    .predict(&data.next_obs[start * self.obs_dim..end * self.obs_dim])?
+                    .mean,
+            );
         }
         let success: Vec<usize> = (0..n).filter(|&i| data.rewards[i] > 0.5).collect();
         let b = self.config.batch;
-        let n_succ = if success.is_empty() { 0 } else { ((b as f32 * self.config.success_fraction).ceil() as usize).min(b) };
+        let n_succ = if success.is_empty() {
+            0
+        } else {
+            ((b as f32 * self.config.success_fraction).ceil() as usize).min(b)
+        };
         let (od, ad) = (self.obs_dim, self.act_dim);
         let mut s = vec![0f32; b * od];
         let mut a = vec![0f32; b * ad];
@@ -162,7 +214,11 @@ impl TwinCritic {
         let polyak = self.config.polyak as f64;
         for _ in 0..steps {
             for j in 0..b {
-                let i = if j < n_succ { success[rng.random_range(0..success.len())] } else { rng.random_range(0..n) };
+                let i = if j < n_succ {
+                    success[rng.random_range(0..success.len())]
+                } else {
+                    rng.random_range(0..n)
+                };
                 s[j * od..(j + 1) * od].copy_from_slice(&data.obs[i * od..(i + 1) * od]);
                 s2[j * od..(j + 1) * od].copy_from_slice(&data.next_obs[i * od..(i + 1) * od]);
                 a[j * ad..(j + 1) * ad].copy_from_slice(&data.actions[i * ad..(i + 1) * ad]);
@@ -171,7 +227,8 @@ impl TwinCritic {
                 d[j] = data.done[i];
             }
             let x2 = self.input(&s2, &a2, b)?;
-            let q_next = candle_nn::ops::sigmoid(&StackedMlp::forward_with(&self.target, &x2)?)?.min(0)?; // [B,1]
+            let q_next =
+                candle_nn::ops::sigmoid(&StackedMlp::forward_with(&self.target, &x2)?)?.min(0)?; // [B,1]
             let r_t = Tensor::from_slice(&r, (b, 1), &Device::Cpu)?;
             let not_done = Tensor::from_slice(&d, (b, 1), &Device::Cpu)?.affine(-1.0, 1.0)?;
             let y = (r_t + (not_done * q_next)?.affine(gamma, 0.0)?)?.detach();

@@ -1,10 +1,10 @@
 //! The ThriftyDAgger policy: an ensemble of MLPs trained by behavioural cloning on bootstrap
 //! resamples of the human buffer.
 
+use super::adam::Adam;
 use super::mlp::StackedMlp;
 use super::{check_len, ModelError, Result};
 use candle_core::{Device, Tensor};
-use super::adam::Adam;
 use candle_nn::VarMap;
 use rand::rngs::StdRng;
 use rand::Rng;
@@ -27,7 +27,12 @@ pub struct EnsembleConfig {
 
 impl Default for EnsembleConfig {
     fn default() -> Self {
-        EnsembleConfig { members: 5, hidden: 256, lr: 1e-3, batch: 100 }
+        EnsembleConfig {
+            members: 5,
+            hidden: 256,
+            lr: 1e-3,
+            batch: 100,
+        }
     }
 }
 
@@ -55,7 +60,11 @@ pub struct EnsemblePolicy {
 
 impl std::fmt::Debug for EnsemblePolicy {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("EnsemblePolicy").field("obs_dim", &self.obs_dim).field("act_dim", &self.act_dim).field("config", &self.config).finish_non_exhaustive()
+        f.debug_struct("EnsemblePolicy")
+            .field("obs_dim", &self.obs_dim)
+            .field("act_dim", &self.act_dim)
+            .field("config", &self.config)
+            .finish_non_exhaustive()
     }
 }
 
@@ -69,13 +78,26 @@ impl EnsemblePolicy {
         config: EnsembleConfig,
         rng: &mut StdRng,
     ) -> Result<Self> {
-        if config.members == 0 || config.hidden == 0 || config.batch == 0 || obs_dim == 0 || act_dim == 0 {
-            return Err(ModelError::Config(format!("ensemble needs non-zero sizes, got {config:?}")));
+        if config.members == 0
+            || config.hidden == 0
+            || config.batch == 0
+            || obs_dim == 0
+            || act_dim == 0
+        {
+            return Err(ModelError::Config(format!(
+                "ensemble needs non-zero sizes, got {config:?}"
+            )));
         }
         check_len("action lower bounds", low, act_dim)?;
         check_len("action upper bounds", high, act_dim)?;
         let varmap = VarMap::new();
-        let net = StackedMlp::new(&varmap, "policy", config.members, [obs_dim, config.hidden, config.hidden, act_dim], rng)?;
+        let net = StackedMlp::new(
+            &varmap,
+            "policy",
+            config.members,
+            [obs_dim, config.hidden, config.hidden, act_dim],
+            rng,
+        )?;
         let scale: Vec<f32> = low.iter().zip(high).map(|(l, h)| (h - l) / 2.0).collect();
         let offset: Vec<f32> = low.iter().zip(high).map(|(l, h)| (h + l) / 2.0).collect();
         Ok(EnsemblePolicy {
@@ -106,23 +128,38 @@ impl EnsemblePolicy {
 
     /// Member outputs for `x: [M, B, obs]` → `[M, B, act]` in action units.
     fn members_forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        self.net.forward(x)?.tanh()?.broadcast_mul(&self.scale)?.broadcast_add(&self.offset)
+        self.net
+            .forward(x)?
+            .tanh()?
+            .broadcast_mul(&self.scale)?
+            .broadcast_add(&self.offset)
     }
 
     /// Evaluates every member on a batch of observations (flat `N × obs_dim`).
     pub fn predict(&self, obs: &[f32]) -> Result<EnsembleOutput> {
-        if obs.len() % self.obs_dim != 0 || obs.is_empty() {
-            return Err(ModelError::Dim { what: "observation batch", expected: self.obs_dim, got: obs.len() });
+        if !obs.len().is_multiple_of(self.obs_dim) || obs.is_empty() {
+            return Err(ModelError::Dim {
+                what: "observation batch",
+                expected: self.obs_dim,
+                got: obs.len(),
+            });
         }
         check_len("observation batch", obs, obs.len())?;
         let n = obs.len() / self.obs_dim;
         let m = self.config.members;
-        let x = Tensor::from_slice(obs, (1, n, self.obs_dim), &Device::Cpu)?.broadcast_as((m, n, self.obs_dim))?;
+        let x = Tensor::from_slice(obs, (1, n, self.obs_dim), &Device::Cpu)?.broadcast_as((
+            m,
+            n,
+            self.obs_dim,
+        ))?;
         let out = self.members_forward(&x)?; // [M, N, A]
         let mean = out.mean(0)?; // [N, A]
         let var = out.broadcast_sub(&mean.unsqueeze(0)?)?.sqr()?.mean(0)?; // [N, A]
         let novelty = var.mean(1)?;
-        Ok(EnsembleOutput { mean: mean.flatten_all()?.to_vec1()?, novelty: novelty.to_vec1()? })
+        Ok(EnsembleOutput {
+            mean: mean.flatten_all()?.to_vec1()?,
+            novelty: novelty.to_vec1()?,
+        })
     }
 
     /// The robot's action (member mean) and the novelty at one observation.
@@ -136,7 +173,13 @@ impl EnsemblePolicy {
     /// resample (with replacement, size N) of the data, then minibatches uniformly from it. Loss per
     /// member: batch mean of the summed squared action error; Adam (no weight decay).
     /// Returns the mean per-member loss of every step.
-    pub fn train(&mut self, obs: &[f32], actions: &[f32], steps: usize, rng: &mut StdRng) -> Result<Vec<f32>> {
+    pub fn train(
+        &mut self,
+        obs: &[f32],
+        actions: &[f32],
+        steps: usize,
+        rng: &mut StdRng,
+    ) -> Result<Vec<f32>> {
         let n = obs.len() / self.obs_dim;
         if n == 0 {
             return Err(ModelError::Empty("behavioural cloning"));
@@ -145,7 +188,9 @@ impl EnsemblePolicy {
         check_len("training actions", actions, n * self.act_dim)?;
         let m = self.config.members;
         let b = self.config.batch;
-        let resamples: Vec<Vec<usize>> = (0..m).map(|_| (0..n).map(|_| rng.random_range(0..n)).collect()).collect();
+        let resamples: Vec<Vec<usize>> = (0..m)
+            .map(|_| (0..n).map(|_| rng.random_range(0..n)).collect())
+            .collect();
         let mut opt = Adam::new(self.net.vars(), self.config.lr);
         let mut losses = Vec::with_capacity(steps);
         let mut xb = vec![0f32; m * b * self.obs_dim];
@@ -183,7 +228,11 @@ impl EnsemblePolicy {
         for chunk in (0..n).collect::<Vec<_>>().chunks(4096) {
             let (s, e) = (chunk[0], chunk[chunk.len() - 1] + 1);
             let out = self.predict(&obs[s * self.obs_dim..e * self.obs_dim])?;
-            for (p, a) in out.mean.iter().zip(&actions[s * self.act_dim..e * self.act_dim]) {
+            for (p, a) in out
+                .mean
+                .iter()
+                .zip(&actions[s * self.act_dim..e * self.act_dim])
+            {
                 total += ((p - a) as f64).powi(2);
             }
         }

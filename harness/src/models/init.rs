@@ -22,7 +22,11 @@ pub(crate) fn uniform(
 /// Registers a constant tensor (e.g. normalisation statistics) as a variable.
 pub(crate) fn insert(varmap: &VarMap, name: &str, tensor: Tensor) -> candle_core::Result<Var> {
     let var = Var::from_tensor(&tensor.to_dtype(DType::F32)?)?;
-    varmap.data().lock().map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?.insert(name.to_string(), var.clone());
+    varmap
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?
+        .insert(name.to_string(), var.clone());
     Ok(var)
 }
 

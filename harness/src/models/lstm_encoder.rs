@@ -2,11 +2,11 @@
 //! embedding, pre-trained with a supervised contrastive loss on bootstrap segments labelled by the
 //! expert's phase.
 
+use super::adam::Adam;
 use super::init;
 use super::{ModelError, Result};
 use candle_core::{Device, Tensor, Var};
 use candle_nn::rnn::{LSTMConfig, LSTM, RNN};
-use super::adam::Adam;
 use candle_nn::{VarBuilder, VarMap};
 use consistency_core::{Segment, SegmentEncoder};
 use rand::rngs::StdRng;
@@ -32,13 +32,23 @@ pub struct LstmEncoderConfig {
 
 impl std::fmt::Debug for LstmEncoder {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LstmEncoder").field("state_dim", &self.state_dim).field("action_dim", &self.action_dim).field("config", &self.config).finish_non_exhaustive()
+        f.debug_struct("LstmEncoder")
+            .field("state_dim", &self.state_dim)
+            .field("action_dim", &self.action_dim)
+            .field("config", &self.config)
+            .finish_non_exhaustive()
     }
 }
 
 impl Default for LstmEncoderConfig {
     fn default() -> Self {
-        LstmEncoderConfig { hidden: 64, embed_dim: 32, lr: 3e-3, temperature: 1.0, batch: 64 }
+        LstmEncoderConfig {
+            hidden: 64,
+            embed_dim: 32,
+            lr: 3e-3,
+            temperature: 1.0,
+            batch: 64,
+        }
     }
 }
 
@@ -59,12 +69,26 @@ pub struct LstmEncoder {
 impl LstmEncoder {
     /// Fresh encoder for segments with `state_dim`-long states and `action_dim`-long actions, weights
     /// drawn from `rng` (PyTorch's U(±1/√hidden) for the LSTM, U(±1/√fan_in) for the projection).
-    pub fn new(state_dim: usize, action_dim: usize, config: LstmEncoderConfig, rng: &mut StdRng) -> Result<Self> {
-        if config.hidden == 0 || config.embed_dim == 0 || config.batch < 2 || state_dim + action_dim == 0 {
-            return Err(ModelError::Config(format!("encoder needs non-zero sizes and batch >= 2, got {config:?}")));
+    pub fn new(
+        state_dim: usize,
+        action_dim: usize,
+        config: LstmEncoderConfig,
+        rng: &mut StdRng,
+    ) -> Result<Self> {
+        if config.hidden == 0
+            || config.embed_dim == 0
+            || config.batch < 2
+            || state_dim + action_dim == 0
+        {
+            return Err(ModelError::Config(format!(
+                "encoder needs non-zero sizes and batch >= 2, got {config:?}"
+            )));
         }
         if !(config.temperature.is_finite() && config.temperature > 0.0) {
-            return Err(ModelError::Config(format!("temperature must be > 0, got {}", config.temperature)));
+            return Err(ModelError::Config(format!(
+                "temperature must be > 0, got {}",
+                config.temperature
+            )));
         }
         let varmap = VarMap::new();
         let input = state_dim + action_dim;
@@ -74,16 +98,46 @@ impl LstmEncoder {
         init::uniform(&varmap, "lstm.weight_hh_l0", &[4 * h, h], kb, rng)?;
         init::uniform(&varmap, "lstm.bias_ih_l0", &[4 * h], kb, rng)?;
         init::uniform(&varmap, "lstm.bias_hh_l0", &[4 * h], kb, rng)?;
-        init::uniform(&varmap, "proj.weight", &[h, config.embed_dim], init::linear_bound(h), rng)?;
-        init::uniform(&varmap, "proj.bias", &[config.embed_dim], init::linear_bound(h), rng)?;
-        init::insert(&varmap, "norm.mean", Tensor::zeros(input, candle_core::DType::F32, &Device::Cpu)?)?;
-        init::insert(&varmap, "norm.std", Tensor::ones(input, candle_core::DType::F32, &Device::Cpu)?)?;
+        init::uniform(
+            &varmap,
+            "proj.weight",
+            &[h, config.embed_dim],
+            init::linear_bound(h),
+            rng,
+        )?;
+        init::uniform(
+            &varmap,
+            "proj.bias",
+            &[config.embed_dim],
+            init::linear_bound(h),
+            rng,
+        )?;
+        init::insert(
+            &varmap,
+            "norm.mean",
+            Tensor::zeros(input, candle_core::DType::F32, &Device::Cpu)?,
+        )?;
+        init::insert(
+            &varmap,
+            "norm.std",
+            Tensor::ones(input, candle_core::DType::F32, &Device::Cpu)?,
+        )?;
         Self::assemble(varmap, config, state_dim, action_dim)
     }
 
-    fn assemble(varmap: VarMap, config: LstmEncoderConfig, state_dim: usize, action_dim: usize) -> Result<Self> {
+    fn assemble(
+        varmap: VarMap,
+        config: LstmEncoderConfig,
+        state_dim: usize,
+        action_dim: usize,
+    ) -> Result<Self> {
         let vb = VarBuilder::from_varmap(&varmap, candle_core::DType::F32, &Device::Cpu);
-        let lstm = candle_nn::rnn::lstm(state_dim + action_dim, config.hidden, LSTMConfig::default(), vb.pp("lstm"))?;
+        let lstm = candle_nn::rnn::lstm(
+            state_dim + action_dim,
+            config.hidden,
+            LSTMConfig::default(),
+            vb.pp("lstm"),
+        )?;
         Ok(LstmEncoder {
             proj_w: init::get(&varmap, "proj.weight")?,
             proj_b: init::get(&varmap, "proj.bias")?,
@@ -124,7 +178,11 @@ impl LstmEncoder {
                 rows.extend_from_slice(s.state(t));
                 rows.extend_from_slice(s.action(t));
             }
-            out.push(Tensor::from_vec(rows, (segments.len(), width), &Device::Cpu)?);
+            out.push(Tensor::from_vec(
+                rows,
+                (segments.len(), width),
+                &Device::Cpu,
+            )?);
         }
         Ok(out)
     }
@@ -134,10 +192,15 @@ impl LstmEncoder {
         let steps = self.steps(segments)?;
         let mut state = self.lstm.zero_state(segments.len())?;
         for x in steps {
-            let x = x.broadcast_sub(self.mean.as_tensor())?.broadcast_div(self.std.as_tensor())?;
+            let x = x
+                .broadcast_sub(self.mean.as_tensor())?
+                .broadcast_div(self.std.as_tensor())?;
             state = self.lstm.step(&x, &state)?;
         }
-        let z = state.h().matmul(self.proj_w.as_tensor())?.broadcast_add(self.proj_b.as_tensor())?;
+        let z = state
+            .h()
+            .matmul(self.proj_w.as_tensor())?
+            .broadcast_add(self.proj_b.as_tensor())?;
         let norm = (z.sqr()?.sum_keepdim(1)? + 1e-12)?.sqrt()?;
         Ok(z.broadcast_div(&norm)?)
     }
@@ -176,7 +239,8 @@ impl LstmEncoder {
                 }
             })
             .collect();
-        self.mean.set(&Tensor::from_vec(mean, width, &Device::Cpu)?)?;
+        self.mean
+            .set(&Tensor::from_vec(mean, width, &Device::Cpu)?)?;
         self.std.set(&Tensor::from_vec(std, width, &Device::Cpu)?)?;
         Ok(())
     }
@@ -187,16 +251,26 @@ impl LstmEncoder {
     pub fn contrastive_loss(&self, segments: &[&Segment], labels: &[usize]) -> Result<Tensor> {
         let n = segments.len();
         if n < 2 || labels.len() != n {
-            return Err(ModelError::Dim { what: "contrastive batch labels", expected: n.max(2), got: labels.len() });
+            return Err(ModelError::Dim {
+                what: "contrastive batch labels",
+                expected: n.max(2),
+                got: labels.len(),
+            });
         }
         for s in segments {
             self.check(s)?;
             if s.len() != segments[0].len() {
-                return Err(ModelError::Dim { what: "contrastive batch segment length", expected: segments[0].len(), got: s.len() });
+                return Err(ModelError::Dim {
+                    what: "contrastive batch segment length",
+                    expected: segments[0].len(),
+                    got: s.len(),
+                });
             }
         }
         let z = self.embed(segments)?;
-        let sim = z.matmul(&z.t()?)?.affine(1.0 / self.config.temperature as f64, 0.0)?;
+        let sim = z
+            .matmul(&z.t()?)?
+            .affine(1.0 / self.config.temperature as f64, 0.0)?;
         let mut self_mask = vec![0f32; n * n];
         let mut pos = vec![0f32; n * n];
         let mut anchors = 0usize;
@@ -213,29 +287,46 @@ impl LstmEncoder {
             }
         }
         if anchors == 0 {
-            return Err(ModelError::Empty("contrastive batch without positive pairs"));
+            return Err(ModelError::Empty(
+                "contrastive batch without positive pairs",
+            ));
         }
         let logits = sim.broadcast_add(&Tensor::from_vec(self_mask, (n, n), &Device::Cpu)?)?;
         let log_prob = candle_nn::ops::log_softmax(&logits, 1)?;
         let pos = Tensor::from_vec(pos, (n, n), &Device::Cpu)?;
-        Ok((log_prob * pos)?.sum_all()?.affine(-1.0 / anchors as f64, 0.0)?)
+        Ok((log_prob * pos)?
+            .sum_all()?
+            .affine(-1.0 / anchors as f64, 0.0)?)
     }
 
     /// Pre-trains on equally long `segments` with phase `labels` for `steps` Adam steps. Batches are
     /// class-balanced: each element picks a label uniformly among those present, then a segment of
     /// that label. Fits the input normalisation first. Returns the loss of every step.
-    pub fn pretrain(&mut self, segments: &[Segment], labels: &[usize], steps: usize, rng: &mut StdRng) -> Result<Vec<f32>> {
+    pub fn pretrain(
+        &mut self,
+        segments: &[Segment],
+        labels: &[usize],
+        steps: usize,
+        rng: &mut StdRng,
+    ) -> Result<Vec<f32>> {
         if segments.len() < 2 {
             return Err(ModelError::Empty("encoder pre-training"));
         }
         if labels.len() != segments.len() {
-            return Err(ModelError::Dim { what: "pre-training labels", expected: segments.len(), got: labels.len() });
+            return Err(ModelError::Dim {
+                what: "pre-training labels",
+                expected: segments.len(),
+                got: labels.len(),
+            });
         }
         self.fit_normalisation(segments)?;
         let mut classes: Vec<usize> = labels.to_vec();
         classes.sort_unstable();
         classes.dedup();
-        let by_class: Vec<Vec<usize>> = classes.iter().map(|c| (0..labels.len()).filter(|&i| labels[i] == *c).collect()).collect();
+        let by_class: Vec<Vec<usize>> = classes
+            .iter()
+            .map(|c| (0..labels.len()).filter(|&i| labels[i] == *c).collect())
+            .collect();
         let mut vars = self.lstm_vars()?;
         vars.push(self.proj_w.clone());
         vars.push(self.proj_b.clone());
@@ -262,10 +353,15 @@ impl LstmEncoder {
     }
 
     fn lstm_vars(&self) -> Result<Vec<Var>> {
-        ["lstm.weight_ih_l0", "lstm.weight_hh_l0", "lstm.bias_ih_l0", "lstm.bias_hh_l0"]
-            .iter()
-            .map(|n| init::get(&self.varmap, n).map_err(ModelError::from))
-            .collect()
+        [
+            "lstm.weight_ih_l0",
+            "lstm.weight_hh_l0",
+            "lstm.bias_ih_l0",
+            "lstm.bias_hh_l0",
+        ]
+        .iter()
+        .map(|n| init::get(&self.varmap, n).map_err(ModelError::from))
+        .collect()
     }
 
     /// Saves weights and normalisation statistics as safetensors.
@@ -283,8 +379,14 @@ impl LstmEncoder {
     }
 
     /// Mean cosine similarity between embeddings of same-label pairs and of different-label pairs.
-    pub fn similarity_by_label(&self, segments: &[Segment], labels: &[usize]) -> Result<(f32, f32)> {
-        let z = self.encode_batch(segments).map_err(|e| ModelError::Config(e.to_string()))?;
+    pub fn similarity_by_label(
+        &self,
+        segments: &[Segment],
+        labels: &[usize],
+    ) -> Result<(f32, f32)> {
+        let z = self
+            .encode_batch(segments)
+            .map_err(|e| ModelError::Config(e.to_string()))?;
         let (mut same, mut ns, mut cross, mut nc) = (0f64, 0usize, 0f64, 0usize);
         for i in 0..z.len() {
             for j in (i + 1)..z.len() {
@@ -298,7 +400,10 @@ impl LstmEncoder {
                 }
             }
         }
-        Ok(((same / ns.max(1) as f64) as f32, (cross / nc.max(1) as f64) as f32))
+        Ok((
+            (same / ns.max(1) as f64) as f32,
+            (cross / nc.max(1) as f64) as f32,
+        ))
     }
 }
 
@@ -308,9 +413,14 @@ impl SegmentEncoder for LstmEncoder {
     }
 
     fn encode(&self, segment: &Segment) -> consistency_core::Result<Vec<f32>> {
-        self.check(segment).map_err(consistency_core::Error::encoder)?;
-        let z = self.embed(&[segment]).map_err(consistency_core::Error::encoder)?;
-        z.flatten_all().and_then(|t| t.to_vec1()).map_err(consistency_core::Error::encoder)
+        self.check(segment)
+            .map_err(consistency_core::Error::encoder)?;
+        let z = self
+            .embed(&[segment])
+            .map_err(consistency_core::Error::encoder)?;
+        z.flatten_all()
+            .and_then(|t| t.to_vec1())
+            .map_err(consistency_core::Error::encoder)
     }
 
     fn encode_batch(&self, segments: &[Segment]) -> consistency_core::Result<Vec<Vec<f32>>> {
@@ -320,12 +430,16 @@ impl SegmentEncoder for LstmEncoder {
         lens.sort_unstable();
         lens.dedup();
         for len in lens {
-            let idx: Vec<usize> = (0..segments.len()).filter(|&i| segments[i].len() == len).collect();
+            let idx: Vec<usize> = (0..segments.len())
+                .filter(|&i| segments[i].len() == len)
+                .collect();
             let group: Vec<&Segment> = idx.iter().map(|&i| &segments[i]).collect();
             for s in &group {
                 self.check(s).map_err(consistency_core::Error::encoder)?;
             }
-            let z = self.embed(&group).map_err(consistency_core::Error::encoder)?;
+            let z = self
+                .embed(&group)
+                .map_err(consistency_core::Error::encoder)?;
             let rows: Vec<Vec<f32>> = z.to_vec2().map_err(consistency_core::Error::encoder)?;
             for (i, row) in idx.into_iter().zip(rows) {
                 out[i] = row;

@@ -34,7 +34,13 @@ impl StackedMlp {
         ];
         let mut vars = Vec::with_capacity(6);
         for (name, (shape, fan_in)) in NAMES.iter().zip(shapes) {
-            vars.push(init::uniform(varmap, &format!("{prefix}.{name}"), &shape, init::linear_bound(fan_in), rng)?);
+            vars.push(init::uniform(
+                varmap,
+                &format!("{prefix}.{name}"),
+                &shape,
+                init::linear_bound(fan_in),
+                rng,
+            )?);
         }
         Ok(StackedMlp { vars })
     }
@@ -55,7 +61,10 @@ impl StackedMlp {
 
     /// Detached copies of the current weights (for Polyak-averaged targets).
     pub(crate) fn snapshot(&self) -> candle_core::Result<Vec<Tensor>> {
-        self.vars.iter().map(|v| v.as_tensor().detach().copy()).collect()
+        self.vars
+            .iter()
+            .map(|v| v.as_tensor().detach().copy())
+            .collect()
     }
 
     /// Forward pass with the given weights: `x: [M, B, in]` → pre-activation output `[M, B, out]`.
@@ -72,7 +81,10 @@ impl StackedMlp {
     }
 
     /// Forward pass keeping the activations for [`StackedMlp::backward`]: returns `(h1, h2, z3)`.
-    pub(crate) fn forward_cached(&self, x: &Tensor) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+    pub(crate) fn forward_cached(
+        &self,
+        x: &Tensor,
+    ) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
         let w: Vec<Tensor> = self.vars.iter().map(|v| v.as_tensor().detach()).collect();
         let h1 = x.matmul(&w[0])?.broadcast_add(&w[1])?.relu()?;
         let h2 = h1.matmul(&w[2])?.broadcast_add(&w[3])?.relu()?;
@@ -84,7 +96,13 @@ impl StackedMlp {
     /// pre-activation output: the gradients of the six weights, in variable order. Equivalent to
     /// autograd on the same graph (tested) but skips the input gradient and the graph bookkeeping,
     /// which halves the step time on one core.
-    pub(crate) fn backward(&self, x: &Tensor, h1: &Tensor, h2: &Tensor, dz3: &Tensor) -> candle_core::Result<Vec<Tensor>> {
+    pub(crate) fn backward(
+        &self,
+        x: &Tensor,
+        h1: &Tensor,
+        h2: &Tensor,
+        dz3: &Tensor,
+    ) -> candle_core::Result<Vec<Tensor>> {
         let f32 = candle_core::DType::F32;
         let w2 = self.vars[2].as_tensor().detach();
         let w3 = self.vars[4].as_tensor().detach();
@@ -113,18 +131,27 @@ impl StackedMlp {
         let th = z3.tanh()?;
         let err = (th.broadcast_mul(scale)?.broadcast_add(offset)? - target)?;
         let loss = err.sqr()?.sum_all()?.affine(1.0 / b, 0.0)?;
-        let dz3 = err.affine(2.0 / b, 0.0)?.broadcast_mul(scale)?.mul(&th.sqr()?.affine(-1.0, 1.0)?)?;
+        let dz3 = err
+            .affine(2.0 / b, 0.0)?
+            .broadcast_mul(scale)?
+            .mul(&th.sqr()?.affine(-1.0, 1.0)?)?;
         Ok((loss, self.backward(x, &h1, &h2, &dz3)?))
     }
 
     /// Loss Σ (sigmoid(z3) − target)² / B and its weight gradients (`target` broadcast to `[M, B, 1]`).
-    pub(crate) fn sigmoid_mse_grads(&self, x: &Tensor, target: &Tensor) -> candle_core::Result<(Tensor, Vec<Tensor>)> {
+    pub(crate) fn sigmoid_mse_grads(
+        &self,
+        x: &Tensor,
+        target: &Tensor,
+    ) -> candle_core::Result<(Tensor, Vec<Tensor>)> {
         let b = x.dim(1)? as f64;
         let (h1, h2, z3) = self.forward_cached(x)?;
         let q = candle_nn::ops::sigmoid(&z3)?;
         let err = q.broadcast_sub(target)?;
         let loss = err.sqr()?.sum_all()?.affine(1.0 / b, 0.0)?;
-        let dz3 = err.affine(2.0 / b, 0.0)?.mul(&q.mul(&q.affine(-1.0, 1.0)?)?)?;
+        let dz3 = err
+            .affine(2.0 / b, 0.0)?
+            .mul(&q.mul(&q.affine(-1.0, 1.0)?)?)?;
         Ok((loss, self.backward(x, &h1, &h2, &dz3)?))
     }
 }
@@ -146,14 +173,39 @@ mod tests {
         let scale = Tensor::new(&[[[2.0f32, 0.5]]], &dev).unwrap();
         let offset = Tensor::new(&[[[0.1f32, -0.2]]], &dev).unwrap();
         let (loss, grads) = net.tanh_mse_grads(&x, &t, &scale, &offset).unwrap();
-        let y = net.forward(&x).unwrap().tanh().unwrap().broadcast_mul(&scale).unwrap().broadcast_add(&offset).unwrap();
-        let auto_loss = (y - &t).unwrap().sqr().unwrap().sum_all().unwrap().affine(1.0 / 7.0, 0.0).unwrap();
+        let y = net
+            .forward(&x)
+            .unwrap()
+            .tanh()
+            .unwrap()
+            .broadcast_mul(&scale)
+            .unwrap()
+            .broadcast_add(&offset)
+            .unwrap();
+        let auto_loss = (y - &t)
+            .unwrap()
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .affine(1.0 / 7.0, 0.0)
+            .unwrap();
         let store = auto_loss.backward().unwrap();
-        let (a, b) = (loss.to_scalar::<f32>().unwrap(), auto_loss.to_scalar::<f32>().unwrap());
+        let (a, b) = (
+            loss.to_scalar::<f32>().unwrap(),
+            auto_loss.to_scalar::<f32>().unwrap(),
+        );
         assert!((a - b).abs() < 1e-5, "loss {a} vs {b}");
         for (g, v) in grads.iter().zip(net.vars()) {
             let auto = store.get(&v).unwrap();
-            let diff = (g - auto).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            let diff = (g - auto)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
             assert!(diff < 1e-5, "gradient differs by {diff}");
         }
 
@@ -163,11 +215,28 @@ mod tests {
         let y = Tensor::rand(0f32, 1.0, (7, 1), &dev).unwrap();
         let (loss, grads) = net.sigmoid_mse_grads(&x, &y).unwrap();
         let q = candle_nn::ops::sigmoid(&net.forward(&x).unwrap()).unwrap();
-        let auto_loss = q.broadcast_sub(&y).unwrap().sqr().unwrap().sum_all().unwrap().affine(1.0 / 7.0, 0.0).unwrap();
+        let auto_loss = q
+            .broadcast_sub(&y)
+            .unwrap()
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .affine(1.0 / 7.0, 0.0)
+            .unwrap();
         let store = auto_loss.backward().unwrap();
-        assert!((loss.to_scalar::<f32>().unwrap() - auto_loss.to_scalar::<f32>().unwrap()).abs() < 1e-5);
+        assert!(
+            (loss.to_scalar::<f32>().unwrap() - auto_loss.to_scalar::<f32>().unwrap()).abs() < 1e-5
+        );
         for (g, v) in grads.iter().zip(net.vars()) {
-            let diff = (g - store.get(&v).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            let diff = (g - store.get(&v).unwrap())
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
             assert!(diff < 1e-5, "critic gradient differs by {diff}");
         }
     }

@@ -9,10 +9,10 @@
 
 mod adam;
 mod critic;
-mod mlp;
 mod ensemble;
 mod init;
 mod lstm_encoder;
+mod mlp;
 
 pub use critic::{CriticConfig, QData, TwinCritic};
 pub use ensemble::{EnsembleConfig, EnsembleOutput, EnsemblePolicy};
@@ -51,7 +51,11 @@ pub type Result<T> = std::result::Result<T, ModelError>;
 
 pub(crate) fn check_len(what: &'static str, data: &[f32], expected: usize) -> Result<()> {
     if data.len() != expected {
-        return Err(ModelError::Dim { what, expected, got: data.len() });
+        return Err(ModelError::Dim {
+            what,
+            expected,
+            got: data.len(),
+        });
     }
     if data.iter().any(|v| !v.is_finite()) {
         return Err(ModelError::NonFinite(what));

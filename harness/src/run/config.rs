@@ -1,6 +1,6 @@
-use crate::env::EnvKind;
 use super::settings::Settings;
 use super::RunError;
+use crate::env::EnvKind;
 use crate::noise::{NoiseLevel, NoiseSpec};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -134,13 +134,24 @@ impl RunConfig {
     /// Checks the config: valid noise specs, at least one demo (online methods also need the demos to
     /// train the first policy and to set the first thresholds), valid resolved settings.
     pub fn validate(&self) -> Result<(), RunError> {
-        self.demo_noise.validate().map_err(|source| RunError::Noise { which: "demo", source })?;
+        self.demo_noise
+            .validate()
+            .map_err(|source| RunError::Noise {
+                which: "demo",
+                source,
+            })?;
         self.feedback_noise
             .validate()
-            .map_err(|source| RunError::Noise { which: "feedback", source })?;
+            .map_err(|source| RunError::Noise {
+                which: "feedback",
+                source,
+            })?;
         if self.demos == 0 {
             return Err(RunError::Config(if self.method.is_online() {
-                format!("method {} is online and needs at least one bootstrap demo (demos = 0)", self.method)
+                format!(
+                    "method {} is online and needs at least one bootstrap demo (demos = 0)",
+                    self.method
+                )
             } else {
                 "bc needs at least one bootstrap demo (demos = 0)".to_string()
             }));

@@ -5,8 +5,8 @@ use super::progress::{ProgressEvent, Stage};
 use super::settings::Settings;
 use super::thrifty::{quantile, Thresholds};
 use super::{
-    FilterCounts, IterationRecord, LabelQuality, Method, RequeryMode, RunConfig, RunError, RunResult,
-    Switches,
+    FilterCounts, IterationRecord, LabelQuality, Method, RequeryMode, RunConfig, RunError,
+    RunResult, Switches,
 };
 use crate::env::{Env, Expert, Step};
 use crate::models::{EnsemblePolicy, LstmEncoder, QData, TwinCritic};
@@ -82,14 +82,25 @@ impl Rollout {
 
     fn start(&mut self, obs: Vec<f32>, s_dim: usize) -> Result<(), RunError> {
         if obs.len() < s_dim {
-            return Err(RunError::Observation { expected: s_dim, got: obs.len() });
+            return Err(RunError::Observation {
+                expected: s_dim,
+                got: obs.len(),
+            });
         }
         self.pobs.extend_from_slice(&obs[..s_dim]);
         self.full_obs.push(obs);
         Ok(())
     }
 
-    fn push(&mut self, action: &[f32], clean: &[f32], corrupted: bool, expert: bool, step: &Step, s_dim: usize) -> Result<(), RunError> {
+    fn push(
+        &mut self,
+        action: &[f32],
+        clean: &[f32],
+        corrupted: bool,
+        expert: bool,
+        step: &Step,
+        s_dim: usize,
+    ) -> Result<(), RunError> {
         self.actions.extend_from_slice(action);
         self.clean.extend_from_slice(clean);
         self.corrupted.push(corrupted);
@@ -118,7 +129,14 @@ impl Rollout {
     }
 
     /// Steps `start..start + len` as an all-expert episode (one filter candidate).
-    fn chunk(&self, id: u64, start: usize, len: usize, s_dim: usize, a_dim: usize) -> Result<Episode, RunError> {
+    fn chunk(
+        &self,
+        id: u64,
+        start: usize,
+        len: usize,
+        s_dim: usize,
+        a_dim: usize,
+    ) -> Result<Episode, RunError> {
         Ok(Episode::demonstration(
             id,
             self.pobs[start * s_dim..(start + len) * s_dim].to_vec(),
@@ -169,7 +187,10 @@ impl HumanBuffer {
     fn errors(&self, a_dim: usize) -> (f64, f64, u64) {
         let (mut all, mut online, mut n_online) = (0.0, 0.0, 0u64);
         for i in 0..self.len() {
-            let e = l2(&self.labels[i * a_dim..(i + 1) * a_dim], &self.clean[i * a_dim..(i + 1) * a_dim]);
+            let e = l2(
+                &self.labels[i * a_dim..(i + 1) * a_dim],
+                &self.clean[i * a_dim..(i + 1) * a_dim],
+            );
             all += e;
             if self.online[i] {
                 online += e;
@@ -177,7 +198,15 @@ impl HumanBuffer {
             }
         }
         let n = self.len().max(1) as f64;
-        (all / n, if n_online > 0 { online / n_online as f64 } else { 0.0 }, n_online)
+        (
+            all / n,
+            if n_online > 0 {
+                online / n_online as f64
+            } else {
+                0.0
+            },
+            n_online,
+        )
     }
 }
 
@@ -205,16 +234,31 @@ impl Ctx<'_> {
     }
 
     /// An expert demonstration; the executed action is the (noisy) label.
-    fn demo(&mut self, seed: u64, noise: &NoiseSpec, rng: &mut StdRng) -> Result<Rollout, RunError> {
+    fn demo(
+        &mut self,
+        seed: u64,
+        noise: &NoiseSpec,
+        rng: &mut StdRng,
+    ) -> Result<Rollout, RunError> {
         let mut r = self.reset(seed)?;
         for _ in 0..self.max_steps {
             let obs = r.full_obs.last().cloned().unwrap_or_default();
             let clean = self.expert.act(&obs);
             let label = noise
                 .corrupt(&clean, &self.low, &self.high, rng)
-                .map_err(|source| RunError::Noise { which: "demo", source })?;
+                .map_err(|source| RunError::Noise {
+                    which: "demo",
+                    source,
+                })?;
             let step = self.env.step(&label.action)?;
-            r.push(&label.action, &clean, label.corrupted, true, &step, self.s_dim)?;
+            r.push(
+                &label.action,
+                &clean,
+                label.corrupted,
+                true,
+                &step,
+                self.s_dim,
+            )?;
             if step.terminated || step.truncated {
                 self.finish(&mut r, &step);
                 break;
@@ -288,14 +332,29 @@ impl Ctx<'_> {
             let step = if expert_mode {
                 let obs = r.full_obs[t].clone();
                 let clean = self.expert.act(&obs);
-                let label = noise
-                    .corrupt(&clean, &self.low, &self.high, rng)
-                    .map_err(|source| RunError::Noise { which: "feedback", source })?;
+                let label =
+                    noise
+                        .corrupt(&clean, &self.low, &self.high, rng)
+                        .map_err(|source| RunError::Noise {
+                            which: "feedback",
+                            source,
+                        })?;
                 let step = self.env.step(&label.action)?;
-                r.push(&label.action, &clean, label.corrupted, true, &step, self.s_dim)?;
+                r.push(
+                    &label.action,
+                    &clean,
+                    label.corrupted,
+                    true,
+                    &step,
+                    self.s_dim,
+                )?;
                 log.expert_steps += 1;
                 takeover += 1;
-                let gap: f32 = robot_action.iter().zip(&label.action).map(|(a, b)| (a - b) * (a - b)).sum();
+                let gap: f32 = robot_action
+                    .iter()
+                    .zip(&label.action)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum();
                 if takeover >= min_takeover && gap < th.beta_r && q > th.eps_r {
                     log.switches.back += 1;
                     expert_mode = false;
@@ -352,7 +411,11 @@ pub(crate) fn segments_of(expert: &[bool], len: usize) -> Vec<(usize, usize)> {
 }
 
 fn l2(a: &[f32], b: &[f32]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>().sqrt()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| ((x - y) as f64).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 fn counts(s: &FilterStats) -> FilterCounts {
@@ -385,7 +448,13 @@ type Filter = ConsistencyFilter<LstmEncoder, CosineMemory, Box<dyn AdmissionRule
 
 /// Windows of `len` steps (stride ⌈len/2⌉) of the bootstrap demos, labelled with the majority expert
 /// phase of their steps (ties → lowest phase index).
-fn phase_segments(demos: &[Rollout], expert: &dyn Expert, len: usize, s_dim: usize, a_dim: usize) -> Result<(Vec<Segment>, Vec<usize>), RunError> {
+fn phase_segments(
+    demos: &[Rollout],
+    expert: &dyn Expert,
+    len: usize,
+    s_dim: usize,
+    a_dim: usize,
+) -> Result<(Vec<Segment>, Vec<usize>), RunError> {
     let stride = len.div_ceil(2).max(1);
     let (mut segs, mut labels) = (Vec::new(), Vec::new());
     for (i, d) in demos.iter().enumerate() {
@@ -400,7 +469,12 @@ fn phase_segments(demos: &[Rollout], expert: &dyn Expert, len: usize, s_dim: usi
                 }
                 votes[p] += 1;
             }
-            let best = votes.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map(|(p, _)| p).unwrap_or(0);
+            let best = votes
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0)))
+                .map(|(p, _)| p)
+                .unwrap_or(0);
             segs.push(ep.segment(start, len, consistency_core::Source::Bootstrap)?);
             labels.push(best);
             start += stride;
@@ -436,7 +510,12 @@ pub fn execute_with(
     let (s_dim, a_dim) = (ctx.s_dim, ctx.a_dim);
     let online = config.method.is_online();
     let report = |stage, iteration, success_rate| {
-        progress(ProgressEvent { stage, iteration, iterations: if online { settings.iterations } else { 0 }, success_rate })
+        progress(ProgressEvent {
+            stage,
+            iteration,
+            iterations: if online { settings.iterations } else { 0 },
+            success_rate,
+        })
     };
 
     // --- Iteration 0: bootstrap demonstrations.
@@ -446,28 +525,45 @@ pub fn execute_with(
     let mut human = HumanBuffer::default();
     let mut qdata = QData::default();
     for i in 0..config.demos {
-        let d = ctx.demo(derive_seed(seed, stream::DEMO_ENV, i as u64), &config.demo_noise, &mut demo_noise_rng)?;
+        let d = ctx.demo(
+            derive_seed(seed, stream::DEMO_ENV, i as u64),
+            &config.demo_noise,
+            &mut demo_noise_rng,
+        )?;
         for t in 0..d.len() {
-            human.push(&d.pobs[t * s_dim..(t + 1) * s_dim], &d.actions[t * a_dim..(t + 1) * a_dim], &d.clean[t * a_dim..(t + 1) * a_dim], false);
+            human.push(
+                &d.pobs[t * s_dim..(t + 1) * s_dim],
+                &d.actions[t * a_dim..(t + 1) * a_dim],
+                &d.clean[t * a_dim..(t + 1) * a_dim],
+                false,
+            );
         }
         d.add_to(&mut qdata, s_dim, a_dim);
         demos.push(d);
     }
     if human.len() == 0 {
-        return Err(RunError::Config("the bootstrap demonstrations contain no steps".into()));
+        return Err(RunError::Config(
+            "the bootstrap demonstrations contain no steps".into(),
+        ));
     }
 
     // Encoder pre-training and filter memory for the consistency methods.
     let mut filter: Option<Filter> = None;
     let mut encoder_loss = None;
-    if matches!(config.method, Method::SimilarityOnly | Method::NoRequery | Method::Full) {
+    if matches!(
+        config.method,
+        Method::SimilarityOnly | Method::NoRequery | Method::Full
+    ) {
         report(Stage::Encoder, 0, None);
         let mut enc_rng = rng(seed, stream::ENCODER, 0);
         let mut encoder = LstmEncoder::new(s_dim, a_dim, settings.encoder, &mut enc_rng)?;
         let (segs, labels) = phase_segments(&demos, expert, settings.segment_len, s_dim, a_dim)?;
         if segs.len() >= 2 {
             let losses = encoder.pretrain(&segs, &labels, settings.encoder_steps, &mut enc_rng)?;
-            encoder_loss = Some((losses.first().copied().unwrap_or(0.0), losses.last().copied().unwrap_or(0.0)));
+            encoder_loss = Some((
+                losses.first().copied().unwrap_or(0.0),
+                losses.last().copied().unwrap_or(0.0),
+            ));
         }
         let rule: Box<dyn AdmissionRule> = match config.method {
             Method::SimilarityOnly => Box::new(SimilarityGate::new(settings.rule.tau_sim)?),
@@ -479,7 +575,15 @@ pub fn execute_with(
             _ => RequeryPolicy::Drop,
         };
         let dim = consistency_core::SegmentEncoder::dim(&encoder);
-        let mut f = ConsistencyFilter::new(encoder, CosineMemory::new(dim)?, rule, FilterConfig { segment_len: settings.segment_len, requery })?;
+        let mut f = ConsistencyFilter::new(
+            encoder,
+            CosineMemory::new(dim)?,
+            rule,
+            FilterConfig {
+                segment_len: settings.segment_len,
+                requery,
+            },
+        )?;
         for (i, d) in demos.iter().enumerate() {
             f.seed_demo(&d.episode(i as u64, s_dim, a_dim)?)?;
         }
@@ -489,7 +593,14 @@ pub fn execute_with(
     // Initial BC.
     report(Stage::Train, 0, None);
     let mut train_rng = rng(seed, stream::POLICY_TRAIN, 0);
-    let mut policy = EnsemblePolicy::new(s_dim, a_dim, &ctx.low, &ctx.high, settings.ensemble, &mut rng(seed, stream::POLICY_INIT, 0))?;
+    let mut policy = EnsemblePolicy::new(
+        s_dim,
+        a_dim,
+        &ctx.low,
+        &ctx.high,
+        settings.ensemble,
+        &mut rng(seed, stream::POLICY_INIT, 0),
+    )?;
     let n0 = human.len();
     let mut holdout: Vec<usize> = Vec::new();
     let mut train_idx: Vec<usize> = (0..n0).collect();
@@ -503,21 +614,42 @@ pub fn execute_with(
             holdout.sort_unstable();
         }
     }
-    let gather = |idx: &[usize], data: &[f32], w: usize| -> Vec<f32> { idx.iter().flat_map(|&i| data[i * w..(i + 1) * w].iter().copied()).collect() };
-    let (tr_obs, tr_act) = (gather(&train_idx, &human.obs, s_dim), gather(&train_idx, &human.labels, a_dim));
+    let gather = |idx: &[usize], data: &[f32], w: usize| -> Vec<f32> {
+        idx.iter()
+            .flat_map(|&i| data[i * w..(i + 1) * w].iter().copied())
+            .collect()
+    };
+    let (tr_obs, tr_act) = (
+        gather(&train_idx, &human.obs, s_dim),
+        gather(&train_idx, &human.labels, a_dim),
+    );
     let bc_losses = policy.train(&tr_obs, &tr_act, settings.bc_initial_steps, &mut train_rng)?;
 
-    let mut thresholds = Thresholds { beta_h: f32::INFINITY, beta_r: 0.0, eps_h: settings.initial_eps_h, eps_r: settings.initial_eps_r };
+    let mut thresholds = Thresholds {
+        beta_h: f32::INFINITY,
+        beta_r: 0.0,
+        eps_h: settings.initial_eps_h,
+        eps_r: settings.initial_eps_r,
+    };
     if online {
         thresholds.beta_r = policy.mean_squared_error(&tr_obs, &tr_act)?;
-        let novelty_obs = if holdout.is_empty() { tr_obs.clone() } else { gather(&holdout, &human.obs, s_dim) };
+        let novelty_obs = if holdout.is_empty() {
+            tr_obs.clone()
+        } else {
+            gather(&holdout, &human.obs, s_dim)
+        };
         let nov = policy.predict(&novelty_obs)?.novelty;
         thresholds.beta_h = quantile(&nov, 1.0 - settings.target_rate).unwrap_or(f32::INFINITY);
     }
 
     // Evaluation (same episode seeds after every iteration).
-    let eval_seeds: Vec<u64> = (0..settings.eval_episodes as u64).map(|j| derive_seed(seed, stream::EVAL_ENV, j)).collect();
-    let evaluate = |ctx: &mut Ctx, policy: &EnsemblePolicy, qdata: &mut QData| -> Result<(f64, f64), RunError> {
+    let eval_seeds: Vec<u64> = (0..settings.eval_episodes as u64)
+        .map(|j| derive_seed(seed, stream::EVAL_ENV, j))
+        .collect();
+    let evaluate = |ctx: &mut Ctx,
+                    policy: &EnsemblePolicy,
+                    qdata: &mut QData|
+     -> Result<(f64, f64), RunError> {
         let (mut succ, mut ret) = (0usize, 0.0f64);
         for &s in &eval_seeds {
             let r = ctx.evaluate(s, policy)?;
@@ -527,7 +659,10 @@ pub fn execute_with(
                 r.add_to(qdata, s_dim, a_dim);
             }
         }
-        Ok((succ as f64 / eval_seeds.len() as f64, ret / eval_seeds.len() as f64))
+        Ok((
+            succ as f64 / eval_seeds.len() as f64,
+            ret / eval_seeds.len() as f64,
+        ))
     };
     report(Stage::Evaluate, 0, None);
     let (sr0, ret0) = evaluate(&mut ctx, &policy, &mut qdata)?;
@@ -546,10 +681,20 @@ pub fn execute_with(
 
     let mut totals = Totals::default();
     if online {
-        let mut critic = TwinCritic::new(s_dim, a_dim, settings.critic, &mut rng(seed, stream::CRITIC_INIT, 0))?;
+        let mut critic = TwinCritic::new(
+            s_dim,
+            a_dim,
+            settings.critic,
+            &mut rng(seed, stream::CRITIC_INIT, 0),
+        )?;
         let mut critic_rng = rng(seed, stream::CRITIC_TRAIN, 0);
         report(Stage::Train, 0, Some(sr0));
-        critic.train(&qdata, &policy, settings.critic_initial_steps, &mut critic_rng)?;
+        critic.train(
+            &qdata,
+            &policy,
+            settings.critic_initial_steps,
+            &mut critic_rng,
+        )?;
         let mut feedback_rng = rng(seed, stream::FEEDBACK_NOISE, 0);
         let mut episode_id = config.demos as u64;
         let mut online_episode = 0u64;
@@ -575,23 +720,37 @@ pub fn execute_with(
                 successes += r.success as u64;
                 steps += r.len();
                 r.add_to(&mut qdata, s_dim, a_dim);
-                let noisy = r.corrupted.iter().zip(&r.expert).filter(|(c, e)| **c && **e).count() as u64;
+                let noisy = r
+                    .corrupted
+                    .iter()
+                    .zip(&r.expert)
+                    .filter(|(c, e)| **c && **e)
+                    .count() as u64;
                 totals.labels.noisy_labels += noisy;
                 for t in (0..r.len()).filter(|&t| r.expert[t]) {
-                    totals.raw_error_sum += l2(&r.actions[t * a_dim..(t + 1) * a_dim], &r.clean[t * a_dim..(t + 1) * a_dim]);
+                    totals.raw_error_sum += l2(
+                        &r.actions[t * a_dim..(t + 1) * a_dim],
+                        &r.clean[t * a_dim..(t + 1) * a_dim],
+                    );
                     totals.raw_labels += 1;
                 }
                 match filter.as_mut() {
                     None => {
                         for t in (0..r.len()).filter(|&t| r.expert[t]) {
-                            human.push(&r.pobs[t * s_dim..(t + 1) * s_dim], &r.actions[t * a_dim..(t + 1) * a_dim], &r.clean[t * a_dim..(t + 1) * a_dim], true);
+                            human.push(
+                                &r.pobs[t * s_dim..(t + 1) * s_dim],
+                                &r.actions[t * a_dim..(t + 1) * a_dim],
+                                &r.clean[t * a_dim..(t + 1) * a_dim],
+                                true,
+                            );
                         }
                         totals.labels.noisy_admitted += noisy;
                     }
                     Some(f) => {
                         let mut out_admitted = Vec::new();
                         let mut asked = 0u64;
-                        let (ctx_expert, low, high) = (ctx.expert, ctx.low.clone(), ctx.high.clone());
+                        let (ctx_expert, low, high) =
+                            (ctx.expert, ctx.low.clone(), ctx.high.clone());
                         let full_obs = &r.full_obs;
                         let fb = &config.feedback_noise;
                         // Each takeover is cut into segments of L steps (the last one takes the
@@ -599,7 +758,9 @@ pub fn execute_with(
                         for (offset, len) in segments_of(&r.expert, settings.segment_len) {
                             let chunk = r.chunk(episode_id, offset, len, s_dim, a_dim)?;
                             let frng = &mut feedback_rng;
-                            let mut oracle = |seg: &Segment, _proposal: &[f32]| -> Option<Vec<f32>> {
+                            let mut oracle = |seg: &Segment,
+                                              _proposal: &[f32]|
+                             -> Option<Vec<f32>> {
                                 let start = offset + seg.origin().start;
                                 let mut out = Vec::with_capacity(seg.len() * a_dim);
                                 for t in start..start + seg.len() {
@@ -609,7 +770,8 @@ pub fn execute_with(
                                 }
                                 Some(out)
                             };
-                            let out = f.filter_episode(&chunk, &mut oracle as &mut dyn RequeryOracle)?;
+                            let out =
+                                f.filter_episode(&chunk, &mut oracle as &mut dyn RequeryOracle)?;
                             add_counts(&mut it_filter, &counts(&out.stats));
                             out_admitted.extend(out.admitted.into_iter().map(|mut a| {
                                 a.index += offset;
@@ -617,12 +779,19 @@ pub fn execute_with(
                             }));
                         }
                         requery_steps += asked;
-                        let out = FilterOutputSteps { admitted: out_admitted };
+                        let out = FilterOutputSteps {
+                            admitted: out_admitted,
+                        };
                         let mut admitted = vec![false; r.len()];
                         for step in &out.admitted {
                             let t = step.index;
                             admitted[t] = true;
-                            human.push(&r.pobs[t * s_dim..(t + 1) * s_dim], &step.action, &r.clean[t * a_dim..(t + 1) * a_dim], true);
+                            human.push(
+                                &r.pobs[t * s_dim..(t + 1) * s_dim],
+                                &step.action,
+                                &r.clean[t * a_dim..(t + 1) * a_dim],
+                                true,
+                            );
                             if r.corrupted[t] {
                                 if step.changed {
                                     totals.labels.noisy_corrected += 1;
@@ -631,7 +800,10 @@ pub fn execute_with(
                                 }
                             }
                         }
-                        totals.labels.noisy_discarded += (0..r.len()).filter(|&t| r.expert[t] && r.corrupted[t] && !admitted[t]).count() as u64;
+                        totals.labels.noisy_discarded += (0..r.len())
+                            .filter(|&t| r.expert[t] && r.corrupted[t] && !admitted[t])
+                            .count()
+                            as u64;
                     }
                 }
                 episode_id += 1;
@@ -640,11 +812,21 @@ pub fn execute_with(
                 }
             }
             report(Stage::Train, it, Some(success_rate));
-            policy.train(&human.obs, &human.labels, settings.bc_steps_per_iteration, &mut rng(seed, stream::POLICY_TRAIN, it as u64))?;
+            policy.train(
+                &human.obs,
+                &human.labels,
+                settings.bc_steps_per_iteration,
+                &mut rng(seed, stream::POLICY_TRAIN, it as u64),
+            )?;
             report(Stage::Evaluate, it, Some(success_rate));
             let (sr, ret) = evaluate(&mut ctx, &policy, &mut qdata)?;
             if it < settings.iterations {
-                critic.train(&qdata, &policy, settings.critic_steps_per_iteration, &mut critic_rng)?;
+                critic.train(
+                    &qdata,
+                    &policy,
+                    settings.critic_steps_per_iteration,
+                    &mut critic_rng,
+                )?;
             }
             let expert_steps = log.expert_steps + requery_steps;
             totals.expert_steps += expert_steps;
@@ -671,7 +853,11 @@ pub fn execute_with(
     let mut labels = totals.labels;
     labels.label_error_mean = err_all;
     labels.buffer_size = human.len() as u64;
-    report(Stage::Done, if online { settings.iterations } else { 0 }, Some(success_rate));
+    report(
+        Stage::Done,
+        if online { settings.iterations } else { 0 },
+        Some(success_rate),
+    );
     Ok(RunResult {
         config: config.clone(),
         success_rate,
@@ -714,9 +900,15 @@ mod tests {
 
     #[test]
     fn takeovers_are_cut_into_segments_of_l_to_2l_steps() {
-        let flags: Vec<bool> = "..EEE.EEEEEEEEEEEEE..EEEEEEEE".chars().map(|c| c == 'E').collect();
+        let flags: Vec<bool> = "..EEE.EEEEEEEEEEEEE..EEEEEEEE"
+            .chars()
+            .map(|c| c == 'E')
+            .collect();
         // Runs: 2..5 (3 steps, short), 6..19 (13 steps → 5 + 8), 21..29 (8 steps → 8).
-        assert_eq!(segments_of(&flags, 5), vec![(2, 3), (6, 5), (11, 8), (21, 8)]);
+        assert_eq!(
+            segments_of(&flags, 5),
+            vec![(2, 3), (6, 5), (11, 8), (21, 8)]
+        );
         assert_eq!(segments_of(&flags, 100), vec![(2, 3), (6, 13), (21, 8)]);
         assert!(segments_of(&[false; 4], 3).is_empty());
     }

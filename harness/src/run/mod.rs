@@ -26,7 +26,10 @@ pub use thrifty::{quantile, Thresholds};
 
 /// Runs `config` with the default settings of its environment and profile, on the environment and
 /// expert built from `config.env`. `progress` receives a report at every stage.
-pub fn execute(config: &RunConfig, progress: &dyn Fn(ProgressEvent)) -> Result<RunResult, RunError> {
+pub fn execute(
+    config: &RunConfig,
+    progress: &dyn Fn(ProgressEvent),
+) -> Result<RunResult, RunError> {
     execute_with_overrides(config, &Overrides::default(), progress)
 }
 
@@ -43,7 +46,12 @@ pub fn execute_with_overrides(
     execute_with(config, &settings, env.as_mut(), expert.as_ref(), progress)
 }
 
+/// An environment with its scripted expert.
+pub type EnvPair = (Box<dyn Env>, Box<dyn Expert>);
+
 /// The environment of `kind` and its scripted expert.
-pub fn environment(kind: crate::env::EnvKind) -> Result<(Box<dyn Env>, Box<dyn Expert>), RunError> {
-    Err(RunError::Config(format!("environment {kind} is not built into this binary yet")))
+pub fn environment(kind: crate::env::EnvKind) -> Result<EnvPair, RunError> {
+    Err(RunError::Config(format!(
+        "environment {kind} is not built into this binary yet"
+    )))
 }

@@ -97,7 +97,14 @@ impl Overrides {
 impl Settings {
     /// The documented defaults for an environment and profile (see docs/method.md).
     pub fn defaults(env: EnvKind, profile: Profile) -> Settings {
-        let rule = ConsistencyConfig { tau_sim: 0.9, tau_a: 0.3, tau_frac: 0.5, k: 5, rho: 0.25, tau_r: None };
+        let rule = ConsistencyConfig {
+            tau_sim: 0.9,
+            tau_a: 0.3,
+            tau_frac: 0.5,
+            k: 5,
+            rho: 0.25,
+            tau_r: None,
+        };
         // Panda defaults; the lander (saturated by BC on clean demos, longer episodes) gets fewer,
         // longer iterations and fewer gradient steps to stay within its time budget.
         let base = Settings {
@@ -191,10 +198,16 @@ impl Settings {
             return bad("segment_len", "must be >= 1".into());
         }
         if !(self.target_rate > 0.0 && self.target_rate < 1.0) {
-            return bad("target_rate", format!("must be in (0, 1), got {}", self.target_rate));
+            return bad(
+                "target_rate",
+                format!("must be in (0, 1), got {}", self.target_rate),
+            );
         }
         if !(0.0..0.9).contains(&self.holdout_fraction) {
-            return bad("holdout_fraction", format!("must be in [0, 0.9), got {}", self.holdout_fraction));
+            return bad(
+                "holdout_fraction",
+                format!("must be in [0, 0.9), got {}", self.holdout_fraction),
+            );
         }
         if self.eval_episodes == 0 {
             return bad("eval_episodes", "must be >= 1".into());
@@ -202,7 +215,9 @@ impl Settings {
         if self.bc_initial_steps == 0 {
             return bad("bc_initial_steps", "must be >= 1".into());
         }
-        self.rule.validate().map_err(|e| RunError::Config(format!("consistency rule: {e}")))?;
+        self.rule
+            .validate()
+            .map_err(|e| RunError::Config(format!("consistency rule: {e}")))?;
         Ok(())
     }
 }

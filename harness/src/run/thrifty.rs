@@ -62,7 +62,12 @@ mod tests {
 
     #[test]
     fn refit_sets_quantiles_and_keeps_beta_r() {
-        let mut t = Thresholds { beta_h: 0.0, beta_r: 0.7, eps_h: 0.0, eps_r: 0.0 };
+        let mut t = Thresholds {
+            beta_h: 0.0,
+            beta_r: 0.7,
+            eps_h: 0.0,
+            eps_r: 0.0,
+        };
         let novelty: Vec<f32> = (0..101).map(|i| i as f32).collect();
         let q: Vec<f32> = (0..101).map(|i| i as f32 / 100.0).collect();
         t.refit(&novelty, &q, 0.1);

@@ -3,13 +3,21 @@
 
 use harness::env::{Env, EnvKind, Expert};
 
+/// One demo: full observations (T + 1 rows) and clean expert actions (T rows).
+pub type Demo = (Vec<Vec<f32>>, Vec<Vec<f32>>);
+
 /// The real environment of `kind` and its expert.
 pub fn env(kind: EnvKind) -> (Box<dyn Env>, Box<dyn Expert>) {
     harness::run::environment(kind).expect("environment available")
 }
 
 /// Expert demonstrations: per episode the full observations (T + 1 rows) and clean actions (T rows).
-pub fn expert_demos(env: &mut dyn Env, expert: &dyn Expert, episodes: u64, first_seed: u64) -> Vec<(Vec<Vec<f32>>, Vec<Vec<f32>>)> {
+pub fn expert_demos(
+    env: &mut dyn Env,
+    expert: &dyn Expert,
+    episodes: u64,
+    first_seed: u64,
+) -> Vec<Demo> {
     (0..episodes)
         .map(|e| {
             let mut obs = vec![env.reset(first_seed + e)];
@@ -31,7 +39,7 @@ pub fn expert_demos(env: &mut dyn Env, expert: &dyn Expert, episodes: u64, first
 /// Windows of `len` steps with stride `stride` from demos, as segments over the policy observation,
 /// labelled with the majority expert phase.
 pub fn phase_windows(
-    demos: &[(Vec<Vec<f32>>, Vec<Vec<f32>>)],
+    demos: &[Demo],
     expert: &dyn Expert,
     policy_dim: usize,
     len: usize,
@@ -41,14 +49,30 @@ pub fn phase_windows(
     for (e, (obs, acts)) in demos.iter().enumerate() {
         let mut start = 0;
         while start + len <= acts.len() {
-            let states: Vec<Vec<f32>> = (start..start + len).map(|t| obs[t][..policy_dim].to_vec()).collect();
-            let mut votes = vec![0usize; 16];
+            let states: Vec<Vec<f32>> = (start..start + len)
+                .map(|t| obs[t][..policy_dim].to_vec())
+                .collect();
+            let mut votes = [0usize; 16];
             for t in start..start + len {
                 votes[expert.phase(&obs[t]).min(15)] += 1;
             }
-            let label = (0..16).max_by(|&a, &b| votes[a].cmp(&votes[b]).then(b.cmp(&a))).unwrap();
-            let origin = consistency_core::Origin { episode: e as u64, start, source: consistency_core::Source::Bootstrap };
-            segs.push(consistency_core::Segment::from_rows(&states, &acts[start..start + len], &vec![0.0; len], origin).unwrap());
+            let label = (0..16)
+                .max_by(|&a, &b| votes[a].cmp(&votes[b]).then(b.cmp(&a)))
+                .unwrap();
+            let origin = consistency_core::Origin {
+                episode: e as u64,
+                start,
+                source: consistency_core::Source::Bootstrap,
+            };
+            segs.push(
+                consistency_core::Segment::from_rows(
+                    &states,
+                    &acts[start..start + len],
+                    &vec![0.0; len],
+                    origin,
+                )
+                .unwrap(),
+            );
             labels.push(label);
             start += stride;
         }
