@@ -337,7 +337,11 @@ fn the_generators_reach_every_outcome() {
         let (cfg, reference, cand, z) = strategy.new_tree(&mut runner).unwrap().current();
         let mut m = CosineMemory::new(D).unwrap();
         m.insert(reference, &z).unwrap();
-        let cfg = ConsistencyConfig { tau_frac: 1.0, tau_sim: 0.5, ..cfg };
+        let cfg = ConsistencyConfig {
+            tau_frac: 1.0,
+            tau_sim: 0.5,
+            ..cfg
+        };
         *seen.entry(decide(cfg, &cand, &z, &m).kind()).or_insert(0) += 1;
     }
     assert_eq!(seen.len(), 4, "outcomes seen: {seen:?}");

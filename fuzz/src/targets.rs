@@ -42,9 +42,17 @@ pub fn decide_from_bytes(data: &[u8]) {
         tau_frac: b.f32(),
         k: b.small(8),
         rho: b.f32(),
-        tau_r: if b.byte() % 2 == 0 { None } else { Some(b.f32()) },
+        tau_r: if b.byte() % 2 == 0 {
+            None
+        } else {
+            Some(b.f32())
+        },
     };
-    let scan = [ScanStrategy::Exact, ScanStrategy::Quantised, ScanStrategy::Auto][b.small(2)];
+    let scan = [
+        ScanStrategy::Exact,
+        ScanStrategy::Quantised,
+        ScanStrategy::Auto,
+    ][b.small(2)];
     let memory = match b.small(3) {
         0 => CosineMemory::new(d),
         c => CosineMemory::with_capacity(d, c),
@@ -53,27 +61,53 @@ pub fn decide_from_bytes(data: &[u8]) {
     let mut memory = memory.with_scan(scan);
     for i in 0..n {
         let len = b.small(8);
-        let seg = Segment::new(b.floats(len * s), s, b.floats(len * a), a, b.floats(len), Origin { episode: i as u64, ..Origin::default() });
+        let seg = Segment::new(
+            b.floats(len * s),
+            s,
+            b.floats(len * a),
+            a,
+            b.floats(len),
+            Origin {
+                episode: i as u64,
+                ..Origin::default()
+            },
+        );
         let z = b.floats(d);
         if let Ok(seg) = seg {
             let _ = memory.insert(seg, &z);
         }
     }
-    let cand = Segment::new(b.floats(l * s), s, b.floats(l * a), a, b.floats(l), Origin::default());
+    let cand = Segment::new(
+        b.floats(l * s),
+        s,
+        b.floats(l * a),
+        a,
+        b.floats(l),
+        Origin::default(),
+    );
     let z = b.floats(d);
     let _ = memory.top_k(&z, cfg.k);
     let Ok(cand) = cand else { return };
     let rules: Vec<Box<dyn AdmissionRule>> = [
-        ConsistencyRule::new(cfg).ok().map(|r| Box::new(r) as Box<dyn AdmissionRule>),
-        SimilarityGate::new(cfg.tau_sim).ok().map(|r| Box::new(r) as Box<dyn AdmissionRule>),
+        ConsistencyRule::new(cfg)
+            .ok()
+            .map(|r| Box::new(r) as Box<dyn AdmissionRule>),
+        SimilarityGate::new(cfg.tau_sim)
+            .ok()
+            .map(|r| Box::new(r) as Box<dyn AdmissionRule>),
     ]
     .into_iter()
     .flatten()
     .collect();
     for rule in rules {
         if let Ok(decision) = rule.decide(&cand, &z, &memory) {
-            for policy in [RequeryPolicy::Substitute, RequeryPolicy::AskExpert, RequeryPolicy::Drop] {
-                let r = resolve(&decision, &cand, policy, &mut NoOracle).expect("a rule's own decision always fits its candidate");
+            for policy in [
+                RequeryPolicy::Substitute,
+                RequeryPolicy::AskExpert,
+                RequeryPolicy::Drop,
+            ] {
+                let r = resolve(&decision, &cand, policy, &mut NoOracle)
+                    .expect("a rule's own decision always fits its candidate");
                 assert_eq!(r.changed.len(), cand.len());
             }
         }
@@ -83,9 +117,15 @@ pub fn decide_from_bytes(data: &[u8]) {
 /// Snapshot deserialisation from arbitrary bytes; a snapshot that loads must answer queries and
 /// serialise back to an equal memory.
 pub fn snapshot_from_bytes(data: &[u8]) {
-    let Ok(memory) = serde_json::from_slice::<CosineMemory>(data) else { return };
-    let q: Vec<f32> = (0..memory.dim()).map(|i| if i == 0 { 1.0 } else { 0.5 }).collect();
-    let hits = memory.top_k(&q, 3).expect("a loaded memory answers a valid query");
+    let Ok(memory) = serde_json::from_slice::<CosineMemory>(data) else {
+        return;
+    };
+    let q: Vec<f32> = (0..memory.dim())
+        .map(|i| if i == 0 { 1.0 } else { 0.5 })
+        .collect();
+    let hits = memory
+        .top_k(&q, 3)
+        .expect("a loaded memory answers a valid query");
     assert!(hits.len() <= memory.len().min(3));
     let json = serde_json::to_string(&memory).expect("a loaded memory serialises");
     let back: CosineMemory = serde_json::from_str(&json).expect("its own snapshot loads");

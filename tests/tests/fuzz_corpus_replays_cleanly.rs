@@ -8,14 +8,19 @@ mod targets;
 use std::path::PathBuf;
 
 fn corpus(name: &str) -> Vec<Vec<u8>> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../fuzz/corpus").join(name);
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../fuzz/corpus")
+        .join(name);
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap_or_else(|e| panic!("corpus {} missing: {e}", dir.display()))
         .map(|e| e.expect("dir entry").path())
         .collect();
     files.sort();
     assert!(!files.is_empty(), "corpus {name} is empty");
-    files.iter().map(|f| std::fs::read(f).expect("readable corpus file")).collect()
+    files
+        .iter()
+        .map(|f| std::fs::read(f).expect("readable corpus file"))
+        .collect()
 }
 
 /// Deterministic byte-level mutations of each seed (flips, truncations, splices).
@@ -60,8 +65,14 @@ fn decide_corpus_replays_without_panics() {
 #[test]
 fn snapshot_corpus_replays_without_panics() {
     let seeds = corpus("snapshot");
-    let loaded = seeds.iter().filter(|s| serde_json::from_slice::<consistency_core::CosineMemory>(s).is_ok()).count();
-    assert!(loaded >= 3, "the corpus should hold valid snapshots too ({loaded} load)");
+    let loaded = seeds
+        .iter()
+        .filter(|s| serde_json::from_slice::<consistency_core::CosineMemory>(s).is_ok())
+        .count();
+    assert!(
+        loaded >= 3,
+        "the corpus should hold valid snapshots too ({loaded} load)"
+    );
     for input in seeds.iter().chain(&mutations(&seeds, 300)) {
         targets::snapshot_from_bytes(input);
     }
