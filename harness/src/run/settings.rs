@@ -127,9 +127,26 @@ impl Settings {
             critic: CriticConfig::default(),
             encoder: LstmEncoderConfig::default(),
         };
+        // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md).
         let mut s = match env {
-            EnvKind::Panda => base,
+            EnvKind::Panda => Settings {
+                target_rate: 0.1,
+                segment_len: 5,
+                rule: ConsistencyConfig {
+                    tau_sim: 0.99,
+                    tau_a: 0.3,
+                    ..rule
+                },
+                ..base
+            },
             EnvKind::Lander => Settings {
+                target_rate: 0.02,
+                segment_len: 8,
+                rule: ConsistencyConfig {
+                    tau_sim: 0.99,
+                    tau_a: 0.3,
+                    ..rule
+                },
                 iterations: 3,
                 steps_per_iteration: 1000,
                 eval_episodes: 5,
