@@ -1,10 +1,35 @@
 //! Environments with Gymnasium's semantics, and the scripted experts that stand in for humans.
 //!
 //! Every environment implements [`Env`]; every expert implements [`Expert`]. Both are object-safe so
-//! the learning loop can hold a `Box<dyn Env>` chosen at run time by [`EnvKind`].
+//! the learning loop can hold a `Box<dyn Env>` chosen at run time by [`EnvKind`]: build them with
+//! [`make_env`] and [`make_expert`], and run a policy for a number of episodes with [`evaluate()`].
+//!
+//! ```
+//! use harness::env::evaluate::{evaluate, ExpertPolicy};
+//! use harness::env::{make_env, make_expert, EnvKind};
+//!
+//! let mut env = make_env(EnvKind::Lander)?;
+//! let expert = make_expert(EnvKind::Lander)?;
+//! // Episodes use seeds 0, 1 and 2.
+//! let report = evaluate(env.as_mut(), &mut ExpertPolicy(expert.as_ref()), 3, 0)?;
+//! assert_eq!(report.episodes, 3);
+//! assert!(report.mean_return > 0.0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! Environments: [`lander`] (Gymnasium's continuous lunar lander on Rapier) and [`panda`]
+//! (panda-gym's Panda pick-and-place on Rapier).
 
 use std::fmt;
 use std::str::FromStr;
+
+pub mod evaluate;
+pub mod lander;
+pub mod panda;
+
+pub use evaluate::{evaluate, EnvReport, EvaluateError, Policy, PolicyKind};
+pub use lander::{LanderExpert, LunarLander};
+pub use panda::{PandaExpert, PandaPickAndPlace};
 
 /// One environment transition, as returned by [`Env::step`].
 #[derive(Debug, Clone, PartialEq)]
@@ -44,6 +69,12 @@ pub enum EnvError {
     /// `step` was called after the episode terminated or was truncated, or before `reset`.
     #[error("the episode has ended (or was never started): call reset first")]
     EpisodeOver,
+    /// The environment is not built into this version of the harness.
+    #[error("environment {kind} is not available in this build")]
+    Unavailable {
+        /// The requested environment.
+        kind: EnvKind,
+    },
 }
 
 /// Validates an action's length and finiteness; shared by every environment.
@@ -151,5 +182,25 @@ impl FromStr for EnvKind {
             "panda" => Ok(EnvKind::Panda),
             other => Err(UnknownEnv(other.to_string())),
         }
+    }
+}
+
+/// A fresh environment of `kind` (call [`Env::reset`] before stepping).
+///
+/// Errors with [`EnvError::Unavailable`] for an environment not built into this harness.
+pub fn make_env(kind: EnvKind) -> Result<Box<dyn Env>, EnvError> {
+    match kind {
+        EnvKind::Lander => Ok(Box::new(LunarLander::new())),
+        EnvKind::Panda => Ok(Box::new(PandaPickAndPlace::new())),
+    }
+}
+
+/// The scripted expert of environment `kind`.
+///
+/// Errors with [`EnvError::Unavailable`] for an environment not built into this harness.
+pub fn make_expert(kind: EnvKind) -> Result<Box<dyn Expert>, EnvError> {
+    match kind {
+        EnvKind::Lander => Ok(Box::new(LanderExpert)),
+        EnvKind::Panda => Ok(Box::new(PandaExpert::default())),
     }
 }

@@ -51,7 +51,5 @@ pub type EnvPair = (Box<dyn Env>, Box<dyn Expert>);
 
 /// The environment of `kind` and its scripted expert.
 pub fn environment(kind: crate::env::EnvKind) -> Result<EnvPair, RunError> {
-    Err(RunError::Config(format!(
-        "environment {kind} is not built into this binary yet"
-    )))
+    Ok((crate::env::make_env(kind)?, crate::env::make_expert(kind)?))
 }
