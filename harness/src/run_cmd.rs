@@ -24,16 +24,16 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 10)]
     demos: usize,
     /// Bootstrap-demo noise: none, low, medium, high, or a magnitude sigma (p = 1 unless --demo-p).
-    #[arg(long, default_value = "medium", value_parser = parse_noise)]
+    #[arg(long, default_value = "medium", value_parser = parse_noise, allow_hyphen_values = true)]
     demo_noise: NoiseSpec,
     /// Probability that a demo label is corrupted (overrides the level's p = 1).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     demo_p: Option<f32>,
     /// Online-feedback noise: none, low, medium, high, or a magnitude sigma (p = 1 unless --feedback-p).
-    #[arg(long, default_value = "medium", value_parser = parse_noise)]
+    #[arg(long, default_value = "medium", value_parser = parse_noise, allow_hyphen_values = true)]
     feedback_noise: NoiseSpec,
     /// Probability that a feedback label is corrupted (overrides the level's p = 1).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     feedback_p: Option<f32>,
     /// Requery resolution of the full method: proposal (substitute memory chunk) or expert.
     #[arg(long, default_value = "proposal", value_parser = parse_requery)]

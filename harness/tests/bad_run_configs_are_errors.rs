@@ -97,3 +97,32 @@ fn out_of_range_overrides_are_rejected() {
     let unknown = serde_json::from_str::<Overrides>(r#"{"iteratons": 3}"#).unwrap_err();
     assert!(unknown.to_string().contains("iteratons"), "{unknown}");
 }
+
+#[test]
+fn the_run_command_reports_bad_arguments_clearly() {
+    let bin = env!("CARGO_BIN_EXE_consistency-il");
+    for (args, expected) in [
+        (&["--method", "dagger"][..], "unknown method \"dagger\""),
+        (
+            &["--method", "thrifty", "--feedback-noise", "-0.5"][..],
+            "sigma must be finite and >= 0",
+        ),
+        (
+            &["--method", "full", "--demos", "0"][..],
+            "at least one bootstrap demo",
+        ),
+        (
+            &["--method", "full", "--set", "iteratons=2"][..],
+            "iteratons",
+        ),
+    ] {
+        let out = std::process::Command::new(bin)
+            .args(["run", "--env", "lander"])
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{args:?} succeeded");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+    }
+}
