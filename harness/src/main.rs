@@ -1,6 +1,7 @@
 //! The `consistency-il` command-line program.
 
 mod reproduce_cmd;
+mod run_cmd;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
@@ -33,6 +34,10 @@ enum Command {
         #[command(subcommand)]
         what: BenchWhat,
     },
+    /// One learning run (BC, ThriftyDAgger or a Consistency-IL variant); prints or writes its JSON result.
+    Run(run_cmd::RunArgs),
+    /// Calibrate α, L, τ_sim and τ_a on seeds >= 1000 (the procedure of docs/method.md).
+    Calibrate(run_cmd::CalibrateArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -135,6 +140,10 @@ struct EnvArgs {
 }
 
 fn main() -> Result<()> {
+    // One thread: faster than two for these small networks, and lets two runs share the machine.
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
     let cli = Cli::parse();
     match cli.command {
         Command::Reproduce(args) => reproduce_cmd::reproduce(args)?,
@@ -161,6 +170,8 @@ fn main() -> Result<()> {
                 print!("{}", harness::bench::core_table(&rows));
             }
         }
+        Command::Run(args) => run_cmd::run(args)?,
+        Command::Calibrate(args) => run_cmd::calibrate(args)?,
     }
     Ok(())
 }

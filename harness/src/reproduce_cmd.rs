@@ -66,15 +66,9 @@ fn parse_profile(s: &str) -> Result<Profile, String> {
     }
 }
 
-/// The real learner. The learning loop (issue 5) is not on this branch yet: replace the body by
-/// `harness::run::execute(config, ...)` once it lands on main.
+/// The real learner: one run of the learning loop ([`harness::run::execute`]).
 fn real_run(config: &RunConfig) -> Result<RunResult, String> {
-    let _ = config;
-    Err(
-        "the learning loop (harness::run::execute) is not available in this build; \
-         set CONSISTENCY_IL_FAKE_RUNS=1 for the synthetic test fixture"
-            .to_string(),
-    )
+    harness::run::execute(config, &|_| {}).map_err(|e| e.to_string())
 }
 
 /// The synthetic fixture: `synthetic_result` after `CONSISTENCY_IL_FAKE_SLEEP_MS` (default 20) ms,

@@ -183,3 +183,96 @@ fn killed_grid_restarts_without_losing_or_repeating_runs() {
     );
     let _ = fs::remove_dir_all(&dir);
 }
+
+const REAL: &str = r#"
+experiment = "ablation"
+name = "realgrid"
+seeds = 4
+
+[[grid]]
+envs = ["lander"]
+methods = ["bc"]
+demos = [1]
+demo_noise = ["medium"]
+feedback_noise = ["medium"]
+"#;
+
+fn real(dir: &Path, out: &str) -> Command {
+    let mut c = Command::new(BIN);
+    c.args(["reproduce", "--config"])
+        .arg(dir.join("realgrid.toml"))
+        .args(["--jobs", "2", "--profile", "quick", "--out"])
+        .arg(dir.join(out))
+        .env_remove("CONSISTENCY_IL_FAKE_RUNS")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null());
+    c
+}
+
+fn results(dir: &Path) -> std::collections::BTreeMap<String, String> {
+    let Ok(rd) = fs::read_dir(dir) else {
+        return Default::default();
+    };
+    rd.filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".json") && !n.starts_with('.') && n != "plan.json")
+        .map(|n| (n.clone(), fs::read_to_string(dir.join(&n)).unwrap()))
+        .collect()
+}
+
+fn without_wall_time(json: &str) -> serde_json::Value {
+    let mut v: serde_json::Value = serde_json::from_str(json).unwrap();
+    v.as_object_mut().unwrap().remove("wall_seconds");
+    v
+}
+
+/// The real learner (`--profile quick`, four lander BC runs): a grid killed after its first result
+/// and resumed keeps the finished results byte for byte and ends with the same results as an
+/// uninterrupted grid (apart from wall-clock time).
+#[test]
+fn killed_real_grid_resumes_to_the_uninterrupted_results() {
+    let dir = scratch("resume-real");
+    fs::write(dir.join("realgrid.toml"), REAL).unwrap();
+    let grid = dir.join("out/realgrid");
+    let mut child = real(&dir, "out").spawn().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while results(&grid).is_empty() {
+        assert!(Instant::now() < deadline, "no result within 120 s");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let before = results(&grid);
+    assert!(
+        !before.is_empty() && before.len() < 4,
+        "{} results at the kill",
+        before.len()
+    );
+
+    let out = real(&dir, "out").output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let after = results(&grid);
+    assert_eq!(after.len(), 4);
+    for (name, text) in &before {
+        assert_eq!(&after[name], text, "{name} was rewritten by the restart");
+    }
+
+    assert!(real(&dir, "clean").status().unwrap().success());
+    let clean = results(&dir.join("clean/realgrid"));
+    assert_eq!(
+        clean.keys().collect::<Vec<_>>(),
+        after.keys().collect::<Vec<_>>()
+    );
+    for (name, text) in &after {
+        assert_eq!(
+            without_wall_time(text),
+            without_wall_time(&clean[name]),
+            "{name} differs"
+        );
+    }
+    let _ = fs::remove_dir_all(&dir);
+}

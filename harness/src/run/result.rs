@@ -1,3 +1,5 @@
+use super::settings::Settings;
+use super::thrifty::Thresholds;
 use super::RunConfig;
 use serde::{Deserialize, Serialize};
 
@@ -46,6 +48,28 @@ pub struct LabelQuality {
     pub buffer_size: u64,
 }
 
+/// Training diagnostics of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Diagnostics {
+    /// Mean per-member BC loss of the first bootstrap gradient step.
+    pub bc_loss_first: f32,
+    /// Mean per-member BC loss of the last bootstrap gradient step.
+    pub bc_loss_last: f32,
+    /// Contrastive loss of the encoder's first pre-training step (consistency methods).
+    pub encoder_loss_first: Option<f32>,
+    /// Contrastive loss of the encoder's last pre-training step (consistency methods).
+    pub encoder_loss_last: Option<f32>,
+    /// Mean ‖admitted action − clean expert action‖₂ over the online labels of the human buffer only.
+    pub online_label_error_mean: f64,
+    /// Online labels in the human buffer at the end of the run.
+    pub online_labels: u64,
+    /// Mean ‖label − clean‖₂ over every online expert label before filtering (what ThriftyDAgger
+    /// would have admitted).
+    pub raw_online_label_error_mean: f64,
+    /// Switching thresholds at the end of the run (online methods).
+    pub final_thresholds: Option<Thresholds>,
+}
+
 /// One iteration of the interactive loop.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IterationRecord {
@@ -90,6 +114,12 @@ pub struct RunResult {
     pub labels: LabelQuality,
     /// Per-iteration records.
     pub iterations: Vec<IterationRecord>,
+    /// Training diagnostics.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diagnostics: Option<Diagnostics>,
+    /// The resolved budgets, thresholds and model sizes of the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settings: Option<Settings>,
     /// Wall-clock seconds of the run (the only field that differs between identical runs).
     pub wall_seconds: f64,
 }

@@ -1,0 +1,243 @@
+//! A stack of independent two-hidden-layer MLPs evaluated with batched matrix products.
+
+use super::init;
+use candle_core::{Tensor, Var};
+use candle_nn::VarMap;
+use rand::rngs::StdRng;
+
+/// `members` independent MLPs `in → hidden → hidden → out` with ReLU hidden layers, stored as
+/// stacked weights `w1: [M, in, H]`, `b1: [M, 1, H]`, `w2: [M, H, H]`, `b2`, `w3: [M, H, out]`, `b3`.
+#[derive(Debug, Clone)]
+pub(crate) struct StackedMlp {
+    vars: Vec<Var>,
+}
+
+const NAMES: [&str; 6] = ["w1", "b1", "w2", "b2", "w3", "b3"];
+
+impl StackedMlp {
+    /// Fresh weights, PyTorch-style U(±1/√fan_in) for weights and biases, drawn from `rng`.
+    pub(crate) fn new(
+        varmap: &VarMap,
+        prefix: &str,
+        members: usize,
+        dims: [usize; 4],
+        rng: &mut StdRng,
+    ) -> candle_core::Result<Self> {
+        let [i, h1, h2, o] = dims;
+        let shapes: [(Vec<usize>, usize); 6] = [
+            (vec![members, i, h1], i),
+            (vec![members, 1, h1], i),
+            (vec![members, h1, h2], h1),
+            (vec![members, 1, h2], h1),
+            (vec![members, h2, o], h2),
+            (vec![members, 1, o], h2),
+        ];
+        let mut vars = Vec::with_capacity(6);
+        for (name, (shape, fan_in)) in NAMES.iter().zip(shapes) {
+            vars.push(init::uniform(
+                varmap,
+                &format!("{prefix}.{name}"),
+                &shape,
+                init::linear_bound(fan_in),
+                rng,
+            )?);
+        }
+        Ok(StackedMlp { vars })
+    }
+
+    /// Re-reads the variables from `varmap` (after a load).
+    pub(crate) fn from_varmap(varmap: &VarMap, prefix: &str) -> candle_core::Result<Self> {
+        let vars = NAMES
+            .iter()
+            .map(|n| init::get(varmap, &format!("{prefix}.{n}")))
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        Ok(StackedMlp { vars })
+    }
+
+    /// The trainable variables.
+    pub(crate) fn vars(&self) -> Vec<Var> {
+        self.vars.clone()
+    }
+
+    /// Detached copies of the current weights (for Polyak-averaged targets).
+    pub(crate) fn snapshot(&self) -> candle_core::Result<Vec<Tensor>> {
+        self.vars
+            .iter()
+            .map(|v| v.as_tensor().detach().copy())
+            .collect()
+    }
+
+    /// Forward pass with the given weights: `x: [M, B, in]` → pre-activation output `[M, B, out]`.
+    pub(crate) fn forward_with(weights: &[Tensor], x: &Tensor) -> candle_core::Result<Tensor> {
+        let h = x.matmul(&weights[0])?.broadcast_add(&weights[1])?.relu()?;
+        let h = h.matmul(&weights[2])?.broadcast_add(&weights[3])?.relu()?;
+        h.matmul(&weights[4])?.broadcast_add(&weights[5])
+    }
+
+    /// Forward pass with the live weights.
+    pub(crate) fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let w: Vec<Tensor> = self.vars.iter().map(|v| v.as_tensor().clone()).collect();
+        Self::forward_with(&w, x)
+    }
+
+    /// Forward pass keeping the activations for [`StackedMlp::backward`]: returns `(h1, h2, z3)`.
+    pub(crate) fn forward_cached(
+        &self,
+        x: &Tensor,
+    ) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+        let w: Vec<Tensor> = self.vars.iter().map(|v| v.as_tensor().detach()).collect();
+        let h1 = x.matmul(&w[0])?.broadcast_add(&w[1])?.relu()?;
+        let h2 = h1.matmul(&w[2])?.broadcast_add(&w[3])?.relu()?;
+        let z3 = h2.matmul(&w[4])?.broadcast_add(&w[5])?;
+        Ok((h1, h2, z3))
+    }
+
+    /// Hand-written backward pass from the gradient `dz3` of the loss with respect to the
+    /// pre-activation output: the gradients of the six weights, in variable order. Equivalent to
+    /// autograd on the same graph (tested) but skips the input gradient and the graph bookkeeping,
+    /// which halves the step time on one core.
+    pub(crate) fn backward(
+        &self,
+        x: &Tensor,
+        h1: &Tensor,
+        h2: &Tensor,
+        dz3: &Tensor,
+    ) -> candle_core::Result<Vec<Tensor>> {
+        let f32 = candle_core::DType::F32;
+        let w2 = self.vars[2].as_tensor().detach();
+        let w3 = self.vars[4].as_tensor().detach();
+        let dw3 = h2.t()?.matmul(dz3)?;
+        let db3 = dz3.sum_keepdim(1)?;
+        let dz2 = dz3.matmul(&w3.t()?)?.mul(&h2.gt(0f32)?.to_dtype(f32)?)?;
+        let dw2 = h1.t()?.matmul(&dz2)?;
+        let db2 = dz2.sum_keepdim(1)?;
+        let dz1 = dz2.matmul(&w2.t()?)?.mul(&h1.gt(0f32)?.to_dtype(f32)?)?;
+        let dw1 = x.t()?.matmul(&dz1)?;
+        let db1 = dz1.sum_keepdim(1)?;
+        Ok(vec![dw1, db1, dw2, db2, dw3, db3])
+    }
+
+    /// Loss Σ (tanh(z3)·scale + offset − target)² / B and its weight gradients, for `x: [M, B, in]`,
+    /// `target: [M, B, out]`, `scale`/`offset: [1, 1, out]`.
+    pub(crate) fn tanh_mse_grads(
+        &self,
+        x: &Tensor,
+        target: &Tensor,
+        scale: &Tensor,
+        offset: &Tensor,
+    ) -> candle_core::Result<(Tensor, Vec<Tensor>)> {
+        let b = x.dim(1)? as f64;
+        let (h1, h2, z3) = self.forward_cached(x)?;
+        let th = z3.tanh()?;
+        let err = (th.broadcast_mul(scale)?.broadcast_add(offset)? - target)?;
+        let loss = err.sqr()?.sum_all()?.affine(1.0 / b, 0.0)?;
+        let dz3 = err
+            .affine(2.0 / b, 0.0)?
+            .broadcast_mul(scale)?
+            .mul(&th.sqr()?.affine(-1.0, 1.0)?)?;
+        Ok((loss, self.backward(x, &h1, &h2, &dz3)?))
+    }
+
+    /// Loss Σ (sigmoid(z3) − target)² / B and its weight gradients (`target` broadcast to `[M, B, 1]`).
+    pub(crate) fn sigmoid_mse_grads(
+        &self,
+        x: &Tensor,
+        target: &Tensor,
+    ) -> candle_core::Result<(Tensor, Vec<Tensor>)> {
+        let b = x.dim(1)? as f64;
+        let (h1, h2, z3) = self.forward_cached(x)?;
+        let q = candle_nn::ops::sigmoid(&z3)?;
+        let err = q.broadcast_sub(target)?;
+        let loss = err.sqr()?.sum_all()?.affine(1.0 / b, 0.0)?;
+        let dz3 = err
+            .affine(2.0 / b, 0.0)?
+            .mul(&q.mul(&q.affine(-1.0, 1.0)?)?)?;
+        Ok((loss, self.backward(x, &h1, &h2, &dz3)?))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Device;
+    use rand::SeedableRng;
+
+    #[test]
+    fn hand_written_gradients_match_autograd() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let varmap = VarMap::new();
+        let net = StackedMlp::new(&varmap, "t", 3, [5, 16, 16, 2], &mut rng).unwrap();
+        let dev = Device::Cpu;
+        let x = Tensor::randn(0f32, 1.0, (3, 7, 5), &dev).unwrap();
+        let t = Tensor::randn(0f32, 0.5, (3, 7, 2), &dev).unwrap();
+        let scale = Tensor::new(&[[[2.0f32, 0.5]]], &dev).unwrap();
+        let offset = Tensor::new(&[[[0.1f32, -0.2]]], &dev).unwrap();
+        let (loss, grads) = net.tanh_mse_grads(&x, &t, &scale, &offset).unwrap();
+        let y = net
+            .forward(&x)
+            .unwrap()
+            .tanh()
+            .unwrap()
+            .broadcast_mul(&scale)
+            .unwrap()
+            .broadcast_add(&offset)
+            .unwrap();
+        let auto_loss = (y - &t)
+            .unwrap()
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .affine(1.0 / 7.0, 0.0)
+            .unwrap();
+        let store = auto_loss.backward().unwrap();
+        let (a, b) = (
+            loss.to_scalar::<f32>().unwrap(),
+            auto_loss.to_scalar::<f32>().unwrap(),
+        );
+        assert!((a - b).abs() < 1e-5, "loss {a} vs {b}");
+        for (g, v) in grads.iter().zip(net.vars()) {
+            let auto = store.get(&v).unwrap();
+            let diff = (g - auto)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert!(diff < 1e-5, "gradient differs by {diff}");
+        }
+
+        // Sigmoid head (the critic's).
+        let net = StackedMlp::new(&varmap, "q", 2, [5, 16, 16, 1], &mut rng).unwrap();
+        let x = Tensor::randn(0f32, 1.0, (2, 7, 5), &dev).unwrap();
+        let y = Tensor::rand(0f32, 1.0, (7, 1), &dev).unwrap();
+        let (loss, grads) = net.sigmoid_mse_grads(&x, &y).unwrap();
+        let q = candle_nn::ops::sigmoid(&net.forward(&x).unwrap()).unwrap();
+        let auto_loss = q
+            .broadcast_sub(&y)
+            .unwrap()
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .affine(1.0 / 7.0, 0.0)
+            .unwrap();
+        let store = auto_loss.backward().unwrap();
+        assert!(
+            (loss.to_scalar::<f32>().unwrap() - auto_loss.to_scalar::<f32>().unwrap()).abs() < 1e-5
+        );
+        for (g, v) in grads.iter().zip(net.vars()) {
+            let diff = (g - store.get(&v).unwrap())
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert!(diff < 1e-5, "critic gradient differs by {diff}");
+        }
+    }
+}
