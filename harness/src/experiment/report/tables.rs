@@ -553,40 +553,58 @@ pub fn demo_count(runs: &[RunResult]) -> Vec<Table> {
     tables
 }
 
+fn online_diagnostics(r: &RunResult) -> Option<&crate::run::Diagnostics> {
+    r.diagnostics
+        .as_ref()
+        .filter(|_| r.config.method.is_online())
+}
+
 /// The filter's label-quality table: per environment and method, label error of the human buffer,
 /// noisy labels admitted / corrected / discarded and the filter's block decisions (means per run).
 pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
-    type Getter = fn(&RunResult) -> f64;
-    let metrics: [(&str, &str, Metric, Getter); 10] = [
+    type Getter = fn(&RunResult) -> Option<f64>;
+    let metrics: [(&str, &str, Metric, Getter); 12] = [
         ("Label error", "label_error", Metric::Error, |r| {
-            r.labels.label_error_mean
+            Some(r.labels.label_error_mean)
         }),
+        (
+            "Online error, raw",
+            "online_error_raw",
+            Metric::Error,
+            |r| online_diagnostics(r).map(|d| d.raw_online_label_error_mean),
+        ),
+        (
+            "Online error, admitted",
+            "online_error_admitted",
+            Metric::Error,
+            |r| online_diagnostics(r).map(|d| d.online_label_error_mean),
+        ),
         ("Noisy labels", "noisy_labels", Metric::Count, |r| {
-            r.labels.noisy_labels as f64
+            Some(r.labels.noisy_labels as f64)
         }),
         ("Noisy admitted", "noisy_admitted", Metric::Count, |r| {
-            r.labels.noisy_admitted as f64
+            Some(r.labels.noisy_admitted as f64)
         }),
         ("Noisy corrected", "noisy_corrected", Metric::Count, |r| {
-            r.labels.noisy_corrected as f64
+            Some(r.labels.noisy_corrected as f64)
         }),
         ("Noisy discarded", "noisy_discarded", Metric::Count, |r| {
-            r.labels.noisy_discarded as f64
+            Some(r.labels.noisy_discarded as f64)
         }),
         ("Blocks kept", "blocks_kept", Metric::Count, |r| {
-            r.filter.kept as f64
+            Some(r.filter.kept as f64)
         }),
         ("Blocks corrected", "blocks_corrected", Metric::Count, |r| {
-            r.filter.corrected as f64
+            Some(r.filter.corrected as f64)
         }),
         ("Blocks requeried", "blocks_requeried", Metric::Count, |r| {
-            r.filter.requeried as f64
+            Some(r.filter.requeried as f64)
         }),
         ("Blocks discarded", "blocks_discarded", Metric::Count, |r| {
-            r.filter.discarded as f64
+            Some(r.filter.discarded as f64)
         }),
         ("Expert steps", "expert_steps", Metric::Count, |r| {
-            r.expert_steps as f64
+            Some(r.expert_steps as f64)
         }),
     ];
     let pairs = distinct(runs, |r| (r.config.env, r.config.method));
@@ -595,7 +613,14 @@ pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
         .map(|&(e, m)| {
             metrics
                 .iter()
-                .map(|(_, _, _, f)| cell(runs, |r| r.config.env == e && r.config.method == m, f))
+                .map(|(_, _, _, f)| {
+                    let v: Vec<f64> = runs
+                        .iter()
+                        .filter(|r| r.config.env == e && r.config.method == m)
+                        .filter_map(f)
+                        .collect();
+                    summarize(&v)
+                })
                 .collect()
         })
         .collect();
@@ -603,8 +628,11 @@ pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
         id: format!("label_quality_{}", snake(experiment)),
         title: format!("Label quality of the human buffer ({experiment}, all cells pooled)"),
         notes: vec![
-            "Label error: mean ‖admitted action − clean expert action‖₂ over the final human buffer. Noisy-label \
-             counts are corrupted online labels; blocks are the filter's decisions (zero for BC and ThriftyDAgger)."
+            "Label error: mean ‖admitted action − clean expert action‖₂ over the final human buffer (demos and \
+             online labels). Online error, raw: the same over every online expert label before filtering (what \
+             ThriftyDAgger admits); admitted: over the online labels in the final buffer (from the run's \
+             diagnostics; online methods only). Noisy-label counts are corrupted online labels; blocks are the \
+             filter's decisions (zero for BC and ThriftyDAgger)."
                 .into(),
         ],
         row_header: "Env / method".into(),
