@@ -8,7 +8,7 @@ use harness::experiment::{
     config_hash, plan_jobs, run_jobs, write_manifest, ExperimentKind, ExperimentPlan, GridObserver,
     Job, JobOutcome, Shard,
 };
-use harness::run::{Profile, RunConfig, RunResult};
+use harness::run::{Profile, ProgressEvent, RunConfig, RunResult};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::HashMap;
 use std::io::{IsTerminal, Write};
@@ -66,9 +66,11 @@ fn parse_profile(s: &str) -> Result<Profile, String> {
     }
 }
 
-/// The real learner: one run of the learning loop ([`harness::run::execute`]).
-fn real_run(config: &RunConfig) -> Result<RunResult, String> {
-    harness::run::execute(config, &|_| {}).map_err(|e| e.to_string())
+/// The real learner: one run of the learning loop ([`harness::run::execute`]), its stages shown on
+/// the experiment's progress bar.
+fn real_run(config: &RunConfig, progress: &Progress) -> Result<RunResult, String> {
+    harness::run::execute(config, &|event| progress.stage(config, &event))
+        .map_err(|e| e.to_string())
 }
 
 /// The synthetic fixture: `synthetic_result` after `CONSISTENCY_IL_FAKE_SLEEP_MS` (default 20) ms,
@@ -103,12 +105,14 @@ fn fake_run(config: &RunConfig) -> Result<RunResult, String> {
 struct Progress {
     multi: MultiProgress,
     bars: Mutex<HashMap<String, ProgressBar>>,
+    /// Config hash → experiment (group) name, for stage messages.
+    groups: HashMap<String, String>,
     failed: Mutex<HashMap<String, usize>>,
     plain: bool,
 }
 
 impl Progress {
-    fn new() -> Self {
+    fn new(jobs: &[Job]) -> Self {
         let plain = !std::io::stderr().is_terminal();
         let multi = if plain {
             MultiProgress::with_draw_target(ProgressDrawTarget::hidden())
@@ -118,8 +122,36 @@ impl Progress {
         Progress {
             multi,
             bars: Mutex::new(HashMap::new()),
+            groups: jobs
+                .iter()
+                .map(|j| (config_hash(&j.config), j.group.clone()))
+                .collect(),
             failed: Mutex::new(HashMap::new()),
             plain,
+        }
+    }
+}
+
+impl Progress {
+    /// Shows the stage of an in-flight run as the message of its experiment's bar (terminal only).
+    fn stage(&self, config: &RunConfig, event: &ProgressEvent) {
+        if self.plain {
+            return;
+        }
+        let Some(group) = self.groups.get(&config_hash(config)) else {
+            return;
+        };
+        let bars = self.bars.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(bar) = bars.get(group) {
+            bar.set_message(format!(
+                "{} {} seed {}: {:?}, iteration {}/{}",
+                config.env,
+                config.method,
+                config.seed,
+                event.stage,
+                event.iteration,
+                event.iterations
+            ));
         }
     }
 }
@@ -281,12 +313,13 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
             .unwrap_or(1),
     };
     let fake = std::env::var("CONSISTENCY_IL_FAKE_RUNS").is_ok_and(|v| v == "1");
+    let progress = Progress::new(&all_jobs);
+    let real = |c: &RunConfig| real_run(c, &progress);
     let runner: &(dyn Fn(&RunConfig) -> Result<RunResult, String> + Sync) =
-        if fake { &fake_run } else { &real_run };
+        if fake { &fake_run } else { &real };
     if fake {
         eprintln!("CONSISTENCY_IL_FAKE_RUNS=1: using the synthetic learner (test fixture; its numbers mean nothing)");
     }
-    let progress = Progress::new();
     let summary = run_jobs(&all_jobs, threads, shard, runner, &progress)?;
     drop(progress);
     for g in &summary.groups {
