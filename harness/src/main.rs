@@ -1,5 +1,6 @@
 //! The `consistency-il` command-line program.
 
+mod reproduce_cmd;
 mod run_cmd;
 
 use anyhow::Result;
@@ -16,6 +17,14 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the paper's experiments (resumable: finished runs are skipped).
+    ///
+    /// Results go to `OUT/<experiment>/<config hash>.json`, one file per run, written atomically.
+    /// Set CONSISTENCY_IL_FAKE_RUNS=1 to replace the learner by the deterministic synthetic fixture
+    /// (a test aid, see docs/cluster.md).
+    Reproduce(reproduce_cmd::ReproduceArgs),
+    /// Tables, figures and hypothesis verdicts from the results under DIR.
+    Report(reproduce_cmd::ReportArgs),
     /// Run a policy in an environment and print success rate, returns and steps per second.
     Env(EnvArgs),
     /// Serve the consistency filter over JSON Lines on stdin/stdout (see `harness::protocol`).
@@ -137,6 +146,8 @@ fn main() -> Result<()> {
     }
     let cli = Cli::parse();
     match cli.command {
+        Command::Reproduce(args) => reproduce_cmd::reproduce(args)?,
+        Command::Report(args) => reproduce_cmd::report(args)?,
         Command::Env(args) => run_env(&args)?,
         Command::Filter(args) => {
             let mut service = harness::protocol::FilterService::new(filter_settings(args)?)?;
