@@ -80,11 +80,13 @@ fn judge(c: &[Comparison]) -> VerdictKind {
 }
 
 fn pts(s: &Summary) -> String {
+    // Rounded first, then `+ 0.0` turns −0.0 into 0.0: a zero difference never prints as "-0.0".
+    let p = |v: f64| (1000.0 * v).round() / 10.0 + 0.0;
     format!(
         "{:+.1} pts [{:+.1}, {:+.1}] (n={})",
-        100.0 * s.mean,
-        100.0 * s.lo,
-        100.0 * s.hi,
+        p(s.mean),
+        p(s.lo),
+        p(s.hi),
         s.n
     )
 }

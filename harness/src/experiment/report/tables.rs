@@ -26,6 +26,7 @@ pub enum Metric {
 impl Metric {
     /// Formats a value of this metric (success in percent).
     pub fn format(self, v: f64) -> String {
+        let v = v + 0.0; // −0.0 prints as 0.0
         match self {
             Metric::Success => format!("{:.1}", 100.0 * v),
             Metric::Return | Metric::Count => format!("{v:.1}"),
