@@ -43,6 +43,32 @@ fn check_flat(what: &'static str, values: &[f32], rows: usize, dim: usize) -> Re
     check_finite(what, values)
 }
 
+/// Checks the shared shape of a segment or an episode (`what`): at least one step, non-zero
+/// dimensions, `rewards.len()` rows of states and actions, finite values. Returns the step count.
+fn check_steps(
+    what: &'static str,
+    states: &[f32],
+    state_dim: usize,
+    actions: &[f32],
+    action_dim: usize,
+    rewards: &[f32],
+) -> Result<usize> {
+    let len = rewards.len();
+    if len == 0 {
+        return Err(Error::Empty { what });
+    }
+    if state_dim == 0 {
+        return Err(Error::ZeroDim { what: "state_dim" });
+    }
+    if action_dim == 0 {
+        return Err(Error::ZeroDim { what: "action_dim" });
+    }
+    check_flat("states", states, len, state_dim)?;
+    check_flat("actions", actions, len, action_dim)?;
+    check_finite("rewards", rewards)?;
+    Ok(len)
+}
+
 /// Flattens rows, checking that they all have the length of the first.
 fn flatten(what: &'static str, rows: &[Vec<f32>]) -> Result<(Vec<f32>, usize)> {
     let dim = rows.first().map_or(0, Vec::len);
@@ -149,19 +175,9 @@ impl Segment {
         rewards: Vec<f32>,
         origin: Origin,
     ) -> Result<Self> {
-        let len = rewards.len();
-        if len == 0 {
-            return Err(Error::Empty { what: "segment" });
-        }
-        if state_dim == 0 {
-            return Err(Error::ZeroDim { what: "state_dim" });
-        }
-        if action_dim == 0 {
-            return Err(Error::ZeroDim { what: "action_dim" });
-        }
-        check_flat("states", &states, len, state_dim)?;
-        check_flat("actions", &actions, len, action_dim)?;
-        check_finite("rewards", &rewards)?;
+        check_steps(
+            "segment", &states, state_dim, &actions, action_dim, &rewards,
+        )?;
         Ok(Segment {
             states,
             actions,
@@ -330,19 +346,9 @@ impl Episode {
         rewards: Vec<f32>,
         expert: Vec<bool>,
     ) -> Result<Self> {
-        let len = rewards.len();
-        if len == 0 {
-            return Err(Error::Empty { what: "episode" });
-        }
-        if state_dim == 0 {
-            return Err(Error::ZeroDim { what: "state_dim" });
-        }
-        if action_dim == 0 {
-            return Err(Error::ZeroDim { what: "action_dim" });
-        }
-        check_flat("states", &states, len, state_dim)?;
-        check_flat("actions", &actions, len, action_dim)?;
-        check_finite("rewards", &rewards)?;
+        let len = check_steps(
+            "episode", &states, state_dim, &actions, action_dim, &rewards,
+        )?;
         if expert.len() != len {
             return Err(Error::LengthMismatch {
                 what: "expert flags",

@@ -36,7 +36,7 @@ pub struct ReproduceArgs {
     #[arg(long, default_value = "0/1")]
     shard: Shard,
     /// Budget profile: quick (smoke runs) or paper.
-    #[arg(long, default_value = "paper", value_parser = parse_profile)]
+    #[arg(long, default_value = "paper", value_parser = str::parse::<Profile>)]
     profile: Profile,
     /// Print the plan (runs of this shard and their hashes) and exit.
     #[arg(long)]
@@ -54,16 +54,6 @@ pub struct ReportArgs {
     /// Exit with an error unless every planned run has exactly one readable result.
     #[arg(long)]
     require_complete: bool,
-}
-
-fn parse_profile(s: &str) -> Result<Profile, String> {
-    match s {
-        "quick" => Ok(Profile::Quick),
-        "paper" => Ok(Profile::Paper),
-        other => Err(format!(
-            "unknown profile {other:?} (expected quick or paper)"
-        )),
-    }
 }
 
 /// The real learner: one run of the learning loop ([`harness::run::execute`]), its stages shown on

@@ -39,7 +39,7 @@ pub struct RunArgs {
     #[arg(long, default_value = "proposal", value_parser = parse_requery)]
     requery: RequeryMode,
     /// Budget profile: paper (default budget) or quick (smoke runs).
-    #[arg(long, default_value = "paper", value_parser = parse_profile)]
+    #[arg(long, default_value = "paper", value_parser = str::parse::<Profile>)]
     profile: Profile,
     /// Run seed.
     #[arg(long, default_value_t = 0)]
@@ -62,16 +62,6 @@ fn parse_requery(s: &str) -> Result<RequeryMode, String> {
         "expert" => Ok(RequeryMode::Expert),
         other => Err(format!(
             "unknown requery mode {other:?} (expected proposal or expert)"
-        )),
-    }
-}
-
-fn parse_profile(s: &str) -> Result<Profile, String> {
-    match s {
-        "quick" => Ok(Profile::Quick),
-        "paper" => Ok(Profile::Paper),
-        other => Err(format!(
-            "unknown profile {other:?} (expected quick or paper)"
         )),
     }
 }
@@ -175,7 +165,7 @@ pub struct CalibrateArgs {
     #[arg(long, default_value_t = 2)]
     seeds: u64,
     /// Budget profile of the calibration runs.
-    #[arg(long, default_value = "paper", value_parser = parse_profile)]
+    #[arg(long, default_value = "paper", value_parser = str::parse::<Profile>)]
     profile: Profile,
     /// Bootstrap-demo noise of the calibration runs.
     #[arg(long, default_value = "medium", value_parser = parse_noise)]

@@ -82,6 +82,29 @@ pub enum Profile {
     Paper,
 }
 
+impl Profile {
+    /// The command-line / config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Profile::Quick => "quick",
+            Profile::Paper => "paper",
+        }
+    }
+}
+
+impl FromStr for Profile {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "quick" => Ok(Profile::Quick),
+            "paper" => Ok(Profile::Paper),
+            other => Err(format!(
+                "unknown profile {other:?} (expected quick or paper)"
+            )),
+        }
+    }
+}
+
 /// How a `Requery` decision is resolved in the `full` method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
