@@ -228,6 +228,33 @@ impl Ctx<'_> {
         Ok(r)
     }
 
+    /// One expert-controlled step: the clean expert action at `obs`, corrupted by `noise` (`which`
+    /// names the noise in errors), executed, and recorded in `r` with the clean action beside it.
+    /// Returns the executed (noisy) label and the step.
+    fn expert_step(
+        &mut self,
+        r: &mut Rollout,
+        obs: &[f32],
+        noise: &NoiseSpec,
+        which: &'static str,
+        rng: &mut StdRng,
+    ) -> Result<(Vec<f32>, Step), RunError> {
+        let clean = self.expert.act(obs);
+        let label = noise
+            .corrupt(&clean, &self.low, &self.high, rng)
+            .map_err(|source| RunError::Noise { which, source })?;
+        let step = self.env.step(&label.action)?;
+        r.push(
+            &label.action,
+            &clean,
+            label.corrupted,
+            true,
+            &step,
+            self.s_dim,
+        )?;
+        Ok((label.action, step))
+    }
+
     fn finish(&self, r: &mut Rollout, last: &Step) {
         r.terminated = last.terminated;
         r.success = self.env.episode_success(r.ret, last);
@@ -243,22 +270,7 @@ impl Ctx<'_> {
         let mut r = self.reset(seed)?;
         for _ in 0..self.max_steps {
             let obs = r.full_obs.last().cloned().unwrap_or_default();
-            let clean = self.expert.act(&obs);
-            let label = noise
-                .corrupt(&clean, &self.low, &self.high, rng)
-                .map_err(|source| RunError::Noise {
-                    which: "demo",
-                    source,
-                })?;
-            let step = self.env.step(&label.action)?;
-            r.push(
-                &label.action,
-                &clean,
-                label.corrupted,
-                true,
-                &step,
-                self.s_dim,
-            )?;
+            let (_, step) = self.expert_step(&mut r, &obs, noise, "demo", rng)?;
             if step.terminated || step.truncated {
                 self.finish(&mut r, &step);
                 break;
@@ -331,28 +343,12 @@ impl Ctx<'_> {
             }
             let step = if expert_mode {
                 let obs = r.full_obs[t].clone();
-                let clean = self.expert.act(&obs);
-                let label =
-                    noise
-                        .corrupt(&clean, &self.low, &self.high, rng)
-                        .map_err(|source| RunError::Noise {
-                            which: "feedback",
-                            source,
-                        })?;
-                let step = self.env.step(&label.action)?;
-                r.push(
-                    &label.action,
-                    &clean,
-                    label.corrupted,
-                    true,
-                    &step,
-                    self.s_dim,
-                )?;
+                let (label, step) = self.expert_step(&mut r, &obs, noise, "feedback", rng)?;
                 log.expert_steps += 1;
                 takeover += 1;
                 let gap: f32 = robot_action
                     .iter()
-                    .zip(&label.action)
+                    .zip(&label)
                     .map(|(a, b)| (a - b) * (a - b))
                     .sum();
                 if takeover >= min_takeover && gap < th.beta_r && q > th.eps_r {
