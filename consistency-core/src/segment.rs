@@ -250,16 +250,12 @@ impl Segment {
 
     /// State at step `t`. Returns an empty slice when `t ≥ L`.
     pub fn state(&self, t: usize) -> &[f32] {
-        self.states
-            .get(t * self.state_dim..(t + 1) * self.state_dim)
-            .unwrap_or(&[])
+        row(&self.states, self.state_dim, t)
     }
 
     /// Action at step `t`. Returns an empty slice when `t ≥ L`.
     pub fn action(&self, t: usize) -> &[f32] {
-        self.actions
-            .get(t * self.action_dim..(t + 1) * self.action_dim)
-            .unwrap_or(&[])
+        row(&self.actions, self.action_dim, t)
     }
 
     /// Where the segment came from.
@@ -293,6 +289,14 @@ impl Segment {
             ..self.clone()
         })
     }
+}
+
+/// Row `t` of a flat row-major buffer of rows of `dim` values; empty when out of range (including
+/// an index so large that `t · dim` overflows).
+fn row(values: &[f32], dim: usize, t: usize) -> &[f32] {
+    let start = t.checked_mul(dim);
+    let range = start.and_then(|a| Some(a..a.checked_add(dim)?));
+    range.and_then(|r| values.get(r)).unwrap_or(&[])
 }
 
 /// Column means of a flat row-major buffer, accumulated in f64.
@@ -411,16 +415,12 @@ impl Episode {
 
     /// Action at step `t` (empty when out of range).
     pub fn action(&self, t: usize) -> &[f32] {
-        self.actions
-            .get(t * self.action_dim..(t + 1) * self.action_dim)
-            .unwrap_or(&[])
+        row(&self.actions, self.action_dim, t)
     }
 
     /// State at step `t` (empty when out of range).
     pub fn state(&self, t: usize) -> &[f32] {
-        self.states
-            .get(t * self.state_dim..(t + 1) * self.state_dim)
-            .unwrap_or(&[])
+        row(&self.states, self.state_dim, t)
     }
 
     /// Rewards (T).

@@ -3,6 +3,8 @@
 //! Drives the real `consistency-il` binary with the synthetic learner (`CONSISTENCY_IL_FAKE_RUNS=1`,
 //! a documented test fixture) sleeping 120 ms per run, so kills land while runs are in flight.
 
+mod support;
+
 use std::collections::{BTreeSet, HashSet};
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -169,14 +171,7 @@ fn killed_grid_restarts_without_losing_or_repeating_runs() {
     assert!(started(&log).is_empty());
 
     // The report sees every run exactly once.
-    let rep = Command::new(BIN)
-        .arg("report")
-        .arg(dir.join("out"))
-        .arg("--require-complete")
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&rep.stdout);
-    assert!(rep.status.success(), "{text}");
+    let text = support::report_complete(&dir.join("out"));
     assert!(
         text.contains("coverage killgrid (ablation): planned 40, found 40, missing 0, unplanned 0, duplicates 0, misnamed 0, unreadable 0"),
         "{text}"

@@ -1,6 +1,8 @@
 //! `--shard I/N` splits a plan into disjoint slices whose union is the plan, whatever N; shards
 //! sharing one folder produce every result exactly once.
 
+mod support;
+
 use harness::experiment::synthetic::synthetic_result;
 use harness::experiment::{
     config_hash, plan_jobs, run_jobs, ExperimentKind, ExperimentPlan, Shard, ShardError, Silent,
@@ -129,14 +131,7 @@ fn binary_shards_into_one_folder_give_a_complete_report() {
             "shard {shard} repeated or skipped work: {text}"
         );
     }
-    let rep = Command::new(bin)
-        .arg("report")
-        .arg(dir.join("out"))
-        .arg("--require-complete")
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&rep.stdout);
-    assert!(rep.status.success(), "{text}");
+    let text = support::report_complete(&dir.join("out"));
     assert!(
         text.contains("planned 32, found 32, missing 0, unplanned 0, duplicates 0"),
         "{text}"

@@ -79,3 +79,17 @@ pub fn phase_windows(
     }
     (segs, labels)
 }
+
+/// Runs `consistency-il report DIR --require-complete`, asserts that it succeeds and returns its
+/// standard output (the coverage lines the grid tests check).
+pub fn report_complete(dir: &std::path::Path) -> String {
+    let rep = std::process::Command::new(env!("CARGO_BIN_EXE_consistency-il"))
+        .arg("report")
+        .arg(dir)
+        .arg("--require-complete")
+        .output()
+        .expect("report runs");
+    let text = String::from_utf8_lossy(&rep.stdout).into_owned();
+    assert!(rep.status.success(), "{text}");
+    text
+}
