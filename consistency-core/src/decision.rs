@@ -47,6 +47,9 @@ pub enum KeepReason {
     RewardJustified,
     /// [`SimilarityGate`](crate::SimilarityGate): the context is supported by memory (ŝ ≥ τ_sim).
     SupportedContext,
+    /// [`ConsensusRule`](crate::ConsensusRule): no step has `min_support` supporting memory steps,
+    /// so there is no consensus to compare with.
+    Unsupported,
 }
 
 /// Why a segment was discarded.
@@ -59,6 +62,10 @@ pub enum DiscardReason {
     Conflict,
     /// [`SimilarityGate`](crate::SimilarityGate): no trusted context (ŝ < τ_sim).
     Unsupported,
+    /// [`ConsensusRule`](crate::ConsensusRule): most steps are outliers against a well-supported
+    /// consensus and the block's mean action differs from the consensus mean by more than the
+    /// threshold (a systematic disagreement, not jitter).
+    Disagrees,
 }
 
 /// One retrieved neighbour and how the candidate compares with it.
@@ -90,8 +97,29 @@ pub struct Evidence {
     pub conflict_fraction: f32,
     /// The reference segment (most similar neighbour), when one was used.
     pub reference: Option<SegmentId>,
-    /// Per-step distance ‖a_t − ref_t‖₂ to the time-aligned reference (empty without a reference).
+    /// Per-step distance ‖a_t − ref_t‖₂ to the time-aligned reference (paper rule) or to the
+    /// step's consensus (consensus rule; 0 for an unsupported step). Empty without a reference.
     pub step_gaps: Vec<f32>,
+    /// Consensus rule: per-step number of supporting memory steps (context within the radius,
+    /// at most `k_steps`). Empty for other rules.
+    #[cfg_attr(
+        feature = "serde",
+        serde(default, skip_serializing_if = "Vec::is_empty")
+    )]
+    pub step_support: Vec<u32>,
+    /// Consensus rule: per-step outlier threshold τ_a,t (0 for an unsupported step).
+    #[cfg_attr(
+        feature = "serde",
+        serde(default, skip_serializing_if = "Vec::is_empty")
+    )]
+    pub step_thresholds: Vec<f32>,
+    /// Consensus rule: the per-step consensus action, flat (L × A; the candidate's own action for
+    /// an unsupported step).
+    #[cfg_attr(
+        feature = "serde",
+        serde(default, skip_serializing_if = "Vec::is_empty")
+    )]
+    pub consensus: Vec<f32>,
 }
 
 /// The decision of an [`AdmissionRule`](crate::AdmissionRule) for one candidate segment, with its

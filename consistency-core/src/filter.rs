@@ -6,15 +6,16 @@ use crate::error::{Error, Result};
 use crate::memory::{SegmentId, SegmentMemory};
 use crate::requery::{resolve, Outcome, RequeryOracle, RequeryPolicy};
 use crate::rule::AdmissionRule;
-use crate::segment::{Episode, Segment, Source};
+use crate::segment::{Admission, Episode, Segment, Source};
 
 /// Configuration of a [`ConsistencyFilter`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct FilterConfig {
-    /// Segment length L ≥ 1: expert blocks shorter than this pass through unfiltered; bootstrap demos
-    /// seed the memory in windows of this length.
+    /// Segment length L ≥ 1: expert blocks shorter than this pass through unfiltered; longer ones
+    /// are cut into candidates of L ≤ length < 2L steps ([`Episode::expert_segments`]); bootstrap
+    /// demos seed the memory in windows of this length.
     pub segment_len: usize,
     /// How requery decisions are resolved.
     pub requery: RequeryPolicy,
@@ -66,7 +67,7 @@ impl FilterStats {
         self.requery_expert_steps += other.requery_expert_steps;
     }
 
-    fn count(&mut self, outcome: Outcome, steps_changed: usize, len: usize) {
+    pub(crate) fn count(&mut self, outcome: Outcome, steps_changed: usize, len: usize) {
         match outcome {
             Outcome::Kept => self.kept += 1,
             Outcome::Corrected => self.corrected += 1,
@@ -84,6 +85,23 @@ impl FilterStats {
         }
         self.steps_changed += steps_changed as u64;
     }
+}
+
+/// One candidate segment decided, resolved and (when admitted) stored: the result of
+/// [`ConsistencyFilter::admit`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Admitted {
+    /// The rule's decision, with its evidence.
+    pub decision: Decision,
+    /// What became of the candidate.
+    pub outcome: Outcome,
+    /// The admitted segment (its actions as they reach the human buffer), `None` when dropped.
+    pub segment: Option<Segment>,
+    /// Per-step flags: whether the admitted action differs from the candidate's (all false when
+    /// dropped).
+    pub changed: Vec<bool>,
+    /// Memory id of the stored segment (`None` when dropped).
+    pub stored_as: Option<SegmentId>,
 }
 
 /// One expert-labelled step that reaches the human buffer.
@@ -265,15 +283,64 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
         self.rule.decide(candidate, &z, &self.memory)
     }
 
-    /// Filters one episode (Algorithm 1): every maximal expert block of at least `segment_len` steps is
-    /// encoded, decided, resolved (requery through `oracle` under
-    /// [`RequeryPolicy::AskExpert`]) and, when admitted, stored in memory. Shorter blocks pass through.
-    /// Blocks are processed in episode order, so a later block is compared with an earlier one admitted
-    /// from the same episode.
+    /// Decides one candidate, resolves the decision (requery through `oracle` under
+    /// [`RequeryPolicy::AskExpert`]) and, when admitted, re-embeds it if its actions changed and
+    /// stores it in memory tagged with how it was admitted ([`Admission`]). The one admission step
+    /// shared by [`filter_episode`](ConsistencyFilter::filter_episode) and callers that cut their
+    /// own candidates. Counts into [`stats`](ConsistencyFilter::stats).
     ///
     /// # Errors
-    /// Encoder, memory and rule errors; a misbehaving oracle ([`Error::BadRequery`]). On error, blocks
-    /// before the failing one have already been stored in memory.
+    /// Encoder, memory and rule errors; a misbehaving oracle ([`Error::BadRequery`]). Nothing is
+    /// stored or counted on error.
+    pub fn admit(
+        &mut self,
+        candidate: &Segment,
+        oracle: &mut dyn RequeryOracle,
+    ) -> Result<Admitted> {
+        let z = self.encoder.encode(candidate)?;
+        let decision = self.rule.decide(candidate, &z, &self.memory)?;
+        let resolved = resolve(&decision, candidate, self.config.requery, oracle)?;
+        let n_changed = resolved.changed.iter().filter(|&&c| c).count();
+        let stored_as = match &resolved.segment {
+            Some(seg) => {
+                let admission = match resolved.outcome {
+                    Outcome::Corrected => Admission::Corrected,
+                    Outcome::RequerySubstituted => Admission::Substituted,
+                    Outcome::RequeryAnswered => Admission::Relabelled,
+                    _ => Admission::Kept,
+                };
+                // Changed actions change an action-aware embedding: re-encode before storing.
+                let z = if n_changed > 0 {
+                    self.encoder.encode(seg)?
+                } else {
+                    z
+                };
+                Some(
+                    self.memory
+                        .insert(seg.clone().with_admission(admission), &z)?,
+                )
+            }
+            None => None,
+        };
+        self.stats
+            .count(resolved.outcome, n_changed, candidate.len());
+        Ok(Admitted {
+            decision,
+            outcome: resolved.outcome,
+            segment: resolved.segment,
+            changed: resolved.changed,
+            stored_as,
+        })
+    }
+
+    /// Filters one episode (Algorithm 1): every expert block is cut into candidates of
+    /// L ≤ length < 2L steps ([`Episode::expert_segments`]), each [`admit`](ConsistencyFilter::admit)ted
+    /// in episode order (so a later candidate is compared with an earlier one admitted from the
+    /// same episode). Blocks shorter than L pass through unfiltered.
+    ///
+    /// # Errors
+    /// Encoder, memory and rule errors; a misbehaving oracle ([`Error::BadRequery`]). On error,
+    /// candidates before the failing one have already been stored in memory and counted.
     pub fn filter_episode(
         &mut self,
         episode: &Episode,
@@ -281,7 +348,7 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
     ) -> Result<FilterOutput> {
         let mut out = FilterOutput::default();
         let a_dim = episode.action_dim();
-        for (start, len) in episode.expert_blocks() {
+        for (start, len) in episode.expert_segments(self.config.segment_len) {
             if len < self.config.segment_len {
                 out.admitted
                     .extend((start..start + len).map(|t| AdmittedStep {
@@ -290,6 +357,7 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
                         changed: false,
                     }));
                 out.stats.count(Outcome::PassedThrough, 0, len);
+                self.stats.count(Outcome::PassedThrough, 0, len);
                 out.blocks.push(BlockReport {
                     start,
                     len,
@@ -300,37 +368,24 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
                 continue;
             }
             let candidate = episode.segment(start, len, Source::Online)?;
-            let z = self.encoder.encode(&candidate)?;
-            let decision = self.rule.decide(&candidate, &z, &self.memory)?;
-            let resolved = resolve(&decision, &candidate, self.config.requery, oracle)?;
-            let changed = resolved.changed.iter().filter(|&&c| c).count();
-            out.stats.count(resolved.outcome, changed, len);
-            let stored_as = match resolved.segment {
-                Some(seg) => {
-                    out.admitted.extend((0..len).map(|i| AdmittedStep {
-                        index: start + i,
-                        action: seg.actions()[i * a_dim..(i + 1) * a_dim].to_vec(),
-                        changed: resolved.changed[i],
-                    }));
-                    // Changed actions change an action-aware embedding: re-encode before storing.
-                    let z = if changed > 0 {
-                        self.encoder.encode(&seg)?
-                    } else {
-                        z
-                    };
-                    Some(self.memory.insert(seg, &z)?)
-                }
-                None => None,
-            };
+            let admitted = self.admit(&candidate, oracle)?;
+            let n_changed = admitted.changed.iter().filter(|&&c| c).count();
+            out.stats.count(admitted.outcome, n_changed, len);
+            if let Some(seg) = &admitted.segment {
+                out.admitted.extend((0..len).map(|i| AdmittedStep {
+                    index: start + i,
+                    action: seg.actions()[i * a_dim..(i + 1) * a_dim].to_vec(),
+                    changed: admitted.changed[i],
+                }));
+            }
             out.blocks.push(BlockReport {
                 start,
                 len,
-                decision: Some(decision),
-                outcome: resolved.outcome,
-                stored_as,
+                decision: Some(admitted.decision),
+                outcome: admitted.outcome,
+                stored_as: admitted.stored_as,
             });
         }
-        self.stats.add(&out.stats);
         Ok(out)
     }
 }

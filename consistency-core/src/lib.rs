@@ -12,14 +12,21 @@
 //!
 //! ## Pieces
 //! - [`Segment`] and [`Episode`]: checked containers of states, actions, rewards (flat, row-major).
-//! - [`SegmentEncoder`]: segments → embeddings. [`MeanPoolEncoder`] is a simple non-learned one; the
-//!   harness's LSTM encoder implements the same trait.
+//!   Segments may carry per-step *context features* (task-relative, standardised with a
+//!   [`Standardizer`]); without them the states are the context.
+//! - [`SegmentEncoder`]: segments → embeddings. [`ContextEncoder`] embeds the context only (never
+//!   the labels under test); [`MeanPoolEncoder`] is a simple non-learned one; the harness's LSTM
+//!   encoder (the paper's) implements the same trait.
 //! - [`SegmentMemory`] and [`CosineMemory`]: top-k retrieval by cosine similarity (highest first, ties
 //!   by lower id), optional capacity with oldest-first eviction, snapshots with `serde`.
 //! - [`AdmissionRule`]: [`AdmitAll`] (ThriftyDAgger), [`SimilarityGate`] (the "similarity only"
-//!   ablation) and [`ConsistencyRule`] (the paper's rule). Each [`Decision`] carries its [`Evidence`].
+//!   ablation), [`ConsistencyRule`] (the paper's rule, literally) and [`ConsensusRule`] (the
+//!   project's default: each step against a robust consensus of the memory steps nearest in
+//!   context, with explicit support). Each [`Decision`] carries its [`Evidence`].
 //! - [`resolve`] applies a decision with the caller's [`RequeryPolicy`] and [`RequeryOracle`].
-//! - [`ConsistencyFilter`] runs the whole post-episode pipeline.
+//! - [`ConsistencyFilter`] runs the whole post-episode pipeline: it cuts expert blocks into
+//!   candidates ([`Episode::expert_segments`]) and [`admit`](ConsistencyFilter::admit)s each one
+//!   (decide → resolve → re-embed → store, tagged with its [`Admission`]).
 //!
 //! ## Calling the filter after each episode
 //!
@@ -27,11 +34,11 @@
 //! use consistency_core::*;
 //!
 //! # fn main() -> Result<()> {
-//! // Set up once: an encoder, a memory, the rule and the requery policy.
+//! // Set up once: an encoder of the context, a memory, the rule and the requery policy.
 //! let (state_dim, action_dim) = (2, 1);
-//! let encoder = MeanPoolEncoder::new(state_dim, action_dim).with_action_weight(0.0)?;
+//! let encoder = ContextEncoder::new(state_dim, 1.4)?;
 //! let memory = CosineMemory::with_capacity(encoder.dim(), 10_000)?;
-//! let rule = ConsistencyRule::new(ConsistencyConfig { tau_sim: 0.95, tau_a: 0.3, tau_frac: 0.5, k: 5, rho: 0.25, tau_r: None })?;
+//! let rule = ConsensusRule::new(ConsensusConfig::default())?;
 //! let config = FilterConfig { segment_len: 4, requery: RequeryPolicy::AskExpert };
 //! let mut filter = ConsistencyFilter::new(encoder, memory, rule, config)?;
 //!
@@ -45,7 +52,9 @@
 //! (4..12).for_each(|t| actions[t] = (t % 2) as f32); // jittery labels: 0, 1, 0, 1, ...
 //! let episode = Episode::new(1, demo_states, state_dim, actions, action_dim, vec![0.0; 12], expert_in_control)?;
 //!
-//! // Filter it; a requeried block is labelled again by your expert (here: a stand-in returning 0.5).
+//! // Filter it: the takeover is cut into two candidates of 4 steps; each disagrees with the
+//! // well-supported consensus (0.5) at every step, so each is requeried and labelled again by
+//! // your expert (here: a stand-in returning 0.5).
 //! let mut expert_steps = 0;
 //! let mut ask_expert = |seg: &Segment, _proposal: &[f32]| {
 //!     expert_steps += seg.len();
@@ -56,7 +65,7 @@
 //!     // human_buffer.push(state_at(step.index), step.action.clone());
 //!     assert!((step.action[0] - 0.5).abs() < 1e-6);
 //! }
-//! assert_eq!(out.stats.requeried, 1);
+//! assert_eq!(out.stats.requeried, 2);
 //! assert_eq!(expert_steps, 8);
 //! # Ok(()) }
 //! ```
@@ -67,6 +76,8 @@
 #![warn(missing_docs)]
 #![deny(unsafe_op_in_unsafe_fn)]
 
+mod consensus;
+mod context;
 mod decision;
 mod encoder;
 mod error;
@@ -77,11 +88,13 @@ mod requery;
 mod rule;
 mod segment;
 
+pub use consensus::{ConsensusConfig, ConsensusRule};
+pub use context::{ContextEncoder, Standardizer};
 pub use decision::{Decision, DecisionKind, DiscardReason, Evidence, KeepReason, Neighbour};
 pub use encoder::{MeanPoolEncoder, SegmentEncoder};
 pub use error::{Error, Result};
 pub use filter::{
-    AdmittedStep, BlockReport, ConsistencyFilter, FilterConfig, FilterOutput, FilterStats,
+    Admitted, AdmittedStep, BlockReport, ConsistencyFilter, FilterConfig, FilterOutput, FilterStats,
 };
 pub use memory::{
     cosine_similarity, CosineMemory, MemorySnapshot, ScanStrategy, SegmentId, SegmentMemory,
@@ -89,4 +102,4 @@ pub use memory::{
 };
 pub use requery::{resolve, NoOracle, Outcome, RequeryOracle, RequeryPolicy, Resolved};
 pub use rule::{AdmissionRule, AdmitAll, ConsistencyConfig, ConsistencyRule, SimilarityGate};
-pub use segment::{Episode, Origin, Segment, Source};
+pub use segment::{Admission, Episode, Origin, Segment, Source};

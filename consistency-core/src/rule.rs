@@ -62,7 +62,7 @@ impl AdmissionRule for AdmitAll {
     }
 }
 
-fn check_tau_sim(tau_sim: f32) -> Result<()> {
+pub(crate) fn check_tau_sim(tau_sim: f32) -> Result<()> {
     if !(-1.0..=1.0).contains(&tau_sim) {
         return Err(Error::config("tau_sim", tau_sim, "a value in [-1, 1]"));
     }
@@ -231,7 +231,7 @@ pub struct ConsistencyRule {
 }
 
 /// ‖a − b‖₂ accumulated in f64.
-fn l2(a: &[f32], b: &[f32]) -> f32 {
+pub(crate) fn l2(a: &[f32], b: &[f32]) -> f32 {
     a.iter()
         .zip(b)
         .map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2))

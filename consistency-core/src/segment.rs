@@ -26,6 +26,35 @@ pub struct Origin {
     pub source: Source,
 }
 
+/// How a stored segment was admitted to memory: memory entries carry it so that a rule can decide
+/// which of them to trust as references.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+#[non_exhaustive]
+pub enum Admission {
+    /// Stored without a decision (a bootstrap window, or a segment the caller inserted directly).
+    #[default]
+    Unfiltered,
+    /// Admitted unchanged by a Keep decision.
+    Kept,
+    /// Admitted with a few steps corrected.
+    Corrected,
+    /// Its actions are the filter's proposal (a requery substitution): derived from memory, so the
+    /// consensus rule never uses it as a reference.
+    Substituted,
+    /// Labelled again by the expert after a requery.
+    Relabelled,
+}
+
+impl Admission {
+    /// Whether the consensus rule may use the segment's steps as references (everything but a
+    /// substituted chunk, whose labels came from memory itself).
+    pub fn is_reference(self) -> bool {
+        !matches!(self, Admission::Substituted)
+    }
+}
+
 /// Checks a flat row-major buffer of `rows × dim` values.
 fn check_flat(what: &'static str, values: &[f32], rows: usize, dim: usize) -> Result<()> {
     let expected = rows.checked_mul(dim).ok_or(Error::LengthMismatch {
@@ -115,6 +144,11 @@ pub struct Segment {
     state_dim: usize,
     action_dim: usize,
     origin: Origin,
+    /// Optional per-step context features (L × `context_dim`); empty when the states are the context.
+    contexts: Vec<f32>,
+    /// 0 when `contexts` is empty.
+    context_dim: usize,
+    admission: Admission,
 }
 
 /// The unchecked wire form of a [`Segment`]; deserialisation goes through [`Segment::new`].
@@ -129,20 +163,41 @@ struct RawSegment {
     rewards: Vec<f32>,
     #[serde(default)]
     origin: Origin,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    contexts: Vec<f32>,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    context_dim: usize,
+    #[serde(default, skip_serializing_if = "is_unfiltered")]
+    admission: Admission,
+}
+
+#[cfg(feature = "serde")]
+fn is_zero(v: &usize) -> bool {
+    *v == 0
+}
+
+#[cfg(feature = "serde")]
+fn is_unfiltered(a: &Admission) -> bool {
+    *a == Admission::Unfiltered
 }
 
 #[cfg(feature = "serde")]
 impl TryFrom<RawSegment> for Segment {
     type Error = Error;
     fn try_from(r: RawSegment) -> Result<Self> {
-        Segment::new(
+        let seg = Segment::new(
             r.states,
             r.state_dim,
             r.actions,
             r.action_dim,
             r.rewards,
             r.origin,
-        )
+        )?
+        .with_admission(r.admission);
+        if r.context_dim == 0 && r.contexts.is_empty() {
+            return Ok(seg);
+        }
+        seg.with_contexts(r.contexts, r.context_dim)
     }
 }
 
@@ -156,6 +211,9 @@ impl From<Segment> for RawSegment {
             actions: s.actions,
             rewards: s.rewards,
             origin: s.origin,
+            contexts: s.contexts,
+            context_dim: s.context_dim,
+            admission: s.admission,
         }
     }
 }
@@ -185,7 +243,74 @@ impl Segment {
             state_dim,
             action_dim,
             origin,
+            contexts: Vec::new(),
+            context_dim: 0,
+            admission: Admission::Unfiltered,
         })
+    }
+
+    /// Attaches per-step context features (flat L × `context_dim`): what the
+    /// [`ConsensusRule`](crate::ConsensusRule) and the [`ContextEncoder`](crate::ContextEncoder)
+    /// compare instead of the states. Use features in which Euclidean distance means "the same
+    /// situation" (task-relative, standardised: see [`Standardizer`](crate::Standardizer)).
+    ///
+    /// # Errors
+    /// [`Error::ZeroDim`], [`Error::LengthMismatch`] or [`Error::NonFinite`] for a buffer that is
+    /// not L × `context_dim` finite values.
+    pub fn with_contexts(mut self, contexts: Vec<f32>, context_dim: usize) -> Result<Segment> {
+        if context_dim == 0 {
+            return Err(Error::ZeroDim {
+                what: "context_dim",
+            });
+        }
+        check_flat("contexts", &contexts, self.len(), context_dim)?;
+        self.contexts = contexts;
+        self.context_dim = context_dim;
+        Ok(self)
+    }
+
+    /// Returns the segment with its admission tag set (the filter sets it when it stores a block).
+    pub fn with_admission(mut self, admission: Admission) -> Segment {
+        self.admission = admission;
+        self
+    }
+
+    /// How the segment was admitted to memory.
+    pub fn admission(&self) -> Admission {
+        self.admission
+    }
+
+    /// Whether explicit context features are attached (otherwise the states are the context).
+    pub fn has_contexts(&self) -> bool {
+        self.context_dim > 0
+    }
+
+    /// Context dimension C: the attached features' dimension, or S when there are none.
+    pub fn context_dim(&self) -> usize {
+        if self.context_dim > 0 {
+            self.context_dim
+        } else {
+            self.state_dim
+        }
+    }
+
+    /// Context of step `t`: the attached features, or the state when there are none (empty when
+    /// `t ≥ L`).
+    pub fn context(&self, t: usize) -> &[f32] {
+        if self.context_dim > 0 {
+            row(&self.contexts, self.context_dim, t)
+        } else {
+            self.state(t)
+        }
+    }
+
+    /// All contexts, flat (L × C): the attached features, or the states.
+    pub fn contexts(&self) -> &[f32] {
+        if self.context_dim > 0 {
+            &self.contexts
+        } else {
+            &self.states
+        }
     }
 
     /// Builds a segment from one row per step. Rows must all have the same length.
@@ -333,6 +458,8 @@ pub struct Episode {
     expert: Vec<bool>,
     state_dim: usize,
     action_dim: usize,
+    contexts: Vec<f32>,
+    context_dim: usize,
 }
 
 impl Episode {
@@ -368,7 +495,27 @@ impl Episode {
             expert,
             state_dim,
             action_dim,
+            contexts: Vec::new(),
+            context_dim: 0,
         })
+    }
+
+    /// Attaches per-step context features (flat T × `context_dim`); segments cut from the episode
+    /// carry their rows (see [`Segment::with_contexts`]).
+    ///
+    /// # Errors
+    /// [`Error::ZeroDim`], [`Error::LengthMismatch`] or [`Error::NonFinite`] for a buffer that is
+    /// not T × `context_dim` finite values.
+    pub fn with_contexts(mut self, contexts: Vec<f32>, context_dim: usize) -> Result<Episode> {
+        if context_dim == 0 {
+            return Err(Error::ZeroDim {
+                what: "context_dim",
+            });
+        }
+        check_flat("contexts", &contexts, self.len(), context_dim)?;
+        self.contexts = contexts;
+        self.context_dim = context_dim;
+        Ok(self)
     }
 
     /// A bootstrap demonstration: every step is expert-controlled.
@@ -450,6 +597,36 @@ impl Episode {
         blocks
     }
 
+    /// The filter's candidate segments: every maximal run of expert control, cut into pieces of
+    /// `segment_len` steps with the remainder joined to the last piece, so that every piece has
+    /// L ≤ length < 2L steps; a run shorter than L stays whole (it passes through the filter).
+    /// Returns `(start, len)` in episode order. `segment_len` 0 is treated as 1.
+    ///
+    /// ```
+    /// use consistency_core::Episode;
+    /// let expert = [false, true, true, true, true, true, true, true, false, true];
+    /// let ep = Episode::new(0, vec![0.0; 10], 1, vec![0.0; 10], 1, vec![0.0; 10], expert.to_vec())?;
+    /// // A run of 7 steps at L = 3 → pieces of 3 and 4; the final run of 1 stays whole.
+    /// assert_eq!(ep.expert_segments(3), vec![(1, 3), (4, 4), (9, 1)]);
+    /// # Ok::<(), consistency_core::Error>(())
+    /// ```
+    pub fn expert_segments(&self, segment_len: usize) -> Vec<(usize, usize)> {
+        let l = segment_len.max(1);
+        let mut out = Vec::new();
+        for (start, run) in self.expert_blocks() {
+            if run < l {
+                out.push((start, run));
+                continue;
+            }
+            let pieces = run / l;
+            for p in 0..pieces {
+                let len = if p + 1 == pieces { run - p * l } else { l };
+                out.push((start + p * l, len));
+            }
+        }
+        out
+    }
+
     /// The steps `start .. start + len` as a segment (no bounds beyond the episode).
     ///
     /// # Errors
@@ -465,7 +642,7 @@ impl Episode {
                 got: start.saturating_add(len),
             });
         };
-        Segment::new(
+        let seg = Segment::new(
             self.states[start * self.state_dim..end * self.state_dim].to_vec(),
             self.state_dim,
             self.actions[start * self.action_dim..end * self.action_dim].to_vec(),
@@ -476,6 +653,11 @@ impl Episode {
                 start,
                 source,
             },
-        )
+        )?;
+        if self.context_dim == 0 {
+            return Ok(seg);
+        }
+        let c = self.context_dim;
+        seg.with_contexts(self.contexts[start * c..end * c].to_vec(), c)
     }
 }

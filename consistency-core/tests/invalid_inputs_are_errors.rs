@@ -62,7 +62,9 @@ proptest! {
         let mut oracle = |seg: &Segment, _p: &[f32]| Some(vec![0.2; seg.len()]);
         let out = f.filter_episode(&ep, &mut oracle).unwrap();
         prop_assert!(out.admitted.iter().all(|s| flags[s.index]));
-        let blocks = ep.expert_blocks();
+        // One report per candidate: every expert run cut into pieces of L..2L-1 steps.
+        let blocks = ep.expert_segments(l);
+        prop_assert!(blocks.iter().all(|&(_, n)| n < l || n < 2 * l));
         prop_assert_eq!(out.blocks.len(), blocks.len());
         let st = out.stats;
         prop_assert_eq!((st.kept + st.corrected + st.requeried + st.discarded + st.passed_through) as usize, blocks.len());

@@ -1,0 +1,396 @@
+//! The consensus rule: each step of a candidate is compared with a robust consensus of the memory
+//! steps nearest to it in context, never with one neighbour.
+
+use crate::decision::{Decision, DiscardReason, Evidence, KeepReason, Neighbour};
+use crate::error::{Error, Result};
+use crate::memory::SegmentMemory;
+use crate::rule::{check_tau_sim, l2, AdmissionRule};
+use crate::segment::Segment;
+
+/// Thresholds of [`ConsensusRule`]. Distances are in the units of the segments' contexts
+/// (standardised features: see [`Standardizer`](crate::Standardizer)); action thresholds are L2
+/// distances in action units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
+pub struct ConsensusConfig {
+    /// Segments retrieved by embedding similarity, whose steps form the reference pool (≥ 1).
+    pub k_segments: usize,
+    /// Minimum cosine similarity of a retrieved segment to enter the pool, in [−1, 1].
+    pub tau_sim: f32,
+    /// Nearest pool steps (by context distance) that form a step's consensus (≥ 1).
+    pub k_steps: usize,
+    /// Maximum context distance of a supporting pool step (> 0).
+    pub radius: f32,
+    /// Supporting steps a step needs to be judged at all (1 ≤ `min_support` ≤ `k_steps`); a step
+    /// with fewer is kept unchanged.
+    pub min_support: usize,
+    /// Noise-scaled threshold: τ_a,t = max(`tau_floor`, z · ‖σ̂_t‖ · 1.2533 / √n_t), where σ̂_t is the
+    /// per-dimension robust spread (1.4826 · MAD) of the n_t supporting labels — the expected size
+    /// of the consensus error, so a clean label rarely exceeds it (z > 0).
+    pub z: f32,
+    /// Lower bound of the noise-scaled threshold (≥ 0).
+    pub tau_floor: f32,
+    /// A fixed τ_a instead of the noise-scaled one (calibration alternative). `None` by default.
+    pub tau_a: Option<f32>,
+    /// Outlier share of the block's steps above which the block is judged as a whole (Requery or
+    /// Discard) instead of corrected step by step, in (0, 1].
+    pub chunk_frac: f32,
+    /// Mean support over the judged steps that a whole-block decision needs (≥ 1); below it the
+    /// outliers are only corrected.
+    pub chunk_support: usize,
+}
+
+impl Default for ConsensusConfig {
+    /// k_segments 32, τ_sim −1 (every retrieved segment), k_steps 16, radius 1.5, min_support 5,
+    /// z 2.0, τ_floor 0.05, no fixed τ_a, chunk_frac 0.5, chunk_support 8.
+    fn default() -> Self {
+        ConsensusConfig {
+            k_segments: 32,
+            tau_sim: -1.0,
+            k_steps: 16,
+            radius: 1.5,
+            min_support: 5,
+            z: 2.0,
+            tau_floor: 0.05,
+            tau_a: None,
+            chunk_frac: 0.5,
+            chunk_support: 8,
+        }
+    }
+}
+
+impl ConsensusConfig {
+    /// Checks every field's range.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        if self.k_segments == 0 {
+            return Err(Error::config(
+                "k_segments",
+                self.k_segments,
+                "k_segments >= 1",
+            ));
+        }
+        check_tau_sim(self.tau_sim)?;
+        if self.k_steps == 0 {
+            return Err(Error::config("k_steps", self.k_steps, "k_steps >= 1"));
+        }
+        if !(self.radius.is_finite() && self.radius > 0.0) {
+            return Err(Error::config("radius", self.radius, "a finite value > 0"));
+        }
+        if self.min_support == 0 || self.min_support > self.k_steps {
+            return Err(Error::config(
+                "min_support",
+                self.min_support,
+                "1 <= min_support <= k_steps",
+            ));
+        }
+        if !(self.z.is_finite() && self.z > 0.0) {
+            return Err(Error::config("z", self.z, "a finite value > 0"));
+        }
+        if !(self.tau_floor.is_finite() && self.tau_floor >= 0.0) {
+            return Err(Error::config(
+                "tau_floor",
+                self.tau_floor,
+                "a finite value >= 0",
+            ));
+        }
+        if let Some(t) = self.tau_a {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(Error::config("tau_a", t, "a finite value > 0"));
+            }
+        }
+        if !(self.chunk_frac > 0.0 && self.chunk_frac <= 1.0) {
+            return Err(Error::config(
+                "chunk_frac",
+                self.chunk_frac,
+                "a value in (0, 1]",
+            ));
+        }
+        if self.chunk_support == 0 {
+            return Err(Error::config(
+                "chunk_support",
+                self.chunk_support,
+                "chunk_support >= 1",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The project's admission rule (the default in the harness): a per-step, context-aligned robust
+/// consensus with explicit support, instead of the paper's single time-aligned reference.
+///
+/// For a candidate of L steps with actions a_t and contexts x_t ([`Segment::context`]):
+///
+/// 1. retrieve the `k_segments` most similar stored segments (similarity ≥ `tau_sim`) and pool
+///    the steps of those that may serve as references ([`Admission::is_reference`]: never a
+///    requery-substituted chunk, whose labels came from memory itself). Empty memory → **Keep**.
+/// 2. for each step t: the supporting steps are the `k_steps` pool steps nearest to x_t with
+///    ‖x_j − x_t‖₂ ≤ `radius` (ties by lower segment id, then step). With n_t < `min_support`
+///    the step is *unsupported* and left alone. Otherwise the consensus c_t is the per-dimension
+///    median of their labels, σ̂_t the per-dimension 1.4826 · MAD, and the threshold
+///    τ_a,t = max(`tau_floor`, z · ‖σ̂_t‖₂ · 1.2533 / √n_t) (or the fixed `tau_a`): the median's
+///    standard error, so the threshold grows with the noise of the labels in memory. Step t is an
+///    *outlier* when ‖a_t − c_t‖₂ > τ_a,t.
+/// 3. no supported step → **Keep** ([`KeepReason::Unsupported`]); no outlier → **Keep**
+///    (consistent).
+/// 4. outliers > `chunk_frac` · L and mean support ≥ `chunk_support` (a well-supported block that
+///    mostly disagrees): if the mean residual ‖mean_t (a_t − c_t)‖₂ over the supported steps exceeds
+///    the median τ_a,t, the disagreement is systematic → **Discard**
+///    ([`DiscardReason::Disagrees`]); otherwise it is jitter → **Requery** with the consensus chunk
+///    as the proposal (unsupported steps keep their own action).
+/// 5. otherwise → **Correct**: exactly the outlier steps take their consensus action.
+///
+/// Why it differs from the paper's rule: a single neighbour's labels carry the same noise as the
+/// candidate, and a per-step test of two independent noisy labels is decided by the noise; the
+/// median of many supporting labels is not (docs/method.md has the measurements).
+///
+/// ```
+/// use consistency_core::*;
+/// // Memory: 8 clean segments in the same context (state 0), action 0.5.
+/// let seg = |a: &[f32]| Segment::from_rows(&vec![vec![0.0]; a.len()], &a.iter().map(|&x| vec![x]).collect::<Vec<_>>(), &vec![0.0; a.len()], Origin::default());
+/// let mut memory = CosineMemory::new(2)?;
+/// for _ in 0..8 { memory.insert(seg(&[0.5; 4])?, &[1.0, 0.0])?; }
+/// let rule = ConsensusRule::new(ConsensusConfig::default())?;
+/// // One noisy step: exactly that step is corrected to the consensus.
+/// let d = rule.decide(&seg(&[0.5, 0.5, -0.4, 0.5])?, &[1.0, 0.0], &memory)?;
+/// assert_eq!(d, Decision::Correct { evidence: d.evidence().clone(), steps: vec![2], replacement: vec![0.5] });
+/// // A clean candidate is kept.
+/// assert_eq!(rule.decide(&seg(&[0.5; 4])?, &[1.0, 0.0], &memory)?.kind(), DecisionKind::Keep);
+/// # Ok::<(), consistency_core::Error>(())
+/// ```
+///
+/// [`Admission::is_reference`]: crate::Admission::is_reference
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct ConsensusRule {
+    config: ConsensusConfig,
+}
+
+impl ConsensusRule {
+    /// A rule with a validated config.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] as [`ConsensusConfig::validate`].
+    pub fn new(config: ConsensusConfig) -> Result<Self> {
+        config.validate()?;
+        Ok(ConsensusRule { config })
+    }
+
+    /// The rule's thresholds.
+    pub fn config(&self) -> &ConsensusConfig {
+        &self.config
+    }
+}
+
+/// Median of `v` (sorted in place; mean of the two middle values for an even count).
+fn median(v: &mut [f32]) -> f32 {
+    v.sort_unstable_by(f32::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        ((f64::from(v[n / 2 - 1]) + f64::from(v[n / 2])) / 2.0) as f32
+    }
+}
+
+/// Squared Euclidean distance in f64.
+fn dist2(a: &[f32], b: &[f32]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2))
+        .sum()
+}
+
+impl AdmissionRule for ConsensusRule {
+    fn decide(
+        &self,
+        candidate: &Segment,
+        embedding: &[f32],
+        memory: &dyn SegmentMemory,
+    ) -> Result<Decision> {
+        let c = &self.config;
+        let retrieved = memory.top_k(embedding, c.k_segments)?;
+        let Some(&(_, s_hat)) = retrieved.first() else {
+            return Ok(Decision::Keep {
+                reason: KeepReason::EmptyMemory,
+                evidence: Evidence::default(),
+            });
+        };
+        let mut evidence = Evidence {
+            max_similarity: Some(s_hat),
+            ..Evidence::default()
+        };
+        let (l, a_dim, c_dim) = (
+            candidate.len(),
+            candidate.action_dim(),
+            candidate.context_dim(),
+        );
+        // (1) the reference pool.
+        let mut pool: Vec<(u64, &Segment)> = Vec::with_capacity(retrieved.len());
+        let cand_mean_a = candidate.mean_action();
+        let cand_mean_r = candidate.mean_reward();
+        for &(id, similarity) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
+            let Some(seg) = memory.get(id) else { continue };
+            if seg.action_dim() != a_dim {
+                return Err(Error::IncompatibleSegment {
+                    what: "action",
+                    expected: seg.action_dim(),
+                    got: a_dim,
+                });
+            }
+            if seg.context_dim() != c_dim {
+                return Err(Error::IncompatibleSegment {
+                    what: "context",
+                    expected: seg.context_dim(),
+                    got: c_dim,
+                });
+            }
+            if !seg.admission().is_reference() {
+                continue;
+            }
+            evidence.neighbours.push(Neighbour {
+                id,
+                similarity,
+                action_gap: l2(&cand_mean_a, &seg.mean_action()),
+                reward_gap: (cand_mean_r - seg.mean_reward()).abs(),
+                conflicting: false,
+            });
+            pool.push((id.0, seg));
+        }
+        // (2) per-step consensus.
+        let r2 = f64::from(c.radius).powi(2);
+        let mut near: Vec<(f64, u64, usize, usize)> = Vec::new();
+        let mut column: Vec<f32> = Vec::with_capacity(c.k_steps);
+        let mut dev: Vec<f32> = Vec::with_capacity(c.k_steps);
+        let mut consensus = Vec::with_capacity(l * a_dim);
+        let mut outliers = Vec::new();
+        let mut supported = Vec::new();
+        for t in 0..l {
+            let x_t = candidate.context(t);
+            near.clear();
+            for (p, &(id, seg)) in pool.iter().enumerate() {
+                for j in 0..seg.len() {
+                    let d2 = dist2(x_t, seg.context(j));
+                    if d2 <= r2 {
+                        near.push((d2, id, p, j));
+                    }
+                }
+            }
+            let n = near.len().min(c.k_steps);
+            let a_t = candidate.action(t);
+            if n < c.min_support {
+                evidence.step_support.push(n as u32);
+                evidence.step_gaps.push(0.0);
+                evidence.step_thresholds.push(0.0);
+                consensus.extend_from_slice(a_t);
+                continue;
+            }
+            if near.len() > n {
+                near.select_nth_unstable_by(n - 1, |a, b| {
+                    a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.3.cmp(&b.3))
+                });
+                near.truncate(n);
+            }
+            let mut spread2 = 0f64;
+            let start = consensus.len();
+            for d in 0..a_dim {
+                column.clear();
+                column.extend(near.iter().map(|&(_, _, p, j)| pool[p].1.action(j)[d]));
+                let med = median(&mut column);
+                dev.clear();
+                dev.extend(column.iter().map(|&v| (v - med).abs()));
+                let sigma = 1.4826 * f64::from(median(&mut dev));
+                spread2 += sigma * sigma;
+                consensus.push(med);
+            }
+            let tau = match c.tau_a {
+                Some(tau) => tau,
+                None => {
+                    let se = f64::from(c.z) * spread2.sqrt() * 1.2533 / (n as f64).sqrt();
+                    (se as f32).max(c.tau_floor)
+                }
+            };
+            let gap = l2(a_t, &consensus[start..start + a_dim]);
+            evidence.step_support.push(n as u32);
+            evidence.step_gaps.push(gap);
+            evidence.step_thresholds.push(tau);
+            supported.push(t);
+            if gap > tau {
+                outliers.push(t);
+            }
+        }
+        // (3) nothing to judge, or nothing wrong.
+        if supported.is_empty() {
+            evidence.consensus = consensus;
+            return Ok(Decision::Keep {
+                reason: KeepReason::Unsupported,
+                evidence,
+            });
+        }
+        let mut taus: Vec<f32> = supported
+            .iter()
+            .map(|&t| evidence.step_thresholds[t])
+            .collect();
+        let tau_med = median(&mut taus);
+        for nb in &mut evidence.neighbours {
+            nb.conflicting = nb.action_gap > tau_med;
+        }
+        evidence.conflict_fraction = outliers.len() as f32 / l as f32;
+        if outliers.is_empty() {
+            evidence.consensus = consensus;
+            return Ok(Decision::Keep {
+                reason: KeepReason::Consistent,
+                evidence,
+            });
+        }
+        // (4) a well-supported block that mostly disagrees.
+        let mean_support = supported
+            .iter()
+            .map(|&t| f64::from(evidence.step_support[t]))
+            .sum::<f64>()
+            / supported.len() as f64;
+        if outliers.len() as f64 > f64::from(c.chunk_frac) * l as f64
+            && mean_support >= c.chunk_support as f64
+        {
+            let mut mean_res = vec![0f64; a_dim];
+            for &t in &supported {
+                for (d, m) in mean_res.iter_mut().enumerate() {
+                    *m += f64::from(candidate.action(t)[d]) - f64::from(consensus[t * a_dim + d]);
+                }
+            }
+            let norm = mean_res
+                .iter()
+                .map(|m| (m / supported.len() as f64).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            evidence.consensus = consensus;
+            if norm > f64::from(tau_med) {
+                return Ok(Decision::Discard {
+                    reason: DiscardReason::Disagrees,
+                    evidence,
+                });
+            }
+            let proposal = evidence.consensus.clone();
+            return Ok(Decision::Requery {
+                evidence,
+                outliers,
+                proposal,
+            });
+        }
+        // (5) correct exactly the outliers.
+        let replacement = outliers
+            .iter()
+            .flat_map(|&t| consensus[t * a_dim..(t + 1) * a_dim].iter().copied())
+            .collect();
+        evidence.consensus = consensus;
+        Ok(Decision::Correct {
+            evidence,
+            steps: outliers,
+            replacement,
+        })
+    }
+}

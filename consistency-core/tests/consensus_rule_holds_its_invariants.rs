@@ -1,0 +1,200 @@
+//! Property tests of the consensus rule: clean labels in a clean memory are left alone, a single
+//! corrupted step in a well-supported context is exactly what gets corrected, nothing changes
+//! below `min_support`, and the decision does not depend on the order memory was filled.
+
+use consistency_core::*;
+use proptest::prelude::*;
+
+/// The clean expert: a smooth function of the 2-D context.
+fn expert(x: &[f32]) -> Vec<f32> {
+    vec![(1.3 * x[0]).sin() * 0.8, 0.5 * x[1] - 0.2 * x[0]]
+}
+
+fn segment(states: &[f32], actions: Vec<f32>) -> Segment {
+    let l = states.len() / 2;
+    Segment::new(
+        states.to_vec(),
+        2,
+        actions,
+        2,
+        vec![0.0; l],
+        Origin::default(),
+    )
+    .expect("valid by construction")
+}
+
+fn clean(states: &[f32]) -> Vec<f32> {
+    states.chunks(2).flat_map(expert).collect()
+}
+
+/// A track of `l` steps with 2-D states in [−1, 1]², steps at least 0.05 apart.
+fn track(l: std::ops::RangeInclusive<usize>) -> impl Strategy<Value = Vec<f32>> {
+    l.prop_flat_map(|l| prop::collection::vec(-1.0f32..1.0, 2 * l))
+        .prop_filter("distinct steps", |s| {
+            s.chunks(2).enumerate().all(|(i, a)| {
+                s.chunks(2)
+                    .skip(i + 1)
+                    .all(|b| (a[0] - b[0]).hypot(a[1] - b[1]) > 0.05)
+            })
+        })
+}
+
+fn memory_of(segments: &[Segment], enc: &ContextEncoder) -> CosineMemory {
+    let mut m = CosineMemory::new(enc.dim()).unwrap();
+    for s in segments {
+        m.insert(s.clone(), &enc.encode(s).unwrap()).unwrap();
+    }
+    m
+}
+
+fn config(k_steps: usize, min_support: usize, radius: f32) -> ConsensusConfig {
+    ConsensusConfig {
+        k_steps,
+        min_support,
+        radius,
+        ..ConsensusConfig::default()
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Memory: `copies` clean copies of a track, plus clean segments elsewhere. A clean candidate
+    /// on the track is kept unchanged.
+    #[test]
+    fn clean_candidate_in_clean_memory_is_kept(
+        states in track(2..=8),
+        copies in 8usize..12,
+        others in prop::collection::vec(track(2..=8), 0..6),
+    ) {
+        let enc = ContextEncoder::new(2, 1.4).unwrap();
+        let mut segs: Vec<Segment> = (0..copies).map(|_| segment(&states, clean(&states))).collect();
+        segs.extend(others.iter().map(|o| segment(o, clean(o))));
+        let memory = memory_of(&segs, &enc);
+        let rule = ConsensusRule::new(config(8, 5, 1.5)).unwrap();
+        let cand = segment(&states, clean(&states));
+        let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
+        prop_assert_eq!(d.kind(), DecisionKind::Keep, "{:?}", d);
+        let r = resolve(&d, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
+        prop_assert!(r.changed.iter().all(|c| !c));
+    }
+
+    /// The same memory; one step of the candidate is moved by ≥ 0.5: exactly that step is
+    /// corrected, to the clean action.
+    #[test]
+    fn one_corrupted_step_is_exactly_the_step_corrected(
+        states in track(2..=8),
+        copies in 8usize..12,
+        step in any::<prop::sample::Index>(),
+        push in (0.5f32..1.5, 0.0f32..std::f32::consts::TAU),
+    ) {
+        let enc = ContextEncoder::new(2, 1.4).unwrap();
+        let segs: Vec<Segment> = (0..copies).map(|_| segment(&states, clean(&states))).collect();
+        let memory = memory_of(&segs, &enc);
+        let rule = ConsensusRule::new(config(8, 5, 1.5)).unwrap();
+        let l = states.len() / 2;
+        let t = step.index(l);
+        let mut actions = clean(&states);
+        actions[2 * t] += push.0 * push.1.cos();
+        actions[2 * t + 1] += push.0 * push.1.sin();
+        let cand = segment(&states, actions);
+        let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
+        match &d {
+            Decision::Correct { steps, replacement, .. } => {
+                prop_assert_eq!(steps, &vec![t]);
+                let want = expert(&states[2 * t..2 * t + 2]);
+                prop_assert!((replacement[0] - want[0]).abs() < 1e-6 && (replacement[1] - want[1]).abs() < 1e-6);
+            }
+            other => prop_assert!(false, "expected Correct, got {:?}", other),
+        }
+    }
+
+    /// Fewer than `min_support` supporting steps (a tiny radius, too few copies, the rest of memory
+    /// far away): whatever the candidate's actions, nothing changes.
+    #[test]
+    fn below_min_support_nothing_changes(
+        states in track(2..=8),
+        copies in 0usize..5,
+        actions in prop::collection::vec(-1.0f32..1.0, 16),
+        others in prop::collection::vec(track(2..=8), 1..6),
+    ) {
+        let enc = ContextEncoder::new(2, 1.4).unwrap();
+        let mut segs: Vec<Segment> = (0..copies).map(|_| segment(&states, clean(&states))).collect();
+        // Elsewhere: shifted far beyond the radius.
+        segs.extend(others.iter().map(|o| {
+            let far: Vec<f32> = o.iter().map(|v| v + 10.0).collect();
+            segment(&far, clean(&far))
+        }));
+        let memory = memory_of(&segs, &enc);
+        let rule = ConsensusRule::new(config(8, 5, 0.01)).unwrap();
+        let l = states.len() / 2;
+        let cand = segment(&states, actions[..2 * l].to_vec());
+        let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
+        prop_assert_eq!(d.kind(), DecisionKind::Keep);
+        let r = resolve(&d, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
+        let admitted = r.segment.unwrap();
+        prop_assert_eq!(admitted.actions(), cand.actions());
+    }
+
+    /// The same stored segments inserted in two orders give the same decision (outcome, steps,
+    /// actions, per-step evidence).
+    #[test]
+    fn decision_does_not_depend_on_insertion_order(
+        entries in prop::collection::vec((track(2..=6), prop::collection::vec(-1.0f32..1.0, 12)), 1..40),
+        cand_states in track(2..=6),
+        cand_actions in prop::collection::vec(-1.0f32..1.0, 12),
+        perm_seed in any::<u64>(),
+    ) {
+        let enc = ContextEncoder::new(2, 1.4).unwrap();
+        let segs: Vec<Segment> = entries
+            .iter()
+            .map(|(s, a)| segment(s, a[..s.len()].to_vec()))
+            .collect();
+        let mut shuffled = segs.clone();
+        // A deterministic Fisher–Yates shuffle from the seed.
+        let mut z = perm_seed;
+        for i in (1..shuffled.len()).rev() {
+            z = z.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            shuffled.swap(i, (z >> 33) as usize % (i + 1));
+        }
+        let rule = ConsensusRule::new(config(6, 3, 0.8)).unwrap();
+        let cand = segment(&cand_states, cand_actions[..cand_states.len()].to_vec());
+        let z_c = enc.encode(&cand).unwrap();
+        let a = rule.decide(&cand, &z_c, &memory_of(&segs, &enc)).unwrap();
+        let b = rule.decide(&cand, &z_c, &memory_of(&shuffled, &enc)).unwrap();
+        prop_assert_eq!(a.kind(), b.kind());
+        let (ea, eb) = (a.evidence(), b.evidence());
+        prop_assert_eq!(&ea.step_support, &eb.step_support);
+        prop_assert_eq!(&ea.step_gaps, &eb.step_gaps);
+        prop_assert_eq!(&ea.consensus, &eb.consensus);
+        let ra = resolve(&a, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
+        let rb = resolve(&b, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
+        prop_assert_eq!(ra.segment, rb.segment);
+    }
+}
+
+/// Substituted chunks are never references: a memory holding only substituted copies gives no
+/// support.
+#[test]
+fn substituted_chunks_are_not_references() {
+    let states: Vec<f32> = (0..8).map(|i| i as f32 * 0.1).collect();
+    let enc = ContextEncoder::new(2, 1.4).unwrap();
+    let mut memory = CosineMemory::new(enc.dim()).unwrap();
+    for _ in 0..10 {
+        let s = segment(&states, clean(&states)).with_admission(Admission::Substituted);
+        memory.insert(s.clone(), &enc.encode(&s).unwrap()).unwrap();
+    }
+    let rule = ConsensusRule::new(ConsensusConfig::default()).unwrap();
+    let cand = segment(&states, vec![1.0; 8]);
+    let d = rule
+        .decide(&cand, &enc.encode(&cand).unwrap(), &memory)
+        .unwrap();
+    assert_eq!(
+        d,
+        Decision::Keep {
+            reason: KeepReason::Unsupported,
+            evidence: d.evidence().clone()
+        }
+    );
+    assert!(d.evidence().neighbours.is_empty());
+}
