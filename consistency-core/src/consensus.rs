@@ -39,6 +39,13 @@ pub struct ConsensusConfig {
     /// Mean support over the judged steps that a whole-block decision needs (≥ 1); below it the
     /// outliers are only corrected.
     pub chunk_support: usize,
+    /// Local-linear consensus: with `Some(λ)` (λ ≥ 0), the consensus is the intercept at x_t of a
+    /// ridge-regularised linear fit of the supporting labels on their context offsets x_j − x_t
+    /// (λ penalises the slope only), which removes the first-order bias of a neighbourhood in
+    /// which the expert's action varies with the context; σ̂_t is then the robust spread of the
+    /// fit's residuals and the standard error uses the fit's leverage at x_t. `None`: the
+    /// per-dimension median.
+    pub ridge: Option<f32>,
 }
 
 impl Default for ConsensusConfig {
@@ -56,6 +63,7 @@ impl Default for ConsensusConfig {
             tau_a: None,
             chunk_frac: 0.5,
             chunk_support: 8,
+            ridge: None,
         }
     }
 }
@@ -108,6 +116,11 @@ impl ConsensusConfig {
                 self.chunk_frac,
                 "a value in (0, 1]",
             ));
+        }
+        if let Some(r) = self.ridge {
+            if !(r.is_finite() && r >= 0.0) {
+                return Err(Error::config("ridge", r, "a finite value >= 0"));
+            }
         }
         if self.chunk_support == 0 {
             return Err(Error::config(
@@ -205,6 +218,113 @@ fn dist2(a: &[f32], b: &[f32]) -> f64 {
         .sum()
 }
 
+/// Solves the symmetric positive-definite system `m · x = b` (m is p × p, row-major; b is p × q)
+/// in place by Cholesky factorisation; `None` when m is not positive definite.
+fn cholesky_solve(m: &mut [f64], p: usize, b: &mut [f64], q: usize) -> Option<()> {
+    for j in 0..p {
+        let mut d = m[j * p + j];
+        for k in 0..j {
+            d -= m[j * p + k] * m[j * p + k];
+        }
+        if d <= 1e-12 {
+            return None;
+        }
+        let d = d.sqrt();
+        m[j * p + j] = d;
+        for i in j + 1..p {
+            let mut v = m[i * p + j];
+            for k in 0..j {
+                v -= m[i * p + k] * m[j * p + k];
+            }
+            m[i * p + j] = v / d;
+        }
+    }
+    for c in 0..q {
+        for i in 0..p {
+            let mut v = b[i * q + c];
+            for k in 0..i {
+                v -= m[i * p + k] * b[k * q + c];
+            }
+            b[i * q + c] = v / m[i * p + i];
+        }
+        for i in (0..p).rev() {
+            let mut v = b[i * q + c];
+            for k in i + 1..p {
+                v -= m[k * p + i] * b[k * q + c];
+            }
+            b[i * q + c] = v / m[i * p + i];
+        }
+    }
+    Some(())
+}
+
+/// Scratch buffers of one local-linear fit.
+#[derive(Default)]
+struct Fit {
+    m: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Fit {
+    /// Ridge fit of `y` (n × q) on `[1, x]` (x: n × c offsets), slope penalised by `lambda`.
+    /// Returns (intercept (q), leverage of the origin, per-dimension residual scale) or `None`.
+    fn solve(
+        &mut self,
+        x: &[f64],
+        y: &[f64],
+        n: usize,
+        c: usize,
+        q: usize,
+        lambda: f64,
+    ) -> Option<(Vec<f64>, f64, Vec<f64>)> {
+        let p = c + 1;
+        self.m.clear();
+        self.m.resize(p * p, 0.0);
+        self.b.clear();
+        self.b.resize(p * (q + 1), 0.0);
+        let w = q + 1;
+        for j in 0..n {
+            let row = |i: usize| if i == 0 { 1.0 } else { x[j * c + i - 1] };
+            for a in 0..p {
+                let ra = row(a);
+                for bcol in 0..=a {
+                    self.m[a * p + bcol] += ra * row(bcol);
+                }
+                for d in 0..q {
+                    self.b[a * w + d] += ra * y[j * q + d];
+                }
+            }
+        }
+        for a in 0..p {
+            for bcol in 0..a {
+                self.m[bcol * p + a] = self.m[a * p + bcol];
+            }
+            if a > 0 {
+                self.m[a * p + a] += lambda;
+            }
+        }
+        // The last column solves for e0: its first entry is the leverage of the origin.
+        self.b[q] = 1.0;
+        cholesky_solve(&mut self.m, p, &mut self.b, w)?;
+        let intercept: Vec<f64> = (0..q).map(|d| self.b[d]).collect();
+        let leverage = self.b[q];
+        let mut scale = Vec::with_capacity(q);
+        let mut res: Vec<f32> = Vec::with_capacity(n);
+        for d in 0..q {
+            res.clear();
+            for j in 0..n {
+                let mut pred = self.b[d];
+                for i in 0..c {
+                    pred += self.b[(i + 1) * w + d] * x[j * c + i];
+                }
+                res.push((y[j * q + d] - pred).abs() as f32);
+            }
+            scale.push(1.4826 * f64::from(median(&mut res)));
+        }
+        Some((intercept, leverage, scale))
+    }
+}
+
 impl AdmissionRule for ConsensusRule {
     fn decide(
         &self,
@@ -266,6 +386,7 @@ impl AdmissionRule for ConsensusRule {
         let mut near: Vec<(f64, u64, usize, usize)> = Vec::new();
         let mut column: Vec<f32> = Vec::with_capacity(c.k_steps);
         let mut dev: Vec<f32> = Vec::with_capacity(c.k_steps);
+        let (mut xs, mut ys, mut fit) = (Vec::new(), Vec::new(), Fit::default());
         let mut consensus = Vec::with_capacity(l * a_dim);
         let mut outliers = Vec::new();
         let mut supported = Vec::new();
@@ -295,24 +416,47 @@ impl AdmissionRule for ConsensusRule {
                 });
                 near.truncate(n);
             }
-            let mut spread2 = 0f64;
             let start = consensus.len();
-            for d in 0..a_dim {
-                column.clear();
-                column.extend(near.iter().map(|&(_, _, p, j)| pool[p].1.action(j)[d]));
-                let med = median(&mut column);
-                dev.clear();
-                dev.extend(column.iter().map(|&v| (v - med).abs()));
-                let sigma = 1.4826 * f64::from(median(&mut dev));
-                spread2 += sigma * sigma;
-                consensus.push(med);
+            let mut fitted = None;
+            if let Some(lambda) = c.ridge {
+                xs.clear();
+                ys.clear();
+                for &(_, _, p, j) in &near {
+                    let seg = pool[p].1;
+                    xs.extend(
+                        seg.context(j)
+                            .iter()
+                            .zip(x_t)
+                            .map(|(&v, &o)| f64::from(v) - f64::from(o)),
+                    );
+                    ys.extend(seg.action(j).iter().map(|&v| f64::from(v)));
+                }
+                fitted = fit.solve(&xs, &ys, n, c_dim, a_dim, f64::from(lambda) * n as f64);
             }
+            let se = match fitted {
+                Some((intercept, leverage, scale)) => {
+                    consensus.extend(intercept.iter().map(|&v| v as f32));
+                    let spread2: f64 = scale.iter().map(|s| s * s).sum();
+                    spread2.sqrt() * leverage.max(0.0).sqrt()
+                }
+                None => {
+                    let mut spread2 = 0f64;
+                    for d in 0..a_dim {
+                        column.clear();
+                        column.extend(near.iter().map(|&(_, _, p, j)| pool[p].1.action(j)[d]));
+                        let med = median(&mut column);
+                        dev.clear();
+                        dev.extend(column.iter().map(|&v| (v - med).abs()));
+                        let sigma = 1.4826 * f64::from(median(&mut dev));
+                        spread2 += sigma * sigma;
+                        consensus.push(med);
+                    }
+                    spread2.sqrt() * 1.2533 / (n as f64).sqrt()
+                }
+            };
             let tau = match c.tau_a {
                 Some(tau) => tau,
-                None => {
-                    let se = f64::from(c.z) * spread2.sqrt() * 1.2533 / (n as f64).sqrt();
-                    (se as f32).max(c.tau_floor)
-                }
+                None => ((f64::from(c.z) * se) as f32).max(c.tau_floor),
             };
             let gap = l2(a_t, &consensus[start..start + a_dim]);
             evidence.step_support.push(n as u32);

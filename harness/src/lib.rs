@@ -9,6 +9,7 @@
 
 pub mod bench;
 pub mod env;
+pub mod labels;
 pub mod experiment;
 pub mod models;
 pub mod noise;

@@ -114,6 +114,18 @@ pub trait Env: Send {
     fn reset(&mut self, seed: u64) -> Vec<f32>;
     /// Applies `action` for one step.
     fn step(&mut self, action: &[f32]) -> Result<Step, EnvError>;
+    /// Number of task-relative context features ([`Env::context`]).
+    fn context_dim(&self) -> usize {
+        self.policy_obs_dim()
+    }
+    /// Task-relative context features of a full observation: what the consensus filter compares
+    /// when it asks "was the expert in the same situation?" (Euclidean distance after
+    /// standardisation). Default, the generic fallback: the policy observation. Environments
+    /// override it with features the expert's action depends on (Panda: cube − gripper,
+    /// goal − cube, finger width, heights). An observation of the wrong length gives an empty vector.
+    fn context(&self, obs: &[f32]) -> Vec<f32> {
+        obs.get(..self.policy_obs_dim()).unwrap_or(&[]).to_vec()
+    }
     /// Whether a finished episode with this return and final step counts as a success.
     /// Default: the last step's `success` flag.
     fn episode_success(&self, episode_return: f64, last: &Step) -> bool {

@@ -90,6 +90,9 @@ pub const GOAL_MAX_HEIGHT: f32 = 0.2;
 /// Probability that a goal lies on the table.
 pub const GOAL_ON_TABLE_PROB: f32 = 0.3;
 
+/// Number of context features ([`Env::context`]).
+pub const CONTEXT_DIM: usize = 9;
+
 /// Observation offsets, for readers of the observation vector.
 pub mod obs_index {
     /// Grasp-target position (3).
@@ -445,6 +448,27 @@ fn quat_to_euler(x: f32, y: f32, z: f32, w: f32) -> [f32; 3] {
 impl Env for PandaPickAndPlace {
     fn obs_dim(&self) -> usize {
         OBS_DIM
+    }
+
+    fn context_dim(&self) -> usize {
+        CONTEXT_DIM
+    }
+
+    /// cube − grasp target (3), goal − cube (3), finger width, grasp-target height, cube height.
+    fn context(&self, obs: &[f32]) -> Vec<f32> {
+        if obs.len() < obs_index::ACHIEVED {
+            return Vec::new();
+        }
+        let (ee, cube, goal) = (
+            &obs[obs_index::EE_POS..obs_index::EE_POS + 3],
+            &obs[obs_index::OBJ_POS..obs_index::OBJ_POS + 3],
+            &obs[obs_index::GOAL..obs_index::GOAL + 3],
+        );
+        let mut c = Vec::with_capacity(CONTEXT_DIM);
+        c.extend((0..3).map(|i| cube[i] - ee[i]));
+        c.extend((0..3).map(|i| goal[i] - cube[i]));
+        c.extend([obs[obs_index::WIDTH], ee[2], cube[2]]);
+        c
     }
 
     fn policy_obs_dim(&self) -> usize {

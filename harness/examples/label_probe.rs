@@ -1,0 +1,235 @@
+//! Label-quality probe of the consensus filter, without learning: noisy bootstrap demonstrations
+//! seed the memory, expert-driven episodes under feedback noise (executed) are filtered, and the
+//! label metrics of `harness::labels` are printed — the quick way to calibrate the rule's
+//! thresholds on seeds ≥ 1000 before any learning run.
+//!
+//! ```sh
+//! cargo run --release -p harness --example label_probe -- --env lander --fb-sigma 0.3 --fb-p 1
+//! ```
+
+use clap::Parser;
+use consistency_core::{
+    ConsensusConfig, ConsensusRule, ConsistencyFilter, ContextEncoder, CosineMemory, Episode,
+    FilterConfig, FilterStats, NoOracle, RequeryPolicy, SegmentEncoder, Standardizer,
+};
+use harness::env::{make_env, make_expert, Env, EnvKind, Expert};
+use harness::labels::LabelTally;
+use harness::noise::NoiseSpec;
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+
+#[derive(Parser, Debug)]
+struct Args {
+    #[arg(long, default_value = "lander")]
+    env: EnvKind,
+    /// First seed (calibrate on ≥ 1000).
+    #[arg(long, default_value_t = 1000)]
+    seed: u64,
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
+    #[arg(long, default_value_t = 10)]
+    demos: usize,
+    #[arg(long, default_value_t = 0.3, allow_negative_numbers = true)]
+    demo_sigma: f32,
+    #[arg(long, default_value_t = 0.3)]
+    fb_sigma: f32,
+    #[arg(long, default_value_t = 1.0)]
+    fb_p: f32,
+    /// Online (expert-driven) episodes per seed.
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Segment length L (default: the environment's).
+    #[arg(long)]
+    segment_len: Option<usize>,
+    /// Drop requeried blocks instead of substituting the consensus chunk.
+    #[arg(long)]
+    drop_requery: bool,
+    #[arg(long)]
+    k_segments: Option<usize>,
+    #[arg(long)]
+    k_steps: Option<usize>,
+    #[arg(long)]
+    radius: Option<f32>,
+    #[arg(long)]
+    min_support: Option<usize>,
+    #[arg(long)]
+    z: Option<f32>,
+    #[arg(long)]
+    tau_floor: Option<f32>,
+    #[arg(long)]
+    tau_a: Option<f32>,
+    #[arg(long)]
+    chunk_frac: Option<f32>,
+    #[arg(long)]
+    chunk_support: Option<usize>,
+    /// Local-linear consensus with this slope penalty (per supporting step).
+    #[arg(long)]
+    ridge: Option<f32>,
+    /// Length scale of the context encoder's lift (default √C).
+    #[arg(long)]
+    length_scale: Option<f32>,
+}
+
+struct Recorded {
+    contexts: Vec<f32>,
+    states: Vec<f32>,
+    raw: Vec<f32>,
+    clean: Vec<f32>,
+}
+
+fn rollout(
+    env: &mut dyn Env,
+    expert: &dyn Expert,
+    seed: u64,
+    noise: &NoiseSpec,
+    rng: &mut StdRng,
+) -> anyhow::Result<Recorded> {
+    let (low, high) = env.action_bounds();
+    let s_dim = env.policy_obs_dim();
+    let mut obs = env.reset(seed);
+    let mut r = Recorded {
+        contexts: Vec::new(),
+        states: Vec::new(),
+        raw: Vec::new(),
+        clean: Vec::new(),
+    };
+    for _ in 0..env.max_episode_steps() {
+        let clean = expert.act(&obs);
+        let label = noise.corrupt(&clean, &low, &high, rng)?;
+        r.contexts.extend(env.context(&obs));
+        r.states.extend_from_slice(&obs[..s_dim]);
+        r.raw.extend_from_slice(&label.action);
+        r.clean.extend_from_slice(&clean);
+        let step = env.step(&label.action)?;
+        obs = step.obs.clone();
+        if step.terminated || step.truncated {
+            break;
+        }
+    }
+    Ok(r)
+}
+
+fn main() -> anyhow::Result<()> {
+    let a = Args::parse();
+    let mut cfg = ConsensusConfig::default();
+    macro_rules! set {
+        ($($f:ident),*) => { $(if let Some(v) = a.$f { cfg.$f = v; })* };
+    }
+    set!(k_segments, k_steps, radius, min_support, z, tau_floor, chunk_frac, chunk_support);
+    cfg.tau_a = a.tau_a;
+    cfg.ridge = a.ridge;
+    let rule = ConsensusRule::new(cfg)?;
+    let demo_noise = NoiseSpec {
+        sigma: a.demo_sigma,
+        p: 1.0,
+    };
+    let fb = NoiseSpec {
+        sigma: a.fb_sigma,
+        p: a.fb_p,
+    };
+    let mut tally = LabelTally::default();
+    let mut stats = FilterStats::default();
+    for seed in a.seed..a.seed + a.seeds {
+        let mut env = make_env(a.env)?;
+        let expert = make_expert(a.env)?;
+        let (s_dim, a_dim, c_dim) = (env.policy_obs_dim(), env.act_dim(), env.context_dim());
+        let l = a.segment_len.unwrap_or(match a.env {
+            EnvKind::Panda => 5,
+            _ => 8,
+        });
+        let mut rng = StdRng::seed_from_u64(seed);
+        let demos: Vec<Recorded> = (0..a.demos)
+            .map(|i| {
+                rollout(
+                    env.as_mut(),
+                    expert.as_ref(),
+                    seed * 1000 + i as u64,
+                    &demo_noise,
+                    &mut rng,
+                )
+            })
+            .collect::<anyhow::Result<_>>()?;
+        let all: Vec<f32> = demos.iter().flat_map(|d| d.contexts.clone()).collect();
+        let scaler = Standardizer::fit(&all, c_dim)?;
+        let encoder =
+            ContextEncoder::new(c_dim, a.length_scale.unwrap_or((c_dim as f32).sqrt()))?;
+        let requery = if a.drop_requery {
+            RequeryPolicy::Drop
+        } else {
+            RequeryPolicy::Substitute
+        };
+        let mut filter = ConsistencyFilter::new(
+            encoder.clone(),
+            CosineMemory::new(encoder.dim())?,
+            rule,
+            FilterConfig {
+                segment_len: l,
+                requery,
+            },
+        )?;
+        let episode = |id: u64, r: &Recorded, expert: bool| -> anyhow::Result<Episode> {
+            let t = r.raw.len() / a_dim;
+            let mut ctx = Vec::with_capacity(r.contexts.len());
+            scaler.apply_into(&r.contexts, &mut ctx)?;
+            Ok(Episode::new(
+                id,
+                r.states.clone(),
+                s_dim,
+                r.raw.clone(),
+                a_dim,
+                vec![0.0; t],
+                vec![expert; t],
+            )?
+            .with_contexts(ctx, c_dim)?)
+        };
+        for (i, d) in demos.iter().enumerate() {
+            filter.seed_demo(&episode(i as u64, d, true)?)?;
+        }
+        for e in 0..a.episodes {
+            let r = rollout(
+                env.as_mut(),
+                expert.as_ref(),
+                seed * 1000 + 500 + e as u64,
+                &fb,
+                &mut rng,
+            )?;
+            let ep = episode(10_000 + e as u64, &r, true)?;
+            let out = filter.filter_episode(&ep, &mut NoOracle)?;
+            let t = r.raw.len() / a_dim;
+            let mut admitted: Vec<Option<&[f32]>> = vec![None; t];
+            for s in &out.admitted {
+                admitted[s.index] = Some(&s.action);
+            }
+            for (i, adm) in admitted.iter().enumerate() {
+                let row = i * a_dim..(i + 1) * a_dim;
+                tally.push(&r.raw[row.clone()], &r.clean[row], *adm);
+            }
+        }
+        stats.add(&filter.stats());
+    }
+    let m = tally.metrics();
+    let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
+    println!(
+        "env {} demo σ {} fb σ {} p {} | labels {} corrupted {} | precision {} recall {} recall_any {} | raw {} admitted {} ratio {} | clean altered {} admitted share {} | kept {} corrected {} requeried {} discarded {} passed {}",
+        a.env,
+        a.demo_sigma,
+        a.fb_sigma,
+        a.fb_p,
+        m.labels,
+        m.corrupted,
+        f(m.detection_precision),
+        f(m.detection_recall),
+        f(m.detection_recall_any),
+        f(m.online_error_raw),
+        f(m.online_error_admitted),
+        f(m.online_error_admitted.zip(m.online_error_raw).map(|(x, y)| x / y)),
+        f(m.clean_labels_altered),
+        f(m.admitted_share),
+        stats.kept,
+        stats.corrected,
+        stats.requeried,
+        stats.discarded,
+        stats.passed_through
+    );
+    Ok(())
+}
