@@ -115,7 +115,16 @@ fn main() -> anyhow::Result<()> {
     macro_rules! set {
         ($($f:ident),*) => { $(if let Some(v) = a.$f { cfg.$f = v; })* };
     }
-    set!(k_segments, k_steps, radius, min_support, z, tau_floor, chunk_frac, chunk_support);
+    set!(
+        k_segments,
+        k_steps,
+        radius,
+        min_support,
+        z,
+        tau_floor,
+        chunk_frac,
+        chunk_support
+    );
     cfg.tau_a = a.tau_a;
     cfg.ridge = a.ridge;
     let rule = ConsensusRule::new(cfg)?;
@@ -151,8 +160,7 @@ fn main() -> anyhow::Result<()> {
             .collect::<anyhow::Result<_>>()?;
         let all: Vec<f32> = demos.iter().flat_map(|d| d.contexts.clone()).collect();
         let scaler = Standardizer::fit(&all, c_dim)?;
-        let encoder =
-            ContextEncoder::new(c_dim, a.length_scale.unwrap_or((c_dim as f32).sqrt()))?;
+        let encoder = ContextEncoder::new(c_dim, a.length_scale.unwrap_or((c_dim as f32).sqrt()))?;
         let requery = if a.drop_requery {
             RequeryPolicy::Drop
         } else {

@@ -4,8 +4,8 @@
 //! median and the 99th percentile of per-call latency. Run in release mode on an idle machine.
 
 use consistency_core::{
-    AdmissionRule, ConsistencyConfig, ConsistencyRule, CosineMemory, Origin, Segment,
-    SegmentMemory, Source,
+    AdmissionRule, ConsensusConfig, ConsensusRule, ConsistencyConfig, ConsistencyRule,
+    CosineMemory, Origin, Segment, SegmentMemory, Source,
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -14,6 +14,8 @@ use std::time::Instant;
 /// One row of the core benchmark.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct CoreRow {
+    /// The rule timed: `paper` ([`ConsistencyRule`]) or `consensus` ([`ConsensusRule`]).
+    pub rule: &'static str,
     /// Segments in memory.
     pub memory_size: usize,
     /// Embedding dimension.
@@ -44,6 +46,9 @@ fn random_segment(rng: &mut StdRng, len: usize, s: usize, a: usize, episode: u64
         .map(|_| rng.random_range(-1.0f32..1.0))
         .collect();
     let rewards = (0..len).map(|_| rng.random_range(-1.0f32..0.0)).collect();
+    let contexts = (0..len * CONTEXT_DIM)
+        .map(|_| rng.random_range(-1.0f32..1.0))
+        .collect();
     Segment::new(
         states,
         s,
@@ -56,8 +61,12 @@ fn random_segment(rng: &mut StdRng, len: usize, s: usize, a: usize, episode: u64
             source: Source::Bootstrap,
         },
     )
+    .and_then(|seg| seg.with_contexts(contexts, CONTEXT_DIM))
     .expect("generated segments are valid")
 }
+
+/// Context features per step in the benchmark (the Panda context's size).
+const CONTEXT_DIM: usize = 9;
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
@@ -67,10 +76,12 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[i]
 }
 
-/// Decision latency of [`ConsistencyRule`] against a [`CosineMemory`] of each size (segments of 8
-/// steps, 22-D states, 4-D actions: the Panda shape), and insert throughput.
+/// Decision latency of the paper's [`ConsistencyRule`] (k neighbours) and of the [`ConsensusRule`]
+/// (its defaults, with a radius that makes every pool step a supporter: the rule's most expensive
+/// path) against a [`CosineMemory`] of each size (segments of 8 steps, 22-D states, 9-D contexts,
+/// 4-D actions: the Panda shape), and insert throughput.
 pub fn bench_core(sizes: &[usize], dim: usize, k: usize, seed: u64) -> Vec<CoreRow> {
-    let rule = ConsistencyRule::new(ConsistencyConfig {
+    let paper = ConsistencyRule::new(ConsistencyConfig {
         tau_sim: 0.2,
         tau_a: 0.3,
         tau_frac: 0.5,
@@ -79,6 +90,30 @@ pub fn bench_core(sizes: &[usize], dim: usize, k: usize, seed: u64) -> Vec<CoreR
         tau_r: None,
     })
     .expect("valid config");
+    let consensus = ConsensusRule::new(ConsensusConfig {
+        radius: 100.0,
+        ..ConsensusConfig::default()
+    })
+    .expect("valid config");
+    let mut rows = Vec::new();
+    let k_consensus = consensus.config().k_segments;
+    for (name, rule, k) in [
+        ("paper", &paper as &dyn AdmissionRule, k),
+        ("consensus", &consensus, k_consensus),
+    ] {
+        rows.extend(bench_rule(name, rule, sizes, dim, k, seed));
+    }
+    rows
+}
+
+fn bench_rule(
+    name: &'static str,
+    rule: &dyn AdmissionRule,
+    sizes: &[usize],
+    dim: usize,
+    k: usize,
+    seed: u64,
+) -> Vec<CoreRow> {
     let mut rows = Vec::new();
     for &n in sizes {
         let mut rng = StdRng::seed_from_u64(seed ^ n as u64);
@@ -112,6 +147,7 @@ pub fn bench_core(sizes: &[usize], dim: usize, k: usize, seed: u64) -> Vec<CoreR
             .collect();
         lat.sort_by(f64::total_cmp);
         rows.push(CoreRow {
+            rule: name,
             memory_size: n,
             dim,
             k,
@@ -128,12 +164,19 @@ pub fn bench_core(sizes: &[usize], dim: usize, k: usize, seed: u64) -> Vec<CoreR
 /// Formats core benchmark rows as a markdown table.
 pub fn core_table(rows: &[CoreRow]) -> String {
     let mut s = String::from(
-        "| memory size | dim | k | decisions timed | median µs | p99 µs | inserts/s |\n|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| rule | memory size | dim | k | decisions timed | median µs | p99 µs | inserts/s |\n|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.0} |\n",
-            r.memory_size, r.dim, r.k, r.decisions, r.median_us, r.p99_us, r.inserts_per_second
+            "| {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.0} |\n",
+            r.rule,
+            r.memory_size,
+            r.dim,
+            r.k,
+            r.decisions,
+            r.median_us,
+            r.p99_us,
+            r.inserts_per_second
         ));
     }
     s

@@ -9,8 +9,8 @@
 
 pub mod bench;
 pub mod env;
-pub mod labels;
 pub mod experiment;
+pub mod labels;
 pub mod models;
 pub mod noise;
 pub mod protocol;

@@ -12,7 +12,11 @@
 //! - `{"op":"stats"}` answers the memory size and the counts of decisions so far.
 //!
 //! `embedding` may be omitted when a built-in encoder is configured (`--encoder mean-pool`).
-//! `rewards` defaults to zeros. A malformed or invalid line gets `{"error":"..."}` and the stream goes on.
+//! `rewards` defaults to zeros. Every request may carry an `"id"` (any JSON value), echoed in its
+//! response. A line that is not UTF-8, not JSON or not a valid request gets
+//! `{"error":"...","line":N}` (with the `id` when one could be read) and the stream goes on; a
+//! rejected request changes nothing (the memory is created by the first *successful* insert).
+//! `stats` answers the protocol `version` too.
 
 use consistency_core::{
     resolve, AdmissionRule, AdmitAll, ConsistencyConfig, ConsistencyRule, CosineMemory,
@@ -134,8 +138,11 @@ enum Request {
         #[serde(default)]
         admit: bool,
     },
-    Stats,
+    Stats {},
 }
+
+/// The protocol's version, answered by `stats`.
+pub const PROTOCOL_VERSION: u32 = 1;
 
 /// The filter behind the protocol: a memory created lazily at the first request (its dimension is
 /// the first embedding's), a rule and counters.
@@ -186,7 +193,6 @@ impl FilterService {
             start: 0,
             source: Source::Online,
         };
-        self.next_episode += 1;
         Segment::from_rows(states, actions, &rewards, origin).map_err(|e| e.to_string())
     }
 
@@ -205,20 +211,25 @@ impl FilterService {
         }
     }
 
-    fn memory_for(&mut self, dim: usize) -> Result<&mut CosineMemory, String> {
-        if self.memory.is_none() {
-            let m = match self.settings.capacity {
-                Some(c) => CosineMemory::with_capacity(dim, c),
-                None => CosineMemory::new(dim),
-            };
-            self.memory = Some(m.map_err(|e| e.to_string())?);
-        }
-        Ok(self.memory.as_mut().expect("just created"))
+    /// The memory, once the first insert succeeded.
+    pub fn memory(&self) -> Option<&CosineMemory> {
+        self.memory.as_ref()
     }
 
-    fn handle(&mut self, line: &str) -> Result<Value, String> {
+    fn new_memory(&self, dim: usize) -> Result<CosineMemory, String> {
+        match self.settings.capacity {
+            Some(c) => CosineMemory::with_capacity(dim, c),
+            None => CosineMemory::new(dim),
+        }
+        .map_err(|e| e.to_string())
+    }
+
+    fn handle(&mut self, mut value: Value) -> Result<Value, String> {
+        if let Some(obj) = value.as_object_mut() {
+            obj.remove("id");
+        }
         let request: Request =
-            serde_json::from_str(line).map_err(|e| format!("malformed request: {e}"))?;
+            serde_json::from_value(value).map_err(|e| format!("invalid request: {e}"))?;
         match request {
             Request::Insert {
                 states,
@@ -228,9 +239,19 @@ impl FilterService {
             } => {
                 let seg = self.segment(&states, &actions, rewards)?;
                 let z = self.embed(&seg, embedding)?;
-                let memory = self.memory_for(z.len())?;
+                // A rejected first insert must not fix the memory's dimension: build it aside.
+                let mut fresh = None;
+                let memory = match self.memory.as_mut() {
+                    Some(m) => m,
+                    None => fresh.insert(self.new_memory(z.len())?),
+                };
                 let id = memory.insert(seg, &z).map_err(|e| e.to_string())?;
-                Ok(json!({"ok": true, "id": id.0, "memory_size": memory.len()}))
+                let size = memory.len();
+                self.next_episode += 1;
+                if let Some(m) = fresh {
+                    self.memory = Some(m);
+                }
+                Ok(json!({"ok": true, "id": id.0, "memory_size": size}))
             }
             Request::Decide {
                 states,
@@ -241,8 +262,15 @@ impl FilterService {
             } => {
                 let seg = self.segment(&states, &actions, rewards)?;
                 let z = self.embed(&seg, embedding)?;
-                self.memory_for(z.len())?;
-                let memory = self.memory.as_ref().ok_or("memory missing")?;
+                // Deciding against no memory yet uses an empty one aside (it still checks `z`).
+                let empty;
+                let memory = match self.memory.as_ref() {
+                    Some(m) => m,
+                    None => {
+                        empty = self.new_memory(z.len())?;
+                        &empty
+                    }
+                };
                 let decision = self
                     .rule
                     .decide(&seg, &z, memory)
@@ -273,8 +301,17 @@ impl FilterService {
                         } else {
                             self.embed(&s, None).unwrap_or(z)
                         };
-                        let memory = self.memory_for(z.len())?;
-                        Some(memory.insert(s, &z).map_err(|e| e.to_string())?.0)
+                        let mut fresh = None;
+                        let memory = match self.memory.as_mut() {
+                            Some(m) => m,
+                            None => fresh.insert(self.new_memory(z.len())?),
+                        };
+                        let id = memory.insert(s, &z).map_err(|e| e.to_string())?.0;
+                        self.next_episode += 1;
+                        if let Some(m) = fresh {
+                            self.memory = Some(m);
+                        }
+                        Some(id)
                     }
                     _ => None,
                 };
@@ -291,7 +328,9 @@ impl FilterService {
                 obj.insert("stored_as".into(), json!(stored_as));
                 Ok(response)
             }
-            Request::Stats => Ok(json!({
+            Request::Stats {} => Ok(json!({
+                "version": PROTOCOL_VERSION,
+                "crate_version": env!("CARGO_PKG_VERSION"),
                 "memory_size": self.memory.as_ref().map_or(0, |m| m.len()),
                 "decisions": self.counts,
             })),
@@ -299,32 +338,63 @@ impl FilterService {
     }
 
     /// Answers one request line with one response line (without the newline). Never fails: errors
-    /// become `{"error": "..."}`.
+    /// become `{"error": "..."}`; a request's `id` is echoed either way.
     pub fn handle_line(&mut self, line: &str) -> String {
-        match self.handle(line) {
-            Ok(v) => v.to_string(),
-            Err(e) => json!({ "error": e }).to_string(),
+        self.respond(line.as_bytes(), None)
+    }
+
+    /// The response to one raw input line (`number` is added to error responses).
+    fn respond(&mut self, bytes: &[u8], number: Option<u64>) -> String {
+        let parsed = std::str::from_utf8(bytes)
+            .map_err(|e| format!("line is not valid UTF-8: {e}"))
+            .and_then(|text| {
+                serde_json::from_str::<Value>(text).map_err(|e| format!("malformed JSON: {e}"))
+            });
+        let id = parsed.as_ref().ok().and_then(|v| v.get("id")).cloned();
+        let result = parsed.and_then(|v| self.handle(v));
+        let mut response = match result {
+            Ok(v) => v,
+            Err(e) => {
+                let mut err = json!({ "error": e });
+                if let Some(n) = number {
+                    err["line"] = json!(n);
+                }
+                err
+            }
+        };
+        if let (Some(id), Some(obj)) = (id, response.as_object_mut()) {
+            obj.insert("id".into(), id);
         }
+        response.to_string()
     }
 
     /// Serves a whole stream: every non-blank input line gets one output line, flushed at once.
+    /// Input is read as bytes, so a line that is not UTF-8 is answered with an error like any other
+    /// bad line; only the end of the input (or a failing read/write) ends the stream.
     ///
     /// # Errors
     /// [`ServiceError::Io`] when reading or writing fails.
     pub fn serve(
         &mut self,
-        input: impl BufRead,
+        mut input: impl BufRead,
         mut output: impl Write,
     ) -> Result<(), ServiceError> {
-        for line in input.lines() {
-            let line = line?;
-            if line.trim().is_empty() {
+        let mut buf = Vec::new();
+        let mut number = 0u64;
+        loop {
+            buf.clear();
+            if input.read_until(b'\n', &mut buf)? == 0 {
+                return Ok(());
+            }
+            number += 1;
+            let line = buf.strip_suffix(b"\n").unwrap_or(&buf);
+            let line = line.strip_suffix(b"\r").unwrap_or(line);
+            if line.iter().all(u8::is_ascii_whitespace) {
                 continue;
             }
-            writeln!(output, "{}", self.handle_line(&line))?;
+            writeln!(output, "{}", self.respond(line, Some(number)))?;
             output.flush()?;
         }
-        Ok(())
     }
 }
 
