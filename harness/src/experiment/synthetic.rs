@@ -9,9 +9,8 @@
 
 use super::runner::config_hash;
 use crate::env::EnvKind;
-use crate::run::{
-    FilterCounts, IterationRecord, LabelQuality, Method, RunConfig, RunResult, Switches,
-};
+use crate::run::{IterationRecord, LabelQuality, Method, RunConfig, RunResult, Switches};
+use consistency_core::FilterStats;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -79,7 +78,7 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
     };
     let blocks = expert_steps / 10;
     let filter = match config.method {
-        Method::Bc | Method::Thrifty => FilterCounts::default(),
+        Method::Bc | Method::Thrifty => FilterStats::default(),
         _ => {
             let discarded = (blocks as f64 * fb * 0.4) as u64;
             let corrected = if filtered {
@@ -92,14 +91,14 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
             } else {
                 0
             };
-            FilterCounts {
-                kept: blocks.saturating_sub(discarded + corrected + requeried),
-                corrected,
-                requeried,
-                discarded,
-                passed_through: rng.random_range(0..5),
-                steps_changed: corrected * 3,
-            }
+            let mut f = FilterStats::default();
+            f.kept = blocks.saturating_sub(discarded + corrected + requeried);
+            f.corrected = corrected;
+            f.requeried = requeried;
+            f.discarded = discarded;
+            f.passed_through = rng.random_range(0..5);
+            f.steps_changed = corrected * 3;
+            f
         }
     };
     let noisy = (expert_steps as f64 * f64::from(config.feedback_noise.p.min(1.0))) as u64;
@@ -136,7 +135,7 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
             expert_steps: expert_steps / 3,
             robot_steps: robot_steps / 3,
             switches: Switches::default(),
-            filter: FilterCounts::default(),
+            filter: FilterStats::default(),
             eval_success_rate: success_rate * (i as f64 + 1.0) / 3.0,
             eval_mean_return: mean_return,
         })

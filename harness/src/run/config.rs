@@ -47,6 +47,30 @@ impl Method {
     pub fn is_online(self) -> bool {
         !matches!(self, Method::Bc)
     }
+
+    /// The filter between the expert's labels and the human buffer (`None`: every label admitted).
+    pub fn filter(self) -> Option<FilterKind> {
+        match self {
+            Method::Bc | Method::Thrifty => None,
+            Method::SimilarityOnly => Some(FilterKind::Similarity),
+            Method::NoRequery => Some(FilterKind::Consistency { requery: false }),
+            Method::Full => Some(FilterKind::Consistency { requery: true }),
+        }
+    }
+}
+
+/// Which admission rule a filtering method puts in front of the human buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum FilterKind {
+    /// `SimilarityGate(τ_sim)`.
+    Similarity,
+    /// `ConsistencyRule`; with `requery`, requeried segments follow the config's requery mode,
+    /// otherwise they are dropped.
+    Consistency {
+        /// Whether a Requery decision is resolved (true) or dropped (false).
+        requery: bool,
+    },
 }
 
 impl fmt::Display for Method {
@@ -114,6 +138,16 @@ pub enum RequeryMode {
     Proposal,
     /// Ask the (noisy) expert again; those steps count as expert steps.
     Expert,
+}
+
+impl RequeryMode {
+    /// The core's requery policy for this mode.
+    pub fn policy(self) -> consistency_core::RequeryPolicy {
+        match self {
+            RequeryMode::Proposal => consistency_core::RequeryPolicy::Substitute,
+            RequeryMode::Expert => consistency_core::RequeryPolicy::AskExpert,
+        }
+    }
 }
 
 /// The complete, resolved configuration of one run. Serialised in full into the result.
@@ -185,5 +219,41 @@ impl RunConfig {
     /// The default settings of this config's environment and profile.
     pub fn settings(&self) -> Settings {
         Settings::defaults(self.env, self.profile)
+    }
+
+    /// Checks the config and resolves its settings (the defaults of its environment and profile).
+    pub fn resolve(&self) -> Result<ResolvedRun, RunError> {
+        self.resolve_with(&super::Overrides::default())
+    }
+
+    /// As [`RunConfig::resolve`], with some settings overridden.
+    pub fn resolve_with(&self, overrides: &super::Overrides) -> Result<ResolvedRun, RunError> {
+        self.validate()?;
+        let settings = self.settings().with_overrides(overrides);
+        settings.validate()?;
+        Ok(ResolvedRun {
+            config: self.clone(),
+            settings,
+        })
+    }
+}
+
+/// A checked run: its config and resolved settings. The only way into the
+/// [`Trainer`](super::Trainer).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResolvedRun {
+    config: RunConfig,
+    settings: Settings,
+}
+
+impl ResolvedRun {
+    /// The run's config.
+    pub fn config(&self) -> &RunConfig {
+        &self.config
+    }
+
+    /// The run's resolved settings.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
     }
 }

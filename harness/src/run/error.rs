@@ -28,6 +28,12 @@ pub enum RunError {
     /// The consistency filter failed.
     #[error("consistency filter: {0}")]
     Filter(#[from] consistency_core::Error),
+    /// A round-level call on an offline method (BC has no online rounds).
+    #[error("method {0} has no online rounds")]
+    Offline(super::Method),
+    /// `end_round` without an episode collected since the last round ended.
+    #[error("no round in progress: collect an episode first")]
+    NoRound,
     /// The environment produced an observation of the wrong size.
     #[error("environment returned an observation of {got} values, expected {expected}")]
     Observation {

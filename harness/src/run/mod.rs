@@ -1,28 +1,47 @@
-//! One experiment run: configuration, the learning loop and its JSON result.
+//! One experiment run: configuration, the interactive loop and its JSON result.
 //!
-//! [`execute_with`] runs the loop of docs/method.md on a given environment and expert:
-//! bootstrap BC (iteration 0), then ThriftyDAgger iterations whose expert labels reach the human
-//! buffer directly (`thrifty`) or through the [`consistency_core::ConsistencyFilter`]
-//! (`similarity-only`, `no-requery`, `full`). Same config → same [`RunResult`] apart from
-//! `wall_seconds`.
+//! Two layers, as imitation's `DAggerTrainer` under `SimpleDAggerTrainer`:
+//!
+//! - [`Trainer`] is the round-level API: [`Trainer::bootstrap`] (iteration 0), then per round
+//!   [`Trainer::collect_episode`] (ThriftyDAgger switching), [`Trainer::admit_episode`] (the filter
+//!   hook in front of the human buffer) and [`Trainer::end_round`] (retrain, evaluate). Any
+//!   [`Env`] and [`Expert`] can be driven this way.
+//! - [`execute`] / [`execute_with`] run a whole config: bootstrap, every planned round, result.
+//!
+//! Methods: `bc` stops after iteration 0; `thrifty` admits every expert label; `similarity-only`,
+//! `no-requery` and `full` send each takeover through the [`consistency_core::ConsistencyFilter`]
+//! (docs/method.md). Same config → same [`RunResult`] apart from `wall_seconds`.
+//!
+//! Layout: `config` (what is run) and `settings` (budgets, thresholds), `seeds` (random
+//! streams), `rollout` (recorded episodes), `switching` (thresholds, the switching episode),
+//! `buffers` (human buffer, critic data), `filter_hook` (which labels are admitted), `training`,
+//! `evaluation`, `trainer` (the round-level API) and `result`.
 
+mod buffers;
 mod config;
 mod error;
-mod learner;
+mod evaluation;
+mod filter_hook;
 mod progress;
 mod result;
+mod rollout;
+mod seeds;
 mod settings;
-mod thrifty;
+mod switching;
+mod trainer;
+mod training;
 
-pub use config::{Method, Profile, RequeryMode, RunConfig, UnknownMethod};
+pub use config::{FilterKind, Method, Profile, RequeryMode, ResolvedRun, RunConfig, UnknownMethod};
 pub use error::RunError;
-pub use learner::{derive_seed, execute_with};
+pub use progress::{ProgressEvent, Stage};
+pub use result::{Diagnostics, IterationRecord, LabelQuality, RunResult, Switches};
+pub use rollout::Rollout;
+pub use seeds::derive_seed;
+pub use settings::{Overrides, Settings};
+pub use switching::{quantile, Thresholds};
+pub use trainer::{EpisodeLabels, Trainer};
 
 use crate::env::{Env, Expert};
-pub use progress::{ProgressEvent, Stage};
-pub use result::{Diagnostics, FilterCounts, IterationRecord, LabelQuality, RunResult, Switches};
-pub use settings::{Overrides, Settings};
-pub use thrifty::{quantile, Thresholds};
 
 /// Runs `config` with the default settings of its environment and profile, on the environment and
 /// expert built from `config.env`. `progress` receives a report at every stage.
@@ -40,10 +59,24 @@ pub fn execute_with_overrides(
     overrides: &Overrides,
     progress: &dyn Fn(ProgressEvent),
 ) -> Result<RunResult, RunError> {
-    config.validate()?;
-    let settings = config.settings().with_overrides(overrides);
+    let run = config.resolve_with(overrides)?;
     let (mut env, expert) = environment(config.env)?;
-    execute_with(config, &settings, env.as_mut(), expert.as_ref(), progress)
+    execute_with(run, env.as_mut(), expert.as_ref(), progress)
+}
+
+/// Runs a resolved run on the given environment and expert (the same pair every time for a
+/// reproducible result): iteration 0, then every planned round.
+pub fn execute_with(
+    run: ResolvedRun,
+    env: &mut dyn Env,
+    expert: &dyn Expert,
+    progress: &dyn Fn(ProgressEvent),
+) -> Result<RunResult, RunError> {
+    let mut trainer = Trainer::bootstrap(run, env, expert, progress)?;
+    while trainer.rounds_left() > 0 {
+        trainer.round()?;
+    }
+    Ok(trainer.finish())
 }
 
 /// An environment with its scripted expert.

@@ -1,6 +1,7 @@
 use super::settings::Settings;
-use super::thrifty::Thresholds;
+use super::switching::Thresholds;
 use super::RunConfig;
+use consistency_core::FilterStats;
 use serde::{Deserialize, Serialize};
 
 /// Switches between robot and expert control, summed over the run.
@@ -14,21 +15,56 @@ pub struct Switches {
     pub back: u64,
 }
 
-/// The consistency filter's counts, summed over the run (all zero for BC and ThriftyDAgger).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub struct FilterCounts {
-    /// Blocks kept unchanged.
-    pub kept: u64,
-    /// Blocks with a few steps corrected.
-    pub corrected: u64,
-    /// Blocks requeried (proposal substituted, expert asked again, or dropped).
-    pub requeried: u64,
-    /// Blocks discarded.
-    pub discarded: u64,
-    /// Expert blocks shorter than the segment length, admitted unfiltered.
-    pub passed_through: u64,
-    /// Steps whose action the filter changed.
-    pub steps_changed: u64,
+impl Switches {
+    /// Adds `other` into `self`.
+    pub fn add(&mut self, other: &Switches) {
+        self.novelty += other.novelty;
+        self.risk += other.risk;
+        self.back += other.back;
+    }
+}
+
+/// The JSON form of the filter's counts ([`FilterStats`]) in a result: the six published fields
+/// `kept, corrected, requeried, discarded, passed_through, steps_changed`. The core's
+/// `requery_dropped` and `requery_expert_steps` are not written (the latter is in `expert_steps`)
+/// and read back as 0.
+mod filter_counts {
+    use consistency_core::FilterStats;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    #[derive(Serialize, Deserialize)]
+    struct Counts {
+        kept: u64,
+        corrected: u64,
+        requeried: u64,
+        discarded: u64,
+        passed_through: u64,
+        steps_changed: u64,
+    }
+
+    pub(super) fn serialize<S: Serializer>(s: &FilterStats, ser: S) -> Result<S::Ok, S::Error> {
+        Counts {
+            kept: s.kept,
+            corrected: s.corrected,
+            requeried: s.requeried,
+            discarded: s.discarded,
+            passed_through: s.passed_through,
+            steps_changed: s.steps_changed,
+        }
+        .serialize(ser)
+    }
+
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(de: D) -> Result<FilterStats, D::Error> {
+        let c = Counts::deserialize(de)?;
+        let mut s = FilterStats::default();
+        s.kept = c.kept;
+        s.corrected = c.corrected;
+        s.requeried = c.requeried;
+        s.discarded = c.discarded;
+        s.passed_through = c.passed_through;
+        s.steps_changed = c.steps_changed;
+        Ok(s)
+    }
 }
 
 /// Quality of the labels admitted to the human buffer, measured against the clean expert action.
@@ -85,8 +121,9 @@ pub struct IterationRecord {
     pub robot_steps: u64,
     /// Switches in this iteration.
     pub switches: Switches,
-    /// Filter counts in this iteration.
-    pub filter: FilterCounts,
+    /// Filter counts in this iteration (all zero for BC and ThriftyDAgger).
+    #[serde(with = "filter_counts")]
+    pub filter: FilterStats,
     /// Robot-only evaluation success rate after this iteration's training.
     pub eval_success_rate: f64,
     /// Robot-only evaluation mean return after this iteration's training.
@@ -108,8 +145,9 @@ pub struct RunResult {
     pub robot_steps: u64,
     /// Switches, summed.
     pub switches: Switches,
-    /// Filter counts, summed.
-    pub filter: FilterCounts,
+    /// Filter counts, summed (all zero for BC and ThriftyDAgger).
+    #[serde(with = "filter_counts")]
+    pub filter: FilterStats,
     /// Label quality of the final human buffer.
     pub labels: LabelQuality,
     /// Per-iteration records.

@@ -1,0 +1,259 @@
+//! Recorded episodes and the environment driver that records them: expert demonstrations and
+//! robot-only rollouts (the ThriftyDAgger episode with switching is in [`super::switching`]).
+
+use super::RunError;
+use crate::env::{Env, Expert, Step};
+use crate::models::EnsemblePolicy;
+use crate::noise::NoiseSpec;
+use consistency_core::Episode;
+use rand::rngs::StdRng;
+
+/// One recorded episode: observations, executed actions (the label on expert steps), the clean
+/// expert action beside every label, who was in control, rewards and the outcome.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct Rollout {
+    /// Full observations o_0..o_T (T + 1 rows).
+    pub(crate) full_obs: Vec<Vec<f32>>,
+    /// Policy observations, flat (T + 1) × S.
+    pub(crate) pobs: Vec<f32>,
+    /// Executed actions, flat T × A (the label for expert steps).
+    pub(crate) actions: Vec<f32>,
+    /// Clean expert actions, flat T × A (zeros on robot steps).
+    pub(crate) clean: Vec<f32>,
+    /// Whether the label at t was corrupted by noise.
+    pub(crate) corrupted: Vec<bool>,
+    /// Expert in control at t.
+    pub(crate) expert: Vec<bool>,
+    /// Rewards, T.
+    pub(crate) rewards: Vec<f32>,
+    /// Return.
+    pub(crate) ret: f64,
+    /// Episode-level success.
+    pub(crate) success: bool,
+    /// Ended by termination (not truncation).
+    pub(crate) terminated: bool,
+}
+
+impl Rollout {
+    /// Steps T of the episode.
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    /// Whether the episode has no steps.
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+
+    /// Whether the expert was in control at each step (length T).
+    pub fn expert_flags(&self) -> &[bool] {
+        &self.expert
+    }
+
+    /// Whether the label at each step was corrupted by noise (length T; false on robot steps).
+    pub fn corrupted_flags(&self) -> &[bool] {
+        &self.corrupted
+    }
+
+    /// Executed actions, flat T × A (the noisy label on expert steps).
+    pub fn actions(&self) -> &[f32] {
+        &self.actions
+    }
+
+    /// Clean expert actions, flat T × A (zeros on robot steps).
+    pub fn clean_actions(&self) -> &[f32] {
+        &self.clean
+    }
+
+    /// Policy observations, flat (T + 1) × S.
+    pub fn policy_obs(&self) -> &[f32] {
+        &self.pobs
+    }
+
+    /// Undiscounted return.
+    pub fn episode_return(&self) -> f64 {
+        self.ret
+    }
+
+    /// Whether the episode counts as a success.
+    pub fn success(&self) -> bool {
+        self.success
+    }
+
+    /// Whether it ended by termination (not truncation).
+    pub fn terminated(&self) -> bool {
+        self.terminated
+    }
+
+    pub(crate) fn start(&mut self, obs: Vec<f32>, s_dim: usize) -> Result<(), RunError> {
+        if obs.len() < s_dim {
+            return Err(RunError::Observation {
+                expected: s_dim,
+                got: obs.len(),
+            });
+        }
+        self.pobs.extend_from_slice(&obs[..s_dim]);
+        self.full_obs.push(obs);
+        Ok(())
+    }
+
+    pub(crate) fn push(
+        &mut self,
+        action: &[f32],
+        clean: &[f32],
+        corrupted: bool,
+        expert: bool,
+        step: &Step,
+        s_dim: usize,
+    ) -> Result<(), RunError> {
+        self.actions.extend_from_slice(action);
+        self.clean.extend_from_slice(clean);
+        self.corrupted.push(corrupted);
+        self.expert.push(expert);
+        self.rewards.push(step.reward);
+        self.ret += step.reward as f64;
+        self.start(step.obs.clone(), s_dim)
+    }
+
+    /// Steps `start..start + len` as an all-expert episode (one filter candidate).
+    pub(crate) fn chunk(
+        &self,
+        id: u64,
+        start: usize,
+        len: usize,
+        s_dim: usize,
+        a_dim: usize,
+    ) -> Result<Episode, RunError> {
+        Ok(Episode::demonstration(
+            id,
+            self.pobs[start * s_dim..(start + len) * s_dim].to_vec(),
+            s_dim,
+            self.actions[start * a_dim..(start + len) * a_dim].to_vec(),
+            a_dim,
+            self.rewards[start..start + len].to_vec(),
+        )?)
+    }
+
+    /// The whole episode as a core [`Episode`] (policy observations, executed actions, expert flags).
+    pub(crate) fn episode(&self, id: u64, s_dim: usize, a_dim: usize) -> Result<Episode, RunError> {
+        let t = self.len();
+        Ok(Episode::new(
+            id,
+            self.pobs[..t * s_dim].to_vec(),
+            s_dim,
+            self.actions.clone(),
+            a_dim,
+            self.rewards.clone(),
+            self.expert.clone(),
+        )?)
+    }
+}
+
+/// An environment with its expert, their dimensions and action bounds: records episodes.
+pub(crate) struct EnvDriver<'a> {
+    pub(crate) env: &'a mut dyn Env,
+    pub(crate) expert: &'a dyn Expert,
+    pub(crate) s_dim: usize,
+    pub(crate) a_dim: usize,
+    pub(crate) low: Vec<f32>,
+    pub(crate) high: Vec<f32>,
+    pub(crate) max_steps: usize,
+}
+
+impl<'a> EnvDriver<'a> {
+    pub(crate) fn new(env: &'a mut dyn Env, expert: &'a dyn Expert) -> Self {
+        let (low, high) = env.action_bounds();
+        EnvDriver {
+            s_dim: env.policy_obs_dim(),
+            a_dim: env.act_dim(),
+            max_steps: env.max_episode_steps().max(1),
+            low,
+            high,
+            env,
+            expert,
+        }
+    }
+
+    pub(crate) fn reset(&mut self, seed: u64) -> Result<Rollout, RunError> {
+        let mut r = Rollout::default();
+        let obs = self.env.reset(seed);
+        r.start(obs, self.s_dim)?;
+        Ok(r)
+    }
+
+    /// The (noisy) expert label at `obs`: the clean action corrupted by `noise` (`which` names the
+    /// noise in errors). Returns (clean, label, corrupted).
+    pub(crate) fn label(
+        &self,
+        obs: &[f32],
+        noise: &NoiseSpec,
+        which: &'static str,
+        rng: &mut StdRng,
+    ) -> Result<(Vec<f32>, Vec<f32>, bool), RunError> {
+        let clean = self.expert.act(obs);
+        let label = noise
+            .corrupt(&clean, &self.low, &self.high, rng)
+            .map_err(|source| RunError::Noise { which, source })?;
+        Ok((clean, label.action, label.corrupted))
+    }
+
+    /// One expert-controlled step: the (noisy) label at `obs`, executed, and recorded in `r` with the
+    /// clean action beside it. Returns the executed label and the step.
+    pub(crate) fn expert_step(
+        &mut self,
+        r: &mut Rollout,
+        obs: &[f32],
+        noise: &NoiseSpec,
+        which: &'static str,
+        rng: &mut StdRng,
+    ) -> Result<(Vec<f32>, Step), RunError> {
+        let (clean, label, corrupted) = self.label(obs, noise, which, rng)?;
+        let step = self.env.step(&label)?;
+        r.push(&label, &clean, corrupted, true, &step, self.s_dim)?;
+        Ok((label, step))
+    }
+
+    pub(crate) fn finish(&self, r: &mut Rollout, last: &Step) {
+        r.terminated = last.terminated;
+        r.success = self.env.episode_success(r.ret, last);
+    }
+
+    /// An expert demonstration; the executed action is the (noisy) label.
+    pub(crate) fn demo(
+        &mut self,
+        seed: u64,
+        noise: &NoiseSpec,
+        rng: &mut StdRng,
+    ) -> Result<Rollout, RunError> {
+        let mut r = self.reset(seed)?;
+        for _ in 0..self.max_steps {
+            let obs = r.full_obs.last().cloned().unwrap_or_default();
+            let (_, step) = self.expert_step(&mut r, &obs, noise, "demo", rng)?;
+            if step.terminated || step.truncated {
+                self.finish(&mut r, &step);
+                break;
+            }
+        }
+        Ok(r)
+    }
+
+    /// A robot-only episode with the ensemble mean.
+    pub(crate) fn robot_episode(
+        &mut self,
+        seed: u64,
+        policy: &EnsemblePolicy,
+    ) -> Result<Rollout, RunError> {
+        let mut r = self.reset(seed)?;
+        let zeros = vec![0.0; self.a_dim];
+        for t in 0..self.max_steps {
+            let (action, _) = policy.act(&r.pobs[t * self.s_dim..(t + 1) * self.s_dim])?;
+            let step = self.env.step(&action)?;
+            r.push(&action, &zeros, false, false, &step, self.s_dim)?;
+            if step.terminated || step.truncated {
+                self.finish(&mut r, &step);
+                break;
+            }
+        }
+        Ok(r)
+    }
+}

@@ -1,0 +1,527 @@
+//! The round-level API of the interactive loop.
+//!
+//! [`Trainer::bootstrap`] does iteration 0 (bootstrap demos, encoder and filter memory for the
+//! consistency methods, BC, the first thresholds, evaluation, the critic's first training). Each
+//! round then collects episodes with ThriftyDAgger switching ([`Trainer::collect_episode`]), sends
+//! each episode's expert labels through the filter hook into the human buffer
+//! ([`Trainer::admit_episode`]) and, once the round's step budget is spent, retrains and evaluates
+//! ([`Trainer::end_round`]). [`Trainer::round`] does one whole round and [`super::execute_with`] the
+//! whole run; another driver can interleave its own logic between the calls.
+//!
+//! ```no_run
+//! use harness::env::{make_env, make_expert, EnvKind};
+//! use harness::run::{Method, RunConfig, Trainer};
+//!
+//! let config = RunConfig::new(EnvKind::Lander, Method::Full);
+//! let (mut env, expert) = (make_env(EnvKind::Lander)?, make_expert(EnvKind::Lander)?);
+//! let mut trainer = Trainer::bootstrap(config.resolve()?, env.as_mut(), expert.as_ref(), &|_| {})?;
+//! while trainer.rounds_left() > 0 {
+//!     // One round by hand: collect and admit until the budget is spent, then retrain.
+//!     while !trainer.round_budget_spent() {
+//!         let episode = trainer.collect_episode()?;
+//!         let labels = trainer.admit_episode(&episode)?;
+//!         println!("{} of {} steps admitted", labels.admitted, episode.len());
+//!     }
+//!     let record = trainer.end_round()?;
+//!     println!("round {}: success {}", record.iteration, record.eval_success_rate);
+//! }
+//! let result = trainer.finish();
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use super::buffers::{l2, push_transitions, HumanBuffer};
+use super::evaluation::Evaluation;
+use super::filter_hook::{EncoderLoss, LabelGate};
+use super::progress::{ProgressEvent, Stage};
+use super::rollout::{EnvDriver, Rollout};
+use super::seeds::{derive_seed, rng, stream};
+use super::switching::{SwitchLog, Switching, Thresholds};
+use super::training::{bootstrap_policy, retrain_policy, Critic};
+use super::{
+    Diagnostics, IterationRecord, LabelQuality, ResolvedRun, RunError, RunResult, Switches,
+};
+use crate::env::{Env, Expert};
+use crate::models::{EnsemblePolicy, QData};
+use consistency_core::FilterStats;
+use rand::rngs::StdRng;
+use std::time::Instant;
+
+/// The interactive learner of one run, driven round by round. See the [module docs](self).
+pub struct Trainer<'a> {
+    run: ResolvedRun,
+    driver: EnvDriver<'a>,
+    progress: &'a dyn Fn(ProgressEvent),
+    started: Instant,
+    human: HumanBuffer,
+    critic_data: QData,
+    gate: LabelGate,
+    policy: EnsemblePolicy,
+    /// The critic and the feedback-noise generator (online methods only).
+    online: Option<Online>,
+    thresholds: Thresholds,
+    evaluation: Evaluation,
+    /// The round in progress, if any.
+    round: Option<RoundLog>,
+    rounds_done: usize,
+    online_episodes: u64,
+    iterations: Vec<IterationRecord>,
+    totals: Totals,
+    bc_losses: (f32, f32),
+    encoder_loss: EncoderLoss,
+    success_rate: f64,
+    mean_return: f64,
+}
+
+struct Online {
+    critic: Critic,
+    feedback_rng: StdRng,
+}
+
+/// Counts of the round in progress.
+#[derive(Debug, Default)]
+struct RoundLog {
+    log: SwitchLog,
+    filter: FilterStats,
+    episodes: u64,
+    successes: u64,
+    steps: usize,
+}
+
+/// Run totals.
+#[derive(Debug, Default)]
+struct Totals {
+    expert_steps: u64,
+    robot_steps: u64,
+    switches: Switches,
+    filter: FilterStats,
+    labels: LabelQuality,
+    raw_error_sum: f64,
+    raw_labels: u64,
+}
+
+/// What [`Trainer::admit_episode`] did with one episode's expert labels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub struct EpisodeLabels {
+    /// Expert-controlled steps of the episode.
+    pub expert_steps: u64,
+    /// Labels that reached the human buffer (changed or not).
+    pub admitted: u64,
+    /// Of those, labels the filter changed.
+    pub changed: u64,
+    /// The filter's counts for this episode (zero without a filter).
+    pub filter: FilterStats,
+}
+
+impl<'a> Trainer<'a> {
+    /// Iteration 0 of `run` on `env` and `expert`: records the bootstrap demos, builds the filter
+    /// hook (encoder pre-training and memory for the consistency methods), trains the first policy,
+    /// sets the first thresholds, evaluates, and trains the critic (online methods). `progress`
+    /// receives a report at every stage of this and later calls.
+    pub fn bootstrap(
+        run: ResolvedRun,
+        env: &'a mut dyn Env,
+        expert: &'a dyn Expert,
+        progress: &'a dyn Fn(ProgressEvent),
+    ) -> Result<Self, RunError> {
+        let started = Instant::now();
+        let mut driver = EnvDriver::new(env, expert);
+        let dims = (driver.s_dim, driver.a_dim);
+        let (config, settings) = (run.config(), run.settings());
+        let (seed, online) = (config.seed, config.method.is_online());
+        let iterations = if online { settings.iterations } else { 0 };
+        let report = |stage, success_rate| {
+            progress(ProgressEvent {
+                stage,
+                iteration: 0,
+                iterations,
+                success_rate,
+            })
+        };
+
+        report(Stage::Demos, None);
+        let mut demo_noise_rng = rng(seed, stream::DEMO_NOISE, 0);
+        let mut demos = Vec::with_capacity(config.demos);
+        let mut human = HumanBuffer::default();
+        let mut critic_data = QData::default();
+        for i in 0..config.demos {
+            let d = driver.demo(
+                derive_seed(seed, stream::DEMO_ENV, i as u64),
+                &config.demo_noise,
+                &mut demo_noise_rng,
+            )?;
+            human.push_demo(&d, dims.0, dims.1);
+            push_transitions(&mut critic_data, &d, dims.0, dims.1);
+            demos.push(d);
+        }
+        if human.len() == 0 {
+            return Err(RunError::Config(
+                "the bootstrap demonstrations contain no steps".into(),
+            ));
+        }
+
+        if config.method.filter().is_some() {
+            report(Stage::Encoder, None);
+        }
+        let (gate, encoder_loss) = LabelGate::build(config, settings, &demos, expert, dims)?;
+
+        report(Stage::Train, None);
+        let boot = bootstrap_policy(
+            seed,
+            online,
+            settings,
+            &human,
+            (&driver.low, &driver.high),
+            dims,
+        )?;
+
+        let evaluation = Evaluation::new(seed, settings.eval_episodes);
+        report(Stage::Evaluate, None);
+        let (sr0, ret0) = evaluation.run(
+            &mut driver,
+            &boot.policy,
+            online.then_some(&mut critic_data),
+        )?;
+        let record = IterationRecord {
+            iteration: 0,
+            episodes: config.demos as u64,
+            successes: demos.iter().filter(|d| d.success).count() as u64,
+            expert_steps: 0,
+            robot_steps: 0,
+            switches: Switches::default(),
+            filter: FilterStats::default(),
+            eval_success_rate: sr0,
+            eval_mean_return: ret0,
+        };
+
+        let online = if online {
+            let mut critic = Critic::new(seed, settings, dims)?;
+            report(Stage::Train, Some(sr0));
+            critic.train(&critic_data, &boot.policy, settings.critic_initial_steps)?;
+            Some(Online {
+                critic,
+                feedback_rng: rng(seed, stream::FEEDBACK_NOISE, 0),
+            })
+        } else {
+            None
+        };
+
+        Ok(Trainer {
+            driver,
+            progress,
+            started,
+            human,
+            critic_data,
+            gate,
+            policy: boot.policy,
+            online,
+            thresholds: boot.thresholds,
+            evaluation,
+            round: None,
+            rounds_done: 0,
+            online_episodes: 0,
+            iterations: vec![record],
+            totals: Totals::default(),
+            bc_losses: (
+                boot.losses.first().copied().unwrap_or(0.0),
+                boot.losses.last().copied().unwrap_or(0.0),
+            ),
+            encoder_loss,
+            success_rate: sr0,
+            mean_return: ret0,
+            run,
+        })
+    }
+
+    /// The run being trained.
+    pub fn run(&self) -> &ResolvedRun {
+        &self.run
+    }
+
+    /// Planned online rounds not done yet (0 for BC).
+    pub fn rounds_left(&self) -> usize {
+        if self.online.is_none() {
+            return 0;
+        }
+        self.run
+            .settings()
+            .iterations
+            .saturating_sub(self.rounds_done)
+    }
+
+    /// The current switching thresholds.
+    pub fn thresholds(&self) -> Thresholds {
+        self.thresholds
+    }
+
+    /// Labels in the human buffer.
+    pub fn human_buffer_len(&self) -> usize {
+        self.human.len()
+    }
+
+    /// The current policy.
+    pub fn policy(&self) -> &EnsemblePolicy {
+        &self.policy
+    }
+
+    /// Whether the round in progress has collected its `steps_per_iteration` environment steps (an
+    /// episode in progress is always finished; true before a round has started is false).
+    pub fn round_budget_spent(&self) -> bool {
+        self.round
+            .as_ref()
+            .is_some_and(|r| r.steps >= self.run.settings().steps_per_iteration.max(1))
+    }
+
+    fn report(&self, stage: Stage, iteration: usize) {
+        (self.progress)(ProgressEvent {
+            stage,
+            iteration,
+            iterations: if self.online.is_some() {
+                self.run.settings().iterations
+            } else {
+                0
+            },
+            success_rate: Some(self.success_rate),
+        })
+    }
+
+    /// One online episode with ThriftyDAgger switching (starting a round if none is in progress).
+    /// Its transitions join the critic's data and the thresholds are refitted from the round's
+    /// robot-mode statistics; its expert labels wait for [`Trainer::admit_episode`].
+    ///
+    /// # Errors
+    /// [`RunError::Offline`] for BC, environment and model errors.
+    pub fn collect_episode(&mut self) -> Result<Rollout, RunError> {
+        if self.online.is_none() {
+            return Err(RunError::Offline(self.run.config().method));
+        }
+        if self.round.is_none() {
+            self.report(Stage::Collect, self.rounds_done + 1);
+        }
+        let settings = self.run.settings();
+        let round = self.round.get_or_insert_with(RoundLog::default);
+        let Some(online) = self.online.as_mut() else {
+            return Err(RunError::Offline(self.run.config().method));
+        };
+        let sw = Switching {
+            policy: &self.policy,
+            critic: &online.critic.net,
+            thresholds: &self.thresholds,
+            min_takeover: settings.segment_len,
+            noise: &self.run.config().feedback_noise,
+        };
+        let seed = derive_seed(
+            self.run.config().seed,
+            stream::ONLINE_ENV,
+            self.online_episodes,
+        );
+        let r =
+            self.driver
+                .switching_episode(seed, &sw, &mut online.feedback_rng, &mut round.log)?;
+        self.online_episodes += 1;
+        round.episodes += 1;
+        round.successes += r.success as u64;
+        round.steps += r.len();
+        push_transitions(
+            &mut self.critic_data,
+            &r,
+            self.driver.s_dim,
+            self.driver.a_dim,
+        );
+        if round.log.robot_novelty.len() > settings.refit_min_samples {
+            self.thresholds.refit(
+                &round.log.robot_novelty,
+                &round.log.robot_q,
+                settings.target_rate,
+            );
+        }
+        Ok(r)
+    }
+
+    /// Sends the expert labels of `episode` (from [`Trainer::collect_episode`]) through the filter
+    /// hook and appends the admitted ones to the human buffer. A requery with `requery = expert`
+    /// asks the noisy expert again; those steps count as expert steps of the round.
+    ///
+    /// # Errors
+    /// [`RunError::Offline`] for BC, filter and noise errors.
+    pub fn admit_episode(&mut self, r: &Rollout) -> Result<EpisodeLabels, RunError> {
+        let Some(online) = self.online.as_mut() else {
+            return Err(RunError::Offline(self.run.config().method));
+        };
+        let (s_dim, a_dim) = (self.driver.s_dim, self.driver.a_dim);
+        let labels = &mut self.totals.labels;
+        let noisy = r
+            .corrupted
+            .iter()
+            .zip(&r.expert)
+            .filter(|(c, e)| **c && **e)
+            .count() as u64;
+        labels.noisy_labels += noisy;
+        let expert_steps: Vec<usize> = (0..r.len()).filter(|&t| r.expert[t]).collect();
+        for &t in &expert_steps {
+            self.totals.raw_error_sum += l2(
+                &r.actions[t * a_dim..(t + 1) * a_dim],
+                &r.clean[t * a_dim..(t + 1) * a_dim],
+            );
+            self.totals.raw_labels += 1;
+        }
+        let episode_id = self.run.config().demos as u64 + self.online_episodes.saturating_sub(1);
+        let (driver, feedback) = (&self.driver, &self.run.config().feedback_noise);
+        let rng = &mut online.feedback_rng;
+        let mut relabel = |t: usize| -> Result<Vec<f32>, RunError> {
+            let obs = r.full_obs.get(t).ok_or_else(|| {
+                RunError::Config(format!("requery of step {t} outside the episode"))
+            })?;
+            Ok(driver.label(obs, feedback, "feedback", rng)?.1)
+        };
+        let admitted = self.gate.admit(
+            r,
+            episode_id,
+            self.run.settings().segment_len,
+            (s_dim, a_dim),
+            &mut relabel,
+        )?;
+        let mut out = EpisodeLabels {
+            expert_steps: expert_steps.len() as u64,
+            filter: admitted.stats,
+            ..Default::default()
+        };
+        let mut kept = vec![false; r.len()];
+        for step in &admitted.steps {
+            let t = step.index;
+            kept[t] = true;
+            self.human.push(
+                &r.pobs[t * s_dim..(t + 1) * s_dim],
+                &step.action,
+                &r.clean[t * a_dim..(t + 1) * a_dim],
+                true,
+            );
+            out.admitted += 1;
+            out.changed += step.changed as u64;
+            if r.corrupted[t] {
+                if step.changed {
+                    labels.noisy_corrected += 1;
+                } else {
+                    labels.noisy_admitted += 1;
+                }
+            }
+        }
+        labels.noisy_discarded += expert_steps
+            .iter()
+            .filter(|&&t| r.corrupted[t] && !kept[t])
+            .count() as u64;
+        if let Some(round) = self.round.as_mut() {
+            round.filter.add(&admitted.stats);
+        }
+        Ok(out)
+    }
+
+    /// Ends the round in progress: trains the policy `bc_steps_per_iteration` more steps on the whole
+    /// human buffer, evaluates it robot-only (the rollouts join the critic's data) and, unless this
+    /// was the last planned round, trains the critic `critic_steps_per_iteration` steps.
+    ///
+    /// # Errors
+    /// [`RunError::Offline`] for BC, [`RunError::NoRound`] when no episode was collected since the
+    /// last round ended, model and environment errors.
+    pub fn end_round(&mut self) -> Result<IterationRecord, RunError> {
+        if self.online.is_none() {
+            return Err(RunError::Offline(self.run.config().method));
+        }
+        let Some(round) = self.round.take() else {
+            return Err(RunError::NoRound);
+        };
+        let it = self.rounds_done + 1;
+        let seed = self.run.config().seed;
+        let settings = self.run.settings().clone();
+        self.report(Stage::Train, it);
+        retrain_policy(
+            &mut self.policy,
+            &self.human,
+            settings.bc_steps_per_iteration,
+            seed,
+            it,
+        )?;
+        self.report(Stage::Evaluate, it);
+        let (sr, ret) =
+            self.evaluation
+                .run(&mut self.driver, &self.policy, Some(&mut self.critic_data))?;
+        if it < settings.iterations {
+            if let Some(online) = self.online.as_mut() {
+                online.critic.train(
+                    &self.critic_data,
+                    &self.policy,
+                    settings.critic_steps_per_iteration,
+                )?;
+            }
+        }
+        let requery_steps = round.filter.requery_expert_steps;
+        let expert_steps = round.log.expert_steps + requery_steps;
+        let t = &mut self.totals;
+        t.expert_steps += expert_steps;
+        t.robot_steps += round.log.robot_steps;
+        t.switches.add(&round.log.switches);
+        t.filter.add(&round.filter);
+        let record = IterationRecord {
+            iteration: it,
+            episodes: round.episodes,
+            successes: round.successes,
+            expert_steps,
+            robot_steps: round.log.robot_steps,
+            switches: round.log.switches,
+            filter: round.filter,
+            eval_success_rate: sr,
+            eval_mean_return: ret,
+        };
+        self.iterations.push(record.clone());
+        self.rounds_done = it;
+        self.success_rate = sr;
+        self.mean_return = ret;
+        Ok(record)
+    }
+
+    /// One whole round: episodes until the round's step budget is spent, each collected and
+    /// admitted, then [`Trainer::end_round`].
+    pub fn round(&mut self) -> Result<IterationRecord, RunError> {
+        loop {
+            let episode = self.collect_episode()?;
+            self.admit_episode(&episode)?;
+            if self.round_budget_spent() {
+                break;
+            }
+        }
+        self.end_round()
+    }
+
+    /// The run's result (label quality of the final human buffer, totals, per-iteration records).
+    pub fn finish(self) -> RunResult {
+        let (err_all, err_online, n_online) = self.human.errors(self.driver.a_dim);
+        let mut labels = self.totals.labels;
+        labels.label_error_mean = err_all;
+        labels.buffer_size = self.human.len() as u64;
+        self.report(Stage::Done, self.rounds_done);
+        let totals = self.totals;
+        RunResult {
+            config: self.run.config().clone(),
+            success_rate: self.success_rate,
+            mean_return: self.mean_return,
+            expert_steps: totals.expert_steps,
+            robot_steps: totals.robot_steps,
+            switches: totals.switches,
+            filter: totals.filter,
+            labels,
+            iterations: self.iterations,
+            diagnostics: Some(Diagnostics {
+                bc_loss_first: self.bc_losses.0,
+                bc_loss_last: self.bc_losses.1,
+                encoder_loss_first: self.encoder_loss.map(|l| l.0),
+                encoder_loss_last: self.encoder_loss.map(|l| l.1),
+                online_label_error_mean: err_online,
+                online_labels: n_online,
+                raw_online_label_error_mean: totals.raw_error_sum / totals.raw_labels.max(1) as f64,
+                final_thresholds: self.online.is_some().then_some(self.thresholds),
+            }),
+            settings: Some(self.run.settings().clone()),
+            wall_seconds: self.started.elapsed().as_secs_f64(),
+        }
+    }
+}
