@@ -50,7 +50,7 @@ pub struct ConsensusConfig {
 
 impl Default for ConsensusConfig {
     /// k_segments 32, τ_sim −1 (every retrieved segment), k_steps 16, radius 1.5, min_support 5,
-    /// z 2.0, τ_floor 0.05, no fixed τ_a, chunk_frac 0.5, chunk_support 8.
+    /// z 3.0, τ_floor 0.05, no fixed τ_a, chunk_frac 0.5, chunk_support 8.
     fn default() -> Self {
         ConsensusConfig {
             k_segments: 32,
@@ -58,7 +58,7 @@ impl Default for ConsensusConfig {
             k_steps: 16,
             radius: 1.5,
             min_support: 5,
-            z: 2.0,
+            z: 3.0,
             tau_floor: 0.05,
             tau_a: None,
             chunk_frac: 0.5,

@@ -65,6 +65,9 @@ struct Args {
     /// Local-linear consensus with this slope penalty (per supporting step).
     #[arg(long)]
     ridge: Option<f32>,
+    /// Print how smooth the clean expert actions are in time (and exit).
+    #[arg(long)]
+    smoothness: bool,
     /// Length scale of the context encoder's lift (default √C).
     #[arg(long)]
     length_scale: Option<f32>,
@@ -158,6 +161,36 @@ fn main() -> anyhow::Result<()> {
                 )
             })
             .collect::<anyhow::Result<_>>()?;
+        if a.smoothness {
+            let (mut n, mut jump, mut far) = (0usize, 0usize, 0usize);
+            let delta = 0.1 * (a_dim as f32).sqrt();
+            for d in &demos {
+                let t = d.clean.len() / a_dim;
+                for i in 2..t.saturating_sub(2) {
+                    let row = |k: usize| &d.clean[k * a_dim..(k + 1) * a_dim];
+                    let dist = |x: &[f32], y: &[f32]| {
+                        x.iter().zip(y).map(|(p, q)| (p - q).powi(2)).sum::<f32>().sqrt()
+                    };
+                    n += 1;
+                    jump += usize::from(dist(row(i), row(i - 1)) > delta);
+                    // Per-dimension median of the 4 temporal neighbours.
+                    let med: Vec<f32> = (0..a_dim)
+                        .map(|k| {
+                            let mut v = [row(i - 2)[k], row(i - 1)[k], row(i + 1)[k], row(i + 2)[k]];
+                            v.sort_by(f32::total_cmp);
+                            (v[1] + v[2]) / 2.0
+                        })
+                        .collect();
+                    far += usize::from(dist(row(i), &med) > delta);
+                }
+            }
+            println!(
+                "seed {seed}: steps {n}, clean action moves > δ from the previous step: {:.3}, from the temporal median of t±1,2: {:.3}",
+                jump as f64 / n as f64,
+                far as f64 / n as f64
+            );
+            continue;
+        }
         let all: Vec<f32> = demos.iter().flat_map(|d| d.contexts.clone()).collect();
         let scaler = Standardizer::fit(&all, c_dim)?;
         let encoder = ContextEncoder::new(c_dim, a.length_scale.unwrap_or((c_dim as f32).sqrt()))?;
@@ -223,7 +256,7 @@ fn main() -> anyhow::Result<()> {
         a.demo_sigma,
         a.fb_sigma,
         a.fb_p,
-        m.labels,
+        m.online_labels_seen,
         m.corrupted,
         f(m.detection_precision),
         f(m.detection_recall),

@@ -34,9 +34,10 @@ pub struct LabelTally {
 
 /// Rates derived from a [`LabelTally`] (`None` where the denominator is 0).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct LabelMetrics {
     /// Online expert labels seen.
-    pub labels: u64,
+    pub online_labels_seen: u64,
     /// Labels moved by more than δ by the noise.
     pub corrupted: u64,
     /// Share of flagged labels that were corrupted.
@@ -109,7 +110,7 @@ impl LabelTally {
     /// The rates.
     pub fn metrics(&self) -> LabelMetrics {
         LabelMetrics {
-            labels: self.labels,
+            online_labels_seen: self.labels,
             corrupted: self.corrupted,
             detection_precision: ratio(self.flagged_corrupted, self.flagged),
             detection_recall: ratio(self.flagged_corrupted, self.corrupted),
@@ -139,7 +140,7 @@ mod tests {
         // Moved by 0.05 < δ: not corrupted, but changed by the noise; left alone.
         t.push(&[0.25], &[0.2], Some(&[0.25]));
         let m = t.metrics();
-        assert_eq!((m.labels, m.corrupted), (4, 1));
+        assert_eq!((m.online_labels_seen, m.corrupted), (4, 1));
         assert_eq!(m.detection_precision, Some(0.5));
         assert_eq!(m.detection_recall, Some(1.0));
         assert_eq!(m.detection_recall_any, Some(0.5));

@@ -5,7 +5,8 @@ use clap::Args;
 use harness::env::EnvKind;
 use harness::noise::NoiseSpec;
 use harness::run::{
-    execute_with_overrides, Method, Overrides, Profile, ProgressEvent, RequeryMode, RunConfig,
+    execute_with_overrides, Method, NoiseSemantics, Overrides, Profile, ProgressEvent, RequeryMode,
+    RuleFamily, RunConfig,
     Stage,
 };
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -17,7 +18,7 @@ pub struct RunArgs {
     /// Environment: lander or panda.
     #[arg(long)]
     env: EnvKind,
-    /// Method: bc, thrifty, similarity-only, no-requery or full.
+    /// Method: bc, thrifty, similarity-only, no-requery, full or oracle (clean labels: the ceiling).
     #[arg(long)]
     method: Method,
     /// Bootstrap demonstrations.
@@ -38,6 +39,13 @@ pub struct RunArgs {
     /// Requery resolution of the full method: proposal (substitute memory chunk) or expert.
     #[arg(long, default_value = "proposal", value_parser = parse_requery)]
     requery: RequeryMode,
+    /// Rule family of the consistency methods: consensus (the project's) or paper (literal).
+    #[arg(long, default_value = "consensus", value_parser = str::parse::<RuleFamily>)]
+    rule: RuleFamily,
+    /// Feedback noise semantics: executed (the noisy label is what the robot does) or recorded
+    /// (the clean action is executed, only the label is noisy).
+    #[arg(long, default_value = "executed", value_parser = str::parse::<NoiseSemantics>)]
+    noise_semantics: NoiseSemantics,
     /// Budget profile: paper (default budget) or quick (smoke runs).
     #[arg(long, default_value = "paper", value_parser = str::parse::<Profile>)]
     profile: Profile,
@@ -123,6 +131,8 @@ pub fn run(args: RunArgs) -> Result<()> {
         config.feedback_noise.p = p;
     }
     config.requery = args.requery;
+    config.rule = args.rule;
+    config.noise_semantics = args.noise_semantics;
     config.profile = args.profile;
     config.seed = args.seed;
     let overrides = parse_overrides(&args.set)?;

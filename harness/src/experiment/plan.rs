@@ -18,7 +18,7 @@
 
 use crate::env::EnvKind;
 use crate::noise::{NoiseLevel, NoiseSpec};
-use crate::run::{Method, Profile, RequeryMode, RunConfig};
+use crate::run::{Method, NoiseSemantics, Profile, RequeryMode, RuleFamily, RunConfig};
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 use std::fmt;
@@ -169,6 +169,21 @@ pub struct GridBlock {
     /// Requery resolution for `full` (default `proposal`).
     #[serde(default)]
     pub requery: RequeryMode,
+    /// Rule families of the consistency methods (default `["consensus"]`); methods without a
+    /// filter run once whatever this lists.
+    #[serde(default = "default_rules")]
+    pub rules: Vec<RuleFamily>,
+    /// Feedback-noise semantics (default `["executed"]`).
+    #[serde(default = "default_semantics")]
+    pub noise_semantics: Vec<NoiseSemantics>,
+}
+
+fn default_rules() -> Vec<RuleFamily> {
+    vec![RuleFamily::Consensus]
+}
+
+fn default_semantics() -> Vec<NoiseSemantics> {
+    vec![NoiseSemantics::Executed]
 }
 
 /// An experiment config file, as written in TOML.
@@ -298,7 +313,11 @@ impl ExperimentPlan {
                     for &demos in &g.demos {
                         for dn in &g.demo_noise {
                             for fb in &g.feedback_noise {
-                                for s in 0..seeds {
+                                for (&rule, &sem, s) in g.rules.iter().flat_map(|r| {
+                                    g.noise_semantics
+                                        .iter()
+                                        .flat_map(move |m| (0..seeds).map(move |s| (r, m, s)))
+                                }) {
                                     let cfg = RunConfig {
                                         env,
                                         method,
@@ -306,6 +325,13 @@ impl ExperimentPlan {
                                         demo_noise: dn.resolve(),
                                         feedback_noise: fb.resolve(),
                                         requery: g.requery,
+                                        // Only the filtering methods have a rule.
+                                        rule: if method.filter().is_some() {
+                                            rule
+                                        } else {
+                                            RuleFamily::default()
+                                        },
+                                        noise_semantics: sem,
                                         profile,
                                         seed: self.config.seed_base.wrapping_add(s),
                                     };

@@ -42,6 +42,7 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
         Method::SimilarityOnly => 0.02,
         Method::NoRequery => 0.08,
         Method::Full => 0.1,
+        Method::Oracle => 0.15,
     };
     let fb_cost = if config.method.is_online() {
         if filtered {
@@ -126,6 +127,7 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
         noisy_corrected,
         noisy_discarded,
         buffer_size: buffer,
+        online: Default::default(),
     };
     let iterations: Vec<IterationRecord> = (0..3)
         .map(|i| IterationRecord {

@@ -92,7 +92,7 @@ pub(crate) fn push_transitions(q: &mut QData, r: &Rollout, s_dim: usize, a_dim: 
         let done = last && (r.success || r.terminated);
         q.push(
             &r.pobs[t * s_dim..(t + 1) * s_dim],
-            &r.actions[t * a_dim..(t + 1) * a_dim],
+            &r.executed[t * a_dim..(t + 1) * a_dim],
             reward,
             &r.pobs[(t + 1) * s_dim..(t + 2) * s_dim],
             done,

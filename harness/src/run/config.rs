@@ -20,16 +20,20 @@ pub enum Method {
     NoRequery,
     /// Consistency-IL with `ConsistencyRule`, requery substitutes the memory proposal.
     Full,
+    /// The ceiling: ThriftyDAgger whose human buffer receives the clean expert action for every
+    /// expert step (ground truth no filter sees), the upper bound of any label filter.
+    Oracle,
 }
 
 impl Method {
     /// Every method, in the paper's table order.
-    pub const ALL: [Method; 5] = [
+    pub const ALL: [Method; 6] = [
         Method::Bc,
         Method::Thrifty,
         Method::SimilarityOnly,
         Method::NoRequery,
         Method::Full,
+        Method::Oracle,
     ];
 
     /// The command-line / config name.
@@ -40,6 +44,7 @@ impl Method {
             Method::SimilarityOnly => "similarity-only",
             Method::NoRequery => "no-requery",
             Method::Full => "full",
+            Method::Oracle => "oracle",
         }
     }
 
@@ -51,7 +56,7 @@ impl Method {
     /// The filter between the expert's labels and the human buffer (`None`: every label admitted).
     pub fn filter(self) -> Option<FilterKind> {
         match self {
-            Method::Bc | Method::Thrifty => None,
+            Method::Bc | Method::Thrifty | Method::Oracle => None,
             Method::SimilarityOnly => Some(FilterKind::Similarity),
             Method::NoRequery => Some(FilterKind::Consistency { requery: false }),
             Method::Full => Some(FilterKind::Consistency { requery: true }),
@@ -81,7 +86,7 @@ impl fmt::Display for Method {
 
 /// An unknown method name.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown method {0:?} (expected bc, thrifty, similarity-only, no-requery or full)")]
+#[error("unknown method {0:?} (expected bc, thrifty, similarity-only, no-requery, full or oracle)")]
 pub struct UnknownMethod(pub String);
 
 impl FromStr for Method {
@@ -150,6 +155,76 @@ impl RequeryMode {
     }
 }
 
+/// Which rule family the consistency methods (`similarity-only`, `no-requery`, `full`) use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RuleFamily {
+    /// The paper's rule, literally: LSTM + SupCon encoder, `SimilarityGate` / `ConsistencyRule`.
+    Paper,
+    /// The project's rule: context features, `ContextEncoder`, `SimilarityGate` on it /
+    /// `ConsensusRule`.
+    #[default]
+    Consensus,
+}
+
+impl RuleFamily {
+    /// The command-line / config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            RuleFamily::Paper => "paper",
+            RuleFamily::Consensus => "consensus",
+        }
+    }
+}
+
+impl FromStr for RuleFamily {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "paper" => Ok(RuleFamily::Paper),
+            "consensus" => Ok(RuleFamily::Consensus),
+            other => Err(format!(
+                "unknown rule family {other:?} (expected paper or consensus)"
+            )),
+        }
+    }
+}
+
+/// Whether online feedback noise changes what the robot does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NoiseSemantics {
+    /// The noisy label is what the robot executes (a noisy person drives).
+    #[default]
+    Executed,
+    /// The clean expert action is executed; only the recorded label (what reaches the buffers and
+    /// the filter) is noisy.
+    Recorded,
+}
+
+impl NoiseSemantics {
+    /// The command-line / config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            NoiseSemantics::Executed => "executed",
+            NoiseSemantics::Recorded => "recorded",
+        }
+    }
+}
+
+impl FromStr for NoiseSemantics {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "executed" => Ok(NoiseSemantics::Executed),
+            "recorded" => Ok(NoiseSemantics::Recorded),
+            other => Err(format!(
+                "unknown noise semantics {other:?} (expected executed or recorded)"
+            )),
+        }
+    }
+}
+
 /// The complete, resolved configuration of one run. Serialised in full into the result.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -166,6 +241,12 @@ pub struct RunConfig {
     pub feedback_noise: NoiseSpec,
     /// Requery resolution (used by `full`).
     pub requery: RequeryMode,
+    /// Rule family of the consistency methods.
+    #[serde(default)]
+    pub rule: RuleFamily,
+    /// Whether feedback noise is executed or only recorded.
+    #[serde(default)]
+    pub noise_semantics: NoiseSemantics,
     /// Budget profile.
     pub profile: Profile,
     /// Seed fixing every random choice of the run.
@@ -183,6 +264,8 @@ impl RunConfig {
             demo_noise: NoiseSpec::level(NoiseLevel::Medium),
             feedback_noise: NoiseSpec::level(NoiseLevel::Medium),
             requery: RequeryMode::Proposal,
+            rule: RuleFamily::Consensus,
+            noise_semantics: NoiseSemantics::Executed,
             profile: Profile::Paper,
             seed: 0,
         }

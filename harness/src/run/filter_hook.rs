@@ -1,30 +1,72 @@
 //! The filter hook: which expert labels of a finished episode reach the human buffer.
 //!
-//! [`LabelGate::AdmitAll`] admits every expert step as labelled (BC's demos, ThriftyDAgger). The
-//! consistency methods cut every takeover into segments of L steps (the last one takes the remainder,
-//! so L ≤ length < 2L; shorter takeovers stay whole and pass through) and send each segment through
-//! [`consistency_core::ConsistencyFilter::filter_episode`] as one candidate (paper §3). A requery
-//! asks the caller's `relabel` function for fresh (noisy) labels.
+//! [`LabelGate::AdmitAll`] admits every expert step as labelled (BC's demos, ThriftyDAgger);
+//! [`LabelGate::Oracle`] admits the clean expert action instead (the ceiling). The consistency
+//! methods send the episode through [`consistency_core::ConsistencyFilter::filter_episode`], which
+//! cuts every takeover into candidates of L ≤ length < 2L steps (shorter takeovers pass through;
+//! paper §3). Rule family `paper`: the LSTM + SupCon encoder over states and actions with
+//! `SimilarityGate` / `ConsistencyRule`. Rule family `consensus`: per-step context features from
+//! [`Env::context`], standardised on the bootstrap demos, the [`ContextEncoder`] (which never reads
+//! the labels) and `SimilarityGate` / [`ConsensusRule`]. A requery asks the caller's `relabel`
+//! function for fresh (noisy) labels.
 
 use super::rollout::Rollout;
 use super::seeds::{rng, stream};
 use super::settings::Settings;
-use super::{FilterKind, RunConfig, RunError};
-use crate::env::Expert;
+use super::{FilterKind, Method, RuleFamily, RunConfig, RunError};
+use crate::env::{Env, Expert};
 use crate::models::LstmEncoder;
 use consistency_core::{
-    AdmissionRule, AdmittedStep, ConsistencyFilter, ConsistencyRule, CosineMemory, FilterConfig,
-    FilterStats, RequeryOracle, RequeryPolicy, Segment, SegmentEncoder, SimilarityGate, Source,
+    AdmissionRule, AdmittedStep, ConsensusRule, ConsistencyFilter, ConsistencyRule, ContextEncoder,
+    CosineMemory, Episode, FilterConfig, FilterStats, RequeryOracle, RequeryPolicy, Segment,
+    SegmentEncoder, SimilarityGate, Source, Standardizer,
 };
 
-type Filter = ConsistencyFilter<LstmEncoder, CosineMemory, Box<dyn AdmissionRule>>;
+type Filter = ConsistencyFilter<Box<dyn SegmentEncoder>, CosineMemory, Box<dyn AdmissionRule>>;
 
 /// The gate in front of the human buffer.
 pub(crate) enum LabelGate {
     /// Every expert label is admitted unchanged.
     AdmitAll,
-    /// Every takeover segment goes through the consistency filter.
-    Filter(Box<Filter>),
+    /// Every expert step is admitted with its clean expert action (the ceiling of any filter).
+    Oracle,
+    /// Every takeover segment goes through the consistency filter; with `contexts`, segments carry
+    /// standardised context features.
+    Filter {
+        /// The filter.
+        filter: Box<Filter>,
+        /// The demos' context standardisation (rule family `consensus`).
+        contexts: Option<Standardizer>,
+    },
+}
+
+/// Standardised context rows (T × C) of the first `t` observations of `r`.
+fn contexts_of(
+    r: &Rollout,
+    t: usize,
+    env: &dyn Env,
+    scaler: &Standardizer,
+) -> Result<Vec<f32>, RunError> {
+    let mut out = Vec::with_capacity(t * scaler.dim());
+    for obs in &r.full_obs[..t] {
+        scaler.apply_into(&env.context(obs), &mut out)?;
+    }
+    Ok(out)
+}
+
+/// Episode `id` of `r` as the filter sees it (with contexts when `scaler` is given).
+fn filter_episode_of(
+    r: &Rollout,
+    id: u64,
+    (s_dim, a_dim): (usize, usize),
+    env: &dyn Env,
+    scaler: Option<&Standardizer>,
+) -> Result<Episode, RunError> {
+    let ep = r.episode(id, s_dim, a_dim)?;
+    Ok(match scaler {
+        Some(sc) => ep.with_contexts(contexts_of(r, r.len(), env, sc)?, sc.dim())?,
+        None => ep,
+    })
 }
 
 /// The expert labels of one episode that reach the human buffer, with the filter's counts.
@@ -46,138 +88,152 @@ impl LabelGate {
         config: &RunConfig,
         settings: &Settings,
         demos: &[Rollout],
+        env: &dyn Env,
         expert: &dyn Expert,
         (s_dim, a_dim): (usize, usize),
     ) -> Result<(LabelGate, EncoderLoss), RunError> {
         let Some(kind) = config.method.filter() else {
-            return Ok((LabelGate::AdmitAll, None));
+            let gate = match config.method {
+                Method::Oracle => LabelGate::Oracle,
+                _ => LabelGate::AdmitAll,
+            };
+            return Ok((gate, None));
         };
-        let mut enc_rng = rng(config.seed, stream::ENCODER, 0);
-        let mut encoder = LstmEncoder::new(s_dim, a_dim, settings.encoder, &mut enc_rng)?;
-        let (segs, labels) = phase_segments(demos, expert, settings.segment_len, s_dim, a_dim)?;
-        let mut encoder_loss = None;
-        if segs.len() >= 2 {
-            let losses = encoder.pretrain(&segs, &labels, settings.encoder_steps, &mut enc_rng)?;
-            encoder_loss = Some((
-                losses.first().copied().unwrap_or(0.0),
-                losses.last().copied().unwrap_or(0.0),
-            ));
-        }
-        let (rule, requery): (Box<dyn AdmissionRule>, RequeryPolicy) = match kind {
-            FilterKind::Similarity => (
-                Box::new(SimilarityGate::new(settings.rule.tau_sim)?),
-                RequeryPolicy::Drop,
-            ),
-            FilterKind::Consistency { requery } => (
-                Box::new(ConsistencyRule::new(settings.rule)?),
-                if requery {
-                    config.requery.policy()
-                } else {
-                    RequeryPolicy::Drop
-                },
-            ),
+        let requery = match kind {
+            FilterKind::Consistency { requery: true } => config.requery.policy(),
+            _ => RequeryPolicy::Drop,
         };
-        let dim = encoder.dim();
-        let mut f = ConsistencyFilter::new(
-            encoder,
-            CosineMemory::new(dim)?,
-            rule,
-            FilterConfig {
-                segment_len: settings.segment_len,
-                requery,
-            },
-        )?;
+        let config_of = FilterConfig {
+            segment_len: settings.segment_len,
+            requery,
+        };
+        let (mut f, scaler, encoder_loss) = match config.rule {
+            RuleFamily::Paper => {
+                let mut enc_rng = rng(config.seed, stream::ENCODER, 0);
+                let mut encoder = LstmEncoder::new(s_dim, a_dim, settings.encoder, &mut enc_rng)?;
+                let (segs, labels) =
+                    phase_segments(demos, expert, settings.segment_len, s_dim, a_dim)?;
+                let mut encoder_loss = None;
+                if segs.len() >= 2 {
+                    let losses =
+                        encoder.pretrain(&segs, &labels, settings.encoder_steps, &mut enc_rng)?;
+                    encoder_loss = Some((
+                        losses.first().copied().unwrap_or(0.0),
+                        losses.last().copied().unwrap_or(0.0),
+                    ));
+                }
+                let rule: Box<dyn AdmissionRule> = match kind {
+                    FilterKind::Similarity => Box::new(SimilarityGate::new(settings.rule.tau_sim)?),
+                    FilterKind::Consistency { .. } => Box::new(ConsistencyRule::new(settings.rule)?),
+                };
+                let dim = encoder.dim();
+                let encoder: Box<dyn SegmentEncoder> = Box::new(encoder);
+                let f = ConsistencyFilter::new(encoder, CosineMemory::new(dim)?, rule, config_of)?;
+                (f, None, encoder_loss)
+            }
+            RuleFamily::Consensus => {
+                let c_dim = env.context_dim();
+                let mut rows = Vec::new();
+                for d in demos {
+                    for obs in &d.full_obs[..d.len()] {
+                        rows.extend(env.context(obs));
+                    }
+                }
+                let scaler = Standardizer::fit(&rows, c_dim)?;
+                let length_scale = (c_dim as f32).sqrt();
+                let encoder = ContextEncoder::new(c_dim, length_scale)?;
+                let c = settings.consensus;
+                let rule: Box<dyn AdmissionRule> = match kind {
+                    // The gate at the similarity of two contexts `radius` apart near the mean:
+                    // cos = 1 − 2 (radius / length_scale)² (the lift's formula, |x| ≈ 0).
+                    FilterKind::Similarity => Box::new(SimilarityGate::new(
+                        (1.0 - 2.0 * (c.radius / length_scale).powi(2)).max(-1.0),
+                    )?),
+                    FilterKind::Consistency { .. } => Box::new(ConsensusRule::new(c)?),
+                };
+                let dim = encoder.dim();
+                let encoder: Box<dyn SegmentEncoder> = Box::new(encoder);
+                let f = ConsistencyFilter::new(encoder, CosineMemory::new(dim)?, rule, config_of)?;
+                (f, Some(scaler), None)
+            }
+        };
         for (i, d) in demos.iter().enumerate() {
-            f.seed_demo(&d.episode(i as u64, s_dim, a_dim)?)?;
+            f.seed_demo(&filter_episode_of(
+                d,
+                i as u64,
+                (s_dim, a_dim),
+                env,
+                scaler.as_ref(),
+            )?)?;
         }
-        Ok((LabelGate::Filter(Box::new(f)), encoder_loss))
+        Ok((
+            LabelGate::Filter {
+                filter: Box::new(f),
+                contexts: scaler,
+            },
+            encoder_loss,
+        ))
     }
 
     /// The admitted labels of episode `r` (core id `episode_id`). `relabel(t)` gives a fresh label
     /// for step `t` when a segment is requeried with [`RequeryPolicy::AskExpert`]; its first error
     /// ends the call.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn admit(
         &mut self,
         r: &Rollout,
         episode_id: u64,
-        segment_len: usize,
         (s_dim, a_dim): (usize, usize),
+        env: &dyn Env,
         relabel: &mut dyn FnMut(usize) -> Result<Vec<f32>, RunError>,
     ) -> Result<Admitted, RunError> {
         let mut out = Admitted::default();
-        let f = match self {
-            LabelGate::AdmitAll => {
-                out.steps = (0..r.len())
-                    .filter(|&t| r.expert[t])
-                    .map(|t| AdmittedStep {
-                        index: t,
-                        action: r.actions[t * a_dim..(t + 1) * a_dim].to_vec(),
-                        changed: false,
+        let expert_steps = (0..r.len()).filter(|&t| r.expert[t]);
+        let (f, scaler) = match self {
+            LabelGate::AdmitAll | LabelGate::Oracle => {
+                let labels = if matches!(self, LabelGate::Oracle) {
+                    &r.clean
+                } else {
+                    &r.actions
+                };
+                out.steps = expert_steps
+                    .map(|t| {
+                        let action = labels[t * a_dim..(t + 1) * a_dim].to_vec();
+                        AdmittedStep {
+                            changed: action[..] != r.actions[t * a_dim..(t + 1) * a_dim],
+                            index: t,
+                            action,
+                        }
                     })
                     .collect();
                 return Ok(out);
             }
-            LabelGate::Filter(f) => f,
+            LabelGate::Filter { filter, contexts } => (filter, contexts.as_ref()),
         };
-        for (offset, len) in segments_of(&r.expert, segment_len) {
-            let chunk = r.chunk(episode_id, offset, len, s_dim, a_dim)?;
-            let mut failure: Option<RunError> = None;
-            let mut oracle = |seg: &Segment, _proposal: &[f32]| -> Option<Vec<f32>> {
-                let start = offset + seg.origin().start;
-                let mut labels = Vec::with_capacity(seg.len() * a_dim);
-                for t in start..start + seg.len() {
-                    match relabel(t) {
-                        Ok(a) => labels.extend(a),
-                        Err(e) => {
-                            failure = Some(e);
-                            return None;
-                        }
+        let episode = filter_episode_of(r, episode_id, (s_dim, a_dim), env, scaler)?;
+        let mut failure: Option<RunError> = None;
+        let mut oracle = |seg: &Segment, _proposal: &[f32]| -> Option<Vec<f32>> {
+            let start = seg.origin().start;
+            let mut labels = Vec::with_capacity(seg.len() * a_dim);
+            for t in start..start + seg.len() {
+                match relabel(t) {
+                    Ok(a) => labels.extend(a),
+                    Err(e) => {
+                        failure = Some(e);
+                        return None;
                     }
                 }
-                Some(labels)
-            };
-            let filtered = f.filter_episode(&chunk, &mut oracle as &mut dyn RequeryOracle)?;
-            if let Some(e) = failure {
-                return Err(e);
             }
-            out.stats.add(&filtered.stats);
-            out.steps.extend(filtered.admitted.into_iter().map(|mut a| {
-                a.index += offset;
-                a
-            }));
+            Some(labels)
+        };
+        let filtered = f.filter_episode(&episode, &mut oracle as &mut dyn RequeryOracle)?;
+        if let Some(e) = failure {
+            return Err(e);
         }
+        out.stats = filtered.stats;
+        out.steps = filtered.admitted;
         Ok(out)
     }
-}
-
-/// Candidate segments of an episode: every maximal run of expert steps, cut into pieces of `len`
-/// steps with the remainder joined to the last piece (runs shorter than `len` stay whole and pass
-/// through the filter). Returns `(start, length)` pairs in episode order.
-pub(crate) fn segments_of(expert: &[bool], len: usize) -> Vec<(usize, usize)> {
-    let len = len.max(1);
-    let mut out = Vec::new();
-    let mut t = 0;
-    while t < expert.len() {
-        if !expert[t] {
-            t += 1;
-            continue;
-        }
-        let start = t;
-        while t < expert.len() && expert[t] {
-            t += 1;
-        }
-        let run = t - start;
-        if run < len {
-            out.push((start, run));
-            continue;
-        }
-        let pieces = run / len;
-        for p in 0..pieces {
-            let piece_len = if p + 1 == pieces { run - p * len } else { len };
-            out.push((start + p * len, piece_len));
-        }
-    }
-    out
 }
 
 /// Windows of `len` steps (stride ⌈len/2⌉) of the bootstrap demos, labelled with the majority expert
@@ -215,24 +271,4 @@ fn phase_segments(
         }
     }
     Ok((segs, labels))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::segments_of;
-
-    #[test]
-    fn takeovers_are_cut_into_segments_of_l_to_2l_steps() {
-        let flags: Vec<bool> = "..EEE.EEEEEEEEEEEEE..EEEEEEEE"
-            .chars()
-            .map(|c| c == 'E')
-            .collect();
-        // Runs: 2..5 (3 steps, short), 6..19 (13 steps → 5 + 8), 21..29 (8 steps → 8).
-        assert_eq!(
-            segments_of(&flags, 5),
-            vec![(2, 3), (6, 5), (11, 8), (21, 8)]
-        );
-        assert_eq!(segments_of(&flags, 100), vec![(2, 3), (6, 13), (21, 8)]);
-        assert!(segments_of(&[false; 4], 3).is_empty());
-    }
 }

@@ -31,7 +31,10 @@ mod switching;
 mod trainer;
 mod training;
 
-pub use config::{FilterKind, Method, Profile, RequeryMode, ResolvedRun, RunConfig, UnknownMethod};
+pub use config::{
+    FilterKind, Method, NoiseSemantics, Profile, RequeryMode, ResolvedRun, RuleFamily, RunConfig,
+    UnknownMethod,
+};
 pub use error::RunError;
 pub use progress::{ProgressEvent, Stage};
 pub use result::{Diagnostics, IterationRecord, LabelQuality, RunResult, Switches};

@@ -82,6 +82,10 @@ pub struct LabelQuality {
     pub noisy_discarded: u64,
     /// Labels in the human buffer at the end of the run.
     pub buffer_size: u64,
+    /// Detection precision/recall and raw vs admitted error of the online labels
+    /// ([`crate::labels`]).
+    #[serde(flatten)]
+    pub online: crate::labels::LabelMetrics,
 }
 
 /// Training diagnostics of a run.

@@ -16,8 +16,11 @@ pub struct Rollout {
     pub(crate) full_obs: Vec<Vec<f32>>,
     /// Policy observations, flat (T + 1) × S.
     pub(crate) pobs: Vec<f32>,
-    /// Executed actions, flat T × A (the label for expert steps).
+    /// Recorded actions, flat T × A: the label on expert steps (what reaches the buffers).
     pub(crate) actions: Vec<f32>,
+    /// Executed actions, flat T × A: equal to `actions` except on expert steps under
+    /// [`NoiseSemantics::Recorded`](super::NoiseSemantics::Recorded), where the clean action ran.
+    pub(crate) executed: Vec<f32>,
     /// Clean expert actions, flat T × A (zeros on robot steps).
     pub(crate) clean: Vec<f32>,
     /// Whether the label at t was corrupted by noise.
@@ -97,9 +100,11 @@ impl Rollout {
         Ok(())
     }
 
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn push(
         &mut self,
         action: &[f32],
+        executed: &[f32],
         clean: &[f32],
         corrupted: bool,
         expert: bool,
@@ -107,31 +112,13 @@ impl Rollout {
         s_dim: usize,
     ) -> Result<(), RunError> {
         self.actions.extend_from_slice(action);
+        self.executed.extend_from_slice(executed);
         self.clean.extend_from_slice(clean);
         self.corrupted.push(corrupted);
         self.expert.push(expert);
         self.rewards.push(step.reward);
         self.ret += step.reward as f64;
         self.start(step.obs.clone(), s_dim)
-    }
-
-    /// Steps `start..start + len` as an all-expert episode (one filter candidate).
-    pub(crate) fn chunk(
-        &self,
-        id: u64,
-        start: usize,
-        len: usize,
-        s_dim: usize,
-        a_dim: usize,
-    ) -> Result<Episode, RunError> {
-        Ok(Episode::demonstration(
-            id,
-            self.pobs[start * s_dim..(start + len) * s_dim].to_vec(),
-            s_dim,
-            self.actions[start * a_dim..(start + len) * a_dim].to_vec(),
-            a_dim,
-            self.rewards[start..start + len].to_vec(),
-        )?)
     }
 
     /// The whole episode as a core [`Episode`] (policy observations, executed actions, expert flags).
@@ -199,6 +186,7 @@ impl<'a> EnvDriver<'a> {
 
     /// One expert-controlled step: the (noisy) label at `obs`, executed, and recorded in `r` with the
     /// clean action beside it. Returns the executed label and the step.
+    /// With `recorded`, the clean action is executed and only the recorded label is noisy.
     pub(crate) fn expert_step(
         &mut self,
         r: &mut Rollout,
@@ -206,10 +194,12 @@ impl<'a> EnvDriver<'a> {
         noise: &NoiseSpec,
         which: &'static str,
         rng: &mut StdRng,
+        recorded: bool,
     ) -> Result<(Vec<f32>, Step), RunError> {
         let (clean, label, corrupted) = self.label(obs, noise, which, rng)?;
-        let step = self.env.step(&label)?;
-        r.push(&label, &clean, corrupted, true, &step, self.s_dim)?;
+        let executed = if recorded { &clean } else { &label };
+        let step = self.env.step(executed)?;
+        r.push(&label, executed, &clean, corrupted, true, &step, self.s_dim)?;
         Ok((label, step))
     }
 
@@ -228,7 +218,7 @@ impl<'a> EnvDriver<'a> {
         let mut r = self.reset(seed)?;
         for _ in 0..self.max_steps {
             let obs = r.full_obs.last().cloned().unwrap_or_default();
-            let (_, step) = self.expert_step(&mut r, &obs, noise, "demo", rng)?;
+            let (_, step) = self.expert_step(&mut r, &obs, noise, "demo", rng, false)?;
             if step.terminated || step.truncated {
                 self.finish(&mut r, &step);
                 break;
@@ -248,7 +238,7 @@ impl<'a> EnvDriver<'a> {
         for t in 0..self.max_steps {
             let (action, _) = policy.act(&r.pobs[t * self.s_dim..(t + 1) * self.s_dim])?;
             let step = self.env.step(&action)?;
-            r.push(&action, &zeros, false, false, &step, self.s_dim)?;
+            r.push(&action, &action, &zeros, false, false, &step, self.s_dim)?;
             if step.terminated || step.truncated {
                 self.finish(&mut r, &step);
                 break;

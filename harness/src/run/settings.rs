@@ -4,7 +4,7 @@
 use super::{Profile, RunError};
 use crate::env::EnvKind;
 use crate::models::{CriticConfig, EnsembleConfig, LstmEncoderConfig};
-use consistency_core::ConsistencyConfig;
+use consistency_core::{ConsensusConfig, ConsistencyConfig};
 use serde::{Deserialize, Serialize};
 
 /// Everything a run needs beyond [`super::RunConfig`]'s experimental factors.
@@ -41,6 +41,9 @@ pub struct Settings {
     pub refit_min_samples: usize,
     /// The consistency rule's thresholds (τ_sim also drives `similarity-only`).
     pub rule: ConsistencyConfig,
+    /// The consensus rule's thresholds (rule family `consensus`; its τ_sim drives
+    /// `similarity-only` there).
+    pub consensus: ConsensusConfig,
     /// Ensemble policy.
     pub ensemble: EnsembleConfig,
     /// Risk critic.
@@ -85,6 +88,14 @@ pub struct Overrides {
     pub rho: Option<f32>,
     /// Overrides [`LstmEncoderConfig::temperature`].
     pub encoder_temperature: Option<f32>,
+    /// Overrides [`ConsensusConfig::radius`].
+    pub radius: Option<f32>,
+    /// Overrides [`ConsensusConfig::z`].
+    pub z: Option<f32>,
+    /// Overrides [`ConsensusConfig::min_support`].
+    pub min_support: Option<usize>,
+    /// Overrides [`ConsensusConfig::k_steps`].
+    pub k_steps: Option<usize>,
 }
 
 impl Overrides {
@@ -123,11 +134,13 @@ impl Settings {
             initial_eps_r: 0.495,
             refit_min_samples: 25,
             rule,
+            consensus: ConsensusConfig::default(),
             ensemble: EnsembleConfig::default(),
             critic: CriticConfig::default(),
             encoder: LstmEncoderConfig::default(),
         };
-        // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md).
+        // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
+        // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002.
         let mut s = match env {
             EnvKind::Panda => Settings {
                 target_rate: 0.1,
@@ -136,6 +149,11 @@ impl Settings {
                     tau_sim: 0.99,
                     tau_a: 0.3,
                     ..rule
+                },
+                consensus: ConsensusConfig {
+                    radius: 1.5,
+                    z: 3.0,
+                    ..ConsensusConfig::default()
                 },
                 ..base
             },
@@ -146,6 +164,11 @@ impl Settings {
                     tau_sim: 0.99,
                     tau_a: 0.3,
                     ..rule
+                },
+                consensus: ConsensusConfig {
+                    radius: 1.5,
+                    z: 5.0,
+                    ..ConsensusConfig::default()
                 },
                 iterations: 3,
                 steps_per_iteration: 1000,
@@ -205,6 +228,18 @@ impl Settings {
         if let Some(v) = o.encoder_temperature {
             self.encoder.temperature = v;
         }
+        if let Some(v) = o.radius {
+            self.consensus.radius = v;
+        }
+        if let Some(v) = o.z {
+            self.consensus.z = v;
+        }
+        if let Some(v) = o.min_support {
+            self.consensus.min_support = v;
+        }
+        if let Some(v) = o.k_steps {
+            self.consensus.k_steps = v;
+        }
         self
     }
 
@@ -235,6 +270,9 @@ impl Settings {
         self.rule
             .validate()
             .map_err(|e| RunError::Config(format!("consistency rule: {e}")))?;
+        self.consensus
+            .validate()
+            .map_err(|e| RunError::Config(format!("consensus rule: {e}")))?;
         Ok(())
     }
 }

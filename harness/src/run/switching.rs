@@ -71,6 +71,8 @@ pub(crate) struct Switching<'a> {
     /// Minimum takeover length before the switch-back test (= L).
     pub(crate) min_takeover: usize,
     pub(crate) noise: &'a NoiseSpec,
+    /// Feedback noise only recorded (the clean action is executed).
+    pub(crate) recorded: bool,
 }
 
 impl EnvDriver<'_> {
@@ -109,7 +111,7 @@ impl EnvDriver<'_> {
             }
             let step = if expert_mode {
                 let obs = r.full_obs[t].clone();
-                let (label, step) = self.expert_step(&mut r, &obs, sw.noise, "feedback", rng)?;
+                let (label, step) = self.expert_step(&mut r, &obs, sw.noise, "feedback", rng, sw.recorded)?;
                 log.expert_steps += 1;
                 takeover += 1;
                 let gap: f32 = robot_action
@@ -124,7 +126,15 @@ impl EnvDriver<'_> {
                 step
             } else {
                 let step = self.env.step(&robot_action)?;
-                r.push(&robot_action, &zeros, false, false, &step, self.s_dim)?;
+                r.push(
+                    &robot_action,
+                    &robot_action,
+                    &zeros,
+                    false,
+                    false,
+                    &step,
+                    self.s_dim,
+                )?;
                 log.robot_steps += 1;
                 step
             };

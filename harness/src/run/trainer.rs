@@ -38,7 +38,7 @@ use super::seeds::{derive_seed, rng, stream};
 use super::switching::{SwitchLog, Switching, Thresholds};
 use super::training::{bootstrap_policy, retrain_policy, Critic};
 use super::{
-    Diagnostics, IterationRecord, LabelQuality, ResolvedRun, RunError, RunResult, Switches,
+    NoiseSemantics, Diagnostics, IterationRecord, LabelQuality, ResolvedRun, RunError, RunResult, Switches,
 };
 use crate::env::{Env, Expert};
 use crate::models::{EnsemblePolicy, QData};
@@ -97,6 +97,7 @@ struct Totals {
     labels: LabelQuality,
     raw_error_sum: f64,
     raw_labels: u64,
+    tally: crate::labels::LabelTally,
 }
 
 /// What [`Trainer::admit_episode`] did with one episode's expert labels.
@@ -163,7 +164,8 @@ impl<'a> Trainer<'a> {
         if config.method.filter().is_some() {
             report(Stage::Encoder, None);
         }
-        let (gate, encoder_loss) = LabelGate::build(config, settings, &demos, expert, dims)?;
+        let (gate, encoder_loss) =
+            LabelGate::build(config, settings, &demos, &*driver.env, expert, dims)?;
 
         report(Stage::Train, None);
         let boot = bootstrap_policy(
@@ -309,6 +311,7 @@ impl<'a> Trainer<'a> {
             thresholds: &self.thresholds,
             min_takeover: settings.segment_len,
             noise: &self.run.config().feedback_noise,
+            recorded: self.run.config().noise_semantics == NoiseSemantics::Recorded,
         };
         let seed = derive_seed(
             self.run.config().seed,
@@ -374,13 +377,19 @@ impl<'a> Trainer<'a> {
             })?;
             Ok(driver.label(obs, feedback, "feedback", rng)?.1)
         };
-        let admitted = self.gate.admit(
-            r,
-            episode_id,
-            self.run.settings().segment_len,
-            (s_dim, a_dim),
-            &mut relabel,
-        )?;
+        let admitted = self
+            .gate
+            .admit(r, episode_id, (s_dim, a_dim), &*driver.env, &mut relabel)?;
+        let mut admitted_at: Vec<Option<&[f32]>> = vec![None; r.len()];
+        for step in &admitted.steps {
+            admitted_at[step.index] = Some(&step.action);
+        }
+        for &t in &expert_steps {
+            let row = t * a_dim..(t + 1) * a_dim;
+            self.totals
+                .tally
+                .push(&r.actions[row.clone()], &r.clean[row], admitted_at[t]);
+        }
         let mut out = EpisodeLabels {
             expert_steps: expert_steps.len() as u64,
             filter: admitted.stats,
@@ -498,6 +507,7 @@ impl<'a> Trainer<'a> {
         let mut labels = self.totals.labels;
         labels.label_error_mean = err_all;
         labels.buffer_size = self.human.len() as u64;
+        labels.online = self.totals.tally.metrics();
         self.report(Stage::Done, self.rounds_done);
         let totals = self.totals;
         RunResult {

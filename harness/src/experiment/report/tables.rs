@@ -161,6 +161,7 @@ pub fn method_label(m: Method) -> &'static str {
         Method::SimilarityOnly => "Consistency-IL similarity only",
         Method::NoRequery => "Consistency-IL no requery",
         Method::Full => "Consistency-IL full",
+        Method::Oracle => "Oracle (clean labels)",
     }
 }
 
@@ -172,6 +173,7 @@ pub fn method_short(m: Method) -> &'static str {
         Method::SimilarityOnly => "Sim-only",
         Method::NoRequery => "No-requery",
         Method::Full => "Full",
+        Method::Oracle => "Oracle",
     }
 }
 
