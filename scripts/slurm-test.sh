@@ -8,7 +8,7 @@
 # daemons it started, by PID.
 #
 #   scripts/slurm-test.sh           # the real learner, --profile quick, 4 runs in 2 tasks
-#   scripts/slurm-test.sh --fake    # the synthetic test fixture (CONSISTENCY_IL_FAKE_RUNS=1), 20 runs in 3 tasks
+#   scripts/slurm-test.sh --fake    # the synthetic test fixture (--learner synthetic), 20 runs in 3 tasks
 #
 # Environment: CARGO_TARGET_DIR (where to build), SLURM_TEST_TASKS (array size),
 # SLURM_TEST_TIMEOUT (seconds to wait for the array, default 1800), SLURM_TEST_KEEP=1 (keep the
@@ -129,7 +129,7 @@ demos = [10]
 demo_noise = ["medium"]
 feedback_noise = ["medium"]
 EOF
-    export CONSISTENCY_IL_FAKE_RUNS=1 CONSISTENCY_IL_FAKE_SLEEP_MS=100
+    learner_args="--learner synthetic --synthetic-sleep-ms 100"
 else
     cat > "$work/grid.toml" <<'EOF'
 experiment = "ablation"
@@ -142,8 +142,9 @@ demos = [3]
 demo_noise = ["medium"]
 feedback_noise = ["medium"]
 EOF
+    learner_args=""
 fi
-export CIL=$work/consistency-il OUT=$work/out EXPERIMENT=none PROFILE=quick EXTRA_ARGS="--config $work/grid.toml"
+export CIL=$work/consistency-il OUT=$work/out EXPERIMENT=none PROFILE=quick EXTRA_ARGS="--config $work/grid.toml $learner_args"
 job=$(sbatch --parsable --array=0-$((tasks - 1)) --cpus-per-task=1 --chdir="$work" \
     --output="$work/logs/task-%a.out" "$root/scripts/reproduce.sbatch")
 job=${job%%;*}

@@ -11,6 +11,7 @@ pub mod bench;
 pub mod env;
 pub mod experiment;
 pub mod models;
+pub mod names;
 pub mod noise;
 pub mod protocol;
 pub mod run;

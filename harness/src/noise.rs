@@ -5,29 +5,21 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
-/// The paper's named noise levels (magnitude σ with p = 1).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum NoiseLevel {
-    /// σ = 0.0.
-    None,
-    /// σ = 0.1.
-    Low,
-    /// σ = 0.3.
-    Medium,
-    /// σ = 0.5.
-    High,
+crate::named_enum! {
+    /// The paper's named noise levels (magnitude σ with p = 1; `none` is no noise at all).
+    pub enum NoiseLevel("noise level") {
+        /// No noise (σ = 0, p = 0).
+        None = "none",
+        /// σ = 0.1.
+        Low = "low",
+        /// σ = 0.3.
+        Medium = "medium",
+        /// σ = 0.5.
+        High = "high",
+    }
 }
 
 impl NoiseLevel {
-    /// Every level, from clean to noisiest.
-    pub const ALL: [NoiseLevel; 4] = [
-        NoiseLevel::None,
-        NoiseLevel::Low,
-        NoiseLevel::Medium,
-        NoiseLevel::High,
-    ];
-
     /// The level's magnitude σ.
     pub fn sigma(self) -> f32 {
         match self {
@@ -38,41 +30,26 @@ impl NoiseLevel {
         }
     }
 
-    /// The command-line / config name.
-    pub fn name(self) -> &'static str {
+    /// The level's noise process: σ of the level with p = 1, and [`NoiseSpec::CLEAN`] (σ = 0,
+    /// p = 0) for `none`, on the command line and in configs alike.
+    pub fn spec(self) -> NoiseSpec {
         match self {
-            NoiseLevel::None => "none",
-            NoiseLevel::Low => "low",
-            NoiseLevel::Medium => "medium",
-            NoiseLevel::High => "high",
+            NoiseLevel::None => NoiseSpec::CLEAN,
+            level => NoiseSpec {
+                sigma: level.sigma(),
+                p: 1.0,
+            },
         }
     }
 }
 
-impl fmt::Display for NoiseLevel {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-/// An unknown noise-level name.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown noise level {0:?} (expected none, low, medium or high)")]
-pub struct UnknownNoiseLevel(pub String);
-
-impl FromStr for NoiseLevel {
-    type Err = UnknownNoiseLevel;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        NoiseLevel::ALL
-            .into_iter()
-            .find(|l| l.name() == s)
-            .ok_or_else(|| UnknownNoiseLevel(s.to_string()))
-    }
-}
-
-/// A resolved noise process: probability `p` of corrupting a label, magnitude `sigma`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// A noise process: probability `p` of corrupting a label, magnitude `sigma`.
+///
+/// Written as a level name (`none`, `low`, `medium`, `high`, see [`NoiseLevel::spec`]), a magnitude
+/// σ (p = 1) or, in configs, a table `{ sigma = 0.3, p = 0.25 }`: [`FromStr`] parses the first two
+/// (the command line), serde all three (configs). Serialised as `{ sigma, p }`. Parsing does not
+/// check ranges; [`NoiseSpec::validate`] does, once, when a run is resolved or a plan is checked.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct NoiseSpec {
     /// Standard deviation of the Gaussian added to each action dimension (≥ 0).
     pub sigma: f32,
@@ -84,11 +61,58 @@ impl NoiseSpec {
     /// No noise.
     pub const CLEAN: NoiseSpec = NoiseSpec { sigma: 0.0, p: 0.0 };
 
-    /// The named level: σ of the level with p = 1.
+    /// The named level (see [`NoiseLevel::spec`]).
     pub fn level(level: NoiseLevel) -> Self {
-        NoiseSpec {
-            sigma: level.sigma(),
-            p: 1.0,
+        level.spec()
+    }
+}
+
+impl FromStr for NoiseSpec {
+    type Err = NoiseError;
+    /// A level name (`none|low|medium|high`) or a magnitude σ given directly (p = 1); the result is
+    /// validated.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let spec = match s.parse::<NoiseLevel>() {
+            Ok(level) => level.spec(),
+            Err(_) => {
+                let sigma: f32 = s
+                    .trim()
+                    .parse()
+                    .map_err(|_| NoiseError::Parse(s.to_string()))?;
+                NoiseSpec { sigma, p: 1.0 }
+            }
+        };
+        spec.validate()?;
+        Ok(spec)
+    }
+}
+
+impl<'de> Deserialize<'de> for NoiseSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Table {
+            sigma: f32,
+            p: f32,
+        }
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Repr {
+            Name(String),
+            Sigma(f32),
+            Table(Table),
+        }
+        match Repr::deserialize(d).map_err(|_| {
+            serde::de::Error::custom(
+                "noise must be a level (none, low, medium, high), a magnitude sigma or { sigma, p }",
+            )
+        })? {
+            Repr::Name(name) => name
+                .parse::<NoiseLevel>()
+                .map(NoiseLevel::spec)
+                .map_err(serde::de::Error::custom),
+            Repr::Sigma(sigma) => Ok(NoiseSpec { sigma, p: 1.0 }),
+            Repr::Table(Table { sigma, p }) => Ok(NoiseSpec { sigma, p }),
         }
     }
 }
@@ -142,26 +166,10 @@ impl NoiseSpec {
         self.sigma == 0.0 || self.p == 0.0
     }
 
-    /// Parses a command-line noise argument: a level name (`none|low|medium|high`, p = 1) or a
-    /// magnitude σ given directly (p = 1). The result is validated.
-    pub fn parse(s: &str) -> Result<NoiseSpec, NoiseError> {
-        let spec = match s.parse::<NoiseLevel>() {
-            Ok(level) => NoiseSpec::level(level),
-            Err(_) => {
-                let sigma: f32 = s
-                    .trim()
-                    .parse()
-                    .map_err(|_| NoiseError::Parse(s.to_string()))?;
-                NoiseSpec { sigma, p: 1.0 }
-            }
-        };
-        spec.validate()?;
-        Ok(spec)
-    }
-
     /// Corrupts one clean expert action: with probability `p`, adds N(0, σ²) to every dimension;
     /// then clips to `[low, high]`. The random draws depend only on `rng`, so a seeded generator
-    /// gives a reproducible sequence. When the process is clean no random number is consumed.
+    /// gives a reproducible sequence. When the process is clean no random number is consumed. The
+    /// spec is not re-checked here (runs validate it once, see [`NoiseSpec::validate`]).
     pub fn corrupt<R: rand::Rng + ?Sized>(
         &self,
         clean: &[f32],
@@ -169,7 +177,6 @@ impl NoiseSpec {
         high: &[f32],
         rng: &mut R,
     ) -> Result<NoisyLabel, NoiseError> {
-        self.validate()?;
         if low.len() != clean.len() || high.len() != clean.len() {
             return Err(NoiseError::Bounds {
                 action: clean.len(),
@@ -206,28 +213,50 @@ mod tests {
     #[test]
     fn levels_parse_and_numbers_parse() {
         assert_eq!(
-            NoiseSpec::parse("medium").unwrap(),
+            "medium".parse::<NoiseSpec>().unwrap(),
             NoiseSpec { sigma: 0.3, p: 1.0 }
         );
+        assert_eq!("none".parse::<NoiseSpec>().unwrap(), NoiseSpec::CLEAN);
         assert_eq!(
-            NoiseSpec::parse("0.25").unwrap(),
+            "0.25".parse::<NoiseSpec>().unwrap(),
             NoiseSpec {
                 sigma: 0.25,
                 p: 1.0
             }
         );
         assert!(matches!(
-            NoiseSpec::parse("-0.1"),
+            "-0.1".parse::<NoiseSpec>(),
             Err(NoiseError::Sigma(_))
         ));
         assert!(matches!(
-            NoiseSpec::parse("loud"),
+            "loud".parse::<NoiseSpec>(),
             Err(NoiseError::Parse(_))
         ));
         assert!(matches!(
             NoiseSpec { sigma: 0.1, p: 1.5 }.validate(),
             Err(NoiseError::Probability(_))
         ));
+    }
+
+    #[test]
+    fn configs_give_names_numbers_or_tables() {
+        #[derive(serde::Deserialize)]
+        struct C {
+            n: Vec<NoiseSpec>,
+        }
+        let c: C =
+            toml::from_str("n = [\"none\", \"high\", 0.2, { sigma = 0.3, p = 0.5 }]").unwrap();
+        assert_eq!(
+            c.n,
+            [
+                NoiseSpec::CLEAN,
+                NoiseSpec { sigma: 0.5, p: 1.0 },
+                NoiseSpec { sigma: 0.2, p: 1.0 },
+                NoiseSpec { sigma: 0.3, p: 0.5 }
+            ]
+        );
+        assert!(toml::from_str::<C>("n = [\"loud\"]").is_err());
+        assert!(toml::from_str::<C>("n = [{ sigma = 0.3, q = 1 }]").is_err());
     }
 
     #[test]

@@ -2,7 +2,7 @@
 
 use harness::env::EnvKind;
 use harness::noise::{NoiseError, NoiseSpec};
-use harness::run::{Method, Overrides, RunConfig, RunError};
+use harness::run::{Method, RunConfig, RunError, SettingOverrides};
 
 #[test]
 fn unknown_method_is_rejected_by_name_and_by_json() {
@@ -20,7 +20,7 @@ fn unknown_method_is_rejected_by_name_and_by_json() {
 #[test]
 fn negative_sigma_is_rejected() {
     assert!(matches!(
-        NoiseSpec::parse("-0.5"),
+        "-0.5".parse::<NoiseSpec>(),
         Err(NoiseError::Sigma(_))
     ));
     let mut c = RunConfig::new(EnvKind::Lander, Method::Thrifty);
@@ -28,7 +28,7 @@ fn negative_sigma_is_rejected() {
         sigma: -0.5,
         p: 1.0,
     };
-    let err = c.validate().unwrap_err();
+    let err = c.resolve().unwrap_err();
     assert!(
         matches!(
             err,
@@ -43,7 +43,7 @@ fn negative_sigma_is_rejected() {
     c.feedback_noise = NoiseSpec::CLEAN;
     c.demo_noise = NoiseSpec { sigma: 0.1, p: 2.0 };
     assert!(matches!(
-        c.validate(),
+        c.resolve(),
         Err(RunError::Noise { which: "demo", .. })
     ));
 }
@@ -58,7 +58,7 @@ fn zero_demos_for_an_online_method_is_rejected() {
     ] {
         let mut c = RunConfig::new(EnvKind::Panda, method);
         c.demos = 0;
-        let err = c.validate().unwrap_err();
+        let err = c.resolve().unwrap_err();
         assert!(matches!(err, RunError::Config(_)), "{err}");
         assert!(
             err.to_string().contains("at least one bootstrap demo"),
@@ -69,33 +69,27 @@ fn zero_demos_for_an_online_method_is_rejected() {
 
 #[test]
 fn out_of_range_overrides_are_rejected() {
-    let c = RunConfig::new(EnvKind::Lander, Method::Full);
+    let mut c = RunConfig::new(EnvKind::Lander, Method::Full);
     for o in [
-        Overrides {
-            segment_len: Some(0),
-            ..Default::default()
-        },
-        Overrides {
-            target_rate: Some(1.5),
-            ..Default::default()
-        },
-        Overrides {
-            tau_sim: Some(2.0),
-            ..Default::default()
-        },
-        Overrides {
-            k: Some(0),
-            ..Default::default()
-        },
+        "segment_len=0",
+        "target_rate=1.5",
+        "rule.tau_sim=2.0",
+        "rule.k=0",
     ] {
-        let s = c.settings().with_overrides(&o);
+        c.settings = SettingOverrides::from_pairs(&[o]).unwrap();
         assert!(
-            matches!(s.validate(), Err(RunError::Config(_))),
+            matches!(c.resolve(), Err(RunError::Config(_))),
             "{o:?} accepted"
         );
     }
-    let unknown = serde_json::from_str::<Overrides>(r#"{"iteratons": 3}"#).unwrap_err();
+    c.settings = SettingOverrides::from_pairs(&["iteratons=3"]).unwrap();
+    let unknown = c.resolve().unwrap_err();
     assert!(unknown.to_string().contains("iteratons"), "{unknown}");
+    let unknown = serde_json::from_str::<RunConfig>(
+        r#"{"env":"lander","method":"full","demos":1,"demo_noise":"none","feedback_noise":"none","requery":"proposal","profile":"quick","seed":0,"setings":{}}"#,
+    )
+    .unwrap_err();
+    assert!(unknown.to_string().contains("setings"), "{unknown}");
 }
 
 #[test]

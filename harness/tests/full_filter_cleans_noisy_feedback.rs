@@ -3,20 +3,20 @@
 
 use harness::env::EnvKind;
 use harness::noise::NoiseSpec;
-use harness::run::{execute_with_overrides, Method, Overrides, RunConfig, RunResult};
+use harness::run::{execute, Method, RunConfig, RunResult, SettingOverrides};
 
 fn run(method: Method) -> RunResult {
     let mut config = RunConfig::new(EnvKind::Lander, method);
     config.demo_noise = NoiseSpec::CLEAN;
     config.feedback_noise = NoiseSpec { sigma: 0.5, p: 0.5 };
     config.seed = 1;
-    let overrides = Overrides {
-        iterations: Some(2),
-        steps_per_iteration: Some(800),
-        eval_episodes: Some(2),
-        ..Default::default()
-    };
-    execute_with_overrides(&config, &overrides, &|_| {}).unwrap()
+    config.settings = SettingOverrides::from_pairs(&[
+        "iterations=2",
+        "steps_per_iteration=800",
+        "eval_episodes=2",
+    ])
+    .unwrap();
+    execute(&config, &|_| {}).unwrap()
 }
 
 #[test]

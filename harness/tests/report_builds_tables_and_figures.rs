@@ -205,8 +205,7 @@ fn without_a_font_figures_are_still_written_and_the_report_says_so() {
             "--out",
         ])
         .arg(&dir)
-        .env("CONSISTENCY_IL_FAKE_RUNS", "1")
-        .env("CONSISTENCY_IL_FAKE_SLEEP_MS", "0")
+        .args(["--learner", "synthetic", "--synthetic-sleep-ms", "0"])
         .output()
         .unwrap();
     assert!(run.status.success());

@@ -1,6 +1,6 @@
 //! A grid killed with SIGKILL at several moments and restarted loses no run and repeats none.
 //!
-//! Drives the real `consistency-il` binary with the synthetic learner (`CONSISTENCY_IL_FAKE_RUNS=1`,
+//! Drives the real `consistency-il` binary with the synthetic learner (`--learner synthetic`,
 //! a documented test fixture) sleeping 120 ms per run, so kills land while runs are in flight.
 
 mod support;
@@ -40,9 +40,14 @@ fn command(dir: &Path, log: &Path) -> Command {
         .arg(dir.join("killgrid.toml"))
         .args(["--jobs", "2", "--profile", "quick", "--out"])
         .arg(dir.join("out"))
-        .env("CONSISTENCY_IL_FAKE_RUNS", "1")
-        .env("CONSISTENCY_IL_FAKE_SLEEP_MS", "120")
-        .env("CONSISTENCY_IL_FAKE_LOG", log)
+        .args([
+            "--learner",
+            "synthetic",
+            "--synthetic-sleep-ms",
+            "120",
+            "--synthetic-log",
+        ])
+        .arg(log)
         .stdout(Stdio::piped())
         .stderr(Stdio::null());
     c
@@ -198,7 +203,6 @@ fn real(dir: &Path, out: &str) -> Command {
         .arg(dir.join("realgrid.toml"))
         .args(["--jobs", "2", "--profile", "quick", "--out"])
         .arg(dir.join(out))
-        .env_remove("CONSISTENCY_IL_FAKE_RUNS")
         .stdout(Stdio::piped())
         .stderr(Stdio::null());
     c

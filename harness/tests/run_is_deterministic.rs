@@ -2,24 +2,24 @@
 
 use harness::env::EnvKind;
 use harness::noise::NoiseSpec;
-use harness::run::{execute_with_overrides, Method, Overrides, RunConfig, RunResult};
+use harness::run::{execute, Method, RunConfig, RunResult, SettingOverrides};
 
 fn short_run(method: Method, seed: u64) -> RunResult {
     let mut config = RunConfig::new(EnvKind::Lander, method);
     config.seed = seed;
     config.feedback_noise = NoiseSpec { sigma: 0.3, p: 0.5 };
-    let overrides = Overrides {
-        iterations: Some(2),
-        steps_per_iteration: Some(300),
-        eval_episodes: Some(2),
-        bc_initial_steps: Some(40),
-        bc_steps_per_iteration: Some(20),
-        critic_initial_steps: Some(20),
-        critic_steps_per_iteration: Some(10),
-        encoder_steps: Some(10),
-        ..Default::default()
-    };
-    execute_with_overrides(&config, &overrides, &|_| {}).unwrap()
+    config.settings = SettingOverrides::from_pairs(&[
+        "iterations=2",
+        "steps_per_iteration=300",
+        "eval_episodes=2",
+        "bc_initial_steps=40",
+        "bc_steps_per_iteration=20",
+        "critic_initial_steps=20",
+        "critic_steps_per_iteration=10",
+        "encoder_steps=10",
+    ])
+    .unwrap();
+    execute(&config, &|_| {}).unwrap()
 }
 
 fn json_without_wall_clock(r: &RunResult) -> serde_json::Value {

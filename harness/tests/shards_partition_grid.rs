@@ -116,8 +116,7 @@ fn binary_shards_into_one_folder_give_a_complete_report() {
                 "--out",
             ])
             .arg(dir.join("out"))
-            .env("CONSISTENCY_IL_FAKE_RUNS", "1")
-            .env("CONSISTENCY_IL_FAKE_SLEEP_MS", "0")
+            .args(["--learner", "synthetic", "--synthetic-sleep-ms", "0"])
             .output()
             .unwrap();
         assert!(

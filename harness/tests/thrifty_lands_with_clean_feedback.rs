@@ -3,19 +3,16 @@
 
 use harness::env::EnvKind;
 use harness::noise::NoiseSpec;
-use harness::run::{execute_with_overrides, Method, Overrides, RunConfig};
+use harness::run::{execute, Method, RunConfig, SettingOverrides};
 
 #[test]
 fn thrifty_lands_the_lander_with_clean_feedback() {
     let mut config = RunConfig::new(EnvKind::Lander, Method::Thrifty);
     config.demo_noise = NoiseSpec::CLEAN;
     config.feedback_noise = NoiseSpec::CLEAN;
-    let overrides = Overrides {
-        iterations: Some(1),
-        steps_per_iteration: Some(600),
-        ..Default::default()
-    };
-    let r = execute_with_overrides(&config, &overrides, &|_| {}).unwrap();
+    config.settings =
+        SettingOverrides::from_pairs(&["iterations=1", "steps_per_iteration=600"]).unwrap();
+    let r = execute(&config, &|_| {}).unwrap();
     eprintln!(
         "success {} return {:.1} expert {} robot {}",
         r.success_rate, r.mean_return, r.expert_steps, r.robot_steps

@@ -1,7 +1,5 @@
 //! Running a policy for a number of episodes and summarising the outcome (the `env` command).
 
-use std::fmt;
-use std::str::FromStr;
 use std::time::Instant;
 
 use rand::rngs::StdRng;
@@ -73,45 +71,13 @@ impl Policy for RandomPolicy {
     }
 }
 
-/// Which policy the `env` command runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum PolicyKind {
-    /// The environment's scripted expert.
-    Expert,
-    /// Uniformly random actions (seeded).
-    Random,
-}
-
-impl PolicyKind {
-    /// The command-line name.
-    pub fn name(self) -> &'static str {
-        match self {
-            PolicyKind::Expert => "expert",
-            PolicyKind::Random => "random",
-        }
-    }
-}
-
-impl fmt::Display for PolicyKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-/// An unknown policy name.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown policy {0:?} (expected expert or random)")]
-pub struct UnknownPolicy(pub String);
-
-impl FromStr for PolicyKind {
-    type Err = UnknownPolicy;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "expert" => Ok(PolicyKind::Expert),
-            "random" => Ok(PolicyKind::Random),
-            other => Err(UnknownPolicy(other.to_string())),
-        }
+crate::named_enum! {
+    /// Which policy the `env` command runs.
+    pub enum PolicyKind("policy") {
+        /// The environment's scripted expert.
+        Expert = "expert",
+        /// Uniformly random actions (seeded).
+        Random = "random",
     }
 }
 

@@ -20,9 +20,6 @@
 //! Environments: [`lander`] (Gymnasium's continuous lunar lander on Rapier) and [`panda`]
 //! (panda-gym's Panda pick-and-place on Rapier).
 
-use std::fmt;
-use std::str::FromStr;
-
 pub mod evaluate;
 pub mod lander;
 pub mod panda;
@@ -138,50 +135,13 @@ pub trait Expert: Send + Sync {
     }
 }
 
-/// The environments the harness ships.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
-)]
-#[serde(rename_all = "kebab-case")]
-pub enum EnvKind {
-    /// Gymnasium's LunarLanderContinuous-v3, rebuilt on Rapier.
-    Lander,
-    /// panda-gym's PandaPickAndPlace-v3, rebuilt on Rapier.
-    Panda,
-}
-
-impl EnvKind {
-    /// Every environment, in a fixed order.
-    pub const ALL: [EnvKind; 2] = [EnvKind::Lander, EnvKind::Panda];
-
-    /// The command-line / config name.
-    pub fn name(self) -> &'static str {
-        match self {
-            EnvKind::Lander => "lander",
-            EnvKind::Panda => "panda",
-        }
-    }
-}
-
-impl fmt::Display for EnvKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-/// An unknown environment name.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown environment {0:?} (expected lander or panda)")]
-pub struct UnknownEnv(pub String);
-
-impl FromStr for EnvKind {
-    type Err = UnknownEnv;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "lander" => Ok(EnvKind::Lander),
-            "panda" => Ok(EnvKind::Panda),
-            other => Err(UnknownEnv(other.to_string())),
-        }
+crate::named_enum! {
+    /// The environments the harness ships.
+    pub enum EnvKind("environment") {
+        /// Gymnasium's LunarLanderContinuous-v3, rebuilt on Rapier.
+        Lander = "lander",
+        /// panda-gym's PandaPickAndPlace-v3, rebuilt on Rapier.
+        Panda = "panda",
     }
 }
 

@@ -13,8 +13,11 @@
 //!   about the learning loop.
 //! - [`report`] reads every result under a folder and writes tables (mean, 95% bootstrap confidence
 //!   interval, n), figures and hypothesis verdicts.
-//! - [`synthetic`] is a deterministic stand-in learner used as a test fixture.
+//! - [`synthetic`] is a deterministic stand-in learner used as a test fixture; [`Learner`] says
+//!   which one a grid runs.
+//! - [`calibrate`] is the calibration procedure of α, L, τ_sim and τ_a.
 
+pub mod calibrate;
 pub mod plan;
 pub mod report;
 pub mod runner;
@@ -25,3 +28,13 @@ pub use runner::{
     config_hash, is_done, plan_jobs, run_jobs, write_atomic, write_manifest, GridObserver,
     GridSummary, GroupSummary, Job, JobOutcome, RunnerError, Shard, ShardError, Silent,
 };
+
+/// Which learner a grid runs.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum Learner {
+    /// The learning loop ([`crate::run::execute`]).
+    #[default]
+    Real,
+    /// The synthetic test fixture (its numbers mean nothing).
+    Synthetic(synthetic::SyntheticLearner),
+}

@@ -3,9 +3,11 @@
 //! A config names the experiment (which fixes the table and figure layout of the report), the
 //! number of seeds per cell and one or more `[[grid]]` blocks. Each block is a Cartesian product of
 //! environments × methods × demo counts × demo noise × feedback noise; the seeds `seed_base ..
-//! seed_base + seeds` are crossed with every cell. Noise values are a level name (`"none"`, `"low"`,
-//! `"medium"`, `"high"`: σ of the level with p = 1) or a table `{ sigma = 0.3, p = 0.25 }`. Unknown
-//! keys are errors.
+//! seed_base + seeds` are crossed with every cell. Noise values are a level name (`"none"`: no
+//! noise; `"low"`, `"medium"`, `"high"`: σ of the level with p = 1), a magnitude σ (p = 1) or a
+//! table `{ sigma = 0.3, p = 0.25 }` ([`NoiseSpec`]). A `[settings]` table (and one per block,
+//! `[grid.settings]`) overrides settings by the names of the result's `settings`
+//! (`rule.tau_sim = 0.97`); every run records them in its config. Unknown keys are errors.
 //!
 //! ```
 //! use harness::experiment::{ExperimentKind, ExperimentPlan};
@@ -17,46 +19,28 @@
 //! ```
 
 use crate::env::EnvKind;
-use crate::noise::{NoiseLevel, NoiseSpec};
-use crate::run::{Method, Profile, RequeryMode, RunConfig};
+use crate::names::UnknownName;
+use crate::noise::NoiseSpec;
+use crate::run::{requery, Method, Profile, RunConfig, SettingOverrides, Settings};
+use consistency_core::RequeryPolicy;
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
-use std::fmt;
-use std::str::FromStr;
 
-/// The four experiments of the paper; each fixes a report layout (tables and figures).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ExperimentKind {
-    /// Component ablation at medium noise (Table 2, Figure 1).
-    Ablation,
-    /// Demo noise × feedback noise grid (Table 3, Figure 2).
-    NoiseGrid,
-    /// Feedback-noise probability sweep at σ = 0.3 (Table 4, Figure 3).
-    Frequency,
-    /// Bootstrap demonstration count sweep (Table 5, Figure 4).
-    DemoCount,
+crate::named_enum! {
+    /// The four experiments of the paper; each fixes a report layout (tables and figures).
+    pub enum ExperimentKind("experiment", PlanError) {
+        /// Component ablation at medium noise (Table 2, Figure 1).
+        Ablation = "ablation",
+        /// Demo noise × feedback noise grid (Table 3, Figure 2).
+        NoiseGrid = "noise-grid",
+        /// Feedback-noise probability sweep at σ = 0.3 (Table 4, Figure 3).
+        Frequency = "frequency",
+        /// Bootstrap demonstration count sweep (Table 5, Figure 4).
+        DemoCount = "demo-count",
+    }
 }
 
 impl ExperimentKind {
-    /// Every experiment, in the paper's order.
-    pub const ALL: [ExperimentKind; 4] = [
-        ExperimentKind::Ablation,
-        ExperimentKind::NoiseGrid,
-        ExperimentKind::Frequency,
-        ExperimentKind::DemoCount,
-    ];
-
-    /// The command-line / config / folder name.
-    pub fn name(self) -> &'static str {
-        match self {
-            ExperimentKind::Ablation => "ablation",
-            ExperimentKind::NoiseGrid => "noise-grid",
-            ExperimentKind::Frequency => "frequency",
-            ExperimentKind::DemoCount => "demo-count",
-        }
-    }
-
     /// The embedded default config (the files in `harness/configs/`).
     pub fn default_config(self) -> &'static str {
         match self {
@@ -68,19 +52,9 @@ impl ExperimentKind {
     }
 }
 
-impl fmt::Display for ExperimentKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for ExperimentKind {
-    type Err = PlanError;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        ExperimentKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| PlanError::UnknownExperiment(s.to_string()))
+impl From<UnknownName> for PlanError {
+    fn from(e: UnknownName) -> Self {
+        PlanError::UnknownExperiment(e.given)
     }
 }
 
@@ -126,30 +100,17 @@ pub enum PlanError {
         /// The given p.
         p: f32,
     },
+    /// A `[settings]` override names no setting, has the wrong type or is out of range.
+    #[error("grid block {block}: {message}")]
+    Settings {
+        /// Index of the block (0-based).
+        block: usize,
+        /// The problem.
+        message: String,
+    },
     /// The folder name is empty or contains characters other than `[A-Za-z0-9_-]`.
     #[error("invalid experiment name {0:?}: use letters, digits, '-' and '_'")]
     BadName(String),
-}
-
-/// A noise value in a config: a named level or an explicit `{ sigma, p }`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum NoiseValue {
-    /// A named level (σ of the level, p = 1).
-    Level(NoiseLevel),
-    /// An explicit specification.
-    Spec(NoiseSpec),
-}
-
-impl NoiseValue {
-    /// The resolved noise process. `none` resolves to [`NoiseSpec::CLEAN`] (σ = 0, p = 0).
-    pub fn resolve(self) -> NoiseSpec {
-        match self {
-            NoiseValue::Level(NoiseLevel::None) => NoiseSpec::CLEAN,
-            NoiseValue::Level(level) => NoiseSpec::level(level),
-            NoiseValue::Spec(spec) => spec,
-        }
-    }
 }
 
 /// One `[[grid]]` block: a Cartesian product of run settings.
@@ -162,13 +123,20 @@ pub struct GridBlock {
     pub methods: Vec<Method>,
     /// Bootstrap demonstration counts (episodes, ≥ 1).
     pub demos: Vec<usize>,
-    /// Noise on the bootstrap demonstrations.
-    pub demo_noise: Vec<NoiseValue>,
+    /// Noise on the bootstrap demonstrations (level names, magnitudes σ or `{ sigma, p }`).
+    pub demo_noise: Vec<NoiseSpec>,
     /// Noise on online feedback.
-    pub feedback_noise: Vec<NoiseValue>,
-    /// Requery resolution for `full` (default `proposal`).
+    pub feedback_noise: Vec<NoiseSpec>,
+    /// Requery resolution for `full`: `proposal` (default), `expert` or `drop`.
+    #[serde(with = "requery", default = "default_requery")]
+    pub requery: RequeryPolicy,
+    /// Setting overrides of this block's runs, on top of the config's `[settings]`.
     #[serde(default)]
-    pub requery: RequeryMode,
+    pub settings: SettingOverrides,
+}
+
+fn default_requery() -> RequeryPolicy {
+    RequeryPolicy::Substitute
 }
 
 /// An experiment config file, as written in TOML.
@@ -186,6 +154,10 @@ pub struct ExperimentConfig {
     /// First seed (default 0): cells use seeds `seed_base .. seed_base + seeds`.
     #[serde(default)]
     pub seed_base: u64,
+    /// Setting overrides of every run (names as in the result's `settings`, e.g.
+    /// `rule.tau_sim = 0.97`); recorded in each run's config, so they change its hash.
+    #[serde(default)]
+    pub settings: SettingOverrides,
     /// The grid blocks.
     pub grid: Vec<GridBlock>,
 }
@@ -236,18 +208,25 @@ impl ExperimentPlan {
             if g.demos.contains(&0) {
                 return Err(PlanError::ZeroDemos { block });
             }
-            for n in g.demo_noise.iter().chain(&g.feedback_noise) {
-                let s = n.resolve();
-                let ok = s.sigma.is_finite()
-                    && s.p.is_finite()
-                    && s.sigma >= 0.0
-                    && (0.0..=1.0).contains(&s.p);
-                if !ok {
+            for s in g.demo_noise.iter().chain(&g.feedback_noise) {
+                if s.validate().is_err() {
                     return Err(PlanError::BadNoise {
                         block,
                         sigma: s.sigma,
                         p: s.p,
                     });
+                }
+            }
+            // The same resolve step as a run's, so a misspelt or mistyped setting fails here.
+            let settings = config.settings.merged(&g.settings);
+            for &env in &g.envs {
+                for profile in Profile::ALL {
+                    Settings::resolve(env, profile, &settings).map_err(|e| {
+                        PlanError::Settings {
+                            block,
+                            message: e.to_string(),
+                        }
+                    })?;
                 }
             }
         }
@@ -293,6 +272,7 @@ impl ExperimentPlan {
         let mut seen = HashSet::new();
         let mut out = Vec::new();
         for g in &self.config.grid {
+            let settings = self.config.settings.merged(&g.settings);
             for &env in &g.envs {
                 for &method in &g.methods {
                     for &demos in &g.demos {
@@ -303,11 +283,12 @@ impl ExperimentPlan {
                                         env,
                                         method,
                                         demos,
-                                        demo_noise: dn.resolve(),
-                                        feedback_noise: fb.resolve(),
+                                        demo_noise: *dn,
+                                        feedback_noise: *fb,
                                         requery: g.requery,
                                         profile,
                                         seed: self.config.seed_base.wrapping_add(s),
+                                        settings: settings.clone(),
                                     };
                                     if seen.insert(super::config_hash(&cfg)) {
                                         out.push(cfg);

@@ -5,7 +5,8 @@
 //! (online methods beat BC, the consistency filter loses less to feedback noise, more demos help)
 //! and are sampled over 20 evaluation episodes with a generator seeded from the config hash, so the
 //! same config always gives the same result. Its numbers mean nothing about Consistency-IL; the
-//! binary uses it only when `CONSISTENCY_IL_FAKE_RUNS=1` is set (see `docs/cluster.md`).
+//! binary uses it only when asked to (`reproduce --learner synthetic`, see `docs/cluster.md`), as a
+//! [`SyntheticLearner`] that can also sleep and log, to test the runner's timing and resumption.
 
 use super::runner::config_hash;
 use crate::env::EnvKind;
@@ -13,6 +14,55 @@ use crate::run::{IterationRecord, LabelQuality, Method, RunConfig, RunResult, Sw
 use consistency_core::FilterStats;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// The synthetic learner as the runner sees it: [`synthetic_result`] after a sleep, with optional
+/// `start <hash>` / `end <hash>` lines appended to a log file (to check what ran, and when).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SyntheticLearner {
+    /// How long each run pretends to take.
+    pub sleep: Duration,
+    /// Where to append `start`/`end` lines, if anywhere.
+    pub log: Option<PathBuf>,
+}
+
+impl Default for SyntheticLearner {
+    /// 20 ms per run, no log.
+    fn default() -> Self {
+        SyntheticLearner {
+            sleep: Duration::from_millis(20),
+            log: None,
+        }
+    }
+}
+
+impl SyntheticLearner {
+    fn note(&self, what: &str, hash: &str) -> Result<(), SyntheticError> {
+        let Some(path) = &self.log else {
+            return Ok(());
+        };
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| SyntheticError(format!("synthetic log {}: {e}", path.display())))?;
+        f.write_all(format!("{what} {hash}\n").as_bytes())
+            .map_err(|e| SyntheticError(format!("synthetic log {}: {e}", path.display())))
+    }
+
+    /// One run: the synthetic result of `config` after the sleep; `wall_seconds` is the sleep.
+    pub fn run(&self, config: &RunConfig) -> Result<RunResult, SyntheticError> {
+        let hash = config_hash(config);
+        self.note("start", &hash)?;
+        std::thread::sleep(self.sleep);
+        let mut r = synthetic_result(config)?;
+        r.wall_seconds = self.sleep.as_secs_f64();
+        self.note("end", &hash)?;
+        Ok(r)
+    }
+}
 
 /// Evaluation episodes the synthetic learner pretends to run.
 pub const EVAL_EPISODES: u64 = 20;
@@ -21,7 +71,8 @@ fn seed_of(config: &RunConfig) -> u64 {
     u64::from_str_radix(&config_hash(config), 16).unwrap_or(0)
 }
 
-/// The synthetic result could not be assembled (only if [`RunResult`] gained a required field).
+/// The synthetic result could not be assembled (only if [`RunResult`] gained a required field), or
+/// its log could not be written.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("building the synthetic result: {0}")]
 pub struct SyntheticError(pub String);

@@ -1,48 +1,32 @@
-use super::settings::Settings;
+//! What one run is: [`RunConfig`] (the experimental factors plus optional setting overrides) and its
+//! one resolve-and-validate step, [`RunConfig::resolve`], which gives the [`ResolvedRun`] the
+//! [`Trainer`](super::Trainer) takes.
+
+use super::settings::{SettingOverrides, Settings};
 use super::RunError;
 use crate::env::EnvKind;
 use crate::noise::{NoiseLevel, NoiseSpec};
+use consistency_core::RequeryPolicy;
 use serde::{Deserialize, Serialize};
-use std::fmt;
-use std::str::FromStr;
 
-/// The compared methods (paper §5.3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Method {
-    /// Behavioural cloning on the bootstrap demonstrations only.
-    Bc,
-    /// ThriftyDAgger: novelty/risk switching, every expert label admitted.
-    Thrifty,
-    /// Consistency-IL with `SimilarityGate` (similarity only, no conflict handling).
-    SimilarityOnly,
-    /// Consistency-IL with `ConsistencyRule`, requeried blocks dropped.
-    NoRequery,
-    /// Consistency-IL with `ConsistencyRule`, requery substitutes the memory proposal.
-    Full,
+crate::named_enum! {
+    /// The compared methods (paper §5.3). A new method is one line here, one arm in
+    /// [`Method::filter`] (and [`Method::is_online`] if it is offline).
+    pub enum Method("method") {
+        /// Behavioural cloning on the bootstrap demonstrations only.
+        Bc = "bc",
+        /// ThriftyDAgger: novelty/risk switching, every expert label admitted.
+        Thrifty = "thrifty",
+        /// Consistency-IL with `SimilarityGate` (similarity only, no conflict handling).
+        SimilarityOnly = "similarity-only",
+        /// Consistency-IL with `ConsistencyRule`, requeried blocks dropped.
+        NoRequery = "no-requery",
+        /// Consistency-IL with `ConsistencyRule`, requery resolved by the config's requery mode.
+        Full = "full",
+    }
 }
 
 impl Method {
-    /// Every method, in the paper's table order.
-    pub const ALL: [Method; 5] = [
-        Method::Bc,
-        Method::Thrifty,
-        Method::SimilarityOnly,
-        Method::NoRequery,
-        Method::Full,
-    ];
-
-    /// The command-line / config name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Bc => "bc",
-            Method::Thrifty => "thrifty",
-            Method::SimilarityOnly => "similarity-only",
-            Method::NoRequery => "no-requery",
-            Method::Full => "full",
-        }
-    }
-
     /// Whether the method collects online feedback (everything but BC).
     pub fn is_online(self) -> bool {
         !matches!(self, Method::Bc)
@@ -65,92 +49,78 @@ impl Method {
 pub enum FilterKind {
     /// `SimilarityGate(τ_sim)`.
     Similarity,
-    /// `ConsistencyRule`; with `requery`, requeried segments follow the config's requery mode,
+    /// `ConsistencyRule`; with `requery`, requeried segments follow the config's requery policy,
     /// otherwise they are dropped.
     Consistency {
-        /// Whether a Requery decision is resolved (true) or dropped (false).
+        /// Whether a Requery decision follows [`RunConfig::requery`] (true) or is dropped (false).
         requery: bool,
     },
 }
 
-impl fmt::Display for Method {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+crate::named_enum! {
+    /// Budget profile: `paper` is the documented default budget; `quick` shrinks budgets and
+    /// episode counts for smoke runs and CI.
+    #[derive(Default)]
+    pub enum Profile("profile") {
+        /// Small budgets for smoke runs.
+        Quick = "quick",
+        /// The documented default budget.
+        #[default]
+        Paper = "paper",
     }
 }
 
-/// An unknown method name.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown method {0:?} (expected bc, thrifty, similarity-only, no-requery or full)")]
-pub struct UnknownMethod(pub String);
+/// The names of the core's [`RequeryPolicy`] in configs and on the command line: `proposal`
+/// (substitute the memory's proposed chunk, the paper's automatic requery), `expert` (ask the noisy
+/// expert again; those steps count as expert steps) and `drop`.
+pub mod requery {
+    use crate::names::UnknownName;
+    use consistency_core::RequeryPolicy;
+    use serde::{Deserialize, Deserializer, Serializer};
 
-impl FromStr for Method {
-    type Err = UnknownMethod;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Method::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| UnknownMethod(s.to_string()))
+    const NAMES: [(RequeryPolicy, &str); 3] = [
+        (RequeryPolicy::Substitute, "proposal"),
+        (RequeryPolicy::AskExpert, "expert"),
+        (RequeryPolicy::Drop, "drop"),
+    ];
+
+    /// The config name of `policy`.
+    pub fn name(policy: RequeryPolicy) -> &'static str {
+        NAMES
+            .iter()
+            .find(|(p, _)| *p == policy)
+            .map_or("proposal", |(_, n)| n)
+    }
+
+    /// The policy named `s`.
+    pub fn parse(s: &str) -> Result<RequeryPolicy, UnknownName> {
+        NAMES
+            .iter()
+            .find(|(_, n)| *n == s)
+            .map(|(p, _)| *p)
+            .ok_or_else(|| UnknownName {
+                kind: "requery mode",
+                given: s.to_string(),
+                expected: &["proposal", "expert", "drop"],
+            })
+    }
+
+    pub(crate) fn serialize<S: Serializer>(p: &RequeryPolicy, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(name(*p))
+    }
+
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<RequeryPolicy, D::Error> {
+        let s = String::deserialize(d)?;
+        parse(&s).map_err(serde::de::Error::custom)
     }
 }
 
-/// Budget profile: `paper` is the documented default budget; `quick` shrinks budgets and episode
-/// counts for smoke runs and CI.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Profile {
-    /// Small budgets for smoke runs.
-    Quick,
-    /// The documented default budget.
-    #[default]
-    Paper,
+fn default_requery() -> RequeryPolicy {
+    RequeryPolicy::Substitute
 }
 
-impl Profile {
-    /// The command-line / config name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Profile::Quick => "quick",
-            Profile::Paper => "paper",
-        }
-    }
-}
-
-impl FromStr for Profile {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "quick" => Ok(Profile::Quick),
-            "paper" => Ok(Profile::Paper),
-            other => Err(format!(
-                "unknown profile {other:?} (expected quick or paper)"
-            )),
-        }
-    }
-}
-
-/// How a `Requery` decision is resolved in the `full` method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum RequeryMode {
-    /// Substitute the memory's proposed chunk (the paper's automatic requery).
-    #[default]
-    Proposal,
-    /// Ask the (noisy) expert again; those steps count as expert steps.
-    Expert,
-}
-
-impl RequeryMode {
-    /// The core's requery policy for this mode.
-    pub fn policy(self) -> consistency_core::RequeryPolicy {
-        match self {
-            RequeryMode::Proposal => consistency_core::RequeryPolicy::Substitute,
-            RequeryMode::Expert => consistency_core::RequeryPolicy::AskExpert,
-        }
-    }
-}
-
-/// The complete, resolved configuration of one run. Serialised in full into the result.
+/// The complete configuration of one run. Serialised in full into the result; its
+/// [`config_hash`](crate::experiment::config_hash) names the result file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunConfig {
@@ -164,45 +134,49 @@ pub struct RunConfig {
     pub demo_noise: NoiseSpec,
     /// Noise on online expert feedback.
     pub feedback_noise: NoiseSpec,
-    /// Requery resolution (used by `full`).
-    pub requery: RequeryMode,
+    /// How `full` resolves a Requery decision: `proposal` (default), `expert` or `drop`.
+    #[serde(with = "requery", default = "default_requery")]
+    pub requery: RequeryPolicy,
     /// Budget profile.
     pub profile: Profile,
     /// Seed fixing every random choice of the run.
     pub seed: u64,
+    /// Overrides of the profile's [`Settings`], nested as in the result's `settings` (omitted from
+    /// the JSON, and so from the config hash, when empty).
+    #[serde(default, skip_serializing_if = "SettingOverrides::is_empty")]
+    pub settings: SettingOverrides,
 }
 
 impl RunConfig {
     /// A config with the documented defaults: 10 demos, medium noise (σ = 0.3, p = 1) on demos and
-    /// feedback, requery by proposal, profile `paper`, seed 0.
+    /// feedback, requery by proposal, profile `paper`, seed 0, no setting overrides.
     pub fn new(env: EnvKind, method: Method) -> Self {
         RunConfig {
             env,
             method,
             demos: 10,
-            demo_noise: NoiseSpec::level(NoiseLevel::Medium),
-            feedback_noise: NoiseSpec::level(NoiseLevel::Medium),
-            requery: RequeryMode::Proposal,
+            demo_noise: NoiseLevel::Medium.spec(),
+            feedback_noise: NoiseLevel::Medium.spec(),
+            requery: RequeryPolicy::Substitute,
             profile: Profile::Paper,
             seed: 0,
+            settings: SettingOverrides::default(),
         }
     }
 
-    /// Checks the config: valid noise specs, at least one demo (online methods also need the demos to
-    /// train the first policy and to set the first thresholds), valid resolved settings.
-    pub fn validate(&self) -> Result<(), RunError> {
-        self.demo_noise
-            .validate()
-            .map_err(|source| RunError::Noise {
-                which: "demo",
-                source,
-            })?;
-        self.feedback_noise
-            .validate()
-            .map_err(|source| RunError::Noise {
-                which: "feedback",
-                source,
-            })?;
+    /// The one resolve-and-validate step of a run: checks the noise specs and the demo count (online
+    /// methods also need demos to train the first policy and to set the first thresholds), applies
+    /// the setting overrides to the defaults of the environment and profile
+    /// ([`Settings::resolve`]) and checks the result.
+    pub fn resolve(&self) -> Result<ResolvedRun, RunError> {
+        for (which, noise) in [
+            ("demo", &self.demo_noise),
+            ("feedback", &self.feedback_noise),
+        ] {
+            noise
+                .validate()
+                .map_err(|source| RunError::Noise { which, source })?;
+        }
         if self.demos == 0 {
             return Err(RunError::Config(if self.method.is_online() {
                 format!(
@@ -213,24 +187,7 @@ impl RunConfig {
                 "bc needs at least one bootstrap demo (demos = 0)".to_string()
             }));
         }
-        self.settings().validate()
-    }
-
-    /// The default settings of this config's environment and profile.
-    pub fn settings(&self) -> Settings {
-        Settings::defaults(self.env, self.profile)
-    }
-
-    /// Checks the config and resolves its settings (the defaults of its environment and profile).
-    pub fn resolve(&self) -> Result<ResolvedRun, RunError> {
-        self.resolve_with(&super::Overrides::default())
-    }
-
-    /// As [`RunConfig::resolve`], with some settings overridden.
-    pub fn resolve_with(&self, overrides: &super::Overrides) -> Result<ResolvedRun, RunError> {
-        self.validate()?;
-        let settings = self.settings().with_overrides(overrides);
-        settings.validate()?;
+        let settings = Settings::resolve(self.env, self.profile, &self.settings)?;
         Ok(ResolvedRun {
             config: self.clone(),
             settings,
@@ -239,7 +196,7 @@ impl RunConfig {
 }
 
 /// A checked run: its config and resolved settings. The only way into the
-/// [`Trainer`](super::Trainer).
+/// [`Trainer`](super::Trainer); made by [`RunConfig::resolve`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ResolvedRun {
     config: RunConfig,

@@ -28,6 +28,14 @@ pub enum RunError {
     /// The consistency filter failed.
     #[error("consistency filter: {0}")]
     Filter(#[from] consistency_core::Error),
+    /// A setting override names no setting or has the wrong type.
+    #[error("setting {key}: {message}")]
+    Setting {
+        /// The dotted name(s).
+        key: String,
+        /// The problem.
+        message: String,
+    },
     /// A round-level call on an offline method (BC has no online rounds).
     #[error("method {0} has no online rounds")]
     Offline(super::Method),

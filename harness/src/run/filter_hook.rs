@@ -71,7 +71,7 @@ impl LabelGate {
             FilterKind::Consistency { requery } => (
                 Box::new(ConsistencyRule::new(settings.rule)?),
                 if requery {
-                    config.requery.policy()
+                    config.requery
                 } else {
                     RequeryPolicy::Drop
                 },

@@ -31,35 +31,25 @@ mod switching;
 mod trainer;
 mod training;
 
-pub use config::{FilterKind, Method, Profile, RequeryMode, ResolvedRun, RunConfig, UnknownMethod};
+pub use config::{requery, FilterKind, Method, Profile, ResolvedRun, RunConfig};
 pub use error::RunError;
 pub use progress::{ProgressEvent, Stage};
 pub use result::{Diagnostics, IterationRecord, LabelQuality, RunResult, Switches};
 pub use rollout::Rollout;
 pub use seeds::derive_seed;
-pub use settings::{Overrides, Settings};
+pub use settings::{SettingOverrides, Settings};
 pub use switching::{quantile, Thresholds};
 pub use trainer::{EpisodeLabels, Trainer};
 
 use crate::env::{Env, Expert};
 
-/// Runs `config` with the default settings of its environment and profile, on the environment and
-/// expert built from `config.env`. `progress` receives a report at every stage.
+/// Runs `config` (resolved once by [`RunConfig::resolve`]) on the environment and expert built from
+/// `config.env`. `progress` receives a report at every stage.
 pub fn execute(
     config: &RunConfig,
     progress: &dyn Fn(ProgressEvent),
 ) -> Result<RunResult, RunError> {
-    execute_with_overrides(config, &Overrides::default(), progress)
-}
-
-/// As [`execute`], with some settings overridden (budgets, thresholds; recorded in the result's
-/// `settings`).
-pub fn execute_with_overrides(
-    config: &RunConfig,
-    overrides: &Overrides,
-    progress: &dyn Fn(ProgressEvent),
-) -> Result<RunResult, RunError> {
-    let run = config.resolve_with(overrides)?;
+    let run = config.resolve()?;
     let (mut env, expert) = environment(config.env)?;
     execute_with(run, env.as_mut(), expert.as_ref(), progress)
 }

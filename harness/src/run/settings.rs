@@ -1,11 +1,19 @@
-//! Budgets, thresholds and model sizes of a run: per-environment, per-profile defaults plus optional
-//! overrides from the config. The resolved [`Settings`] are written into every result.
+//! Budgets, thresholds and model sizes of a run: per-environment, per-profile defaults
+//! ([`Settings::defaults`]) plus the config's [`SettingOverrides`]. The resolved [`Settings`] are
+//! written into every result.
+//!
+//! Every setting has one name, its path in the result's `settings`: `iterations`,
+//! `rule.tau_sim`, `encoder.temperature`... The same name is a `--set` key
+//! (`--set rule.tau_sim=0.97`) and a key of an experiment config's `[settings]` table
+//! (`rule.tau_sim = 0.97`, or `tau_sim = 0.97` under `[settings.rule]`). Adding a field to
+//! [`Settings`] (and its default to [`Settings::defaults`]) is all it takes to add a setting.
 
 use super::{Profile, RunError};
 use crate::env::EnvKind;
 use crate::models::{CriticConfig, EnsembleConfig, LstmEncoderConfig};
 use consistency_core::ConsistencyConfig;
 use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
 
 /// Everything a run needs beyond [`super::RunConfig`]'s experimental factors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -49,62 +57,11 @@ pub struct Settings {
     pub encoder: LstmEncoderConfig,
 }
 
-/// Optional overrides of [`Settings`] fields (all `None` by default).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Overrides {
-    /// Overrides [`Settings::iterations`].
-    pub iterations: Option<usize>,
-    /// Overrides [`Settings::steps_per_iteration`].
-    pub steps_per_iteration: Option<usize>,
-    /// Overrides [`Settings::eval_episodes`].
-    pub eval_episodes: Option<usize>,
-    /// Overrides [`Settings::bc_initial_steps`].
-    pub bc_initial_steps: Option<usize>,
-    /// Overrides [`Settings::bc_steps_per_iteration`].
-    pub bc_steps_per_iteration: Option<usize>,
-    /// Overrides [`Settings::critic_initial_steps`].
-    pub critic_initial_steps: Option<usize>,
-    /// Overrides [`Settings::critic_steps_per_iteration`].
-    pub critic_steps_per_iteration: Option<usize>,
-    /// Overrides [`Settings::encoder_steps`].
-    pub encoder_steps: Option<usize>,
-    /// Overrides [`Settings::segment_len`].
-    pub segment_len: Option<usize>,
-    /// Overrides [`Settings::target_rate`].
-    pub target_rate: Option<f32>,
-    /// Overrides [`ConsistencyConfig::tau_sim`].
-    pub tau_sim: Option<f32>,
-    /// Overrides [`ConsistencyConfig::tau_a`].
-    pub tau_a: Option<f32>,
-    /// Overrides [`ConsistencyConfig::tau_frac`].
-    pub tau_frac: Option<f32>,
-    /// Overrides [`ConsistencyConfig::k`].
-    pub k: Option<usize>,
-    /// Overrides [`ConsistencyConfig::rho`].
-    pub rho: Option<f32>,
-    /// Overrides [`LstmEncoderConfig::temperature`].
-    pub encoder_temperature: Option<f32>,
-}
-
-impl Overrides {
-    /// Whether nothing is overridden.
-    pub fn is_empty(&self) -> bool {
-        *self == Overrides::default()
-    }
-}
-
 impl Settings {
     /// The documented defaults for an environment and profile (see docs/method.md).
     pub fn defaults(env: EnvKind, profile: Profile) -> Settings {
-        let rule = ConsistencyConfig {
-            tau_sim: 0.9,
-            tau_a: 0.3,
-            tau_frac: 0.5,
-            k: 5,
-            rho: 0.25,
-            tau_r: None,
-        };
+        // τ_frac, k, ρ and τ_r at the core's defaults; τ_sim and τ_a per environment below.
+        let rule = ConsistencyConfig::default();
         // Panda defaults; the lander (saturated by BC on clean demos, longer episodes) gets fewer,
         // longer iterations and fewer gradient steps to stay within its time budget.
         let base = Settings {
@@ -170,42 +127,17 @@ impl Settings {
         s
     }
 
-    /// Applies `overrides` on top of `self`.
-    pub fn with_overrides(mut self, o: &Overrides) -> Settings {
-        macro_rules! set {
-            ($($field:ident),*) => { $( if let Some(v) = o.$field { self.$field = v; } )* };
-        }
-        set!(
-            iterations,
-            steps_per_iteration,
-            eval_episodes,
-            bc_initial_steps,
-            bc_steps_per_iteration,
-            critic_initial_steps,
-            critic_steps_per_iteration,
-            encoder_steps,
-            segment_len,
-            target_rate
-        );
-        if let Some(v) = o.tau_sim {
-            self.rule.tau_sim = v;
-        }
-        if let Some(v) = o.tau_a {
-            self.rule.tau_a = v;
-        }
-        if let Some(v) = o.tau_frac {
-            self.rule.tau_frac = v;
-        }
-        if let Some(v) = o.k {
-            self.rule.k = v;
-        }
-        if let Some(v) = o.rho {
-            self.rule.rho = v;
-        }
-        if let Some(v) = o.encoder_temperature {
-            self.encoder.temperature = v;
-        }
-        self
+    /// The one way from defaults and overrides to the settings of a run: the defaults of `env` and
+    /// `profile` with `overrides` applied (unknown names and mistyped values are errors), checked by
+    /// [`Settings::validate`].
+    pub fn resolve(
+        env: EnvKind,
+        profile: Profile,
+        overrides: &SettingOverrides,
+    ) -> Result<Settings, RunError> {
+        let settings = overrides.apply(Settings::defaults(env, profile))?;
+        settings.validate()?;
+        Ok(settings)
     }
 
     /// Checks ranges that would make a run meaningless.
@@ -236,5 +168,176 @@ impl Settings {
             .validate()
             .map_err(|e| RunError::Config(format!("consistency rule: {e}")))?;
         Ok(())
+    }
+}
+
+/// Overrides of [`Settings`], nested as the result's `settings` (`{"rule": {"tau_sim": 0.97}}`).
+/// Parsed from any serde format (an experiment config's `[settings]` table) or from dotted
+/// `KEY=VALUE` pairs ([`SettingOverrides::set`]); checked against [`Settings`] when applied.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct SettingOverrides(Map<String, Value>);
+
+impl SettingOverrides {
+    /// Whether nothing is overridden.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// The overrides as a nested JSON object.
+    pub fn as_map(&self) -> &Map<String, Value> {
+        &self.0
+    }
+
+    /// Sets the setting at dotted path `key` (`rule.tau_sim`) to `value`, replacing an earlier value.
+    pub fn set(&mut self, key: &str, value: Value) -> Result<(), RunError> {
+        let parts: Vec<&str> = key.split('.').map(str::trim).collect();
+        if parts.iter().any(|p| p.is_empty()) {
+            return Err(RunError::Setting {
+                key: key.to_string(),
+                message: "empty name".into(),
+            });
+        }
+        let (last, init) = parts.split_last().ok_or_else(|| RunError::Setting {
+            key: key.to_string(),
+            message: "empty name".into(),
+        })?;
+        let mut map = &mut self.0;
+        for part in init {
+            let entry = map
+                .entry(part.to_string())
+                .or_insert_with(|| Value::Object(Map::new()));
+            if !entry.is_object() {
+                *entry = Value::Object(Map::new());
+            }
+            map = entry.as_object_mut().ok_or_else(|| RunError::Setting {
+                key: key.to_string(),
+                message: "is not a table of settings".into(),
+            })?;
+        }
+        map.insert(last.to_string(), value);
+        Ok(())
+    }
+
+    /// Parses `KEY=VALUE` (as given to `--set`): the value is JSON (`0.97`, `2`, `true`, `null`,
+    /// `"text"`) or, when it is not, a bare string (`paper`).
+    pub fn set_pair(&mut self, pair: &str) -> Result<(), RunError> {
+        let Some((k, v)) = pair.split_once('=') else {
+            return Err(RunError::Setting {
+                key: pair.to_string(),
+                message: "expected KEY=VALUE".into(),
+            });
+        };
+        let v = v.trim();
+        let value = serde_json::from_str(v).unwrap_or_else(|_| Value::String(v.to_string()));
+        self.set(k.trim(), value)
+    }
+
+    /// Overrides from `KEY=VALUE` pairs, later pairs winning.
+    pub fn from_pairs<S: AsRef<str>>(pairs: &[S]) -> Result<Self, RunError> {
+        let mut o = SettingOverrides::default();
+        for p in pairs {
+            o.set_pair(p.as_ref())?;
+        }
+        Ok(o)
+    }
+
+    /// `other` applied on top of `self` (nested tables merge; values of `other` win).
+    pub fn merged(&self, other: &SettingOverrides) -> SettingOverrides {
+        let mut out = self.0.clone();
+        merge_into(&mut out, &other.0);
+        SettingOverrides(out)
+    }
+
+    /// `base` with these overrides applied: every overridden name must exist in `base` (nested
+    /// tables recurse) and the result must deserialise as [`Settings`].
+    pub fn apply(&self, base: Settings) -> Result<Settings, RunError> {
+        if self.is_empty() {
+            return Ok(base);
+        }
+        let mut tree = serde_json::to_value(&base).map_err(|e| RunError::Setting {
+            key: String::new(),
+            message: e.to_string(),
+        })?;
+        overlay(&mut tree, &self.0, "")?;
+        serde_json::from_value(tree).map_err(|e| RunError::Setting {
+            key: leaf_keys(&self.0, "").join(", "),
+            message: e.to_string(),
+        })
+    }
+}
+
+fn merge_into(into: &mut Map<String, Value>, from: &Map<String, Value>) {
+    for (k, v) in from {
+        match (into.get_mut(k), v) {
+            (Some(Value::Object(a)), Value::Object(b)) => merge_into(a, b),
+            _ => {
+                into.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+fn overlay(tree: &mut Value, over: &Map<String, Value>, prefix: &str) -> Result<(), RunError> {
+    let Value::Object(target) = tree else {
+        return Err(RunError::Setting {
+            key: prefix.trim_end_matches('.').to_string(),
+            message: "is not a table of settings".into(),
+        });
+    };
+    for (k, v) in over {
+        let path = format!("{prefix}{k}");
+        let Some(slot) = target.get_mut(k) else {
+            let mut known: Vec<&str> = target.keys().map(String::as_str).collect();
+            known.sort_unstable();
+            return Err(RunError::Setting {
+                key: path,
+                message: format!("unknown setting (known here: {})", known.join(", ")),
+            });
+        };
+        match v {
+            Value::Object(inner) => overlay(slot, inner, &format!("{path}."))?,
+            other => *slot = other.clone(),
+        }
+    }
+    Ok(())
+}
+
+fn leaf_keys(map: &Map<String, Value>, prefix: &str) -> Vec<String> {
+    map.iter()
+        .flat_map(|(k, v)| match v {
+            Value::Object(inner) => leaf_keys(inner, &format!("{prefix}{k}.")),
+            _ => vec![format!("{prefix}{k}")],
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dotted_names_reach_nested_settings() {
+        let o = SettingOverrides::from_pairs(&["rule.tau_sim=0.97", "iterations=2"]).unwrap();
+        let s = Settings::resolve(EnvKind::Lander, Profile::Paper, &o).unwrap();
+        assert_eq!(s.rule.tau_sim, 0.97);
+        assert_eq!(s.iterations, 2);
+        let toml: SettingOverrides =
+            toml::from_str("iterations = 2\n[rule]\ntau_sim = 0.97").unwrap();
+        assert_eq!(toml, o);
+    }
+
+    #[test]
+    fn unknown_and_mistyped_settings_are_errors() {
+        for (pair, needle) in [
+            ("iteratons=2", "iteratons"),
+            ("rule.tau_x=1", "rule.tau_x"),
+            ("iterations=many", "iterations"),
+            ("iterations.x=1", "iterations"),
+        ] {
+            let o = SettingOverrides::from_pairs(&[pair]).unwrap();
+            let e = Settings::resolve(EnvKind::Panda, Profile::Quick, &o).unwrap_err();
+            assert!(e.to_string().contains(needle), "{pair}: {e}");
+        }
     }
 }

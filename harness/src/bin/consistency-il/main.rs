@@ -1,7 +1,10 @@
-//! The `consistency-il` command-line program.
+//! The `consistency-il` command-line program: argument parsing and printing over the `harness`
+//! library (one module per command family).
 
-mod reproduce_cmd;
-mod run_cmd;
+mod calibrate;
+mod filter;
+mod reproduce;
+mod run;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
@@ -20,86 +23,24 @@ enum Command {
     /// Run the paper's experiments (resumable: finished runs are skipped).
     ///
     /// Results go to `OUT/<experiment>/<config hash>.json`, one file per run, written atomically.
-    /// Set CONSISTENCY_IL_FAKE_RUNS=1 to replace the learner by the deterministic synthetic fixture
-    /// (a test aid, see docs/cluster.md).
-    Reproduce(reproduce_cmd::ReproduceArgs),
+    /// `--learner synthetic` replaces the learner by the deterministic synthetic fixture (a test
+    /// aid, see docs/cluster.md).
+    Reproduce(reproduce::ReproduceArgs),
     /// Tables, figures and hypothesis verdicts from the results under DIR.
-    Report(reproduce_cmd::ReportArgs),
+    Report(reproduce::ReportArgs),
     /// Run a policy in an environment and print success rate, returns and steps per second.
     Env(EnvArgs),
     /// Serve the consistency filter over JSON Lines on stdin/stdout (see `harness::protocol`).
-    Filter(FilterArgs),
+    Filter(filter::FilterArgs),
     /// Print benchmark tables (run with --release on an idle machine).
     Bench {
         #[command(subcommand)]
         what: BenchWhat,
     },
     /// One learning run (BC, ThriftyDAgger or a Consistency-IL variant); prints or writes its JSON result.
-    Run(run_cmd::RunArgs),
+    Run(run::RunArgs),
     /// Calibrate α, L, τ_sim and τ_a on seeds >= 1000 (the procedure of docs/method.md).
-    Calibrate(run_cmd::CalibrateArgs),
-}
-
-#[derive(Debug, clap::Args)]
-struct FilterArgs {
-    /// TOML settings file (keys: rule, encoder, capacity, requery, and under `[consistency]`: tau_sim, tau_a,
-    /// tau_frac, k, rho, tau_r). Flags override it.
-    #[arg(long)]
-    config: Option<std::path::PathBuf>,
-    /// Admission rule.
-    #[arg(long, value_enum)]
-    rule: Option<harness::protocol::RuleKind>,
-    /// Built-in encoder for requests without an embedding.
-    #[arg(long, value_enum)]
-    encoder: Option<harness::protocol::EncoderKind>,
-    /// Requery resolution.
-    #[arg(long, value_enum)]
-    requery: Option<harness::protocol::ServiceRequery>,
-    /// Memory capacity (oldest-first eviction).
-    #[arg(long)]
-    capacity: Option<usize>,
-    /// Similarity threshold τ_sim.
-    #[arg(long)]
-    tau_sim: Option<f32>,
-    /// Action threshold τ_a.
-    #[arg(long)]
-    tau_a: Option<f32>,
-    /// Conflict fraction τ_frac.
-    #[arg(long)]
-    tau_frac: Option<f32>,
-    /// Neighbours k.
-    #[arg(long)]
-    k: Option<usize>,
-    /// Correctable fraction ρ.
-    #[arg(long)]
-    rho: Option<f32>,
-    /// Reward exemption τ_r.
-    #[arg(long)]
-    tau_r: Option<f32>,
-}
-
-fn filter_settings(a: FilterArgs) -> Result<harness::protocol::FilterSettings> {
-    use anyhow::Context;
-    let mut s = match &a.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            harness::protocol::FilterSettings::from_toml(&text)?
-        }
-        None => harness::protocol::FilterSettings::default(),
-    };
-    s.rule = a.rule.unwrap_or(s.rule);
-    s.encoder = a.encoder.unwrap_or(s.encoder);
-    s.requery = a.requery.unwrap_or(s.requery);
-    s.capacity = a.capacity.or(s.capacity);
-    let c = &mut s.consistency;
-    c.tau_sim = a.tau_sim.unwrap_or(c.tau_sim);
-    c.tau_a = a.tau_a.unwrap_or(c.tau_a);
-    c.tau_frac = a.tau_frac.unwrap_or(c.tau_frac);
-    c.k = a.k.unwrap_or(c.k);
-    c.rho = a.rho.unwrap_or(c.rho);
-    c.tau_r = a.tau_r.or(c.tau_r);
-    Ok(s)
+    Calibrate(calibrate::CalibrateArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -146,11 +87,11 @@ fn main() -> Result<()> {
     }
     let cli = Cli::parse();
     match cli.command {
-        Command::Reproduce(args) => reproduce_cmd::reproduce(args)?,
-        Command::Report(args) => reproduce_cmd::report(args)?,
+        Command::Reproduce(args) => reproduce::reproduce(args)?,
+        Command::Report(args) => reproduce::report(args)?,
         Command::Env(args) => run_env(&args)?,
         Command::Filter(args) => {
-            let mut service = harness::protocol::FilterService::new(filter_settings(args)?)?;
+            let mut service = harness::protocol::FilterService::new(filter::settings(args)?)?;
             service.serve(std::io::stdin().lock(), std::io::stdout().lock())?;
         }
         Command::Bench {
@@ -170,8 +111,8 @@ fn main() -> Result<()> {
                 print!("{}", harness::bench::core_table(&rows));
             }
         }
-        Command::Run(args) => run_cmd::run(args)?,
-        Command::Calibrate(args) => run_cmd::calibrate(args)?,
+        Command::Run(args) => run::run(args)?,
+        Command::Calibrate(args) => calibrate::calibrate(args)?,
     }
     Ok(())
 }

@@ -3,15 +3,15 @@
 use anyhow::{bail, Context, Result};
 use harness::experiment::plan::PlanManifest;
 use harness::experiment::report::write_report;
-use harness::experiment::synthetic::synthetic_result;
+use harness::experiment::synthetic::SyntheticLearner;
 use harness::experiment::{
     config_hash, plan_jobs, run_jobs, write_manifest, ExperimentKind, ExperimentPlan, GridObserver,
-    Job, JobOutcome, Shard,
+    Job, JobOutcome, Learner, Shard,
 };
 use harness::run::{Profile, ProgressEvent, RunConfig, RunResult};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::HashMap;
-use std::io::{IsTerminal, Write};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -41,6 +41,38 @@ pub struct ReproduceArgs {
     /// Print the plan (runs of this shard and their hashes) and exit.
     #[arg(long)]
     dry_run: bool,
+    /// The learner: real (the learning loop) or synthetic (a deterministic test fixture whose
+    /// numbers mean nothing, see docs/cluster.md).
+    #[arg(long, default_value = "real")]
+    learner: LearnerName,
+    /// Synthetic learner only: milliseconds each run pretends to take.
+    #[arg(long, default_value_t = 20)]
+    synthetic_sleep_ms: u64,
+    /// Synthetic learner only: append `start <hash>` / `end <hash>` lines to this file.
+    #[arg(long)]
+    synthetic_log: Option<PathBuf>,
+}
+
+harness::named_enum! {
+    /// `--learner`.
+    pub enum LearnerName("learner") {
+        /// The learning loop.
+        Real = "real",
+        /// The synthetic fixture.
+        Synthetic = "synthetic",
+    }
+}
+
+impl ReproduceArgs {
+    fn learner(&self) -> Learner {
+        match self.learner {
+            LearnerName::Synthetic => Learner::Synthetic(SyntheticLearner {
+                sleep: std::time::Duration::from_millis(self.synthetic_sleep_ms),
+                log: self.synthetic_log.clone(),
+            }),
+            LearnerName::Real => Learner::Real,
+        }
+    }
 }
 
 /// Arguments of `report`.
@@ -61,35 +93,6 @@ pub struct ReportArgs {
 fn real_run(config: &RunConfig, progress: &Progress) -> Result<RunResult, String> {
     harness::run::execute(config, &|event| progress.stage(config, &event))
         .map_err(|e| e.to_string())
-}
-
-/// The synthetic fixture: `synthetic_result` after `CONSISTENCY_IL_FAKE_SLEEP_MS` (default 20) ms,
-/// appending `start <hash>` / `end <hash>` lines to `CONSISTENCY_IL_FAKE_LOG` if set.
-fn fake_run(config: &RunConfig) -> Result<RunResult, String> {
-    let sleep_ms: u64 = std::env::var("CONSISTENCY_IL_FAKE_SLEEP_MS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(20);
-    let log = std::env::var_os("CONSISTENCY_IL_FAKE_LOG").map(PathBuf::from);
-    let hash = config_hash(config);
-    let note = |what: &str| -> Result<(), String> {
-        if let Some(path) = &log {
-            let mut f = std::fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(path)
-                .map_err(|e| format!("fake log {}: {e}", path.display()))?;
-            f.write_all(format!("{what} {hash}\n").as_bytes())
-                .map_err(|e| e.to_string())?;
-        }
-        Ok(())
-    };
-    note("start")?;
-    std::thread::sleep(std::time::Duration::from_millis(sleep_ms));
-    let mut r = synthetic_result(config).map_err(|e| e.to_string())?;
-    r.wall_seconds = sleep_ms as f64 / 1000.0;
-    note("end")?;
-    Ok(r)
 }
 
 struct Progress {
@@ -239,6 +242,7 @@ fn load_plans(experiment: Option<&str>, configs: &[PathBuf]) -> Result<Vec<Exper
 
 /// Runs `reproduce`.
 pub fn reproduce(args: ReproduceArgs) -> Result<()> {
+    let learner = args.learner();
     let ReproduceArgs {
         experiment,
         configs,
@@ -248,6 +252,7 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
         shard,
         profile,
         dry_run,
+        ..
     } = args;
     let (experiment, configs, out) = (experiment.as_deref(), configs.as_slice(), out.as_path());
     let plans = load_plans(experiment, configs)?;
@@ -302,14 +307,19 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
             .map(|n| n.get())
             .unwrap_or(1),
     };
-    let fake = std::env::var("CONSISTENCY_IL_FAKE_RUNS").is_ok_and(|v| v == "1");
     let progress = Progress::new(&all_jobs);
     let real = |c: &RunConfig| real_run(c, &progress);
-    let runner: &(dyn Fn(&RunConfig) -> Result<RunResult, String> + Sync) =
-        if fake { &fake_run } else { &real };
-    if fake {
-        eprintln!("CONSISTENCY_IL_FAKE_RUNS=1: using the synthetic learner (test fixture; its numbers mean nothing)");
-    }
+    let synthetic = |c: &RunConfig| match &learner {
+        Learner::Synthetic(s) => s.run(c).map_err(|e| e.to_string()),
+        _ => Err("not the synthetic learner".to_string()),
+    };
+    let runner: &(dyn Fn(&RunConfig) -> Result<RunResult, String> + Sync) = match learner {
+        Learner::Synthetic(_) => {
+            eprintln!("--learner synthetic: using the synthetic learner (test fixture; its numbers mean nothing)");
+            &synthetic
+        }
+        _ => &real,
+    };
     let summary = run_jobs(&all_jobs, threads, shard, runner, &progress)?;
     drop(progress);
     for g in &summary.groups {

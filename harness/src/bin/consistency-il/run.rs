@@ -1,0 +1,136 @@
+//! `consistency-il run`: one learning run from command-line arguments.
+
+use anyhow::{Context, Result};
+use clap::Args;
+use harness::env::EnvKind;
+use harness::noise::NoiseSpec;
+use harness::run::{
+    execute, requery, Method, Profile, ProgressEvent, RunConfig, SettingOverrides, Stage,
+};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::path::PathBuf;
+
+/// Arguments of `consistency-il run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Environment: lander or panda.
+    #[arg(long)]
+    env: EnvKind,
+    /// Method: bc, thrifty, similarity-only, no-requery or full.
+    #[arg(long)]
+    method: Method,
+    /// Bootstrap demonstrations.
+    #[arg(long, default_value_t = 10)]
+    demos: usize,
+    /// Bootstrap-demo noise: none, low, medium, high, or a magnitude sigma (p = 1 unless --demo-p;
+    /// none is sigma 0, p 0).
+    #[arg(long, default_value = "medium", allow_hyphen_values = true)]
+    demo_noise: NoiseSpec,
+    /// Probability that a demo label is corrupted (overrides the level's p).
+    #[arg(long, allow_hyphen_values = true)]
+    demo_p: Option<f32>,
+    /// Online-feedback noise: none, low, medium, high, or a magnitude sigma (p = 1 unless
+    /// --feedback-p; none is sigma 0, p 0).
+    #[arg(long, default_value = "medium", allow_hyphen_values = true)]
+    feedback_noise: NoiseSpec,
+    /// Probability that a feedback label is corrupted (overrides the level's p).
+    #[arg(long, allow_hyphen_values = true)]
+    feedback_p: Option<f32>,
+    /// Requery resolution of the full method: proposal (substitute the memory chunk), expert (ask
+    /// again) or drop.
+    #[arg(long, default_value = "proposal", value_parser = requery::parse)]
+    requery: consistency_core::RequeryPolicy,
+    /// Budget profile: paper (default budget) or quick (smoke runs).
+    #[arg(long, default_value = "paper")]
+    profile: Profile,
+    /// Run seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Override a setting by its name in the JSON `settings`, e.g. `--set iterations=2 --set
+    /// rule.tau_a=0.4` (as under `[settings]` in an experiment config).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Write the JSON result here (default: stdout).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+impl RunArgs {
+    /// The run's config (not yet resolved).
+    fn config(&self) -> Result<RunConfig> {
+        let mut config = RunConfig::new(self.env, self.method);
+        config.demos = self.demos;
+        config.demo_noise = self.demo_noise;
+        if let Some(p) = self.demo_p {
+            config.demo_noise.p = p;
+        }
+        config.feedback_noise = self.feedback_noise;
+        if let Some(p) = self.feedback_p {
+            config.feedback_noise.p = p;
+        }
+        config.requery = self.requery;
+        config.profile = self.profile;
+        config.seed = self.seed;
+        config.settings = SettingOverrides::from_pairs(&self.set).context("--set")?;
+        Ok(config)
+    }
+}
+
+/// A progress bar on stderr for one run, and the callback that moves it.
+pub fn progress_bar(label: String) -> (ProgressBar, impl Fn(ProgressEvent)) {
+    let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{elapsed_precise}] {bar:30} {percent:>3}% {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_prefix(label);
+    let b = bar.clone();
+    let report = move |e: ProgressEvent| {
+        b.set_position((e.fraction() * 1000.0) as u64);
+        let stage = match e.stage {
+            Stage::Demos => "demos",
+            Stage::Encoder => "encoder",
+            Stage::Collect => "collect",
+            Stage::Train => "train",
+            Stage::Evaluate => "evaluate",
+            _ => "done",
+        };
+        let sr = e
+            .success_rate
+            .map(|s| format!(" success {:.0}%", s * 100.0))
+            .unwrap_or_default();
+        b.set_message(format!(
+            "iteration {}/{} {stage}{sr}",
+            e.iteration, e.iterations
+        ));
+    };
+    (bar, report)
+}
+
+/// `consistency-il run`.
+pub fn run(args: RunArgs) -> Result<()> {
+    let config = args.config()?;
+    let (bar, report) = progress_bar(format!(
+        "{} {} seed {}",
+        config.env, config.method, config.seed
+    ));
+    let result = execute(&config, &report)?;
+    bar.finish_and_clear();
+    eprintln!(
+        "{} {} seed {}: success {:.1}%, return {:.1}, expert steps {}, {:.1} s",
+        config.env,
+        config.method,
+        config.seed,
+        result.success_rate * 100.0,
+        result.mean_return,
+        result.expert_steps,
+        result.wall_seconds
+    );
+    let json = serde_json::to_string_pretty(&result)?;
+    match args.out {
+        Some(path) => std::fs::write(&path, json + "\n")
+            .with_context(|| format!("writing {}", path.display()))?,
+        None => println!("{json}"),
+    }
+    Ok(())
+}
