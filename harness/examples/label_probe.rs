@@ -169,14 +169,19 @@ fn main() -> anyhow::Result<()> {
                 for i in 2..t.saturating_sub(2) {
                     let row = |k: usize| &d.clean[k * a_dim..(k + 1) * a_dim];
                     let dist = |x: &[f32], y: &[f32]| {
-                        x.iter().zip(y).map(|(p, q)| (p - q).powi(2)).sum::<f32>().sqrt()
+                        x.iter()
+                            .zip(y)
+                            .map(|(p, q)| (p - q).powi(2))
+                            .sum::<f32>()
+                            .sqrt()
                     };
                     n += 1;
                     jump += usize::from(dist(row(i), row(i - 1)) > delta);
                     // Per-dimension median of the 4 temporal neighbours.
                     let med: Vec<f32> = (0..a_dim)
                         .map(|k| {
-                            let mut v = [row(i - 2)[k], row(i - 1)[k], row(i + 1)[k], row(i + 2)[k]];
+                            let mut v =
+                                [row(i - 2)[k], row(i - 1)[k], row(i + 1)[k], row(i + 2)[k]];
                             v.sort_by(f32::total_cmp);
                             (v[1] + v[2]) / 2.0
                         })

@@ -12,6 +12,7 @@ pub mod env;
 pub mod experiment;
 pub mod labels;
 pub mod models;
+pub mod names;
 pub mod noise;
 pub mod protocol;
 pub mod run;

@@ -100,7 +100,7 @@ impl LabelGate {
             return Ok((gate, None));
         };
         let requery = match kind {
-            FilterKind::Consistency { requery: true } => config.requery.policy(),
+            FilterKind::Consistency { requery: true } => config.requery,
             _ => RequeryPolicy::Drop,
         };
         let config_of = FilterConfig {
@@ -124,7 +124,9 @@ impl LabelGate {
                 }
                 let rule: Box<dyn AdmissionRule> = match kind {
                     FilterKind::Similarity => Box::new(SimilarityGate::new(settings.rule.tau_sim)?),
-                    FilterKind::Consistency { .. } => Box::new(ConsistencyRule::new(settings.rule)?),
+                    FilterKind::Consistency { .. } => {
+                        Box::new(ConsistencyRule::new(settings.rule)?)
+                    }
                 };
                 let dim = encoder.dim();
                 let encoder: Box<dyn SegmentEncoder> = Box::new(encoder);

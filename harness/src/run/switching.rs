@@ -111,7 +111,8 @@ impl EnvDriver<'_> {
             }
             let step = if expert_mode {
                 let obs = r.full_obs[t].clone();
-                let (label, step) = self.expert_step(&mut r, &obs, sw.noise, "feedback", rng, sw.recorded)?;
+                let (label, step) =
+                    self.expert_step(&mut r, &obs, sw.noise, "feedback", rng, sw.recorded)?;
                 log.expert_steps += 1;
                 takeover += 1;
                 let gap: f32 = robot_action

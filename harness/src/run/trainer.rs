@@ -38,7 +38,8 @@ use super::seeds::{derive_seed, rng, stream};
 use super::switching::{SwitchLog, Switching, Thresholds};
 use super::training::{bootstrap_policy, retrain_policy, Critic};
 use super::{
-    NoiseSemantics, Diagnostics, IterationRecord, LabelQuality, ResolvedRun, RunError, RunResult, Switches,
+    Diagnostics, IterationRecord, LabelQuality, NoiseSemantics, ResolvedRun, RunError, RunResult,
+    Switches,
 };
 use crate::env::{Env, Expert};
 use crate::models::{EnsemblePolicy, QData};
@@ -377,9 +378,9 @@ impl<'a> Trainer<'a> {
             })?;
             Ok(driver.label(obs, feedback, "feedback", rng)?.1)
         };
-        let admitted = self
-            .gate
-            .admit(r, episode_id, (s_dim, a_dim), &*driver.env, &mut relabel)?;
+        let admitted =
+            self.gate
+                .admit(r, episode_id, (s_dim, a_dim), &*driver.env, &mut relabel)?;
         let mut admitted_at: Vec<Option<&[f32]>> = vec![None; r.len()];
         for step in &admitted.steps {
             admitted_at[step.index] = Some(&step.action);

@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""Summarise a label-quality grid (harness/configs/label-quality.toml) as markdown tables.
+
+Usage: scripts/label-quality.py [RESULTS_DIR]   (default results/label-quality)
+
+Per environment and feedback regime, for each method (and rule family): mean over seeds of the raw
+and admitted online label error and their ratio, detection precision and recall, the share of clean
+labels altered, final success and the expert share of environment steps; then per-seed paired
+differences of success against ThriftyDAgger with a 95% bootstrap interval (10,000 resamples,
+fixed seed). Standard library only.
+"""
+import glob
+import json
+import os
+import random
+import sys
+from collections import defaultdict
+
+
+def load(folder):
+    runs = []
+    for path in sorted(glob.glob(os.path.join(folder, "*.json"))):
+        if os.path.basename(path) == "plan.json":
+            continue
+        with open(path) as f:
+            d = json.load(f)
+        if "config" in d:
+            runs.append(d)
+    return runs
+
+
+def label(c):
+    m = c["method"]
+    if m in ("similarity-only", "no-requery", "full"):
+        return f"{m} ({c.get('rule', 'consensus')})"
+    return m
+
+
+def regime(fb):
+    if fb["sigma"] == 0 or fb["p"] == 0:
+        return "clean feedback"
+    return f"feedback σ {fb['sigma']:g} p {fb['p']:g}"
+
+
+def mean(xs):
+    xs = [x for x in xs if x is not None]
+    return sum(xs) / len(xs) if xs else None
+
+
+def boot_ci(diffs, rng, n=10_000):
+    if len(diffs) < 2:
+        return (None, None)
+    means = sorted(
+        sum(rng.choice(diffs) for _ in diffs) / len(diffs) for _ in range(n)
+    )
+    return means[int(0.025 * n)], means[int(0.975 * n) - 1]
+
+
+def fmt(x, d=3):
+    return "–" if x is None else f"{x:.{d}f}"
+
+
+def main():
+    folder = sys.argv[1] if len(sys.argv) > 1 else "results/label-quality"
+    runs = load(folder)
+    if not runs:
+        sys.exit(f"no results in {folder}")
+    cells = defaultdict(lambda: defaultdict(dict))  # (env, regime) -> label -> seed -> run
+    for d in runs:
+        c = d["config"]
+        cells[(c["env"], regime(c["feedback_noise"]))][label(c)][c["seed"]] = d
+    rng = random.Random(0)
+    order = ["thrifty", "full (paper)", "full (consensus)", "oracle"]
+    for (env, reg) in sorted(cells):
+        methods = cells[(env, reg)]
+        print(f"\n### {env}, {reg}, medium demo noise\n")
+        print("| method | seeds | raw error | admitted error | admitted/raw | precision | recall | recall (any change) | clean labels altered | success | expert share |")
+        print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        for m in sorted(methods, key=lambda k: order.index(k) if k in order else 99):
+            rs = list(methods[m].values())
+            lab = [r["labels"] for r in rs]
+            raw = mean([l.get("online_error_raw") for l in lab])
+            adm = mean([l.get("online_error_admitted") for l in lab])
+            share = mean([r["expert_steps"] / max(1, r["expert_steps"] + r["robot_steps"]) for r in rs])
+            print(
+                f"| {m} | {len(rs)} | {fmt(raw)} | {fmt(adm)} | "
+                f"{fmt(adm / raw if raw and adm is not None else None, 2)} | "
+                f"{fmt(mean([l.get('detection_precision') for l in lab]), 2)} | "
+                f"{fmt(mean([l.get('detection_recall') for l in lab]), 2)} | "
+                f"{fmt(mean([l.get('detection_recall_any') for l in lab]), 2)} | "
+                f"{fmt(mean([l.get('clean_labels_altered') for l in lab]), 3)} | "
+                f"{fmt(mean([r['success_rate'] for r in rs]), 2)} | {fmt(share, 2)} |"
+            )
+        base = methods.get("thrifty", {})
+        lines = []
+        for m in sorted(methods, key=lambda k: order.index(k) if k in order else 99):
+            if m == "thrifty":
+                continue
+            seeds = sorted(set(base) & set(methods[m]))
+            diffs = [methods[m][s]["success_rate"] - base[s]["success_rate"] for s in seeds]
+            if not diffs:
+                continue
+            lo, hi = boot_ci(diffs, rng)
+            lines.append(
+                f"| {m} − thrifty | {len(diffs)} | {fmt(mean(diffs), 2)} | [{fmt(lo, 2)}, {fmt(hi, 2)}] |"
+            )
+        if lines:
+            print("\nPaired success difference against ThriftyDAgger (same seeds):\n")
+            print("| comparison | seeds | mean difference | 95% bootstrap interval |")
+            print("|---|---:|---:|---|")
+            print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
