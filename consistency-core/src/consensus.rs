@@ -210,12 +210,18 @@ fn median(v: &mut [f32]) -> f32 {
     }
 }
 
-/// Squared Euclidean distance in f64.
-fn dist2(a: &[f32], b: &[f32]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2))
-        .sum()
+/// Squared Euclidean distance in f64, or `None` as soon as it exceeds `r2` (most pool steps are
+/// far from a candidate step, so the early exit is the hot loop's main saving).
+#[inline]
+fn dist2_within(a: &[f32], b: &[f32], r2: f64) -> Option<f64> {
+    let mut acc = 0f64;
+    for (&x, &y) in a.iter().zip(b) {
+        acc += (f64::from(x) - f64::from(y)).powi(2);
+        if acc > r2 {
+            return None;
+        }
+    }
+    Some(acc)
 }
 
 /// Solves the symmetric positive-definite system `m · x = b` (m is p × p, row-major; b is p × q)
@@ -394,9 +400,8 @@ impl AdmissionRule for ConsensusRule {
             let x_t = candidate.context(t);
             near.clear();
             for (p, &(id, seg)) in pool.iter().enumerate() {
-                for j in 0..seg.len() {
-                    let d2 = dist2(x_t, seg.context(j));
-                    if d2 <= r2 {
+                for (j, x_j) in seg.contexts().chunks_exact(c_dim).enumerate() {
+                    if let Some(d2) = dist2_within(x_t, x_j, r2) {
                         near.push((d2, id, p, j));
                     }
                 }
