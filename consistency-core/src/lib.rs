@@ -66,11 +66,14 @@
 //! semantics only change with a major version. Error enums are `#[non_exhaustive]`.
 #![warn(missing_docs)]
 #![deny(unsafe_op_in_unsafe_fn)]
+#![deny(unsafe_code)]
 
 mod decision;
 mod encoder;
 mod error;
 mod filter;
+// The SIMD scoring kernels are the only place with `unsafe` (target-feature intrinsics).
+#[allow(unsafe_code)]
 mod kernel;
 mod memory;
 mod requery;

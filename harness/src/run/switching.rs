@@ -1,5 +1,5 @@
-//! ThriftyDAgger's switching: the thresholds and their refits (reference defaults, see
-//! `shared/reference/thriftydagger.md`) and the online episode that hands control between the robot
+//! ThriftyDAgger's switching: the thresholds and their refits (the defaults of the ThriftyDAgger
+//! reference implementation, Hoque et al. 2021) and the online episode that hands control between the robot
 //! and the (noisy) expert.
 
 use super::rollout::{EnvDriver, Rollout};

@@ -2,6 +2,10 @@
 
 use crate::error::{check_finite, Error, Result};
 use crate::kernel;
+
+mod quantised;
+use quantised::QuantisedIndex;
+
 use crate::segment::Segment;
 
 /// Handle of a stored segment, handed out by [`SegmentMemory::insert`]. Ids increase by one per
@@ -89,7 +93,7 @@ pub(crate) fn normalised(what: &'static str, v: &[f32], dim: usize) -> Result<Ve
 
 /// Is `a` (similarity, id) ranked before `b`? Higher similarity first, then lower id.
 #[inline]
-fn ranks_before(a: (f32, u64), b: (f32, u64)) -> bool {
+pub(crate) fn ranks_before(a: (f32, u64), b: (f32, u64)) -> bool {
     a.0 > b.0 || (a.0 == b.0 && a.1 < b.1)
 }
 
@@ -126,15 +130,8 @@ pub struct CosineMemory {
     ids: Vec<u64>,
     /// How `top_k` scans.
     scan: ScanStrategy,
-    /// 8-bit codes of the embeddings in the blocked layout of the quantised pre-scan (slots rounded
-    /// up to a whole block × padded dim).
-    codes: Vec<u8>,
-    /// Per-slot quantisation scale (slots rounded up to a whole block; padding is 0).
-    scales: Vec<f32>,
-    /// Per-slot bound on the quantisation error's L2 norm.
-    errs: Vec<f32>,
-    /// Maximum of `errs`.
-    err_max: f32,
+    /// The 8-bit index of the quantised pre-scan.
+    index: QuantisedIndex,
 }
 
 /// How [`CosineMemory::top_k`](SegmentMemory::top_k) scans the stored embeddings. Every strategy
@@ -157,18 +154,6 @@ pub enum ScanStrategy {
 /// Below this many segments `Auto` scans exactly.
 const AUTO_QUANTISED_MIN: usize = 256;
 
-/// Per-thread scratch of the quantised scan (approximate scores, block maxima, candidates).
-#[derive(Default)]
-struct Scratch {
-    approx: Vec<f32>,
-    block_max: Vec<f32>,
-    cands: Vec<usize>,
-}
-
-thread_local! {
-    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
-}
-
 impl CosineMemory {
     /// An unbounded memory for embeddings of dimension `dim`.
     ///
@@ -188,10 +173,7 @@ impl CosineMemory {
             segments: Vec::new(),
             ids: Vec::new(),
             scan: ScanStrategy::Auto,
-            codes: Vec::new(),
-            scales: Vec::new(),
-            errs: Vec::new(),
-            err_max: 0.0,
+            index: QuantisedIndex::default(),
         })
     }
 
@@ -242,39 +224,22 @@ impl CosineMemory {
     fn insert_normalised(&mut self, segment: Segment, unit: &[f32]) -> SegmentId {
         let id = self.next_id;
         self.next_id += 1;
-        let mut code = Vec::with_capacity(self.dim);
-        let (scale, err) = kernel::quantise(unit, &mut code);
-        let dim4 = kernel::padded(self.dim);
         let slot = match self.capacity {
             Some(c) if self.ids.len() == c => {
                 let slot = (id % c as u64) as usize;
-                let evicted_err = self.errs[slot];
                 self.embeddings[slot * self.dim..(slot + 1) * self.dim].copy_from_slice(unit);
                 self.segments[slot] = segment;
                 self.ids[slot] = id;
-                self.errs[slot] = err;
-                if evicted_err >= self.err_max {
-                    self.err_max = self.errs.iter().fold(0f32, |m, &e| m.max(e));
-                }
                 slot
             }
             _ => {
-                let slot = self.ids.len();
-                if slot.is_multiple_of(kernel::BLOCK) {
-                    self.codes
-                        .resize(self.codes.len() + kernel::BLOCK * dim4, 128);
-                    self.scales.resize(self.scales.len() + kernel::BLOCK, 0.0);
-                }
                 self.embeddings.extend_from_slice(unit);
                 self.segments.push(segment);
                 self.ids.push(id);
-                self.errs.push(err);
-                slot
+                self.ids.len() - 1
             }
         };
-        kernel::write_code(&mut self.codes, dim4, slot, &code);
-        self.scales[slot] = scale;
-        self.err_max = self.err_max.max(err);
+        self.index.set(slot, unit, self.dim);
         SegmentId(id)
     }
 
@@ -301,81 +266,10 @@ impl CosineMemory {
             k,
         )
     }
-
-    /// Top-k of the unit query `q` by an 8-bit pre-scan and exact re-scoring of the candidates.
-    fn top_k_quantised(&self, q: &[f32], k: usize) -> Vec<(f32, u64)> {
-        let n = self.ids.len();
-        let dim4 = kernel::padded(self.dim);
-        let mut qcode = Vec::with_capacity(dim4);
-        let (q_scale, q_err) = kernel::quantise(q, &mut qcode);
-        qcode.resize(dim4, 0);
-        // |cos − approx| ≤ ‖x̃‖‖e_q‖ + ‖e_x‖‖q̃‖ + ‖e_x‖‖e_q‖ with ‖x̃‖ ≤ 1 + ‖e_x‖, plus slack for
-        // floating-point rounding in both the approximate and the exact scores.
-        let (ex, eq) = (f64::from(self.err_max), f64::from(q_err));
-        let eps = (1.0 + ex) * eq + ex * (1.0 + eq) + ex * eq + 1e-5;
-        // The pre-scan works in units of approx / q_scale. If the k-th best approximate score is A,
-        // the k-th best exact score is at least A − ε, so any member of the exact top-k has an
-        // approximate score of at least A − 2ε: `band` is 2ε in pre-scan units.
-        let band = (2.0 * eps / f64::from(q_scale)) as f32;
-        SCRATCH.with(|cell| {
-            let mut guard = cell.borrow_mut();
-            let Scratch {
-                approx,
-                block_max,
-                cands,
-            } = &mut *guard;
-            let rows = self.scales.len();
-            approx.clear();
-            approx.resize(rows, 0.0);
-            block_max.clear();
-            block_max.resize(rows / kernel::BLOCK, 0.0);
-            kernel::approx_scores(&qcode, &self.codes, dim4, &self.scales, approx, block_max);
-            cands.clear();
-            let mut best = vec![f32::NEG_INFINITY; k]; // the k best approximate scores, descending
-            let mut floor = f32::NEG_INFINITY;
-            for (b, &m) in block_max.iter().enumerate() {
-                if m < floor {
-                    continue;
-                }
-                let end = ((b + 1) * kernel::BLOCK).min(n);
-                let start = b * kernel::BLOCK;
-                for (slot, &a) in approx[start..end]
-                    .iter()
-                    .enumerate()
-                    .map(|(i, a)| (start + i, a))
-                {
-                    if a >= floor {
-                        cands.push(slot);
-                        if a > best[k - 1] {
-                            let pos = best.partition_point(|&x| x >= a);
-                            best.insert(pos, a);
-                            best.truncate(k);
-                            floor = best[k - 1] - band;
-                        }
-                    }
-                }
-            }
-            select(
-                cands
-                    .iter()
-                    .filter(|&&slot| approx[slot] >= floor)
-                    .map(|&slot| {
-                        (
-                            kernel::dot(
-                                q,
-                                &self.embeddings[slot * self.dim..(slot + 1) * self.dim],
-                            ),
-                            self.ids[slot],
-                        )
-                    }),
-                k,
-            )
-        })
-    }
 }
 
 /// The `k` best `(similarity, id)` pairs in retrieval order.
-fn select(items: impl Iterator<Item = (f32, u64)>, k: usize) -> Vec<(f32, u64)> {
+pub(crate) fn select(items: impl Iterator<Item = (f32, u64)>, k: usize) -> Vec<(f32, u64)> {
     let mut best: Vec<(f32, u64)> = Vec::with_capacity(k + 1);
     for cand in items {
         if best.len() == k && !ranks_before(cand, best[k - 1]) {
@@ -414,7 +308,12 @@ impl SegmentMemory for CosineMemory {
             ScanStrategy::Auto => self.ids.len() >= AUTO_QUANTISED_MIN,
         };
         let best = if quantised {
-            self.top_k_quantised(&q, k)
+            let rows = quantised::Rows {
+                dim: self.dim,
+                embeddings: &self.embeddings,
+                ids: &self.ids,
+            };
+            self.index.top_k(&q, k, &rows)
         } else {
             self.top_k_exact(&q, k)
         };

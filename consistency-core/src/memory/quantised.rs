@@ -1,0 +1,136 @@
+//! The quantised index of [`CosineMemory`](super::CosineMemory): an 8-bit copy of every stored
+//! embedding in the blocked layout of the pre-scan kernel (16 rows × groups of 4 dimensions), with
+//! per-row scales and quantisation-error bounds, and the top-k scan that uses it: score every row
+//! approximately, then re-score exactly every row the error bound cannot rule out. The results equal
+//! the exact scan's.
+
+use super::select;
+use crate::kernel;
+
+/// The exact rows the index re-scores against: unit embeddings (slots × dim) and slot ids.
+pub(crate) struct Rows<'a> {
+    pub(crate) dim: usize,
+    pub(crate) embeddings: &'a [f32],
+    pub(crate) ids: &'a [u64],
+}
+
+/// 8-bit codes, scales and error bounds of the stored embeddings, slot by slot.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub(crate) struct QuantisedIndex {
+    /// 8-bit codes of the embeddings in the blocked layout of the quantised pre-scan (slots rounded
+    /// up to a whole block × padded dim).
+    codes: Vec<u8>,
+    /// Per-slot quantisation scale (slots rounded up to a whole block; padding is 0).
+    scales: Vec<f32>,
+    /// Per-slot bound on the quantisation error's L2 norm.
+    errs: Vec<f32>,
+    /// Maximum of `errs`.
+    err_max: f32,
+}
+
+/// Per-thread scratch of the quantised scan (approximate scores, block maxima, candidates).
+#[derive(Default)]
+struct Scratch {
+    approx: Vec<f32>,
+    block_max: Vec<f32>,
+    cands: Vec<usize>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
+impl QuantisedIndex {
+    /// Stores the code of the unit embedding `unit` (length `dim`) at `slot`: the next slot (append)
+    /// or an occupied one (replace, after an eviction).
+    pub(crate) fn set(&mut self, slot: usize, unit: &[f32], dim: usize) {
+        let mut code = Vec::with_capacity(dim);
+        let (scale, err) = kernel::quantise(unit, &mut code);
+        let dim4 = kernel::padded(dim);
+        if slot < self.errs.len() {
+            let evicted_err = self.errs[slot];
+            self.errs[slot] = err;
+            if evicted_err >= self.err_max {
+                self.err_max = self.errs.iter().fold(0f32, |m, &e| m.max(e));
+            }
+        } else {
+            if slot.is_multiple_of(kernel::BLOCK) {
+                self.codes
+                    .resize(self.codes.len() + kernel::BLOCK * dim4, 128);
+                self.scales.resize(self.scales.len() + kernel::BLOCK, 0.0);
+            }
+            self.errs.push(err);
+        }
+        kernel::write_code(&mut self.codes, dim4, slot, &code);
+        self.scales[slot] = scale;
+        self.err_max = self.err_max.max(err);
+    }
+
+    /// Top-k of the unit query `q` by an 8-bit pre-scan and exact re-scoring of the candidates.
+    pub(crate) fn top_k(&self, q: &[f32], k: usize, memory: &Rows<'_>) -> Vec<(f32, u64)> {
+        let (n, dim) = (memory.ids.len(), memory.dim);
+        let dim4 = kernel::padded(dim);
+        let mut qcode = Vec::with_capacity(dim4);
+        let (q_scale, q_err) = kernel::quantise(q, &mut qcode);
+        qcode.resize(dim4, 0);
+        // |cos − approx| ≤ ‖x̃‖‖e_q‖ + ‖e_x‖‖q̃‖ + ‖e_x‖‖e_q‖ with ‖x̃‖ ≤ 1 + ‖e_x‖, plus slack for
+        // floating-point rounding in both the approximate and the exact scores.
+        let (ex, eq) = (f64::from(self.err_max), f64::from(q_err));
+        let eps = (1.0 + ex) * eq + ex * (1.0 + eq) + ex * eq + 1e-5;
+        // The pre-scan works in units of approx / q_scale. If the k-th best approximate score is A,
+        // the k-th best exact score is at least A − ε, so any member of the exact top-k has an
+        // approximate score of at least A − 2ε: `band` is 2ε in pre-scan units.
+        let band = (2.0 * eps / f64::from(q_scale)) as f32;
+        SCRATCH.with(|cell| {
+            let mut guard = cell.borrow_mut();
+            let Scratch {
+                approx,
+                block_max,
+                cands,
+            } = &mut *guard;
+            let rows = self.scales.len();
+            approx.clear();
+            approx.resize(rows, 0.0);
+            block_max.clear();
+            block_max.resize(rows / kernel::BLOCK, 0.0);
+            kernel::approx_scores(&qcode, &self.codes, dim4, &self.scales, approx, block_max);
+            cands.clear();
+            let mut best = vec![f32::NEG_INFINITY; k]; // the k best approximate scores, descending
+            let mut floor = f32::NEG_INFINITY;
+            for (b, &m) in block_max.iter().enumerate() {
+                if m < floor {
+                    continue;
+                }
+                let end = ((b + 1) * kernel::BLOCK).min(n);
+                let start = b * kernel::BLOCK;
+                for (slot, &a) in approx[start..end]
+                    .iter()
+                    .enumerate()
+                    .map(|(i, a)| (start + i, a))
+                {
+                    if a >= floor {
+                        cands.push(slot);
+                        if a > best[k - 1] {
+                            let pos = best.partition_point(|&x| x >= a);
+                            best.insert(pos, a);
+                            best.truncate(k);
+                            floor = best[k - 1] - band;
+                        }
+                    }
+                }
+            }
+            select(
+                cands
+                    .iter()
+                    .filter(|&&slot| approx[slot] >= floor)
+                    .map(|&slot| {
+                        (
+                            kernel::dot(q, &memory.embeddings[slot * dim..(slot + 1) * dim]),
+                            memory.ids[slot],
+                        )
+                    }),
+                k,
+            )
+        })
+    }
+}
