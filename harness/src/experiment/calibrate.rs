@@ -105,10 +105,10 @@ impl Calibration {
     /// Returns the chosen pair.
     pub fn stage1(
         &self,
-        on_row: &mut dyn FnMut(&Row<(f32, usize)>),
+        on_row: &mut dyn FnMut(&Stage1Row),
     ) -> Result<(f32, usize), CalibrationError> {
         self.validate()?;
-        let mut best: Option<Row<(f32, usize)>> = None;
+        let mut best: Option<Stage1Row> = None;
         for &rate in &self.rates {
             for &len in &self.lens {
                 let mut c = self.base(Method::Thrifty);
@@ -137,10 +137,10 @@ impl Calibration {
     pub fn stage2(
         &self,
         (rate, len): (f32, usize),
-        on_row: &mut dyn FnMut(&Row<(f32, f32)>),
+        on_row: &mut dyn FnMut(&Stage2Row),
     ) -> Result<(f32, f32), CalibrationError> {
         self.validate()?;
-        let mut best: Option<Row<(f32, f32)>> = None;
+        let mut best: Option<Stage2Row> = None;
         for &tau_sim in &self.tau_sims {
             for &tau_a in &self.tau_as {
                 let mut c = self.base(Method::Full);
@@ -197,6 +197,11 @@ pub struct Row<T> {
     /// Its score.
     pub score: Score,
 }
+
+/// A stage-1 row: (α, L) and its score.
+pub type Stage1Row = Row<(f32, usize)>;
+/// A stage-2 row: (τ_sim, τ_a) and its score.
+pub type Stage2Row = Row<(f32, f32)>;
 
 /// Why a calibration could not run.
 #[derive(Debug, thiserror::Error)]

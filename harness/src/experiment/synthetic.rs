@@ -142,14 +142,15 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
             } else {
                 0
             };
-            let mut f = FilterStats::default();
-            f.kept = blocks.saturating_sub(discarded + corrected + requeried);
-            f.corrected = corrected;
-            f.requeried = requeried;
-            f.discarded = discarded;
-            f.passed_through = rng.random_range(0..5);
-            f.steps_changed = corrected * 3;
-            f
+            FilterStats {
+                kept: blocks.saturating_sub(discarded + corrected + requeried),
+                corrected,
+                requeried,
+                discarded,
+                passed_through: rng.random_range(0..5),
+                steps_changed: corrected * 3,
+                ..FilterStats::default()
+            }
         }
     };
     let noisy = (expert_steps as f64 * f64::from(config.feedback_noise.p.min(1.0))) as u64;

@@ -56,14 +56,15 @@ mod filter_counts {
 
     pub(super) fn deserialize<'de, D: Deserializer<'de>>(de: D) -> Result<FilterStats, D::Error> {
         let c = Counts::deserialize(de)?;
-        let mut s = FilterStats::default();
-        s.kept = c.kept;
-        s.corrected = c.corrected;
-        s.requeried = c.requeried;
-        s.discarded = c.discarded;
-        s.passed_through = c.passed_through;
-        s.steps_changed = c.steps_changed;
-        Ok(s)
+        Ok(FilterStats {
+            kept: c.kept,
+            corrected: c.corrected,
+            requeried: c.requeried,
+            discarded: c.discarded,
+            passed_through: c.passed_through,
+            steps_changed: c.steps_changed,
+            ..FilterStats::default()
+        })
     }
 }
 

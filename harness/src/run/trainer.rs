@@ -1,33 +1,4 @@
-//! The round-level API of the interactive loop.
-//!
-//! [`Trainer::bootstrap`] does iteration 0 (bootstrap demos, encoder and filter memory for the
-//! consistency methods, BC, the first thresholds, evaluation, the critic's first training). Each
-//! round then collects episodes with ThriftyDAgger switching ([`Trainer::collect_episode`]), sends
-//! each episode's expert labels through the filter hook into the human buffer
-//! ([`Trainer::admit_episode`]) and, once the round's step budget is spent, retrains and evaluates
-//! ([`Trainer::end_round`]). [`Trainer::round`] does one whole round and [`super::execute_with`] the
-//! whole run; another driver can interleave its own logic between the calls.
-//!
-//! ```no_run
-//! use harness::env::{make_env, make_expert, EnvKind};
-//! use harness::run::{Method, RunConfig, Trainer};
-//!
-//! let config = RunConfig::new(EnvKind::Lander, Method::Full);
-//! let (mut env, expert) = (make_env(EnvKind::Lander)?, make_expert(EnvKind::Lander)?);
-//! let mut trainer = Trainer::bootstrap(config.resolve()?, env.as_mut(), expert.as_ref(), &|_| {})?;
-//! while trainer.rounds_left() > 0 {
-//!     // One round by hand: collect and admit until the budget is spent, then retrain.
-//!     while !trainer.round_budget_spent() {
-//!         let episode = trainer.collect_episode()?;
-//!         let labels = trainer.admit_episode(&episode)?;
-//!         println!("{} of {} steps admitted", labels.admitted, episode.len());
-//!     }
-//!     let record = trainer.end_round()?;
-//!     println!("round {}: success {}", record.iteration, record.eval_success_rate);
-//! }
-//! let result = trainer.finish();
-//! # Ok::<(), Box<dyn std::error::Error>>(())
-//! ```
+//! The round-level API of the interactive loop: [`Trainer`].
 
 use super::buffers::{l2, push_transitions, HumanBuffer};
 use super::evaluation::Evaluation;
@@ -46,7 +17,36 @@ use consistency_core::FilterStats;
 use rand::rngs::StdRng;
 use std::time::Instant;
 
-/// The interactive learner of one run, driven round by round. See the [module docs](self).
+/// The interactive learner of one run, driven round by round.
+///
+/// [`Trainer::bootstrap`] does iteration 0 (bootstrap demos, encoder and filter memory for the
+/// consistency methods, BC, the first thresholds, evaluation, the critic's first training). Each
+/// round then collects episodes with ThriftyDAgger switching ([`Trainer::collect_episode`]), sends
+/// each episode's expert labels through the filter hook into the human buffer
+/// ([`Trainer::admit_episode`]) and, once the round's step budget is spent, retrains and evaluates
+/// ([`Trainer::end_round`]). [`Trainer::round`] does one whole round and [`super::execute_with`] the
+/// whole run; another driver can interleave its own logic between the calls.
+///
+/// ```no_run
+/// use harness::env::{make_env, make_expert, EnvKind};
+/// use harness::run::{Method, RunConfig, Trainer};
+///
+/// let config = RunConfig::new(EnvKind::Lander, Method::Full);
+/// let (mut env, expert) = (make_env(EnvKind::Lander)?, make_expert(EnvKind::Lander)?);
+/// let mut trainer = Trainer::bootstrap(config.resolve()?, env.as_mut(), expert.as_ref(), &|_| {})?;
+/// while trainer.rounds_left() > 0 {
+///     // One round by hand: collect and admit until the budget is spent, then retrain.
+///     while !trainer.round_budget_spent() {
+///         let episode = trainer.collect_episode()?;
+///         let labels = trainer.admit_episode(&episode)?;
+///         println!("{} of {} steps admitted", labels.admitted, episode.len());
+///     }
+///     let record = trainer.end_round()?;
+///     println!("round {}: success {}", record.iteration, record.eval_success_rate);
+/// }
+/// let result = trainer.finish();
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub struct Trainer<'a> {
     run: ResolvedRun,
     driver: EnvDriver<'a>,
