@@ -26,6 +26,7 @@ use std::str::FromStr;
 pub mod evaluate;
 pub mod lander;
 pub mod panda;
+pub mod parity;
 
 pub use evaluate::{evaluate, EnvReport, EvaluateError, Policy, PolicyKind};
 pub use lander::{LanderExpert, LunarLander};

@@ -158,6 +158,9 @@ pub struct PandaConfig {
     pub contact_frequency: f32,
     /// Damping ratio of Rapier's soft contacts between moving bodies.
     pub contact_damping_ratio: f32,
+    /// Gravity scale of the arm links and fingers: 1 feels gravity (as in panda-gym, whose
+    /// position-controlled arm is not gravity compensated), 0 is perfectly compensated.
+    pub arm_gravity_scale: f32,
     /// Inverse-kinematics settings.
     pub ik: IkParams,
 }
@@ -179,6 +182,7 @@ impl Default for PandaConfig {
             finger_armature: 0.2,
             contact_frequency: 300.0,
             contact_damping_ratio: 1.0,
+            arm_gravity_scale: 0.0,
             ik: IkParams::default(),
         }
     }
@@ -226,6 +230,7 @@ impl PandaConfig {
             ("finger_damping", self.finger_damping),
             ("finger_armature", self.finger_armature),
             ("contact_damping_ratio", self.contact_damping_ratio),
+            ("arm_gravity_scale", self.arm_gravity_scale),
         ];
         for (field, v) in gains {
             if !(v.is_finite() && v >= 0.0) {

@@ -121,7 +121,7 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
             RigidBodyBuilder::dynamic()
                 .translation(base_pos)
                 .can_sleep(false)
-                .gravity_scale(0.0),
+                .gravity_scale(cfg.arm_gravity_scale),
         );
         let caps = LINK_CAPSULES[i];
         let per = LINK_MASS[i] / caps.len() as f32;
@@ -180,7 +180,7 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
             RigidBodyBuilder::dynamic()
                 .translation(base_pos)
                 .can_sleep(false)
-                .gravity_scale(0.0),
+                .gravity_scale(cfg.arm_gravity_scale),
         );
         // Finger frame: x = opening direction, z = hand z (towards the fingertips).
         // The pad's inner face is at x = 0 (the joint coordinate is the face's offset).
