@@ -122,8 +122,11 @@ pub mod obs_index {
 /// --example panda_probe` prints the comparison: end-effector travel per step within 1.5 mm,
 /// same gripper widths, same grasp) at about a fifth of the cost.
 ///
-/// The arm links are gravity compensated (gravity scale 0), as the Franka controller does;
-/// the cube is not.
+/// The arm links feel gravity ([`PandaConfig::arm_gravity_scale`] 1): panda-gym's
+/// position-controlled arm is not gravity compensated, and its torque-limited motors carry the
+/// arm's weight. Under jittery commands that makes downward moves faster than upward ones, so the
+/// gripper hangs lower (about 1 cm at noise 0.3) — which is what lets panda-gym's noisy expert
+/// grasp far more often than a compensated arm does (`docs/environments.md`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PandaConfig {
     /// Physics timestep (s). `dt * substeps` must equal [`STEP_SECONDS`].
@@ -182,7 +185,7 @@ impl Default for PandaConfig {
             finger_armature: 0.2,
             contact_frequency: 300.0,
             contact_damping_ratio: 1.0,
-            arm_gravity_scale: 0.0,
+            arm_gravity_scale: 1.0,
             ik: IkParams::default(),
         }
     }
