@@ -76,6 +76,11 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
     ip.num_solver_iterations = cfg.solver_iterations;
     ip.num_internal_pgs_iterations = cfg.pgs_iterations;
     ip.normalized_allowed_linear_error = 0.001;
+    // Rapier's contact recycling keeps a pair's old contact points while the pair has moved less
+    // than 5 cm (0.05 length units) since its last full update: far too coarse for 2 cm finger
+    // pads and a 4 cm cube. Stale finger-cube manifolds pressed the cube into the table and
+    // dragged it along although the pad was 1.7 cm away, so every pair is recomputed every step.
+    ip.contact_recycling = false;
     ip.normalized_prediction_distance = 0.01;
     ip.contact_softness = SpringCoefficients::new(cfg.contact_frequency, cfg.contact_damping_ratio);
 
