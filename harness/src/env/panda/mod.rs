@@ -115,12 +115,16 @@ pub mod obs_index {
 /// Physics and controller settings. The defaults are the tuned values every documented number
 /// was measured with.
 ///
-/// panda-gym runs PyBullet at 1/500 s with 20 steps per environment step. The default here is two
-/// Rapier steps of 0.02 s, each solved with 3 TGS substeps of 2 projected Gauss–Seidel sweeps (6
-/// solver substeps of 6.7 ms per environment step, collision detection every 20 ms). It tracks
+/// panda-gym runs PyBullet at 1/500 s with 20 steps per environment step. The default here is three
+/// Rapier steps of 1/75 s, each solved with 2 TGS substeps of 4 projected Gauss–Seidel sweeps (6
+/// solver substeps of 6.7 ms per environment step, collision detection every 13.3 ms; the extra
+/// sweeps keep a finger that the gravity-loaded arm presses onto the table within 2 mm of its
+/// stop). It tracks
 /// actions like 20 Rapier steps of 1/500 s (`SUB=20 IT=1 cargo run --release -p harness
-/// --example panda_probe` prints the comparison: end-effector travel per step within 1.5 mm,
-/// same gripper widths, same grasp) at about a fifth of the cost.
+/// --example panda_probe` prints the comparison) at a fraction of the cost. Collision detection
+/// every 20 ms (two steps of 0.02 s) was too coarse for the closing fingers: a pad moving up to
+/// 1.8 cm per step while the hand jitters sideways entered the cube before its contact existed,
+/// and the deep penetration squirted the cube out of the gripper.
 ///
 /// The arm links feel gravity ([`PandaConfig::arm_gravity_scale`] 1): panda-gym's
 /// position-controlled arm is not gravity compensated, and its torque-limited motors carry the
@@ -171,10 +175,10 @@ pub struct PandaConfig {
 impl Default for PandaConfig {
     fn default() -> Self {
         PandaConfig {
-            dt: 0.02,
-            substeps: 2,
-            solver_iterations: 3,
-            pgs_iterations: 2,
+            dt: STEP_SECONDS / 3.0,
+            substeps: 3,
+            solver_iterations: 2,
+            pgs_iterations: 4,
             arm_stiffness: 300_000.0,
             arm_damping: 10_000.0,
             arm_armature: 0.1,
