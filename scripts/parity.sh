@@ -9,8 +9,8 @@
 # Creates a Python venv (default /tmp/consistency-il-parity-venv, override with PARITY_VENV),
 # pip-installs panda-gym and gymnasium[box2d] from PyPI into it, runs the reference side there and
 # this project's side with `cargo run --release -p harness --example noisy_expert_curve`, and
-# prints both curves. Not part of CI: it downloads packages. About 4 minutes on 2 cores after the
-# first install (200 episodes per noise level; panda-gym runs ~500 steps/s).
+# prints both curves. Not part of CI: it downloads packages. About 1.5 minutes on 2 cores once the
+# venv exists (200 episodes per noise level; panda-gym runs ~500 steps/s).
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
