@@ -23,6 +23,7 @@
 pub mod evaluate;
 pub mod lander;
 pub mod panda;
+pub mod parity;
 
 pub use evaluate::{evaluate, EnvReport, EvaluateError, Policy, PolicyKind};
 pub use lander::{LanderExpert, LunarLander};

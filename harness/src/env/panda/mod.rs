@@ -118,15 +118,22 @@ pub mod obs_index {
 /// Physics and controller settings. The defaults are the tuned values every documented number
 /// was measured with.
 ///
-/// panda-gym runs PyBullet at 1/500 s with 20 steps per environment step. The default here is two
-/// Rapier steps of 0.02 s, each solved with 3 TGS substeps of 2 projected Gauss–Seidel sweeps (6
-/// solver substeps of 6.7 ms per environment step, collision detection every 20 ms). It tracks
+/// panda-gym runs PyBullet at 1/500 s with 20 steps per environment step. The default here is three
+/// Rapier steps of 1/75 s, each solved with 2 TGS substeps of 4 projected Gauss–Seidel sweeps (6
+/// solver substeps of 6.7 ms per environment step, collision detection every 13.3 ms; the extra
+/// sweeps keep a finger that the gravity-loaded arm presses onto the table within 2 mm of its
+/// stop). It tracks
 /// actions like 20 Rapier steps of 1/500 s (`SUB=20 IT=1 cargo run --release -p harness
-/// --example panda_probe` prints the comparison: end-effector travel per step within 1.5 mm,
-/// same gripper widths, same grasp) at about a fifth of the cost.
+/// --example panda_probe` prints the comparison) at a fraction of the cost. Collision detection
+/// every 20 ms (two steps of 0.02 s) was too coarse for the closing fingers: a pad moving up to
+/// 1.8 cm per step while the hand jitters sideways entered the cube before its contact existed,
+/// and the deep penetration squirted the cube out of the gripper.
 ///
-/// The arm links are gravity compensated (gravity scale 0), as the Franka controller does;
-/// the cube is not.
+/// The arm links feel gravity ([`PandaConfig::arm_gravity_scale`] 1): panda-gym's
+/// position-controlled arm is not gravity compensated, and its torque-limited motors carry the
+/// arm's weight. Under jittery commands that makes downward moves faster than upward ones, so the
+/// gripper hangs lower (about 1 cm at noise 0.3) — which is what lets panda-gym's noisy expert
+/// grasp far more often than a compensated arm does (`docs/environments.md`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PandaConfig {
     /// Physics timestep (s). `dt * substeps` must equal [`STEP_SECONDS`].
@@ -161,6 +168,9 @@ pub struct PandaConfig {
     pub contact_frequency: f32,
     /// Damping ratio of Rapier's soft contacts between moving bodies.
     pub contact_damping_ratio: f32,
+    /// Gravity scale of the arm links and fingers: 1 feels gravity (as in panda-gym, whose
+    /// position-controlled arm is not gravity compensated), 0 is perfectly compensated.
+    pub arm_gravity_scale: f32,
     /// Inverse-kinematics settings.
     pub ik: IkParams,
 }
@@ -168,10 +178,10 @@ pub struct PandaConfig {
 impl Default for PandaConfig {
     fn default() -> Self {
         PandaConfig {
-            dt: 0.02,
-            substeps: 2,
-            solver_iterations: 3,
-            pgs_iterations: 2,
+            dt: STEP_SECONDS / 3.0,
+            substeps: 3,
+            solver_iterations: 2,
+            pgs_iterations: 4,
             arm_stiffness: 300_000.0,
             arm_damping: 10_000.0,
             arm_armature: 0.1,
@@ -182,6 +192,7 @@ impl Default for PandaConfig {
             finger_armature: 0.2,
             contact_frequency: 300.0,
             contact_damping_ratio: 1.0,
+            arm_gravity_scale: 1.0,
             ik: IkParams::default(),
         }
     }
@@ -229,6 +240,7 @@ impl PandaConfig {
             ("finger_damping", self.finger_damping),
             ("finger_armature", self.finger_armature),
             ("contact_damping_ratio", self.contact_damping_ratio),
+            ("arm_gravity_scale", self.arm_gravity_scale),
         ];
         for (field, v) in gains {
             if !(v.is_finite() && v >= 0.0) {
