@@ -15,4 +15,5 @@ pub mod models;
 pub mod names;
 pub mod noise;
 pub mod protocol;
+pub mod provenance;
 pub mod run;

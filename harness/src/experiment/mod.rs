@@ -25,8 +25,9 @@ pub mod synthetic;
 
 pub use plan::{ExperimentConfig, ExperimentKind, ExperimentPlan, PlanError};
 pub use runner::{
-    config_hash, is_done, plan_jobs, run_jobs, write_atomic, write_manifest, GridObserver,
-    GridSummary, GroupSummary, Job, JobOutcome, RunnerError, Shard, ShardError, Silent,
+    config_hash, is_done, plan_jobs, run_jobs, stale_results, write_atomic, write_manifest,
+    GridObserver, GridSummary, GroupSummary, Job, JobOutcome, RunnerError, Shard, ShardError,
+    Silent,
 };
 
 /// Which learner a grid runs.

@@ -277,6 +277,27 @@ pub fn is_done(job: &Job) -> bool {
     }
 }
 
+/// Existing results of `jobs` (config-matching, so they would be skipped) that were not made by the
+/// same code, settings and learner as `current` (see [`crate::provenance`]), with the reason.
+/// `current` maps a job's config to the provenance a run of it would record now.
+pub fn stale_results(
+    jobs: &[Job],
+    current: &dyn Fn(&RunConfig) -> Option<crate::provenance::Provenance>,
+) -> Vec<(PathBuf, String)> {
+    jobs.iter()
+        .filter_map(|job| {
+            let bytes = fs::read(&job.path).ok()?;
+            let r = serde_json::from_slice::<RunResult>(&bytes).ok()?;
+            if r.config != job.config {
+                return None;
+            }
+            let now = current(&job.config)?;
+            now.differs(r.provenance.as_ref())
+                .map(|why| (job.path.clone(), why))
+        })
+        .collect()
+}
+
 /// How one job ended.
 #[derive(Debug, Clone, PartialEq)]
 pub enum JobOutcome {

@@ -206,6 +206,7 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
         "filter": filter,
         "labels": labels,
         "iterations": iterations,
+        "provenance": crate::provenance::Provenance::current(&config.settings, "synthetic"),
         "wall_seconds": 0.0,
     });
     serde_json::from_value(value).map_err(|e| SyntheticError(e.to_string()))

@@ -163,6 +163,9 @@ pub struct RunResult {
     /// The resolved budgets, thresholds and model sizes of the run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settings: Option<Settings>,
+    /// Which code, settings and learner made the result ([`crate::provenance`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<crate::provenance::Provenance>,
     /// Wall-clock seconds of the run (the only field that differs between identical runs).
     pub wall_seconds: f64,
 }

@@ -532,6 +532,10 @@ impl<'a> Trainer<'a> {
                 final_thresholds: self.online.is_some().then_some(self.thresholds),
             }),
             settings: Some(self.run.settings().clone()),
+            provenance: Some(crate::provenance::Provenance::current(
+                self.run.settings(),
+                "real",
+            )),
             wall_seconds: self.started.elapsed().as_secs_f64(),
         }
     }

@@ -51,6 +51,10 @@ pub struct ReproduceArgs {
     /// Synthetic learner only: append `start <hash>` / `end <hash>` lines to this file.
     #[arg(long)]
     synthetic_log: Option<PathBuf>,
+    /// Reuse existing results even when they were made by different code, settings or learner
+    /// (by default `reproduce` refuses and names them).
+    #[arg(long)]
+    reuse_stale: bool,
 }
 
 harness::named_enum! {
@@ -252,6 +256,7 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
         shard,
         profile,
         dry_run,
+        reuse_stale,
         ..
     } = args;
     let (experiment, configs, out) = (experiment.as_deref(), configs.as_slice(), out.as_path());
@@ -297,6 +302,38 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
             );
         }
         return Ok(());
+    }
+    if !reuse_stale {
+        let synthetic = matches!(learner, Learner::Synthetic(_));
+        let current = |c: &RunConfig| {
+            if synthetic {
+                Some(harness::provenance::Provenance::current(
+                    &c.settings,
+                    "synthetic",
+                ))
+            } else {
+                let run = c.resolve().ok()?;
+                Some(harness::provenance::Provenance::current(
+                    run.settings(),
+                    "real",
+                ))
+            }
+        };
+        let stale = harness::experiment::stale_results(&all_jobs, &current);
+        if !stale.is_empty() {
+            let list: Vec<String> = stale
+                .iter()
+                .take(10)
+                .map(|(p, why)| format!("  {}: {why}", p.display()))
+                .collect();
+            anyhow::bail!(
+                "{} existing result(s) were made by different code, settings or learner; delete them, \
+                 use another --out, or pass --reuse-stale to keep them:\n{}{}",
+                stale.len(),
+                list.join("\n"),
+                if stale.len() > 10 { "\n  ..." } else { "" }
+            );
+        }
     }
     for m in &manifests {
         write_manifest(out, m)?;
