@@ -90,6 +90,10 @@ pub struct ReportArgs {
     /// Exit with an error unless every planned run has exactly one readable result.
     #[arg(long)]
     require_complete: bool,
+    /// Use results that are not in the folder's plan or of another profile (by default `report`
+    /// refuses them, naming the files, before writing anything).
+    #[arg(long)]
+    allow_unplanned: bool,
 }
 
 /// The real learner: one run of the learning loop ([`harness::run::execute`]), its stages shown on
@@ -389,8 +393,32 @@ pub fn report(args: ReportArgs) -> Result<()> {
         dir,
         out,
         require_complete,
+        allow_unplanned,
     } = args;
     let (dir, out) = (dir.as_path(), out.as_deref());
+    if !allow_unplanned {
+        let mut foreign = Vec::new();
+        for e in harness::experiment::report::load(dir)? {
+            for p in &e.coverage.unplanned_files {
+                foreign.push(format!("  {}: not in {}'s plan", p.display(), e.name));
+            }
+            for p in &e.coverage.foreign_profile {
+                foreign.push(format!(
+                    "  {}: another profile than {}'s plan",
+                    p.display(),
+                    e.name
+                ));
+            }
+        }
+        if !foreign.is_empty() {
+            anyhow::bail!(
+                "{} result file(s) do not belong to their folder's plan; move them away or pass \
+                 --allow-unplanned:\n{}",
+                foreign.len(),
+                foreign.join("\n")
+            );
+        }
+    }
     let out = out
         .map(Path::to_path_buf)
         .unwrap_or_else(|| dir.join("report"));

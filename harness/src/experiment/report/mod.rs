@@ -51,6 +51,11 @@ pub struct Coverage {
     pub planned: Option<usize>,
     /// Distinct results found.
     pub found: usize,
+    /// Result files whose config is not in the plan (`report` refuses them unless
+    /// `--allow-unplanned`).
+    pub unplanned_files: Vec<PathBuf>,
+    /// Result files of another profile than the plan's (refused likewise).
+    pub foreign_profile: Vec<PathBuf>,
     /// Planned runs without a result.
     pub missing: usize,
     /// Results not in the manifest (e.g. from a run with other `--seeds`); they are included.
@@ -142,6 +147,13 @@ pub fn load_experiment(dir: &Path) -> Result<Option<LoadedExperiment>, ReportErr
         if !seen.insert(hash.clone()) {
             coverage.duplicates += 1;
             continue;
+        }
+        if let Some(m) = &manifest {
+            if !m.runs.contains(&hash) {
+                coverage.unplanned_files.push(path.clone());
+            } else if result.config.profile != m.profile {
+                coverage.foreign_profile.push(path.clone());
+            }
         }
         if file != format!("{hash}.json") {
             coverage.misnamed += 1;
