@@ -64,7 +64,7 @@ pub enum ParityError {
 ///    centre, gripper opening;
 /// 4. otherwise: hold the height, track the cube in xy, close the gripper.
 ///
-/// Unlike [`PandaExpert`](super::panda::PandaExpert) it does not reopen a closed gripper over the
+/// Unlike [`super::panda::PandaExpert`] it does not reopen a closed gripper over the
 /// cube (rule 4 applies). `None` for an observation shorter than 22 values or not finite.
 pub fn plain_panda_expert(obs: &[f32]) -> Option<[f32; ACT_DIM]> {
     if obs.len() < POLICY_OBS_DIM || obs[..POLICY_OBS_DIM].iter().any(|v| !v.is_finite()) {
