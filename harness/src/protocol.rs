@@ -19,22 +19,25 @@
 //! `stats` answers the protocol `version` too.
 
 use consistency_core::{
-    resolve, AdmissionRule, AdmitAll, ConsistencyConfig, ConsistencyRule, CosineMemory,
-    MeanPoolEncoder, NoOracle, Origin, RequeryPolicy, Segment, SegmentEncoder, SegmentMemory,
-    SimilarityGate, Source,
+    resolve, AdmissionRule, AdmitAll, ConsensusConfig, ConsensusRule, ConsistencyConfig,
+    ConsistencyRule, ContextEncoder, CosineMemory, MeanPoolEncoder, NoOracle, Origin,
+    RequeryPolicy, Segment, SegmentEncoder, SegmentMemory, SimilarityGate, Source,
 };
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 
-/// Which admission rule the service applies.
+/// Which admission rule the service applies (the `admission` key; `--rule` on the command line).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum RuleKind {
-    /// [`ConsistencyRule`], the paper's rule.
+    /// [`ConsistencyRule`], the paper's rule (thresholds under `rule`).
     #[default]
     Consistency,
+    /// [`ConsensusRule`], the project's rule (thresholds under `consensus`; give it context
+    /// features in which distance means "the same situation", e.g. standardised states).
+    Consensus,
     /// [`SimilarityGate`], the similarity-only ablation.
     Similarity,
     /// [`AdmitAll`], no filtering.
@@ -50,44 +53,42 @@ pub enum EncoderKind {
     None,
     /// [`MeanPoolEncoder`] over states only (the action weight is 0): the context, not the labels.
     MeanPool,
+    /// [`ContextEncoder`] over the states (length scale √S): the consensus rule's encoder.
+    Context,
 }
 
-/// Requery resolution offered by the service (asking an expert again is the caller's business: use
-/// `drop` or `substitute` and re-label on your side).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum ServiceRequery {
-    /// Substitute the rule's proposal.
-    #[default]
-    Substitute,
-    /// Drop requeried segments.
-    Drop,
-}
-
-/// Settings of the filter service, from a TOML file and/or command-line flags.
+/// Settings of the filter service. Every setting has one name, the same in a TOML file and in
+/// `--set NAME=VALUE` (dotted for tables), and the threshold tables are named as in a run's
+/// `settings`: `rule.tau_sim` is the paper rule's τ_sim in `consistency-il run --set` and in
+/// `consistency-il filter --set` alike. Tables may be partial: unnamed keys keep their defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FilterSettings {
-    /// The rule.
-    pub rule: RuleKind,
-    /// The rule's thresholds (τ_sim is also the similarity gate's threshold).
-    pub consistency: ConsistencyConfig,
+    /// Which admission rule (`--rule`).
+    pub admission: RuleKind,
+    /// The paper rule's thresholds (τ_sim is also the similarity gate's threshold).
+    pub rule: ConsistencyConfig,
+    /// The consensus rule's thresholds.
+    pub consensus: ConsensusConfig,
     /// Built-in encoder for requests without an embedding.
     pub encoder: EncoderKind,
     /// Memory capacity (oldest-first eviction); none = unbounded.
     pub capacity: Option<usize>,
-    /// Requery resolution.
-    pub requery: ServiceRequery,
+    /// Requery resolution: `proposal` (substitute the rule's proposal) or `drop`. (Asking an
+    /// expert again is the caller's business: drop, then re-label on your side.)
+    #[serde(with = "crate::run::requery")]
+    pub requery: RequeryPolicy,
 }
 
 impl Default for FilterSettings {
     fn default() -> Self {
         FilterSettings {
-            rule: RuleKind::Consistency,
-            consistency: ConsistencyConfig::default(),
+            admission: RuleKind::Consistency,
+            rule: ConsistencyConfig::default(),
+            consensus: ConsensusConfig::default(),
             encoder: EncoderKind::None,
             capacity: None,
-            requery: ServiceRequery::Substitute,
+            requery: RequeryPolicy::Substitute,
         }
     }
 }
@@ -108,12 +109,76 @@ pub enum ServiceError {
 }
 
 impl FilterSettings {
-    /// Parses TOML settings (unknown keys are errors).
+    /// Parses TOML settings on top of the defaults (unknown keys are errors; tables may be
+    /// partial).
     ///
     /// # Errors
-    /// [`ServiceError::Settings`] for malformed TOML or unknown keys.
+    /// [`ServiceError::Settings`] for malformed TOML, unknown keys or values of the wrong type.
     pub fn from_toml(text: &str) -> Result<Self, ServiceError> {
-        toml::from_str(text).map_err(|e| ServiceError::Settings(e.to_string()))
+        let table: toml::Table =
+            toml::from_str(text).map_err(|e| ServiceError::Settings(e.to_string()))?;
+        let over =
+            serde_json::to_value(table).map_err(|e| ServiceError::Settings(e.to_string()))?;
+        FilterSettings::default().overlaid(&over)
+    }
+
+    /// These settings with `NAME=VALUE` pairs applied (`--set rule.tau_sim=0.95`; the value is
+    /// parsed as JSON, else taken as a string).
+    ///
+    /// # Errors
+    /// [`ServiceError::Settings`] for a pair without `=`, an unknown name or a mistyped value.
+    pub fn with_pairs<S: AsRef<str>>(self, pairs: &[S]) -> Result<Self, ServiceError> {
+        let mut over = serde_json::Map::new();
+        for pair in pairs {
+            let pair = pair.as_ref();
+            let (key, value) = pair
+                .split_once('=')
+                .ok_or_else(|| ServiceError::Settings(format!("{pair:?} is not NAME=VALUE")))?;
+            let value = serde_json::from_str(value.trim())
+                .unwrap_or_else(|_| Value::String(value.trim().to_string()));
+            let mut slot = &mut over;
+            let parts: Vec<&str> = key.trim().split('.').collect();
+            for part in &parts[..parts.len() - 1] {
+                slot = slot
+                    .entry(part.to_string())
+                    .or_insert_with(|| Value::Object(serde_json::Map::new()))
+                    .as_object_mut()
+                    .ok_or_else(|| {
+                        ServiceError::Settings(format!("{key}: {part} is not a table"))
+                    })?;
+            }
+            slot.insert(parts[parts.len() - 1].to_string(), value);
+        }
+        self.overlaid(&Value::Object(over))
+    }
+
+    /// `over` (a nested JSON object) applied on top of `self`; unknown names are errors.
+    fn overlaid(&self, over: &Value) -> Result<Self, ServiceError> {
+        fn overlay(tree: &mut Value, over: &Value, path: &str) -> Result<(), ServiceError> {
+            let (Value::Object(t), Value::Object(o)) = (&mut *tree, over) else {
+                *tree = over.clone();
+                return Ok(());
+            };
+            for (k, v) in o {
+                let name = format!("{path}{k}");
+                match t.get_mut(k) {
+                    // An optional field that is unset (`null`) takes the value as given.
+                    Some(slot @ Value::Null) => *slot = v.clone(),
+                    Some(slot) if slot.is_object() && v.is_object() => {
+                        overlay(slot, v, &format!("{name}."))?
+                    }
+                    Some(slot) => *slot = v.clone(),
+                    None => {
+                        return Err(ServiceError::Settings(format!("unknown setting {name:?}")))
+                    }
+                }
+            }
+            Ok(())
+        }
+        let mut tree =
+            serde_json::to_value(self).map_err(|e| ServiceError::Settings(e.to_string()))?;
+        overlay(&mut tree, over, "")?;
+        serde_json::from_value(tree).map_err(|e| ServiceError::Settings(e.to_string()))
     }
 }
 
@@ -150,7 +215,7 @@ pub struct FilterService {
     settings: FilterSettings,
     rule: Box<dyn AdmissionRule>,
     memory: Option<CosineMemory>,
-    encoder: Option<MeanPoolEncoder>,
+    encoder: Option<Box<dyn SegmentEncoder>>,
     counts: BTreeMap<&'static str, u64>,
     next_episode: u64,
 }
@@ -161,9 +226,10 @@ impl FilterService {
     /// # Errors
     /// [`ServiceError::Core`] for thresholds out of range.
     pub fn new(settings: FilterSettings) -> Result<Self, ServiceError> {
-        let rule: Box<dyn AdmissionRule> = match settings.rule {
-            RuleKind::Consistency => Box::new(ConsistencyRule::new(settings.consistency)?),
-            RuleKind::Similarity => Box::new(SimilarityGate::new(settings.consistency.tau_sim)?),
+        let rule: Box<dyn AdmissionRule> = match settings.admission {
+            RuleKind::Consistency => Box::new(ConsistencyRule::new(settings.rule)?),
+            RuleKind::Consensus => Box::new(ConsensusRule::new(settings.consensus)?),
+            RuleKind::Similarity => Box::new(SimilarityGate::new(settings.rule.tau_sim)?),
             RuleKind::AdmitAll => Box::new(AdmitAll),
         };
         if settings.capacity == Some(0) {
@@ -200,15 +266,26 @@ impl FilterService {
         if let Some(z) = given {
             return Ok(z);
         }
-        match self.settings.encoder {
-            EncoderKind::None => Err("request has no \"embedding\" and no built-in encoder is configured (--encoder mean-pool)".into()),
-            EncoderKind::MeanPool => {
-                let enc = self.encoder.get_or_insert_with(|| {
-                    MeanPoolEncoder::new(seg.state_dim(), seg.action_dim()).with_action_weight(0.0).expect("0 is a valid weight")
-                });
-                enc.encode(seg).map_err(|e| e.to_string())
-            }
+        if self.encoder.is_none() {
+            // Built for the first segment's dimensions; later segments of other shapes are errors.
+            let built: Box<dyn SegmentEncoder> = match self.settings.encoder {
+                EncoderKind::None => return Err("request has no \"embedding\" and no built-in encoder is configured (--encoder mean-pool or context)".into()),
+                // The constant component keeps segments whose states average to zero embeddable.
+                EncoderKind::MeanPool => Box::new(
+                    MeanPoolEncoder::new(seg.state_dim(), seg.action_dim())
+                        .with_action_weight(0.0)
+                        .and_then(|e| e.with_bias(1.0))
+                        .map_err(|e| e.to_string())?,
+                ),
+                EncoderKind::Context => Box::new(
+                    ContextEncoder::new(seg.context_dim(), (seg.context_dim() as f32).sqrt())
+                        .map_err(|e| e.to_string())?,
+                ),
+            };
+            self.encoder = Some(built);
         }
+        let enc = self.encoder.as_ref().ok_or("encoder missing")?;
+        enc.encode(seg).map_err(|e| e.to_string())
     }
 
     /// The memory, once the first insert succeeded.
@@ -275,10 +352,7 @@ impl FilterService {
                     .rule
                     .decide(&seg, &z, memory)
                     .map_err(|e| e.to_string())?;
-                let policy = match self.settings.requery {
-                    ServiceRequery::Substitute => RequeryPolicy::Substitute,
-                    ServiceRequery::Drop => RequeryPolicy::Drop,
-                };
+                let policy = self.settings.requery;
                 let resolved =
                     resolve(&decision, &seg, policy, &mut NoOracle).map_err(|e| e.to_string())?;
                 let kind = decision.kind().name();
@@ -404,5 +478,49 @@ impl std::fmt::Debug for FilterService {
             .field("settings", &self.settings)
             .field("memory_size", &self.memory.as_ref().map(|m| m.len()))
             .finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{FilterSettings, RuleKind};
+    use consistency_core::RequeryPolicy;
+
+    #[test]
+    fn one_name_per_setting_in_toml_and_set_pairs() {
+        let from_toml = FilterSettings::from_toml(
+            "admission = \"consensus\"\nrequery = \"drop\"\n[rule]\ntau_sim = -0.5\n[consensus]\nradius = 1.0\n",
+        )
+        .unwrap();
+        let from_pairs = FilterSettings::default()
+            .with_pairs(&[
+                "admission=consensus",
+                "requery=drop",
+                "rule.tau_sim=-0.5",
+                "consensus.radius=1.0",
+            ])
+            .unwrap();
+        assert_eq!(from_toml, from_pairs);
+        assert_eq!(from_toml.admission, RuleKind::Consensus);
+        assert_eq!(from_toml.requery, RequeryPolicy::Drop);
+        assert_eq!(from_toml.rule.tau_sim, -0.5);
+        // Partial tables keep the other defaults.
+        assert_eq!(from_toml.rule.k, FilterSettings::default().rule.k);
+        assert_eq!(
+            from_toml.consensus.k_steps,
+            FilterSettings::default().consensus.k_steps
+        );
+        // An optional setting can be set, and names are checked.
+        let s = FilterSettings::default()
+            .with_pairs(&["capacity=10"])
+            .unwrap();
+        assert_eq!(s.capacity, Some(10));
+        for bad in ["rule.tau_simm=0.5", "nonsense=1", "rule.k=many", "rule"] {
+            assert!(
+                FilterSettings::default().with_pairs(&[bad]).is_err(),
+                "{bad}"
+            );
+        }
+        assert!(FilterSettings::from_toml("[rule]\ntau_simm = 0.5\n").is_err());
     }
 }

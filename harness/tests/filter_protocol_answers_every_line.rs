@@ -47,12 +47,12 @@ fn decisions_evidence_and_actions_follow_the_rule() {
         &[
             "--encoder",
             "mean-pool",
-            "--tau-sim",
-            "0.9",
-            "--tau-a",
-            "0.3",
-            "--rho",
-            "0.25",
+            "--set",
+            "rule.tau_sim=0.9",
+            "--set",
+            "rule.tau_a=0.3",
+            "--set",
+            "rule.rho=0.25",
         ],
         &input,
     );
@@ -110,7 +110,7 @@ fn unknown_settings_keys_are_rejected() {
     let dir = std::env::temp_dir().join(format!("cil-filter-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("bad.toml");
-    std::fs::write(&bad, "rule = \"consistency\"\ntau_sim = 0.5\n").unwrap();
+    std::fs::write(&bad, "admission = \"consistency\"\ntau_sim = 0.5\n").unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_consistency-il"))
         .args(["filter", "--config"])
         .arg(&bad)
@@ -120,7 +120,8 @@ fn unknown_settings_keys_are_rejected() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("tau_sim"));
     let good = dir.join("good.toml");
-    std::fs::write(&good, "rule = \"similarity\"\n[consistency]\ntau_sim = 0.5\ntau_a = 0.2\ntau_frac = 0.5\nk = 3\nrho = 0.25\n").unwrap();
+    // Tables may be partial: the unnamed thresholds keep their defaults.
+    std::fs::write(&good, "admission = \"similarity\"\n[rule]\ntau_sim = 0.5\n").unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_consistency-il"))
         .args(["filter", "--config"])
         .arg(&good)

@@ -1,47 +1,32 @@
-//! `consistency-il filter`: the filter service's settings from a TOML file and flags.
+//! `consistency-il filter`: the filter service's settings from a TOML file, `--set` pairs and a few
+//! flags. Every setting has one name, the same in the file and in `--set` (see
+//! [`harness::protocol::FilterSettings`]).
 
 use anyhow::Result;
 
 /// Arguments of `consistency-il filter`.
 #[derive(Debug, clap::Args)]
 pub struct FilterArgs {
-    /// TOML settings file (keys: rule, encoder, capacity, requery, and under `[consistency]`: tau_sim, tau_a,
-    /// tau_frac, k, rho, tau_r). Flags override it.
+    /// TOML settings file: `admission` (the rule), `encoder`, `capacity`, `requery`, and the
+    /// threshold tables `[rule]` (the paper rule: tau_sim, tau_a, tau_frac, k, rho, tau_r) and
+    /// `[consensus]` (k_segments, tau_sim, k_steps, radius, min_support, z, tau_floor, tau_a,
+    /// chunk_frac, chunk_support, ridge); tables may be partial. `--set` and the flags override it.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
-    /// Admission rule.
+    /// Admission rule: consistency (the paper's, default), consensus, similarity or admit-all.
     #[arg(long, value_enum)]
     rule: Option<harness::protocol::RuleKind>,
-    /// Built-in encoder for requests without an embedding.
+    /// Built-in encoder for requests without an embedding: none (default), mean-pool or context.
     #[arg(long, value_enum)]
     encoder: Option<harness::protocol::EncoderKind>,
-    /// Requery resolution.
-    #[arg(long, value_enum)]
-    requery: Option<harness::protocol::ServiceRequery>,
-    /// Memory capacity (oldest-first eviction).
-    #[arg(long)]
-    capacity: Option<usize>,
-    /// Similarity threshold τ_sim.
-    #[arg(long)]
-    tau_sim: Option<f32>,
-    /// Action threshold τ_a.
-    #[arg(long)]
-    tau_a: Option<f32>,
-    /// Conflict fraction τ_frac.
-    #[arg(long)]
-    tau_frac: Option<f32>,
-    /// Neighbours k.
-    #[arg(long)]
-    k: Option<usize>,
-    /// Correctable fraction ρ.
-    #[arg(long)]
-    rho: Option<f32>,
-    /// Reward exemption τ_r.
-    #[arg(long)]
-    tau_r: Option<f32>,
+    /// Override a setting by name, e.g. `--set rule.tau_sim=0.95 --set consensus.radius=1.0
+    /// --set requery=drop` (the names of the TOML file; the thresholds named as in a run's
+    /// `settings`).
+    #[arg(long = "set", value_name = "NAME=VALUE", allow_hyphen_values = true)]
+    set: Vec<String>,
 }
 
-/// The service settings: the `--config` file (or the defaults), then the flags.
+/// The service settings: the defaults, the `--config` file, the `--set` pairs, then the flags.
 pub fn settings(a: FilterArgs) -> Result<harness::protocol::FilterSettings> {
     use anyhow::Context;
     let mut s = match &a.config {
@@ -51,17 +36,10 @@ pub fn settings(a: FilterArgs) -> Result<harness::protocol::FilterSettings> {
             harness::protocol::FilterSettings::from_toml(&text)?
         }
         None => harness::protocol::FilterSettings::default(),
-    };
-    s.rule = a.rule.unwrap_or(s.rule);
+    }
+    .with_pairs(&a.set)
+    .context("--set")?;
+    s.admission = a.rule.unwrap_or(s.admission);
     s.encoder = a.encoder.unwrap_or(s.encoder);
-    s.requery = a.requery.unwrap_or(s.requery);
-    s.capacity = a.capacity.or(s.capacity);
-    let c = &mut s.consistency;
-    c.tau_sim = a.tau_sim.unwrap_or(c.tau_sim);
-    c.tau_a = a.tau_a.unwrap_or(c.tau_a);
-    c.tau_frac = a.tau_frac.unwrap_or(c.tau_frac);
-    c.k = a.k.unwrap_or(c.k);
-    c.rho = a.rho.unwrap_or(c.rho);
-    c.tau_r = a.tau_r.or(c.tau_r);
     Ok(s)
 }

@@ -30,7 +30,16 @@ enum Command {
     Report(reproduce::ReportArgs),
     /// Run a policy in an environment and print success rate, returns and steps per second.
     Env(EnvArgs),
-    /// Serve the consistency filter over JSON Lines on stdin/stdout (see `harness::protocol`).
+    /// Serve the consistency filter over JSON Lines on stdin/stdout.
+    ///
+    /// One request per line, one response per line, in order. Ops: `insert` (store a trusted
+    /// segment: states, actions, optional rewards and embedding), `decide` (decide a segment against
+    /// the memory; `"admit":true` also stores what is admitted) and `stats` (memory size, decision
+    /// counts, protocol version). Every request may carry an `id`, echoed in its response. A bad line
+    /// (not UTF-8, not JSON, not a valid request) gets `{"error":..,"line":N}` and changes nothing;
+    /// only end of input ends the service. Defaults: the paper rule (`--rule consistency`) at the
+    /// core's thresholds, no built-in encoder (requests carry embeddings), unbounded memory,
+    /// requery by proposal. Protocol details: the module docs of `harness::protocol`.
     Filter(filter::FilterArgs),
     /// Print benchmark tables (run with --release on an idle machine).
     Bench {
