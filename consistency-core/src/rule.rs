@@ -370,7 +370,10 @@ impl AdmissionRule for ConsistencyRule {
                 evidence,
             });
         }
-        let budget = ((f64::from(c.rho) * l as f64).floor() as usize).max(1);
+        // ρ is a decimal fraction stored as f32 (0.7 is 0.699999988): round it to 6 decimals
+        // before ⌊ρ·L⌋, so ρ 0.7 at L 10 gives 7, not 6.
+        let rho = (f64::from(c.rho) * 1e6).round() / 1e6;
+        let budget = ((rho * l as f64).floor() as usize).max(1);
         if outliers.len() <= budget {
             let replacement = outliers
                 .iter()

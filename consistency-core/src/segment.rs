@@ -325,18 +325,19 @@ impl Segment {
     ) -> Result<Self> {
         let (s, state_dim) = flatten("states", states)?;
         let (a, action_dim) = flatten("actions", actions)?;
-        if states.len() != rewards.len() {
-            return Err(Error::LengthMismatch {
-                what: "states rows",
-                expected: rewards.len(),
-                got: states.len(),
-            });
-        }
-        if actions.len() != rewards.len() {
+        // The states give the step count; actions and rewards are checked against them.
+        if actions.len() != states.len() {
             return Err(Error::LengthMismatch {
                 what: "actions rows",
-                expected: rewards.len(),
+                expected: states.len(),
                 got: actions.len(),
+            });
+        }
+        if rewards.len() != states.len() {
+            return Err(Error::LengthMismatch {
+                what: "rewards",
+                expected: states.len(),
+                got: rewards.len(),
             });
         }
         Segment::new(s, state_dim, a, action_dim, rewards.to_vec(), origin)

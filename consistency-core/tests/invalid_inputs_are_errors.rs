@@ -194,3 +194,53 @@ fn a_misbehaving_oracle_is_an_error() {
     );
     assert!(out.admitted.iter().all(|s| s.action == [0.25]));
 }
+
+#[test]
+fn a_rewards_length_mismatch_names_the_rewards() {
+    let err = Segment::from_rows(
+        &[vec![0.0], vec![0.0]],
+        &[vec![1.0], vec![1.0]],
+        &[0.0],
+        Origin::default(),
+    );
+    assert_eq!(
+        err,
+        Err(Error::LengthMismatch {
+            what: "rewards",
+            expected: 2,
+            got: 1
+        })
+    );
+}
+
+#[test]
+fn the_correction_budget_reads_rho_as_a_decimal() {
+    // ρ 0.7 at L 10 allows 7 corrected steps (not 6: 0.7 is 0.699999988 in f32).
+    let seg = |acts: &[f32]| {
+        Segment::from_rows(
+            &vec![vec![0.0]; acts.len()],
+            &acts.iter().map(|&a| vec![a]).collect::<Vec<_>>(),
+            &vec![0.0; acts.len()],
+            Origin::default(),
+        )
+        .unwrap()
+    };
+    let mut memory = CosineMemory::new(2).unwrap();
+    memory.insert(seg(&[0.0; 10]), &[1.0, 0.0]).unwrap();
+    let rule = ConsistencyRule::new(ConsistencyConfig {
+        tau_sim: 0.9,
+        tau_a: 0.3,
+        tau_frac: 0.5,
+        k: 5,
+        rho: 0.7,
+        tau_r: None,
+    })
+    .unwrap();
+    // 7 outliers of 1.0 among 10 steps; the mean gap 0.7 conflicts, so use a mean-neutral pattern.
+    let acts = [1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 0.5, 0.0, 0.0, 0.0];
+    let d = rule.decide(&seg(&acts), &[1.0, 0.0], &memory).unwrap();
+    assert_eq!(d.kind(), DecisionKind::Correct, "{d:?}");
+    if let Decision::Correct { steps, .. } = d {
+        assert_eq!(steps.len(), 7);
+    }
+}

@@ -117,6 +117,9 @@ pub enum EvaluateError {
     /// Zero episodes were requested.
     #[error("at least one episode is needed")]
     NoEpisodes,
+    /// More episodes than one evaluation records.
+    #[error("{0} episodes requested; at most {max} per evaluation", max = MAX_EPISODES)]
+    TooManyEpisodes(usize),
     /// The environment rejected an action of the policy.
     #[error("episode {episode} (seed {seed}), step {step}: {source}")]
     Env {
@@ -131,8 +134,15 @@ pub enum EvaluateError {
     },
 }
 
+/// The most episodes one evaluation runs (its per-episode records must fit in memory).
+pub const MAX_EPISODES: usize = 10_000_000;
+
 /// Runs `episodes` episodes of `policy` in `env`; episode `i` is reset with seed `seed + i`
 /// (wrapping). Each episode runs until it terminates or is truncated.
+///
+/// # Errors
+/// [`EvaluateError::NoEpisodes`], [`EvaluateError::TooManyEpisodes`] above [`MAX_EPISODES`],
+/// and environment errors.
 pub fn evaluate(
     env: &mut dyn Env,
     policy: &mut dyn Policy,
@@ -141,6 +151,9 @@ pub fn evaluate(
 ) -> Result<EnvReport, EvaluateError> {
     if episodes == 0 {
         return Err(EvaluateError::NoEpisodes);
+    }
+    if episodes > MAX_EPISODES {
+        return Err(EvaluateError::TooManyEpisodes(episodes));
     }
     let mut returns = Vec::with_capacity(episodes);
     let mut lengths = Vec::with_capacity(episodes);

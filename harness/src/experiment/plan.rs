@@ -90,6 +90,14 @@ pub enum PlanError {
         /// Index of the block (0-based).
         block: usize,
     },
+    /// A demo count no run can hold in memory.
+    #[error("grid block {block}: demos = {demos} is more than a run holds (at most {max})", max = crate::run::MAX_DEMOS)]
+    TooManyDemos {
+        /// Index of the block (0-based).
+        block: usize,
+        /// The count.
+        demos: usize,
+    },
     /// A noise value with σ < 0, p outside [0, 1] or a non-finite number.
     #[error(
         "grid block {block}: invalid noise sigma = {sigma}, p = {p} (need sigma >= 0, 0 <= p <= 1)"
@@ -224,6 +232,9 @@ impl ExperimentPlan {
             }
             if g.demos.contains(&0) {
                 return Err(PlanError::ZeroDemos { block });
+            }
+            if let Some(&demos) = g.demos.iter().find(|&&d| d > crate::run::MAX_DEMOS) {
+                return Err(PlanError::TooManyDemos { block, demos });
             }
             for s in g.demo_noise.iter().chain(&g.feedback_noise) {
                 if s.validate().is_err() {

@@ -149,6 +149,9 @@ fn default_requery() -> RequeryPolicy {
     RequeryPolicy::Substitute
 }
 
+/// The most bootstrap demonstrations a run accepts (every demo's steps are held in memory).
+pub const MAX_DEMOS: usize = 100_000;
+
 /// The complete configuration of one run. Serialised in full into the result; its
 /// [`config_hash`](crate::experiment::config_hash) names the result file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -224,6 +227,12 @@ impl RunConfig {
             } else {
                 "bc needs at least one bootstrap demo (demos = 0)".to_string()
             }));
+        }
+        if self.demos > MAX_DEMOS {
+            return Err(RunError::Config(format!(
+                "demos = {} is more bootstrap demonstrations than a run holds in memory (at most {MAX_DEMOS})",
+                self.demos
+            )));
         }
         let settings = Settings::resolve(self.env, self.profile, &self.settings)?;
         Ok(ResolvedRun {

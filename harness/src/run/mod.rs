@@ -33,6 +33,7 @@ mod training;
 
 pub use config::{
     requery, FilterKind, Method, NoiseSemantics, Profile, ResolvedRun, RuleFamily, RunConfig,
+    MAX_DEMOS,
 };
 pub use error::RunError;
 pub use progress::{ProgressEvent, Stage};

@@ -161,6 +161,24 @@ impl Settings {
         if self.segment_len == 0 {
             return bad("segment_len", "must be >= 1".into());
         }
+        if self.steps_per_iteration == 0 {
+            return bad(
+                "steps_per_iteration",
+                "must be >= 1 (an online iteration collects at least one episode)".into(),
+            );
+        }
+        for (what, v) in [
+            ("iterations", self.iterations),
+            ("steps_per_iteration", self.steps_per_iteration),
+            ("eval_episodes", self.eval_episodes),
+        ] {
+            if v > 10_000_000 {
+                return bad(
+                    what,
+                    format!("{v} is more than a run can hold (at most 10000000)"),
+                );
+            }
+        }
         if !(self.target_rate > 0.0 && self.target_rate < 1.0) {
             return bad(
                 "target_rate",

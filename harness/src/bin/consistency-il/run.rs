@@ -117,9 +117,40 @@ pub fn progress_bar(label: String) -> (ProgressBar, impl Fn(ProgressEvent)) {
     (bar, report)
 }
 
+/// Fails now, not after the run, when `path` cannot be written: its folder must exist and accept
+/// a new file.
+fn check_writable(path: &std::path::Path) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    anyhow::ensure!(
+        dir.is_dir(),
+        "--out {}: folder {} does not exist",
+        path.display(),
+        dir.display()
+    );
+    let probe = dir.join(format!(
+        ".consistency-il-write-check-{}",
+        std::process::id()
+    ));
+    std::fs::write(&probe, b"").with_context(|| {
+        format!(
+            "--out {}: folder {} is not writable",
+            path.display(),
+            dir.display()
+        )
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
 /// `consistency-il run`.
 pub fn run(args: RunArgs) -> Result<()> {
     let config = args.config()?;
+    if let Some(path) = &args.out {
+        check_writable(path)?;
+    }
     let (bar, report) = progress_bar(format!(
         "{} {} seed {}",
         config.env, config.method, config.seed

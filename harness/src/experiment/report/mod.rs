@@ -42,6 +42,17 @@ pub enum ReportError {
     /// Writing an output failed.
     #[error(transparent)]
     Write(#[from] RunnerError),
+    /// A `plan.json` exists but cannot be read as a plan.
+    #[error("{path} is not a valid plan: {message}")]
+    BadPlan {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// The folder holds no experiment results.
+    #[error("{0} holds no experiment folder (nothing to report)")]
+    NoResults(PathBuf),
 }
 
 /// How complete an experiment folder is.
@@ -108,9 +119,16 @@ pub fn load_experiment(dir: &Path) -> Result<Option<LoadedExperiment>, ReportErr
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let manifest: Option<PlanManifest> = fs::read(dir.join("plan.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok());
+    let plan_path = dir.join("plan.json");
+    let manifest: Option<PlanManifest> = match fs::read(&plan_path) {
+        Ok(b) => Some(
+            serde_json::from_slice(&b).map_err(|e| ReportError::BadPlan {
+                path: plan_path.clone(),
+                message: e.to_string(),
+            })?,
+        ),
+        Err(_) => None,
+    };
     let Some(kind) = manifest
         .as_ref()
         .map(|m| m.experiment)
@@ -424,6 +442,9 @@ fn coverage_markdown(exps: &[LoadedExperiment]) -> String {
 /// Writes the report for the results under `dir` into `out` (see the module docs).
 pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError> {
     let exps = load(dir)?;
+    if exps.is_empty() {
+        return Err(ReportError::NoResults(dir.to_path_buf()));
+    }
     let mut summary = ReportSummary::default();
     let mut md = format!(
         "# Consistency-IL reproduction report\n\nResults read from `{}`.\n\n",
