@@ -110,6 +110,10 @@ pub enum PlanError {
         /// The problem.
         message: String,
     },
+    /// A `[settings]` override is `nan` or `±inf`. (Overrides are held as JSON, which has no
+    /// non-finite numbers: such a value would silently read as "unset".)
+    #[error("setting {0} is not a finite number (nan and inf cannot be overrides)")]
+    NonFiniteSetting(String),
     /// The folder name is empty or contains characters other than `[A-Za-z0-9_-]`.
     #[error("invalid experiment name {0:?}: use letters, digits, '-' and '_'")]
     BadName(String),
@@ -195,6 +199,19 @@ impl ExperimentPlan {
     pub fn from_toml(text: &str) -> Result<Self, PlanError> {
         let config: ExperimentConfig =
             toml::from_str(text).map_err(|e| PlanError::Toml(e.to_string()))?;
+        // TOML has no null: a null among the overrides is a nan/inf that JSON could not hold.
+        let tables = std::iter::once(("settings".to_string(), &config.settings)).chain(
+            config
+                .grid
+                .iter()
+                .enumerate()
+                .map(|(i, g)| (format!("grid[{i}].settings"), &g.settings)),
+        );
+        for (prefix, overrides) in tables {
+            if let Some(key) = null_leaf(overrides.as_map()) {
+                return Err(PlanError::NonFiniteSetting(format!("{prefix}.{key}")));
+            }
+        }
         Self::new(config)
     }
 
@@ -330,6 +347,33 @@ impl ExperimentPlan {
         }
         out
     }
+}
+
+/// The dotted key of the first null value in `map` (nested tables and arrays included).
+fn null_leaf(map: &serde_json::Map<String, serde_json::Value>) -> Option<String> {
+    fn in_value(v: &serde_json::Value) -> Option<String> {
+        match v {
+            serde_json::Value::Null => Some(String::new()),
+            serde_json::Value::Object(m) => null_leaf(m),
+            serde_json::Value::Array(a) => a.iter().enumerate().find_map(|(i, x)| {
+                in_value(x).map(|rest| {
+                    if rest.is_empty() {
+                        format!("[{i}]")
+                    } else {
+                        format!("[{i}].{rest}")
+                    }
+                })
+            }),
+            _ => None,
+        }
+    }
+    map.iter().find_map(|(k, v)| {
+        in_value(v).map(|rest| match rest.as_str() {
+            "" => k.clone(),
+            r if r.starts_with('[') => format!("{k}{r}"),
+            r => format!("{k}.{r}"),
+        })
+    })
 }
 
 /// The plan written beside the results (`<out>/<name>/plan.json`) so the report knows the layout and
