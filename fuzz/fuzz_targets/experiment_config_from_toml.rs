@@ -1,0 +1,6 @@
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(
+    |data: &[u8]| consistency_core_fuzz::harness_targets::experiment_config_from_toml(data)
+);
