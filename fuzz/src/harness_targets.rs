@@ -5,8 +5,9 @@
 //! Shared by the cargo-fuzz binaries and by the stable replay test
 //! `harness/tests/harness_fuzz_corpus_replays_cleanly.rs`, which includes this file with `#[path]`.
 
+use consistency_core::RequeryPolicy;
 use harness::experiment::{config_hash, ExperimentPlan};
-use harness::protocol::{EncoderKind, FilterService, FilterSettings, RuleKind, ServiceRequery};
+use harness::protocol::{EncoderKind, FilterService, FilterSettings, RuleKind};
 use harness::run::{Profile, RunConfig};
 use serde_json::Value;
 
@@ -20,10 +21,10 @@ fn stream_settings() -> [FilterSettings; 2] {
     [
         FilterSettings::default(),
         FilterSettings {
-            rule: RuleKind::Similarity,
+            admission: RuleKind::Similarity,
             encoder: EncoderKind::MeanPool,
             capacity: Some(2),
-            requery: ServiceRequery::Drop,
+            requery: RequeryPolicy::Drop,
             ..FilterSettings::default()
         },
     ]
@@ -98,7 +99,7 @@ pub fn protocol_stream(data: &[u8]) {
                     }
                 }
                 None => assert!(
-                    obj.contains_key("error") || !obj.contains_key("id") || obj.contains_key("ok"),
+                    !obj.contains_key("id"),
                     "an id appeared from nowhere on line {number}: {response}"
                 ),
             }
@@ -115,6 +116,7 @@ pub fn protocol_stream(data: &[u8]) {
             match op {
                 "insert" => {
                     assert_eq!(obj.get("ok"), Some(&Value::Bool(true)), "{response}");
+                    assert!(obj["stored_as"].is_u64(), "{response}");
                     stored += 1;
                     let size = obj.get("memory_size").and_then(Value::as_u64);
                     assert_eq!(size, Some(stored.min(capacity)), "{response}");

@@ -3,7 +3,8 @@
 //! One request per input line, one response per output line, in order:
 //!
 //! - `{"op":"insert","states":[[..],..],"actions":[[..],..],"rewards":[..],"embedding":[..]}` stores a
-//!   trusted segment and answers `{"ok":true,"id":N,"memory_size":M}`.
+//!   trusted segment and answers `{"ok":true,"stored_as":N,"memory_size":M}` (N is the memory's
+//!   segment id; `id` is reserved for the caller's request id).
 //! - `{"op":"decide", ...same fields..., "admit":false}` decides the segment against the memory and
 //!   answers `{"decision":"keep|discard|correct|requery","reason":..,"evidence":{..},"actions":[[..]]|null,
 //!   "steps_changed":[..],"stored_as":N|null}`. `actions` are the resulting labels after the decision
@@ -117,68 +118,60 @@ impl FilterSettings {
     pub fn from_toml(text: &str) -> Result<Self, ServiceError> {
         let table: toml::Table =
             toml::from_str(text).map_err(|e| ServiceError::Settings(e.to_string()))?;
-        let over =
-            serde_json::to_value(table).map_err(|e| ServiceError::Settings(e.to_string()))?;
-        FilterSettings::default().overlaid(&over)
+        FilterSettings::default().overlaid(table)
     }
 
     /// These settings with `NAME=VALUE` pairs applied (`--set rule.tau_sim=0.95`; the value is
-    /// parsed as JSON, else taken as a string).
+    /// read as a TOML value, else taken as a string).
     ///
     /// # Errors
     /// [`ServiceError::Settings`] for a pair without `=`, an unknown name or a mistyped value.
     pub fn with_pairs<S: AsRef<str>>(self, pairs: &[S]) -> Result<Self, ServiceError> {
-        let mut over = serde_json::Map::new();
+        let mut over = toml::Table::new();
         for pair in pairs {
             let pair = pair.as_ref();
             let (key, value) = pair
                 .split_once('=')
                 .ok_or_else(|| ServiceError::Settings(format!("{pair:?} is not NAME=VALUE")))?;
-            let value = serde_json::from_str(value.trim())
-                .unwrap_or_else(|_| Value::String(value.trim().to_string()));
-            let mut slot = &mut over;
+            let value = toml::from_str::<toml::Table>(&format!("v = {}", value.trim()))
+                .ok()
+                .and_then(|mut t| t.remove("v"))
+                .unwrap_or_else(|| toml::Value::String(value.trim().to_string()));
             let parts: Vec<&str> = key.trim().split('.').collect();
+            let mut slot = &mut over;
             for part in &parts[..parts.len() - 1] {
                 slot = slot
                     .entry(part.to_string())
-                    .or_insert_with(|| Value::Object(serde_json::Map::new()))
-                    .as_object_mut()
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                    .as_table_mut()
                     .ok_or_else(|| {
                         ServiceError::Settings(format!("{key}: {part} is not a table"))
                     })?;
             }
             slot.insert(parts[parts.len() - 1].to_string(), value);
         }
-        self.overlaid(&Value::Object(over))
+        self.overlaid(over)
     }
 
-    /// `over` (a nested JSON object) applied on top of `self`; unknown names are errors.
-    fn overlaid(&self, over: &Value) -> Result<Self, ServiceError> {
-        fn overlay(tree: &mut Value, over: &Value, path: &str) -> Result<(), ServiceError> {
-            let (Value::Object(t), Value::Object(o)) = (&mut *tree, over) else {
-                *tree = over.clone();
-                return Ok(());
-            };
-            for (k, v) in o {
-                let name = format!("{path}{k}");
-                match t.get_mut(k) {
-                    // An optional field that is unset (`null`) takes the value as given.
-                    Some(slot @ Value::Null) => *slot = v.clone(),
-                    Some(slot) if slot.is_object() && v.is_object() => {
-                        overlay(slot, v, &format!("{name}."))?
-                    }
-                    Some(slot) => *slot = v.clone(),
-                    None => {
-                        return Err(ServiceError::Settings(format!("unknown setting {name:?}")))
+    /// `over` applied on top of `self` (nested tables merge); unknown names and mistyped values
+    /// are errors. Works on TOML values, so NaN and ±∞ survive to validation instead of turning
+    /// into "unset".
+    fn overlaid(&self, over: toml::Table) -> Result<Self, ServiceError> {
+        fn merge(into: &mut toml::Table, from: toml::Table) {
+            for (k, v) in from {
+                match (into.get_mut(&k), v) {
+                    (Some(toml::Value::Table(a)), toml::Value::Table(b)) => merge(a, b),
+                    (_, v) => {
+                        into.insert(k, v);
                     }
                 }
             }
-            Ok(())
         }
         let mut tree =
-            serde_json::to_value(self).map_err(|e| ServiceError::Settings(e.to_string()))?;
-        overlay(&mut tree, over, "")?;
-        serde_json::from_value(tree).map_err(|e| ServiceError::Settings(e.to_string()))
+            toml::Table::try_from(self).map_err(|e| ServiceError::Settings(e.to_string()))?;
+        merge(&mut tree, over);
+        tree.try_into()
+            .map_err(|e: toml::de::Error| ServiceError::Settings(e.to_string()))
     }
 }
 
@@ -328,7 +321,7 @@ impl FilterService {
                 if let Some(m) = fresh {
                     self.memory = Some(m);
                 }
-                Ok(json!({"ok": true, "id": id.0, "memory_size": size}))
+                Ok(json!({"ok": true, "stored_as": id.0, "memory_size": size}))
             }
             Request::Decide {
                 states,

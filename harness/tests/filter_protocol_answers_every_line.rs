@@ -57,7 +57,7 @@ fn decisions_evidence_and_actions_follow_the_rule() {
         &input,
     );
     assert_eq!(out.len(), 6);
-    assert_eq!(out[0]["id"], 0);
+    assert_eq!(out[0]["stored_as"], 0);
     assert_eq!(out[1]["decision"], "correct");
     assert_eq!(out[1]["steps"], serde_json::json!([3]));
     assert_eq!(out[1]["steps_changed"], serde_json::json!([3]));

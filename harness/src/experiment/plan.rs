@@ -90,6 +90,9 @@ pub enum PlanError {
         /// Index of the block (0-based).
         block: usize,
     },
+    /// More seeds per cell than a plan expands.
+    #[error("seeds = {0} is more than a plan expands (at most {max} per cell)", max = MAX_SEEDS)]
+    TooManySeeds(u64),
     /// A demo count no run can hold in memory.
     #[error("grid block {block}: demos = {demos} is more than a run holds (at most {max})", max = crate::run::MAX_DEMOS)]
     TooManyDemos {
@@ -168,6 +171,9 @@ fn default_requery() -> RequeryPolicy {
     RequeryPolicy::Substitute
 }
 
+/// The most seeds per cell a plan expands (`seeds` in a config and `--seeds`).
+pub const MAX_SEEDS: u64 = 100_000;
+
 /// An experiment config file, as written in TOML.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -232,6 +238,9 @@ impl ExperimentPlan {
     pub fn new(config: ExperimentConfig) -> Result<Self, PlanError> {
         if config.seeds == 0 {
             return Err(PlanError::NoSeeds);
+        }
+        if config.seeds > MAX_SEEDS {
+            return Err(PlanError::TooManySeeds(config.seeds));
         }
         if config.grid.is_empty() {
             return Err(PlanError::NoGrid);
@@ -313,7 +322,7 @@ impl ExperimentPlan {
     /// feedback noise, seed). `seeds` overrides the config's seeds per cell (`None`: the config's;
     /// `Some(0)` is treated as 1). Identical configurations are listed once.
     pub fn runs(&self, seeds: Option<u64>, profile: Profile) -> Vec<RunConfig> {
-        let seeds = seeds.unwrap_or(self.config.seeds).max(1);
+        let seeds = seeds.unwrap_or(self.config.seeds).clamp(1, MAX_SEEDS);
         let mut seen = HashSet::new();
         let mut out = Vec::new();
         for g in &self.config.grid {

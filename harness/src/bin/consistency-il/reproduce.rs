@@ -24,7 +24,7 @@ pub struct ReproduceArgs {
     #[arg(long = "config", value_name = "FILE")]
     configs: Vec<PathBuf>,
     /// Seeds per cell (default: the config's, 3 as in the paper).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     seeds: Option<u64>,
     /// Parallel runs (default: all cores).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
