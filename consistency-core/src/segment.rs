@@ -72,6 +72,16 @@ fn check_flat(what: &'static str, values: &[f32], rows: usize, dim: usize) -> Re
     check_finite(what, values)
 }
 
+/// Checks per-step context features: a non-zero dimension and `rows × dim` finite values.
+fn check_contexts(contexts: &[f32], rows: usize, dim: usize) -> Result<()> {
+    if dim == 0 {
+        return Err(Error::ZeroDim {
+            what: "context_dim",
+        });
+    }
+    check_flat("contexts", contexts, rows, dim)
+}
+
 /// Checks the shared shape of a segment or an episode (`what`): at least one step, non-zero
 /// dimensions, `rewards.len()` rows of states and actions, finite values. Returns the step count.
 fn check_steps(
@@ -258,12 +268,7 @@ impl Segment {
     /// [`Error::ZeroDim`], [`Error::LengthMismatch`] or [`Error::NonFinite`] for a buffer that is
     /// not L × `context_dim` finite values.
     pub fn with_contexts(mut self, contexts: Vec<f32>, context_dim: usize) -> Result<Segment> {
-        if context_dim == 0 {
-            return Err(Error::ZeroDim {
-                what: "context_dim",
-            });
-        }
-        check_flat("contexts", &contexts, self.len(), context_dim)?;
+        check_contexts(&contexts, self.len(), context_dim)?;
         self.contexts = contexts;
         self.context_dim = context_dim;
         Ok(self)
@@ -508,12 +513,7 @@ impl Episode {
     /// [`Error::ZeroDim`], [`Error::LengthMismatch`] or [`Error::NonFinite`] for a buffer that is
     /// not T × `context_dim` finite values.
     pub fn with_contexts(mut self, contexts: Vec<f32>, context_dim: usize) -> Result<Episode> {
-        if context_dim == 0 {
-            return Err(Error::ZeroDim {
-                what: "context_dim",
-            });
-        }
-        check_flat("contexts", &contexts, self.len(), context_dim)?;
+        check_contexts(&contexts, self.len(), context_dim)?;
         self.contexts = contexts;
         self.context_dim = context_dim;
         Ok(self)

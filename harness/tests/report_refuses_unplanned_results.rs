@@ -1,8 +1,10 @@
 //! `report` refuses a result that is not in its folder's plan (here a paper-profile file dropped
 //! into a quick folder), naming it and writing nothing, unless `--allow-unplanned`.
 
+mod support;
+
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 const BIN: &str = env!("CARGO_BIN_EXE_consistency-il");
@@ -13,16 +15,6 @@ fn run(args: &[&str], dir: &Path) -> Output {
         .current_dir(dir)
         .output()
         .unwrap()
-}
-
-fn results(folder: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = fs::read_dir(folder)
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "json") && !p.ends_with("plan.json"))
-        .collect();
-    v.sort();
-    v
 }
 
 #[test]
@@ -53,7 +45,7 @@ fn a_foreign_result_is_refused_before_anything_is_written() {
         args.extend(synthetic);
         assert!(run(&args, &dir).status.success());
     }
-    let stranger = results(&dir.join("paper/ablation"))[0].clone();
+    let stranger = support::result_files(&dir.join("paper/ablation"))[0].clone();
     let dropped = dir
         .join("quick/ablation")
         .join(stranger.file_name().unwrap());

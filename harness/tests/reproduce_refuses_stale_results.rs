@@ -2,6 +2,8 @@
 //! reuse a result made by other code unless told `--reuse-stale` (the real binary, with the
 //! synthetic learner).
 
+mod support;
+
 use serde_json::Value;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -42,21 +44,11 @@ fn reproduce(dir: &Path, extra: &[&str]) -> Output {
         .unwrap()
 }
 
-fn results(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = fs::read_dir(dir.join("out/stale"))
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "json") && !p.ends_with("plan.json"))
-        .collect();
-    v.sort();
-    v
-}
-
 #[test]
 fn results_made_by_other_code_are_not_reused_silently() {
     let dir = scratch();
     assert!(reproduce(&dir, &[]).status.success());
-    let files = results(&dir);
+    let files = support::result_files(&dir.join("out/stale"));
     assert_eq!(files.len(), 4);
     // Provenance is recorded.
     let mut r: Value = serde_json::from_slice(&fs::read(&files[0]).unwrap()).unwrap();

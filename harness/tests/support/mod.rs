@@ -93,3 +93,14 @@ pub fn report_complete(dir: &std::path::Path) -> String {
     assert!(rep.status.success(), "{text}");
     text
 }
+
+/// The result files of one experiment folder (`*.json` except `plan.json`), sorted.
+pub fn result_files(folder: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut v: Vec<std::path::PathBuf> = std::fs::read_dir(folder)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "json") && !p.ends_with("plan.json"))
+        .collect();
+    v.sort();
+    v
+}
