@@ -39,6 +39,12 @@ pub struct ConsensusConfig {
     /// Mean support over the judged steps that a whole-block decision needs (≥ 1); below it the
     /// outliers are only corrected.
     pub chunk_support: usize,
+    /// Supporting labels within τ_a,t of the candidate's label that make it plausible however far
+    /// it is from the consensus (0 = off). The expert may act differently in nearly the same
+    /// context (a gripper closes at one step of an approach); a label that `min_agree` supporting
+    /// labels share is another mode of the expert, not noise.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub min_agree: usize,
     /// Local-linear consensus: with `Some(λ)` (λ ≥ 0), the consensus is the intercept at x_t of a
     /// ridge-regularised linear fit of the supporting labels on their context offsets x_j − x_t
     /// (λ penalises the slope only), which removes the first-order bias of a neighbourhood in
@@ -63,6 +69,7 @@ impl Default for ConsensusConfig {
             tau_a: None,
             chunk_frac: 0.5,
             chunk_support: 8,
+            min_agree: 0,
             ridge: None,
         }
     }
@@ -147,7 +154,8 @@ impl ConsensusConfig {
 ///    median of their labels, σ̂_t the per-dimension 1.4826 · MAD, and the threshold
 ///    τ_a,t = max(`tau_floor`, z · ‖σ̂_t‖₂ · 1.2533 / √n_t) (or the fixed `tau_a`): the median's
 ///    standard error, so the threshold grows with the noise of the labels in memory. Step t is an
-///    *outlier* when ‖a_t − c_t‖₂ > τ_a,t.
+///    *outlier* when ‖a_t − c_t‖₂ > τ_a,t, unless `min_agree` > 0 supporting labels lie within
+///    τ_a,t of a_t (another mode of the expert, not noise).
 /// 3. no supported step → **Keep** ([`KeepReason::Unsupported`]); no outlier → **Keep**
 ///    (consistent).
 /// 4. outliers > `chunk_frac` · L and mean support ≥ `chunk_support` (a well-supported block that
@@ -468,7 +476,12 @@ impl AdmissionRule for ConsensusRule {
             evidence.step_gaps.push(gap);
             evidence.step_thresholds.push(tau);
             supported.push(t);
-            if gap > tau {
+            let agreeing = || {
+                near.iter()
+                    .filter(|&&(_, _, p, j)| l2(a_t, pool[p].1.action(j)) <= tau)
+                    .count()
+            };
+            if gap > tau && (c.min_agree == 0 || agreeing() < c.min_agree) {
                 outliers.push(t);
             }
         }

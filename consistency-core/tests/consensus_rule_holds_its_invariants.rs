@@ -198,3 +198,41 @@ fn substituted_chunks_are_not_references() {
     );
     assert!(d.evidence().neighbours.is_empty());
 }
+
+/// A label that `min_agree` supporting steps share is another mode of the expert: kept, where the
+/// plain rule corrects it to the majority.
+#[test]
+fn a_label_shared_by_enough_neighbours_is_a_mode_not_noise() {
+    let states: Vec<f32> = vec![0.0, 0.0, 0.02, 0.0, 0.04, 0.0, 0.06, 0.0];
+    let enc = ContextEncoder::new(2, 1.4).unwrap();
+    let majority = vec![1.0; 8];
+    let mut minority = majority.clone();
+    minority[4] = -1.0; // step 2 closes the gripper in three of eleven demos
+    let mut segs: Vec<Segment> = (0..8).map(|_| segment(&states, majority.clone())).collect();
+    segs.extend((0..3).map(|_| segment(&states, minority.clone())));
+    let memory = memory_of(&segs, &enc);
+    let cand = segment(&states, minority.clone());
+    let z = enc.encode(&cand).unwrap();
+    let plain = ConsensusRule::new(config(16, 5, 1.5)).unwrap();
+    assert_eq!(
+        plain.decide(&cand, &z, &memory).unwrap().kind(),
+        DecisionKind::Correct
+    );
+    let modal = ConsensusRule::new(ConsensusConfig {
+        min_agree: 3,
+        ..config(16, 5, 1.5)
+    })
+    .unwrap();
+    assert_eq!(
+        modal.decide(&cand, &z, &memory).unwrap().kind(),
+        DecisionKind::Keep
+    );
+    // A label no neighbour shares is still corrected.
+    let mut noisy = majority.clone();
+    noisy[4] = -0.3;
+    let cand = segment(&states, noisy);
+    assert_eq!(
+        modal.decide(&cand, &z, &memory).unwrap().kind(),
+        DecisionKind::Correct
+    );
+}
