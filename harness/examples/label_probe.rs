@@ -62,6 +62,8 @@ struct Args {
     chunk_frac: Option<f32>,
     #[arg(long)]
     chunk_support: Option<usize>,
+    #[arg(long)]
+    min_agree: Option<usize>,
     /// Local-linear consensus with this slope penalty (per supporting step).
     #[arg(long)]
     ridge: Option<f32>,
