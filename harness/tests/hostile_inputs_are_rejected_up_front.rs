@@ -114,3 +114,26 @@ fn mean_pool_embeds_states_that_average_to_zero() {
     let r = svc.handle_line(r#"{"op":"insert","states":[[1,-1],[-1,1]],"actions":[[0.5],[0.5]]}"#);
     assert!(r.contains("\"ok\":true"), "{r}");
 }
+
+#[test]
+fn filter_thresholds_take_negative_values_through_set() {
+    let o = Command::new(BIN)
+        .args([
+            "filter",
+            "--set",
+            "rule.tau_sim=-0.5",
+            "--set",
+            "consensus.radius=0.8",
+        ])
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = Command::new(BIN)
+        .args(["filter", "--set", "rule.tau_sim=-1.5"])
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("tau_sim"), "{}", stderr(&o));
+}
