@@ -112,6 +112,12 @@ pub trait Env: Send {
     fn reset(&mut self, seed: u64) -> Vec<f32>;
     /// Applies `action` for one step.
     fn step(&mut self, action: &[f32]) -> Result<Step, EnvError>;
+    /// Whether an episode that starts with observation `obs` is already solved (such layouts say
+    /// nothing about a policy and are skipped by the final evaluation). Default: never.
+    fn solved_at_reset(&self, obs: &[f32]) -> bool {
+        let _ = obs;
+        false
+    }
     /// Number of task-relative context features ([`Env::context`]).
     fn context_dim(&self) -> usize {
         self.policy_obs_dim()

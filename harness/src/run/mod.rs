@@ -37,7 +37,9 @@ pub use config::{
 };
 pub use error::RunError;
 pub use progress::{ProgressEvent, Stage};
-pub use result::{Diagnostics, IterationRecord, LabelQuality, RunResult, Switches};
+pub use result::{
+    Diagnostics, FinalEvaluation, IterationRecord, LabelQuality, RunResult, Switches,
+};
 pub use rollout::Rollout;
 pub use seeds::derive_seed;
 pub use settings::{SettingOverrides, Settings};
@@ -69,7 +71,7 @@ pub fn execute_with(
     while trainer.rounds_left() > 0 {
         trainer.round()?;
     }
-    Ok(trainer.finish())
+    trainer.finish()
 }
 
 /// An environment with its scripted expert.

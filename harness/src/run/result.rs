@@ -135,12 +135,30 @@ pub struct IterationRecord {
     pub eval_mean_return: f64,
 }
 
+/// The final evaluation of a run's policy (robot only, on layouts not solved at reset).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FinalEvaluation {
+    /// Episodes evaluated.
+    pub episodes: u64,
+    /// Layouts drawn but skipped because they were already solved at reset.
+    pub skipped_solved_at_reset: u64,
+    /// Successful episodes.
+    pub successes: u64,
+    /// `successes / episodes`.
+    pub success_rate: f64,
+    /// Wilson 95% interval of the success rate.
+    pub success_ci: [f64; 2],
+    /// Mean return over the episodes.
+    pub mean_return: f64,
+}
+
 /// The JSON result of one run. Same config and seed give the same result apart from `wall_seconds`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunResult {
     /// The resolved configuration.
     pub config: RunConfig,
-    /// Robot-only evaluation success rate at the end of the run, in [0, 1].
+    /// Success rate of the final evaluation ([`RunResult::final_eval`]) of the trained policy, in
+    /// [0, 1].
     pub success_rate: f64,
     /// Robot-only evaluation mean return at the end of the run.
     pub mean_return: f64,
@@ -163,6 +181,12 @@ pub struct RunResult {
     /// The resolved budgets, thresholds and model sizes of the run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settings: Option<Settings>,
+    /// The final evaluation (`success_rate` and `mean_return` above are its values).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_eval: Option<FinalEvaluation>,
+    /// Expert-labelled share of the online environment steps, expert / (expert + robot).
+    #[serde(default)]
+    pub expert_share: f64,
     /// Which code, settings and learner made the result ([`crate::provenance`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub provenance: Option<crate::provenance::Provenance>,

@@ -18,6 +18,7 @@ pub(crate) mod stream {
     pub const CRITIC_TRAIN: u64 = 9;
     pub const ENCODER: u64 = 10;
     pub const HOLDOUT: u64 = 11;
+    pub const FINAL_EVAL_ENV: u64 = 12;
 }
 
 fn splitmix64(mut z: u64) -> u64 {

@@ -23,8 +23,11 @@ pub struct Settings {
     pub iterations: usize,
     /// Environment steps collected per online iteration (the episode in progress is finished).
     pub steps_per_iteration: usize,
-    /// Robot-only evaluation episodes after each iteration's training (same seeds every iteration).
+    /// Robot-only evaluation episodes after each iteration's training (same seeds every iteration;
+    /// their rollouts feed the critic).
     pub eval_episodes: usize,
+    /// Episodes of the final evaluation of the trained policy, on layouts not solved at reset.
+    pub final_eval_episodes: usize,
     /// BC gradient steps (per member) on the bootstrap demos.
     pub bc_initial_steps: usize,
     /// BC gradient steps (per member) after each online iteration (warm start).
@@ -71,6 +74,7 @@ impl Settings {
             iterations: 6,
             steps_per_iteration: 400,
             eval_episodes: 10,
+            final_eval_episodes: 50,
             bc_initial_steps: 500,
             bc_steps_per_iteration: 250,
             critic_initial_steps: 200,
@@ -133,6 +137,7 @@ impl Settings {
             s.iterations = 2;
             s.steps_per_iteration /= 2;
             s.eval_episodes = s.eval_episodes.div_ceil(2);
+            s.final_eval_episodes = 10;
             s.bc_initial_steps /= 2;
             s.bc_steps_per_iteration /= 2;
             s.critic_initial_steps /= 2;
@@ -171,6 +176,7 @@ impl Settings {
             ("iterations", self.iterations),
             ("steps_per_iteration", self.steps_per_iteration),
             ("eval_episodes", self.eval_episodes),
+            ("final_eval_episodes", self.final_eval_episodes),
         ] {
             if v > 10_000_000 {
                 return bad(
@@ -193,6 +199,9 @@ impl Settings {
         }
         if self.eval_episodes == 0 {
             return bad("eval_episodes", "must be >= 1".into());
+        }
+        if self.final_eval_episodes == 0 {
+            return bad("final_eval_episodes", "must be >= 1".into());
         }
         if self.bc_initial_steps == 0 {
             return bad("bc_initial_steps", "must be >= 1".into());

@@ -45,7 +45,7 @@ use std::time::Instant;
 ///     let record = trainer.end_round()?;
 ///     println!("round {}: success {}", record.iteration, record.eval_success_rate);
 /// }
-/// let result = trainer.finish();
+/// let result = trainer.finish()?;
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
 pub struct Trainer<'a> {
@@ -502,8 +502,20 @@ impl<'a> Trainer<'a> {
         self.end_round()
     }
 
-    /// The run's result (label quality of the final human buffer, totals, per-iteration records).
-    pub fn finish(self) -> RunResult {
+    /// Evaluates the trained policy on `final_eval_episodes` layouts not solved at reset and
+    /// returns the run's result (final success with its interval, label quality of the final human
+    /// buffer, totals, per-iteration records).
+    ///
+    /// # Errors
+    /// Environment and model errors of the final evaluation.
+    pub fn finish(mut self) -> Result<RunResult, RunError> {
+        self.report(Stage::Evaluate, self.rounds_done);
+        let final_eval = super::evaluation::final_evaluation(
+            &mut self.driver,
+            &self.policy,
+            self.run.config().seed,
+            self.run.settings().final_eval_episodes,
+        )?;
         let (err_all, err_online, n_online) = self.human.errors(self.driver.a_dim);
         let mut labels = self.totals.labels;
         labels.label_error_mean = err_all;
@@ -511,10 +523,10 @@ impl<'a> Trainer<'a> {
         labels.online = self.totals.tally.metrics();
         self.report(Stage::Done, self.rounds_done);
         let totals = self.totals;
-        RunResult {
+        Ok(RunResult {
             config: self.run.config().clone(),
-            success_rate: self.success_rate,
-            mean_return: self.mean_return,
+            success_rate: final_eval.success_rate,
+            mean_return: final_eval.mean_return,
             expert_steps: totals.expert_steps,
             robot_steps: totals.robot_steps,
             switches: totals.switches,
@@ -532,11 +544,14 @@ impl<'a> Trainer<'a> {
                 final_thresholds: self.online.is_some().then_some(self.thresholds),
             }),
             settings: Some(self.run.settings().clone()),
+            final_eval: Some(final_eval),
+            expert_share: totals.expert_steps as f64
+                / (totals.expert_steps + totals.robot_steps).max(1) as f64,
             provenance: Some(crate::provenance::Provenance::current(
                 self.run.settings(),
                 "real",
             )),
             wall_seconds: self.started.elapsed().as_secs_f64(),
-        }
+        })
     }
 }

@@ -462,6 +462,22 @@ impl Env for PandaPickAndPlace {
         OBS_DIM
     }
 
+    /// The cube starts within [`SUCCESS_DISTANCE`] of the goal.
+    fn solved_at_reset(&self, obs: &[f32]) -> bool {
+        let (Some(cube), Some(goal)) = (
+            obs.get(obs_index::OBJ_POS..obs_index::OBJ_POS + 3),
+            obs.get(obs_index::GOAL..obs_index::GOAL + 3),
+        ) else {
+            return false;
+        };
+        cube.iter()
+            .zip(goal)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f32>()
+            .sqrt()
+            < SUCCESS_DISTANCE
+    }
+
     fn context_dim(&self) -> usize {
         CONTEXT_DIM
     }
