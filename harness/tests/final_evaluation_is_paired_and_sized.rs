@@ -21,7 +21,10 @@ fn final_evaluation_is_sized_paired_and_carries_its_interval() {
         assert_eq!(r.success_rate, f.success_rate);
         assert_eq!(f.success_rate, f.successes as f64 / f.episodes as f64);
         assert!(f.success_ci[0] <= f.success_rate && f.success_rate <= f.success_ci[1]);
-        assert!(f.success_ci[1] - f.success_ci[0] > 0.1, "10 episodes cannot pin the rate");
+        assert!(
+            f.success_ci[1] - f.success_ci[0] > 0.1,
+            "10 episodes cannot pin the rate"
+        );
     }
     // Same layouts for both methods of the seed: the same layouts were skipped.
     assert_eq!(
