@@ -1,4 +1,5 @@
-//! Benchmarks that print tables: `consistency-il bench core`.
+//! Benchmarks that print tables: `consistency-il bench core` (the core's decision latency) and
+//! `consistency-il bench learn` (one learning run per environment and method family, by stage).
 //!
 //! Timings use `std::time::Instant` around many repetitions on one thread; each row reports the
 //! median and the 99th percentile of per-call latency. Run in release mode on an idle machine.
@@ -9,7 +10,7 @@ use consistency_core::{
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// One row of the core benchmark.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -180,4 +181,117 @@ pub fn core_table(rows: &[CoreRow]) -> String {
         ));
     }
     s
+}
+
+/// One row of the learning benchmark: one default run and where its time went.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LearnRow {
+    /// Environment.
+    pub env: crate::env::EnvKind,
+    /// Method, with the rule family for the filtering methods (`full (consensus)`).
+    pub method: String,
+    /// Wall seconds of the whole run.
+    pub total_s: f64,
+    /// Seconds per stage, in the order the stages first appear: the time from a stage's progress
+    /// report to the next report (demos, encoder, collect = episodes and filter, train = policy and
+    /// critic, evaluate = per-iteration and final evaluations).
+    pub stages: Vec<(String, f64)>,
+}
+
+/// Times one run per environment and method family (BC, ThriftyDAgger, Consistency-IL `full` with
+/// each rule family) at `profile`, seed 0, on the calling thread, and splits each run's time by
+/// stage.
+///
+/// # Errors
+/// The first failing run.
+pub fn bench_learn(
+    profile: crate::run::Profile,
+) -> Result<Vec<LearnRow>, crate::run::RunError> {
+    use crate::env::EnvKind;
+    use crate::run::{execute, Method, RuleFamily, RunConfig, Stage};
+    use std::cell::RefCell;
+    let mut rows = Vec::new();
+    for env in [EnvKind::Lander, EnvKind::Panda] {
+        for (method, rule) in [
+            (Method::Bc, RuleFamily::Consensus),
+            (Method::Thrifty, RuleFamily::Consensus),
+            (Method::Full, RuleFamily::Consensus),
+            (Method::Full, RuleFamily::Paper),
+        ] {
+            let mut c = RunConfig::new(env, method);
+            c.profile = profile;
+            c.rule = rule;
+            let marks: RefCell<Vec<(Stage, Instant)>> = RefCell::new(Vec::new());
+            let t0 = Instant::now();
+            execute(&c, &|e| marks.borrow_mut().push((e.stage, Instant::now())))?;
+            let total = t0.elapsed().as_secs_f64();
+            let marks = marks.into_inner();
+            let mut stages: Vec<(String, f64)> = Vec::new();
+            for (i, (stage, at)) in marks.iter().enumerate() {
+                let end = marks.get(i + 1).map_or(t0 + Duration::from_secs_f64(total), |m| m.1);
+                let name = format!("{stage:?}").to_lowercase();
+                let secs = end.saturating_duration_since(*at).as_secs_f64();
+                match stages.iter_mut().find(|(n, _)| *n == name) {
+                    Some(slot) => slot.1 += secs,
+                    None => stages.push((name, secs)),
+                }
+            }
+            stages.retain(|(n, _)| n != "done");
+            let method = if method.filter().is_some() {
+                format!("{method} ({})", rule.name())
+            } else {
+                method.to_string()
+            };
+            rows.push(LearnRow {
+                env,
+                method,
+                total_s: total,
+                stages,
+            });
+        }
+    }
+    Ok(rows)
+}
+
+/// Formats learning benchmark rows as a markdown table (seconds per stage).
+pub fn learn_table(rows: &[LearnRow]) -> String {
+    const STAGES: [&str; 5] = ["demos", "encoder", "collect", "train", "evaluate"];
+    let mut s = String::from("| env | method | total s |");
+    for st in STAGES {
+        s.push_str(&format!(" {st} s |"));
+    }
+    s.push_str("\n|---|---|---:|");
+    s.push_str(&"---:|".repeat(STAGES.len()));
+    s.push('\n');
+    for r in rows {
+        s.push_str(&format!("| {} | {} | {:.1} |", r.env, r.method, r.total_s));
+        for st in STAGES {
+            let v = r.stages.iter().find(|(n, _)| n == st).map(|(_, v)| *v);
+            s.push_str(&match v {
+                Some(v) => format!(" {v:.1} |"),
+                None => " – |".to_string(),
+            });
+        }
+        s.push('\n');
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{learn_table, LearnRow};
+    use crate::env::EnvKind;
+
+    #[test]
+    fn learn_table_lists_every_stage_and_marks_missing_ones() {
+        let rows = [LearnRow {
+            env: EnvKind::Panda,
+            method: "bc".into(),
+            total_s: 3.4,
+            stages: vec![("demos".into(), 0.1), ("train".into(), 2.8), ("evaluate".into(), 0.5)],
+        }];
+        let t = learn_table(&rows);
+        assert!(t.starts_with("| env | method | total s | demos s | encoder s | collect s | train s | evaluate s |"));
+        assert!(t.contains("| panda | bc | 3.4 | 0.1 | – | – | 2.8 | 0.5 |"), "{t}");
+    }
 }

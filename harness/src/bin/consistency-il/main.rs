@@ -69,6 +69,16 @@ enum BenchWhat {
         #[arg(long)]
         json: bool,
     },
+    /// One default learning run per environment and method family, seed 0, on one thread, with
+    /// the seconds spent in each stage.
+    Learn {
+        /// Budget profile: paper (default budget) or quick.
+        #[arg(long, default_value = "paper")]
+        profile: harness::run::Profile,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -118,6 +128,16 @@ fn main() -> Result<()> {
                 println!("{}", serde_json::to_string_pretty(&rows)?);
             } else {
                 print!("{}", harness::bench::core_table(&rows));
+            }
+        }
+        Command::Bench {
+            what: BenchWhat::Learn { profile, json },
+        } => {
+            let rows = harness::bench::bench_learn(profile)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows)?);
+            } else {
+                print!("{}", harness::bench::learn_table(&rows));
             }
         }
         Command::Run(args) => run::run(args)?,
