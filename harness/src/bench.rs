@@ -204,9 +204,7 @@ pub struct LearnRow {
 ///
 /// # Errors
 /// The first failing run.
-pub fn bench_learn(
-    profile: crate::run::Profile,
-) -> Result<Vec<LearnRow>, crate::run::RunError> {
+pub fn bench_learn(profile: crate::run::Profile) -> Result<Vec<LearnRow>, crate::run::RunError> {
     use crate::env::EnvKind;
     use crate::run::{execute, Method, RuleFamily, RunConfig, Stage};
     use std::cell::RefCell;
@@ -228,7 +226,9 @@ pub fn bench_learn(
             let marks = marks.into_inner();
             let mut stages: Vec<(String, f64)> = Vec::new();
             for (i, (stage, at)) in marks.iter().enumerate() {
-                let end = marks.get(i + 1).map_or(t0 + Duration::from_secs_f64(total), |m| m.1);
+                let end = marks
+                    .get(i + 1)
+                    .map_or(t0 + Duration::from_secs_f64(total), |m| m.1);
                 let name = format!("{stage:?}").to_lowercase();
                 let secs = end.saturating_duration_since(*at).as_secs_f64();
                 match stages.iter_mut().find(|(n, _)| *n == name) {
@@ -288,10 +288,19 @@ mod tests {
             env: EnvKind::Panda,
             method: "bc".into(),
             total_s: 3.4,
-            stages: vec![("demos".into(), 0.1), ("train".into(), 2.8), ("evaluate".into(), 0.5)],
+            stages: vec![
+                ("demos".into(), 0.1),
+                ("train".into(), 2.8),
+                ("evaluate".into(), 0.5),
+            ],
         }];
         let t = learn_table(&rows);
-        assert!(t.starts_with("| env | method | total s | demos s | encoder s | collect s | train s | evaluate s |"));
-        assert!(t.contains("| panda | bc | 3.4 | 0.1 | – | – | 2.8 | 0.5 |"), "{t}");
+        assert!(t.starts_with(
+            "| env | method | total s | demos s | encoder s | collect s | train s | evaluate s |"
+        ));
+        assert!(
+            t.contains("| panda | bc | 3.4 | 0.1 | – | – | 2.8 | 0.5 |"),
+            "{t}"
+        );
     }
 }
