@@ -1,10 +1,10 @@
 //! The consensus rule: each step of a candidate is compared with a robust consensus of the memory
 //! steps nearest to it in context, never with one neighbour.
 
-use crate::decision::{Decision, DiscardReason, Evidence, KeepReason, Neighbour};
+use crate::decision::{Decision, DiscardReason, KeepReason, Neighbour};
 use crate::error::{Error, Result};
 use crate::memory::SegmentMemory;
-use crate::rule::{check_tau_sim, l2, AdmissionRule};
+use crate::rule::{check_tau_sim, l2, retrieve, AdmissionRule};
 use crate::segment::Segment;
 
 /// Thresholds of [`ConsensusRule`]. Distances are in the units of the segments' contexts
@@ -347,16 +347,9 @@ impl AdmissionRule for ConsensusRule {
         memory: &dyn SegmentMemory,
     ) -> Result<Decision> {
         let c = &self.config;
-        let retrieved = memory.top_k(embedding, c.k_segments)?;
-        let Some(&(_, s_hat)) = retrieved.first() else {
-            return Ok(Decision::Keep {
-                reason: KeepReason::EmptyMemory,
-                evidence: Evidence::default(),
-            });
-        };
-        let mut evidence = Evidence {
-            max_similarity: Some(s_hat),
-            ..Evidence::default()
+        let (retrieved, mut evidence) = match retrieve(memory, embedding, c.k_segments)? {
+            Ok(hits) => hits,
+            Err(keep) => return Ok(keep),
         };
         let (l, a_dim, c_dim) = (
             candidate.len(),

@@ -2,7 +2,7 @@
 
 use crate::decision::{Decision, DiscardReason, Evidence, KeepReason, Neighbour};
 use crate::error::{Error, Result};
-use crate::memory::SegmentMemory;
+use crate::memory::{SegmentId, SegmentMemory};
 use crate::segment::Segment;
 
 /// Decides whether a candidate segment (with its embedding) enters the human buffer, given the
@@ -62,6 +62,30 @@ impl AdmissionRule for AdmitAll {
     }
 }
 
+/// The retrieval every memory-based rule starts with: the top-`k` neighbours of `embedding` and
+/// evidence holding ŝ, or `Err` with the decision for an empty memory (Keep, nothing to compare
+/// with).
+pub(crate) type Retrieved = std::result::Result<(Vec<(SegmentId, f32)>, Evidence), Decision>;
+
+pub(crate) fn retrieve(
+    memory: &dyn SegmentMemory,
+    embedding: &[f32],
+    k: usize,
+) -> Result<Retrieved> {
+    let retrieved = memory.top_k(embedding, k)?;
+    let Some(&(_, s_hat)) = retrieved.first() else {
+        return Ok(Err(Decision::Keep {
+            reason: KeepReason::EmptyMemory,
+            evidence: Evidence::default(),
+        }));
+    };
+    let evidence = Evidence {
+        max_similarity: Some(s_hat),
+        ..Evidence::default()
+    };
+    Ok(Ok((retrieved, evidence)))
+}
+
 pub(crate) fn check_tau_sim(tau_sim: f32) -> Result<()> {
     if !(-1.0..=1.0).contains(&tau_sim) {
         return Err(Error::config("tau_sim", tau_sim, "a value in [-1, 1]"));
@@ -105,18 +129,11 @@ impl AdmissionRule for SimilarityGate {
         embedding: &[f32],
         memory: &dyn SegmentMemory,
     ) -> Result<Decision> {
-        let top = memory.top_k(embedding, 1)?;
-        let Some(&(_, s_hat)) = top.first() else {
-            return Ok(Decision::Keep {
-                reason: KeepReason::EmptyMemory,
-                evidence: Evidence::default(),
-            });
+        let (_, evidence) = match retrieve(memory, embedding, 1)? {
+            Ok(hits) => hits,
+            Err(keep) => return Ok(keep),
         };
-        let evidence = Evidence {
-            max_similarity: Some(s_hat),
-            ..Evidence::default()
-        };
-        if s_hat < self.tau_sim {
+        if evidence.max_similarity.unwrap_or(-1.0) < self.tau_sim {
             Ok(Decision::Discard {
                 reason: DiscardReason::Unsupported,
                 evidence,
@@ -280,19 +297,12 @@ impl AdmissionRule for ConsistencyRule {
     ) -> Result<Decision> {
         let c = &self.config;
         // (a) empty memory.
-        let retrieved = memory.top_k(embedding, c.k)?;
-        let Some(&(_, s_hat)) = retrieved.first() else {
-            return Ok(Decision::Keep {
-                reason: KeepReason::EmptyMemory,
-                evidence: Evidence::default(),
-            });
-        };
-        let mut evidence = Evidence {
-            max_similarity: Some(s_hat),
-            ..Evidence::default()
+        let (retrieved, mut evidence) = match retrieve(memory, embedding, c.k)? {
+            Ok(hits) => hits,
+            Err(keep) => return Ok(keep),
         };
         // (b) novel context.
-        if s_hat < c.tau_sim {
+        if evidence.max_similarity.unwrap_or(-1.0) < c.tau_sim {
             return Ok(Decision::Keep {
                 reason: KeepReason::NovelContext,
                 evidence,
