@@ -93,20 +93,6 @@ impl LabelTally {
         }
     }
 
-    /// Adds `other` into `self`.
-    pub fn add(&mut self, other: &LabelTally) {
-        self.labels += other.labels;
-        self.corrupted += other.corrupted;
-        self.changed_by_noise += other.changed_by_noise;
-        self.flagged += other.flagged;
-        self.flagged_corrupted += other.flagged_corrupted;
-        self.flagged_changed += other.flagged_changed;
-        self.clean_altered += other.clean_altered;
-        self.admitted += other.admitted;
-        self.raw_error_sum += other.raw_error_sum;
-        self.admitted_error_sum += other.admitted_error_sum;
-    }
-
     /// The rates.
     pub fn metrics(&self) -> LabelMetrics {
         LabelMetrics {

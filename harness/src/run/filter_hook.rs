@@ -40,18 +40,12 @@ pub(crate) enum LabelGate {
     },
 }
 
-/// Standardised context rows (T × C) of the first `t` observations of `r`.
-fn contexts_of(
-    r: &Rollout,
-    t: usize,
-    env: &dyn Env,
-    scaler: &Standardizer,
-) -> Result<Vec<f32>, RunError> {
-    let mut out = Vec::with_capacity(t * scaler.dim());
-    for obs in &r.full_obs[..t] {
-        scaler.apply_into(&env.context(obs), &mut out)?;
-    }
-    Ok(out)
+/// Context rows of `r`'s steps (T × C, as the environment gives them).
+fn context_rows(r: &Rollout, env: &dyn Env) -> Vec<f32> {
+    r.full_obs[..r.len()]
+        .iter()
+        .flat_map(|obs| env.context(obs))
+        .collect()
 }
 
 /// Episode `id` of `r` as the filter sees it (with contexts when `scaler` is given).
@@ -64,7 +58,11 @@ fn filter_episode_of(
 ) -> Result<Episode, RunError> {
     let ep = r.episode(id, s_dim, a_dim)?;
     Ok(match scaler {
-        Some(sc) => ep.with_contexts(contexts_of(r, r.len(), env, sc)?, sc.dim())?,
+        Some(sc) => {
+            let mut standardised = Vec::with_capacity(r.len() * sc.dim());
+            sc.apply_into(&context_rows(r, env), &mut standardised)?;
+            ep.with_contexts(standardised, sc.dim())?
+        }
         None => ep,
     })
 }
@@ -135,12 +133,7 @@ impl LabelGate {
             }
             RuleFamily::Consensus => {
                 let c_dim = env.context_dim();
-                let mut rows = Vec::new();
-                for d in demos {
-                    for obs in &d.full_obs[..d.len()] {
-                        rows.extend(env.context(obs));
-                    }
-                }
+                let rows: Vec<f32> = demos.iter().flat_map(|d| context_rows(d, env)).collect();
                 let scaler = Standardizer::fit(&rows, c_dim)?;
                 let length_scale = (c_dim as f32).sqrt();
                 let encoder = ContextEncoder::new(c_dim, length_scale)?;

@@ -186,7 +186,7 @@ pub fn load_experiment(dir: &Path) -> Result<Option<LoadedExperiment>, ReportErr
             .iter()
             .filter(|h| !seen.contains(h.as_str()))
             .count();
-        coverage.unplanned = seen.iter().filter(|h| !planned.contains(h)).count();
+        coverage.unplanned = coverage.unplanned_files.len();
     }
     Ok(Some(LoadedExperiment {
         name,
