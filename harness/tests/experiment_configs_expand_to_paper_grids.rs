@@ -17,21 +17,47 @@ fn count(kind: ExperimentKind, seeds: Option<u64>) -> usize {
 
 #[test]
 fn builtin_grids_have_the_issue_sizes() {
-    // ablation: 5 methods x 2 envs; noise grid: (2 methods x 16 + BC x 4) x 2 envs;
-    // frequency: 4 p x 2 methods x 2 envs; demo count: 4 counts x 3 methods x 2 envs.
+    // ablation: (BC + 2 semantics x (ThriftyDAgger + oracle + 3 variants x 2 rules)) x 2 envs;
+    // noise grid: (2 methods x 16 + BC x 4) x 2 envs; frequency: 4 p x 2 methods x 2 semantics
+    // x 2 envs; demo count: 4 counts x 3 methods x 2 envs.
     let cells = [
-        (ExperimentKind::Ablation, 10),
+        (ExperimentKind::Ablation, 34),
         (ExperimentKind::NoiseGrid, 72),
-        (ExperimentKind::Frequency, 16),
+        (ExperimentKind::Frequency, 32),
         (ExperimentKind::DemoCount, 24),
     ];
     for (kind, n) in cells {
-        assert_eq!(count(kind, None), 3 * n, "{kind}");
+        assert_eq!(count(kind, None), 10 * n, "{kind}: 10 seeds by default");
         assert_eq!(count(kind, Some(1)), n, "{kind}");
         assert_eq!(count(kind, Some(5)), 5 * n, "{kind}");
     }
-    assert_eq!(count(ExperimentKind::Ablation, None), 30);
-    assert_eq!(count(ExperimentKind::NoiseGrid, None), 216);
+    assert_eq!(count(ExperimentKind::Ablation, None), 340);
+    assert_eq!(count(ExperimentKind::NoiseGrid, None), 720);
+}
+
+#[test]
+fn offline_methods_run_once_whatever_the_rules_and_semantics() {
+    use harness::run::{NoiseSemantics, RuleFamily};
+    let runs = ExperimentPlan::builtin(ExperimentKind::Ablation)
+        .unwrap()
+        .runs(Some(1), Profile::Paper);
+    let per = |m: Method| runs.iter().filter(|r| r.method == m).count();
+    assert_eq!(per(Method::Bc), 2, "BC: once per env");
+    assert_eq!(
+        per(Method::Thrifty),
+        4,
+        "ThriftyDAgger: 2 semantics x 2 envs"
+    );
+    assert_eq!(per(Method::Oracle), 4);
+    assert_eq!(per(Method::Full), 8, "full: 2 rules x 2 semantics x 2 envs");
+    let bc = runs.iter().find(|r| r.method == Method::Bc).unwrap();
+    assert_eq!(bc.noise_semantics, NoiseSemantics::default());
+    assert!(runs
+        .iter()
+        .any(|r| r.method == Method::Full && r.rule == RuleFamily::Paper));
+    assert!(runs
+        .iter()
+        .any(|r| r.method == Method::Thrifty && r.noise_semantics == NoiseSemantics::Recorded));
 }
 
 #[test]

@@ -2,20 +2,29 @@
 //! go on, and a rerun retries exactly the failed ones.
 
 use harness::experiment::synthetic::synthetic_result;
-use harness::experiment::{
-    config_hash, plan_jobs, run_jobs, ExperimentKind, ExperimentPlan, Shard, Silent,
-};
+use harness::experiment::{config_hash, plan_jobs, run_jobs, ExperimentPlan, Shard, Silent};
 use harness::run::{Method, Profile, RunConfig, RunResult};
 use std::fs;
 use std::path::Path;
 use std::sync::Mutex;
+
+/// Five methods on two environments, one seed: ten runs.
+const GRID: &str = r#"
+experiment = "ablation"
+[[grid]]
+envs = ["lander", "panda"]
+methods = ["bc", "thrifty", "similarity-only", "no-requery", "full"]
+demos = [10]
+demo_noise = ["medium"]
+feedback_noise = ["medium"]
+"#;
 
 #[test]
 fn failures_are_reported_and_retried() {
     let dir =
         Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("failures-{}", std::process::id()));
     let _ = fs::remove_dir_all(&dir);
-    let runs = ExperimentPlan::builtin(ExperimentKind::Ablation)
+    let runs = ExperimentPlan::from_toml(GRID)
         .unwrap()
         .runs(Some(1), Profile::Quick);
     let jobs = plan_jobs(&dir, "ablation", &runs);

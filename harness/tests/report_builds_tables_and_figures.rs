@@ -8,14 +8,14 @@ use harness::experiment::synthetic::synthetic_result;
 use harness::experiment::{
     config_hash, plan_jobs, run_jobs, write_manifest, ExperimentKind, ExperimentPlan, Shard, Silent,
 };
-use harness::run::{Method, Profile, RunConfig, RunResult};
+use harness::run::{Method, NoiseSemantics, Profile, RuleFamily, RunConfig, RunResult};
 use std::fs;
 use std::path::{Path, PathBuf};
 
 fn grid(dir: &Path) {
     for kind in ExperimentKind::ALL {
         let plan = ExperimentPlan::builtin(kind).unwrap();
-        let runs = plan.runs(None, Profile::Quick);
+        let runs = plan.runs(Some(3), Profile::Quick);
         let manifest = PlanManifest {
             experiment: kind,
             name: plan.name().into(),
@@ -66,23 +66,34 @@ fn report_writes_tables_figures_and_verdicts() {
         assert!(c.is_complete(), "{name}: {c:?}");
     }
 
-    // Table 2: one row per method; the BC/Panda cell equals the mean of its three runs.
-    let t2 = csv(out.join("tables/table2_ablation.csv"));
-    assert_eq!(t2.len(), 1 + 5);
+    // Table 2 (Panda): one row per arm (BC once; ThriftyDAgger, the oracle and 3 variants x 2 rules
+    // under 2 semantics); the BC cell equals the mean of its three runs.
+    let t2 = csv(out.join("tables/table2_ablation_panda.csv"));
+    assert_eq!(t2.len(), 1 + 17);
     let (m, lo, hi, n) = (
-        column(&t2, "panda_success_pct_mean"),
-        column(&t2, "panda_success_pct_lo"),
-        column(&t2, "panda_success_pct_hi"),
-        column(&t2, "panda_success_pct_n"),
+        column(&t2, "success_pct_mean"),
+        column(&t2, "success_pct_lo"),
+        column(&t2, "success_pct_hi"),
+        column(&t2, "success_pct_n"),
     );
     let bc = t2.iter().find(|r| r[0] == "BC").unwrap();
     let plan = ExperimentPlan::builtin(ExperimentKind::Ablation)
         .unwrap()
-        .runs(None, Profile::Quick);
-    let vals: Vec<f64> = plan
+        .runs(Some(3), Profile::Quick);
+    let result_of = |method: Method, rule: RuleFamily| -> Vec<RunResult> {
+        plan.iter()
+            .filter(|c| {
+                c.method == method
+                    && c.env == EnvKind::Panda
+                    && c.rule == rule
+                    && c.noise_semantics == NoiseSemantics::Executed
+            })
+            .map(|c| synthetic_result(c).unwrap())
+            .collect()
+    };
+    let vals: Vec<f64> = result_of(Method::Bc, RuleFamily::Consensus)
         .iter()
-        .filter(|c| c.method == Method::Bc && c.env == EnvKind::Panda)
-        .map(|c| 100.0 * synthetic_result(c).unwrap().success_rate)
+        .map(|r| 100.0 * r.success_rate)
         .collect();
     let expected = vals.iter().sum::<f64>() / vals.len() as f64;
     let got: f64 = bc[m].parse().unwrap();
@@ -96,31 +107,66 @@ fn report_writes_tables_figures_and_verdicts() {
         );
         assert!(lo <= m && m <= hi, "{row:?}");
     }
+    // The paired difference: mean over seeds of (full − ThriftyDAgger) of the same seed.
+    let full = result_of(Method::Full, RuleFamily::Consensus);
+    let thrifty = result_of(Method::Thrifty, RuleFamily::Consensus);
+    let mut diffs = Vec::new();
+    for f in &full {
+        let t = thrifty
+            .iter()
+            .find(|t| t.config.seed == f.config.seed)
+            .unwrap();
+        diffs.push(100.0 * (f.success_rate - t.success_rate));
+    }
+    let row = t2
+        .iter()
+        .find(|r| r[0] == "Consistency-IL full (consensus)")
+        .unwrap();
+    let delta: f64 = row[column(&t2, "delta_vs_thrifty_pts_mean")]
+        .parse()
+        .unwrap();
+    assert!((delta - diffs.iter().sum::<f64>() / 3.0).abs() < 1e-9);
+    assert_eq!(row[column(&t2, "delta_vs_thrifty_pts_n")], "3");
+    let paper: f64 = row[column(&t2, "paper_success_pct_mean")].parse().unwrap();
+    assert!((paper - 28.3).abs() < 1e-9, "the paper's Table 2: {paper}");
+    assert_eq!(row[column(&t2, "paper_success_pct_n")], "0");
 
     // Table 3 (Panda): feedback levels as rows, each online cell pools 4 demo levels x 3 seeds.
     let t3 = csv(out.join("tables/table3_noise_grid_panda.csv"));
     assert_eq!(t3.len(), 1 + 4);
     for row in &t3[1..] {
         assert_eq!(row[column(&t3, "thrifty_success_pct_n")], "12");
-        assert_eq!(row[column(&t3, "full_return_n")], "12");
+        assert_eq!(row[column(&t3, "full_consensus_return_n")], "12");
+        assert_eq!(row[column(&t3, "full_consensus_delta_pts_n")], "12");
     }
-    // Table 4: the four probabilities; Table 5: three methods by four demo counts.
-    assert_eq!(
-        csv(out.join("tables/table4_frequency_panda.csv")).len(),
-        1 + 4
-    );
+    // Table 4: the four probabilities, per semantics; Table 5: three methods, the paper's three
+    // rows and the paired difference of full, by four demo counts.
+    for sem in ["executed", "recorded"] {
+        let t4 = csv(out.join(format!("tables/table4_frequency_panda_{sem}.csv")));
+        assert_eq!(t4.len(), 1 + 4, "{sem}");
+    }
     let t5 = csv(out.join("tables/table5_demo_count_panda_success.csv"));
-    assert_eq!(t5.len(), 1 + 3);
+    assert_eq!(t5.len(), 1 + 3 + 3 + 1);
     assert_eq!(t5[0].len(), 1 + 4 * 4);
-    // Label quality: one row per env x method.
+    // Label quality: one row per env x online arm x feedback level.
     assert_eq!(
         csv(out.join("tables/label_quality_ablation.csv")).len(),
-        1 + 10
+        1 + 2 * 16
     );
+    // Long format: one line per non-empty cell.
+    let long = csv(out.join("tables/long/table2_ablation_panda.csv"));
+    assert_eq!(long[0], ["table", "row", "column", "mean", "lo", "hi", "n"]);
+    assert!(long.len() > 17 * 5);
+    // runs.csv: one row per run of every experiment.
+    let runs = csv(out.join("runs.csv"));
+    assert_eq!(runs[0], harness::experiment::report::RUNS_CSV_COLUMNS);
+    let total: usize = summary.experiments.iter().map(|(_, _, c)| c.found).sum();
+    assert_eq!(runs.len(), 1 + total);
+    assert!(runs[1..].iter().all(|r| r.len() == runs[0].len()));
 
     for stem in [
         "figure1_ablation",
-        "figure2_noise_grid_panda_full",
+        "figure2_noise_grid_panda_full_consensus",
         "figure2_noise_grid_panda_thrifty",
         "figure3_frequency",
         "figure4_demo_count",
@@ -141,7 +187,7 @@ fn report_writes_tables_figures_and_verdicts() {
     for needle in [
         "Table 2",
         "Table 3 (Panda)",
-        "Table 4 (Panda)",
+        "Table 4 (Panda, executed noise)",
         "Table 5 (Panda)",
         "Label quality",
         "### H1",
@@ -184,7 +230,7 @@ fn report_writes_tables_figures_and_verdicts() {
         .iter()
         .find(|(n, _, _)| n == "frequency")
         .unwrap();
-    assert_eq!((c.planned, c.found, c.missing), (Some(48), 47, 1));
+    assert_eq!((c.planned, c.found, c.missing), (Some(96), 95, 1));
     assert!(!c.is_complete());
     let _ = fs::remove_dir_all(&dir);
 }

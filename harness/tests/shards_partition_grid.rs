@@ -36,7 +36,7 @@ fn files(dir: &Path) -> BTreeSet<String> {
 fn shards_are_disjoint_and_cover_the_plan() {
     let plan = ExperimentPlan::builtin(ExperimentKind::Ablation).unwrap();
     let runs = plan.runs(Some(2), Profile::Quick);
-    assert_eq!(runs.len(), 20);
+    assert_eq!(runs.len(), 68);
     let all: BTreeSet<String> = runs.iter().map(config_hash).collect();
     for n in [1usize, 2, 3, 7, 25] {
         let dir = scratch(&format!("shards{n}"));
@@ -132,7 +132,7 @@ fn binary_shards_into_one_folder_give_a_complete_report() {
     }
     let text = support::report_complete(&dir.join("out"));
     assert!(
-        text.contains("planned 32, found 32, missing 0, unplanned 0, duplicates 0"),
+        text.contains("planned 64, found 64, missing 0, unplanned 0, duplicates 0"),
         "{text}"
     );
     let _ = fs::remove_dir_all(&dir);

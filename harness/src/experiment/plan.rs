@@ -183,7 +183,7 @@ pub struct ExperimentConfig {
     /// Output folder name under the results directory (default: the experiment's name).
     #[serde(default)]
     pub name: Option<String>,
-    /// Seeds per cell (default 3, as in the paper; `--seeds` overrides).
+    /// Seeds per cell (default [`DEFAULT_SEEDS`]; `--seeds` overrides).
     #[serde(default = "default_seeds")]
     pub seeds: u64,
     /// First seed (default 0): cells use seeds `seed_base .. seed_base + seeds`.
@@ -197,8 +197,14 @@ pub struct ExperimentConfig {
     pub grid: Vec<GridBlock>,
 }
 
+/// Seeds per cell of a config that names none (the paper used 3; ten give intervals half as wide).
+pub const DEFAULT_SEEDS: u64 = 10;
+
+/// Seeds per cell of the quick (smoke) profile unless `--seeds` says otherwise: at most this many.
+pub const QUICK_SEEDS: u64 = 2;
+
 fn default_seeds() -> u64 {
-    3
+    DEFAULT_SEEDS
 }
 
 /// A validated experiment config, ready to expand into runs.
@@ -350,7 +356,12 @@ impl ExperimentPlan {
                                         } else {
                                             RuleFamily::default()
                                         },
-                                        noise_semantics: sem,
+                                        // Only the online methods get feedback.
+                                        noise_semantics: if method.is_online() {
+                                            sem
+                                        } else {
+                                            NoiseSemantics::default()
+                                        },
                                         profile,
                                         seed: self.config.seed_base.wrapping_add(s),
                                         settings: settings.clone(),

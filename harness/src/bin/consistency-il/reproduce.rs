@@ -1,7 +1,7 @@
 //! `reproduce` and `report`: command-line glue over [`harness::experiment`].
 
 use anyhow::{bail, Context, Result};
-use harness::experiment::plan::PlanManifest;
+use harness::experiment::plan::{PlanManifest, QUICK_SEEDS};
 use harness::experiment::report::write_report;
 use harness::experiment::synthetic::SyntheticLearner;
 use harness::experiment::{
@@ -23,7 +23,8 @@ pub struct ReproduceArgs {
     /// Run an experiment config file instead of an embedded one (repeatable).
     #[arg(long = "config", value_name = "FILE")]
     configs: Vec<PathBuf>,
-    /// Seeds per cell (default: the config's, 3 as in the paper).
+    /// Seeds per cell (default: the config's; 10 for the embedded ones, of which the quick profile
+    /// keeps 2).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     seeds: Option<u64>,
     /// Parallel runs (default: all cores).
@@ -201,11 +202,16 @@ impl GridObserver for Progress {
                 }
             }
             JobOutcome::Finished { seconds } if self.plain => {
+                let (done, total) = (bar.position(), bar.length().unwrap_or(0));
+                let eta = if done < total {
+                    format!(", ETA {}", human_duration(bar.eta()))
+                } else {
+                    String::new()
+                };
                 eprintln!(
-                    "{}: {}/{} done ({hash}, {seconds:.1} s)",
+                    "{}: {done}/{total} done: {} ({seconds:.1} s, {hash}){eta}",
                     job.group,
-                    bar.position(),
-                    bar.length().unwrap_or(0)
+                    run_label(&job.config),
                 );
             }
             _ => {}
@@ -216,15 +222,52 @@ impl GridObserver for Progress {
     }
 }
 
-fn load_plans(experiment: Option<&str>, configs: &[PathBuf]) -> Result<Vec<ExperimentPlan>> {
+/// What a progress line names of a run: env, method (with the rule of a filtering method), noise,
+/// semantics when not the default, demos and seed.
+fn run_label(c: &RunConfig) -> String {
+    let rule = if c.method.filter().is_some() {
+        format!(" [{}]", c.rule)
+    } else {
+        String::new()
+    };
+    let semantics = if c.noise_semantics == harness::run::NoiseSemantics::default() {
+        String::new()
+    } else {
+        format!(" ({} noise)", c.noise_semantics)
+    };
+    format!(
+        "{} {}{rule}, {} demos, demo noise {}, feedback noise {}{semantics}, seed {}",
+        c.env, c.method, c.demos, c.demo_noise, c.feedback_noise, c.seed
+    )
+}
+
+/// `1h02m`, `3m05s` or `12s`.
+fn human_duration(d: std::time::Duration) -> String {
+    let s = d.as_secs();
+    match (s / 3600, (s % 3600) / 60, s % 60) {
+        (0, 0, sec) => format!("{sec}s"),
+        (0, m, sec) => format!("{m}m{sec:02}s"),
+        (h, m, _) => format!("{h}h{m:02}m"),
+    }
+}
+
+/// The plans to run, each with whether it is an embedded one (whose seeds the quick profile caps;
+/// a config file's seeds are the user's).
+fn load_plans(
+    experiment: Option<&str>,
+    configs: &[PathBuf],
+) -> Result<Vec<(ExperimentPlan, bool)>> {
     let mut plans = Vec::new();
     match experiment {
         Some("all") => {
             for kind in ExperimentKind::ALL {
-                plans.push(ExperimentPlan::builtin(kind)?);
+                plans.push((ExperimentPlan::builtin(kind)?, true));
             }
         }
-        Some(name) => plans.push(ExperimentPlan::builtin(name.parse::<ExperimentKind>()?)?),
+        Some(name) => plans.push((
+            ExperimentPlan::builtin(name.parse::<ExperimentKind>()?)?,
+            true,
+        )),
         None if configs.is_empty() => {
             bail!("name an experiment (ablation, noise-grid, frequency, demo-count, all) or pass --config FILE")
         }
@@ -233,11 +276,12 @@ fn load_plans(experiment: Option<&str>, configs: &[PathBuf]) -> Result<Vec<Exper
     for path in configs {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        plans.push(
+        plans.push((
             ExperimentPlan::from_toml(&text).with_context(|| format!("in {}", path.display()))?,
-        );
+            false,
+        ));
     }
-    let mut names: Vec<&str> = plans.iter().map(|p| p.name()).collect();
+    let mut names: Vec<&str> = plans.iter().map(|(p, _)| p.name()).collect();
     names.sort();
     if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
         bail!(
@@ -267,12 +311,27 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
     let plans = load_plans(experiment, configs)?;
     let mut all_jobs = Vec::new();
     let mut manifests = Vec::new();
-    for plan in &plans {
-        let runs = plan.runs(seeds, profile);
+    for (plan, embedded) in &plans {
+        let plan_seeds = match (seeds, profile) {
+            (Some(s), _) => s,
+            (None, Profile::Quick) if *embedded => {
+                let s = plan.default_seeds().min(QUICK_SEEDS);
+                eprintln!(
+                    "{}: quick profile: {s} seed(s) per cell (the config has {}) and the quick \
+                     budget (2 iterations of half the steps, half the gradient steps, 10 final evaluation \
+                     episodes): a smoke run, not a reproduction",
+                    plan.name(),
+                    plan.default_seeds(),
+                );
+                s
+            }
+            (None, _) => plan.default_seeds(),
+        };
+        let runs = plan.runs(Some(plan_seeds), profile);
         manifests.push(PlanManifest {
             experiment: plan.kind(),
             name: plan.name().to_string(),
-            seeds: seeds.unwrap_or(plan.default_seeds()),
+            seeds: plan_seeds,
             profile,
             runs: runs.iter().map(config_hash).collect(),
         });

@@ -1,17 +1,23 @@
 //! Verdicts for the paper's hypotheses H1–H4 (§5.1), with the numbers behind each.
 //!
-//! Each hypothesis is reduced to comparisons that it predicts to be positive (differences of mean
-//! success rate, with a 95% bootstrap interval over runs). The verdict is judged on PandaPickAndPlace
+//! Each hypothesis is reduced to comparisons that it predicts to be positive: mean **paired**
+//! differences of success rate (runs of one seed and cell share demos, initial policy and evaluation
+//! layouts; [`tables::pair_key`]), with a 95% bootstrap interval over the pairs. The arms compared
+//! are the defaults (consensus rule, executed noise); the paper rule, recorded noise and the oracle
+//! are listed as context where the experiment has them. The verdict is judged on PandaPickAndPlace
 //! (the paper's informative domain) when it has runs, else on the lander; the other environment's
 //! comparisons are listed as context. Verdicts: **supported** (every predicted difference positive
 //! and its interval above 0), **direction only** (every difference positive, some interval includes
 //! 0), **not supported** (some difference ≤ 0), **no data** (the experiment was not run).
 
-use super::stats::{bootstrap, difference, Summary, RESAMPLES, SEED};
-use super::tables::{env_label, method_label, values, NoiseKey};
+use super::stats::{bootstrap, Summary, RESAMPLES, SEED};
+use super::tables::{
+    self, env_label, pair_key, pair_key_offline, paired, paired_values, values, Arm, NoiseKey,
+};
 use crate::env::EnvKind;
+use crate::experiment::runner::config_hash;
 use crate::experiment::ExperimentKind;
-use crate::run::{Method, RunResult};
+use crate::run::{Method, RuleFamily, RunResult};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -145,8 +151,27 @@ fn is_noisy_feedback(r: &RunResult) -> bool {
     f64::from(r.config.feedback_noise.sigma) * f64::from(r.config.feedback_noise.p) >= 0.3 - 1e-6
 }
 
-fn diff_of(label: String, a: &[f64], b: &[f64]) -> Option<Comparison> {
-    difference(a, b).map(|diff| Comparison { label, diff })
+/// The paired comparison `a − b` on `env` over the runs matching `keep`.
+fn compare(
+    label: String,
+    runs: &[RunResult],
+    env: EnvKind,
+    (a, b): (Arm, Arm),
+    keep: impl Fn(&RunResult) -> bool + Copy,
+) -> Option<Comparison> {
+    let key = if b.method.is_online() {
+        pair_key
+    } else {
+        pair_key_offline
+    };
+    paired(
+        runs,
+        |r| r.config.env == env && a.matches(r) && keep(r),
+        |r| r.config.env == env && b.matches(r) && keep(r),
+        key,
+        succ,
+    )
+    .map(|diff| Comparison { label, diff })
 }
 
 /// Builds a verdict: comparisons per environment from `per_env`; the first environment's decide.
@@ -192,21 +217,19 @@ fn mean_of(v: &[f64]) -> Option<f64> {
     }
 }
 
-fn expert_steps_line(
-    runs: &[RunResult],
-    env: EnvKind,
-    methods: &[Method],
-    what: &str,
-) -> Option<String> {
-    let parts: Vec<String> = methods
+/// Mean expert steps and expert share per arm: the cost behind each success number.
+fn expert_line(runs: &[RunResult], env: EnvKind, arms: &[Arm], what: &str) -> Option<String> {
+    let parts: Vec<String> = arms
         .iter()
-        .filter_map(|&m| {
-            let v = values(
-                runs,
-                |r| r.config.env == env && r.config.method == m,
-                |r| r.expert_steps as f64,
-            );
-            mean_of(&v).map(|x| format!("{} {x:.0}", method_label(m)))
+        .filter_map(|&a| {
+            let keep = |r: &RunResult| r.config.env == env && a.matches(r);
+            let steps = mean_of(&values(runs, keep, |r| r.expert_steps as f64))?;
+            let share = mean_of(&values(runs, keep, |r| r.expert_share))?;
+            Some(format!(
+                "{} {steps:.0} ({:.0}% of steps)",
+                a.label(),
+                100.0 * share
+            ))
         })
         .collect();
     if parts.is_empty() {
@@ -220,6 +243,31 @@ fn expert_steps_line(
     }
 }
 
+fn arm(method: Method) -> Arm {
+    Arm::default_of(method)
+}
+
+/// Context lines: the other arms of the ablation (paper rule, recorded noise, oracle) against
+/// ThriftyDAgger under the same semantics.
+fn other_arms(runs: &[RunResult], e: EnvKind, methods: &[Method]) -> Vec<String> {
+    let mut out = Vec::new();
+    for a in tables::arms(runs) {
+        if !methods.contains(&a.method) || a == arm(a.method) || a == a.baseline() {
+            continue;
+        }
+        let label = format!(
+            "{}, ablation: {} − {}",
+            env_label(e),
+            a.label(),
+            a.baseline().label()
+        );
+        if let Some(c) = compare(label, runs, e, (a, a.baseline()), |_| true) {
+            out.push(format!("{}: {}", c.label, pts(&c.diff)));
+        }
+    }
+    out
+}
+
 /// H1: the full filter beats BC and ThriftyDAgger under noisy feedback (noise grid at medium and
 /// high feedback noise, pooled over demo noise; and the ablation).
 pub fn h1(inputs: &Inputs<'_>) -> Verdict {
@@ -231,39 +279,46 @@ pub fn h1(inputs: &Inputs<'_>) -> Verdict {
         "Consistency-aware filtering improves robustness relative to BC and ThriftyDAgger when feedback is noisy.",
         &all,
         |_, e| {
+            let (full, thrifty, bc) = (arm(Method::Full), arm(Method::Thrifty), arm(Method::Bc));
             let mut c = Vec::new();
-            let g = |m: Method, noisy: bool| {
-                values(&grid, |r| r.config.env == e && r.config.method == m && (!noisy || is_noisy_feedback(r)), succ)
-            };
-            let full_noisy = g(Method::Full, true);
-            c.extend(diff_of(
+            c.extend(compare(
                 format!("{}, noise grid, feedback σ·p ≥ 0.3, all demo levels: full − ThriftyDAgger", env_label(e)),
-                &full_noisy,
-                &g(Method::Thrifty, true),
+                &grid, e, (full, thrifty), is_noisy_feedback,
             ));
-            c.extend(diff_of(
-                format!("{}, noise grid, full at feedback σ·p ≥ 0.3 − BC (all demo levels)", env_label(e)),
-                &full_noisy,
-                &g(Method::Bc, false),
+            c.extend(compare(
+                format!("{}, noise grid, full at feedback σ·p ≥ 0.3 − BC (same demo noise and seed)", env_label(e)),
+                &grid, e, (full, bc), |r| !r.config.method.is_online() || is_noisy_feedback(r),
             ));
-            let a = |m: Method| values(&abl, |r| r.config.env == e && r.config.method == m, succ);
-            c.extend(diff_of(
-                format!("{}, ablation: full − ThriftyDAgger", env_label(e)),
-                &a(Method::Full),
-                &a(Method::Thrifty),
-            ));
-            c.extend(diff_of(format!("{}, ablation: full − BC", env_label(e)), &a(Method::Full), &a(Method::Bc)));
-            let ctx = expert_steps_line(&all, e, &[Method::Thrifty, Method::Full], "noise grid + ablation")
+            c.extend(compare(format!("{}, ablation: full − ThriftyDAgger", env_label(e)), &abl, e, (full, thrifty), |_| true));
+            c.extend(compare(format!("{}, ablation: full − BC", env_label(e)), &abl, e, (full, bc), |_| true));
+            let mut ctx: Vec<String> = expert_line(&all, e, &[thrifty, full], "noise grid + ablation")
                 .into_iter()
                 .collect();
+            ctx.extend(other_arms(&abl, e, &[Method::Full, Method::Oracle]));
             (c, ctx)
         },
     )
 }
 
-/// H2: feedback noise hurts more than demo noise (noise grid, online methods pooled): the success
-/// drop from the cleanest to the noisiest feedback level exceeds the drop from the cleanest to the
-/// noisiest demo level.
+/// The runs' config without its feedback noise: pairs one method, demo level and seed across
+/// feedback levels.
+fn key_but_feedback(r: &RunResult) -> String {
+    let mut c = r.config.clone();
+    c.feedback_noise = crate::noise::NoiseSpec::CLEAN;
+    config_hash(&c)
+}
+
+/// The runs' config without its demo noise.
+fn key_but_demo(r: &RunResult) -> String {
+    let mut c = r.config.clone();
+    c.demo_noise = crate::noise::NoiseSpec::CLEAN;
+    config_hash(&c)
+}
+
+/// H2: feedback noise hurts more than demo noise (noise grid, online methods pooled): the paired
+/// success drop from the cleanest to the noisiest feedback level (same method, demo level and seed)
+/// exceeds the paired drop from the cleanest to the noisiest demo level (same method, feedback level
+/// and seed).
 pub fn h2(inputs: &Inputs<'_>) -> Verdict {
     let grid: Vec<RunResult> = inputs
         .runs(ExperimentKind::NoiseGrid)
@@ -275,38 +330,35 @@ pub fn h2(inputs: &Inputs<'_>) -> Verdict {
         "Feedback noise during online takeover is more damaging than noise in the initial bootstrap demonstrations.",
         &grid,
         |runs, e| {
-            let sub: Vec<&RunResult> = runs.iter().filter(|r| r.config.env == e).collect();
-            let fb: Vec<NoiseKey> = {
-                let mut v: Vec<NoiseKey> = sub.iter().map(|r| NoiseKey(r.config.feedback_noise)).collect();
-                v.sort();
-                v.dedup();
-                v
-            };
-            let dm: Vec<NoiseKey> = {
-                let mut v: Vec<NoiseKey> = sub.iter().map(|r| NoiseKey(r.config.demo_noise)).collect();
-                v.sort();
-                v.dedup();
-                v
-            };
-            let (Some(f0), Some(f1), Some(d0), Some(d1)) = (fb.first(), fb.last(), dm.first(), dm.last()) else {
+            let sub: Vec<RunResult> = runs.iter().filter(|r| r.config.env == e).cloned().collect();
+            let fb = tables::distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
+            let dm = tables::distinct(&sub, |r| NoiseKey(r.config.demo_noise));
+            let (Some(&f0), Some(&f1), Some(&d0), Some(&d1)) = (fb.first(), fb.last(), dm.first(), dm.last()) else {
                 return (vec![], vec![]);
             };
             if fb.len() < 2 || dm.len() < 2 {
                 return (vec![], vec!["needs at least two feedback and two demo noise levels".into()]);
             }
-            let sel = |f: &dyn Fn(&RunResult) -> bool| -> Vec<f64> {
-                sub.iter().filter(|r| f(r)).map(|r| r.success_rate).collect()
-            };
-            let a = sel(&|r| NoiseKey(r.config.feedback_noise) == *f0);
-            let b = sel(&|r| NoiseKey(r.config.feedback_noise) == *f1);
-            let c = sel(&|r| NoiseKey(r.config.demo_noise) == *d0);
-            let d = sel(&|r| NoiseKey(r.config.demo_noise) == *d1);
+            let drop_fb = paired_values(
+                &sub,
+                |r| NoiseKey(r.config.feedback_noise) == f0,
+                |r| NoiseKey(r.config.feedback_noise) == f1,
+                key_but_feedback,
+                succ,
+            );
+            let drop_dm = paired_values(
+                &sub,
+                |r| NoiseKey(r.config.demo_noise) == d0,
+                |r| NoiseKey(r.config.demo_noise) == d1,
+                key_but_demo,
+                succ,
+            );
             let mut comps = Vec::new();
-            if let Some(diff) = bootstrap(&[&a, &b, &c, &d], |m| (m[0] - m[1]) - (m[2] - m[3]), RESAMPLES, SEED) {
+            if let Some(diff) = bootstrap(&[&drop_fb, &drop_dm], |m| m[0] - m[1], RESAMPLES, SEED) {
                 comps.push(Comparison {
                     label: format!(
-                        "{}, noise grid, online methods: (success drop feedback {} → {}) − (drop demo {} → {}); \
-                         groups resampled independently",
+                        "{}, noise grid, online methods: (paired success drop feedback {} → {}) − (paired drop demo {} → {}); \
+                         the two sets of pairs resampled independently",
                         env_label(e),
                         f0.short(),
                         f1.short(),
@@ -317,23 +369,10 @@ pub fn h2(inputs: &Inputs<'_>) -> Verdict {
                 });
             }
             let mut ctx = Vec::new();
-            if let Some(s) = difference(&a, &b) {
-                ctx.push(format!(
-                    "{}: drop with feedback noise {} → {}: {}",
-                    env_label(e),
-                    f0.short(),
-                    f1.short(),
-                    pts(&s)
-                ));
-            }
-            if let Some(s) = difference(&c, &d) {
-                ctx.push(format!(
-                    "{}: drop with demo noise {} → {}: {}",
-                    env_label(e),
-                    d0.short(),
-                    d1.short(),
-                    pts(&s)
-                ));
+            for (what, v, a, b) in [("feedback", &drop_fb, f0, f1), ("demo", &drop_dm, d0, d1)] {
+                if let Some(s) = super::stats::summarize(v) {
+                    ctx.push(format!("{}: paired drop with {what} noise {} → {}: {}", env_label(e), a.short(), b.short(), pts(&s)));
+                }
             }
             (comps, ctx)
         },
@@ -348,22 +387,31 @@ pub fn h3(inputs: &Inputs<'_>) -> Verdict {
         "Similarity-only filtering is insufficient; conflict detection plus correction or re-query is responsible for the main gain.",
         &abl,
         |runs, e| {
-            let a = |m: Method| values(runs, |r| r.config.env == e && r.config.method == m, succ);
-            let sim = a(Method::SimilarityOnly);
+            let sim = arm(Method::SimilarityOnly);
             let mut c = Vec::new();
-            c.extend(diff_of(format!("{}, ablation: full − similarity only", env_label(e)), &a(Method::Full), &sim));
-            c.extend(diff_of(format!("{}, ablation: no requery − similarity only", env_label(e)), &a(Method::NoRequery), &sim));
-            let ctx = difference(&sim, &a(Method::Thrifty))
-                .map(|s| format!("{}, ablation: similarity only − ThriftyDAgger: {}", env_label(e), pts(&s)))
+            c.extend(compare(format!("{}, ablation: full − similarity only", env_label(e)), runs, e, (arm(Method::Full), sim), |_| true));
+            c.extend(compare(format!("{}, ablation: no requery − similarity only", env_label(e)), runs, e, (arm(Method::NoRequery), sim), |_| true));
+            let mut ctx: Vec<String> = compare(format!("{}, ablation: similarity only − ThriftyDAgger", env_label(e)), runs, e, (sim, arm(Method::Thrifty)), |_| true)
+                .map(|c| format!("{}: {}", c.label, pts(&c.diff)))
                 .into_iter()
                 .collect();
+            // The same comparisons with the paper's rule.
+            let with_paper = |m: Method| Arm { rule: Some(RuleFamily::Paper), ..arm(m) };
+            for m in [Method::Full, Method::NoRequery] {
+                if let Some(c) = compare(
+                    format!("{}, ablation, paper rule: {} − similarity only", env_label(e), m.name()),
+                    runs, e, (with_paper(m), with_paper(Method::SimilarityOnly)), |_| true,
+                ) {
+                    ctx.push(format!("{}: {}", c.label, pts(&c.diff)));
+                }
+            }
             (c, ctx)
         },
     )
 }
 
-/// H4: more demos help every method (most vs fewest demos), and full beats ThriftyDAgger at every
-/// demo count (demo-count sweep).
+/// H4: more demos help every method (most vs fewest demos, paired by seed), and full beats
+/// ThriftyDAgger at every demo count (demo-count sweep, paired).
 pub fn h4(inputs: &Inputs<'_>) -> Verdict {
     let dc = inputs.runs(ExperimentKind::DemoCount);
     verdict(
@@ -372,30 +420,36 @@ pub fn h4(inputs: &Inputs<'_>) -> Verdict {
         &dc,
         |runs, e| {
             let sub: Vec<RunResult> = runs.iter().filter(|r| r.config.env == e).cloned().collect();
-            let mut counts: Vec<usize> = sub.iter().map(|r| r.config.demos).collect();
-            counts.sort();
-            counts.dedup();
-            let mut methods: Vec<Method> = sub.iter().map(|r| r.config.method).collect();
-            methods.sort();
-            methods.dedup();
+            let counts = tables::distinct(&sub, |r| r.config.demos);
+            let arms = tables::arms(&sub);
             let mut c = Vec::new();
-            let v = |m: Method, d: usize| values(&sub, |r| r.config.method == m && r.config.demos == d, succ);
+            fn key_but_demos(r: &RunResult) -> String {
+                let mut c = r.config.clone();
+                c.demos = 0;
+                config_hash(&c)
+            }
             if let (Some(&lo), Some(&hi)) = (counts.first(), counts.last()) {
                 if hi > lo {
-                    for &m in &methods {
-                        c.extend(diff_of(
-                            format!("{}, {}: success at {hi} demos − at {lo}", env_label(e), method_label(m)),
-                            &v(m, hi),
-                            &v(m, lo),
-                        ));
+                    for &a in &arms {
+                        if let Some(diff) = paired(
+                            &sub,
+                            |r| a.matches(r) && r.config.demos == hi,
+                            |r| a.matches(r) && r.config.demos == lo,
+                            key_but_demos,
+                            succ,
+                        ) {
+                            c.push(Comparison {
+                                label: format!("{}, {}: success at {hi} demos − at {lo} (same seed)", env_label(e), a.label()),
+                                diff,
+                            });
+                        }
                     }
                 }
             }
             for &d in &counts {
-                c.extend(diff_of(
+                c.extend(compare(
                     format!("{}, {d} demo{}: full − ThriftyDAgger", env_label(e), if d == 1 { "" } else { "s" }),
-                    &v(Method::Full, d),
-                    &v(Method::Thrifty, d),
+                    &sub, e, (arm(Method::Full), arm(Method::Thrifty)), |r| r.config.demos == d,
                 ));
             }
             (c, vec![])

@@ -7,12 +7,16 @@
 //!
 //! - `report.md`: coverage (planned / found / missing runs), Tables 2–5, the label-quality tables,
 //!   verdicts for H1–H4 with the numbers behind them, and the list of figures;
-//! - `tables/<id>.csv`: every table, each cell as mean, 95% bootstrap interval and n;
+//! - `runs.csv`: one row per run (config columns, seed, metrics, label quality, expert share, wall
+//!   seconds, commit), see [`runs_csv`];
+//! - `tables/<id>.csv`: every table, each cell as mean, 95% bootstrap interval and n; and
+//!   `tables/long/<id>.csv`, the same in long format (one line per cell);
 //! - `figures/<stem>.svg` and `.png`: Figures 1–4;
 //! - `hypotheses.json`: the verdicts.
 
 pub mod figures;
 pub mod hypotheses;
+pub mod paper;
 pub mod stats;
 pub mod tables;
 
@@ -25,7 +29,7 @@ use std::collections::{BTreeSet, HashSet};
 use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
-use tables::{distinct, env_label, method_label, method_short, NoiseKey, Table};
+use tables::{distinct, env_label, Arm, NoiseKey, Table};
 
 /// Errors that stop the report (unreadable single results do not: they are counted).
 #[derive(Debug, thiserror::Error)]
@@ -234,8 +238,12 @@ pub fn experiment_tables(e: &LoadedExperiment) -> Vec<Table> {
     t
 }
 
-fn method_color(m: Method) -> usize {
-    Method::ALL.iter().position(|x| *x == m).unwrap_or(0)
+/// Colour index of an arm: its method's, shifted for the paper rule and for recorded noise.
+fn arm_color(a: Arm) -> usize {
+    let m = Method::ALL.iter().position(|x| *x == a.method).unwrap_or(0);
+    let paper = usize::from(a.rule == Some(crate::run::RuleFamily::Paper));
+    let recorded = usize::from(a.semantics == crate::run::NoiseSemantics::Recorded);
+    m + Method::ALL.len() * paper + 2 * Method::ALL.len() * recorded
 }
 
 fn envs_panda_first(runs: &[RunResult]) -> Vec<EnvKind> {
@@ -259,23 +267,19 @@ fn lines_by(
     x: impl Fn(&RunResult) -> f64,
 ) -> Panel {
     let sub: Vec<RunResult> = runs.iter().filter(|r| r.config.env == e).cloned().collect();
-    let series = distinct(&sub, |r| r.config.method)
+    let series = tables::arms(&sub)
         .into_iter()
-        .map(|m| {
-            let mut xs: Vec<f64> = sub
-                .iter()
-                .filter(|r| r.config.method == m)
-                .map(&x)
-                .collect();
+        .map(|a| {
+            let mut xs: Vec<f64> = sub.iter().filter(|r| a.matches(r)).map(&x).collect();
             xs.sort_by(f64::total_cmp);
             xs.dedup();
             let points = xs
                 .into_iter()
                 .filter_map(|xv| {
-                    success_summary(&sub, |r| r.config.method == m && x(r) == xv).map(|s| (xv, s))
+                    success_summary(&sub, |r| a.matches(r) && x(r) == xv).map(|s| (xv, s))
                 })
                 .collect();
-            (method_label(m).to_string(), method_color(m), points)
+            (a.label(), arm_color(a), points)
         })
         .collect();
     Panel::Lines(Lines {
@@ -301,19 +305,14 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
         ExperimentKind::Ablation => {
             let mut panels = Vec::new();
             for env in distinct(runs, |r| r.config.env) {
-                let methods = distinct(runs, |r| r.config.method);
+                let arms = tables::arms(runs);
                 panels.push(Panel::Bars(Bars {
                     title: format!("Figure 1: ablation, {}", env_label(env)),
-                    labels: methods
+                    labels: arms.iter().map(|a| a.short()).collect(),
+                    colors: arms.iter().map(|a| arm_color(*a)).collect(),
+                    values: arms
                         .iter()
-                        .map(|m| method_short(*m).to_string())
-                        .collect(),
-                    colors: methods.iter().map(|m| method_color(*m)).collect(),
-                    values: methods
-                        .iter()
-                        .map(|&m| {
-                            success_summary(runs, |r| r.config.env == env && r.config.method == m)
-                        })
+                        .map(|&a| success_summary(runs, |r| r.config.env == env && a.matches(r)))
                         .collect(),
                 }));
             }
@@ -331,16 +330,16 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                 .collect();
             let fb = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
             let dm = distinct(&sub, |r| NoiseKey(r.config.demo_noise));
-            distinct(&sub, |r| r.config.method)
+            tables::arms(&sub)
                 .into_iter()
-                .map(|m| {
+                .map(|a| {
                     let cells = dm
                         .iter()
                         .map(|&d| {
                             fb.iter()
                                 .map(|&f| {
                                     success_summary(&sub, |r| {
-                                        r.config.method == m
+                                        a.matches(r)
                                             && NoiseKey(r.config.demo_noise) == d
                                             && NoiseKey(r.config.feedback_noise) == f
                                     })
@@ -349,13 +348,9 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                         })
                         .collect();
                     Figure {
-                        stem: format!("{prefix}figure2_noise_grid_{}_{}", env.name(), m.name()),
+                        stem: format!("{prefix}figure2_noise_grid_{}_{}", env.name(), a.key()),
                         panels: vec![Panel::Heat(Heat {
-                            title: format!(
-                                "Figure 2: {} success, {}",
-                                env_label(env),
-                                method_label(m)
-                            ),
+                            title: format!("Figure 2: {} success, {}", env_label(env), a.label()),
                             x_desc: "Feedback noise".into(),
                             y_desc: "Demo noise".into(),
                             x_names: fb.iter().map(|k| k.short()).collect(),
@@ -439,6 +434,126 @@ fn coverage_markdown(exps: &[LoadedExperiment]) -> String {
     s
 }
 
+/// The columns of `runs.csv`, in order.
+pub const RUNS_CSV_COLUMNS: [&str; 42] = [
+    "experiment",
+    "config_hash",
+    "env",
+    "method",
+    "rule",
+    "noise_semantics",
+    "requery",
+    "profile",
+    "demos",
+    "demo_sigma",
+    "demo_p",
+    "feedback_sigma",
+    "feedback_p",
+    "seed",
+    "success_rate",
+    "success_ci_lo",
+    "success_ci_hi",
+    "final_eval_episodes",
+    "final_eval_skipped_solved_at_reset",
+    "mean_return",
+    "expert_steps",
+    "robot_steps",
+    "expert_share",
+    "switches_novelty",
+    "switches_risk",
+    "switches_back",
+    "blocks_kept",
+    "blocks_corrected",
+    "blocks_requeried",
+    "blocks_discarded",
+    "label_error_mean",
+    "online_labels",
+    "corrupted_labels",
+    "detection_precision",
+    "detection_recall",
+    "detection_recall_any",
+    "online_error_raw",
+    "online_error_admitted",
+    "clean_labels_altered",
+    "admitted_share",
+    "wall_seconds",
+    "git_commit",
+];
+
+/// One row per run of every experiment (tidy: one column per config field and metric), for pandas
+/// and R. Missing values are empty fields; rates are fractions, not percent.
+pub fn runs_csv(exps: &[LoadedExperiment]) -> String {
+    let mut s = RUNS_CSV_COLUMNS.join(",");
+    s.push('\n');
+    let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
+    for e in exps {
+        for r in &e.runs {
+            let c = &r.config;
+            let fe = r.final_eval.as_ref();
+            let o = &r.labels.online;
+            let fields: Vec<String> = vec![
+                tables::csv_field(&e.name),
+                config_hash(c),
+                c.env.name().into(),
+                c.method.name().into(),
+                if c.method.filter().is_some() {
+                    c.rule.name().into()
+                } else {
+                    String::new()
+                },
+                if c.method.is_online() {
+                    c.noise_semantics.name().into()
+                } else {
+                    String::new()
+                },
+                crate::run::requery::name(c.requery).into(),
+                c.profile.name().into(),
+                c.demos.to_string(),
+                c.demo_noise.sigma.to_string(),
+                c.demo_noise.p.to_string(),
+                c.feedback_noise.sigma.to_string(),
+                c.feedback_noise.p.to_string(),
+                c.seed.to_string(),
+                r.success_rate.to_string(),
+                opt(fe.map(|f| f.success_ci[0])),
+                opt(fe.map(|f| f.success_ci[1])),
+                fe.map(|f| f.episodes.to_string()).unwrap_or_default(),
+                fe.map(|f| f.skipped_solved_at_reset.to_string())
+                    .unwrap_or_default(),
+                r.mean_return.to_string(),
+                r.expert_steps.to_string(),
+                r.robot_steps.to_string(),
+                r.expert_share.to_string(),
+                r.switches.novelty.to_string(),
+                r.switches.risk.to_string(),
+                r.switches.back.to_string(),
+                r.filter.kept.to_string(),
+                r.filter.corrected.to_string(),
+                r.filter.requeried.to_string(),
+                r.filter.discarded.to_string(),
+                r.labels.label_error_mean.to_string(),
+                o.online_labels_seen.to_string(),
+                o.corrupted.to_string(),
+                opt(o.detection_precision),
+                opt(o.detection_recall),
+                opt(o.detection_recall_any),
+                opt(o.online_error_raw),
+                opt(o.online_error_admitted),
+                opt(o.clean_labels_altered),
+                opt(o.admitted_share),
+                r.wall_seconds.to_string(),
+                r.provenance
+                    .as_ref()
+                    .and_then(|p| p.git_commit.clone())
+                    .unwrap_or_default(),
+            ];
+            s.push_str(&fields.join(","));
+            s.push('\n');
+        }
+    }
+    s
+}
+
 /// Writes the report for the results under `dir` into `out` (see the module docs).
 pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError> {
     let exps = load(dir)?;
@@ -479,6 +594,10 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
             .push((e.name.clone(), e.kind, e.coverage.clone()));
     }
 
+    let runs_path = out.join("runs.csv");
+    write_atomic(&runs_path, runs_csv(&exps).as_bytes())?;
+    summary.files.push(runs_path);
+
     let tables_dir = out.join("tables");
     let mut label_tables = Vec::new();
     md.push_str("\n## Tables\n\n");
@@ -487,6 +606,9 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
             let path = tables_dir.join(format!("{}.csv", t.id));
             write_atomic(&path, t.to_csv().as_bytes())?;
             summary.files.push(path);
+            let long = tables_dir.join("long").join(format!("{}.csv", t.id));
+            write_atomic(&long, t.to_long_csv().as_bytes())?;
+            summary.files.push(long);
             if t.id.contains("label_quality") {
                 label_tables.push(t);
             } else {

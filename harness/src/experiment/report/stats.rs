@@ -36,6 +36,18 @@ pub struct Summary {
     pub hi: f64,
 }
 
+impl Summary {
+    /// A published value (the paper's) as a summary without an interval: `n` = 0, `lo` = `hi` = the value.
+    pub fn published(value: f64) -> Summary {
+        Summary {
+            n: 0,
+            mean: value,
+            lo: value,
+            hi: value,
+        }
+    }
+}
+
 /// The `q`-quantile (0 ≤ q ≤ 1) of sorted values, linearly interpolated. `None` if empty.
 pub fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
     if sorted.is_empty() {

@@ -3,11 +3,14 @@
 //! Every cell is a [`Summary`]: mean over runs, 95% bootstrap interval and n. Success rates are
 //! shown in percent.
 
+use super::paper;
 use super::stats::{summarize, Summary};
 use crate::env::EnvKind;
+use crate::experiment::runner::config_hash;
 use crate::noise::{NoiseLevel, NoiseSpec};
-use crate::run::{Method, RunResult};
+use crate::run::{Method, NoiseSemantics, RuleFamily, RunResult};
 use std::cmp::Ordering;
+use std::collections::HashMap;
 use std::fmt::Write as _;
 
 /// How a column's values are shown.
@@ -21,6 +24,12 @@ pub enum Metric {
     Count,
     /// A label error (action distance), three decimals.
     Error,
+    /// A share in [0, 1] (precision, recall, expert share), in percent with one decimal.
+    Share,
+    /// A paired difference of success rates, in percentage points with a sign.
+    Points,
+    /// A ratio (admitted / raw label error), two decimals.
+    Ratio,
 }
 
 impl Metric {
@@ -28,29 +37,36 @@ impl Metric {
     pub fn format(self, v: f64) -> String {
         let v = v + 0.0; // −0.0 prints as 0.0
         match self {
-            Metric::Success => format!("{:.1}", 100.0 * v),
+            Metric::Success | Metric::Share => format!("{:.1}", 100.0 * v + 0.0),
+            Metric::Points => format!("{:+.1}", (1000.0 * v).round() / 10.0 + 0.0),
             Metric::Return | Metric::Count => format!("{v:.1}"),
             Metric::Error => format!("{v:.3}"),
+            Metric::Ratio => format!("{v:.2}"),
         }
     }
 
     fn unit(self) -> &'static str {
         match self {
-            Metric::Success => "%",
+            Metric::Success | Metric::Share => "%",
+            Metric::Points => " pts",
             _ => "",
         }
     }
 
     fn scale(self) -> f64 {
         match self {
-            Metric::Success => 100.0,
+            Metric::Success | Metric::Share | Metric::Points => 100.0,
             _ => 1.0,
         }
     }
 }
 
-/// Formats a summary as `mean [lo, hi] (n=..)`.
+/// Formats a summary as `mean [lo, hi] (n=..)`; a published value ([`Summary::published`], n = 0)
+/// as its value alone.
 pub fn format_cell(s: &Summary, metric: Metric) -> String {
+    if s.n == 0 {
+        return format!("{}{}", metric.format(s.mean), metric.unit());
+    }
     format!(
         "{}{} [{}, {}] (n={})",
         metric.format(s.mean),
@@ -145,7 +161,35 @@ impl Table {
     }
 }
 
-fn csv_field(s: &str) -> String {
+impl Table {
+    /// The table in long format, one line per cell: `table,row,column,mean,lo,hi,n` (success in
+    /// percent; published values have n = 0 and no interval of their own; empty cells are left out).
+    pub fn to_long_csv(&self) -> String {
+        let mut s = String::from("table,row,column,mean,lo,hi,n\n");
+        for (label, row) in self.rows.iter().zip(&self.cells) {
+            for (c, cell) in self.columns.iter().zip(row) {
+                if let Some(v) = cell {
+                    let k = c.metric.scale();
+                    let _ = writeln!(
+                        s,
+                        "{},{},{},{},{},{},{}",
+                        csv_field(&self.id),
+                        csv_field(label),
+                        csv_field(&c.key),
+                        k * v.mean,
+                        k * v.lo,
+                        k * v.hi,
+                        v.n
+                    );
+                }
+            }
+        }
+        s
+    }
+}
+
+/// Quotes a CSV field when it holds a comma, quote or newline.
+pub fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
@@ -287,148 +331,422 @@ fn col(name: String, key: String, metric: Metric) -> Column {
 }
 
 fn snake(s: &str) -> String {
-    s.to_lowercase().replace([' ', '-'], "_")
+    s.to_lowercase()
+        .replace([' ', '-', '.'], "_")
+        .replace(['(', ')', ','], "")
 }
 
-/// Table 2: success and return per method and environment.
-pub fn ablation(runs: &[RunResult]) -> Vec<Table> {
-    let methods = distinct(runs, |r| r.config.method);
-    let envs = distinct(runs, |r| r.config.env);
-    let mut columns = Vec::new();
-    for &e in &envs {
-        columns.push(col(
-            format!("{} success", env_label(e)),
-            format!("{}_success_pct", e.name()),
-            Metric::Success,
-        ));
-        columns.push(col(
-            format!("{} return", env_label(e)),
-            format!("{}_return", e.name()),
-            Metric::Return,
-        ));
+/// One arm of an experiment: a method, the rule family of a filtering method, and the
+/// feedback-noise semantics of an online method. Runs of one arm differ only in their cell and seed.
+/// Arms sort by semantics, then method, then rule (the default rule first).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Arm {
+    /// The method.
+    pub method: Method,
+    /// The rule family (filtering methods only).
+    pub rule: Option<RuleFamily>,
+    /// The feedback-noise semantics (the default for offline methods).
+    pub semantics: NoiseSemantics,
+}
+
+impl Arm {
+    /// The arm of a run.
+    pub fn of(r: &RunResult) -> Arm {
+        let c = &r.config;
+        Arm {
+            method: c.method,
+            rule: c.method.filter().map(|_| c.rule),
+            semantics: if c.method.is_online() {
+                c.noise_semantics
+            } else {
+                NoiseSemantics::default()
+            },
+        }
     }
-    let cells = methods
-        .iter()
-        .map(|&m| {
-            envs.iter()
-                .flat_map(|&e| {
-                    let keep = move |r: &RunResult| r.config.method == m && r.config.env == e;
-                    [cell(runs, keep, success), cell(runs, keep, ret)]
-                })
-                .collect()
-        })
-        .collect();
-    vec![Table {
-        id: "table2_ablation".into(),
-        title: "Table 2: ablation (success = robot-only evaluation success rate after training)"
-            .into(),
-        notes: vec![],
-        row_header: "Method".into(),
-        rows: methods
-            .iter()
-            .map(|&m| method_label(m).to_string())
-            .collect(),
-        columns,
-        cells,
-    }]
+
+    /// `method` with the default rule and semantics.
+    pub fn default_of(method: Method) -> Arm {
+        Arm {
+            method,
+            rule: method.filter().map(|_| RuleFamily::default()),
+            semantics: NoiseSemantics::default(),
+        }
+    }
+
+    /// Whether `r` belongs to this arm.
+    pub fn matches(self, r: &RunResult) -> bool {
+        Arm::of(r) == self
+    }
+
+    /// ThriftyDAgger under the same semantics: the baseline paired differences are taken against.
+    pub fn baseline(self) -> Arm {
+        Arm {
+            method: Method::Thrifty,
+            rule: None,
+            semantics: self.semantics,
+        }
+    }
+
+    /// The arm as tables name it: the paper's method name, then in parentheses the rule of a
+    /// filtering method and "recorded noise" when only the label is noisy (no commas, so the name
+    /// is one plain CSV field).
+    pub fn label(self) -> String {
+        let mut parts = Vec::new();
+        match self.rule {
+            Some(RuleFamily::Paper) => parts.push("paper rule"),
+            Some(RuleFamily::Consensus) => parts.push("consensus"),
+            None => {}
+        }
+        if self.semantics == NoiseSemantics::Recorded {
+            parts.push("recorded noise");
+        }
+        if parts.is_empty() {
+            method_label(self.method).to_string()
+        } else {
+            format!("{} ({})", method_label(self.method), parts.join("; "))
+        }
+    }
+
+    /// Short name for figure axes and legends.
+    pub fn short(self) -> String {
+        let mut s = method_short(self.method).to_string();
+        if self.rule == Some(RuleFamily::Paper) {
+            s.push_str(" (paper)");
+        }
+        if self.semantics == NoiseSemantics::Recorded {
+            s.push_str(", rec.");
+        }
+        s
+    }
+
+    /// CSV key: `full_consensus`, `thrifty_recorded`, …
+    pub fn key(self) -> String {
+        let mut s = snake(self.method.name());
+        if let Some(r) = self.rule {
+            s = format!("{s}_{}", r.name());
+        }
+        if self.semantics == NoiseSemantics::Recorded {
+            s.push_str("_recorded");
+        }
+        s
+    }
+
+    fn order(self) -> (NoiseSemantics, Method, bool) {
+        (
+            self.semantics,
+            self.method,
+            self.rule.is_some_and(|r| r != RuleFamily::default()),
+        )
+    }
 }
 
-/// Methods of `runs` other than BC (the online methods), in table order.
-fn online_methods(runs: &[RunResult]) -> Vec<Method> {
-    distinct(runs, |r| r.config.method)
-        .into_iter()
-        .filter(|m| m.is_online())
+impl PartialOrd for Arm {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Arm {
+    fn cmp(&self, other: &Self) -> Ordering {
+        self.order().cmp(&other.order())
+    }
+}
+
+/// What pairs runs of two arms: the whole config but the method and rule (same environment,
+/// demos, noise, semantics, settings and seed). Methods of one seed share demos, the initial
+/// policy and the evaluation layouts, so their difference is free of the seed's luck.
+pub fn pair_key(r: &RunResult) -> String {
+    let mut c = r.config.clone();
+    c.method = Method::Thrifty;
+    c.rule = RuleFamily::default();
+    config_hash(&c)
+}
+
+/// The pairing of an online run with an offline one (BC): also ignores the feedback noise and its
+/// semantics, which BC never sees.
+pub fn pair_key_offline(r: &RunResult) -> String {
+    let mut c = r.config.clone();
+    c.method = Method::Bc;
+    c.rule = RuleFamily::default();
+    c.feedback_noise = NoiseSpec::CLEAN;
+    c.noise_semantics = NoiseSemantics::default();
+    config_hash(&c)
+}
+
+/// Mean paired difference `metric(a) − metric(b)` over the pairs of runs matching `a` and `b` with
+/// equal `key`, with its 95% bootstrap interval over pairs (n = pairs). `None` without pairs.
+pub fn paired(
+    runs: &[RunResult],
+    a: impl Fn(&RunResult) -> bool,
+    b: impl Fn(&RunResult) -> bool,
+    key: fn(&RunResult) -> String,
+    metric: impl Fn(&RunResult) -> f64,
+) -> Option<Summary> {
+    summarize(&paired_values(runs, a, b, key, metric))
+}
+
+/// The per-pair differences behind [`paired`], in run order.
+pub fn paired_values(
+    runs: &[RunResult],
+    a: impl Fn(&RunResult) -> bool,
+    b: impl Fn(&RunResult) -> bool,
+    key: fn(&RunResult) -> String,
+    metric: impl Fn(&RunResult) -> f64,
+) -> Vec<f64> {
+    let base: HashMap<String, f64> = runs
+        .iter()
+        .filter(|r| b(r))
+        .map(|r| (key(r), metric(r)))
+        .collect();
+    runs.iter()
+        .filter(|r| a(r))
+        .filter_map(|r| base.get(&key(r)).map(|vb| metric(r) - vb))
         .collect()
 }
 
-/// Rows keyed by feedback noise; columns success per online method, then return per method.
+/// Expert steps of a run.
+pub fn expert_steps(r: &RunResult) -> f64 {
+    r.expert_steps as f64
+}
+
+/// Expert share of a run's environment steps.
+pub fn expert_share(r: &RunResult) -> f64 {
+    r.expert_share
+}
+
+/// The arms of `runs`, in table order.
+pub fn arms(runs: &[RunResult]) -> Vec<Arm> {
+    distinct(runs, Arm::of)
+}
+
+/// Table 2 per environment (Panda first): success, its paired difference to ThriftyDAgger under
+/// the same semantics, return, expert steps and share per arm, with the paper's success.
+pub fn ablation(runs: &[RunResult]) -> Vec<Table> {
+    let mut envs = distinct(runs, |r| r.config.env);
+    envs.sort_by_key(|e| *e != EnvKind::Panda);
+    envs.iter()
+        .map(|&e| {
+            let sub: Vec<RunResult> = runs.iter().filter(|r| r.config.env == e).cloned().collect();
+            let arms = arms(&sub);
+            let columns = vec![
+                col("Success".into(), "success_pct".into(), Metric::Success),
+                col(
+                    "Δ success vs ThriftyDAgger (paired)".into(),
+                    "delta_vs_thrifty_pts".into(),
+                    Metric::Points,
+                ),
+                col("Return".into(), "return".into(), Metric::Return),
+                col("Expert steps".into(), "expert_steps".into(), Metric::Count),
+                col("Expert share".into(), "expert_share_pct".into(), Metric::Share),
+                col("Paper success".into(), "paper_success_pct".into(), Metric::Success),
+            ];
+            let cells = arms
+                .iter()
+                .map(|&arm| {
+                    let keep = |r: &RunResult| arm.matches(r);
+                    vec![
+                        cell(&sub, keep, success),
+                        delta_vs_baseline(&sub, arm, |_| true),
+                        cell(&sub, keep, ret),
+                        cell(&sub, keep, expert_steps),
+                        cell(&sub, keep, expert_share),
+                        paper::ablation(e, arm).map(Summary::published),
+                    ]
+                })
+                .collect();
+            Table {
+                id: format!("table2_ablation_{}", e.name()),
+                title: format!(
+                    "Table 2 ({}): ablation (success = robot-only evaluation success after training)",
+                    env_label(e)
+                ),
+                notes: vec![PAIRED_NOTE.into()],
+                row_header: "Method".into(),
+                rows: arms.iter().map(|a| a.label()).collect(),
+                columns,
+                cells,
+            }
+        })
+        .collect()
+}
+
+/// How the tables' paired differences are made.
+pub const PAIRED_NOTE: &str = "Δ: mean over seeds (and cells) of the paired difference to \
+    ThriftyDAgger under the same noise semantics; runs are paired when everything but the method \
+    and rule is equal (same seed: same demos, initial policy and evaluation layouts); 95% bootstrap \
+    interval over pairs, n = pairs. Paper: the paper's published value (no interval).";
+
+/// The paired difference of `arm` to its baseline over the runs matching `keep` (none for the
+/// baseline itself and for offline arms).
+fn delta_vs_baseline(
+    runs: &[RunResult],
+    arm: Arm,
+    keep: impl Fn(&RunResult) -> bool + Copy,
+) -> Option<Summary> {
+    if !arm.method.is_online() || arm == arm.baseline() {
+        return None;
+    }
+    let base = arm.baseline();
+    paired(
+        runs,
+        |r| arm.matches(r) && keep(r),
+        |r| base.matches(r) && keep(r),
+        pair_key,
+        success,
+    )
+}
+
+/// Rows keyed by feedback noise, for the online arms of one semantics: success per arm, paired
+/// differences to ThriftyDAgger, expert share and return per arm, and the paper's success.
+#[allow(clippy::too_many_arguments)]
 fn by_feedback(
     runs: &[RunResult],
     env: EnvKind,
+    semantics: NoiseSemantics,
     id: String,
     title: String,
     note: &str,
-    row_header: &str,
+    published: impl Fn(Arm, NoiseKey) -> Option<f64>,
 ) -> Table {
-    let methods = online_methods(runs);
     let env_runs: Vec<RunResult> = runs
         .iter()
-        .filter(|r| r.config.env == env && r.config.method.is_online())
+        .filter(|r| {
+            r.config.env == env && r.config.method.is_online() && Arm::of(r).semantics == semantics
+        })
         .cloned()
         .collect();
+    let arms = arms(&env_runs);
     let levels = distinct(&env_runs, |r| NoiseKey(r.config.feedback_noise));
     let mut columns = Vec::new();
-    for &m in &methods {
+    for &a in &arms {
         columns.push(col(
-            format!("{} success", method_label(m)),
-            format!("{}_success_pct", snake(m.name())),
+            format!("{} success", a.label()),
+            format!("{}_success_pct", a.key()),
             Metric::Success,
         ));
     }
-    for &m in &methods {
+    let compared: Vec<Arm> = arms
+        .iter()
+        .copied()
+        .filter(|a| *a != a.baseline())
+        .collect();
+    for &a in &compared {
         columns.push(col(
-            format!("{} return", method_label(m)),
-            format!("{}_return", snake(m.name())),
+            format!("Δ {} − ThriftyDAgger", method_short(a.method)),
+            format!("{}_delta_pts", a.key()),
+            Metric::Points,
+        ));
+    }
+    for &a in &arms {
+        columns.push(col(
+            format!("{} expert share", method_short(a.method)),
+            format!("{}_expert_share_pct", a.key()),
+            Metric::Share,
+        ));
+    }
+    for &a in &arms {
+        columns.push(col(
+            format!("{} return", method_short(a.method)),
+            format!("{}_return", a.key()),
             Metric::Return,
+        ));
+    }
+    let with_paper: Vec<Arm> = arms
+        .iter()
+        .copied()
+        .filter(|&a| levels.iter().any(|&l| published(a, l).is_some()))
+        .collect();
+    for &a in &with_paper {
+        columns.push(col(
+            format!("Paper {}", method_short(a.method)),
+            format!("{}_paper_success_pct", a.key()),
+            Metric::Success,
         ));
     }
     let cells = levels
         .iter()
         .map(|&lv| {
+            let at = move |r: &RunResult| NoiseKey(r.config.feedback_noise) == lv;
             let mut row = Vec::new();
-            for metric in [success as fn(&RunResult) -> f64, ret] {
-                for &m in &methods {
-                    row.push(cell(
-                        &env_runs,
-                        |r| r.config.method == m && NoiseKey(r.config.feedback_noise) == lv,
-                        metric,
-                    ));
-                }
+            for &a in &arms {
+                row.push(cell(&env_runs, |r| a.matches(r) && at(r), success));
+            }
+            for &a in &compared {
+                row.push(delta_vs_baseline(&env_runs, a, at));
+            }
+            for &a in &arms {
+                row.push(cell(&env_runs, |r| a.matches(r) && at(r), expert_share));
+            }
+            for &a in &arms {
+                row.push(cell(&env_runs, |r| a.matches(r) && at(r), ret));
+            }
+            for &a in &with_paper {
+                row.push(published(a, lv).map(Summary::published));
             }
             row
         })
         .collect();
-    let notes = if note.is_empty() {
-        vec![]
-    } else {
-        vec![note.to_string()]
-    };
+    let mut notes = Vec::new();
+    if !note.is_empty() {
+        notes.push(note.to_string());
+    }
+    notes.push(PAIRED_NOTE.into());
     Table {
         id,
         title,
         notes,
-        row_header: row_header.into(),
+        row_header: "Feedback noise".into(),
         rows: levels.iter().map(|l| l.label()).collect(),
         columns,
         cells,
     }
 }
 
-/// Table 3 (per environment, Panda first as in the paper) and the full success grids.
+fn semantics_suffix(all: &[NoiseSemantics], s: NoiseSemantics) -> (String, String) {
+    if all.len() > 1 || s != NoiseSemantics::default() {
+        (format!("_{}", s.name()), format!(", {} noise", s.name()))
+    } else {
+        (String::new(), String::new())
+    }
+}
+
+fn online_semantics(runs: &[RunResult]) -> Vec<NoiseSemantics> {
+    distinct(runs, |r| Arm::of(r).semantics)
+}
+
+/// Table 3 (per environment, Panda first) and the full success grids.
 pub fn noise_grid(runs: &[RunResult]) -> Vec<Table> {
     let mut envs = distinct(runs, |r| r.config.env);
     envs.sort_by_key(|e| *e != EnvKind::Panda);
+    let sems = online_semantics(runs);
     let mut tables = Vec::new();
     for &e in &envs {
-        tables.push(by_feedback(
-            runs,
-            e,
-            format!("table3_noise_grid_{}", e.name()),
-            format!(
-                "Table 3 ({}): success and return by feedback noise, averaged over demo-noise levels",
-                env_label(e)
-            ),
-            "Each cell pools every demo-noise level of the grid (n = levels × seeds).",
-            "Feedback noise",
-        ));
+        for &sem in &sems {
+            let (id, title) = semantics_suffix(&sems, sem);
+            tables.push(by_feedback(
+                runs,
+                e,
+                sem,
+                format!("table3_noise_grid_{}{id}", e.name()),
+                format!(
+                    "Table 3 ({}{title}): success and return by feedback noise, averaged over demo-noise levels",
+                    env_label(e)
+                ),
+                "Each cell pools every demo-noise level of the grid (n = levels × seeds).",
+                |a, l| paper::noise_grid(e, a, l),
+            ));
+        }
     }
     for &e in &envs {
-        for m in distinct(runs, |r| r.config.method) {
+        for a in arms(runs) {
             let sub: Vec<RunResult> = runs
                 .iter()
-                .filter(|r| r.config.env == e && r.config.method == m)
+                .filter(|r| r.config.env == e && a.matches(r))
                 .cloned()
                 .collect();
+            if sub.is_empty() {
+                continue;
+            }
             let demo_levels = distinct(&sub, |r| NoiseKey(r.config.demo_noise));
             let fb_levels = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
             let columns = fb_levels
@@ -460,11 +778,11 @@ pub fn noise_grid(runs: &[RunResult]) -> Vec<Table> {
                 })
                 .collect();
             tables.push(Table {
-                id: format!("table3_grid_{}_{}", e.name(), snake(m.name())),
+                id: format!("table3_grid_{}_{}", e.name(), a.key()),
                 title: format!(
                     "Noise grid ({}, {}): success by demo noise (rows) × feedback noise",
                     env_label(e),
-                    method_label(m)
+                    a.label()
                 ),
                 notes: vec![],
                 row_header: "Demo noise".into(),
@@ -477,46 +795,44 @@ pub fn noise_grid(runs: &[RunResult]) -> Vec<Table> {
     tables
 }
 
-/// Table 4 per environment (Panda first).
+/// Table 4 per environment (Panda first) and noise semantics.
 pub fn frequency(runs: &[RunResult]) -> Vec<Table> {
     let mut envs = distinct(runs, |r| r.config.env);
     envs.sort_by_key(|e| *e != EnvKind::Panda);
-    envs.iter()
-        .map(|&e| {
-            by_feedback(
+    let sems = online_semantics(runs);
+    let mut tables = Vec::new();
+    for &e in &envs {
+        for &sem in &sems {
+            let (id, title) = semantics_suffix(&sems, sem);
+            tables.push(by_feedback(
                 runs,
                 e,
-                format!("table4_frequency_{}", e.name()),
+                sem,
+                format!("table4_frequency_{}{id}", e.name()),
                 format!(
-                    "Table 4 ({}): feedback-noise probability sweep",
+                    "Table 4 ({}{title}): feedback-noise probability sweep",
                     env_label(e)
                 ),
                 "",
-                "Feedback noise",
-            )
-        })
-        .collect()
+                |a, l| paper::frequency(e, a, l),
+            ));
+        }
+    }
+    tables
 }
 
-/// Table 5 per environment (Panda first): success by demo count, and return by demo count.
+/// Table 5 per environment (Panda first): success (with the paper's rows), the paired difference
+/// to ThriftyDAgger, expert share and return, each by demo count.
 pub fn demo_count(runs: &[RunResult]) -> Vec<Table> {
     let mut envs = distinct(runs, |r| r.config.env);
     envs.sort_by_key(|e| *e != EnvKind::Panda);
     let mut tables = Vec::new();
     for &e in &envs {
         let sub: Vec<RunResult> = runs.iter().filter(|r| r.config.env == e).cloned().collect();
-        let methods = distinct(&sub, |r| r.config.method);
+        let arms = arms(&sub);
         let counts = distinct(&sub, |r| r.config.demos);
-        for (what, metric, f) in [
-            ("success", Metric::Success, success as fn(&RunResult) -> f64),
-            ("return", Metric::Return, ret),
-        ] {
-            let suffix = if metric == Metric::Success {
-                "_pct"
-            } else {
-                ""
-            };
-            let columns = counts
+        let columns = |what: &str, suffix: &str, metric: Metric| -> Vec<Column> {
+            counts
                 .iter()
                 .map(|&d| {
                     let name = if d == 1 {
@@ -526,29 +842,62 @@ pub fn demo_count(runs: &[RunResult]) -> Vec<Table> {
                     };
                     col(name, format!("demos_{d}_{what}{suffix}"), metric)
                 })
-                .collect();
-            let cells = methods
+                .collect()
+        };
+        type Get = fn(&RunResult) -> f64;
+        let views: [(&str, &str, Metric, Get); 3] = [
+            ("success", "_pct", Metric::Success, success),
+            ("expert_share", "_pct", Metric::Share, expert_share),
+            ("return", "", Metric::Return, ret),
+        ];
+        for (what, suffix, metric, f) in views {
+            let mut rows: Vec<String> = arms.iter().map(|a| a.label()).collect();
+            let mut cells: Vec<Vec<Option<Summary>>> = arms
                 .iter()
-                .map(|&m| {
+                .map(|&a| {
                     counts
                         .iter()
-                        .map(|&d| cell(&sub, |r| r.config.method == m && r.config.demos == d, f))
+                        .map(|&d| cell(&sub, |r| a.matches(r) && r.config.demos == d, f))
                         .collect()
                 })
                 .collect();
+            let mut notes = vec![];
+            if what == "success" {
+                for &a in &arms {
+                    let published: Vec<Option<Summary>> = counts
+                        .iter()
+                        .map(|&d| paper::demo_count(e, a, d).map(Summary::published))
+                        .collect();
+                    if published.iter().any(Option::is_some) {
+                        rows.push(format!("Paper: {}", method_label(a.method)));
+                        cells.push(published);
+                    }
+                }
+                for &a in arms
+                    .iter()
+                    .filter(|a| a.method.is_online() && **a != a.baseline())
+                {
+                    rows.push(format!("Δ {} − ThriftyDAgger (paired)", a.label()));
+                    cells.push(
+                        counts
+                            .iter()
+                            .map(|&d| delta_vs_baseline(&sub, a, |r| r.config.demos == d))
+                            .collect(),
+                    );
+                }
+                notes.push(PAIRED_NOTE.into());
+            }
             tables.push(Table {
                 id: format!("table5_demo_count_{}_{}", e.name(), what),
                 title: format!(
-                    "Table 5 ({}): {what} by number of bootstrap demonstrations",
-                    env_label(e)
+                    "Table 5 ({}): {} by number of bootstrap demonstrations",
+                    env_label(e),
+                    what.replace('_', " ")
                 ),
-                notes: vec![],
+                notes,
                 row_header: "Method".into(),
-                rows: methods
-                    .iter()
-                    .map(|&m| method_label(m).to_string())
-                    .collect(),
-                columns,
+                rows,
+                columns: columns(what, suffix, metric),
                 cells,
             });
         }
@@ -556,43 +905,59 @@ pub fn demo_count(runs: &[RunResult]) -> Vec<Table> {
     tables
 }
 
-fn online_diagnostics(r: &RunResult) -> Option<&crate::run::Diagnostics> {
-    r.diagnostics
-        .as_ref()
-        .filter(|_| r.config.method.is_online())
-}
-
-/// The filter's label-quality table: per environment and method, label error of the human buffer,
-/// noisy labels admitted / corrected / discarded and the filter's block decisions (means per run).
+/// The filter's label-quality table: per environment, arm and feedback noise, how well the
+/// admitted online labels match the clean expert actions (the `labels.online` metrics of each run)
+/// and the filter's block decisions; means per run.
 pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
     type Getter = fn(&RunResult) -> Option<f64>;
-    let metrics: [(&str, &str, Metric, Getter); 12] = [
-        ("Label error", "label_error", Metric::Error, |r| {
-            Some(r.labels.label_error_mean)
+    let metrics: [(&str, &str, Metric, Getter); 14] = [
+        (
+            "Detection precision",
+            "detection_precision",
+            Metric::Share,
+            |r| r.labels.online.detection_precision,
+        ),
+        ("Detection recall", "detection_recall", Metric::Share, |r| {
+            r.labels.online.detection_recall
         }),
+        (
+            "Recall, any change",
+            "detection_recall_any",
+            Metric::Share,
+            |r| r.labels.online.detection_recall_any,
+        ),
         (
             "Online error, raw",
             "online_error_raw",
             Metric::Error,
-            |r| online_diagnostics(r).map(|d| d.raw_online_label_error_mean),
+            |r| r.labels.online.online_error_raw,
         ),
         (
             "Online error, admitted",
             "online_error_admitted",
             Metric::Error,
-            |r| online_diagnostics(r).map(|d| d.online_label_error_mean),
+            |r| r.labels.online.online_error_admitted,
         ),
-        ("Noisy labels", "noisy_labels", Metric::Count, |r| {
-            Some(r.labels.noisy_labels as f64)
+        (
+            "Admitted / raw",
+            "admitted_over_raw",
+            Metric::Ratio,
+            admitted_over_raw,
+        ),
+        (
+            "Clean labels altered",
+            "clean_labels_altered",
+            Metric::Share,
+            |r| r.labels.online.clean_labels_altered,
+        ),
+        ("Admitted share", "admitted_share", Metric::Share, |r| {
+            r.labels.online.admitted_share
         }),
-        ("Noisy admitted", "noisy_admitted", Metric::Count, |r| {
-            Some(r.labels.noisy_admitted as f64)
+        ("Expert steps", "expert_steps", Metric::Count, |r| {
+            Some(r.expert_steps as f64)
         }),
-        ("Noisy corrected", "noisy_corrected", Metric::Count, |r| {
-            Some(r.labels.noisy_corrected as f64)
-        }),
-        ("Noisy discarded", "noisy_discarded", Metric::Count, |r| {
-            Some(r.labels.noisy_discarded as f64)
+        ("Expert share", "expert_share", Metric::Share, |r| {
+            Some(r.expert_share)
         }),
         ("Blocks kept", "blocks_kept", Metric::Count, |r| {
             Some(r.filter.kept as f64)
@@ -606,21 +971,29 @@ pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
         ("Blocks discarded", "blocks_discarded", Metric::Count, |r| {
             Some(r.filter.discarded as f64)
         }),
-        ("Expert steps", "expert_steps", Metric::Count, |r| {
-            Some(r.expert_steps as f64)
-        }),
     ];
-    let pairs = distinct(runs, |r| (r.config.env, r.config.method));
-    let cells = pairs
+    let online: Vec<RunResult> = runs
         .iter()
-        .map(|&(e, m)| {
+        .filter(|r| r.config.method.is_online())
+        .cloned()
+        .collect();
+    let rows_of = distinct(&online, |r| {
+        (r.config.env, Arm::of(r), NoiseKey(r.config.feedback_noise))
+    });
+    let cells = rows_of
+        .iter()
+        .map(|&(e, a, f)| {
             metrics
                 .iter()
-                .map(|(_, _, _, f)| {
-                    let v: Vec<f64> = runs
+                .map(|(_, _, _, get)| {
+                    let v: Vec<f64> = online
                         .iter()
-                        .filter(|r| r.config.env == e && r.config.method == m)
-                        .filter_map(f)
+                        .filter(|r| {
+                            r.config.env == e
+                                && a.matches(r)
+                                && NoiseKey(r.config.feedback_noise) == f
+                        })
+                        .filter_map(get)
                         .collect();
                     summarize(&v)
                 })
@@ -629,21 +1002,32 @@ pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
         .collect();
     Table {
         id: format!("label_quality_{}", snake(experiment)),
-        title: format!("Label quality of the human buffer ({experiment}, all cells pooled)"),
+        title: format!("Label quality of the online labels ({experiment})"),
         notes: vec![
-            "Label error: mean ‖admitted action − clean expert action‖₂ over the final human buffer (demos and \
-             online labels). Online error, raw: the same over every online expert label before filtering (what \
-             ThriftyDAgger admits); admitted: over the online labels in the final buffer (from the run's \
-             diagnostics; online methods only). Noisy-label counts are corrupted online labels; blocks are the \
-             filter's decisions (zero for BC and ThriftyDAgger)."
+            "Per run, over its online expert labels: a label is corrupted when the noise moved it by more than \
+             δ = 0.1·√A (A action dimensions) and flagged when the filter corrected, substituted or discarded it. \
+             Precision = corrupted share of the flagged labels, recall = flagged share of the corrupted ones (any \
+             change: of every label the noise changed at all). Online error: mean ‖label − clean expert action‖₂, \
+             raw over every online label, admitted over those in the final buffer; admitted / raw is taken per run. \
+             Clean labels altered: share of uncorrupted labels changed or dropped. Expert share: expert steps over \
+             all environment steps. Rows pool demo-noise levels and seeds."
                 .into(),
         ],
-        row_header: "Env / method".into(),
-        rows: pairs
+        row_header: "Env / method / feedback noise".into(),
+        rows: rows_of
             .iter()
-            .map(|&(e, m)| format!("{} / {}", env_label(e), method_label(m)))
+            .map(|&(e, a, f)| format!("{} / {} / {}", env_label(e), a.label(), f.short()))
             .collect(),
         columns: metrics.iter().map(|&(n, k, m, _)| col(n.into(), k.into(), m)).collect(),
         cells,
+    }
+}
+
+/// Admitted over raw online label error of a run (`None` when either is missing or raw is 0).
+pub fn admitted_over_raw(r: &RunResult) -> Option<f64> {
+    let o = &r.labels.online;
+    match (o.online_error_admitted, o.online_error_raw) {
+        (Some(a), Some(raw)) if raw > 0.0 => Some(a / raw),
+        _ => None,
     }
 }
