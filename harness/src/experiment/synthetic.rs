@@ -202,6 +202,11 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
         "mean_return": mean_return,
         "expert_steps": expert_steps,
         "robot_steps": robot_steps,
+        "expert_share": if expert_steps + robot_steps > 0 {
+            expert_steps as f64 / (expert_steps + robot_steps) as f64
+        } else {
+            0.0
+        },
         "switches": switches,
         "filter": filter,
         "labels": labels,

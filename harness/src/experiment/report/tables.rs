@@ -714,8 +714,14 @@ fn online_semantics(runs: &[RunResult]) -> Vec<NoiseSemantics> {
     distinct(runs, |r| Arm::of(r).semantics)
 }
 
-/// Table 3 (per environment, Panda first) and the full success grids.
-pub fn noise_grid(runs: &[RunResult]) -> Vec<Table> {
+/// One [`by_feedback`] table per environment (Panda first) and noise semantics: ids
+/// `<stem>_<env>[_<semantics>]`, titles `<name> (<env>[, <semantics> noise])<rest>`.
+fn feedback_tables(
+    runs: &[RunResult],
+    (stem, name, rest): (&str, &str, &str),
+    note: &str,
+    published: fn(EnvKind, Arm, NoiseKey) -> Option<f64>,
+) -> Vec<Table> {
     let mut envs = distinct(runs, |r| r.config.env);
     envs.sort_by_key(|e| *e != EnvKind::Panda);
     let sems = online_semantics(runs);
@@ -727,16 +733,30 @@ pub fn noise_grid(runs: &[RunResult]) -> Vec<Table> {
                 runs,
                 e,
                 sem,
-                format!("table3_noise_grid_{}{id}", e.name()),
-                format!(
-                    "Table 3 ({}{title}): success and return by feedback noise, averaged over demo-noise levels",
-                    env_label(e)
-                ),
-                "Each cell pools every demo-noise level of the grid (n = levels × seeds).",
-                |a, l| paper::noise_grid(e, a, l),
+                format!("{stem}_{}{id}", e.name()),
+                format!("{name} ({}{title}){rest}", env_label(e)),
+                note,
+                |a, l| published(e, a, l),
             ));
         }
     }
+    tables
+}
+
+/// Table 3 (per environment, Panda first) and the full success grids.
+pub fn noise_grid(runs: &[RunResult]) -> Vec<Table> {
+    let mut envs = distinct(runs, |r| r.config.env);
+    envs.sort_by_key(|e| *e != EnvKind::Panda);
+    let mut tables = feedback_tables(
+        runs,
+        (
+            "table3_noise_grid",
+            "Table 3",
+            ": success and return by feedback noise, averaged over demo-noise levels",
+        ),
+        "Each cell pools every demo-noise level of the grid (n = levels × seeds).",
+        paper::noise_grid,
+    );
     for &e in &envs {
         for a in arms(runs) {
             let sub: Vec<RunResult> = runs
@@ -797,28 +817,16 @@ pub fn noise_grid(runs: &[RunResult]) -> Vec<Table> {
 
 /// Table 4 per environment (Panda first) and noise semantics.
 pub fn frequency(runs: &[RunResult]) -> Vec<Table> {
-    let mut envs = distinct(runs, |r| r.config.env);
-    envs.sort_by_key(|e| *e != EnvKind::Panda);
-    let sems = online_semantics(runs);
-    let mut tables = Vec::new();
-    for &e in &envs {
-        for &sem in &sems {
-            let (id, title) = semantics_suffix(&sems, sem);
-            tables.push(by_feedback(
-                runs,
-                e,
-                sem,
-                format!("table4_frequency_{}{id}", e.name()),
-                format!(
-                    "Table 4 ({}{title}): feedback-noise probability sweep",
-                    env_label(e)
-                ),
-                "",
-                |a, l| paper::frequency(e, a, l),
-            ));
-        }
-    }
-    tables
+    feedback_tables(
+        runs,
+        (
+            "table4_frequency",
+            "Table 4",
+            ": feedback-noise probability sweep",
+        ),
+        "",
+        paper::frequency,
+    )
 }
 
 /// Table 5 per environment (Panda first): success (with the paper's rows), the paired difference
