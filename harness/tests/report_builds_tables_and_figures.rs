@@ -170,6 +170,9 @@ fn report_writes_tables_figures_and_verdicts() {
         "figure2_noise_grid_panda_thrifty",
         "figure3_frequency",
         "figure4_demo_count",
+        "figure2_noise_grid_lander_full_consensus",
+        "label_quality_ablation",
+        "label_quality_frequency",
     ] {
         for ext in ["svg", "png"] {
             let p = out.join(format!("figures/{stem}.{ext}"));
@@ -195,6 +198,7 @@ fn report_writes_tables_figures_and_verdicts() {
         "### H3",
         "### H4",
         "(n=3)",
+        "![figure1_ablation](figures/figure1_ablation.png)",
     ] {
         assert!(md.contains(needle), "report.md lacks {needle}");
     }

@@ -1,4 +1,11 @@
-//! Figures 1–4 as SVG and PNG (plotters), with 95% bootstrap intervals as error bars.
+//! Figures 1–4 and the label-quality figure as SVG and PNG (plotters), with 95% bootstrap intervals
+//! as error bars.
+//!
+//! Layout rules (issue 12): every x axis is categorical (demo counts, probabilities, noise levels,
+//! methods), so no axis shows 1.0 … 10.0 for counts; series at one category are offset side by side
+//! so none hides another; the legend is drawn below the panels, outside the data; the paper's
+//! published values are hollow markers in the series' colour; heat maps have a colour bar and
+//! label empty cells.
 //!
 //! Text needs a TrueType font (plotters' `ab_glyph` backend measures every label). None is bundled;
 //! [`font`] looks, once per process, at `$CONSISTENCY_IL_FONT`, then at the usual DejaVu / Liberation
@@ -51,7 +58,8 @@ pub fn font() -> Option<&'static Path> {
     .as_deref()
 }
 
-/// Colour of the i-th series.
+/// Colour of the i-th series: six method hues, then the same hues darker (paper rule), lighter
+/// (recorded noise) and both.
 pub fn color(i: usize) -> RGBColor {
     const C: [RGBColor; 6] = [
         RGBColor(110, 110, 110),
@@ -61,34 +69,62 @@ pub fn color(i: usize) -> RGBColor {
         RGBColor(30, 70, 180),
         RGBColor(180, 40, 120),
     ];
-    C[i % C.len()]
+    let RGBColor(r, g, b) = C[i % C.len()];
+    let shade = |v: u8, f: f64| -> u8 {
+        if f < 1.0 {
+            (f64::from(v) * f).round() as u8
+        } else {
+            (f64::from(v) + (255.0 - f64::from(v)) * (f - 1.0)).round() as u8
+        }
+    };
+    let f = match (i / C.len()) % 4 {
+        0 => 1.0,
+        1 => 0.6,
+        2 => 1.45,
+        _ => 1.25,
+    };
+    RGBColor(shade(r, f), shade(g, f), shade(b, f))
 }
 
-/// A bar chart panel: one bar (with error bar) per category.
+/// How a categorical panel draws its series.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    /// Bars side by side within each category.
+    Bars,
+    /// Markers joined by lines across categories, offset side by side.
+    Lines,
+}
+
+/// One series of a categorical panel.
 #[derive(Debug, Clone)]
-pub struct Bars {
-    /// Panel title.
-    pub title: String,
-    /// Category names.
-    pub labels: Vec<String>,
-    /// Colour index per category.
-    pub colors: Vec<usize>,
-    /// Success summary per category (fraction; drawn in percent).
+pub struct Series {
+    /// Legend name (as in the tables).
+    pub name: String,
+    /// Colour index ([`color`]).
+    pub color: usize,
+    /// Value per category (`None`: no runs).
     pub values: Vec<Option<Summary>>,
+    /// The paper's published value per category (hollow markers), same length or empty.
+    pub paper: Vec<Option<f64>>,
 }
 
-/// One line: name, colour index ([`color`]) and points `(x, success summary)`.
-pub type Series = (String, usize, Vec<(f64, Summary)>);
-
-/// A line chart panel: success vs a numeric x, one line per series.
+/// A panel with categorical x: success (or another quantity) per category and series.
 #[derive(Debug, Clone)]
-pub struct Lines {
+pub struct Cats {
     /// Panel title.
     pub title: String,
     /// X axis description.
     pub x_desc: String,
-    /// Series, drawn in order.
+    /// Y axis description.
+    pub y_desc: String,
+    /// Whether values are fractions drawn in percent (0–100 axis); otherwise the axis spans the data.
+    pub percent: bool,
+    /// Category names, left to right.
+    pub x_names: Vec<String>,
+    /// Series, drawn in order and offset in that order.
     pub series: Vec<Series>,
+    /// Bars or lines.
+    pub style: Style,
 }
 
 /// A heat map panel: success per (column, row) cell.
@@ -106,20 +142,20 @@ pub struct Heat {
     pub y_names: Vec<String>,
     /// `cells[row][column]`.
     pub cells: Vec<Vec<Option<Summary>>>,
+    /// The paper's value per cell (shown under ours), same shape or empty.
+    pub paper: Vec<Vec<Option<f64>>>,
 }
 
 /// One panel of a figure.
 #[derive(Debug, Clone)]
 pub enum Panel {
-    /// Bars.
-    Bars(Bars),
-    /// Lines.
-    Lines(Lines),
+    /// Categorical bars or lines.
+    Cats(Cats),
     /// Heat map.
     Heat(Heat),
 }
 
-/// A figure: panels side by side.
+/// A figure: panels side by side, one legend below them.
 #[derive(Debug, Clone)]
 pub struct Figure {
     /// File stem (`<stem>.svg`, `<stem>.png`).
@@ -132,24 +168,62 @@ fn s<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
-const PANEL_W: u32 = 560;
-const H: u32 = 420;
+const PANEL_W: u32 = 620;
+const H: u32 = 440;
+const LEGEND_ROW: u32 = 22;
 
 impl Figure {
+    /// The legend entries: every series name once, in first-seen order, then "paper" if any
+    /// panel has published values.
+    fn legend(&self) -> (Vec<(String, usize)>, bool) {
+        let mut out: Vec<(String, usize)> = Vec::new();
+        let mut paper = false;
+        for p in &self.panels {
+            match p {
+                Panel::Cats(c) => {
+                    for s in &c.series {
+                        if !out.iter().any(|(n, _)| *n == s.name) {
+                            out.push((s.name.clone(), s.color));
+                        }
+                        paper |= s.paper.iter().any(Option::is_some);
+                    }
+                }
+                // A heat map writes the paper's value into its cell: no legend entry.
+                Panel::Heat(_) => {}
+            }
+        }
+        (out, paper)
+    }
+
+    fn legend_rows(&self) -> u32 {
+        let legend = self.legend();
+        let n = legend.0.len() as u32 + u32::from(legend.1);
+        n.div_ceil(legend_columns(&legend, self.width()) as u32)
+    }
+
+    fn width(&self) -> u32 {
+        PANEL_W * self.panels.len().max(1) as u32
+    }
+
     /// Writes `<dir>/<stem>.svg` and `<dir>/<stem>.png`; returns the files written.
     pub fn write(&self, dir: &Path) -> Result<Vec<PathBuf>, String> {
         let text = font().is_some();
-        let size = (PANEL_W * self.panels.len().max(1) as u32, H);
+        let legend_h = if text {
+            LEGEND_ROW * self.legend_rows() + 10
+        } else {
+            0
+        };
+        let size = (self.width(), H + legend_h);
         let svg = dir.join(format!("{}.svg", self.stem));
         let png = dir.join(format!("{}.png", self.stem));
         {
             let root = SVGBackend::new(&svg, size).into_drawing_area();
-            self.draw(&root, text)?;
+            self.draw(&root, text, legend_h)?;
             root.present().map_err(s)?;
         }
         {
             let root = BitMapBackend::new(&png, size).into_drawing_area();
-            self.draw(&root, text)?;
+            self.draw(&root, text, legend_h)?;
             root.present().map_err(s)?;
         }
         Ok(vec![svg, png])
@@ -159,18 +233,74 @@ impl Figure {
         &self,
         root: &DrawingArea<DB, Shift>,
         text: bool,
+        legend_h: u32,
     ) -> Result<(), String> {
         root.fill(&WHITE).map_err(s)?;
-        let areas = root.split_evenly((1, self.panels.len().max(1)));
+        let (top, bottom) = root.split_vertically(H);
+        let areas = top.split_evenly((1, self.panels.len().max(1)));
         for (panel, area) in self.panels.iter().zip(&areas) {
             match panel {
-                Panel::Bars(b) => draw_bars(area, b, text)?,
-                Panel::Lines(l) => draw_lines(area, l, text)?,
+                Panel::Cats(c) => draw_cats(area, c, text)?,
                 Panel::Heat(h) => draw_heat(area, h, text)?,
             }
         }
+        if text && legend_h > 0 {
+            draw_legend(&bottom, &self.legend(), self.width())?;
+        }
         Ok(())
     }
+}
+
+/// Legend entries per row: as many columns as the longest name leaves room for (about 7 px per
+/// character at 13 px, plus the swatch).
+fn legend_columns((entries, paper): &(Vec<(String, usize)>, bool), width: u32) -> usize {
+    let longest = entries
+        .iter()
+        .map(|(n, _)| n.chars().count())
+        .chain(paper.then_some(30))
+        .max()
+        .unwrap_or(10);
+    (width as usize / (longest * 7 + 50)).clamp(1, 6)
+}
+
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    (entries, paper): &(Vec<(String, usize)>, bool),
+    width: u32,
+) -> Result<(), String> {
+    let per_row = legend_columns(&(entries.clone(), *paper), width);
+    let col_w = (width as usize / per_row) as i32;
+    let style = TextStyle::from(("sans-serif", 13).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Center));
+    let mut items: Vec<(String, Option<RGBColor>)> = entries
+        .iter()
+        .map(|(n, c)| (n.clone(), Some(color(*c))))
+        .collect();
+    if *paper {
+        items.push(("paper's value (hollow marker)".into(), None));
+    }
+    for (i, (name, c)) in items.iter().enumerate() {
+        let x = 14 + (i % per_row) as i32 * col_w;
+        let y = 8 + (i / per_row) as i32 * LEGEND_ROW as i32 + LEGEND_ROW as i32 / 2;
+        match c {
+            Some(c) => {
+                area.draw(&Rectangle::new([(x, y - 6), (x + 22, y + 6)], c.filled()))
+                    .map_err(s)?;
+            }
+            None => {
+                area.draw(&Circle::new(
+                    (x + 11, y),
+                    6,
+                    ShapeStyle::from(BLACK).stroke_width(2),
+                ))
+                .map_err(s)?;
+            }
+        }
+        area.draw(&Text::new(name.clone(), (x + 30, y), style.clone()))
+            .map_err(s)?;
+    }
+    Ok(())
 }
 
 fn builder<'a, 'b, DB: DrawingBackend>(
@@ -181,147 +311,143 @@ fn builder<'a, 'b, DB: DrawingBackend>(
     let mut b = ChartBuilder::on(area);
     b.margin(12);
     if text {
-        b.caption(title, ("sans-serif", 18))
-            .x_label_area_size(45)
-            .y_label_area_size(55);
+        b.caption(title, ("sans-serif", 17))
+            .x_label_area_size(50)
+            .y_label_area_size(60);
     }
     b
 }
 
-fn pct(v: f64) -> f64 {
-    100.0 * v
+/// The x position of series `i` of `k` in category `cat` (categories centred at `cat + 0.5`).
+fn offset_x(cat: usize, i: usize, k: usize, width: f64) -> f64 {
+    let k = k.max(1) as f64;
+    cat as f64 + 0.5 + (i as f64 + 0.5 - k / 2.0) * width / k
 }
 
-/// Draws a vertical error bar (stem from lo to hi, 10-pixel caps) at `x` into a chart whose y axis
-/// is success in percent.
-macro_rules! error_bar {
-    ($chart:expr, $x:expr, $v:expr, $color:expr) => {{
-        let style = ShapeStyle::from($color).stroke_width(2);
-        let (lo, hi) = (pct($v.lo), pct($v.hi));
-        $chart
-            .draw_series(std::iter::once(PathElement::new(
-                vec![($x.clone(), lo), ($x.clone(), hi)],
-                style,
-            )))
-            .map_err(s)?;
-        for y in [lo, hi] {
-            let cap =
-                EmptyElement::at(($x.clone(), y)) + PathElement::new(vec![(-5, 0), (5, 0)], style);
-            $chart.draw_series(std::iter::once(cap)).map_err(s)?;
-        }
-    }};
-}
-
-fn draw_bars<DB: DrawingBackend>(
+fn draw_cats<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
-    b: &Bars,
+    c: &Cats,
     text: bool,
 ) -> Result<(), String> {
-    let n = b.labels.len().max(1) as i32;
-    let mut chart = builder(area, &b.title, text)
-        .build_cartesian_2d((0..n - 1).into_segmented(), 0.0..105.0)
+    let n = c.x_names.len().max(1);
+    let k = c.series.len().max(1);
+    let scale = if c.percent { 100.0 } else { 1.0 };
+    let y_max = if c.percent {
+        105.0
+    } else {
+        let top = c
+            .series
+            .iter()
+            .flat_map(|s| s.values.iter().flatten().map(|v| v.hi))
+            .chain(
+                c.series
+                    .iter()
+                    .flat_map(|s| s.paper.iter().flatten().copied()),
+            )
+            .fold(0.0f64, f64::max);
+        if top > 0.0 {
+            top * 1.1
+        } else {
+            1.0
+        }
+    };
+    let mut chart = builder(area, &c.title, text)
+        .build_cartesian_2d(0.0..n as f64, 0.0..y_max)
         .map_err(s)?;
     if text {
-        let labels = b.labels.clone();
+        let names = c.x_names.clone();
+        let percent = c.percent;
         chart
             .configure_mesh()
             .disable_x_mesh()
-            .x_labels(b.labels.len() + 1)
-            .x_label_formatter(&move |v| match v {
-                SegmentValue::CenterOf(i) => labels.get(*i as usize).cloned().unwrap_or_default(),
-                _ => String::new(),
+            .x_labels(4 * n + 1)
+            .x_label_formatter(&move |v| {
+                let i = v.floor();
+                if (v - i - 0.5).abs() < 1e-6 && i >= 0.0 {
+                    names.get(i as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
             })
-            .y_desc("Success (%)")
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .light_line_style(RGBColor(240, 240, 240))
+            .x_desc(c.x_desc.as_str())
+            .y_desc(c.y_desc.as_str())
+            .y_label_formatter(&move |v| {
+                if percent {
+                    format!("{v:.0}")
+                } else {
+                    format!("{v:.2}")
+                }
+            })
+            .bold_line_style(RGBColor(225, 225, 225))
+            .light_line_style(WHITE)
             .draw()
             .map_err(s)?;
     }
-    for (i, v) in b.values.iter().enumerate() {
-        let Some(v) = v else { continue };
-        let c = color(b.colors.get(i).copied().unwrap_or(i));
-        let i = i as i32;
-        let mut bar = Rectangle::new(
-            [
-                (SegmentValue::Exact(i), 0.0),
-                (SegmentValue::Exact(i + 1), pct(v.mean)),
-            ],
-            c.filled(),
-        );
-        bar.set_margin(0, 0, 8, 8);
-        chart.draw_series(std::iter::once(bar)).map_err(s)?;
-        let x = SegmentValue::CenterOf(i);
-        error_bar!(chart, x, v, BLACK);
-    }
-    Ok(())
-}
-
-fn draw_lines<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    l: &Lines,
-    text: bool,
-) -> Result<(), String> {
-    let xs: Vec<f64> = l
-        .series
-        .iter()
-        .flat_map(|(_, _, p)| p.iter().map(|(x, _)| *x))
-        .collect();
-    let (mut x0, mut x1) = xs
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-            (a.min(x), b.max(x))
-        });
-    if !x0.is_finite() || !x1.is_finite() {
-        (x0, x1) = (0.0, 1.0);
-    }
-    let pad = ((x1 - x0) * 0.08).max(0.05);
-    let mut chart = builder(area, &l.title, text)
-        .build_cartesian_2d((x0 - pad)..(x1 + pad), 0.0..105.0)
-        .map_err(s)?;
-    if text {
-        chart
-            .configure_mesh()
-            .x_desc(l.x_desc.as_str())
-            .y_desc("Success (%)")
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .light_line_style(RGBColor(240, 240, 240))
-            .draw()
-            .map_err(s)?;
-    }
-    for (name, ci, points) in &l.series {
-        let c = color(*ci);
-        let style = ShapeStyle::from(c).stroke_width(2);
-        let series = chart
-            .draw_series(LineSeries::new(
-                points.iter().map(|(x, v)| (*x, pct(v.mean))),
-                style,
-            ))
-            .map_err(s)?;
-        if text {
-            series
-                .label(name.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+    let group_w = match c.style {
+        Style::Bars => 0.84,
+        Style::Lines => 0.5,
+    };
+    for (i, series) in c.series.iter().enumerate() {
+        let col = color(series.color);
+        let pts: Vec<(f64, Summary)> = series
+            .values
+            .iter()
+            .enumerate()
+            .filter_map(|(cat, v)| v.map(|v| (offset_x(cat, i, k, group_w), v)))
+            .collect();
+        match c.style {
+            Style::Bars => {
+                let half = 0.5 * group_w / k as f64 * 0.9;
+                for (x, v) in &pts {
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(x - half, 0.0), (x + half, scale * v.mean)],
+                            col.filled(),
+                        )))
+                        .map_err(s)?;
+                }
+            }
+            Style::Lines => {
+                let style = ShapeStyle::from(col).stroke_width(2);
+                chart
+                    .draw_series(LineSeries::new(
+                        pts.iter().map(|(x, v)| (*x, scale * v.mean)),
+                        style,
+                    ))
+                    .map_err(s)?;
+                chart
+                    .draw_series(
+                        pts.iter()
+                            .map(|(x, v)| Circle::new((*x, scale * v.mean), 4, col.filled())),
+                    )
+                    .map_err(s)?;
+            }
         }
-        chart
-            .draw_series(
-                points
-                    .iter()
-                    .map(|(x, v)| Circle::new((*x, pct(v.mean)), 4, c.filled())),
-            )
-            .map_err(s)?;
-        for (x, v) in points {
-            error_bar!(chart, *x, v, c);
+        let ink = if c.style == Style::Bars { BLACK } else { col };
+        let bar_style = ShapeStyle::from(ink).stroke_width(1);
+        for (x, v) in &pts {
+            let (lo, hi) = (scale * v.lo, scale * v.hi);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(*x, lo), (*x, hi)],
+                    bar_style,
+                )))
+                .map_err(s)?;
+            for y in [lo, hi] {
+                let cap =
+                    EmptyElement::at((*x, y)) + PathElement::new(vec![(-3, 0), (3, 0)], bar_style);
+                chart.draw_series(std::iter::once(cap)).map_err(s)?;
+            }
         }
-    }
-    if text && !l.series.is_empty() {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(s)?;
+        for (cat, p) in series.paper.iter().enumerate() {
+            if let Some(p) = p {
+                let x = offset_x(cat, i, k, group_w);
+                let ring = EmptyElement::at((x, scale * p))
+                    + Circle::new((0, 0), 7, ShapeStyle::from(WHITE).stroke_width(4))
+                    + Circle::new((0, 0), 7, ShapeStyle::from(col).stroke_width(2));
+                chart.draw_series(std::iter::once(ring)).map_err(s)?;
+            }
+        }
     }
     Ok(())
 }
@@ -337,9 +463,11 @@ fn draw_heat<DB: DrawingBackend>(
     h: &Heat,
     text: bool,
 ) -> Result<(), String> {
+    let (w, _) = area.dim_in_pixel();
+    let (map_area, bar_area) = area.split_horizontally(w.saturating_sub(70));
     let nx = h.x_names.len().max(1) as i32;
     let ny = h.y_names.len().max(1) as i32;
-    let mut chart = builder(area, &h.title, text)
+    let mut chart = builder(&map_area, &h.title, text)
         .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())
         .map_err(s)?;
     if text {
@@ -362,6 +490,7 @@ fn draw_heat<DB: DrawingBackend>(
             .draw()
             .map_err(s)?;
     }
+    let anchor = Pos::new(HPos::Center, VPos::Center);
     for (row, cells) in h.cells.iter().enumerate() {
         for (col, cell) in cells.iter().enumerate() {
             let (c, r) = (col as i32, row as i32);
@@ -382,25 +511,73 @@ fn draw_heat<DB: DrawingBackend>(
                     ShapeStyle::from(WHITE).stroke_width(2),
                 )))
                 .map_err(s)?;
-            if let (true, Some(v)) = (text, cell) {
-                let ink = if v.mean > 0.5 { WHITE } else { BLACK };
-                let anchor = Pos::new(HPos::Center, VPos::Center);
-                let big = TextStyle::from(("sans-serif", 17).into_font())
-                    .color(&ink)
-                    .pos(anchor);
-                let small = TextStyle::from(("sans-serif", 12).into_font())
-                    .color(&ink)
-                    .pos(anchor);
-                let at = (SegmentValue::CenterOf(c), SegmentValue::CenterOf(r));
-                let label = EmptyElement::at(at)
-                    + Text::new(format!("{:.0}%", pct(v.mean)), (0, -9), big)
-                    + Text::new(
-                        format!("[{:.0}, {:.0}] n={}", pct(v.lo), pct(v.hi), v.n),
-                        (0, 10),
-                        small,
-                    );
+            if !text {
+                continue;
+            }
+            let at = (SegmentValue::CenterOf(c), SegmentValue::CenterOf(r));
+            let paper = h.paper.get(row).and_then(|r| r.get(col)).copied().flatten();
+            let ink = if cell.is_some_and(|v| v.mean > 0.5) {
+                WHITE
+            } else {
+                BLACK
+            };
+            let big = TextStyle::from(("sans-serif", 17).into_font())
+                .color(&ink)
+                .pos(anchor);
+            let small = TextStyle::from(("sans-serif", 12).into_font())
+                .color(&ink)
+                .pos(anchor);
+            let mut lines = vec![match cell {
+                Some(v) => (format!("{:.0}%", 100.0 * v.mean), -12, big),
+                None => ("no runs".to_string(), -12, big),
+            }];
+            if let Some(v) = cell {
+                let interval = format!("[{:.0}, {:.0}] n={}", 100.0 * v.lo, 100.0 * v.hi, v.n);
+                lines.push((interval, 6, small.clone()));
+            }
+            if let Some(p) = paper {
+                lines.push((format!("paper {:.1}%", 100.0 * p), 21, small));
+            }
+            for (t, dy, style) in lines {
+                let label = EmptyElement::at(at.clone()) + Text::new(t, (0, dy), style);
                 chart.draw_series(std::iter::once(label)).map_err(s)?;
             }
+        }
+    }
+    draw_colour_bar(&bar_area, text)
+}
+
+/// A vertical colour bar for [`heat_color`], 0–100% success.
+fn draw_colour_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    text: bool,
+) -> Result<(), String> {
+    let (_, h) = area.dim_in_pixel();
+    let (top, bottom) = (50i32, h as i32 - 62);
+    let span = (bottom - top).max(1);
+    for py in top..bottom {
+        let t = f64::from(bottom - py) / f64::from(span);
+        area.draw(&Rectangle::new(
+            [(8, py), (24, py + 1)],
+            heat_color(t).filled(),
+        ))
+        .map_err(s)?;
+    }
+    area.draw(&Rectangle::new(
+        [(8, top), (24, bottom)],
+        BLACK.stroke_width(1),
+    ))
+    .map_err(s)?;
+    if text {
+        let style = TextStyle::from(("sans-serif", 12).into_font())
+            .color(&BLACK)
+            .pos(Pos::new(HPos::Left, VPos::Center));
+        for q in [0, 25, 50, 75, 100] {
+            let y = bottom - span * q / 100;
+            area.draw(&PathElement::new(vec![(24, y), (28, y)], BLACK))
+                .map_err(s)?;
+            area.draw(&Text::new(format!("{q}%"), (30, y), style.clone()))
+                .map_err(s)?;
         }
     }
     Ok(())

@@ -59,6 +59,18 @@ pub fn noise_grid(env: EnvKind, arm: Arm, feedback: NoiseKey) -> Option<f64> {
     }
 }
 
+/// The one noise-grid cell the paper states (§6.2): Panda under high demo and high feedback noise.
+pub fn noise_grid_cell(env: EnvKind, arm: Arm, demo: NoiseKey, feedback: NoiseKey) -> Option<f64> {
+    if env != EnvKind::Panda || !shown(arm) || !is(demo, 0.5, 1.0) || !is(feedback, 0.5, 1.0) {
+        return None;
+    }
+    match arm.method {
+        Method::Thrifty => Some(0.017),
+        Method::Full => Some(0.05),
+        _ => None,
+    }
+}
+
 /// Table 4 (Panda): success by feedback-noise probability at σ = 0.3.
 pub fn frequency(env: EnvKind, arm: Arm, feedback: NoiseKey) -> Option<f64> {
     if env != EnvKind::Panda || !shown(arm) {
