@@ -2,6 +2,7 @@
 //! dominates the step time of these small networks on one CPU core; this one updates every
 //! parameter in a single pass over plain slices. Same algorithm (Kingma & Ba), no weight decay.
 
+use super::kernels::{self, AdamHyper};
 use candle_core::backprop::GradStore;
 use candle_core::{Tensor, Var};
 
@@ -46,24 +47,23 @@ impl Adam {
         self.step_with(&g)
     }
 
-    /// One step from gradients given in the order of the variables (`None` = no gradient).
+    /// One step from gradients given in the order of the variables (`None` = no gradient). Each
+    /// parameter is updated in place in the variable's storage ([`kernels::adam_update`]).
     pub(crate) fn step_with(&mut self, grads: &[Option<Tensor>]) -> candle_core::Result<()> {
         self.t += 1;
-        let c1 = 1.0 / (1.0 - self.beta1.powi(self.t));
-        let c2 = 1.0 / (1.0 - self.beta2.powi(self.t));
+        let hyper = AdamHyper {
+            lr: self.lr,
+            beta1: self.beta1,
+            beta2: self.beta2,
+            eps: self.eps,
+            c1: 1.0 / (1.0 - self.beta1.powi(self.t)),
+            c2: 1.0 / (1.0 - self.beta2.powi(self.t)),
+        };
         for (k, var) in self.vars.iter().enumerate() {
             let Some(Some(g)) = grads.get(k) else {
                 continue;
             };
-            let g: Vec<f32> = g.flatten_all()?.to_vec1()?;
-            let mut theta: Vec<f32> = var.as_tensor().flatten_all()?.to_vec1()?;
-            let (m, v) = (&mut self.m[k], &mut self.v[k]);
-            for i in 0..theta.len() {
-                m[i] = self.beta1 * m[i] + (1.0 - self.beta1) * g[i];
-                v[i] = self.beta2 * v[i] + (1.0 - self.beta2) * g[i] * g[i];
-                theta[i] -= self.lr * (m[i] * c1) / ((v[i] * c2).sqrt() + self.eps);
-            }
-            var.set(&Tensor::from_vec(theta, var.shape(), var.device())?)?;
+            kernels::adam_update(var.as_tensor(), g, &mut self.m[k], &mut self.v[k], hyper)?;
         }
         Ok(())
     }

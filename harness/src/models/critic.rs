@@ -2,6 +2,7 @@
 
 use super::adam::Adam;
 use super::ensemble::EnsemblePolicy;
+use super::kernels;
 use super::mlp::StackedMlp;
 use super::{check_len, ModelError, Result};
 use candle_core::{Device, Tensor};
@@ -238,9 +239,8 @@ impl TwinCritic {
             let grads: Vec<Option<Tensor>> = grads.into_iter().map(Some).collect();
             self.opt.step_with(&grads)?;
             losses.push(loss.to_scalar::<f32>()?);
-            let live = self.net.snapshot()?;
-            for (t, l) in self.target.iter_mut().zip(live) {
-                *t = ((&*t * polyak)? + (l * (1.0 - polyak))?)?;
+            for (t, l) in self.target.iter().zip(self.net.vars()) {
+                kernels::polyak_update(t, l.as_tensor(), polyak)?;
             }
         }
         Ok(losses)

@@ -1,6 +1,6 @@
 //! A stack of independent two-hidden-layer MLPs evaluated with batched matrix products.
 
-use super::init;
+use super::{init, kernels};
 use candle_core::{Tensor, Var};
 use candle_nn::VarMap;
 use rand::rngs::StdRng;
@@ -67,16 +67,18 @@ impl StackedMlp {
             .collect()
     }
 
-    /// Forward pass with the given weights: `x: [M, B, in]` → pre-activation output `[M, B, out]`.
+    /// Forward pass with the given weights: `x: [M, B, in]` → pre-activation output `[M, B, out]`
+    /// (no gradient graph).
     pub(crate) fn forward_with(weights: &[Tensor], x: &Tensor) -> candle_core::Result<Tensor> {
-        let h = x.matmul(&weights[0])?.broadcast_add(&weights[1])?.relu()?;
-        let h = h.matmul(&weights[2])?.broadcast_add(&weights[3])?.relu()?;
+        let h = kernels::bias_relu(&x.matmul(&weights[0])?, &weights[1])?;
+        let h = kernels::bias_relu(&h.matmul(&weights[2])?, &weights[3])?;
         h.matmul(&weights[4])?.broadcast_add(&weights[5])
     }
 
-    /// Forward pass with the live weights.
+    /// Forward pass with the live weights (no gradient graph: the fused kernels are opaque to
+    /// autograd; training uses [`StackedMlp::backward`]).
     pub(crate) fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let w: Vec<Tensor> = self.vars.iter().map(|v| v.as_tensor().clone()).collect();
+        let w: Vec<Tensor> = self.vars.iter().map(|v| v.as_tensor().detach()).collect();
         Self::forward_with(&w, x)
     }
 
@@ -86,8 +88,8 @@ impl StackedMlp {
         x: &Tensor,
     ) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
         let w: Vec<Tensor> = self.vars.iter().map(|v| v.as_tensor().detach()).collect();
-        let h1 = x.matmul(&w[0])?.broadcast_add(&w[1])?.relu()?;
-        let h2 = h1.matmul(&w[2])?.broadcast_add(&w[3])?.relu()?;
+        let h1 = kernels::bias_relu(&x.matmul(&w[0])?, &w[1])?;
+        let h2 = kernels::bias_relu(&h1.matmul(&w[2])?, &w[3])?;
         let z3 = h2.matmul(&w[4])?.broadcast_add(&w[5])?;
         Ok((h1, h2, z3))
     }
@@ -103,17 +105,14 @@ impl StackedMlp {
         h2: &Tensor,
         dz3: &Tensor,
     ) -> candle_core::Result<Vec<Tensor>> {
-        let f32 = candle_core::DType::F32;
         let w2 = self.vars[2].as_tensor().detach();
         let w3 = self.vars[4].as_tensor().detach();
         let dw3 = h2.t()?.matmul(dz3)?;
-        let db3 = dz3.sum_keepdim(1)?;
-        let dz2 = dz3.matmul(&w3.t()?)?.mul(&h2.gt(0f32)?.to_dtype(f32)?)?;
+        let db3 = kernels::sum_rows(dz3)?;
+        let (dz2, db2) = kernels::relu_backward(&dz3.matmul(&w3.t()?)?, h2)?;
         let dw2 = h1.t()?.matmul(&dz2)?;
-        let db2 = dz2.sum_keepdim(1)?;
-        let dz1 = dz2.matmul(&w2.t()?)?.mul(&h1.gt(0f32)?.to_dtype(f32)?)?;
+        let (dz1, db1) = kernels::relu_backward(&dz2.matmul(&w2.t()?)?, h1)?;
         let dw1 = x.t()?.matmul(&dz1)?;
-        let db1 = dz1.sum_keepdim(1)?;
         Ok(vec![dw1, db1, dw2, db2, dw3, db3])
     }
 
@@ -162,6 +161,38 @@ mod tests {
     use candle_core::Device;
     use rand::SeedableRng;
 
+    /// The forward pass as plain Candle ops, with the gradient graph.
+    fn reference_forward(net: &StackedMlp, x: &Tensor) -> Tensor {
+        let w: Vec<Tensor> = net.vars().iter().map(|v| v.as_tensor().clone()).collect();
+        let layer = |h: &Tensor, i: usize| {
+            h.matmul(&w[2 * i])
+                .unwrap()
+                .broadcast_add(&w[2 * i + 1])
+                .unwrap()
+        };
+        let h = layer(x, 0).relu().unwrap();
+        let h = layer(&h, 1).relu().unwrap();
+        layer(&h, 2)
+    }
+
+    #[test]
+    fn fused_forward_matches_candle_ops_bit_for_bit() {
+        let mut rng = StdRng::seed_from_u64(5);
+        let varmap = VarMap::new();
+        let net = StackedMlp::new(&varmap, "f", 3, [5, 16, 16, 2], &mut rng).unwrap();
+        let x = Tensor::randn(0f32, 1.0, (3, 7, 5), &Device::Cpu).unwrap();
+        let bits = |t: Tensor| -> Vec<u32> {
+            let v: Vec<f32> = t.flatten_all().unwrap().to_vec1().unwrap();
+            v.into_iter().map(f32::to_bits).collect()
+        };
+        assert_eq!(
+            bits(net.forward(&x).unwrap()),
+            bits(reference_forward(&net, &x))
+        );
+        let (_, _, z3) = net.forward_cached(&x).unwrap();
+        assert_eq!(bits(z3), bits(reference_forward(&net, &x)));
+    }
+
     #[test]
     fn hand_written_gradients_match_autograd() {
         let mut rng = StdRng::seed_from_u64(3);
@@ -173,9 +204,7 @@ mod tests {
         let scale = Tensor::new(&[[[2.0f32, 0.5]]], &dev).unwrap();
         let offset = Tensor::new(&[[[0.1f32, -0.2]]], &dev).unwrap();
         let (loss, grads) = net.tanh_mse_grads(&x, &t, &scale, &offset).unwrap();
-        let y = net
-            .forward(&x)
-            .unwrap()
+        let y = reference_forward(&net, &x)
             .tanh()
             .unwrap()
             .broadcast_mul(&scale)
@@ -214,7 +243,7 @@ mod tests {
         let x = Tensor::randn(0f32, 1.0, (2, 7, 5), &dev).unwrap();
         let y = Tensor::rand(0f32, 1.0, (7, 1), &dev).unwrap();
         let (loss, grads) = net.sigmoid_mse_grads(&x, &y).unwrap();
-        let q = candle_nn::ops::sigmoid(&net.forward(&x).unwrap()).unwrap();
+        let q = candle_nn::ops::sigmoid(&reference_forward(&net, &x)).unwrap();
         let auto_loss = q
             .broadcast_sub(&y)
             .unwrap()

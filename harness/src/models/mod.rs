@@ -11,6 +11,7 @@ mod adam;
 mod critic;
 mod ensemble;
 mod init;
+mod kernels;
 mod lstm_encoder;
 mod mlp;
 
