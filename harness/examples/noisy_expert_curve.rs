@@ -10,8 +10,9 @@
 //! prints one JSON object instead of the table. Panda physics settings can be overridden for
 //! experiments with the environment variables `SUB` (physics steps per env step), `IT` (solver
 //! iterations), `PGS` (PGS sweeps), `AK`/`AD`/`AA` (arm motor stiffness, damping, armature), `AG`
-//! (arm gravity scale), `FK`/`FD`/`FM` (finger motor stiffness, damping, finger mass), `CF`/`CZ`
-//! (contact frequency and damping ratio).
+//! (arm gravity scale), `FK`/`FD`/`FM` (finger motor stiffness, damping, finger mass), `FA`/`FF`/`PF`
+//! (finger armature, force limit, pad friction), `FC=0` (unclamped finger targets), `AJ` (arm
+//! joint damping), `CF`/`CZ` (contact frequency and damping ratio).
 
 use std::process::ExitCode;
 use std::time::Instant;
@@ -39,6 +40,13 @@ fn config_from_env() -> PandaConfig {
     f("FK", &mut cfg.finger_stiffness);
     f("FD", &mut cfg.finger_damping);
     f("FM", &mut cfg.finger_mass);
+    f("FA", &mut cfg.finger_armature);
+    f("FF", &mut cfg.finger_max_force);
+    f("PF", &mut cfg.finger_friction);
+    f("AJ", &mut cfg.arm_joint_damping);
+    if let Ok(s) = std::env::var("FC") {
+        cfg.clamp_finger_target = s != "0";
+    }
     let u = |name: &str| {
         std::env::var(name)
             .ok()

@@ -164,6 +164,15 @@ pub struct PandaConfig {
     pub finger_mass: f32,
     /// Reflected inertia added to each finger joint (kg).
     pub finger_armature: f32,
+    /// Force limit of each finger motor (N); panda-gym's is 170.
+    pub finger_max_force: f32,
+    /// Friction coefficient of the finger pads (multiplied by the cube's 0.5); panda-gym's
+    /// finger lateral friction is 1.0.
+    pub finger_friction: f32,
+    /// Whether each finger's position target is clamped to its travel (0 to 0.04 m). panda-gym
+    /// sends `(width + 0.2 a[3]) / 2` unclamped, so a closing finger is driven at its force limit
+    /// at every opening.
+    pub clamp_finger_target: bool,
     /// Natural frequency of Rapier's soft contacts between moving bodies (Hz).
     pub contact_frequency: f32,
     /// Damping ratio of Rapier's soft contacts between moving bodies.
@@ -186,10 +195,13 @@ impl Default for PandaConfig {
             arm_damping: 10_000.0,
             arm_armature: 0.1,
             arm_joint_damping: 0.5,
-            finger_stiffness: 20_000.0,
+            finger_stiffness: 30_000.0,
             finger_damping: 200.0,
             finger_mass: 0.05,
             finger_armature: 0.2,
+            finger_max_force: 80.0,
+            finger_friction: 1.0,
+            clamp_finger_target: true,
             contact_frequency: 300.0,
             contact_damping_ratio: 1.0,
             arm_gravity_scale: 1.0,
@@ -239,6 +251,8 @@ impl PandaConfig {
             ("finger_stiffness", self.finger_stiffness),
             ("finger_damping", self.finger_damping),
             ("finger_armature", self.finger_armature),
+            ("finger_max_force", self.finger_max_force),
+            ("finger_friction", self.finger_friction),
             ("contact_damping_ratio", self.contact_damping_ratio),
             ("arm_gravity_scale", self.arm_gravity_scale),
         ];
@@ -551,8 +565,10 @@ impl Env for PandaPickAndPlace {
         target[2] = target[2].max(0.0);
         let q_target = self.kin.inverse(&q, target, &DOWN, &self.cfg.ik);
         let width = (js.q[7] + js.q[8]) as f32;
-        let finger_target =
-            ((width + FINGER_ACTION_SCALE * a[3]) / 2.0).clamp(0.0, scene::FINGER_MAX);
+        let mut finger_target = (width + FINGER_ACTION_SCALE * a[3]) / 2.0;
+        if self.cfg.clamp_finger_target {
+            finger_target = finger_target.clamp(0.0, scene::FINGER_MAX);
+        }
 
         if let Some(mb) = scene.world.multibody_joints.get_multibody_mut(scene.arm) {
             for (k, &id) in scene.link_ids.iter().enumerate() {

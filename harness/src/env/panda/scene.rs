@@ -18,8 +18,6 @@ pub const FINGER_MAX: f32 = 0.04;
 pub const FINGER_JOINT_Z: f32 = 0.0584;
 /// Torque limits of the 7 arm joint motors (N m), as panda-gym.
 pub const ARM_MAX_TORQUE: [f32; 7] = [87.0, 87.0, 87.0, 87.0, 12.0, 120.0, 120.0];
-/// Force limit of each finger motor (N), as panda-gym.
-pub const FINGER_MAX_FORCE: f32 = 170.0;
 
 /// Link masses (kg) of links 1 to 7 (Franka's published dynamic parameters, rounded).
 const LINK_MASS: [f32; 7] = [4.97, 0.646, 3.228, 3.587, 1.226, 1.666, 0.735];
@@ -190,9 +188,12 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
         // Finger frame: x = opening direction, z = hand z (towards the fingertips).
         // The pad's inner face is at x = 0 (the joint coordinate is the face's offset).
         world.colliders.insert_with_parent(
-            combine(ColliderBuilder::cuboid(0.01, 0.01, 0.025), 1.0)
-                .translation(Vector::new(0.01, 0.0, 0.03))
-                .mass(cfg.finger_mass),
+            combine(
+                ColliderBuilder::cuboid(0.01, 0.01, 0.025),
+                cfg.finger_friction,
+            )
+            .translation(Vector::new(0.01, 0.0, 0.03))
+            .mass(cfg.finger_mass),
             body,
             &mut world.bodies,
         );
@@ -215,7 +216,7 @@ pub fn build(cfg: &PandaConfig, q_arm: &[f64; 7], cube_xy: [f32; 2]) -> Scene {
                 cfg.finger_stiffness,
                 cfg.finger_damping,
             )
-            .set_motor_max_force(JointAxis::LinX, FINGER_MAX_FORCE);
+            .set_motor_max_force(JointAxis::LinX, cfg.finger_max_force);
         handles.push(
             world
                 .multibody_joints
