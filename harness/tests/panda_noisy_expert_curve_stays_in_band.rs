@@ -1,6 +1,6 @@
-//! Issue 11: under executed action noise the plain P-controller expert must keep grasping about as
-//! often as on panda-gym (where it succeeds in 45% of episodes at sigma 0.3). A gravity-compensated
-//! arm with coarse collision detection gave 23% here; this guards against falling back.
+//! Issue 11: under executed action noise the plain P-controller expert must succeed about as often
+//! as on panda-gym (45% of episodes at sigma 0.3). A gravity-compensated arm with coarse collision
+//! detection gave 23% here, the 170 N finger force limit 66%; this guards against either.
 
 use harness::env::panda::PandaPickAndPlace;
 use harness::env::parity::panda_noisy_expert;
@@ -15,7 +15,9 @@ fn the_noisy_expert_curve_at_sigma_0_3_stays_in_its_band() {
     );
     let rate = p.success_rate();
     assert!(
-        (0.40..=0.85).contains(&rate),
+        // panda-gym's 45% (the target is ±0.08 over 200 episodes), widened for the sampling
+        // error of 100 episodes; 56% here on seeds 0..99.
+        (0.35..=0.65).contains(&rate),
         "success at sigma 0.3: {rate} ({p:?})"
     );
     // Most failures are grasps that never happen, as on panda-gym (37% of episodes there).
