@@ -178,8 +178,14 @@ pub struct RunResult {
     /// Training diagnostics.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub diagnostics: Option<Diagnostics>,
-    /// The resolved budgets, thresholds and model sizes of the run.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// The resolved budgets, thresholds and model sizes of the run. Reading a result written by
+    /// an older version whose settings no longer parse (a setting added since) gives `None`
+    /// rather than an unreadable result; the run's `config` still says what it was.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "settings_or_none"
+    )]
     pub settings: Option<Settings>,
     /// The final evaluation (`success_rate` and `mean_return` above are its values).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -192,4 +198,10 @@ pub struct RunResult {
     pub provenance: Option<crate::provenance::Provenance>,
     /// Wall-clock seconds of the run (the only field that differs between identical runs).
     pub wall_seconds: f64,
+}
+
+/// `settings` of a result: the settings if they parse as this version's, else `None`.
+fn settings_or_none<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Settings>, D::Error> {
+    let value = <Option<serde_json::Value> as Deserialize>::deserialize(d)?;
+    Ok(value.and_then(|v| serde_json::from_value(v).ok()))
 }
