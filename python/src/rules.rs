@@ -1,0 +1,397 @@
+//! Admission rules, segment encoders and the context standardizer.
+//!
+//! Each rule is a subclass of `AdmissionRule` (which holds the core rule and decides), each encoder
+//! a subclass of `SegmentEncoder`. Thresholds are keyword arguments named as the core's config
+//! fields (the `rule.*` and `consensus.*` keys of `consistency-il filter --set`); a name not given
+//! keeps the core's default, an unknown name is an error.
+
+use crate::convert::{rows as read_rows, to_python, to_rows, vector, Steps};
+use crate::memory::PyCosineMemory;
+use crate::{core_err, input_err};
+use consistency_core::{
+    AdmissionRule, AdmitAll, ConsensusConfig, ConsensusRule, ConsistencyConfig, ConsistencyRule,
+    ContextEncoder, Decision, MeanPoolEncoder, Origin, Segment, SegmentEncoder, SegmentMemory,
+    SimilarityGate, Standardizer,
+};
+use numpy::{PyArray1, PyArray2};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt};
+use serde::{de::DeserializeOwned, Serialize};
+
+/// One of the core's rules.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum AnyRule {
+    Consistency(ConsistencyRule),
+    Consensus(ConsensusRule),
+    Similarity(SimilarityGate),
+    AdmitAll(AdmitAll),
+}
+
+impl AdmissionRule for AnyRule {
+    fn decide(
+        &self,
+        candidate: &Segment,
+        embedding: &[f32],
+        memory: &dyn SegmentMemory,
+    ) -> consistency_core::Result<Decision> {
+        match self {
+            AnyRule::Consistency(r) => r.decide(candidate, embedding, memory),
+            AnyRule::Consensus(r) => r.decide(candidate, embedding, memory),
+            AnyRule::Similarity(r) => r.decide(candidate, embedding, memory),
+            AnyRule::AdmitAll(r) => r.decide(candidate, embedding, memory),
+        }
+    }
+}
+
+/// `defaults` with the keyword arguments applied, through the core's serde form (so names, types
+/// and unknown keys are checked by the core's own definitions).
+fn configured<T: Serialize + DeserializeOwned>(
+    defaults: T,
+    kwargs: Option<&Bound<'_, PyDict>>,
+    what: &str,
+) -> PyResult<T> {
+    let mut tree = serde_json::to_value(defaults).map_err(|e| input_err(e.to_string()))?;
+    let obj = tree
+        .as_object_mut()
+        .ok_or_else(|| input_err(format!("{what} did not serialise to an object")))?;
+    for (key, value) in kwargs.into_iter().flatten() {
+        let key: String = key.extract()?;
+        if !obj.contains_key(&key) {
+            let known: Vec<&String> = obj.keys().collect();
+            return Err(PyTypeError::new_err(format!(
+                "{what} has no setting {key:?} (known: {known:?})"
+            )));
+        }
+        let json = if value.is_none() {
+            serde_json::Value::Null
+        } else if value.is_instance_of::<PyBool>() {
+            return Err(PyTypeError::new_err(format!(
+                "{what}.{key} must be a number"
+            )));
+        } else if value.is_instance_of::<PyInt>() {
+            serde_json::Value::from(value.extract::<i64>()?)
+        } else if value.is_instance_of::<PyFloat>() || value.hasattr("__float__")? {
+            let x: f64 = value.extract()?;
+            serde_json::Number::from_f64(x)
+                .map(serde_json::Value::Number)
+                .ok_or_else(|| input_err(format!("invalid config: {key} = {x} (a finite value)")))?
+        } else {
+            return Err(PyTypeError::new_err(format!(
+                "{what}.{key} must be a number or None"
+            )));
+        };
+        obj.insert(key, json);
+    }
+    serde_json::from_value(tree).map_err(|e| input_err(format!("{what}: {e}")))
+}
+
+/// The base class of the admission rules: decides a candidate segment against a memory.
+#[pyclass(module = "consistency_il", name = "AdmissionRule", subclass, frozen)]
+pub struct PyAdmissionRule {
+    pub(crate) rule: AnyRule,
+}
+
+#[pymethods]
+impl PyAdmissionRule {
+    /// Decides the candidate (`states` L × S, `actions` L × A, embedded as `embedding`) against
+    /// `memory`, without changing it. The GIL is released while deciding.
+    #[pyo3(signature = (memory, states, actions, embedding, rewards=None, contexts=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn decide(
+        &self,
+        py: Python<'_>,
+        memory: PyRef<'_, PyCosineMemory>,
+        states: &Bound<'_, PyAny>,
+        actions: &Bound<'_, PyAny>,
+        embedding: &Bound<'_, PyAny>,
+        rewards: Option<&Bound<'_, PyAny>>,
+        contexts: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<crate::objects::PyDecision> {
+        let seg = Steps::read(states, actions, rewards, contexts)?.segment(Origin::default())?;
+        let z = vector(embedding, "embedding")?;
+        let rule = self.rule;
+        let memory = &memory.inner;
+        let decision = py
+            .detach(|| rule.decide(&seg, &z, memory))
+            .map_err(core_err)?;
+        Ok(crate::objects::PyDecision {
+            inner: decision,
+            action_dim: seg.action_dim(),
+        })
+    }
+
+    /// The rule's thresholds as a dict (empty for `AdmitAll`).
+    #[getter]
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        match self.rule {
+            AnyRule::Consistency(r) => to_python(py, r.config()),
+            AnyRule::Consensus(r) => to_python(py, r.config()),
+            AnyRule::Similarity(r) => to_python(py, &serde_json::json!({"tau_sim": r.tau_sim()})),
+            AnyRule::AdmitAll(_) => to_python(py, &serde_json::json!({})),
+        }
+    }
+
+    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
+        let class = slf.get_type().name()?;
+        let config = slf.getattr("config")?.repr()?;
+        Ok(format!("{class}({config})"))
+    }
+}
+
+/// The paper's consistency rule (one time-aligned reference per candidate).
+///
+/// Keyword arguments: `tau_sim`, `tau_a`, `tau_frac`, `k`, `rho`, `tau_r` (the core's
+/// `ConsistencyConfig`; unnamed ones keep the core's defaults).
+#[pyclass(module = "consistency_il", name = "ConsistencyRule", extends = PyAdmissionRule, frozen)]
+pub struct PyConsistencyRule;
+
+#[pymethods]
+impl PyConsistencyRule {
+    #[new]
+    #[pyo3(signature = (**kwargs))]
+    fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<PyClassInitializer<Self>> {
+        let config = configured(ConsistencyConfig::default(), kwargs, "ConsistencyRule")?;
+        let rule = ConsistencyRule::new(config).map_err(core_err)?;
+        Ok(PyClassInitializer::from(PyAdmissionRule {
+            rule: AnyRule::Consistency(rule),
+        })
+        .add_subclass(PyConsistencyRule))
+    }
+}
+
+/// The consensus rule (each step against a robust consensus of the memory steps nearest in
+/// context): the project's default.
+///
+/// Keyword arguments: `k_segments`, `tau_sim`, `k_steps`, `radius`, `min_support`, `z`,
+/// `tau_floor`, `tau_a`, `chunk_frac`, `chunk_support`, `min_agree`, `ridge` (the core's
+/// `ConsensusConfig`; unnamed ones keep the core's defaults).
+#[pyclass(module = "consistency_il", name = "ConsensusRule", extends = PyAdmissionRule, frozen)]
+pub struct PyConsensusRule;
+
+#[pymethods]
+impl PyConsensusRule {
+    #[new]
+    #[pyo3(signature = (**kwargs))]
+    fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<PyClassInitializer<Self>> {
+        let config = configured(ConsensusConfig::default(), kwargs, "ConsensusRule")?;
+        let rule = ConsensusRule::new(config).map_err(core_err)?;
+        Ok(PyClassInitializer::from(PyAdmissionRule {
+            rule: AnyRule::Consensus(rule),
+        })
+        .add_subclass(PyConsensusRule))
+    }
+}
+
+/// The similarity-only ablation: discard below `tau_sim`, keep otherwise.
+#[pyclass(module = "consistency_il", name = "SimilarityGate", extends = PyAdmissionRule, frozen)]
+pub struct PySimilarityGate;
+
+#[pymethods]
+impl PySimilarityGate {
+    #[new]
+    fn new(tau_sim: f32) -> PyResult<PyClassInitializer<Self>> {
+        let rule = SimilarityGate::new(tau_sim).map_err(core_err)?;
+        Ok(PyClassInitializer::from(PyAdmissionRule {
+            rule: AnyRule::Similarity(rule),
+        })
+        .add_subclass(PySimilarityGate))
+    }
+}
+
+/// Admits everything unchanged (ThriftyDAgger's behaviour; the baseline).
+#[pyclass(module = "consistency_il", name = "AdmitAll", extends = PyAdmissionRule, frozen)]
+pub struct PyAdmitAll;
+
+#[pymethods]
+impl PyAdmitAll {
+    #[new]
+    fn new() -> PyClassInitializer<Self> {
+        PyClassInitializer::from(PyAdmissionRule {
+            rule: AnyRule::AdmitAll(AdmitAll),
+        })
+        .add_subclass(PyAdmitAll)
+    }
+}
+
+/// One of the core's encoders.
+#[derive(Debug, Clone)]
+pub(crate) enum AnyEncoder {
+    Context(ContextEncoder),
+    MeanPool(MeanPoolEncoder),
+}
+
+impl SegmentEncoder for AnyEncoder {
+    fn dim(&self) -> usize {
+        match self {
+            AnyEncoder::Context(e) => e.dim(),
+            AnyEncoder::MeanPool(e) => e.dim(),
+        }
+    }
+    fn encode(&self, segment: &Segment) -> consistency_core::Result<Vec<f32>> {
+        match self {
+            AnyEncoder::Context(e) => e.encode(segment),
+            AnyEncoder::MeanPool(e) => e.encode(segment),
+        }
+    }
+}
+
+/// The base class of the encoders: segments → embeddings compared by cosine similarity.
+#[pyclass(module = "consistency_il", name = "SegmentEncoder", subclass, frozen)]
+pub struct PySegmentEncoder {
+    pub(crate) encoder: AnyEncoder,
+}
+
+#[pymethods]
+impl PySegmentEncoder {
+    /// Embedding dimension D.
+    #[getter]
+    fn dim(&self) -> usize {
+        self.encoder.dim()
+    }
+
+    /// The embedding (D) of one segment.
+    #[pyo3(signature = (states, actions, rewards=None, contexts=None))]
+    fn encode<'py>(
+        &self,
+        py: Python<'py>,
+        states: &Bound<'py, PyAny>,
+        actions: &Bound<'py, PyAny>,
+        rewards: Option<&Bound<'py, PyAny>>,
+        contexts: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let seg = Steps::read(states, actions, rewards, contexts)?.segment(Origin::default())?;
+        let z = self.encoder.encode(&seg).map_err(core_err)?;
+        Ok(PyArray1::from_vec(py, z))
+    }
+
+    fn __repr__(&self) -> String {
+        match &self.encoder {
+            AnyEncoder::Context(e) => format!(
+                "ContextEncoder(context_dim={}, length_scale={})",
+                e.context_dim(),
+                e.length_scale()
+            ),
+            AnyEncoder::MeanPool(e) => format!("MeanPoolEncoder(dim={})", e.dim()),
+        }
+    }
+}
+
+/// Embeds a segment's context only (its mean context row lifted onto the unit sphere; D = C + 1),
+/// never its actions: the consensus rule's encoder. `length_scale` ≈ √C for standardised contexts.
+#[pyclass(module = "consistency_il", name = "ContextEncoder", extends = PySegmentEncoder, frozen)]
+pub struct PyContextEncoder;
+
+#[pymethods]
+impl PyContextEncoder {
+    #[new]
+    fn new(context_dim: usize, length_scale: f32) -> PyResult<PyClassInitializer<Self>> {
+        let e = ContextEncoder::new(context_dim, length_scale).map_err(core_err)?;
+        Ok(PyClassInitializer::from(PySegmentEncoder {
+            encoder: AnyEncoder::Context(e),
+        })
+        .add_subclass(PyContextEncoder))
+    }
+}
+
+/// Mean state and (weighted) mean action, concatenated, plus an optional constant `bias`
+/// component (D = S + A, + 1 with a bias). `action_weight=0` embeds the states only.
+#[pyclass(module = "consistency_il", name = "MeanPoolEncoder", extends = PySegmentEncoder, frozen)]
+pub struct PyMeanPoolEncoder;
+
+#[pymethods]
+impl PyMeanPoolEncoder {
+    #[new]
+    #[pyo3(signature = (state_dim, action_dim, action_weight=1.0, bias=0.0))]
+    fn new(
+        state_dim: usize,
+        action_dim: usize,
+        action_weight: f32,
+        bias: f32,
+    ) -> PyResult<PyClassInitializer<Self>> {
+        if state_dim == 0 || action_dim == 0 {
+            return Err(core_err(consistency_core::Error::ZeroDim {
+                what: if state_dim == 0 {
+                    "state_dim"
+                } else {
+                    "action_dim"
+                },
+            }));
+        }
+        let e = MeanPoolEncoder::new(state_dim, action_dim)
+            .with_action_weight(action_weight)
+            .and_then(|e| e.with_bias(bias))
+            .map_err(core_err)?;
+        Ok(PyClassInitializer::from(PySegmentEncoder {
+            encoder: AnyEncoder::MeanPool(e),
+        })
+        .add_subclass(PyMeanPoolEncoder))
+    }
+}
+
+/// Per-dimension standardisation `(x - mean) / scale` of context features.
+#[pyclass(module = "consistency_il", name = "Standardizer", frozen)]
+pub struct PyStandardizer {
+    inner: Standardizer,
+}
+
+#[pymethods]
+impl PyStandardizer {
+    /// A standardizer with the given per-dimension `mean` and `scale` (> 0).
+    #[new]
+    fn new(mean: &Bound<'_, PyAny>, scale: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let inner =
+            Standardizer::new(vector(mean, "mean")?, vector(scale, "scale")?).map_err(core_err)?;
+        Ok(PyStandardizer { inner })
+    }
+
+    /// Fits mean and standard deviation of each column of `rows` (n × C); constant columns get
+    /// scale 1.
+    #[staticmethod]
+    fn fit(rows: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let (v, _, dim) = read_rows(rows, "rows")?;
+        let inner = Standardizer::fit(&v, dim).map_err(core_err)?;
+        Ok(PyStandardizer { inner })
+    }
+
+    /// `rows` (n × C) standardised.
+    fn apply<'py>(
+        &self,
+        py: Python<'py>,
+        rows: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let (v, _, dim) = read_rows(rows, "rows")?;
+        if dim != self.inner.dim() {
+            return Err(core_err(consistency_core::Error::DimensionMismatch {
+                what: "context row",
+                expected: self.inner.dim(),
+                got: dim,
+            }));
+        }
+        let mut out = Vec::with_capacity(v.len());
+        self.inner.apply_into(&v, &mut out).map_err(core_err)?;
+        to_rows(py, &out, self.inner.dim())
+    }
+
+    /// Per-dimension means (C).
+    #[getter]
+    fn mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, self.inner.mean())
+    }
+
+    /// Per-dimension scales (C).
+    #[getter]
+    fn scale<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, self.inner.scale())
+    }
+
+    /// Dimension C.
+    #[getter]
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Standardizer(dim={})", self.inner.dim())
+    }
+}
