@@ -1,0 +1,54 @@
+"""Shared helpers of the binding's tests."""
+
+import json
+import os
+import pathlib
+
+import numpy as np
+import pytest
+
+import consistency_il as cil
+
+HERE = pathlib.Path(__file__).resolve().parent
+REPO = HERE.parent.parent
+
+
+def f32(x):
+    """A fixture number (or nested list) as float32, the binding's element type."""
+    return np.asarray(x, dtype=np.float32)
+
+
+@pytest.fixture(scope="session")
+def fixture():
+    with open(HERE / "fixtures" / "decisions.json") as f:
+        return json.load(f)
+
+
+def make_rule(spec):
+    family, config = spec["family"], spec["config"]
+    if family == "consistency":
+        return cil.ConsistencyRule(**config)
+    if family == "consensus":
+        return cil.ConsensusRule(**config)
+    if family == "similarity":
+        return cil.SimilarityGate(config["tau_sim"])
+    if family == "admit_all":
+        return cil.AdmitAll()
+    raise AssertionError(f"unknown rule family {family}")
+
+
+def make_encoder(spec):
+    if spec["kind"] == "context":
+        return cil.ContextEncoder(spec["context_dim"], spec["length_scale"])
+    return cil.MeanPoolEncoder(
+        spec["state_dim"], spec["action_dim"], action_weight=spec["action_weight"], bias=spec["bias"]
+    )
+
+
+@pytest.fixture(scope="session")
+def cli_binary():
+    """The `consistency-il` binary (built by `cargo build --release`), or skip."""
+    path = os.environ.get("CONSISTENCY_IL_BIN") or str(REPO / "target" / "release" / "consistency-il")
+    if not os.path.exists(path):
+        pytest.skip(f"no consistency-il binary at {path} (set CONSISTENCY_IL_BIN)")
+    return path
