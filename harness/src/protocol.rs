@@ -1,33 +1,32 @@
-//! The `consistency-il filter` JSON Lines protocol, so IL systems in any language can use the filter.
+//! The `consistency-il filter` JSON Lines protocol (version [`PROTOCOL_VERSION`]), so IL systems in
+//! any language can use the filter. The reference is `docs/protocol.md`, with a JSON Schema per
+//! request and response under `docs/protocol/schemas/`.
 //!
-//! One request per input line, one response per output line, in order:
-//!
-//! - `{"op":"insert","states":[[..],..],"actions":[[..],..],"rewards":[..],"embedding":[..]}` stores a
-//!   trusted segment and answers `{"ok":true,"stored_as":N,"memory_size":M}` (N is the memory's
-//!   segment id; `id` is reserved for the caller's request id).
-//! - `{"op":"decide", ...same fields..., "admit":false}` decides the segment against the memory and
-//!   answers `{"decision":"keep|discard|correct|requery","reason":..,"evidence":{..},"actions":[[..]]|null,
-//!   "steps_changed":[..],"stored_as":N|null}`. `actions` are the resulting labels after the decision
-//!   and the requery policy (`null` when dropped). With `"admit":true` an admitted segment is also
-//!   stored in memory.
-//! - `{"op":"stats"}` answers the memory size and the counts of decisions so far.
-//!
-//! `embedding` may be omitted when a built-in encoder is configured (`--encoder mean-pool`).
-//! `rewards` defaults to zeros. Every request may carry an `"id"` (any JSON value), echoed in its
-//! response. A line that is not UTF-8, not JSON or not a valid request gets
-//! `{"error":"...","line":N}` (with the `id` when one could be read) and the stream goes on; a
-//! rejected request changes nothing (the memory is created by the first *successful* insert).
-//! `stats` answers the protocol `version` too.
+//! One request per input line, one response per output line, in order. Ops: `insert` (store a
+//! trusted segment), `decide` (decide a segment; `"admit":true` also resolves and stores it, the
+//! core's [`ConsistencyFilter::admit`]), `seed_demo` (store a bootstrap demo in windows of
+//! `segment_len`), `filter_episode` (the core's [`ConsistencyFilter::filter_episode`]: cut every
+//! expert block, decide, resolve, store), `save`/`load` (the memory as a [`MemorySnapshot`] JSON
+//! file) and `stats`. Every action buffer, in requests and responses, is rows of action values
+//! (`[[..], [..]]`). Every request may carry an `"id"` (any JSON value), echoed in its response,
+//! and a `"version"`, which must be the service's. A line that is not UTF-8, not JSON or not a valid
+//! request gets `{"error":"...","line":N}` (with the `id` when one could be read) and the stream
+//! goes on; a rejected request changes nothing (the memory is created by the first request that
+//! stores a segment, with that request's embedding dimension).
 
 use consistency_core::{
-    resolve, AdmissionRule, AdmitAll, ConsensusConfig, ConsensusRule, ConsistencyConfig,
-    ConsistencyRule, ContextEncoder, CosineMemory, MeanPoolEncoder, NoOracle, Origin,
-    RequeryPolicy, Segment, SegmentEncoder, SegmentMemory, SimilarityGate, Source,
+    resolve, AdmissionRule, AdmitAll, Admitted, ConsensusConfig, ConsensusRule, ConsistencyConfig,
+    ConsistencyFilter, ConsistencyRule, ContextEncoder, CosineMemory, Decision, Episode,
+    FilterConfig, MeanPoolEncoder, MemorySnapshot, NoOracle, Origin, RequeryPolicy, Segment,
+    SegmentEncoder, SegmentMemory, SimilarityGate, Source,
 };
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
+use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
+use std::path::PathBuf;
+use std::rc::Rc;
 
 /// Which admission rule the service applies (the `admission` key; `--rule` on the command line).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
@@ -76,9 +75,13 @@ pub struct FilterSettings {
     /// Memory capacity (oldest-first eviction); none = unbounded.
     pub capacity: Option<usize>,
     /// Requery resolution: `proposal` (substitute the rule's proposal) or `drop`. (Asking an
-    /// expert again is the caller's business: drop, then re-label on your side.)
+    /// expert again is the caller's business: `expert` drops too, as with an oracle that declines;
+    /// re-label the `requery_dropped` blocks on your side.)
     #[serde(with = "crate::run::requery")]
     pub requery: RequeryPolicy,
+    /// Segment length L of `filter_episode` (takeovers are cut into candidates of L..2L-1 steps;
+    /// shorter blocks pass through) and `seed_demo` (windows of L steps).
+    pub segment_len: usize,
 }
 
 impl Default for FilterSettings {
@@ -90,6 +93,7 @@ impl Default for FilterSettings {
             encoder: EncoderKind::None,
             capacity: None,
             requery: RequeryPolicy::Substitute,
+            segment_len: FilterConfig::default().segment_len,
         }
     }
 }
@@ -175,6 +179,15 @@ impl FilterSettings {
     }
 }
 
+/// The per-step fields shared by the requests that carry steps (`insert`, `decide`, `seed_demo`,
+/// `filter_episode`): rows of states and actions, optional rewards (zeros) and context rows.
+struct Rows {
+    states: Vec<Vec<f32>>,
+    actions: Vec<Vec<f32>>,
+    rewards: Option<Vec<f32>>,
+    contexts: Option<Vec<Vec<f32>>>,
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(tag = "op", rename_all = "snake_case", deny_unknown_fields)]
 enum Request {
@@ -184,6 +197,8 @@ enum Request {
         #[serde(default)]
         rewards: Option<Vec<f32>>,
         #[serde(default)]
+        contexts: Option<Vec<Vec<f32>>>,
+        #[serde(default)]
         embedding: Option<Vec<f32>>,
     },
     Decide {
@@ -192,25 +207,129 @@ enum Request {
         #[serde(default)]
         rewards: Option<Vec<f32>>,
         #[serde(default)]
+        contexts: Option<Vec<Vec<f32>>>,
+        #[serde(default)]
         embedding: Option<Vec<f32>>,
         #[serde(default)]
         admit: bool,
     },
+    SeedDemo {
+        states: Vec<Vec<f32>>,
+        actions: Vec<Vec<f32>>,
+        #[serde(default)]
+        rewards: Option<Vec<f32>>,
+        #[serde(default)]
+        contexts: Option<Vec<Vec<f32>>>,
+    },
+    FilterEpisode {
+        states: Vec<Vec<f32>>,
+        actions: Vec<Vec<f32>>,
+        expert: Vec<bool>,
+        #[serde(default)]
+        rewards: Option<Vec<f32>>,
+        #[serde(default)]
+        contexts: Option<Vec<Vec<f32>>>,
+    },
+    Save {
+        path: PathBuf,
+    },
+    Load {
+        path: PathBuf,
+    },
     Stats {},
 }
 
-/// The protocol's version, answered by `stats`.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// The protocol's version: answered by `stats`, and checked when a request carries `"version"`.
+/// Version 2 nests every action buffer in rows (`proposal`, `replacement`, `evidence.consensus`
+/// like `actions`) and adds `seed_demo`, `filter_episode`, `save` and `load`.
+pub const PROTOCOL_VERSION: u32 = 2;
 
-/// The filter behind the protocol: a memory created lazily at the first request (its dimension is
-/// the first embedding's), a rule and counters.
+/// What the service's encoder embeds with: the request's own embedding when it carries one, else
+/// the built-in encoder (built for the first segment that needs it).
+#[derive(Default)]
+struct EncoderState {
+    given: Option<Vec<f32>>,
+    builtin: Option<Box<dyn SegmentEncoder>>,
+}
+
+/// The encoder inside the service's [`ConsistencyFilter`], sharing [`EncoderState`] with the
+/// service (which sets the request's embedding before each call).
+struct ServiceEncoder {
+    dim: usize,
+    state: Rc<RefCell<EncoderState>>,
+}
+
+impl SegmentEncoder for ServiceEncoder {
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn encode(&self, segment: &Segment) -> consistency_core::Result<Vec<f32>> {
+        let state = self
+            .state
+            .try_borrow()
+            .map_err(|e| consistency_core::Error::encoder(e))?;
+        match (&state.given, &state.builtin) {
+            (Some(z), _) => Ok(z.clone()),
+            (None, Some(e)) => e.encode(segment),
+            (None, None) => Err(consistency_core::Error::encoder(NO_ENCODER)),
+        }
+    }
+}
+
+const NO_ENCODER: &str = "request has no \"embedding\" and no built-in encoder is configured (--encoder mean-pool or context)";
+
+type Filter = ConsistencyFilter<ServiceEncoder, CosineMemory, Box<dyn AdmissionRule>>;
+
+/// The filter behind the protocol: the core's [`ConsistencyFilter`] (created at the first
+/// successful request that stores something, with the dimension of that request's embedding),
+/// the settings and decision counts.
 pub struct FilterService {
     settings: FilterSettings,
-    rule: Box<dyn AdmissionRule>,
-    memory: Option<CosineMemory>,
-    encoder: Option<Box<dyn SegmentEncoder>>,
+    filter: Option<Filter>,
+    encoder: Rc<RefCell<EncoderState>>,
     counts: BTreeMap<&'static str, u64>,
     next_episode: u64,
+    file_ops: bool,
+}
+
+/// Flattens rows, checking that they all have the length of the first.
+fn flatten(what: &str, rows: &[Vec<f32>]) -> Result<(Vec<f32>, usize), String> {
+    let dim = rows.first().map_or(0, Vec::len);
+    if let Some((row, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != dim) {
+        return Err(format!(
+            "{what} row {row} has {} values, expected {dim}",
+            r.len()
+        ));
+    }
+    Ok((rows.concat(), dim))
+}
+
+/// A flat buffer as rows of `dim` values (the protocol's one action shape).
+fn nested(flat: &[f32], dim: usize) -> Vec<Vec<f32>> {
+    flat.chunks(dim.max(1)).map(<[f32]>::to_vec).collect()
+}
+
+/// A decision in the protocol's form: the core's serde form with every action buffer
+/// (`replacement`, `proposal`, `evidence.consensus`) nested in rows.
+fn decision_json(decision: &Decision, action_dim: usize) -> Result<Value, String> {
+    fn nest(obj: &mut Value, key: &str, dim: usize) {
+        if let Some(Value::Array(flat)) = obj.get_mut(key) {
+            let rows: Vec<Value> = flat.chunks(dim.max(1)).map(|c| Value::Array(c.to_vec())).collect();
+            *flat = rows;
+        }
+    }
+    let mut v = serde_json::to_value(decision).map_err(|e| e.to_string())?;
+    nest(&mut v, "replacement", action_dim);
+    nest(&mut v, "proposal", action_dim);
+    if let Some(e) = v.get_mut("evidence") {
+        nest(e, "consensus", action_dim);
+    }
+    Ok(v)
+}
+
+fn to_json<T: Serialize>(value: &T) -> Result<Value, String> {
+    serde_json::to_value(value).map_err(|e| e.to_string())
 }
 
 impl FilterService {
@@ -219,84 +338,176 @@ impl FilterService {
     /// # Errors
     /// [`ServiceError::Core`] for thresholds out of range.
     pub fn new(settings: FilterSettings) -> Result<Self, ServiceError> {
-        let rule: Box<dyn AdmissionRule> = match settings.admission {
-            RuleKind::Consistency => Box::new(ConsistencyRule::new(settings.rule)?),
-            RuleKind::Consensus => Box::new(ConsensusRule::new(settings.consensus)?),
-            RuleKind::Similarity => Box::new(SimilarityGate::new(settings.rule.tau_sim)?),
-            RuleKind::AdmitAll => Box::new(AdmitAll),
-        };
+        Self::rule(&settings)?;
         if settings.capacity == Some(0) {
             return Err(ServiceError::Core(consistency_core::Error::ZeroDim {
                 what: "capacity",
             }));
         }
+        if settings.segment_len == 0 {
+            return Err(ServiceError::Core(consistency_core::Error::ZeroDim {
+                what: "segment_len",
+            }));
+        }
         Ok(FilterService {
             settings,
-            rule,
-            memory: None,
-            encoder: None,
+            filter: None,
+            encoder: Rc::default(),
             counts: BTreeMap::new(),
             next_episode: 0,
+            file_ops: true,
         })
     }
 
-    fn segment(
-        &mut self,
-        states: &[Vec<f32>],
-        actions: &[Vec<f32>],
-        rewards: Option<Vec<f32>>,
-    ) -> Result<Segment, String> {
-        let rewards = rewards.unwrap_or_else(|| vec![0.0; states.len()]);
-        let origin = Origin {
+    /// Allows or refuses the `save` and `load` ops (allowed by default; a refused op is an error
+    /// line). The fuzz targets refuse them, so that fuzzed paths are never written.
+    pub fn with_file_ops(mut self, allowed: bool) -> Self {
+        self.file_ops = allowed;
+        self
+    }
+
+    fn rule(settings: &FilterSettings) -> Result<Box<dyn AdmissionRule>, ServiceError> {
+        Ok(match settings.admission {
+            RuleKind::Consistency => Box::new(ConsistencyRule::new(settings.rule)?),
+            RuleKind::Consensus => Box::new(ConsensusRule::new(settings.consensus)?),
+            RuleKind::Similarity => Box::new(SimilarityGate::new(settings.rule.tau_sim)?),
+            RuleKind::AdmitAll => Box::new(AdmitAll),
+        })
+    }
+
+    /// The memory, once a request stored something.
+    pub fn memory(&self) -> Option<&CosineMemory> {
+        self.filter.as_ref().map(ConsistencyFilter::memory)
+    }
+
+    fn origin(&self) -> Origin {
+        Origin {
             episode: self.next_episode,
             start: 0,
             source: Source::Online,
-        };
-        Segment::from_rows(states, actions, &rewards, origin).map_err(|e| e.to_string())
+        }
     }
 
-    fn embed(&mut self, seg: &Segment, given: Option<Vec<f32>>) -> Result<Vec<f32>, String> {
-        if let Some(z) = given {
-            return Ok(z);
+    fn segment(&self, rows: Rows) -> Result<Segment, String> {
+        let (states, state_dim) = flatten("states", &rows.states)?;
+        let (actions, action_dim) = flatten("actions", &rows.actions)?;
+        let rewards = rows.rewards.unwrap_or_else(|| vec![0.0; rows.states.len()]);
+        let seg = Segment::new(states, state_dim, actions, action_dim, rewards, self.origin())
+            .map_err(|e| e.to_string())?;
+        match rows.contexts {
+            Some(c) => {
+                let (c, dim) = flatten("contexts", &c)?;
+                seg.with_contexts(c, dim).map_err(|e| e.to_string())
+            }
+            None => Ok(seg),
         }
-        if self.encoder.is_none() {
+    }
+
+    fn episode(&self, rows: Rows, expert: Option<Vec<bool>>) -> Result<Episode, String> {
+        let (states, state_dim) = flatten("states", &rows.states)?;
+        let (actions, action_dim) = flatten("actions", &rows.actions)?;
+        let steps = rows.states.len();
+        let rewards = rows.rewards.unwrap_or_else(|| vec![0.0; steps]);
+        let expert = expert.unwrap_or_else(|| vec![true; steps]);
+        let id = self.next_episode;
+        let ep = Episode::new(id, states, state_dim, actions, action_dim, rewards, expert)
+            .map_err(|e| e.to_string())?;
+        match rows.contexts {
+            Some(c) => {
+                let (c, dim) = flatten("contexts", &c)?;
+                ep.with_contexts(c, dim).map_err(|e| e.to_string())
+            }
+            None => Ok(ep),
+        }
+    }
+
+    /// Sets the embedding the filter's encoder answers for this request, building the built-in
+    /// encoder for `dims` (state, action, context) when the request has none. Returns the
+    /// embedding dimension a new memory would get.
+    fn prepare(
+        &mut self,
+        given: Option<Vec<f32>>,
+        dims: (usize, usize, usize),
+    ) -> Result<usize, String> {
+        let mut state = self.encoder.try_borrow_mut().map_err(|e| e.to_string())?;
+        state.given = None;
+        if let Some(z) = given {
+            let dim = z.len();
+            state.given = Some(z);
+            return Ok(dim);
+        }
+        if state.builtin.is_none() {
+            let (s, a, c) = dims;
             // Built for the first segment's dimensions; later segments of other shapes are errors.
             let built: Box<dyn SegmentEncoder> = match self.settings.encoder {
-                EncoderKind::None => return Err("request has no \"embedding\" and no built-in encoder is configured (--encoder mean-pool or context)".into()),
+                EncoderKind::None => return Err(NO_ENCODER.into()),
                 // The constant component keeps segments whose states average to zero embeddable.
                 EncoderKind::MeanPool => Box::new(
-                    MeanPoolEncoder::new(seg.state_dim(), seg.action_dim())
+                    MeanPoolEncoder::new(s, a)
                         .with_action_weight(0.0)
                         .and_then(|e| e.with_bias(1.0))
                         .map_err(|e| e.to_string())?,
                 ),
                 EncoderKind::Context => Box::new(
-                    ContextEncoder::new(seg.context_dim(), (seg.context_dim() as f32).sqrt())
-                        .map_err(|e| e.to_string())?,
+                    ContextEncoder::new(c, (c as f32).sqrt()).map_err(|e| e.to_string())?,
                 ),
             };
-            self.encoder = Some(built);
+            state.builtin = Some(built);
         }
-        let enc = self.encoder.as_ref().ok_or("encoder missing")?;
-        enc.encode(seg).map_err(|e| e.to_string())
+        Ok(state.builtin.as_ref().map_or(0, |e| e.dim()))
     }
 
-    /// The memory, once the first insert succeeded.
-    pub fn memory(&self) -> Option<&CosineMemory> {
-        self.memory.as_ref()
-    }
-
-    fn new_memory(&self, dim: usize) -> Result<CosineMemory, String> {
-        match self.settings.capacity {
+    fn new_filter(&self, dim: usize) -> Result<Filter, String> {
+        let memory = match self.settings.capacity {
             Some(c) => CosineMemory::with_capacity(dim, c),
             None => CosineMemory::new(dim),
         }
-        .map_err(|e| e.to_string())
+        .map_err(|e| e.to_string())?;
+        let encoder = ServiceEncoder {
+            dim,
+            state: Rc::clone(&self.encoder),
+        };
+        let config = FilterConfig {
+            segment_len: self.settings.segment_len,
+            requery: self.settings.requery,
+        };
+        let rule = Self::rule(&self.settings).map_err(|e| e.to_string())?;
+        ConsistencyFilter::new(encoder, memory, rule, config).map_err(|e| e.to_string())
+    }
+
+    /// Runs `op` on the filter, or on a new one of dimension `dim` that is kept only when `op`
+    /// succeeds and `keep` is set (a rejected request, or a read-only one, creates nothing).
+    fn with_filter<T>(
+        &mut self,
+        dim: usize,
+        keep: bool,
+        op: impl FnOnce(&mut Filter) -> Result<T, String>,
+    ) -> Result<T, String> {
+        if let Some(f) = self.filter.as_mut() {
+            return op(f);
+        }
+        let mut fresh = self.new_filter(dim)?;
+        let out = op(&mut fresh)?;
+        if keep {
+            self.filter = Some(fresh);
+        }
+        Ok(out)
+    }
+
+    fn count(&mut self, decision: &Decision) {
+        *self.counts.entry(decision.kind().name()).or_default() += 1;
     }
 
     fn handle(&mut self, mut value: Value) -> Result<Value, String> {
         if let Some(obj) = value.as_object_mut() {
             obj.remove("id");
+            if let Some(v) = obj.remove("version") {
+                if v != json!(PROTOCOL_VERSION) {
+                    return Err(format!(
+                        "protocol version {v} is not supported (this service speaks {PROTOCOL_VERSION})"
+                    ));
+                }
+            }
         }
         let request: Request =
             serde_json::from_value(value).map_err(|e| format!("invalid request: {e}"))?;
@@ -305,102 +516,180 @@ impl FilterService {
                 states,
                 actions,
                 rewards,
+                contexts,
                 embedding,
             } => {
-                let seg = self.segment(&states, &actions, rewards)?;
-                let z = self.embed(&seg, embedding)?;
-                // A rejected first insert must not fix the memory's dimension: build it aside.
-                let mut fresh = None;
-                let memory = match self.memory.as_mut() {
-                    Some(m) => m,
-                    None => fresh.insert(self.new_memory(z.len())?),
-                };
-                let id = memory.insert(seg, &z).map_err(|e| e.to_string())?;
-                let size = memory.len();
+                let seg = self.segment(Rows { states, actions, rewards, contexts })?;
+                let dim = self.prepare(embedding, dims(&seg))?;
+                let (id, size) = self.with_filter(dim, true, |f| {
+                    let id = f.seed_segment(seg).map_err(|e| e.to_string())?;
+                    Ok((id, f.memory().len()))
+                })?;
                 self.next_episode += 1;
-                if let Some(m) = fresh {
-                    self.memory = Some(m);
-                }
-                Ok(json!({"ok": true, "stored_as": id.0, "memory_size": size}))
+                Ok(json!({"op": "insert", "ok": true, "stored_as": id.0, "memory_size": size}))
             }
             Request::Decide {
                 states,
                 actions,
                 rewards,
+                contexts,
                 embedding,
                 admit,
             } => {
-                let seg = self.segment(&states, &actions, rewards)?;
-                let z = self.embed(&seg, embedding)?;
-                // Deciding against no memory yet uses an empty one aside (it still checks `z`).
-                let empty;
-                let memory = match self.memory.as_ref() {
-                    Some(m) => m,
-                    None => {
-                        empty = self.new_memory(z.len())?;
-                        &empty
-                    }
-                };
-                let decision = self
-                    .rule
-                    .decide(&seg, &z, memory)
-                    .map_err(|e| e.to_string())?;
+                let seg = self.segment(Rows { states, actions, rewards, contexts })?;
+                let dim = self.prepare(embedding, dims(&seg))?;
                 let policy = self.settings.requery;
-                let resolved =
-                    resolve(&decision, &seg, policy, &mut NoOracle).map_err(|e| e.to_string())?;
-                let kind = decision.kind().name();
-                *self.counts.entry(kind).or_default() += 1;
-                let actions: Option<Vec<Vec<f32>>> = resolved
-                    .segment
-                    .as_ref()
-                    .map(|s| (0..s.len()).map(|t| s.action(t).to_vec()).collect());
-                let steps_changed: Vec<usize> = resolved
-                    .changed
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, &c)| c)
-                    .map(|(t, _)| t)
-                    .collect();
-                let stored_as = match (admit, resolved.segment) {
-                    (true, Some(s)) => {
-                        let z = if steps_changed.is_empty() {
-                            z
-                        } else {
-                            self.embed(&s, None).unwrap_or(z)
-                        };
-                        let mut fresh = None;
-                        let memory = match self.memory.as_mut() {
-                            Some(m) => m,
-                            None => fresh.insert(self.new_memory(z.len())?),
-                        };
-                        let id = memory.insert(s, &z).map_err(|e| e.to_string())?.0;
-                        self.next_episode += 1;
-                        if let Some(m) = fresh {
-                            self.memory = Some(m);
-                        }
-                        Some(id)
+                let admitted = self.with_filter(dim, admit, |f| {
+                    if admit {
+                        return f.admit(&seg, &mut NoOracle).map_err(|e| e.to_string());
                     }
-                    _ => None,
-                };
-                let mut response = serde_json::to_value(&decision).map_err(|e| e.to_string())?;
+                    // Not admitting: the same decision and resolution, nothing stored.
+                    let decision = f.decide(&seg).map_err(|e| e.to_string())?;
+                    let resolved = resolve(&decision, &seg, policy, &mut NoOracle)
+                        .map_err(|e| e.to_string())?;
+                    Ok(Admitted {
+                        decision,
+                        outcome: resolved.outcome,
+                        segment: resolved.segment,
+                        changed: resolved.changed,
+                        stored_as: None,
+                    })
+                })?;
+                self.count(&admitted.decision);
+                if admitted.stored_as.is_some() {
+                    self.next_episode += 1;
+                }
+                let a_dim = seg.action_dim();
+                let mut response = decision_json(&admitted.decision, a_dim)?;
                 let obj = response
                     .as_object_mut()
                     .ok_or("decision did not serialise to an object")?;
+                let steps_changed: Vec<usize> = (0..admitted.changed.len())
+                    .filter(|&t| admitted.changed[t])
+                    .collect();
+                obj.insert("op".into(), json!("decide"));
+                obj.insert("outcome".into(), to_json(&admitted.outcome)?);
                 obj.insert(
-                    "outcome".into(),
-                    serde_json::to_value(resolved.outcome).map_err(|e| e.to_string())?,
+                    "actions".into(),
+                    json!(admitted.segment.as_ref().map(|s| nested(s.actions(), a_dim))),
                 );
-                obj.insert("actions".into(), json!(actions));
                 obj.insert("steps_changed".into(), json!(steps_changed));
-                obj.insert("stored_as".into(), json!(stored_as));
+                obj.insert("stored_as".into(), json!(admitted.stored_as.map(|s| s.0)));
                 Ok(response)
             }
+            Request::SeedDemo {
+                states,
+                actions,
+                rewards,
+                contexts,
+            } => {
+                let demo = self.episode(Rows { states, actions, rewards, contexts }, None)?;
+                let probe = demo
+                    .segment(0, 1, Source::Bootstrap)
+                    .map_err(|e| e.to_string())?;
+                let dim = self.prepare(None, dims(&probe))?;
+                let (stored, size) = self.with_filter(dim, true, |f| {
+                    let n = f.seed_demo(&demo).map_err(|e| e.to_string())?;
+                    Ok((n, f.memory().len()))
+                })?;
+                self.next_episode += 1;
+                Ok(json!({"op": "seed_demo", "ok": true, "stored": stored, "memory_size": size}))
+            }
+            Request::FilterEpisode {
+                states,
+                actions,
+                expert,
+                rewards,
+                contexts,
+            } => {
+                let ep = self.episode(Rows { states, actions, rewards, contexts }, Some(expert))?;
+                let probe = ep.segment(0, 1, Source::Online).map_err(|e| e.to_string())?;
+                let dim = self.prepare(None, dims(&probe))?;
+                let out = self.with_filter(dim, true, |f| {
+                    f.filter_episode(&ep, &mut NoOracle).map_err(|e| e.to_string())
+                })?;
+                self.next_episode += 1;
+                let a_dim = ep.action_dim();
+                let mut blocks = Vec::with_capacity(out.blocks.len());
+                for b in &out.blocks {
+                    let decision = match &b.decision {
+                        Some(d) => {
+                            self.count(d);
+                            decision_json(d, a_dim)?
+                        }
+                        None => Value::Null,
+                    };
+                    blocks.push(json!({
+                        "start": b.start,
+                        "len": b.len,
+                        "decision": decision,
+                        "outcome": to_json(&b.outcome)?,
+                        "stored_as": b.stored_as.map(|s| s.0),
+                    }));
+                }
+                Ok(json!({
+                    "op": "filter_episode",
+                    "indices": out.admitted.iter().map(|s| s.index).collect::<Vec<_>>(),
+                    "actions": out.admitted.iter().map(|s| &s.action).collect::<Vec<_>>(),
+                    "changed": out.admitted.iter().map(|s| s.changed).collect::<Vec<_>>(),
+                    "blocks": blocks,
+                    "stats": to_json(&out.stats)?,
+                    "memory_size": self.memory().map_or(0, |m| m.len()),
+                }))
+            }
+            Request::Save { path } => {
+                self.check_file_ops()?;
+                let memory = self.memory().ok_or(
+                    "nothing to save: the memory is created by the first request that stores a segment",
+                )?;
+                let text = serde_json::to_string(&MemorySnapshot::from(memory))
+                    .map_err(|e| e.to_string())?;
+                let size = memory.len();
+                // Written aside and renamed, so a reader never sees half a snapshot.
+                let tmp = path.with_extension("partial");
+                std::fs::write(&tmp, text)
+                    .and_then(|()| std::fs::rename(&tmp, &path))
+                    .map_err(|e| format!("writing {}: {e}", path.display()))?;
+                Ok(json!({"op": "save", "ok": true, "path": path, "memory_size": size}))
+            }
+            Request::Load { path } => {
+                self.check_file_ops()?;
+                let text = std::fs::read_to_string(&path)
+                    .map_err(|e| format!("reading {}: {e}", path.display()))?;
+                let snapshot: MemorySnapshot = serde_json::from_str(&text)
+                    .map_err(|e| format!("invalid memory snapshot {}: {e}", path.display()))?;
+                let memory = CosineMemory::try_from(snapshot).map_err(|e| e.to_string())?;
+                let dim = memory.dim();
+                let size = memory.len();
+                self.with_filter(dim, true, |f| {
+                    if f.encoder().dim() != dim {
+                        return Err(format!(
+                            "the snapshot's embedding dimension {dim} is not the memory's {}",
+                            f.encoder().dim()
+                        ));
+                    }
+                    *f.memory_mut() = memory;
+                    Ok(())
+                })?;
+                Ok(json!({"op": "load", "ok": true, "path": path, "memory_size": size}))
+            }
             Request::Stats {} => Ok(json!({
+                "op": "stats",
                 "version": PROTOCOL_VERSION,
                 "crate_version": env!("CARGO_PKG_VERSION"),
-                "memory_size": self.memory.as_ref().map_or(0, |m| m.len()),
+                "memory_size": self.memory().map_or(0, |m| m.len()),
                 "decisions": self.counts,
+                "filter": to_json(&self.filter.as_ref().map(|f| f.stats()).unwrap_or_default())?,
+                "settings": to_json(&self.settings)?,
             })),
+        }
+    }
+
+    fn check_file_ops(&self) -> Result<(), String> {
+        if self.file_ops {
+            Ok(())
+        } else {
+            Err("save and load are disabled in this service".into())
         }
     }
 
@@ -465,11 +754,16 @@ impl FilterService {
     }
 }
 
+/// (state, action, context) dimensions of a segment.
+fn dims(seg: &Segment) -> (usize, usize, usize) {
+    (seg.state_dim(), seg.action_dim(), seg.context_dim())
+}
+
 impl std::fmt::Debug for FilterService {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("FilterService")
             .field("settings", &self.settings)
-            .field("memory_size", &self.memory.as_ref().map(|m| m.len()))
+            .field("memory_size", &self.memory().map(|m| m.len()))
             .finish()
     }
 }

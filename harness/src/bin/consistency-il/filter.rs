@@ -7,10 +7,10 @@ use anyhow::Result;
 /// Arguments of `consistency-il filter`.
 #[derive(Debug, clap::Args)]
 pub struct FilterArgs {
-    /// TOML settings file: `admission` (the rule), `encoder`, `capacity`, `requery`, and the
+    /// TOML settings file: `admission` (the rule), `encoder`, `capacity`, `requery`, `segment_len`, and the
     /// threshold tables `[rule]` (the paper rule: tau_sim, tau_a, tau_frac, k, rho, tau_r) and
     /// `[consensus]` (k_segments, tau_sim, k_steps, radius, min_support, z, tau_floor, tau_a,
-    /// chunk_frac, chunk_support, ridge); tables may be partial. `--set` and the flags override it.
+    /// chunk_frac, chunk_support, min_agree, ridge); tables may be partial. `--set` and the flags override it.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
     /// Admission rule: consistency (the paper's, default), consensus, similarity or admit-all.
@@ -42,4 +42,15 @@ pub fn settings(a: FilterArgs) -> Result<harness::protocol::FilterSettings> {
     s.admission = a.rule.unwrap_or(s.admission);
     s.encoder = a.encoder.unwrap_or(s.encoder);
     Ok(s)
+}
+
+/// The defaults, shown by `consistency-il filter --help`: every setting as it would be written in
+/// a `--config` file.
+pub fn defaults_help() -> String {
+    let defaults = harness::protocol::FilterSettings::default();
+    let toml = toml::to_string(&defaults).unwrap_or_else(|e| format!("(unavailable: {e})\n"));
+    format!(
+        "Defaults (as a --config file; unset optional thresholds such as rule.tau_r, consensus.tau_a and \
+         consensus.ridge are off):\n\n{toml}"
+    )
 }

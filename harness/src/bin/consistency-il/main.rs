@@ -30,16 +30,20 @@ enum Command {
     Report(reproduce::ReportArgs),
     /// Run a policy in an environment and print success rate, returns and steps per second.
     Env(EnvArgs),
-    /// Serve the consistency filter over JSON Lines on stdin/stdout.
+    /// Serve the consistency filter over JSON Lines on stdin/stdout (protocol version 2).
     ///
     /// One request per line, one response per line, in order. Ops: `insert` (store a trusted
-    /// segment: states, actions, optional rewards and embedding), `decide` (decide a segment against
-    /// the memory; `"admit":true` also stores what is admitted) and `stats` (memory size, decision
-    /// counts, protocol version). Every request may carry an `id`, echoed in its response. A bad line
-    /// (not UTF-8, not JSON, not a valid request) gets `{"error":..,"line":N}` and changes nothing;
-    /// only end of input ends the service. Defaults: the paper rule (`--rule consistency`) at the
-    /// core's thresholds, no built-in encoder (requests carry embeddings), unbounded memory,
-    /// requery by proposal. Protocol details: the module docs of `harness::protocol`.
+    /// segment: states, actions, optional rewards, contexts and embedding), `decide` (decide a
+    /// segment against the memory; `"admit":true` also resolves and stores it), `seed_demo` (store a
+    /// bootstrap demo in windows of `segment_len` steps), `filter_episode` (states, actions and
+    /// per-step `expert` flags: every takeover cut into candidates, decided, resolved and stored;
+    /// answers the admitted labels), `save` / `load` (the memory as a snapshot file at `path`) and
+    /// `stats` (memory size, decision and filter counts, settings, protocol version). Actions are
+    /// rows (`[[..],[..]]`) everywhere. Every request may carry an `id`, echoed in its response. A
+    /// bad line (not UTF-8, not JSON, not a valid request) gets `{"error":..,"line":N}` and changes
+    /// nothing; only end of input ends the service. `seed_demo` and `filter_episode` need a built-in
+    /// encoder (`--encoder context` or `mean-pool`). Reference and JSON Schemas: docs/protocol.md.
+    #[command(after_long_help = filter::defaults_help())]
     Filter(filter::FilterArgs),
     /// Print benchmark tables (run with --release on an idle machine).
     Bench {
