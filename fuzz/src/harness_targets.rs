@@ -59,7 +59,10 @@ pub fn protocol_stream(data: &[u8]) {
     let requests = request_lines(data);
     for settings in stream_settings() {
         let capacity = settings.capacity.map_or(u64::MAX, |c| c as u64);
-        let mut service = FilterService::new(settings).expect("the stream settings are valid");
+        // Fuzzed paths are never written or read: `save` and `load` answer errors here.
+        let mut service = FilterService::new(settings)
+            .expect("the stream settings are valid")
+            .with_file_ops(false);
         let mut out = Vec::new();
         service
             .serve(data, &mut out)
@@ -129,6 +132,19 @@ pub fn protocol_stream(data: &[u8]) {
                         stored += 1;
                     }
                 }
+                "seed_demo" => {
+                    stored += obj["stored"].as_u64().expect("a count of windows");
+                    let size = obj.get("memory_size").and_then(Value::as_u64);
+                    assert_eq!(size, Some(stored.min(capacity)), "{response}");
+                }
+                "filter_episode" => {
+                    for block in obj["blocks"].as_array().expect("blocks") {
+                        decided += u64::from(!block["decision"].is_null());
+                        stored += u64::from(!block["stored_as"].is_null());
+                    }
+                    let size = obj.get("memory_size").and_then(Value::as_u64);
+                    assert_eq!(size, Some(stored.min(capacity)), "{response}");
+                }
                 "stats" => {
                     let size = obj.get("memory_size").and_then(Value::as_u64);
                     assert_eq!(size, Some(stored.min(capacity)), "{response}");
@@ -197,13 +213,16 @@ pub fn experiment_config_from_toml(data: &[u8]) {
 
 /// Requests sent to a service built from fuzzed settings (with and without embeddings, two
 /// dimensions, admitting decisions) so that settings that load are also exercised.
-const PROBES: [&str; 7] = [
+const PROBES: [&str; 10] = [
     r#"{"op":"insert","states":[[0,1]],"actions":[[1]],"embedding":[1,0]}"#,
     r#"{"op":"insert","states":[[0,1],[1,1]],"actions":[[1],[2]],"embedding":[0.9,0.1]}"#,
     r#"{"op":"decide","states":[[0,1]],"actions":[[5]],"embedding":[1,0],"admit":true}"#,
     r#"{"op":"decide","states":[[0,1],[1,1]],"actions":[[1],[9]],"admit":true}"#,
     r#"{"op":"insert","states":[[0,1]],"actions":[[1]]}"#,
     r#"{"op":"decide","states":[[0,1]],"actions":[[1]],"embedding":[1,0,0]}"#,
+    r#"{"op":"seed_demo","states":[[0,1],[1,1],[2,1],[3,1]],"actions":[[1],[1],[1],[1]]}"#,
+    r#"{"op":"filter_episode","states":[[0,1],[1,1],[2,1]],"actions":[[1],[5],[1]],"expert":[false,true,true]}"#,
+    r#"{"op":"save","path":"/nonexistent/never-written.json"}"#,
     r#"{"op":"stats"}"#,
 ];
 
@@ -226,9 +245,10 @@ pub fn filter_config_from_toml(data: &[u8]) {
     if settings == settings {
         assert_eq!(back, settings);
     }
-    let Ok(mut service) = FilterService::new(settings) else {
+    let Ok(service) = FilterService::new(settings) else {
         return;
     };
+    let mut service = service.with_file_ops(false);
     for probe in PROBES {
         let response: Value =
             serde_json::from_str(&service.handle_line(probe)).expect("a response is JSON");

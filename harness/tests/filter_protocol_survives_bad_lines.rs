@@ -46,7 +46,7 @@ fn invalid_utf8_is_answered_and_the_stream_goes_on() {
     assert_eq!(out[1]["line"], 2);
     assert_eq!(out[2]["memory_size"], 1, "state survived the bad line");
     assert_eq!(out[2]["id"], "s-1");
-    assert_eq!(out[2]["version"], 1);
+    assert_eq!(out[2]["version"], 2);
 }
 
 #[test]

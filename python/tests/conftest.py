@@ -50,5 +50,8 @@ def cli_binary():
     """The `consistency-il` binary (built by `cargo build --release`), or skip."""
     path = os.environ.get("CONSISTENCY_IL_BIN") or str(REPO / "target" / "release" / "consistency-il")
     if not os.path.exists(path):
-        pytest.skip(f"no consistency-il binary at {path} (set CONSISTENCY_IL_BIN)")
+        message = f"no consistency-il binary at {path} (build it with cargo build --release, or set CONSISTENCY_IL_BIN)"
+        if os.environ.get("CIL_REQUIRE_BIN"):
+            pytest.fail(message)
+        pytest.skip(message)
     return path

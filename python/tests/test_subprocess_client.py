@@ -1,0 +1,48 @@
+"""consistency_il.client drives the `consistency-il filter` service and decides as the binding does."""
+
+import numpy as np
+import pytest
+
+import consistency_il as cil
+from consistency_il.client import FilterClient, ServiceError
+
+
+def episode():
+    states = np.stack([np.arange(24) * 0.1, np.ones(24)], axis=1)
+    actions = np.full((14, 1), 0.5)
+    actions[4:12, 0] = [0.0, 1.0] * 4
+    actions[13, 0] = 0.9
+    expert = np.array([False] * 4 + [True] * 8 + [False, True])
+    return states, actions, expert
+
+
+def test_the_client_matches_the_binding(cli_binary, tmp_path):
+    states, actions, expert = episode()
+    settings = {"admission": "consensus", "segment_len": 4, "consensus.min_support": 3}
+    with FilterClient(cli_binary, encoder="context", settings=settings) as client:
+        assert client.stats()["version"] == 2
+        assert client.seed_demo(states, np.full((24, 1), 0.5))["stored"] == 6
+        got = client.filter_episode(states[:14], actions, expert)
+        client.save(tmp_path / "m.json")
+    f = cil.ConsistencyFilter(cil.ContextEncoder(2, np.sqrt(2.0)), cil.ConsensusRule(min_support=3), segment_len=4)
+    f.seed_demo(states, np.full((24, 1), 0.5))
+    want = f.filter_episode(states[:14], actions, expert, episode=1)
+    assert got["indices"] == want.indices.tolist()
+    assert np.array_equal(np.asarray(got["actions"], np.float32), want.actions)
+    assert [b["outcome"] for b in got["blocks"]] == [b.outcome for b in want.blocks]
+    assert got["stats"] == want.stats.to_dict()
+    # The service's snapshot loads in Python as the same memory.
+    assert cil.CosineMemory.load(tmp_path / "m.json") == f.memory
+
+
+def test_errors_raise_and_the_service_goes_on(cli_binary):
+    with FilterClient(cli_binary) as client:
+        with pytest.raises(ServiceError, match="no built-in encoder"):
+            client.insert([[0.0, 1.0]], [[1.0]])
+        with pytest.raises(ServiceError, match="zero norm") as e:
+            client.insert([[0.0, 1.0]], [[1.0]], embedding=[0.0, 0.0])
+        assert e.value.line == 2
+        assert client.insert([[0.0, 1.0]], [[1.0]], embedding=[1.0, 0.0])["stored_as"] == 0
+        d = client.decide([[0.0, 1.0]], [[1.0]], embedding=[1.0, 0.0])
+        assert (d["decision"], d["reason"]) == ("keep", "consistent")
+        assert client.stats()["memory_size"] == 1
