@@ -268,7 +268,7 @@ impl SegmentEncoder for ServiceEncoder {
         let state = self
             .state
             .try_borrow()
-            .map_err(|e| consistency_core::Error::encoder(e))?;
+            .map_err(consistency_core::Error::encoder)?;
         match (&state.given, &state.builtin) {
             (Some(z), _) => Ok(z.clone()),
             (None, Some(e)) => e.encode(segment),
@@ -315,7 +315,10 @@ fn nested(flat: &[f32], dim: usize) -> Vec<Vec<f32>> {
 fn decision_json(decision: &Decision, action_dim: usize) -> Result<Value, String> {
     fn nest(obj: &mut Value, key: &str, dim: usize) {
         if let Some(Value::Array(flat)) = obj.get_mut(key) {
-            let rows: Vec<Value> = flat.chunks(dim.max(1)).map(|c| Value::Array(c.to_vec())).collect();
+            let rows: Vec<Value> = flat
+                .chunks(dim.max(1))
+                .map(|c| Value::Array(c.to_vec()))
+                .collect();
             *flat = rows;
         }
     }
@@ -392,8 +395,15 @@ impl FilterService {
         let (states, state_dim) = flatten("states", &rows.states)?;
         let (actions, action_dim) = flatten("actions", &rows.actions)?;
         let rewards = rows.rewards.unwrap_or_else(|| vec![0.0; rows.states.len()]);
-        let seg = Segment::new(states, state_dim, actions, action_dim, rewards, self.origin())
-            .map_err(|e| e.to_string())?;
+        let seg = Segment::new(
+            states,
+            state_dim,
+            actions,
+            action_dim,
+            rewards,
+            self.origin(),
+        )
+        .map_err(|e| e.to_string())?;
         match rows.contexts {
             Some(c) => {
                 let (c, dim) = flatten("contexts", &c)?;
@@ -448,9 +458,9 @@ impl FilterService {
                         .and_then(|e| e.with_bias(1.0))
                         .map_err(|e| e.to_string())?,
                 ),
-                EncoderKind::Context => Box::new(
-                    ContextEncoder::new(c, (c as f32).sqrt()).map_err(|e| e.to_string())?,
-                ),
+                EncoderKind::Context => {
+                    Box::new(ContextEncoder::new(c, (c as f32).sqrt()).map_err(|e| e.to_string())?)
+                }
             };
             state.builtin = Some(built);
         }
@@ -519,7 +529,12 @@ impl FilterService {
                 contexts,
                 embedding,
             } => {
-                let seg = self.segment(Rows { states, actions, rewards, contexts })?;
+                let seg = self.segment(Rows {
+                    states,
+                    actions,
+                    rewards,
+                    contexts,
+                })?;
                 let dim = self.prepare(embedding, dims(&seg))?;
                 let (id, size) = self.with_filter(dim, true, |f| {
                     let id = f.seed_segment(seg).map_err(|e| e.to_string())?;
@@ -536,7 +551,12 @@ impl FilterService {
                 embedding,
                 admit,
             } => {
-                let seg = self.segment(Rows { states, actions, rewards, contexts })?;
+                let seg = self.segment(Rows {
+                    states,
+                    actions,
+                    rewards,
+                    contexts,
+                })?;
                 let dim = self.prepare(embedding, dims(&seg))?;
                 let policy = self.settings.requery;
                 let admitted = self.with_filter(dim, admit, |f| {
@@ -571,7 +591,10 @@ impl FilterService {
                 obj.insert("outcome".into(), to_json(&admitted.outcome)?);
                 obj.insert(
                     "actions".into(),
-                    json!(admitted.segment.as_ref().map(|s| nested(s.actions(), a_dim))),
+                    json!(admitted
+                        .segment
+                        .as_ref()
+                        .map(|s| nested(s.actions(), a_dim))),
                 );
                 obj.insert("steps_changed".into(), json!(steps_changed));
                 obj.insert("stored_as".into(), json!(admitted.stored_as.map(|s| s.0)));
@@ -583,7 +606,15 @@ impl FilterService {
                 rewards,
                 contexts,
             } => {
-                let demo = self.episode(Rows { states, actions, rewards, contexts }, None)?;
+                let demo = self.episode(
+                    Rows {
+                        states,
+                        actions,
+                        rewards,
+                        contexts,
+                    },
+                    None,
+                )?;
                 let probe = demo
                     .segment(0, 1, Source::Bootstrap)
                     .map_err(|e| e.to_string())?;
@@ -602,11 +633,22 @@ impl FilterService {
                 rewards,
                 contexts,
             } => {
-                let ep = self.episode(Rows { states, actions, rewards, contexts }, Some(expert))?;
-                let probe = ep.segment(0, 1, Source::Online).map_err(|e| e.to_string())?;
+                let ep = self.episode(
+                    Rows {
+                        states,
+                        actions,
+                        rewards,
+                        contexts,
+                    },
+                    Some(expert),
+                )?;
+                let probe = ep
+                    .segment(0, 1, Source::Online)
+                    .map_err(|e| e.to_string())?;
                 let dim = self.prepare(None, dims(&probe))?;
                 let out = self.with_filter(dim, true, |f| {
-                    f.filter_episode(&ep, &mut NoOracle).map_err(|e| e.to_string())
+                    f.filter_episode(&ep, &mut NoOracle)
+                        .map_err(|e| e.to_string())
                 })?;
                 self.next_episode += 1;
                 let a_dim = ep.action_dim();
@@ -650,7 +692,9 @@ impl FilterService {
                 std::fs::write(&tmp, text)
                     .and_then(|()| std::fs::rename(&tmp, &path))
                     .map_err(|e| format!("writing {}: {e}", path.display()))?;
-                Ok(json!({"op": "save", "ok": true, "path": path, "memory_size": size}))
+                Ok(
+                    json!({"op": "save", "ok": true, "path": path.display().to_string(), "memory_size": size}),
+                )
             }
             Request::Load { path } => {
                 self.check_file_ops()?;
@@ -671,7 +715,9 @@ impl FilterService {
                     *f.memory_mut() = memory;
                     Ok(())
                 })?;
-                Ok(json!({"op": "load", "ok": true, "path": path, "memory_size": size}))
+                Ok(
+                    json!({"op": "load", "ok": true, "path": path.display().to_string(), "memory_size": size}),
+                )
             }
             Request::Stats {} => Ok(json!({
                 "op": "stats",

@@ -4,7 +4,7 @@
 
 use consistency_core::{
     ConsensusConfig, ConsensusRule, ConsistencyFilter, ContextEncoder, CosineMemory, Episode,
-    FilterConfig, NoOracle, RequeryPolicy,
+    FilterConfig, NoOracle, RequeryPolicy, SegmentMemory,
 };
 use harness::protocol::{FilterService, FilterSettings, PROTOCOL_VERSION};
 use serde_json::{json, Value};
@@ -39,8 +39,14 @@ fn settings() -> FilterSettings {
 fn filter_episode_answers_the_cores_output() {
     let mut service = FilterService::new(settings()).unwrap();
     let (ds, da) = demo_rows(24);
-    let seeded = ask(&mut service, json!({"op": "seed_demo", "states": ds, "actions": da}));
-    assert_eq!((seeded["stored"].as_u64(), seeded["memory_size"].as_u64()), (Some(6), Some(6)));
+    let seeded = ask(
+        &mut service,
+        json!({"op": "seed_demo", "states": ds, "actions": da}),
+    );
+    assert_eq!(
+        (seeded["stored"].as_u64(), seeded["memory_size"].as_u64()),
+        (Some(6), Some(6))
+    );
     let (states, actions, expert) = episode_rows();
     let r = ask(
         &mut service,
@@ -52,11 +58,25 @@ fn filter_episode_answers_the_cores_output() {
     // The core on the same inputs, with the service's built-in context encoder (length scale √C).
     let encoder = ContextEncoder::new(2, 2f32.sqrt()).unwrap();
     let rule = ConsensusRule::new(ConsensusConfig::default()).unwrap();
-    let config = FilterConfig { segment_len: 4, requery: RequeryPolicy::Substitute };
-    let mut core = ConsistencyFilter::new(encoder, CosineMemory::new(3).unwrap(), rule, config).unwrap();
+    let config = FilterConfig {
+        segment_len: 4,
+        requery: RequeryPolicy::Substitute,
+    };
+    let mut core =
+        ConsistencyFilter::new(encoder, CosineMemory::new(3).unwrap(), rule, config).unwrap();
     let flat = |rows: &[Vec<f32>]| rows.concat();
-    core.seed_demo(&Episode::demonstration(0, flat(&ds), 2, flat(&da), 1, vec![0.0; 24]).unwrap()).unwrap();
-    let ep = Episode::new(1, flat(&states), 2, flat(&actions), 1, vec![0.0; 14], expert).unwrap();
+    core.seed_demo(&Episode::demonstration(0, flat(&ds), 2, flat(&da), 1, vec![0.0; 24]).unwrap())
+        .unwrap();
+    let ep = Episode::new(
+        1,
+        flat(&states),
+        2,
+        flat(&actions),
+        1,
+        vec![0.0; 14],
+        expert,
+    )
+    .unwrap();
     let out = core.filter_episode(&ep, &mut NoOracle).unwrap();
 
     let indices: Vec<usize> = out.admitted.iter().map(|s| s.index).collect();
@@ -80,7 +100,9 @@ fn filter_episode_answers_the_cores_output() {
     assert_eq!(requery["decision"], "requery", "{requery}");
     let proposal = requery["proposal"].as_array().unwrap();
     assert_eq!(proposal.len(), 4);
-    assert!(proposal.iter().all(|row| row.as_array().is_some_and(|r| r.len() == 1)));
+    assert!(proposal
+        .iter()
+        .all(|row| row.as_array().is_some_and(|r| r.len() == 1)));
     let consensus = requery["evidence"]["consensus"].as_array().unwrap();
     assert!(consensus.iter().all(|row| row.is_array()));
     assert_eq!(blocks.last().unwrap()["outcome"], "passed_through");
@@ -95,20 +117,38 @@ fn filter_episode_answers_the_cores_output() {
 fn corrections_are_nested_and_episodes_need_an_encoder() {
     let mut service = FilterService::new(settings()).unwrap();
     let (ds, da) = demo_rows(24);
-    ask(&mut service, json!({"op": "seed_demo", "states": ds, "actions": da}));
+    ask(
+        &mut service,
+        json!({"op": "seed_demo", "states": ds, "actions": da}),
+    );
     let mut actions = da[..4].to_vec();
     actions[2] = vec![-1.0];
-    let r = ask(&mut service, json!({"op": "decide", "states": ds[..4], "actions": actions}));
+    let r = ask(
+        &mut service,
+        json!({"op": "decide", "states": ds[..4], "actions": actions}),
+    );
     assert_eq!(r["decision"], "correct", "{r}");
     assert_eq!(r["replacement"], json!([[0.5]]));
     assert_eq!(r["actions"], json!([[0.5], [0.5], [0.5], [0.5]]));
     assert!(r["stored_as"].is_null());
 
     let mut plain = FilterService::new(FilterSettings::default()).unwrap();
-    let r = ask(&mut plain, json!({"op": "seed_demo", "states": ds, "actions": da}));
-    assert!(r["error"].as_str().unwrap().contains("built-in encoder"), "{r}");
+    let r = ask(
+        &mut plain,
+        json!({"op": "seed_demo", "states": ds, "actions": da}),
+    );
+    assert!(
+        r["error"].as_str().unwrap().contains("built-in encoder"),
+        "{r}"
+    );
     let r = ask(&mut plain, json!({"op": "stats", "version": 1}));
-    assert!(r["error"].as_str().unwrap().contains("protocol version 1 is not supported"), "{r}");
+    assert!(
+        r["error"]
+            .as_str()
+            .unwrap()
+            .contains("protocol version 1 is not supported"),
+        "{r}"
+    );
 }
 
 #[test]
@@ -118,9 +158,15 @@ fn save_and_load_round_trip_the_memory() {
     let path = dir.join("memory.json");
     let mut a = FilterService::new(settings()).unwrap();
     let r = ask(&mut a, json!({"op": "save", "path": path}));
-    assert!(r["error"].as_str().unwrap().contains("nothing to save"), "{r}");
+    assert!(
+        r["error"].as_str().unwrap().contains("nothing to save"),
+        "{r}"
+    );
     let (ds, da) = demo_rows(24);
-    ask(&mut a, json!({"op": "seed_demo", "states": ds, "actions": da}));
+    ask(
+        &mut a,
+        json!({"op": "seed_demo", "states": ds, "actions": da}),
+    );
     let saved = ask(&mut a, json!({"op": "save", "path": path}));
     assert_eq!(saved["memory_size"], 6, "{saved}");
 
@@ -129,7 +175,8 @@ fn save_and_load_round_trip_the_memory() {
     assert_eq!(loaded["memory_size"], 6, "{loaded}");
     assert_eq!(a.memory(), b.memory());
     let (states, actions, expert) = episode_rows();
-    let episode = json!({"op": "filter_episode", "states": states, "actions": actions, "expert": expert});
+    let episode =
+        json!({"op": "filter_episode", "states": states, "actions": actions, "expert": expert});
     assert_eq!(ask(&mut a, episode.clone()), ask(&mut b, episode));
 
     // A snapshot of another dimension is refused, and the memory stays as it was.
@@ -139,9 +186,15 @@ fn save_and_load_round_trip_the_memory() {
     let r = ask(&mut b, json!({"op": "load", "path": other}));
     assert!(r["error"].as_str().unwrap().contains("dimension 7"), "{r}");
     assert_eq!(b.memory().unwrap().len(), a.memory().unwrap().len());
-    let r = ask(&mut b, json!({"op": "load", "path": dir.join("missing.json")}));
+    let r = ask(
+        &mut b,
+        json!({"op": "load", "path": dir.join("missing.json")}),
+    );
     assert!(r["error"].as_str().unwrap().starts_with("reading"), "{r}");
     let mut off = FilterService::new(settings()).unwrap().with_file_ops(false);
-    assert!(ask(&mut off, json!({"op": "load", "path": path}))["error"].as_str().unwrap().contains("disabled"));
+    assert!(ask(&mut off, json!({"op": "load", "path": path}))["error"]
+        .as_str()
+        .unwrap()
+        .contains("disabled"));
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -11,6 +11,18 @@ import consistency_il as cil
 from conftest import f32, make_encoder, make_rule
 
 
+def canon(x):
+    """A JSON-like value with every float rounded to float32: the fixture's numbers and the
+    binding's may be written in different (equally exact) decimal forms of the same float32."""
+    if isinstance(x, dict):
+        return {k: canon(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [canon(v) for v in x]
+    if isinstance(x, float):
+        return float(np.float32(x))
+    return x
+
+
 def same_f32(a, b):
     return np.array_equal(f32(a), f32(b))
 
@@ -48,7 +60,7 @@ def check_decision(d, exp, action_dim):
         assert np.float32(n.action_gap) == np.float32(ne["action_gap"])
         assert np.float32(n.reward_gap) == np.float32(ne["reward_gap"])
     # The serde form itself is the core's, field for field.
-    assert d.to_dict() == exp
+    assert canon(d.to_dict()) == canon(exp)
 
 
 def reversed_proposal(segment, proposal):
@@ -82,7 +94,7 @@ def test_episode_filter_outputs_match(fixture):
             )
             admitted = out_exp["admitted"]
             assert out.indices.tolist() == [s["index"] for s in admitted]
-            assert same_f32(out.actions, [s["action"] for s in admitted])
+            assert same_f32(out.actions, f32([s["action"] for s in admitted]).reshape(-1, 1))
             assert out.changed.tolist() == [s["changed"] for s in admitted]
             assert len(out.blocks) == len(out_exp["blocks"])
             for b, be in zip(out.blocks, out_exp["blocks"]):
@@ -93,9 +105,9 @@ def test_episode_filter_outputs_match(fixture):
                     check_decision(b.decision, be["decision"], 1)
                     blocks_checked += 1
             assert out.stats.to_dict() == out_exp["stats"]
-            assert out.to_dict() == out_exp, spec["name"]
+            assert canon(out.to_dict()) == canon(out_exp), spec["name"]
         assert f.stats.to_dict() == exp["stats"]
-        assert json.loads(f.memory.to_json()) == exp["memory"], spec["name"]
+        assert canon(json.loads(f.memory.to_json())) == canon(exp["memory"]), spec["name"]
     assert blocks_checked > 20
 
 
@@ -121,6 +133,6 @@ def test_rule_settings_are_the_cores(fixture):
     for spec in fixture["inputs"]["filters"]:
         rule = make_rule(spec["rule"])
         if spec["rule"]["family"] in ("consistency", "consensus"):
-            assert rule.config == spec["rule"]["config"]
+            assert canon(rule.config) == canon(spec["rule"]["config"])
     with pytest.raises(TypeError, match="tau_simm"):
         cil.ConsistencyRule(tau_simm=0.5)

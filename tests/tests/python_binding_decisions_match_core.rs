@@ -10,9 +10,9 @@
 
 use consistency_core::{
     AdmissionRule, AdmitAll, ConsensusConfig, ConsensusRule, ConsistencyConfig, ConsistencyFilter,
-    ConsistencyRule, ContextEncoder, CosineMemory, Decision, Episode, FilterConfig, MeanPoolEncoder,
-    MemorySnapshot, NoOracle, Origin, RequeryOracle, RequeryPolicy, Segment, SegmentEncoder,
-    SegmentMemory, SimilarityGate, Source,
+    ConsistencyRule, ContextEncoder, CosineMemory, Decision, Episode, FilterConfig,
+    MeanPoolEncoder, MemorySnapshot, NoOracle, Origin, RequeryOracle, RequeryPolicy, Segment,
+    SegmentEncoder, SegmentMemory, SimilarityGate, Source,
 };
 use serde_json::{json, Value};
 use std::path::PathBuf;
@@ -45,7 +45,13 @@ fn r3(x: f32) -> f32 {
 
 /// A toy 2-D trajectory (position, velocity) under the scripted expert a = -x - 0.5 v (1-D), with
 /// label noise `noise` and, on the steps in `spikes`, a label flipped in sign and doubled.
-fn trajectory(g: &mut Gen, steps: usize, noise: f32, spikes: &[usize], offset: f32) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
+fn trajectory(
+    g: &mut Gen,
+    steps: usize,
+    noise: f32,
+    spikes: &[usize],
+    offset: f32,
+) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
     let (mut x, mut v) = (g.sym(1.0), g.sym(0.5));
     let (mut states, mut actions) = (Vec::new(), Vec::new());
     for t in 0..steps {
@@ -124,7 +130,9 @@ fn inputs() -> Value {
     // Single decisions against an explicit memory with given embeddings.
     let seg = |g: &mut Gen, a: f32, jitter: f32| -> Value {
         let states: Vec<Vec<f32>> = (0..4).map(|_| vec![r3(0.5 + g.sym(0.05)), 1.0]).collect();
-        let actions: Vec<Vec<f32>> = (0..4).map(|t| vec![r3(a + if t == 2 { jitter } else { 0.0 } + g.sym(0.02))]).collect();
+        let actions: Vec<Vec<f32>> = (0..4)
+            .map(|t| vec![r3(a + if t == 2 { jitter } else { 0.0 } + g.sym(0.02))])
+            .collect();
         json!({"states": states, "actions": actions, "rewards": [0.0, 0.0, 0.0, 0.0]})
     };
     let mut memory = Vec::new();
@@ -170,13 +178,22 @@ fn rows(v: &Value) -> (Vec<f32>, usize, usize) {
     let dim = rows[0].as_array().expect("row").len();
     let flat = rows
         .iter()
-        .flat_map(|r| r.as_array().expect("row").iter().map(|x| x.as_f64().expect("number") as f32))
+        .flat_map(|r| {
+            r.as_array()
+                .expect("row")
+                .iter()
+                .map(|x| x.as_f64().expect("number") as f32)
+        })
         .collect();
     (flat, rows.len(), dim)
 }
 
 fn floats(v: &Value) -> Vec<f32> {
-    v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number") as f32).collect()
+    v.as_array()
+        .expect("array")
+        .iter()
+        .map(|x| x.as_f64().expect("number") as f32)
+        .collect()
 }
 
 fn rewards(v: &Value, steps: usize) -> Vec<f32> {
@@ -193,7 +210,12 @@ fn episode(id: u64, v: &Value) -> Episode {
     let (s, steps, sd) = rows(&v["states"]);
     let (a, _, ad) = rows(&v["actions"]);
     let expert = match v.get("expert") {
-        Some(e) => e.as_array().unwrap().iter().map(|b| b.as_bool().unwrap()).collect(),
+        Some(e) => e
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| b.as_bool().unwrap())
+            .collect(),
         None => vec![true; steps],
     };
     Episode::new(id, s, sd, a, ad, rewards(v, steps), expert).expect("valid episode")
@@ -202,9 +224,15 @@ fn episode(id: u64, v: &Value) -> Episode {
 fn rule(spec: &Value) -> Box<dyn AdmissionRule> {
     let config = spec["config"].clone();
     match spec["family"].as_str().unwrap() {
-        "consistency" => Box::new(ConsistencyRule::new(serde_json::from_value(config).unwrap()).unwrap()),
-        "consensus" => Box::new(ConsensusRule::new(serde_json::from_value(config).unwrap()).unwrap()),
-        "similarity" => Box::new(SimilarityGate::new(config["tau_sim"].as_f64().unwrap() as f32).unwrap()),
+        "consistency" => {
+            Box::new(ConsistencyRule::new(serde_json::from_value(config).unwrap()).unwrap())
+        }
+        "consensus" => {
+            Box::new(ConsensusRule::new(serde_json::from_value(config).unwrap()).unwrap())
+        }
+        "similarity" => {
+            Box::new(SimilarityGate::new(config["tau_sim"].as_f64().unwrap() as f32).unwrap())
+        }
         "admit_all" => Box::new(AdmitAll),
         other => panic!("unknown rule family {other}"),
     }
@@ -213,7 +241,9 @@ fn rule(spec: &Value) -> Box<dyn AdmissionRule> {
 fn encoder(spec: &Value) -> Box<dyn SegmentEncoder> {
     let n = |k: &str| spec[k].as_f64().unwrap();
     match spec["kind"].as_str().unwrap() {
-        "context" => Box::new(ContextEncoder::new(n("context_dim") as usize, n("length_scale") as f32).unwrap()),
+        "context" => Box::new(
+            ContextEncoder::new(n("context_dim") as usize, n("length_scale") as f32).unwrap(),
+        ),
         "mean_pool" => Box::new(
             MeanPoolEncoder::new(n("state_dim") as usize, n("action_dim") as usize)
                 .with_action_weight(n("action_weight") as f32)
@@ -285,8 +315,13 @@ fn expected(inputs: &Value) -> Value {
     let d = &inputs["decisions"];
     let mut memory = CosineMemory::new(d["memory"]["dim"].as_u64().unwrap() as usize).unwrap();
     for e in d["memory"]["entries"].as_array().unwrap() {
-        let origin = Origin { source: Source::Bootstrap, ..Origin::default() };
-        memory.insert(segment(e, origin), &floats(&e["embedding"])).unwrap();
+        let origin = Origin {
+            source: Source::Bootstrap,
+            ..Origin::default()
+        };
+        memory
+            .insert(segment(e, origin), &floats(&e["embedding"]))
+            .unwrap();
     }
     let decisions: Vec<Value> = d["rules"]
         .as_array()
@@ -300,7 +335,11 @@ fn expected(inputs: &Value) -> Value {
                 .iter()
                 .map(|c| {
                     let decision: Decision = r
-                        .decide(&segment(c, Origin::default()), &floats(&c["embedding"]), &memory)
+                        .decide(
+                            &segment(c, Origin::default()),
+                            &floats(&c["embedding"]),
+                            &memory,
+                        )
                         .unwrap();
                     serde_json::to_value(decision).unwrap()
                 })
@@ -308,7 +347,9 @@ fn expected(inputs: &Value) -> Value {
             Value::Array(per)
         })
         .collect();
-    json!({"filters": filters, "decisions": decisions})
+    // Through text, as the fixture holds it (f32 values are written in their shortest f32 form).
+    let out = json!({"filters": filters, "decisions": decisions});
+    serde_json::from_str(&out.to_string()).expect("JSON reads back")
 }
 
 /// Every decision kind of a filter family appears somewhere, so the fixture exercises them.
@@ -348,6 +389,12 @@ fn the_fixture_holds_the_core_decisions_on_its_inputs() {
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let fixture: Value = serde_json::from_str(&text).unwrap();
     let recomputed = expected(&fixture["inputs"]);
-    assert!(recomputed == fixture["expected"], "the core's outputs differ from the fixture's");
-    assert_eq!(kinds(&recomputed), ["correct", "discard", "keep", "requery"]);
+    assert!(
+        recomputed == fixture["expected"],
+        "the core's outputs differ from the fixture's"
+    );
+    assert_eq!(
+        kinds(&recomputed),
+        ["correct", "discard", "keep", "requery"]
+    );
 }
