@@ -4,8 +4,9 @@
     python python/bench/bench_decide.py --cli target/release/consistency-il
     python python/bench/bench_decide.py --check-us 50         # exit 1 if the 10k median is above 50 µs
 
-The binding rows time `rule.decide(memory, states, actions, embedding)` from Python, the setup of
-`consistency-il bench core`: a candidate of 8 steps × (22-D state, 4-D action) against a memory of n
+The binding rows time `rule.decide(memory, states, actions, embedding, contexts=...)` from Python, the
+setup of `consistency-il bench core`: a candidate of 8 steps × (22-D state, 4-D action, 9 context
+features) against a memory of n
 random unit embeddings of dimension 64 (the paper rule with k = 5 and τ_sim 0.2, so every neighbour
 is examined; the consensus rule at its defaults with radius 100), one call at a time. Each time is
 one Python call: array conversion, GIL release, the core's decision, building the Decision object.
@@ -24,7 +25,7 @@ import numpy as np
 
 import consistency_il as cil
 
-DIM, STEPS, S, A = 64, 8, 22, 4
+DIM, STEPS, S, A, C = 64, 8, 22, 4, 9  # as `bench core`: 9 context features per step
 
 
 def unit(rng, n):
@@ -34,11 +35,16 @@ def unit(rng, n):
 
 def fill(rng, n):
     memory = cil.CosineMemory(DIM)
-    pool = [(rng.normal(size=(STEPS, S)), rng.normal(size=(STEPS, A))) for _ in range(256)]
+    pool = [segment(rng) for _ in range(256)]
     for i, z in enumerate(unit(rng, n)):
-        states, actions = pool[i % len(pool)]
-        memory.insert(states, actions, z)
+        states, actions, contexts = pool[i % len(pool)]
+        memory.insert(states, actions, z, contexts=contexts)
     return memory
+
+
+def segment(rng):
+    """Uniform states, actions and contexts in [-1, 1], as `bench core`."""
+    return tuple(rng.uniform(-1, 1, size=(STEPS, d)).astype(np.float32) for d in (S, A, C))
 
 
 def timed(fn, calls, warmup=20):
@@ -61,13 +67,12 @@ def bench_binding(sizes, seed=0):
     for n in sizes:
         rng = np.random.default_rng(seed + n)
         memory = fill(rng, n)
-        states = rng.normal(size=(STEPS, S)).astype(np.float32)
-        actions = rng.normal(size=(STEPS, A)).astype(np.float32)
+        states, actions, contexts = segment(rng)
         queries = unit(rng, 64)
         calls = int(np.clip(2_000_000 // n, 500, 5000))
         for name, rule in rules.items():
             i = iter(range(10**9))
-            med, p99 = timed(lambda: rule.decide(memory, states, actions, queries[next(i) % 64]), calls)
+            med, p99 = timed(lambda: rule.decide(memory, states, actions, queries[next(i) % 64], contexts=contexts), calls)
             rows.append((f"binding {name}.decide", n, calls, med, p99))
     return rows
 
