@@ -322,7 +322,7 @@ fn decision_json(decision: &Decision, action_dim: usize) -> Result<Value, String
             *flat = rows;
         }
     }
-    let mut v = serde_json::to_value(decision).map_err(|e| e.to_string())?;
+    let mut v = to_json(decision)?;
     nest(&mut v, "replacement", action_dim);
     nest(&mut v, "proposal", action_dim);
     if let Some(e) = v.get_mut("evidence") {
@@ -331,8 +331,11 @@ fn decision_json(decision: &Decision, action_dim: usize) -> Result<Value, String
     Ok(v)
 }
 
-fn to_json<T: Serialize>(value: &T) -> Result<Value, String> {
-    serde_json::to_value(value).map_err(|e| e.to_string())
+/// A value as it goes on the wire: through JSON text, so that every f32 is written in its shortest
+/// form (`0.3`, not the f64 `0.30000001192092896` of the same float).
+fn to_json<T: Serialize + ?Sized>(value: &T) -> Result<Value, String> {
+    let text = serde_json::to_string(value).map_err(|e| e.to_string())?;
+    serde_json::from_str(&text).map_err(|e| e.to_string())
 }
 
 impl FilterService {
@@ -672,7 +675,7 @@ impl FilterService {
                 Ok(json!({
                     "op": "filter_episode",
                     "indices": out.admitted.iter().map(|s| s.index).collect::<Vec<_>>(),
-                    "actions": out.admitted.iter().map(|s| &s.action).collect::<Vec<_>>(),
+                    "actions": to_json(&out.admitted.iter().map(|s| &s.action).collect::<Vec<_>>())?,
                     "changed": out.admitted.iter().map(|s| s.changed).collect::<Vec<_>>(),
                     "blocks": blocks,
                     "stats": to_json(&out.stats)?,
