@@ -46,3 +46,43 @@ def test_errors_raise_and_the_service_goes_on(cli_binary):
         d = client.decide([[0.0, 1.0]], [[1.0]], embedding=[1.0, 0.0])
         assert (d["decision"], d["reason"]) == ("keep", "consistent")
         assert client.stats()["memory_size"] == 1
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {"admission": "consensus", "segment_len": 4, "consensus": {"min_support": 3, "radius": 1.0}, "requery": "drop"},
+        {"admission": "consistency", "segment_len": 4, "rule": {"tau_sim": 0.5, "tau_a": 0.2}, "encoder": "mean-pool"},
+        {"admission": "similarity", "segment_len": 4, "capacity": 5},
+    ],
+)
+def test_the_same_settings_give_the_same_filter(cli_binary, settings):
+    """filter_from_settings builds the filter the service builds from the same settings."""
+    states, actions, expert = episode()
+    pairs = {}
+    for key, value in settings.items():
+        if isinstance(value, dict):
+            pairs.update({f"{key}.{k}": v for k, v in value.items()})
+        else:
+            pairs[key] = value
+    encoder = settings.get("encoder", "context")
+    with FilterClient(cli_binary, encoder=encoder, settings=pairs) as client:
+        client.seed_demo(states, np.full((24, 1), 0.5))
+        got = client.filter_episode(states[:14], actions, expert)
+    f = cil.filter_from_settings(settings, state_dim=2, action_dim=1)
+    f.seed_demo(states, np.full((24, 1), 0.5))
+    want = f.filter_episode(states[:14], actions, expert, episode=1)
+    assert got["indices"] == want.indices.tolist()
+    assert np.array_equal(np.asarray(got["actions"], np.float32).reshape(-1, 1), want.actions)
+    assert [b["outcome"] for b in got["blocks"]] == [b.outcome for b in want.blocks]
+    assert [b["decision"] and b["decision"]["decision"] for b in got["blocks"]] == [
+        b.decision and b.decision.kind for b in want.blocks
+    ]
+    assert got["stats"] == want.stats.to_dict()
+
+
+def test_unknown_settings_are_refused():
+    with pytest.raises(TypeError, match="unknown settings"):
+        cil.filter_from_settings({"admision": "consensus"}, 2, 1)
+    with pytest.raises(cil.ConsistencyError, match="encoder must be"):
+        cil.filter_from_settings({"encoder": "none"}, 2, 1)

@@ -21,6 +21,8 @@ rows (steps × dim); anything array-like is accepted on input. Errors of the cor
 talks to the ``consistency-il filter`` JSON Lines service instead, for a subprocess setup.
 """
 
+from typing import Any, Mapping, Optional
+
 from ._core import (
     Admitted,
     AdmissionRule,
@@ -46,6 +48,53 @@ from ._core import (
     expert_segments,
 )
 
+_SETTINGS = ("admission", "rule", "consensus", "encoder", "capacity", "requery", "segment_len")
+
+
+def filter_from_settings(
+    settings: Mapping[str, Any], state_dim: int, action_dim: int, context_dim: Optional[int] = None
+) -> ConsistencyFilter:
+    """A :class:`ConsistencyFilter` from the settings of ``consistency-il filter`` (the names of its
+    ``--config`` file and ``--set`` pairs), built as the service builds its filter.
+
+    ``settings`` is a dict with any of ``admission`` (``"consistency"``, ``"consensus"``,
+    ``"similarity"``, ``"admit-all"``), ``rule`` and ``consensus`` (dicts of thresholds), ``encoder``
+    (``"context"``: a :class:`ContextEncoder` of the contexts with length scale sqrt(C);
+    ``"mean-pool"``: a :class:`MeanPoolEncoder` of the states with action weight 0 and a constant
+    component), ``capacity``, ``requery`` and ``segment_len``; unnamed settings keep the service's
+    defaults. ``context_dim`` is C when episodes carry contexts (default: the state dimension).
+    """
+    unknown = set(settings) - set(_SETTINGS)
+    if unknown:
+        raise TypeError(f"unknown settings {sorted(unknown)} (known: {list(_SETTINGS)})")
+    rule_cfg, consensus_cfg = dict(settings.get("rule", {})), dict(settings.get("consensus", {}))
+    admission = settings.get("admission", "consistency")
+    if admission == "consistency":
+        rule = ConsistencyRule(**rule_cfg)
+    elif admission == "consensus":
+        rule = ConsensusRule(**consensus_cfg)
+    elif admission == "similarity":
+        rule = SimilarityGate(ConsistencyRule(**rule_cfg).config["tau_sim"])
+    elif admission == "admit-all":
+        rule = AdmitAll()
+    else:
+        raise ConsistencyError(f"unknown admission {admission!r} (consistency, consensus, similarity, admit-all)")
+    encoder = settings.get("encoder", "context")
+    c = context_dim or state_dim
+    if encoder == "context":
+        enc = ContextEncoder(c, float(c) ** 0.5)
+    elif encoder == "mean-pool":
+        enc = MeanPoolEncoder(state_dim, action_dim, action_weight=0.0, bias=1.0)
+    else:
+        raise ConsistencyError(f"encoder must be \"context\" or \"mean-pool\" for a filter, got {encoder!r}")
+    return ConsistencyFilter(
+        enc,
+        rule,
+        segment_len=settings.get("segment_len"),
+        requery=settings.get("requery", "proposal"),
+        capacity=settings.get("capacity"),
+    )
+
 __all__ = [
     "Admitted",
     "AdmissionRule",
@@ -69,4 +118,5 @@ __all__ = [
     "Standardizer",
     "__version__",
     "expert_segments",
+    "filter_from_settings",
 ]
