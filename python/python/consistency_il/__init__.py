@@ -1,0 +1,122 @@
+"""Consistency-IL from Python: a consistency-aware filter for the expert labels of interactive
+imitation learning (DAgger, HG-DAgger, ThriftyDAgger...).
+
+After each episode, hand the filter the episode's states, actions and per-step "expert in control"
+flags; it cuts each takeover into candidate segments, compares each with similar accepted segments
+in its memory, and keeps, corrects, re-queries or discards it. Add the labels it returns to your
+buffer instead of the raw ones::
+
+    import numpy as np
+    import consistency_il as cil
+
+    f = cil.ConsistencyFilter(cil.ContextEncoder(2, 1.4), cil.ConsensusRule(), segment_len=8)
+    f.seed_demo(demo_states, demo_actions)
+    out = f.filter_episode(states, actions, expert_flags)
+    buffer_states.append(states[out.indices]); buffer_actions.append(out.actions)
+
+The binding is a thin layer over the Rust crate ``consistency-core``: same rules, same decisions
+(checked against the Rust API in the test suite), same names. Arrays are float32 numpy arrays in
+rows (steps × dim); anything array-like is accepted on input. Errors of the core raise
+:class:`ConsistencyError` (a ``ValueError``) with the core's message. ``consistency_il.client``
+talks to the ``consistency-il filter`` JSON Lines service instead, for a subprocess setup.
+"""
+
+from typing import Any, Mapping, Optional
+
+from ._core import (
+    Admitted,
+    AdmissionRule,
+    AdmitAll,
+    BlockReport,
+    ConsensusRule,
+    ConsistencyError,
+    ConsistencyFilter,
+    ConsistencyRule,
+    ContextEncoder,
+    CosineMemory,
+    Decision,
+    Evidence,
+    FilterOutput,
+    FilterStats,
+    MeanPoolEncoder,
+    Neighbour,
+    Segment,
+    SegmentEncoder,
+    SimilarityGate,
+    Standardizer,
+    __version__,
+    expert_segments,
+)
+
+_SETTINGS = ("admission", "rule", "consensus", "encoder", "capacity", "requery", "segment_len")
+
+
+def filter_from_settings(
+    settings: Mapping[str, Any], state_dim: int, action_dim: int, context_dim: Optional[int] = None
+) -> ConsistencyFilter:
+    """A :class:`ConsistencyFilter` from the settings of ``consistency-il filter`` (the names of its
+    ``--config`` file and ``--set`` pairs), built as the service builds its filter.
+
+    ``settings`` is a dict with any of ``admission`` (``"consistency"``, ``"consensus"``,
+    ``"similarity"``, ``"admit-all"``), ``rule`` and ``consensus`` (dicts of thresholds), ``encoder``
+    (``"context"``: a :class:`ContextEncoder` of the contexts with length scale sqrt(C);
+    ``"mean-pool"``: a :class:`MeanPoolEncoder` of the states with action weight 0 and a constant
+    component), ``capacity``, ``requery`` and ``segment_len``; unnamed settings keep the service's
+    defaults. ``context_dim`` is C when episodes carry contexts (default: the state dimension).
+    """
+    unknown = set(settings) - set(_SETTINGS)
+    if unknown:
+        raise TypeError(f"unknown settings {sorted(unknown)} (known: {list(_SETTINGS)})")
+    rule_cfg, consensus_cfg = dict(settings.get("rule", {})), dict(settings.get("consensus", {}))
+    admission = settings.get("admission", "consistency")
+    if admission == "consistency":
+        rule = ConsistencyRule(**rule_cfg)
+    elif admission == "consensus":
+        rule = ConsensusRule(**consensus_cfg)
+    elif admission == "similarity":
+        rule = SimilarityGate(ConsistencyRule(**rule_cfg).config["tau_sim"])
+    elif admission == "admit-all":
+        rule = AdmitAll()
+    else:
+        raise ConsistencyError(f"unknown admission {admission!r} (consistency, consensus, similarity, admit-all)")
+    encoder = settings.get("encoder", "context")
+    c = context_dim or state_dim
+    if encoder == "context":
+        enc = ContextEncoder(c, float(c) ** 0.5)
+    elif encoder == "mean-pool":
+        enc = MeanPoolEncoder(state_dim, action_dim, action_weight=0.0, bias=1.0)
+    else:
+        raise ConsistencyError(f"encoder must be \"context\" or \"mean-pool\" for a filter, got {encoder!r}")
+    return ConsistencyFilter(
+        enc,
+        rule,
+        segment_len=settings.get("segment_len"),
+        requery=settings.get("requery", "proposal"),
+        capacity=settings.get("capacity"),
+    )
+
+__all__ = [
+    "Admitted",
+    "AdmissionRule",
+    "AdmitAll",
+    "BlockReport",
+    "ConsensusRule",
+    "ConsistencyError",
+    "ConsistencyFilter",
+    "ConsistencyRule",
+    "ContextEncoder",
+    "CosineMemory",
+    "Decision",
+    "Evidence",
+    "FilterOutput",
+    "FilterStats",
+    "MeanPoolEncoder",
+    "Neighbour",
+    "Segment",
+    "SegmentEncoder",
+    "SimilarityGate",
+    "Standardizer",
+    "__version__",
+    "expert_segments",
+    "filter_from_settings",
+]
