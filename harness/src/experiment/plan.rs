@@ -7,14 +7,18 @@
 //! noise; `"low"`, `"medium"`, `"high"`: σ of the level with p = 1), a magnitude σ (p = 1) or a
 //! table `{ sigma = 0.3, p = 0.25 }` ([`NoiseSpec`]). A `[settings]` table (and one per block,
 //! `[grid.settings]`) overrides settings by the names of the result's `settings`
-//! (`rule.tau_sim = 0.97`); every run records them in its config. Unknown keys are errors.
+//! (`rule.tau_sim = 0.97`); every run records them in its config. A block's `rules` and
+//! `noise_semantics` lists cross the filtering methods with rule families and the online methods
+//! with feedback-noise semantics; methods they do not apply to run once. Unknown keys are errors.
 //!
 //! ```
 //! use harness::experiment::{ExperimentKind, ExperimentPlan};
 //! use harness::run::Profile;
 //! let plan = ExperimentPlan::builtin(ExperimentKind::Ablation)?;
-//! assert_eq!(plan.runs(None, Profile::Quick).len(), 30);
-//! assert_eq!(plan.runs(Some(1), Profile::Quick).len(), 10);
+//! // BC once, then ThriftyDAgger, the oracle and 3 variants x 2 rule families, each under 2 noise
+//! // semantics: 17 arms x 2 environments x 10 seeds.
+//! assert_eq!(plan.runs(None, Profile::Quick).len(), 340);
+//! assert_eq!(plan.runs(Some(1), Profile::Quick).len(), 34);
 //! # Ok::<(), harness::experiment::PlanError>(())
 //! ```
 
