@@ -400,10 +400,12 @@ impl Arm {
         if self.semantics == NoiseSemantics::Recorded {
             parts.push("recorded noise");
         }
-        if parts.is_empty() {
-            method_label(self.method).to_string()
-        } else {
-            format!("{} ({})", method_label(self.method), parts.join("; "))
+        let name = method_label(self.method);
+        match (parts.is_empty(), name.strip_suffix(')')) {
+            (true, _) => name.to_string(),
+            // "Oracle (clean labels)" → "Oracle (clean labels; recorded noise)".
+            (false, Some(open)) => format!("{open}; {})", parts.join("; ")),
+            (false, None) => format!("{name} ({})", parts.join("; ")),
         }
     }
 
