@@ -218,18 +218,50 @@ fn median(v: &mut [f32]) -> f32 {
     }
 }
 
-/// Squared Euclidean distance in f64, or `None` as soon as it exceeds `r2` (most pool steps are
-/// far from a candidate step, so the early exit is the hot loop's main saving).
+/// The key of `x` in the total order of [`f32::total_cmp`] (the same transformation): keys compare
+/// as integers exactly as the floats compare with `total_cmp`.
 #[inline]
-fn dist2_within(a: &[f32], b: &[f32], r2: f64) -> Option<f64> {
-    let mut acc = 0f64;
-    for (&x, &y) in a.iter().zip(b) {
-        acc += (f64::from(x) - f64::from(y)).powi(2);
-        if acc > r2 {
-            return None;
+fn order_key(x: f32) -> i32 {
+    let bits = x.to_bits() as i32;
+    bits ^ (((bits >> 31) as u32) >> 1) as i32
+}
+
+/// The float of an [`order_key`] (the transformation is its own inverse).
+#[inline]
+fn from_order_key(key: i32) -> f32 {
+    f32::from_bits((key ^ (((key >> 31) as u32) >> 1) as i32) as u32)
+}
+
+/// [`median`] of the floats whose [`order_key`]s are `keys` (reordered): the same value, since
+/// integer order on the keys is `total_cmp` order on the floats and equal keys are equal floats.
+/// Up to 32 keys, the order statistics come from branch-free ranks (each key's position in a
+/// stable sort) instead of a sort.
+fn median_of_keys(keys: &mut [i32]) -> f32 {
+    let n = keys.len();
+    let (lo, hi) = if n <= 32 {
+        let (mid_lo, mid_hi) = ((n.max(1) - 1) / 2, n / 2);
+        let (mut lo, mut hi) = (0i32, 0i32);
+        for (i, &k) in keys.iter().enumerate() {
+            let before = keys[..i].iter().filter(|&&o| o <= k).count();
+            let after = keys[i + 1..].iter().filter(|&&o| o < k).count();
+            let rank = before + after;
+            if rank == mid_lo {
+                lo = k;
+            }
+            if rank == mid_hi {
+                hi = k;
+            }
         }
+        (lo, hi)
+    } else {
+        keys.sort_unstable();
+        (keys[(n - 1) / 2], keys[n / 2])
+    };
+    if n % 2 == 1 {
+        from_order_key(hi)
+    } else {
+        ((f64::from(from_order_key(lo)) + f64::from(from_order_key(hi))) / 2.0) as f32
     }
-    Some(acc)
 }
 
 /// Solves the symmetric positive-definite system `m · x = b` (m is p × p, row-major; b is p × q)
@@ -388,26 +420,65 @@ impl AdmissionRule for ConsensusRule {
             });
             pool.push((id.0, seg));
         }
-        // (2) per-step consensus.
+        // (2) per-step consensus. The pool's steps are flattened once, in pool order (segment by
+        // segment, step by step; `g` below): contexts dimension-major in f64, so the distance loop
+        // runs over steps and vectorises; actions row-major; and each step's rank in (segment id,
+        // step) order, the tie-break between equal distances.
+        let total: usize = pool.iter().map(|(_, seg)| seg.len()).sum();
+        let mut ctx = vec![0f64; total * c_dim];
+        let mut acts: Vec<f32> = Vec::with_capacity(total * a_dim);
+        let mut owner: Vec<(usize, usize)> = Vec::with_capacity(total);
+        let mut first = Vec::with_capacity(pool.len());
+        for (p, &(_, seg)) in pool.iter().enumerate() {
+            first.push(owner.len());
+            for j in 0..seg.len() {
+                let g = owner.len();
+                for (d, &v) in seg.context(j).iter().enumerate() {
+                    ctx[d * total + g] = f64::from(v);
+                }
+                acts.extend_from_slice(seg.action(j));
+                owner.push((p, j));
+            }
+        }
+        let mut by_id: Vec<usize> = (0..pool.len()).collect();
+        by_id.sort_by_key(|&p| pool[p].0);
+        // by_rank[r]: the step of rank r in (segment id, step) order.
+        let by_rank: Vec<usize> = by_id
+            .iter()
+            .flat_map(|&p| first[p]..first[p] + pool[p].1.len())
+            .collect();
         let r2 = f64::from(c.radius).powi(2);
+        let mut dist: Vec<f64> = Vec::with_capacity(total);
+        // Supporting steps as (distance bits, rank): the order of (distance, segment id, step),
+        // since distances are ≥ +0 and their bit patterns order like their values.
+        let mut keys: Vec<u128> = Vec::with_capacity(total);
         let mut near: Vec<(f64, u64, usize, usize)> = Vec::new();
-        let mut column: Vec<f32> = Vec::with_capacity(c.k_steps);
-        let mut dev: Vec<f32> = Vec::with_capacity(c.k_steps);
+        let mut sel: Vec<usize> = Vec::with_capacity(c.k_steps);
+        let mut column: Vec<i32> = Vec::with_capacity(c.k_steps);
+        let mut dev: Vec<i32> = Vec::with_capacity(c.k_steps);
         let (mut xs, mut ys, mut fit) = (Vec::new(), Vec::new(), Fit::default());
         let mut consensus = Vec::with_capacity(l * a_dim);
         let mut outliers = Vec::new();
         let mut supported = Vec::new();
         for t in 0..l {
             let x_t = candidate.context(t);
-            near.clear();
-            for (p, &(id, seg)) in pool.iter().enumerate() {
-                for (j, x_j) in seg.contexts().chunks_exact(c_dim).enumerate() {
-                    if let Some(d2) = dist2_within(x_t, x_j, r2) {
-                        near.push((d2, id, p, j));
-                    }
+            // Squared distances summed in f64 dimension by dimension, as one step at a time would.
+            dist.clear();
+            dist.resize(total, 0.0);
+            for (d, &x) in x_t.iter().enumerate() {
+                let x = f64::from(x);
+                for (acc, &y) in dist.iter_mut().zip(&ctx[d * total..(d + 1) * total]) {
+                    let diff = x - y;
+                    *acc += diff * diff;
                 }
             }
-            let n = near.len().min(c.k_steps);
+            keys.clear();
+            for (r, &g) in by_rank.iter().enumerate() {
+                if dist[g] <= r2 {
+                    keys.push((u128::from(dist[g].to_bits()) << 64) | r as u128);
+                }
+            }
+            let n = keys.len().min(c.k_steps);
             let a_t = candidate.action(t);
             if n < c.min_support {
                 evidence.step_support.push(n as u32);
@@ -416,26 +487,45 @@ impl AdmissionRule for ConsensusRule {
                 consensus.extend_from_slice(a_t);
                 continue;
             }
-            if near.len() > n {
-                near.select_nth_unstable_by(n - 1, |a, b| {
-                    a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.3.cmp(&b.3))
-                });
-                near.truncate(n);
+            // The n nearest. The local-linear fit sums over them in order, so it gets them in the
+            // order the straightforward scan-and-select produces; the medians do not depend on it.
+            sel.clear();
+            if c.ridge.is_some() {
+                near.clear();
+                for (g, &(p, j)) in owner.iter().enumerate() {
+                    if dist[g] <= r2 {
+                        near.push((dist[g], pool[p].0, p, j));
+                    }
+                }
+                if near.len() > n {
+                    near.select_nth_unstable_by(n - 1, |a, b| {
+                        a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.3.cmp(&b.3))
+                    });
+                    near.truncate(n);
+                }
+                sel.extend(near.iter().map(|&(_, _, p, j)| first[p] + j));
+            } else {
+                if keys.len() > n {
+                    keys.select_nth_unstable(n - 1);
+                }
+                sel.extend(keys[..n].iter().map(|&k| by_rank[k as u64 as usize]));
             }
             let start = consensus.len();
             let mut fitted = None;
             if let Some(lambda) = c.ridge {
                 xs.clear();
                 ys.clear();
-                for &(_, _, p, j) in &near {
-                    let seg = pool[p].1;
+                for &g in &sel {
                     xs.extend(
-                        seg.context(j)
-                            .iter()
-                            .zip(x_t)
-                            .map(|(&v, &o)| f64::from(v) - f64::from(o)),
+                        x_t.iter()
+                            .enumerate()
+                            .map(|(d, &o)| ctx[d * total + g] - f64::from(o)),
                     );
-                    ys.extend(seg.action(j).iter().map(|&v| f64::from(v)));
+                    ys.extend(
+                        acts[g * a_dim..(g + 1) * a_dim]
+                            .iter()
+                            .map(|&v| f64::from(v)),
+                    );
                 }
                 fitted = fit.solve(&xs, &ys, n, c_dim, a_dim, f64::from(lambda) * n as f64);
             }
@@ -449,11 +539,15 @@ impl AdmissionRule for ConsensusRule {
                     let mut spread2 = 0f64;
                     for d in 0..a_dim {
                         column.clear();
-                        column.extend(near.iter().map(|&(_, _, p, j)| pool[p].1.action(j)[d]));
-                        let med = median(&mut column);
+                        column.extend(sel.iter().map(|&g| order_key(acts[g * a_dim + d])));
+                        let med = median_of_keys(&mut column);
                         dev.clear();
-                        dev.extend(column.iter().map(|&v| (v - med).abs()));
-                        let sigma = 1.4826 * f64::from(median(&mut dev));
+                        dev.extend(
+                            column
+                                .iter()
+                                .map(|&k| order_key((from_order_key(k) - med).abs())),
+                        );
+                        let sigma = 1.4826 * f64::from(median_of_keys(&mut dev));
                         spread2 += sigma * sigma;
                         consensus.push(med);
                     }
@@ -470,8 +564,8 @@ impl AdmissionRule for ConsensusRule {
             evidence.step_thresholds.push(tau);
             supported.push(t);
             let agreeing = || {
-                near.iter()
-                    .filter(|&&(_, _, p, j)| l2(a_t, pool[p].1.action(j)) <= tau)
+                sel.iter()
+                    .filter(|&&g| l2(a_t, &acts[g * a_dim..(g + 1) * a_dim]) <= tau)
                     .count()
             };
             if gap > tau && (c.min_agree == 0 || agreeing() < c.min_agree) {
@@ -547,5 +641,259 @@ impl AdmissionRule for ConsensusRule {
             steps: outliers,
             replacement,
         })
+    }
+}
+
+#[cfg(test)]
+#[path = "consensus_reference.rs"]
+mod reference;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::decision::DecisionKind;
+    use crate::memory::CosineMemory;
+    use crate::segment::{Admission, Origin};
+    use proptest::prelude::*;
+
+    /// Values on a coarse grid (many exact ties in distances, labels and medians) or continuous.
+    fn value(coarse: bool) -> BoxedStrategy<f32> {
+        if coarse {
+            (-3i32..=3).prop_map(|v| v as f32 * 0.5).boxed()
+        } else {
+            (-2.0f32..2.0).boxed()
+        }
+    }
+
+    /// A segment of `len` steps with 2-D states, `a`-D actions and `c`-D contexts.
+    fn segment(len: usize, a: usize, c: usize, coarse: bool) -> BoxedStrategy<Segment> {
+        (
+            prop::collection::vec(value(coarse), len * a),
+            prop::collection::vec(value(coarse), len * c),
+            prop::collection::vec(-1.0f32..0.0, len),
+            0usize..6,
+        )
+            .prop_map(move |(actions, contexts, rewards, adm)| {
+                let admission = [
+                    Admission::Unfiltered,
+                    Admission::Kept,
+                    Admission::Corrected,
+                    Admission::Substituted,
+                    Admission::Relabelled,
+                    Admission::Kept,
+                ][adm];
+                Segment::new(
+                    vec![0.25; len * 2],
+                    2,
+                    actions,
+                    a,
+                    rewards,
+                    Origin::default(),
+                )
+                .and_then(|s| s.with_contexts(contexts, c))
+                .expect("valid by construction")
+                .with_admission(admission)
+            })
+            .boxed()
+    }
+
+    /// An embedding of dimension 3, from a few directions (similarity ties) or continuous.
+    fn embedding(coarse: bool) -> BoxedStrategy<Vec<f32>> {
+        if coarse {
+            prop::sample::select(vec![
+                vec![1.0, 0.0, 0.0],
+                vec![1.0, 1.0, 0.0],
+                vec![0.0, 1.0, 1.0],
+                vec![2.0, 0.0, 0.0],
+            ])
+            .boxed()
+        } else {
+            prop::collection::vec(0.1f32..1.0, 3).boxed()
+        }
+    }
+
+    fn config() -> impl Strategy<Value = ConsensusConfig> {
+        (
+            (1usize..12, prop::sample::select(vec![-1.0f32, 0.0, 0.5])),
+            (
+                1usize..10,
+                0usize..10,
+                prop::sample::select(vec![0.3f32, 0.75, 1.5, 100.0]),
+            ),
+            (0.5f32..4.0, prop::sample::select(vec![0.0f32, 0.05, 0.3])),
+            prop::option::of(0.05f32..1.0),
+            (0.1f32..=1.0, 1usize..6, 0usize..4),
+            prop::option::of(prop::sample::select(vec![0.0f32, 0.01, 0.5])),
+        )
+            .prop_map(
+                |(
+                    (k_segments, tau_sim),
+                    (k_steps, ms, radius),
+                    (z, tau_floor),
+                    tau_a,
+                    (chunk_frac, chunk_support, min_agree),
+                    ridge,
+                )| {
+                    ConsensusConfig {
+                        k_segments,
+                        tau_sim,
+                        k_steps,
+                        radius,
+                        min_support: 1 + ms % k_steps,
+                        z,
+                        tau_floor,
+                        tau_a,
+                        chunk_frac,
+                        chunk_support,
+                        min_agree,
+                        ridge,
+                    }
+                },
+            )
+    }
+
+    /// A memory of 0–40 segments (1–6 steps, `a`-D actions, `c`-D contexts) and a candidate.
+    fn case() -> impl Strategy<Value = (Vec<(Segment, Vec<f32>)>, Segment, Vec<f32>)> {
+        (1usize..4, 1usize..4, any::<bool>()).prop_flat_map(|(a, c, coarse)| {
+            (
+                prop::collection::vec(
+                    (1usize..7)
+                        .prop_flat_map(move |len| (segment(len, a, c, coarse), embedding(coarse))),
+                    0..40,
+                ),
+                (1usize..9).prop_flat_map(move |len| segment(len, a, c, coarse)),
+                embedding(coarse),
+            )
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        /// The optimised rule decides exactly as the straightforward one: same outcome, evidence and
+        /// corrected actions, bit for bit.
+        #[test]
+        fn decisions_equal_the_reference_implementation(
+            (entries, cand, z) in case(),
+            cfg in config(),
+        ) {
+            let mut memory = CosineMemory::new(3).unwrap();
+            for (s, e) in &entries {
+                memory.insert(s.clone(), e).unwrap();
+            }
+            let rule = ConsensusRule::new(cfg).unwrap();
+            let got = rule.decide(&cand, &z, &memory);
+            let want = reference::decide(&rule, &cand, &z, &memory);
+            prop_assert_eq!(format!("{got:?}"), format!("{want:?}"));
+            prop_assert_eq!(got, want);
+        }
+    }
+
+    /// The generated cases reach every outcome, both consensus kinds and fits that fail, so the
+    /// comparison above covers every path.
+    #[test]
+    fn the_generated_cases_reach_every_path() {
+        use proptest::strategy::ValueTree;
+        let mut runner = proptest::test_runner::TestRunner::deterministic();
+        let mut kinds = std::collections::BTreeMap::new();
+        for _ in 0..3000 {
+            let ((entries, cand, z), cfg) =
+                (case(), config()).new_tree(&mut runner).unwrap().current();
+            let mut memory = CosineMemory::new(3).unwrap();
+            for (s, e) in &entries {
+                memory.insert(s.clone(), e).unwrap();
+            }
+            let d = ConsensusRule::new(cfg)
+                .unwrap()
+                .decide(&cand, &z, &memory)
+                .unwrap();
+            let support = d.evidence().step_support.iter().copied().max().unwrap_or(0);
+            *kinds
+                .entry((d.kind(), cfg.ridge.is_some(), support >= 4))
+                .or_insert(0) += 1;
+        }
+        for kind in [
+            DecisionKind::Keep,
+            DecisionKind::Correct,
+            DecisionKind::Requery,
+            DecisionKind::Discard,
+        ] {
+            for ridge in [false, true] {
+                assert!(
+                    kinds.get(&(kind, ridge, true)).copied().unwrap_or(0) > 5,
+                    "{kinds:?}"
+                );
+            }
+        }
+    }
+
+    /// Even support counts and exact ties at the selection boundary, deterministically.
+    #[test]
+    fn ties_and_even_counts_equal_the_reference_implementation() {
+        let seg = |acts: &[f32], ctx: &[f32]| {
+            Segment::new(
+                vec![0.0; acts.len()],
+                1,
+                acts.to_vec(),
+                1,
+                vec![0.0; acts.len()],
+                Origin::default(),
+            )
+            .and_then(|s| s.with_contexts(ctx.to_vec(), 1))
+            .unwrap()
+        };
+        let mut memory = CosineMemory::new(2).unwrap();
+        for i in 0..12 {
+            let a = [0.1 * (i % 4) as f32, 0.5, -0.5, 0.25];
+            let x = [0.0, 1.0, -1.0, 1.0];
+            memory.insert(seg(&a, &x), &[1.0, (i % 3) as f32]).unwrap();
+        }
+        let cand = seg(&[0.9, 0.5, 0.0, -0.7], &[0.0, 1.0, -1.0, 0.5]);
+        for k_steps in 1..=14 {
+            for min_support in 1..=k_steps {
+                for ridge in [None, Some(0.0), Some(0.1)] {
+                    let cfg = ConsensusConfig {
+                        k_steps,
+                        min_support,
+                        ridge,
+                        chunk_support: 1,
+                        ..ConsensusConfig::default()
+                    };
+                    let rule = ConsensusRule::new(cfg).unwrap();
+                    let got = rule.decide(&cand, &[1.0, 0.5], &memory).unwrap();
+                    let want = reference::decide(&rule, &cand, &[1.0, 0.5], &memory).unwrap();
+                    assert_eq!(format!("{got:?}"), format!("{want:?}"), "{cfg:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn median_of_keys_equals_the_sorting_median() {
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        for n in 1..80usize {
+            for coarse in [true, false] {
+                let v: Vec<f32> = (0..n)
+                    .map(|_| {
+                        x ^= x << 13;
+                        x ^= x >> 7;
+                        x ^= x << 17;
+                        if coarse {
+                            (x % 5) as f32 - 2.0
+                        } else {
+                            (x >> 40) as f32 / 1e6 - 8.0
+                        }
+                    })
+                    .chain([-0.0f32, 0.0].into_iter().take(n % 3))
+                    .collect();
+                let mut keys: Vec<i32> = v.iter().map(|&f| order_key(f)).collect();
+                let mut sorted = v.clone();
+                assert_eq!(
+                    median_of_keys(&mut keys).to_bits(),
+                    median(&mut sorted).to_bits(),
+                    "{v:?}"
+                );
+            }
+        }
     }
 }

@@ -97,6 +97,17 @@ pub(crate) fn ranks_before(a: (f32, u64), b: (f32, u64)) -> bool {
     a.0 > b.0 || (a.0 == b.0 && a.1 < b.1)
 }
 
+/// [`ranks_before`] as an ordering (`Less`: `a` is retrieved first).
+fn retrieval_order(a: &(f32, u64), b: &(f32, u64)) -> std::cmp::Ordering {
+    if ranks_before(*a, *b) {
+        std::cmp::Ordering::Less
+    } else if ranks_before(*b, *a) {
+        std::cmp::Ordering::Greater
+    } else {
+        std::cmp::Ordering::Equal
+    }
+}
+
 /// The reference [`SegmentMemory`]: brute-force cosine similarity over embeddings stored
 /// contiguously and pre-normalised, with optional capacity and oldest-first eviction.
 ///
@@ -268,17 +279,19 @@ impl CosineMemory {
     }
 }
 
-/// The `k` best `(similarity, id)` pairs in retrieval order.
+/// The `k` best `(similarity, id)` pairs in retrieval order (the order of [`ranks_before`], a total
+/// order for finite scores and distinct ids).
 pub(crate) fn select(items: impl Iterator<Item = (f32, u64)>, k: usize) -> Vec<(f32, u64)> {
-    let mut best: Vec<(f32, u64)> = Vec::with_capacity(k + 1);
-    for cand in items {
-        if best.len() == k && !ranks_before(cand, best[k - 1]) {
-            continue;
-        }
-        let pos = best.partition_point(|&b| ranks_before(b, cand));
-        best.insert(pos, cand);
+    if k == 0 {
+        return Vec::new();
+    }
+    let order = retrieval_order;
+    let mut best: Vec<(f32, u64)> = items.collect();
+    if best.len() > k {
+        best.select_nth_unstable_by(k - 1, order);
         best.truncate(k);
     }
+    best.sort_unstable_by(order);
     best
 }
 
@@ -470,4 +483,81 @@ pub fn cosine_similarity(a: &[f32], b: &[f32]) -> Result<f32> {
     let ua = normalised("a", a, a.len().max(1))?;
     let ub = normalised("b", b, ua.len())?;
     Ok(kernel::dot(&ua, &ub).clamp(-1.0, 1.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::segment::Origin;
+    use proptest::prelude::*;
+
+    /// Top-k by brute force: every stored row scored with the scan's arithmetic, fully sorted.
+    fn reference_top_k(m: &CosineMemory, query: &[f32], k: usize) -> Vec<(SegmentId, f32)> {
+        let q = normalised("query embedding", query, m.dim).unwrap();
+        let mut all: Vec<(f32, u64)> = m
+            .ids()
+            .into_iter()
+            .map(|id| (kernel::dot(&q, m.embedding(id).unwrap()), id.0))
+            .collect();
+        all.sort_by(retrieval_order);
+        all.truncate(k);
+        all.into_iter()
+            .map(|(s, id)| (SegmentId(id), s.clamp(-1.0, 1.0)))
+            .collect()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// Every scan returns exactly the brute-force top-k (ids, order and similarities, bit for bit),
+        /// with many similarity ties (few distinct directions) or none, evictions included.
+        #[test]
+        fn scans_equal_the_brute_force_top_k(
+            n in 1usize..700,
+            dim in 1usize..20,
+            distinct in prop::sample::select(vec![3usize, 50, 100_000]),
+            k in 1usize..80,
+            cap in prop::option::of(1usize..400),
+            seed in any::<u64>(),
+        ) {
+            let mut x = seed | 1;
+            let mut rnd = move || {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                x
+            };
+            let dirs: Vec<Vec<f32>> = (0..distinct.min(n + 1))
+                .map(|_| (0..dim).map(|_| (rnd() >> 40) as f32 / (1u64 << 23) as f32 - 1.0 + 1e-3).collect())
+                .collect();
+            let seg = Segment::new(vec![0.0], 1, vec![0.0], 1, vec![0.0], Origin::default()).unwrap();
+            let mut exact = match cap { Some(c) => CosineMemory::with_capacity(dim, c).unwrap(), None => CosineMemory::new(dim).unwrap() }
+                .with_scan(ScanStrategy::Exact);
+            let mut quant = exact.clone().with_scan(ScanStrategy::Quantised);
+            let mut auto = exact.clone().with_scan(ScanStrategy::Auto);
+            for _ in 0..n {
+                let d = &dirs[(rnd() % dirs.len() as u64) as usize];
+                let scale = 1.0 + (rnd() % 3) as f32;
+                let e: Vec<f32> = d.iter().map(|v| v * scale).collect();
+                exact.insert(seg.clone(), &e).unwrap();
+                quant.insert(seg.clone(), &e).unwrap();
+                auto.insert(seg.clone(), &e).unwrap();
+            }
+            for _ in 0..3 {
+                let q: Vec<f32> = if rnd() % 2 == 0 {
+                    dirs[(rnd() % dirs.len() as u64) as usize].clone()
+                } else {
+                    (0..dim).map(|_| (rnd() >> 40) as f32 / (1u64 << 23) as f32 - 1.0 + 1e-3).collect()
+                };
+                let want = reference_top_k(&exact, &q, k);
+                for m in [&exact, &quant, &auto] {
+                    let got = m.top_k(&q, k).unwrap();
+                    prop_assert_eq!(
+                        got.iter().map(|(id, s)| (id.0, s.to_bits())).collect::<Vec<_>>(),
+                        want.iter().map(|(id, s)| (id.0, s.to_bits())).collect::<Vec<_>>()
+                    );
+                }
+            }
+        }
+    }
 }

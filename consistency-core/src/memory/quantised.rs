@@ -34,6 +34,19 @@ struct Scratch {
     approx: Vec<f32>,
     block_max: Vec<f32>,
     cands: Vec<usize>,
+    kth: Vec<f32>,
+}
+
+/// The `k`-th best (largest) of the approximate scores of `cands` (`1 ≤ k ≤ cands.len()`, else the
+/// lowest score, or −∞ for no candidate), using `scratch`.
+fn kth_best(approx: &[f32], cands: &[usize], k: usize, scratch: &mut Vec<f32>) -> f32 {
+    scratch.clear();
+    scratch.extend(cands.iter().map(|&slot| approx[slot]));
+    if scratch.is_empty() {
+        return f32::NEG_INFINITY;
+    }
+    let i = k.clamp(1, scratch.len()) - 1;
+    *scratch.select_nth_unstable_by(i, |a, b| b.total_cmp(a)).1
 }
 
 thread_local! {
@@ -87,6 +100,7 @@ impl QuantisedIndex {
                 approx,
                 block_max,
                 cands,
+                kth,
             } = &mut *guard;
             let rows = self.scales.len();
             approx.clear();
@@ -95,8 +109,12 @@ impl QuantisedIndex {
             block_max.resize(rows / kernel::BLOCK, 0.0);
             kernel::approx_scores(&qcode, &self.codes, dim4, &self.scales, approx, block_max);
             cands.clear();
-            let mut best = vec![f32::NEG_INFINITY; k]; // the k best approximate scores, descending
+            // Candidates: every slot whose approximate score reaches `floor`, a lower bound of the
+            // final floor (the k-th best approximate score − band). The bound is raised, and the
+            // candidates below it dropped, whenever the list reaches `cap`: the k-th best of a subset
+            // is at most the k-th best of all, so nothing that can pass the final floor is dropped.
             let mut floor = f32::NEG_INFINITY;
+            let mut cap = (4 * k).max(64);
             for (b, &m) in block_max.iter().enumerate() {
                 if m < floor {
                     continue;
@@ -110,15 +128,18 @@ impl QuantisedIndex {
                 {
                     if a >= floor {
                         cands.push(slot);
-                        if a > best[k - 1] {
-                            let pos = best.partition_point(|&x| x >= a);
-                            best.insert(pos, a);
-                            best.truncate(k);
-                            floor = best[k - 1] - band;
-                        }
                     }
                 }
+                if cands.len() >= cap {
+                    floor = kth_best(approx, cands, k, kth) - band;
+                    cands.retain(|&slot| approx[slot] >= floor);
+                    // Many near-ties: grow the list instead of pruning it at every block.
+                    cap = cap.max(2 * cands.len());
+                }
             }
+            // The final floor: the k-th best approximate score over all slots (every slot at or
+            // above it is a candidate) minus the band.
+            let floor = kth_best(approx, cands, k, kth) - band;
             select(
                 cands
                     .iter()
