@@ -3,6 +3,7 @@
 
 use crate::decision::{Decision, DiscardReason, KeepReason, Neighbour};
 use crate::error::{Error, Result};
+use crate::kernel::{from_order_key, order_key};
 use crate::memory::SegmentMemory;
 use crate::rule::{check_tau_sim, l2, retrieve, AdmissionRule};
 use crate::segment::Segment;
@@ -216,20 +217,6 @@ fn median(v: &mut [f32]) -> f32 {
     } else {
         ((f64::from(v[n / 2 - 1]) + f64::from(v[n / 2])) / 2.0) as f32
     }
-}
-
-/// The key of `x` in the total order of [`f32::total_cmp`] (the same transformation): keys compare
-/// as integers exactly as the floats compare with `total_cmp`.
-#[inline]
-fn order_key(x: f32) -> i32 {
-    let bits = x.to_bits() as i32;
-    bits ^ (((bits >> 31) as u32) >> 1) as i32
-}
-
-/// The float of an [`order_key`] (the transformation is its own inverse).
-#[inline]
-fn from_order_key(key: i32) -> f32 {
-    f32::from_bits((key ^ (((key >> 31) as u32) >> 1) as i32) as u32)
 }
 
 /// [`median`] of the floats whose [`order_key`]s are `keys` (reordered): the same value, since

@@ -59,6 +59,20 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     dot_body(a, b)
 }
 
+/// The key of `x` in the total order of [`f32::total_cmp`] (the same transformation): keys compare
+/// as integers exactly as the floats compare with `total_cmp`, and equal keys are equal floats.
+#[inline]
+pub(crate) fn order_key(x: f32) -> i32 {
+    let bits = x.to_bits() as i32;
+    bits ^ (((bits >> 31) as u32) >> 1) as i32
+}
+
+/// The float of an [`order_key`] (the transformation is its own inverse).
+#[inline]
+pub(crate) fn from_order_key(key: i32) -> f32 {
+    f32::from_bits((key ^ (((key >> 31) as u32) >> 1) as i32) as u32)
+}
+
 /// Symmetric 8-bit quantisation of a unit vector: `x ≈ scale · code`. Returns the scale and an upper
 /// bound on the L2 norm of the quantisation error `‖x − scale · code‖₂`.
 pub(crate) fn quantise(x: &[f32], codes: &mut Vec<i8>) -> (f32, f32) {

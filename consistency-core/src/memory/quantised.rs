@@ -5,7 +5,7 @@
 //! the exact scan's.
 
 use super::select;
-use crate::kernel;
+use crate::kernel::{self, from_order_key, order_key};
 
 /// The exact rows the index re-scores against: unit embeddings (slots × dim) and slot ids.
 pub(crate) struct Rows<'a> {
@@ -34,19 +34,19 @@ struct Scratch {
     approx: Vec<f32>,
     block_max: Vec<f32>,
     cands: Vec<usize>,
-    kth: Vec<f32>,
+    kth: Vec<i32>,
 }
 
 /// The `k`-th best (largest) of the approximate scores of `cands` (`1 ≤ k ≤ cands.len()`, else the
 /// lowest score, or −∞ for no candidate), using `scratch`.
-fn kth_best(approx: &[f32], cands: &[usize], k: usize, scratch: &mut Vec<f32>) -> f32 {
+fn kth_best(approx: &[f32], cands: &[usize], k: usize, scratch: &mut Vec<i32>) -> f32 {
     scratch.clear();
-    scratch.extend(cands.iter().map(|&slot| approx[slot]));
+    scratch.extend(cands.iter().map(|&slot| order_key(approx[slot])));
     if scratch.is_empty() {
         return f32::NEG_INFINITY;
     }
     let i = k.clamp(1, scratch.len()) - 1;
-    *scratch.select_nth_unstable_by(i, |a, b| b.total_cmp(a)).1
+    from_order_key(*scratch.select_nth_unstable_by(i, |a, b| b.cmp(a)).1)
 }
 
 thread_local! {
@@ -113,7 +113,17 @@ impl QuantisedIndex {
             // final floor (the k-th best approximate score − band). The bound is raised, and the
             // candidates below it dropped, whenever the list reaches `cap`: the k-th best of a subset
             // is at most the k-th best of all, so nothing that can pass the final floor is dropped.
-            let mut floor = f32::NEG_INFINITY;
+            // A first bound from the blocks: k full blocks each hold a row scoring its maximum, so
+            // the k-th best approximate score is at least the k-th largest maximum of full blocks
+            // (the last block's maximum may come from padding rows and is left out).
+            let full = n / kernel::BLOCK;
+            let mut floor = if full >= k {
+                kth.clear();
+                kth.extend(block_max[..full].iter().map(|&m| order_key(m)));
+                from_order_key(*kth.select_nth_unstable_by(k - 1, |a, b| b.cmp(a)).1) - band
+            } else {
+                f32::NEG_INFINITY
+            };
             let mut cap = (4 * k).max(64);
             for (b, &m) in block_max.iter().enumerate() {
                 if m < floor {
