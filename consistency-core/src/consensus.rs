@@ -3,10 +3,10 @@
 
 use crate::decision::{Decision, DiscardReason, KeepReason, Neighbour};
 use crate::error::{Error, Result};
-use crate::kernel::{from_order_key, order_key};
+use crate::kernel::{from_order_key, order_key, sq_dists};
 use crate::memory::SegmentMemory;
 use crate::rule::{check_tau_sim, l2, retrieve, AdmissionRule};
-use crate::segment::Segment;
+use crate::segment::{mean_rows_into, Segment};
 
 /// Thresholds of [`ConsensusRule`]. Distances are in the units of the segments' contexts
 /// (standardised features: see [`Standardizer`](crate::Standardizer)); action thresholds are L2
@@ -221,34 +221,51 @@ fn median(v: &mut [f32]) -> f32 {
 
 /// [`median`] of the floats whose [`order_key`]s are `keys` (reordered): the same value, since
 /// integer order on the keys is `total_cmp` order on the floats and equal keys are equal floats.
-/// Up to 32 keys, the order statistics come from branch-free ranks (each key's position in a
-/// stable sort) instead of a sort.
+/// Up to 32 keys, the two middle order statistics are found by counting instead of sorting
+/// (branch-free and vectorised over a fixed-size padded copy): the key at sorted position p is one
+/// with at most p keys below it and more than p at or below it.
 fn median_of_keys(keys: &mut [i32]) -> f32 {
     let n = keys.len();
-    let (lo, hi) = if n <= 32 {
-        let (mid_lo, mid_hi) = ((n.max(1) - 1) / 2, n / 2);
-        let (mut lo, mut hi) = (0i32, 0i32);
-        for (i, &k) in keys.iter().enumerate() {
-            let before = keys[..i].iter().filter(|&&o| o <= k).count();
-            let after = keys[i + 1..].iter().filter(|&&o| o < k).count();
-            let rank = before + after;
-            if rank == mid_lo {
-                lo = k;
-            }
-            if rank == mid_hi {
-                hi = k;
-            }
+    let (lo, hi) = match n {
+        0..=16 => middle_keys::<16>(keys),
+        17..=32 => middle_keys::<32>(keys),
+        _ => {
+            keys.sort_unstable();
+            (keys[(n - 1) / 2], keys[n / 2])
         }
-        (lo, hi)
-    } else {
-        keys.sort_unstable();
-        (keys[(n - 1) / 2], keys[n / 2])
     };
     if n % 2 == 1 {
         from_order_key(hi)
     } else {
         ((f64::from(from_order_key(lo)) + f64::from(from_order_key(hi))) / 2.0) as f32
     }
+}
+
+/// The keys at sorted positions ⌊(n−1)/2⌋ and ⌊n/2⌋ of `keys` (n ≤ N; (0, 0) when empty).
+fn middle_keys<const N: usize>(keys: &[i32]) -> (i32, i32) {
+    let n = keys.len().min(N);
+    // Padding above every key of a finite float (i32::MAX is the key of a NaN) and never counted:
+    // counts run over the real keys' positions only through the mask.
+    let mut padded = [i32::MAX; N];
+    let mut real = [0u32; N];
+    padded[..n].copy_from_slice(&keys[..n]);
+    real[..n].fill(1);
+    let (mid_lo, mid_hi) = ((n.max(1) - 1) as u32 / 2, n as u32 / 2);
+    let (mut lo, mut hi) = (0i32, 0i32);
+    for &k in &keys[..n] {
+        let (mut below, mut at_or_below) = (0u32, 0u32);
+        for (&o, &r) in padded.iter().zip(&real) {
+            below += u32::from(o < k) & r;
+            at_or_below += u32::from(o <= k) & r;
+        }
+        if below <= mid_lo && mid_lo < at_or_below {
+            lo = k;
+        }
+        if below <= mid_hi && mid_hi < at_or_below {
+            hi = k;
+        }
+    }
+    (lo, hi)
 }
 
 /// Solves the symmetric positive-definite system `m · x = b` (m is p × p, row-major; b is p × q)
@@ -398,11 +415,12 @@ impl AdmissionRule for ConsensusRule {
             if !seg.admission().is_reference() {
                 continue;
             }
+            // The gaps are filled in below, from the flattened pool.
             evidence.neighbours.push(Neighbour {
                 id,
                 similarity,
-                action_gap: l2(&cand_mean_a, &seg.mean_action()),
-                reward_gap: (cand_mean_r - seg.mean_reward()).abs(),
+                action_gap: 0.0,
+                reward_gap: 0.0,
                 conflicting: false,
             });
             pool.push((id.0, seg));
@@ -427,18 +445,31 @@ impl AdmissionRule for ConsensusRule {
                 owner.push((p, j));
             }
         }
+        let (mut acc, mut mean) = (Vec::with_capacity(a_dim), Vec::with_capacity(a_dim));
+        for (p, (nb, &(_, seg))) in evidence.neighbours.iter_mut().zip(&pool).enumerate() {
+            let rows = &acts[first[p] * a_dim..(first[p] + seg.len()) * a_dim];
+            mean_rows_into(rows, a_dim, &mut acc, &mut mean);
+            nb.action_gap = l2(&cand_mean_a, &mean);
+            nb.reward_gap = (cand_mean_r - seg.mean_reward()).abs();
+        }
         let mut by_id: Vec<usize> = (0..pool.len()).collect();
         by_id.sort_by_key(|&p| pool[p].0);
-        // by_rank[r]: the step of rank r in (segment id, step) order.
-        let by_rank: Vec<usize> = by_id
+        // rank[g]: the step's position in (segment id, step) order, the tie-break of equal
+        // distances.
+        let mut rank = vec![0usize; total];
+        for (r, g) in by_id
             .iter()
             .flat_map(|&p| first[p]..first[p] + pool[p].1.len())
-            .collect();
+            .enumerate()
+        {
+            rank[g] = r;
+        }
         let r2 = f64::from(c.radius).powi(2);
         let mut dist: Vec<f64> = Vec::with_capacity(total);
-        // Supporting steps as (distance bits, rank): the order of (distance, segment id, step),
-        // since distances are ≥ +0 and their bit patterns order like their values.
-        let mut keys: Vec<u128> = Vec::with_capacity(total);
+        // Bit patterns of the supporting steps' distances: distances are ≥ +0, so their bit
+        // patterns order like their values.
+        let mut bits: Vec<u64> = Vec::with_capacity(total);
+        let mut ties: Vec<(usize, usize)> = Vec::new();
         let mut near: Vec<(f64, u64, usize, usize)> = Vec::new();
         let mut sel: Vec<usize> = Vec::with_capacity(c.k_steps);
         let mut column: Vec<i32> = Vec::with_capacity(c.k_steps);
@@ -452,20 +483,10 @@ impl AdmissionRule for ConsensusRule {
             // Squared distances summed in f64 dimension by dimension, as one step at a time would.
             dist.clear();
             dist.resize(total, 0.0);
-            for (d, &x) in x_t.iter().enumerate() {
-                let x = f64::from(x);
-                for (acc, &y) in dist.iter_mut().zip(&ctx[d * total..(d + 1) * total]) {
-                    let diff = x - y;
-                    *acc += diff * diff;
-                }
-            }
-            keys.clear();
-            for (r, &g) in by_rank.iter().enumerate() {
-                if dist[g] <= r2 {
-                    keys.push((u128::from(dist[g].to_bits()) << 64) | r as u128);
-                }
-            }
-            let n = keys.len().min(c.k_steps);
+            sq_dists(x_t, &ctx, &mut dist);
+            bits.clear();
+            bits.extend(dist.iter().filter(|&&d| d <= r2).map(|d| d.to_bits()));
+            let n = bits.len().min(c.k_steps);
             let a_t = candidate.action(t);
             if n < c.min_support {
                 evidence.step_support.push(n as u32);
@@ -491,11 +512,26 @@ impl AdmissionRule for ConsensusRule {
                     near.truncate(n);
                 }
                 sel.extend(near.iter().map(|&(_, _, p, j)| first[p] + j));
+            } else if bits.len() == n {
+                sel.extend((0..total).filter(|&g| dist[g] <= r2));
             } else {
-                if keys.len() > n {
-                    keys.select_nth_unstable(n - 1);
+                // Every step nearer than the n-th smallest distance, then the steps at exactly that
+                // distance by rank.
+                let nth = *bits.select_nth_unstable(n - 1).1;
+                ties.clear();
+                for (g, d) in dist.iter().enumerate() {
+                    let b = d.to_bits();
+                    if b < nth {
+                        sel.push(g);
+                    } else if b == nth {
+                        ties.push((rank[g], g));
+                    }
                 }
-                sel.extend(keys[..n].iter().map(|&k| by_rank[k as u64 as usize]));
+                let need = n - sel.len();
+                if ties.len() > need {
+                    ties.select_nth_unstable(need.max(1) - 1);
+                }
+                sel.extend(ties.iter().take(need).map(|&(_, g)| g));
             }
             let start = consensus.len();
             let mut fitted = None;
@@ -739,8 +775,11 @@ mod tests {
             )
     }
 
+    /// Stored (segment, embedding) entries, a candidate and its embedding.
+    type Case = (Vec<(Segment, Vec<f32>)>, Segment, Vec<f32>);
+
     /// A memory of 0–40 segments (1–6 steps, `a`-D actions, `c`-D contexts) and a candidate.
-    fn case() -> impl Strategy<Value = (Vec<(Segment, Vec<f32>)>, Segment, Vec<f32>)> {
+    fn case() -> impl Strategy<Value = Case> {
         (1usize..4, 1usize..4, any::<bool>()).prop_flat_map(|(a, c, coarse)| {
             (
                 prop::collection::vec(

@@ -59,6 +59,40 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     dot_body(a, b)
 }
 
+#[inline(always)]
+fn sq_dists_body(x: &[f32], columns: &[f64], out: &mut [f64]) {
+    let n = out.len();
+    out.fill(0.0);
+    for (&x, col) in x.iter().zip(columns.chunks_exact(n.max(1))) {
+        let x = f64::from(x);
+        for (acc, &y) in out.iter_mut().zip(col) {
+            let diff = x - y;
+            *acc += diff * diff;
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sq_dists_avx2(x: &[f32], columns: &[f64], out: &mut [f64]) {
+    sq_dists_body(x, columns, out)
+}
+
+/// Squared Euclidean distances of the point `x` (d values) to `out.len()` points stored
+/// dimension-major in `columns` (d × `out.len()`): `out[j] = Σ_i (x_i − columns[i][j])²`, summed in
+/// f64 in dimension order, exactly as one point at a time would be (no fused multiply-add).
+pub(crate) fn sq_dists(x: &[f32], columns: &[f64], out: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx2() {
+            // SAFETY: the CPU supports AVX2 (checked just above); there is no other precondition.
+            unsafe { sq_dists_avx2(x, columns, out) };
+            return;
+        }
+    }
+    sq_dists_body(x, columns, out)
+}
+
 /// The key of `x` in the total order of [`f32::total_cmp`] (the same transformation): keys compare
 /// as integers exactly as the floats compare with `total_cmp`, and equal keys are equal floats.
 #[inline]
@@ -268,6 +302,19 @@ mod tests {
                 (0..dim).map(|_| rnd()).collect(),
                 (0..dim * 5).map(|_| rnd()).collect(),
             );
+            let pts: Vec<f64> = (0..dim * 7).map(|_| f64::from(rnd())).collect();
+            let mut d1 = vec![0f64; 7];
+            sq_dists(&u, &pts, &mut d1);
+            let mut d2 = vec![0f64; 7];
+            sq_dists_body(&u, &pts, &mut d2);
+            for (j, &d) in d1.iter().enumerate() {
+                let mut acc = 0f64;
+                for (i, &x) in u.iter().enumerate() {
+                    acc += (f64::from(x) - pts[i * 7 + j]).powi(2);
+                }
+                assert_eq!(d.to_bits(), acc.to_bits());
+                assert_eq!(d.to_bits(), d2[j].to_bits());
+            }
             let mut s1 = vec![0f32; 5];
             scores_f32(&u, &w, dim, &mut s1);
             let s2: Vec<f32> = w.chunks_exact(dim).map(|r| dot(&u, r)).collect();

@@ -432,16 +432,23 @@ fn row(values: &[f32], dim: usize, t: usize) -> &[f32] {
 
 /// Column means of a flat row-major buffer, accumulated in f64.
 pub(crate) fn mean_rows(values: &[f32], dim: usize) -> Vec<f32> {
+    let mut mean = Vec::with_capacity(dim);
+    mean_rows_into(values, dim, &mut Vec::with_capacity(dim), &mut mean);
+    mean
+}
+
+/// [`mean_rows`] into `out`, with `acc` as scratch (both reused across calls).
+pub(crate) fn mean_rows_into(values: &[f32], dim: usize, acc: &mut Vec<f64>, out: &mut Vec<f32>) {
     let rows = values.len() / dim.max(1);
-    let mut acc = vec![0f64; dim];
+    acc.clear();
+    acc.resize(dim, 0.0);
     for row in values.chunks_exact(dim.max(1)) {
         for (a, &v) in acc.iter_mut().zip(row) {
             *a += f64::from(v);
         }
     }
-    acc.into_iter()
-        .map(|a| (a / rows.max(1) as f64) as f32)
-        .collect()
+    out.clear();
+    out.extend(acc.iter().map(|&a| (a / rows.max(1) as f64) as f32));
 }
 
 /// One episode as the filter sees it: T steps of states (T × S), actions (T × A), rewards (T) and a
