@@ -114,9 +114,10 @@ impl QuantisedIndex {
             // candidates below it dropped, whenever the list reaches `cap`: the k-th best of a subset
             // is at most the k-th best of all, so nothing that can pass the final floor is dropped.
             // A first bound from the blocks: k full blocks each hold a row scoring its maximum, so
-            // the k-th best approximate score is at least the k-th largest maximum of full blocks
-            // (the last block's maximum may come from padding rows and is left out).
-            let full = n / kernel::BLOCK;
+            // the k-th best approximate score is at least the k-th largest maximum of any set of
+            // full blocks (the last block's maximum may come from padding rows and is left out).
+            // The first 16·k blocks give a close bound at a cost that does not grow with n.
+            let full = (n / kernel::BLOCK).min(16 * k.max(4));
             let mut floor = if full >= k {
                 kth.clear();
                 kth.extend(block_max[..full].iter().map(|&m| order_key(m)));
