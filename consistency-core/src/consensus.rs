@@ -268,6 +268,49 @@ fn middle_keys<const N: usize>(keys: &[i32]) -> (i32, i32) {
     (lo, hi)
 }
 
+/// Rows of the sorting network of the per-step medians (at most this many supporting labels).
+const NETWORK_ROWS: usize = 16;
+
+/// Action dimensions sorted together by one pass of the network.
+const LANES: usize = 4;
+
+/// Comparators (i < j) of Batcher's odd–even merge sort of `n` rows (a power of two).
+fn sorting_network(n: usize) -> Vec<(usize, usize)> {
+    let mut pairs = Vec::new();
+    let mut p = 1;
+    while p < n {
+        let mut k = p;
+        while k >= 1 {
+            let mut j = k % p;
+            while j + k < n {
+                for i in 0..k.min(n - j - k) {
+                    if (i + j) / (2 * p) == (i + j + k) / (2 * p) {
+                        pairs.push((i + j, i + j + k));
+                    }
+                }
+                j += 2 * k;
+            }
+            k /= 2;
+        }
+        p *= 2;
+    }
+    pairs
+}
+
+/// Sorts every lane (column) of `rows` ascending with the comparators `network`.
+fn sort_lanes(rows: &mut [[i32; LANES]; NETWORK_ROWS], network: &[(usize, usize)]) {
+    for &(i, j) in network {
+        let (a, b) = (rows[i], rows[j]);
+        let (mut lo, mut hi) = ([0i32; LANES], [0i32; LANES]);
+        for l in 0..LANES {
+            lo[l] = a[l].min(b[l]);
+            hi[l] = a[l].max(b[l]);
+        }
+        rows[i] = lo;
+        rows[j] = hi;
+    }
+}
+
 /// Solves the symmetric positive-definite system `m · x = b` (m is p × p, row-major; b is p × q)
 /// in place by Cholesky factorisation; `None` when m is not positive definite.
 fn cholesky_solve(m: &mut [f64], p: usize, b: &mut [f64], q: usize) -> Option<()> {
@@ -472,6 +515,7 @@ impl AdmissionRule for ConsensusRule {
         let mut ties: Vec<(usize, usize)> = Vec::new();
         let mut near: Vec<(f64, u64, usize, usize)> = Vec::new();
         let mut sel: Vec<usize> = Vec::with_capacity(c.k_steps);
+        let network = sorting_network(NETWORK_ROWS);
         let mut column: Vec<i32> = Vec::with_capacity(c.k_steps);
         let mut dev: Vec<i32> = Vec::with_capacity(c.k_steps);
         let (mut xs, mut ys, mut fit) = (Vec::new(), Vec::new(), Fit::default());
@@ -557,6 +601,50 @@ impl AdmissionRule for ConsensusRule {
                     consensus.extend(intercept.iter().map(|&v| v as f32));
                     let spread2: f64 = scale.iter().map(|s| s * s).sum();
                     spread2.sqrt() * leverage.max(0.0).sqrt()
+                }
+                None if (1..=NETWORK_ROWS).contains(&n) => {
+                    // Up to 16 labels: four action dimensions at a time, sorted together by a
+                    // sorting network (lanes = dimensions; padding rows sort last).
+                    let mut spread2 = 0f64;
+                    let (lo, hi) = ((n - 1) / 2, n / 2);
+                    let middle = |rows: &[[i32; LANES]; NETWORK_ROWS], l: usize| {
+                        let (a, b) = (from_order_key(rows[lo][l]), from_order_key(rows[hi][l]));
+                        if n % 2 == 1 {
+                            b
+                        } else {
+                            ((f64::from(a) + f64::from(b)) / 2.0) as f32
+                        }
+                    };
+                    for d0 in (0..a_dim).step_by(LANES) {
+                        let lanes = (a_dim - d0).min(LANES);
+                        let mut rows = [[i32::MAX; LANES]; NETWORK_ROWS];
+                        for (row, &g) in rows.iter_mut().zip(&sel) {
+                            for (key, &v) in row
+                                .iter_mut()
+                                .zip(&acts[g * a_dim + d0..g * a_dim + d0 + lanes])
+                            {
+                                *key = order_key(v);
+                            }
+                        }
+                        sort_lanes(&mut rows, &network);
+                        let mut devs = [[i32::MAX; LANES]; NETWORK_ROWS];
+                        let mut meds = [0f32; LANES];
+                        for (l, m) in meds.iter_mut().enumerate().take(lanes) {
+                            *m = middle(&rows, l);
+                        }
+                        for (dev_row, row) in devs.iter_mut().zip(&rows).take(n) {
+                            for l in 0..lanes {
+                                dev_row[l] = order_key((from_order_key(row[l]) - meds[l]).abs());
+                            }
+                        }
+                        sort_lanes(&mut devs, &network);
+                        for (l, &med) in meds.iter().enumerate().take(lanes) {
+                            let sigma = 1.4826 * f64::from(middle(&devs, l));
+                            spread2 += sigma * sigma;
+                            consensus.push(med);
+                        }
+                    }
+                    spread2.sqrt() * 1.2533 / (n as f64).sqrt()
                 }
                 None => {
                     let mut spread2 = 0f64;
@@ -739,8 +827,8 @@ mod tests {
         (
             (1usize..12, prop::sample::select(vec![-1.0f32, 0.0, 0.5])),
             (
-                1usize..10,
-                0usize..10,
+                1usize..24,
+                0usize..24,
                 prop::sample::select(vec![0.3f32, 0.75, 1.5, 100.0]),
             ),
             (0.5f32..4.0, prop::sample::select(vec![0.0f32, 0.05, 0.3])),
@@ -780,7 +868,7 @@ mod tests {
 
     /// A memory of 0–40 segments (1–6 steps, `a`-D actions, `c`-D contexts) and a candidate.
     fn case() -> impl Strategy<Value = Case> {
-        (1usize..4, 1usize..4, any::<bool>()).prop_flat_map(|(a, c, coarse)| {
+        (1usize..7, 1usize..4, any::<bool>()).prop_flat_map(|(a, c, coarse)| {
             (
                 prop::collection::vec(
                     (1usize..7)
@@ -794,7 +882,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(2000))]
+        #![proptest_config(ProptestConfig::with_cases(4000))]
 
         /// The optimised rule decides exactly as the straightforward one: same outcome, evidence and
         /// corrected actions, bit for bit.
@@ -822,6 +910,7 @@ mod tests {
         use proptest::strategy::ValueTree;
         let mut runner = proptest::test_runner::TestRunner::deterministic();
         let mut kinds = std::collections::BTreeMap::new();
+        let mut paths = std::collections::BTreeMap::new();
         for _ in 0..3000 {
             let ((entries, cand, z), cfg) =
                 (case(), config()).new_tree(&mut runner).unwrap().current();
@@ -837,6 +926,10 @@ mod tests {
             *kinds
                 .entry((d.kind(), cfg.ridge.is_some(), support >= 4))
                 .or_insert(0) += 1;
+            // Median paths: the network (≤ 16 labels, one or two passes of 4 dimensions) and the
+            // sort beyond.
+            let wide = cand.action_dim() > LANES;
+            *paths.entry((support > 16, wide)).or_insert(0) += usize::from(cfg.ridge.is_none());
         }
         for kind in [
             DecisionKind::Keep,
@@ -850,6 +943,9 @@ mod tests {
                     "{kinds:?}"
                 );
             }
+        }
+        for path in [(false, false), (false, true), (true, false), (true, true)] {
+            assert!(paths.get(&path).copied().unwrap_or(0) > 10, "{paths:?}");
         }
     }
 
@@ -891,6 +987,38 @@ mod tests {
                     assert_eq!(format!("{got:?}"), format!("{want:?}"), "{cfg:?}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn the_network_sorts_every_lane() {
+        let network = sorting_network(NETWORK_ROWS);
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        for _ in 0..2000 {
+            let mut rows = [[0i32; LANES]; NETWORK_ROWS];
+            for row in rows.iter_mut() {
+                for v in row.iter_mut() {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    *v = (x % 7) as i32 - 3
+                        + if x.is_multiple_of(97) {
+                            i32::MAX - 3
+                        } else {
+                            0
+                        };
+                }
+            }
+            let mut want = rows;
+            sort_lanes(&mut rows, &network);
+            for l in 0..LANES {
+                let mut col: Vec<i32> = want.iter().map(|r| r[l]).collect();
+                col.sort_unstable();
+                for (r, &v) in col.iter().enumerate() {
+                    want[r][l] = v;
+                }
+            }
+            assert_eq!(rows, want);
         }
     }
 
