@@ -3,9 +3,10 @@
 
 use crate::decision::{Decision, DiscardReason, KeepReason, Neighbour};
 use crate::error::{Error, Result};
+use crate::kernel::{from_order_key, order_key, sq_dists};
 use crate::memory::SegmentMemory;
 use crate::rule::{check_tau_sim, l2, retrieve, AdmissionRule};
-use crate::segment::Segment;
+use crate::segment::{mean_rows_into, Segment};
 
 /// Thresholds of [`ConsensusRule`]. Distances are in the units of the segments' contexts
 /// (standardised features: see [`Standardizer`](crate::Standardizer)); action thresholds are L2
@@ -218,18 +219,96 @@ fn median(v: &mut [f32]) -> f32 {
     }
 }
 
-/// Squared Euclidean distance in f64, or `None` as soon as it exceeds `r2` (most pool steps are
-/// far from a candidate step, so the early exit is the hot loop's main saving).
-#[inline]
-fn dist2_within(a: &[f32], b: &[f32], r2: f64) -> Option<f64> {
-    let mut acc = 0f64;
-    for (&x, &y) in a.iter().zip(b) {
-        acc += (f64::from(x) - f64::from(y)).powi(2);
-        if acc > r2 {
-            return None;
+/// [`median`] of the floats whose [`order_key`]s are `keys` (reordered): the same value, since
+/// integer order on the keys is `total_cmp` order on the floats and equal keys are equal floats.
+/// Up to 32 keys, the two middle order statistics are found by counting instead of sorting
+/// (branch-free and vectorised over a fixed-size padded copy): the key at sorted position p is one
+/// with at most p keys below it and more than p at or below it.
+fn median_of_keys(keys: &mut [i32]) -> f32 {
+    let n = keys.len();
+    let (lo, hi) = match n {
+        0..=16 => middle_keys::<16>(keys),
+        17..=32 => middle_keys::<32>(keys),
+        _ => {
+            keys.sort_unstable();
+            (keys[(n - 1) / 2], keys[n / 2])
+        }
+    };
+    if n % 2 == 1 {
+        from_order_key(hi)
+    } else {
+        ((f64::from(from_order_key(lo)) + f64::from(from_order_key(hi))) / 2.0) as f32
+    }
+}
+
+/// The keys at sorted positions ⌊(n−1)/2⌋ and ⌊n/2⌋ of `keys` (n ≤ N; (0, 0) when empty).
+fn middle_keys<const N: usize>(keys: &[i32]) -> (i32, i32) {
+    let n = keys.len().min(N);
+    // Padding above every key of a finite float (i32::MAX is the key of a NaN) and never counted:
+    // counts run over the real keys' positions only through the mask.
+    let mut padded = [i32::MAX; N];
+    let mut real = [0u32; N];
+    padded[..n].copy_from_slice(&keys[..n]);
+    real[..n].fill(1);
+    let (mid_lo, mid_hi) = ((n.max(1) - 1) as u32 / 2, n as u32 / 2);
+    let (mut lo, mut hi) = (0i32, 0i32);
+    for &k in &keys[..n] {
+        let (mut below, mut at_or_below) = (0u32, 0u32);
+        for (&o, &r) in padded.iter().zip(&real) {
+            below += u32::from(o < k) & r;
+            at_or_below += u32::from(o <= k) & r;
+        }
+        if below <= mid_lo && mid_lo < at_or_below {
+            lo = k;
+        }
+        if below <= mid_hi && mid_hi < at_or_below {
+            hi = k;
         }
     }
-    Some(acc)
+    (lo, hi)
+}
+
+/// Rows of the sorting network of the per-step medians (at most this many supporting labels).
+const NETWORK_ROWS: usize = 16;
+
+/// Action dimensions sorted together by one pass of the network.
+const LANES: usize = 4;
+
+/// Comparators (i < j) of Batcher's odd–even merge sort of `n` rows (a power of two).
+fn sorting_network(n: usize) -> Vec<(usize, usize)> {
+    let mut pairs = Vec::new();
+    let mut p = 1;
+    while p < n {
+        let mut k = p;
+        while k >= 1 {
+            let mut j = k % p;
+            while j + k < n {
+                for i in 0..k.min(n - j - k) {
+                    if (i + j) / (2 * p) == (i + j + k) / (2 * p) {
+                        pairs.push((i + j, i + j + k));
+                    }
+                }
+                j += 2 * k;
+            }
+            k /= 2;
+        }
+        p *= 2;
+    }
+    pairs
+}
+
+/// Sorts every lane (column) of `rows` ascending with the comparators `network`.
+fn sort_lanes(rows: &mut [[i32; LANES]; NETWORK_ROWS], network: &[(usize, usize)]) {
+    for &(i, j) in network {
+        let (a, b) = (rows[i], rows[j]);
+        let (mut lo, mut hi) = ([0i32; LANES], [0i32; LANES]);
+        for l in 0..LANES {
+            lo[l] = a[l].min(b[l]);
+            hi[l] = a[l].max(b[l]);
+        }
+        rows[i] = lo;
+        rows[j] = hi;
+    }
 }
 
 /// Solves the symmetric positive-definite system `m · x = b` (m is p × p, row-major; b is p × q)
@@ -379,35 +458,79 @@ impl AdmissionRule for ConsensusRule {
             if !seg.admission().is_reference() {
                 continue;
             }
+            // The gaps are filled in below, from the flattened pool.
             evidence.neighbours.push(Neighbour {
                 id,
                 similarity,
-                action_gap: l2(&cand_mean_a, &seg.mean_action()),
-                reward_gap: (cand_mean_r - seg.mean_reward()).abs(),
+                action_gap: 0.0,
+                reward_gap: 0.0,
                 conflicting: false,
             });
             pool.push((id.0, seg));
         }
-        // (2) per-step consensus.
+        // (2) per-step consensus. The pool's steps are flattened once, in pool order (segment by
+        // segment, step by step; `g` below): contexts dimension-major in f64, so the distance loop
+        // runs over steps and vectorises; actions row-major; and each step's rank in (segment id,
+        // step) order, the tie-break between equal distances.
+        let total: usize = pool.iter().map(|(_, seg)| seg.len()).sum();
+        let mut ctx = vec![0f64; total * c_dim];
+        let mut acts: Vec<f32> = Vec::with_capacity(total * a_dim);
+        let mut owner: Vec<(usize, usize)> = Vec::with_capacity(total);
+        let mut first = Vec::with_capacity(pool.len());
+        for (p, &(_, seg)) in pool.iter().enumerate() {
+            first.push(owner.len());
+            for j in 0..seg.len() {
+                let g = owner.len();
+                for (d, &v) in seg.context(j).iter().enumerate() {
+                    ctx[d * total + g] = f64::from(v);
+                }
+                acts.extend_from_slice(seg.action(j));
+                owner.push((p, j));
+            }
+        }
+        let (mut acc, mut mean) = (Vec::with_capacity(a_dim), Vec::with_capacity(a_dim));
+        for (p, (nb, &(_, seg))) in evidence.neighbours.iter_mut().zip(&pool).enumerate() {
+            let rows = &acts[first[p] * a_dim..(first[p] + seg.len()) * a_dim];
+            mean_rows_into(rows, a_dim, &mut acc, &mut mean);
+            nb.action_gap = l2(&cand_mean_a, &mean);
+            nb.reward_gap = (cand_mean_r - seg.mean_reward()).abs();
+        }
+        let mut by_id: Vec<usize> = (0..pool.len()).collect();
+        by_id.sort_by_key(|&p| pool[p].0);
+        // rank[g]: the step's position in (segment id, step) order, the tie-break of equal
+        // distances.
+        let mut rank = vec![0usize; total];
+        for (r, g) in by_id
+            .iter()
+            .flat_map(|&p| first[p]..first[p] + pool[p].1.len())
+            .enumerate()
+        {
+            rank[g] = r;
+        }
         let r2 = f64::from(c.radius).powi(2);
+        let mut dist: Vec<f64> = Vec::with_capacity(total);
+        // Bit patterns of the supporting steps' distances: distances are ≥ +0, so their bit
+        // patterns order like their values.
+        let mut bits: Vec<u64> = Vec::with_capacity(total);
+        let mut ties: Vec<(usize, usize)> = Vec::new();
         let mut near: Vec<(f64, u64, usize, usize)> = Vec::new();
-        let mut column: Vec<f32> = Vec::with_capacity(c.k_steps);
-        let mut dev: Vec<f32> = Vec::with_capacity(c.k_steps);
+        let mut sel: Vec<usize> = Vec::with_capacity(c.k_steps);
+        let network = sorting_network(NETWORK_ROWS);
+        let mut column: Vec<i32> = Vec::with_capacity(c.k_steps);
+        let mut dev: Vec<i32> = Vec::with_capacity(c.k_steps);
         let (mut xs, mut ys, mut fit) = (Vec::new(), Vec::new(), Fit::default());
         let mut consensus = Vec::with_capacity(l * a_dim);
         let mut outliers = Vec::new();
         let mut supported = Vec::new();
         for t in 0..l {
             let x_t = candidate.context(t);
-            near.clear();
-            for (p, &(id, seg)) in pool.iter().enumerate() {
-                for (j, x_j) in seg.contexts().chunks_exact(c_dim).enumerate() {
-                    if let Some(d2) = dist2_within(x_t, x_j, r2) {
-                        near.push((d2, id, p, j));
-                    }
-                }
-            }
-            let n = near.len().min(c.k_steps);
+            // Squared distances summed in f64 dimension by dimension, as one step at a time would.
+            dist.clear();
+            dist.resize(total, 0.0);
+            sq_dists(x_t, &ctx, &mut dist);
+            bits.clear();
+            bits.extend(dist.iter().filter(|&&d| d <= r2).map(|d| d.to_bits()));
+            let n = bits.len().min(c.k_steps);
             let a_t = candidate.action(t);
             if n < c.min_support {
                 evidence.step_support.push(n as u32);
@@ -416,26 +539,60 @@ impl AdmissionRule for ConsensusRule {
                 consensus.extend_from_slice(a_t);
                 continue;
             }
-            if near.len() > n {
-                near.select_nth_unstable_by(n - 1, |a, b| {
-                    a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.3.cmp(&b.3))
-                });
-                near.truncate(n);
+            // The n nearest. The local-linear fit sums over them in order, so it gets them in the
+            // order the straightforward scan-and-select produces; the medians do not depend on it.
+            sel.clear();
+            if c.ridge.is_some() {
+                near.clear();
+                for (g, &(p, j)) in owner.iter().enumerate() {
+                    if dist[g] <= r2 {
+                        near.push((dist[g], pool[p].0, p, j));
+                    }
+                }
+                if near.len() > n {
+                    near.select_nth_unstable_by(n - 1, |a, b| {
+                        a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.3.cmp(&b.3))
+                    });
+                    near.truncate(n);
+                }
+                sel.extend(near.iter().map(|&(_, _, p, j)| first[p] + j));
+            } else if bits.len() == n {
+                sel.extend((0..total).filter(|&g| dist[g] <= r2));
+            } else {
+                // Every step nearer than the n-th smallest distance, then the steps at exactly that
+                // distance by rank.
+                let nth = *bits.select_nth_unstable(n - 1).1;
+                ties.clear();
+                for (g, d) in dist.iter().enumerate() {
+                    let b = d.to_bits();
+                    if b < nth {
+                        sel.push(g);
+                    } else if b == nth {
+                        ties.push((rank[g], g));
+                    }
+                }
+                let need = n - sel.len();
+                if ties.len() > need {
+                    ties.select_nth_unstable(need.max(1) - 1);
+                }
+                sel.extend(ties.iter().take(need).map(|&(_, g)| g));
             }
             let start = consensus.len();
             let mut fitted = None;
             if let Some(lambda) = c.ridge {
                 xs.clear();
                 ys.clear();
-                for &(_, _, p, j) in &near {
-                    let seg = pool[p].1;
+                for &g in &sel {
                     xs.extend(
-                        seg.context(j)
-                            .iter()
-                            .zip(x_t)
-                            .map(|(&v, &o)| f64::from(v) - f64::from(o)),
+                        x_t.iter()
+                            .enumerate()
+                            .map(|(d, &o)| ctx[d * total + g] - f64::from(o)),
                     );
-                    ys.extend(seg.action(j).iter().map(|&v| f64::from(v)));
+                    ys.extend(
+                        acts[g * a_dim..(g + 1) * a_dim]
+                            .iter()
+                            .map(|&v| f64::from(v)),
+                    );
                 }
                 fitted = fit.solve(&xs, &ys, n, c_dim, a_dim, f64::from(lambda) * n as f64);
             }
@@ -445,15 +602,63 @@ impl AdmissionRule for ConsensusRule {
                     let spread2: f64 = scale.iter().map(|s| s * s).sum();
                     spread2.sqrt() * leverage.max(0.0).sqrt()
                 }
+                None if (1..=NETWORK_ROWS).contains(&n) => {
+                    // Up to 16 labels: four action dimensions at a time, sorted together by a
+                    // sorting network (lanes = dimensions; padding rows sort last).
+                    let mut spread2 = 0f64;
+                    let (lo, hi) = ((n - 1) / 2, n / 2);
+                    let middle = |rows: &[[i32; LANES]; NETWORK_ROWS], l: usize| {
+                        let (a, b) = (from_order_key(rows[lo][l]), from_order_key(rows[hi][l]));
+                        if n % 2 == 1 {
+                            b
+                        } else {
+                            ((f64::from(a) + f64::from(b)) / 2.0) as f32
+                        }
+                    };
+                    for d0 in (0..a_dim).step_by(LANES) {
+                        let lanes = (a_dim - d0).min(LANES);
+                        let mut rows = [[i32::MAX; LANES]; NETWORK_ROWS];
+                        for (row, &g) in rows.iter_mut().zip(&sel) {
+                            for (key, &v) in row
+                                .iter_mut()
+                                .zip(&acts[g * a_dim + d0..g * a_dim + d0 + lanes])
+                            {
+                                *key = order_key(v);
+                            }
+                        }
+                        sort_lanes(&mut rows, &network);
+                        let mut devs = [[i32::MAX; LANES]; NETWORK_ROWS];
+                        let mut meds = [0f32; LANES];
+                        for (l, m) in meds.iter_mut().enumerate().take(lanes) {
+                            *m = middle(&rows, l);
+                        }
+                        for (dev_row, row) in devs.iter_mut().zip(&rows).take(n) {
+                            for l in 0..lanes {
+                                dev_row[l] = order_key((from_order_key(row[l]) - meds[l]).abs());
+                            }
+                        }
+                        sort_lanes(&mut devs, &network);
+                        for (l, &med) in meds.iter().enumerate().take(lanes) {
+                            let sigma = 1.4826 * f64::from(middle(&devs, l));
+                            spread2 += sigma * sigma;
+                            consensus.push(med);
+                        }
+                    }
+                    spread2.sqrt() * 1.2533 / (n as f64).sqrt()
+                }
                 None => {
                     let mut spread2 = 0f64;
                     for d in 0..a_dim {
                         column.clear();
-                        column.extend(near.iter().map(|&(_, _, p, j)| pool[p].1.action(j)[d]));
-                        let med = median(&mut column);
+                        column.extend(sel.iter().map(|&g| order_key(acts[g * a_dim + d])));
+                        let med = median_of_keys(&mut column);
                         dev.clear();
-                        dev.extend(column.iter().map(|&v| (v - med).abs()));
-                        let sigma = 1.4826 * f64::from(median(&mut dev));
+                        dev.extend(
+                            column
+                                .iter()
+                                .map(|&k| order_key((from_order_key(k) - med).abs())),
+                        );
+                        let sigma = 1.4826 * f64::from(median_of_keys(&mut dev));
                         spread2 += sigma * sigma;
                         consensus.push(med);
                     }
@@ -470,8 +675,8 @@ impl AdmissionRule for ConsensusRule {
             evidence.step_thresholds.push(tau);
             supported.push(t);
             let agreeing = || {
-                near.iter()
-                    .filter(|&&(_, _, p, j)| l2(a_t, pool[p].1.action(j)) <= tau)
+                sel.iter()
+                    .filter(|&&g| l2(a_t, &acts[g * a_dim..(g + 1) * a_dim]) <= tau)
                     .count()
             };
             if gap > tau && (c.min_agree == 0 || agreeing() < c.min_agree) {
@@ -547,5 +752,302 @@ impl AdmissionRule for ConsensusRule {
             steps: outliers,
             replacement,
         })
+    }
+}
+
+#[cfg(test)]
+#[path = "consensus_reference.rs"]
+mod reference;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::decision::DecisionKind;
+    use crate::memory::CosineMemory;
+    use crate::segment::{Admission, Origin};
+    use proptest::prelude::*;
+
+    /// Values on a coarse grid (many exact ties in distances, labels and medians) or continuous.
+    fn value(coarse: bool) -> BoxedStrategy<f32> {
+        if coarse {
+            (-3i32..=3).prop_map(|v| v as f32 * 0.5).boxed()
+        } else {
+            (-2.0f32..2.0).boxed()
+        }
+    }
+
+    /// A segment of `len` steps with 2-D states, `a`-D actions and `c`-D contexts.
+    fn segment(len: usize, a: usize, c: usize, coarse: bool) -> BoxedStrategy<Segment> {
+        (
+            prop::collection::vec(value(coarse), len * a),
+            prop::collection::vec(value(coarse), len * c),
+            prop::collection::vec(-1.0f32..0.0, len),
+            0usize..6,
+        )
+            .prop_map(move |(actions, contexts, rewards, adm)| {
+                let admission = [
+                    Admission::Unfiltered,
+                    Admission::Kept,
+                    Admission::Corrected,
+                    Admission::Substituted,
+                    Admission::Relabelled,
+                    Admission::Kept,
+                ][adm];
+                Segment::new(
+                    vec![0.25; len * 2],
+                    2,
+                    actions,
+                    a,
+                    rewards,
+                    Origin::default(),
+                )
+                .and_then(|s| s.with_contexts(contexts, c))
+                .expect("valid by construction")
+                .with_admission(admission)
+            })
+            .boxed()
+    }
+
+    /// An embedding of dimension 3, from a few directions (similarity ties) or continuous.
+    fn embedding(coarse: bool) -> BoxedStrategy<Vec<f32>> {
+        if coarse {
+            prop::sample::select(vec![
+                vec![1.0, 0.0, 0.0],
+                vec![1.0, 1.0, 0.0],
+                vec![0.0, 1.0, 1.0],
+                vec![2.0, 0.0, 0.0],
+            ])
+            .boxed()
+        } else {
+            prop::collection::vec(0.1f32..1.0, 3).boxed()
+        }
+    }
+
+    fn config() -> impl Strategy<Value = ConsensusConfig> {
+        (
+            (1usize..12, prop::sample::select(vec![-1.0f32, 0.0, 0.5])),
+            (
+                1usize..24,
+                0usize..24,
+                prop::sample::select(vec![0.3f32, 0.75, 1.5, 100.0]),
+            ),
+            (0.5f32..4.0, prop::sample::select(vec![0.0f32, 0.05, 0.3])),
+            prop::option::of(0.05f32..1.0),
+            (0.1f32..=1.0, 1usize..6, 0usize..4),
+            prop::option::of(prop::sample::select(vec![0.0f32, 0.01, 0.5])),
+        )
+            .prop_map(
+                |(
+                    (k_segments, tau_sim),
+                    (k_steps, ms, radius),
+                    (z, tau_floor),
+                    tau_a,
+                    (chunk_frac, chunk_support, min_agree),
+                    ridge,
+                )| {
+                    ConsensusConfig {
+                        k_segments,
+                        tau_sim,
+                        k_steps,
+                        radius,
+                        min_support: 1 + ms % k_steps,
+                        z,
+                        tau_floor,
+                        tau_a,
+                        chunk_frac,
+                        chunk_support,
+                        min_agree,
+                        ridge,
+                    }
+                },
+            )
+    }
+
+    /// Stored (segment, embedding) entries, a candidate and its embedding.
+    type Case = (Vec<(Segment, Vec<f32>)>, Segment, Vec<f32>);
+
+    /// A memory of 0–40 segments (1–6 steps, `a`-D actions, `c`-D contexts) and a candidate.
+    fn case() -> impl Strategy<Value = Case> {
+        (1usize..7, 1usize..4, any::<bool>()).prop_flat_map(|(a, c, coarse)| {
+            (
+                prop::collection::vec(
+                    (1usize..7)
+                        .prop_flat_map(move |len| (segment(len, a, c, coarse), embedding(coarse))),
+                    0..40,
+                ),
+                (1usize..9).prop_flat_map(move |len| segment(len, a, c, coarse)),
+                embedding(coarse),
+            )
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(4000))]
+
+        /// The optimised rule decides exactly as the straightforward one: same outcome, evidence and
+        /// corrected actions, bit for bit.
+        #[test]
+        fn decisions_equal_the_reference_implementation(
+            (entries, cand, z) in case(),
+            cfg in config(),
+        ) {
+            let mut memory = CosineMemory::new(3).unwrap();
+            for (s, e) in &entries {
+                memory.insert(s.clone(), e).unwrap();
+            }
+            let rule = ConsensusRule::new(cfg).unwrap();
+            let got = rule.decide(&cand, &z, &memory);
+            let want = reference::decide(&rule, &cand, &z, &memory);
+            prop_assert_eq!(format!("{got:?}"), format!("{want:?}"));
+            prop_assert_eq!(got, want);
+        }
+    }
+
+    /// The generated cases reach every outcome, both consensus kinds and fits that fail, so the
+    /// comparison above covers every path.
+    #[test]
+    fn the_generated_cases_reach_every_path() {
+        use proptest::strategy::ValueTree;
+        let mut runner = proptest::test_runner::TestRunner::deterministic();
+        let mut kinds = std::collections::BTreeMap::new();
+        let mut paths = std::collections::BTreeMap::new();
+        for _ in 0..3000 {
+            let ((entries, cand, z), cfg) =
+                (case(), config()).new_tree(&mut runner).unwrap().current();
+            let mut memory = CosineMemory::new(3).unwrap();
+            for (s, e) in &entries {
+                memory.insert(s.clone(), e).unwrap();
+            }
+            let d = ConsensusRule::new(cfg)
+                .unwrap()
+                .decide(&cand, &z, &memory)
+                .unwrap();
+            let support = d.evidence().step_support.iter().copied().max().unwrap_or(0);
+            *kinds
+                .entry((d.kind(), cfg.ridge.is_some(), support >= 4))
+                .or_insert(0) += 1;
+            // Median paths: the network (≤ 16 labels, one or two passes of 4 dimensions) and the
+            // sort beyond.
+            let wide = cand.action_dim() > LANES;
+            *paths.entry((support > 16, wide)).or_insert(0) += usize::from(cfg.ridge.is_none());
+        }
+        for kind in [
+            DecisionKind::Keep,
+            DecisionKind::Correct,
+            DecisionKind::Requery,
+            DecisionKind::Discard,
+        ] {
+            for ridge in [false, true] {
+                assert!(
+                    kinds.get(&(kind, ridge, true)).copied().unwrap_or(0) > 5,
+                    "{kinds:?}"
+                );
+            }
+        }
+        for path in [(false, false), (false, true), (true, false), (true, true)] {
+            assert!(paths.get(&path).copied().unwrap_or(0) > 10, "{paths:?}");
+        }
+    }
+
+    /// Even support counts and exact ties at the selection boundary, deterministically.
+    #[test]
+    fn ties_and_even_counts_equal_the_reference_implementation() {
+        let seg = |acts: &[f32], ctx: &[f32]| {
+            Segment::new(
+                vec![0.0; acts.len()],
+                1,
+                acts.to_vec(),
+                1,
+                vec![0.0; acts.len()],
+                Origin::default(),
+            )
+            .and_then(|s| s.with_contexts(ctx.to_vec(), 1))
+            .unwrap()
+        };
+        let mut memory = CosineMemory::new(2).unwrap();
+        for i in 0..12 {
+            let a = [0.1 * (i % 4) as f32, 0.5, -0.5, 0.25];
+            let x = [0.0, 1.0, -1.0, 1.0];
+            memory.insert(seg(&a, &x), &[1.0, (i % 3) as f32]).unwrap();
+        }
+        let cand = seg(&[0.9, 0.5, 0.0, -0.7], &[0.0, 1.0, -1.0, 0.5]);
+        for k_steps in 1..=14 {
+            for min_support in 1..=k_steps {
+                for ridge in [None, Some(0.0), Some(0.1)] {
+                    let cfg = ConsensusConfig {
+                        k_steps,
+                        min_support,
+                        ridge,
+                        chunk_support: 1,
+                        ..ConsensusConfig::default()
+                    };
+                    let rule = ConsensusRule::new(cfg).unwrap();
+                    let got = rule.decide(&cand, &[1.0, 0.5], &memory).unwrap();
+                    let want = reference::decide(&rule, &cand, &[1.0, 0.5], &memory).unwrap();
+                    assert_eq!(format!("{got:?}"), format!("{want:?}"), "{cfg:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_network_sorts_every_lane() {
+        let network = sorting_network(NETWORK_ROWS);
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        for _ in 0..2000 {
+            let mut rows = [[0i32; LANES]; NETWORK_ROWS];
+            for row in rows.iter_mut() {
+                for v in row.iter_mut() {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    *v = (x % 7) as i32 - 3
+                        + if x.is_multiple_of(97) {
+                            i32::MAX - 3
+                        } else {
+                            0
+                        };
+                }
+            }
+            let mut want = rows;
+            sort_lanes(&mut rows, &network);
+            for l in 0..LANES {
+                let mut col: Vec<i32> = want.iter().map(|r| r[l]).collect();
+                col.sort_unstable();
+                for (r, &v) in col.iter().enumerate() {
+                    want[r][l] = v;
+                }
+            }
+            assert_eq!(rows, want);
+        }
+    }
+
+    #[test]
+    fn median_of_keys_equals_the_sorting_median() {
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        for n in 1..80usize {
+            for coarse in [true, false] {
+                let v: Vec<f32> = (0..n)
+                    .map(|_| {
+                        x ^= x << 13;
+                        x ^= x >> 7;
+                        x ^= x << 17;
+                        if coarse {
+                            (x % 5) as f32 - 2.0
+                        } else {
+                            (x >> 40) as f32 / 1e6 - 8.0
+                        }
+                    })
+                    .chain([-0.0f32, 0.0].into_iter().take(n % 3))
+                    .collect();
+                let mut keys: Vec<i32> = v.iter().map(|&f| order_key(f)).collect();
+                let mut sorted = v.clone();
+                assert_eq!(
+                    median_of_keys(&mut keys).to_bits(),
+                    median(&mut sorted).to_bits(),
+                    "{v:?}"
+                );
+            }
+        }
     }
 }
