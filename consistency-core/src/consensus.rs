@@ -426,6 +426,9 @@ impl AdmissionRule for ConsensusRule {
         memory: &dyn SegmentMemory,
     ) -> Result<Decision> {
         let c = &self.config;
+        // A rule deserialised with the `serde` feature did not pass through `new`: check here, so
+        // a bad config is an error, never a panic (a few comparisons per decision).
+        c.validate()?;
         let (retrieved, mut evidence) = match retrieve(memory, embedding, c.k_segments)? {
             Ok(hits) => hits,
             Err(keep) => return Ok(keep),

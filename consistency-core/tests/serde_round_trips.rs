@@ -70,3 +70,19 @@ fn malformed_snapshots_are_errors() {
         );
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// A consensus rule read from JSON skips `ConsensusRule::new`; a bad config in it is an error
+    /// at decision time, never a panic.
+    #[test]
+    fn deserialised_bad_consensus_configs_are_errors(es in entries(1..10, D), cand in segment(4, 2, 2), z in embedding(D)) {
+        let good = ConsensusRule::new(ConsensusConfig::default()).unwrap();
+        let mut json = serde_json::to_value(good).unwrap();
+        json["config"]["k_steps"] = serde_json::json!(0);
+        let bad: ConsensusRule = serde_json::from_value(json).unwrap();
+        let result = bad.decide(&cand, &z, &memory_of(D, &es));
+        prop_assert!(matches!(result, Err(Error::InvalidConfig { .. })), "{:?}", result);
+    }
+}
