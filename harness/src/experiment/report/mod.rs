@@ -458,7 +458,12 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
         })
         .collect();
     Some(Figure {
-        stem: format!("{prefix}label_quality_{}", e.name.replace('-', "_")),
+        // `label_quality_ablation`, or `<folder>_label_quality` for a folder of another name.
+        stem: if prefix.is_empty() {
+            format!("label_quality_{}", e.name.replace('-', "_"))
+        } else {
+            format!("{prefix}label_quality")
+        },
         panels,
     })
 }
