@@ -552,7 +552,14 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                             "Feedback noise probability p (σ = 0.3)",
                         ),
                         |r| NoiseKey(r.config.feedback_noise),
-                        |k| trim_float(k.0.p),
+                        // A clean level (σ or p = 0) is "none", not its nominal p.
+                        |k| {
+                            if k.0.sigma == 0.0 || k.0.p == 0.0 {
+                                k.short()
+                            } else {
+                                trim_float(k.0.p)
+                            }
+                        },
                         |a, k| paper::frequency(env, a, k),
                     )
                 })
