@@ -5,10 +5,15 @@
 //! layouts; [`tables::pair_key`]), with a 95% bootstrap interval over the pairs. The arms compared
 //! are the defaults (consensus rule, executed noise); the paper rule, recorded noise and the oracle
 //! are listed as context where the experiment has them. The verdict is judged on PandaPickAndPlace
-//! (the paper's informative domain) when it has runs, else on the lander; the other environment's
-//! comparisons are listed as context. Verdicts: **supported** (every predicted difference positive
+//! (the paper's informative domain) when it has runs with a signal, else on the lander; the other
+//! environment's comparisons are listed as context. Verdicts: **supported** (every predicted difference positive
 //! and its interval above 0), **direction only** (every difference positive, some interval includes
-//! 0), **not supported** (some difference ≤ 0), **no data** (the experiment was not run).
+//! 0), **not supported** (some difference ≤ 0), **no signal** (every comparison has both arms at the
+//! floor, mean success below [`FLOOR`]: the evaluation cannot separate methods there, so no
+//! difference is evidence either way), **no data** (the experiment was not run).
+//!
+//! A comparison with both arms at the floor is listed but not judged. When the primary environment
+//! has no signal, the verdict is judged on the next environment that has one, and says so.
 
 use super::stats::{bootstrap, Summary, RESAMPLES, SEED};
 use super::tables::{
@@ -31,9 +36,16 @@ pub enum VerdictKind {
     DirectionOnly,
     /// Some predicted difference is ≤ 0.
     NotSupported,
+    /// Every comparison has both arms at the floor ([`FLOOR`]): the runs cannot separate methods.
+    NoSignal,
     /// The experiment behind the hypothesis has no runs.
     NoData,
 }
+
+/// Mean success below which an arm is *at the floor*. A comparison whose two arms are both at the
+/// floor carries no signal (every method fails: a difference of 0 is not evidence against the
+/// hypothesis, and not for it).
+pub const FLOOR: f64 = 0.05;
 
 impl VerdictKind {
     /// Display text.
@@ -42,6 +54,7 @@ impl VerdictKind {
             VerdictKind::Supported => "supported",
             VerdictKind::DirectionOnly => "direction only (some 95% intervals include 0)",
             VerdictKind::NotSupported => "not supported",
+            VerdictKind::NoSignal => "no signal (every compared arm at the floor)",
             VerdictKind::NoData => "no data",
         }
     }
@@ -54,6 +67,16 @@ pub struct Comparison {
     pub label: String,
     /// The difference in success rate (fraction; shown in percentage points) with its interval.
     pub diff: Summary,
+    /// Mean success of the two arms (`a`, `b`) over their runs, where the comparison is between two
+    /// arms (`None` for a difference of differences, which is always judged).
+    pub means: Option<(f64, f64)>,
+}
+
+impl Comparison {
+    /// Both arms are at the [`FLOOR`]: the comparison carries no signal.
+    pub fn at_floor(&self) -> bool {
+        self.means.is_some_and(|(a, b)| a < FLOOR && b < FLOOR)
+    }
 }
 
 /// A hypothesis with its verdict and evidence.
@@ -73,9 +96,12 @@ pub struct Verdict {
     pub context: Vec<String>,
 }
 
-fn judge(c: &[Comparison]) -> VerdictKind {
-    if c.is_empty() {
+fn judge(all: &[Comparison]) -> VerdictKind {
+    let c: Vec<&Comparison> = all.iter().filter(|c| !c.at_floor()).collect();
+    if all.is_empty() {
         VerdictKind::NoData
+    } else if c.is_empty() {
+        VerdictKind::NoSignal
     } else if c.iter().all(|c| c.diff.lo > 0.0) {
         VerdictKind::Supported
     } else if c.iter().all(|c| c.diff.mean > 0.0) {
@@ -111,7 +137,12 @@ impl Verdict {
             self.verdict.label()
         );
         for c in &self.comparisons {
-            let _ = writeln!(s, "- {}: {}", c.label, pts(&c.diff));
+            let floor = if c.at_floor() {
+                " — both arms at the floor, not judged"
+            } else {
+                ""
+            };
+            let _ = writeln!(s, "- {}: {}{floor}", c.label, pts(&c.diff));
         }
         for c in &self.context {
             let _ = writeln!(s, "- (context) {c}");
@@ -171,7 +202,21 @@ fn compare(
         key,
         succ,
     )
-    .map(|diff| Comparison { label, diff })
+    .map(|diff| {
+        let mean = |m: Arm| {
+            mean_of(&values(
+                runs,
+                |r| r.config.env == env && m.matches(r) && keep(r),
+                succ,
+            ))
+            .unwrap_or(0.0)
+        };
+        Comparison {
+            label,
+            diff,
+            means: Some((mean(a), mean(b))),
+        }
+    })
 }
 
 /// Builds a verdict: comparisons per environment from `per_env`; the first environment's decide.
@@ -182,26 +227,51 @@ fn verdict(
     per_env: impl Fn(&[RunResult], EnvKind) -> (Vec<Comparison>, Vec<String>),
 ) -> Verdict {
     let envs = envs_primary_first(runs);
+    let per: Vec<(EnvKind, Vec<Comparison>, Vec<String>)> = envs
+        .iter()
+        .map(|&e| {
+            let (c, ctx) = per_env(runs, e);
+            (e, c, ctx)
+        })
+        .collect();
+    // Judged on the first environment with a signal; the primary one when none has.
+    let judged = per
+        .iter()
+        .position(|(_, c, _)| !matches!(judge(c), VerdictKind::NoSignal | VerdictKind::NoData))
+        .unwrap_or(0);
     let mut out = Verdict {
         id,
         statement,
         verdict: VerdictKind::NoData,
-        env: envs.first().copied(),
+        env: envs.get(judged).copied(),
         comparisons: vec![],
         context: vec![],
     };
-    for (i, &e) in envs.iter().enumerate() {
-        let (comparisons, context) = per_env(runs, e);
-        if i == 0 {
+    for (i, (e, comparisons, context)) in per.into_iter().enumerate() {
+        if i == judged {
             out.verdict = judge(&comparisons);
             out.comparisons = comparisons;
             out.context.extend(context);
         } else {
-            out.context.extend(
-                comparisons
-                    .iter()
-                    .map(|c| format!("{}: {}", c.label, pts(&c.diff))),
-            );
+            let no_signal = if judge(&comparisons) == VerdictKind::NoSignal {
+                format!(
+                    "{}: no signal, every compared arm at the floor (mean success < {:.0}%): not judged here",
+                    env_label(e),
+                    100.0 * FLOOR
+                )
+            } else {
+                String::new()
+            };
+            out.context
+                .extend((!no_signal.is_empty()).then_some(no_signal));
+            out.context.extend(comparisons.iter().map(|c| {
+                let floor = if c.at_floor() {
+                    " (both arms at the floor)"
+                } else {
+                    ""
+                };
+                format!("{}: {}{floor}", c.label, pts(&c.diff))
+            }));
             out.context.extend(context);
         }
     }
@@ -356,6 +426,7 @@ pub fn h2(inputs: &Inputs<'_>) -> Verdict {
             let mut comps = Vec::new();
             if let Some(diff) = bootstrap(&[&drop_fb, &drop_dm], |m| m[0] - m[1], RESAMPLES, SEED) {
                 comps.push(Comparison {
+                    means: None,
                     label: format!(
                         "{}, noise grid, online methods: (paired success drop feedback {} → {}) − (paired drop demo {} → {}); \
                          the two sets of pairs resampled independently",
@@ -438,7 +509,12 @@ pub fn h4(inputs: &Inputs<'_>) -> Verdict {
                             key_but_demos,
                             succ,
                         ) {
+                            let mean = |d: usize| {
+                                mean_of(&values(&sub, |r| a.matches(r) && r.config.demos == d, succ))
+                                    .unwrap_or(0.0)
+                            };
                             c.push(Comparison {
+                                means: Some((mean(hi), mean(lo))),
                                 label: format!("{}, {}: success at {hi} demos − at {lo} (same seed)", env_label(e), a.label()),
                                 diff,
                             });
@@ -460,4 +536,46 @@ pub fn h4(inputs: &Inputs<'_>) -> Verdict {
 /// All four verdicts.
 pub fn all(inputs: &Inputs<'_>) -> Vec<Verdict> {
     vec![h1(inputs), h2(inputs), h3(inputs), h4(inputs)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn comparison(mean: f64, lo: f64, means: Option<(f64, f64)>) -> Comparison {
+        Comparison {
+            label: "x".into(),
+            diff: Summary {
+                mean,
+                lo,
+                hi: mean.max(lo) + 0.1,
+                n: 10,
+            },
+            means,
+        }
+    }
+
+    #[test]
+    fn comparisons_with_both_arms_at_the_floor_are_not_judged() {
+        let floor = comparison(0.0, 0.0, Some((0.0, 0.01)));
+        let worse = comparison(-0.1, -0.2, Some((0.5, 0.6)));
+        let better = comparison(0.1, 0.05, Some((0.6, 0.5)));
+        assert!(floor.at_floor());
+        assert!(!worse.at_floor());
+        assert_eq!(judge(&[]), VerdictKind::NoData);
+        assert_eq!(judge(&[floor.clone()]), VerdictKind::NoSignal);
+        assert_eq!(
+            judge(&[floor.clone(), better.clone()]),
+            VerdictKind::Supported
+        );
+        assert_eq!(judge(&[floor.clone(), worse]), VerdictKind::NotSupported);
+        // One arm off the floor is a signal: a 0 difference there counts against the hypothesis.
+        let one_off = comparison(0.0, 0.0, Some((0.2, 0.2)));
+        assert_eq!(judge(&[floor, one_off]), VerdictKind::NotSupported);
+        // A difference of differences (no arm means) is always judged.
+        assert_eq!(
+            judge(&[comparison(0.0, -0.1, None)]),
+            VerdictKind::NotSupported
+        );
+    }
 }

@@ -824,7 +824,9 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
     let verdicts = hypotheses::all(&inputs);
     md.push_str(
         "## Hypotheses\n\nEach hypothesis is reduced to differences of mean success it predicts to be positive \
-         (percentage points, 95% bootstrap interval, n = runs in both groups). Judged on Panda when it has runs.\n\n",
+         (percentage points, 95% bootstrap interval, n = runs in both groups). Judged on Panda when it has runs \
+         with a signal, else on the lander; a comparison whose two arms both have mean success below 5% is at the \
+         floor and is not judged (verdict *no signal* when every comparison is).\n\n",
     );
     for v in &verdicts {
         md.push_str(&v.to_markdown());
