@@ -413,6 +413,36 @@ impl LunarLander {
         })
     }
 
+    /// End-of-step linear speed (world units / s) and absolute angular speed (rad / s) of the hull,
+    /// `legs[0]` and `legs[1]`: the quantities the at-rest rule compares with [`REST_LINEAR_SPEED`]
+    /// and [`REST_ANGULAR_SPEED`]. `None` before the first reset. For diagnostics
+    /// (`examples/lander_rest_probe.rs`).
+    pub fn body_speeds(&self) -> Option<[(f32, f32); 3]> {
+        self.sim.as_ref().map(|s| {
+            [s.lander, s.legs[0], s.legs[1]].map(|h| {
+                let b = &s.world.bodies[h];
+                (b.linvel().length(), b.angvel().abs())
+            })
+        })
+    }
+
+    /// Masses of the hull and of the two legs, and the hull's angular inertia about its centre of
+    /// mass; `None` before the first reset. For diagnostics.
+    pub fn body_masses(&self) -> Option<(f32, f32, f32, f32)> {
+        self.sim.as_ref().map(|s| {
+            let b = &s.world.bodies;
+            (
+                b[s.lander].mass(),
+                b[s.legs[0]].mass(),
+                b[s.legs[1]].mass(),
+                b[s.lander]
+                    .mass_properties()
+                    .local_mprops
+                    .principal_inertia(),
+            )
+        })
+    }
+
     /// Applies the (finite, clipped) action (and, on the reset step, the initial force), advances
     /// the world one step and returns the resulting step (truncation is left to the caller).
     fn physics_step(&mut self, a0: f32, a1: f32, initial_force: Option<Vector>) -> Step {
