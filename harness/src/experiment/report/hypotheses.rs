@@ -563,9 +563,9 @@ mod tests {
         assert!(floor.at_floor());
         assert!(!worse.at_floor());
         assert_eq!(judge(&[]), VerdictKind::NoData);
-        assert_eq!(judge(&[floor.clone()]), VerdictKind::NoSignal);
+        assert_eq!(judge(std::slice::from_ref(&floor)), VerdictKind::NoSignal);
         assert_eq!(
-            judge(&[floor.clone(), better.clone()]),
+            judge(&[floor.clone(), better]),
             VerdictKind::Supported
         );
         assert_eq!(judge(&[floor.clone(), worse]), VerdictKind::NotSupported);
