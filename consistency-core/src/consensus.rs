@@ -1,7 +1,7 @@
 //! The consensus rule: each step of a candidate is compared with a robust consensus of the memory
 //! steps nearest to it in context, never with one neighbour.
 
-use crate::decision::{Decision, DiscardReason, KeepReason, Neighbour};
+use crate::decision::{Decision, DiscardReason, Evidence, KeepReason, Neighbour};
 use crate::error::{Error, Result};
 use crate::kernel::{from_order_key, order_key, sq_dists};
 use crate::memory::SegmentMemory;
@@ -53,11 +53,37 @@ pub struct ConsensusConfig {
     /// fit's residuals and the standard error uses the fit's leverage at x_t. `None`: the
     /// per-dimension median.
     pub ridge: Option<f32>,
+    /// Noise-aware mode (opt-in; 0 = off, the default). With κ > 0 a supported step is judged
+    /// against the squared residual a *clean* label is expected to have at its context,
+    /// V_t = (s_t² − A · `noise_demo_var`)₊ + se_t², where s_t² is the mean squared distance of
+    /// the supporting labels to the consensus c_t (the neighbours' spread not explained by
+    /// the memory's own label noise, i.e. the context bias, plus the consensus's squared standard
+    /// error se_t). Its label is shrunk towards the consensus, a_t ← a_t + w_t (c_t − a_t), with
+    /// the positive-part weight w_t = (1 − κ · V_t / ‖a_t − c_t‖²)₊, when w_t ≥ `noise_min_weight`
+    /// and ‖a_t − c_t‖ > `tau_floor`; otherwise it is left alone. A label no further from the
+    /// consensus than the bias explains is never touched, and in a split context (neighbours
+    /// disagree) w_t ≈ 0. No whole-block Requery or Discard in this mode: the outcome
+    /// is Keep or Correct. `z` and `tau_a` are not used.
+    pub noise_kappa: f32,
+    /// Noise-aware mode: the smallest shrinkage weight that alters a step, in [0, 1).
+    pub noise_min_weight: f32,
+    /// Noise-aware mode: per-dimension variance σ_d² of the memory's labels (≥ 0), subtracted from
+    /// the neighbours' spread to leave the context bias. 0 attributes the whole spread to the
+    /// bias (conservative: fewer alterations). [`estimate_label_noise`] estimates it from the
+    /// memory.
+    pub noise_demo_var: f32,
+    /// Noise-aware mode: block gate (≥ 0; 0 = off). A block is altered at all only when its
+    /// supported steps' residuals exceed what the bias explains by this factor,
+    /// Σ_t ‖a_t − c_t‖² > `noise_gate` · Σ_t V_t; otherwise it is kept (clean feedback leaves
+    /// memory's bias alone). The ratio is recoverable from the evidence (`step_gaps`,
+    /// `step_expected`).
+    pub noise_gate: f32,
 }
 
 impl Default for ConsensusConfig {
     /// k_segments 32, τ_sim −1 (every retrieved segment), k_steps 16, radius 1.5, min_support 5,
-    /// z 3.0, τ_floor 0.05, no fixed τ_a, chunk_frac 0.5, chunk_support 8.
+    /// z 3.0, τ_floor 0.05, no fixed τ_a, chunk_frac 0.5, chunk_support 8, min_agree 0, no ridge,
+    /// noise-aware mode off (κ 0; min weight 0.5, demo variance 0 when it is switched on).
     fn default() -> Self {
         ConsensusConfig {
             k_segments: 32,
@@ -72,6 +98,10 @@ impl Default for ConsensusConfig {
             chunk_support: 8,
             min_agree: 0,
             ridge: None,
+            noise_kappa: 0.0,
+            noise_min_weight: 0.5,
+            noise_demo_var: 0.0,
+            noise_gate: 0.0,
         }
     }
 }
@@ -130,6 +160,34 @@ impl ConsensusConfig {
                 return Err(Error::config("ridge", r, "a finite value >= 0"));
             }
         }
+        if !(self.noise_kappa.is_finite() && self.noise_kappa >= 0.0) {
+            return Err(Error::config(
+                "noise_kappa",
+                self.noise_kappa,
+                "a finite value >= 0 (0 = off)",
+            ));
+        }
+        if !(self.noise_min_weight >= 0.0 && self.noise_min_weight < 1.0) {
+            return Err(Error::config(
+                "noise_min_weight",
+                self.noise_min_weight,
+                "a value in [0, 1)",
+            ));
+        }
+        if !(self.noise_demo_var.is_finite() && self.noise_demo_var >= 0.0) {
+            return Err(Error::config(
+                "noise_demo_var",
+                self.noise_demo_var,
+                "a finite value >= 0",
+            ));
+        }
+        if !(self.noise_gate.is_finite() && self.noise_gate >= 0.0) {
+            return Err(Error::config(
+                "noise_gate",
+                self.noise_gate,
+                "a finite value >= 0 (0 = off)",
+            ));
+        }
         if self.chunk_support == 0 {
             return Err(Error::config(
                 "chunk_support",
@@ -139,6 +197,117 @@ impl ConsensusConfig {
         }
         Ok(())
     }
+}
+
+/// Residuals of the noise-aware consensus rule accumulated over decisions (e.g. over the episodes
+/// of one run): Σ_t ‖a_t − c_t‖² against Σ_t V_t over every supported step seen. A ratio near
+/// what clean feedback gives means the residuals are explained by the context bias; a larger one
+/// that the feedback is noisier than that. Feed it every decision with [`observe`](Self::observe)
+/// and set [`ConsensusConfig::noise_gate`] from [`ratio`](Self::ratio) between episodes
+/// ([`ConsistencyFilter::rule_mut`](crate::ConsistencyFilter::rule_mut) and
+/// [`ConsensusRule::set_config`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ResidualTally {
+    /// Σ ‖a_t − c_t‖² over the supported steps observed.
+    pub residual2: f64,
+    /// Σ V_t over the same steps.
+    pub expected: f64,
+    /// Steps observed (supported steps of noise-aware decisions).
+    pub steps: usize,
+}
+
+impl ResidualTally {
+    /// Adds the supported steps of a decision's evidence (nothing for a decision without
+    /// `step_expected`, i.e. not made in the noise-aware mode).
+    pub fn observe(&mut self, evidence: &Evidence) {
+        // An unsupported step has gap 0 and V 0: it adds nothing and is not counted.
+        for (t, &v) in evidence.step_expected.iter().enumerate() {
+            let g = f64::from(evidence.step_gaps.get(t).copied().unwrap_or(0.0));
+            if g > 0.0 || v > 0.0 {
+                self.residual2 += g * g;
+                self.expected += f64::from(v);
+                self.steps += 1;
+            }
+        }
+    }
+
+    /// Σ residual² / Σ V (`None` before any step with V > 0).
+    pub fn ratio(&self) -> Option<f64> {
+        (self.expected > 0.0).then(|| self.residual2 / self.expected)
+    }
+}
+
+/// Label noise estimated from pairs of stored steps: see [`estimate_label_noise`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LabelNoise {
+    /// Per-dimension label variance σ² = mean over the pairs of ‖y_j − y_k‖² / (2A).
+    pub var: f32,
+    /// Pairs it was estimated from.
+    pub pairs: usize,
+}
+
+/// Estimates the per-dimension label noise σ² of stored segments (for
+/// [`ConsensusConfig::noise_demo_var`]) from every pair of steps of *different* episodes
+/// ([`Origin::episode`](crate::Origin)) whose contexts lie within `radius` of each other: at
+/// nearly the same context the expert's clean action is nearly the same, so
+/// E‖y_j − y_k‖² ≈ 2A σ² (any context bias left inflates the estimate, so keep `radius` small).
+/// `None` when no pair is that close. Cost: quadratic in the number of steps.
+///
+/// # Errors
+/// [`Error::InvalidConfig`] for a `radius` that is not finite and > 0;
+/// [`Error::IncompatibleSegment`] when the segments' action or context dimensions differ.
+pub fn estimate_label_noise<'a>(
+    segments: impl IntoIterator<Item = &'a Segment>,
+    radius: f32,
+) -> Result<Option<LabelNoise>> {
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(Error::config("radius", radius, "a finite value > 0"));
+    }
+    let segs: Vec<&Segment> = segments.into_iter().collect();
+    let Some(first) = segs.first() else {
+        return Ok(None);
+    };
+    let (a_dim, c_dim) = (first.action_dim(), first.context_dim());
+    for s in &segs {
+        if s.action_dim() != a_dim {
+            return Err(Error::IncompatibleSegment {
+                what: "action",
+                expected: a_dim,
+                got: s.action_dim(),
+            });
+        }
+        if s.context_dim() != c_dim {
+            return Err(Error::IncompatibleSegment {
+                what: "context",
+                expected: c_dim,
+                got: s.context_dim(),
+            });
+        }
+    }
+    let steps: Vec<(u64, &[f32], &[f32])> = segs
+        .iter()
+        .flat_map(|s| (0..s.len()).map(move |t| (s.origin().episode, s.context(t), s.action(t))))
+        .collect();
+    let r2 = f64::from(radius).powi(2);
+    let sq = |x: &[f32], y: &[f32]| {
+        x.iter()
+            .zip(y)
+            .map(|(p, q)| (f64::from(*p) - f64::from(*q)).powi(2))
+            .sum::<f64>()
+    };
+    let (mut sum, mut pairs) = (0f64, 0usize);
+    for (i, &(ei, xi, yi)) in steps.iter().enumerate() {
+        for &(ej, xj, yj) in &steps[i + 1..] {
+            if ei != ej && sq(xi, xj) <= r2 {
+                sum += sq(yi, yj);
+                pairs += 1;
+            }
+        }
+    }
+    Ok((pairs > 0).then(|| LabelNoise {
+        var: (sum / (2.0 * a_dim as f64 * pairs as f64)) as f32,
+        pairs,
+    }))
 }
 
 /// The project's admission rule (the default in the harness): a per-step, context-aligned robust
@@ -165,6 +334,17 @@ impl ConsensusConfig {
 ///    ([`DiscardReason::Disagrees`]); otherwise it is jitter → **Requery** with the consensus chunk
 ///    as the proposal (unsupported steps keep their own action).
 /// 5. otherwise → **Correct**: exactly the outlier steps take their consensus action.
+///
+/// **Noise-aware mode** (`noise_kappa` > 0, opt-in): steps 2–5 change. A supported step is
+/// compared with V_t, the squared residual a clean label is expected to have at its context
+/// (the supporting labels' mean squared distance to c_t beyond A · `noise_demo_var`, plus the
+/// consensus's squared standard error), and shrunk by w_t = (1 − κ · V_t / ‖a_t − c_t‖²)₊ when
+/// w_t ≥ `noise_min_weight`; with `noise_gate` > 0 the block is altered only when
+/// Σ_t ‖a_t − c_t‖² > `noise_gate` · Σ_t V_t. The outcome is **Keep** or **Correct** (the
+/// corrected steps take a_t + w_t (c_t − a_t)); the evidence adds `step_expected` (V_t) and
+/// `step_weights` (w_t). [`estimate_label_noise`] estimates `noise_demo_var` from memory;
+/// [`ResidualTally`] accumulates the residuals against V_t across episodes, to open or close the
+/// gate for a whole run.
 ///
 /// Why it differs from the paper's rule: a single neighbour's labels carry the same noise as the
 /// candidate, and a per-step test of two independent noisy labels is decided by the noise; the
@@ -205,6 +385,16 @@ impl ConsensusRule {
     /// The rule's thresholds.
     pub fn config(&self) -> &ConsensusConfig {
         &self.config
+    }
+
+    /// Replaces the thresholds (e.g. the noise gate between episodes).
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] as [`ConsensusConfig::validate`]; the rule is then unchanged.
+    pub fn set_config(&mut self, config: ConsensusConfig) -> Result<()> {
+        config.validate()?;
+        self.config = config;
+        Ok(())
     }
 }
 
@@ -525,6 +715,13 @@ impl AdmissionRule for ConsensusRule {
         let mut consensus = Vec::with_capacity(l * a_dim);
         let mut outliers = Vec::new();
         let mut supported = Vec::new();
+        let noise_aware = c.noise_kappa > 0.0;
+        // Noise-aware mode: the candidate's actions with the altered steps shrunk.
+        let mut shrunk = if noise_aware {
+            candidate.actions().to_vec()
+        } else {
+            Vec::new()
+        };
         for t in 0..l {
             let x_t = candidate.context(t);
             // Squared distances summed in f64 dimension by dimension, as one step at a time would.
@@ -539,6 +736,10 @@ impl AdmissionRule for ConsensusRule {
                 evidence.step_support.push(n as u32);
                 evidence.step_gaps.push(0.0);
                 evidence.step_thresholds.push(0.0);
+                if noise_aware {
+                    evidence.step_expected.push(0.0);
+                    evidence.step_weights.push(0.0);
+                }
                 consensus.extend_from_slice(a_t);
                 continue;
             }
@@ -668,11 +869,65 @@ impl AdmissionRule for ConsensusRule {
                     spread2.sqrt() * 1.2533 / (n as f64).sqrt()
                 }
             };
+            let gap = l2(a_t, &consensus[start..start + a_dim]);
+            if noise_aware {
+                // Expected squared residual of a clean label: the spread the memory's own label
+                // noise does not explain (context bias) plus the consensus's squared error.
+                // The spread is the mean squared distance of the supporting labels to the
+                // consensus (not the MAD: a minority mode of the expert must count).
+                let cons_t = &consensus[start..start + a_dim];
+                let ms2 = sel
+                    .iter()
+                    .map(|&g| {
+                        acts[g * a_dim..(g + 1) * a_dim]
+                            .iter()
+                            .zip(cons_t)
+                            .map(|(&y, &m)| (f64::from(y) - f64::from(m)).powi(2))
+                            .sum::<f64>()
+                    })
+                    .sum::<f64>()
+                    / n as f64;
+                let v = (ms2 - a_dim as f64 * f64::from(c.noise_demo_var)).max(0.0) + se * se;
+                let kv = f64::from(c.noise_kappa) * v;
+                let g2 = f64::from(gap) * f64::from(gap);
+                let w = if g2 > 0.0 {
+                    (1.0 - kv / g2).max(0.0)
+                } else {
+                    0.0
+                };
+                // The gap at which w reaches the minimum weight: the step's threshold.
+                let tau =
+                    ((kv / (1.0 - f64::from(c.noise_min_weight))).sqrt() as f32).max(c.tau_floor);
+                evidence.step_support.push(n as u32);
+                evidence.step_gaps.push(gap);
+                evidence.step_thresholds.push(tau);
+                evidence.step_expected.push(v as f32);
+                supported.push(t);
+                let altered = gap > c.tau_floor
+                    && w > 0.0
+                    && w >= f64::from(c.noise_min_weight)
+                    && (c.min_agree == 0
+                        || sel
+                            .iter()
+                            .filter(|&&g| l2(a_t, &acts[g * a_dim..(g + 1) * a_dim]) <= tau)
+                            .count()
+                            < c.min_agree);
+                evidence
+                    .step_weights
+                    .push(if altered { w as f32 } else { 0.0 });
+                if altered {
+                    outliers.push(t);
+                    for (d, &a) in a_t.iter().enumerate() {
+                        let cd = f64::from(consensus[start + d]);
+                        shrunk[t * a_dim + d] = (f64::from(a) + w * (cd - f64::from(a))) as f32;
+                    }
+                }
+                continue;
+            }
             let tau = match c.tau_a {
                 Some(tau) => tau,
                 None => ((f64::from(c.z) * se) as f32).max(c.tau_floor),
             };
-            let gap = l2(a_t, &consensus[start..start + a_dim]);
             evidence.step_support.push(n as u32);
             evidence.step_gaps.push(gap);
             evidence.step_thresholds.push(tau);
@@ -684,6 +939,18 @@ impl AdmissionRule for ConsensusRule {
             };
             if gap > tau && (c.min_agree == 0 || agreeing() < c.min_agree) {
                 outliers.push(t);
+            }
+        }
+        if noise_aware && c.noise_gate > 0.0 && !outliers.is_empty() {
+            let (g2, v): (f64, f64) = supported.iter().fold((0.0, 0.0), |(g2, v), &t| {
+                (
+                    g2 + f64::from(evidence.step_gaps[t]).powi(2),
+                    v + f64::from(evidence.step_expected[t]),
+                )
+            });
+            if g2 <= f64::from(c.noise_gate) * v {
+                evidence.step_weights.iter_mut().for_each(|w| *w = 0.0);
+                outliers.clear();
             }
         }
         // (3) nothing to judge, or nothing wrong.
@@ -708,6 +975,18 @@ impl AdmissionRule for ConsensusRule {
             return Ok(Decision::Keep {
                 reason: KeepReason::Consistent,
                 evidence,
+            });
+        }
+        if noise_aware {
+            let replacement = outliers
+                .iter()
+                .flat_map(|&t| shrunk[t * a_dim..(t + 1) * a_dim].iter().copied())
+                .collect();
+            evidence.consensus = consensus;
+            return Ok(Decision::Correct {
+                evidence,
+                steps: outliers,
+                replacement,
             });
         }
         // (4) a well-supported block that mostly disagrees.
@@ -861,6 +1140,7 @@ mod tests {
                         chunk_support,
                         min_agree,
                         ridge,
+                        ..ConsensusConfig::default()
                     }
                 },
             )

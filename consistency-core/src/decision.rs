@@ -120,6 +120,20 @@ pub struct Evidence {
         serde(default, skip_serializing_if = "Vec::is_empty")
     )]
     pub consensus: Vec<f32>,
+    /// Consensus rule, noise-aware mode only: per-step expected squared residual V_t of a clean
+    /// label (context bias + consensus error; 0 for an unsupported step). Empty otherwise.
+    #[cfg_attr(
+        feature = "serde",
+        serde(default, skip_serializing_if = "Vec::is_empty")
+    )]
+    pub step_expected: Vec<f32>,
+    /// Consensus rule, noise-aware mode only: per-step shrinkage weight w_t applied to the label
+    /// (0 for a step left alone). Empty otherwise.
+    #[cfg_attr(
+        feature = "serde",
+        serde(default, skip_serializing_if = "Vec::is_empty")
+    )]
+    pub step_weights: Vec<f32>,
 }
 
 /// The decision of an [`AdmissionRule`](crate::AdmissionRule) for one candidate segment, with its

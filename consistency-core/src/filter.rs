@@ -229,6 +229,13 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
         &self.rule
     }
 
+    /// The admission rule, mutable: for state kept across episodes by the caller, e.g. a
+    /// [`ResidualTally`](crate::ResidualTally) that opens or closes the consensus rule's noise gate
+    /// ([`ConsensusConfig::noise_gate`](crate::ConsensusConfig::noise_gate)) between episodes.
+    pub fn rule_mut(&mut self) -> &mut R {
+        &mut self.rule
+    }
+
     /// The configuration.
     pub fn config(&self) -> &FilterConfig {
         &self.config

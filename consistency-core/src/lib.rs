@@ -91,7 +91,9 @@ mod requery;
 mod rule;
 mod segment;
 
-pub use consensus::{ConsensusConfig, ConsensusRule};
+pub use consensus::{
+    estimate_label_noise, ConsensusConfig, ConsensusRule, LabelNoise, ResidualTally,
+};
 pub use context::{ContextEncoder, Standardizer};
 pub use decision::{Decision, DecisionKind, DiscardReason, Evidence, KeepReason, Neighbour};
 pub use encoder::{MeanPoolEncoder, SegmentEncoder};

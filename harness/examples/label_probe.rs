@@ -9,8 +9,9 @@
 
 use clap::Parser;
 use consistency_core::{
-    ConsensusConfig, ConsensusRule, ConsistencyFilter, ContextEncoder, CosineMemory, Episode,
-    FilterConfig, FilterStats, NoOracle, RequeryPolicy, SegmentEncoder, Standardizer,
+    estimate_label_noise, ConsensusConfig, ConsensusRule, ConsistencyFilter, ContextEncoder,
+    CosineMemory, Episode, FilterConfig, FilterStats, NoOracle, RequeryPolicy, ResidualTally,
+    SegmentEncoder, SegmentMemory, Standardizer,
 };
 use harness::env::{make_env, make_expert, Env, EnvKind, Expert};
 use harness::labels::LabelTally;
@@ -67,6 +68,30 @@ struct Args {
     /// Local-linear consensus with this slope penalty (per supporting step).
     #[arg(long)]
     ridge: Option<f32>,
+    /// Noise-aware mode: κ (0 = off).
+    #[arg(long)]
+    noise_kappa: Option<f32>,
+    /// Noise-aware mode: smallest shrinkage weight that alters a step.
+    #[arg(long)]
+    noise_min_weight: Option<f32>,
+    /// Noise-aware mode: per-dimension demo label variance.
+    #[arg(long)]
+    noise_demo_var: Option<f32>,
+    /// Noise-aware mode: block gate (Σ residual² > gate · Σ expected).
+    #[arg(long)]
+    noise_gate: Option<f32>,
+    /// Noise-aware mode, across episodes: from the second episode of a seed on, the block gate is
+    /// open (`--open-gate`) when Σ residual² / Σ expected over the seed's earlier episodes exceeds
+    /// this, and closed otherwise; the first episode uses `--noise-gate`.
+    #[arg(long)]
+    cumulative_gate: Option<f32>,
+    /// The block gate while the cumulative gate is open.
+    #[arg(long, default_value_t = 0.0)]
+    open_gate: f32,
+    /// Noise-aware mode: estimate the demo label variance from the seeded memory (pairs of steps of
+    /// different demos within this context radius) instead of `--noise-demo-var`.
+    #[arg(long)]
+    estimate_demo_var: Option<f32>,
     /// Print how smooth the clean expert actions are in time (and exit).
     #[arg(long)]
     smoothness: bool,
@@ -128,7 +153,12 @@ fn main() -> anyhow::Result<()> {
         z,
         tau_floor,
         chunk_frac,
-        chunk_support
+        chunk_support,
+        min_agree,
+        noise_kappa,
+        noise_min_weight,
+        noise_demo_var,
+        noise_gate
     );
     cfg.tau_a = a.tau_a;
     cfg.ridge = a.ridge;
@@ -142,6 +172,9 @@ fn main() -> anyhow::Result<()> {
         p: a.fb_p,
     };
     let mut tally = LabelTally::default();
+    // Noise-aware mode: Σ‖a_t − c_t‖² against Σ V_t, per block, per episode and overall.
+    let (mut block_rho, mut episode_rho, mut sum_g2, mut sum_v) =
+        (Vec::<f64>::new(), Vec::<f64>::new(), 0f64, 0f64);
     let mut stats = FilterStats::default();
     for seed in a.seed..a.seed + a.seeds {
         let mut env = make_env(a.env)?;
@@ -206,14 +239,15 @@ fn main() -> anyhow::Result<()> {
         } else {
             RequeryPolicy::Substitute
         };
+        let filter_config = FilterConfig {
+            segment_len: l,
+            requery,
+        };
         let mut filter = ConsistencyFilter::new(
             encoder.clone(),
             CosineMemory::new(encoder.dim())?,
             rule,
-            FilterConfig {
-                segment_len: l,
-                requery,
-            },
+            filter_config,
         )?;
         let episode = |id: u64, r: &Recorded, expert: bool| -> anyhow::Result<Episode> {
             let t = r.raw.len() / a_dim;
@@ -233,6 +267,24 @@ fn main() -> anyhow::Result<()> {
         for (i, d) in demos.iter().enumerate() {
             filter.seed_demo(&episode(i as u64, d, true)?)?;
         }
+        if let Some(radius) = a.estimate_demo_var {
+            let memory = filter.memory();
+            let ids = memory.ids();
+            let est = estimate_label_noise(ids.iter().filter_map(|&id| memory.get(id)), radius)?;
+            eprintln!("seed {seed}: demo label variance estimate {est:?}");
+            let mut c = *rule.config();
+            c.noise_demo_var = est.map_or(0.0, |e| e.var);
+            filter = ConsistencyFilter::new(
+                encoder.clone(),
+                CosineMemory::new(encoder.dim())?,
+                ConsensusRule::new(c)?,
+                filter_config,
+            )?;
+            for (i, d) in demos.iter().enumerate() {
+                filter.seed_demo(&episode(i as u64, d, true)?)?;
+            }
+        }
+        let mut run_tally = ResidualTally::default();
         for e in 0..a.episodes {
             let r = rollout(
                 env.as_mut(),
@@ -242,7 +294,38 @@ fn main() -> anyhow::Result<()> {
                 &mut rng,
             )?;
             let ep = episode(10_000 + e as u64, &r, true)?;
+            if let (Some(gate), Some(ratio)) = (a.cumulative_gate, run_tally.ratio()) {
+                let mut c = *filter.rule().config();
+                c.noise_gate = if ratio > f64::from(gate) {
+                    a.open_gate
+                } else {
+                    f32::MAX
+                };
+                filter.rule_mut().set_config(c)?;
+            }
             let out = filter.filter_episode(&ep, &mut NoOracle)?;
+            for b in &out.blocks {
+                if let Some(d) = &b.decision {
+                    run_tally.observe(d.evidence());
+                }
+            }
+            let (mut eg, mut ev) = (0f64, 0f64);
+            for b in &out.blocks {
+                let Some(d) = &b.decision else { continue };
+                let e = d.evidence();
+                let g: f64 = e.step_gaps.iter().map(|&x| f64::from(x).powi(2)).sum();
+                let v: f64 = e.step_expected.iter().map(|&x| f64::from(x)).sum();
+                if v > 0.0 {
+                    block_rho.push(g / v);
+                }
+                eg += g;
+                ev += v;
+            }
+            if ev > 0.0 {
+                episode_rho.push(eg / ev);
+            }
+            sum_g2 += eg;
+            sum_v += ev;
             let t = r.raw.len() / a_dim;
             let mut admitted: Vec<Option<&[f32]>> = vec![None; t];
             for s in &out.admitted {
@@ -254,6 +337,19 @@ fn main() -> anyhow::Result<()> {
             }
         }
         stats.add(&filter.stats());
+    }
+    if sum_v > 0.0 {
+        let q = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            let at = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+            format!("{:.2}/{:.2}/{:.2}", at(0.1), at(0.5), at(0.9))
+        };
+        eprintln!(
+            "residual² / expected: overall {:.3}, blocks q10/50/90 {}, episodes {}",
+            sum_g2 / sum_v,
+            q(&mut block_rho),
+            q(&mut episode_rho)
+        );
     }
     let m = tally.metrics();
     let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
