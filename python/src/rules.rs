@@ -164,7 +164,8 @@ impl PyConsistencyRule {
 /// context): the project's default.
 ///
 /// Keyword arguments: `k_segments`, `tau_sim`, `k_steps`, `radius`, `min_support`, `z`,
-/// `tau_floor`, `tau_a`, `chunk_frac`, `chunk_support`, `min_agree`, `ridge` (the core's
+/// `tau_floor`, `tau_a`, `chunk_frac`, `chunk_support`, `min_agree`, `ridge`, `noise_kappa`,
+/// `noise_min_weight`, `noise_demo_var`, `noise_gate` (the core's
 /// `ConsensusConfig`; unnamed ones keep the core's defaults).
 #[pyclass(module = "consistency_il", name = "ConsensusRule", extends = PyAdmissionRule, frozen)]
 pub struct PyConsensusRule;

@@ -373,6 +373,39 @@ mod tests {
     }
 
     #[test]
+    fn the_consensus_noise_mode_is_set_by_name() {
+        let o = SettingOverrides::from_pairs(&[
+            "consensus.noise_kappa=2",
+            "consensus.noise_demo_var=0.09",
+            "consensus.noise_gate=10",
+            "consensus.noise_min_weight=0.4",
+        ])
+        .unwrap();
+        let s = Settings::resolve(EnvKind::Panda, Profile::Paper, &o).unwrap();
+        assert_eq!(
+            (
+                s.consensus.noise_kappa,
+                s.consensus.noise_demo_var,
+                s.consensus.noise_gate,
+                s.consensus.noise_min_weight
+            ),
+            (2.0, 0.09, 10.0, 0.4)
+        );
+        let toml: SettingOverrides = toml::from_str(
+            "[consensus]\nnoise_kappa = 2\nnoise_demo_var = 0.09\nnoise_gate = 10\nnoise_min_weight = 0.4",
+        )
+        .unwrap();
+        assert_eq!(toml, o);
+        // Off by default; a bad value is an error naming it.
+        let d = Settings::resolve(EnvKind::Panda, Profile::Paper, &SettingOverrides::default())
+            .unwrap();
+        assert_eq!(d.consensus.noise_kappa, 0.0);
+        let bad = SettingOverrides::from_pairs(&["consensus.noise_kappa=-1"]).unwrap();
+        let e = Settings::resolve(EnvKind::Panda, Profile::Paper, &bad).unwrap_err();
+        assert!(e.to_string().contains("noise_kappa"), "{e}");
+    }
+
+    #[test]
     fn unknown_and_mistyped_settings_are_errors() {
         for (pair, needle) in [
             ("iteratons=2", "iteratons"),

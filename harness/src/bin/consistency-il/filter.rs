@@ -10,7 +10,8 @@ pub struct FilterArgs {
     /// TOML settings file: `admission` (the rule), `encoder`, `capacity`, `requery`, `segment_len`, and the
     /// threshold tables `[rule]` (the paper rule: tau_sim, tau_a, tau_frac, k, rho, tau_r) and
     /// `[consensus]` (k_segments, tau_sim, k_steps, radius, min_support, z, tau_floor, tau_a,
-    /// chunk_frac, chunk_support, min_agree, ridge); tables may be partial. `--set` and the flags override it.
+    /// chunk_frac, chunk_support, min_agree, ridge, noise_kappa, noise_min_weight, noise_demo_var,
+    /// noise_gate); tables may be partial. `--set` and the flags override it.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
     /// Admission rule: consistency (the paper's, default), consensus, similarity or admit-all.
