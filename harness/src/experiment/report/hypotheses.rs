@@ -564,10 +564,7 @@ mod tests {
         assert!(!worse.at_floor());
         assert_eq!(judge(&[]), VerdictKind::NoData);
         assert_eq!(judge(std::slice::from_ref(&floor)), VerdictKind::NoSignal);
-        assert_eq!(
-            judge(&[floor.clone(), better]),
-            VerdictKind::Supported
-        );
+        assert_eq!(judge(&[floor.clone(), better]), VerdictKind::Supported);
         assert_eq!(judge(&[floor.clone(), worse]), VerdictKind::NotSupported);
         // One arm off the floor is a signal: a 0 difference there counts against the hypothesis.
         let one_off = comparison(0.0, 0.0, Some((0.2, 0.2)));
