@@ -887,7 +887,10 @@ pub fn demo_count(runs: &[RunResult]) -> Vec<Table> {
                     .iter()
                     .filter(|a| a.method.is_online() && **a != a.baseline())
                 {
-                    rows.push(format!("Δ {} − ThriftyDAgger (paired)", a.label()));
+                    rows.push(format!(
+                        "Δ {} − ThriftyDAgger (paired; percentage points)",
+                        a.label()
+                    ));
                     cells.push(
                         counts
                             .iter()
