@@ -527,7 +527,11 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                         stem: format!("{prefix}figure2_noise_grid_{}_{}", env.name(), a.key()),
                         panels: vec![Panel::Heat(Heat {
                             title: format!("Figure 2: {} success, {}", env_label(env), a.label()),
-                            x_desc: "Feedback noise".into(),
+                            x_desc: if a.method.is_online() {
+                                "Feedback noise".into()
+                            } else {
+                                "Feedback noise (BC takes no feedback)".into()
+                            },
                             y_desc: "Demo noise".into(),
                             x_names: fb.iter().map(|k| k.short()).collect(),
                             y_names: dm.iter().map(|k| k.short()).collect(),
