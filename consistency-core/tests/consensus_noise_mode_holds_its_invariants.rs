@@ -3,53 +3,11 @@
 //! (to the clean action when memory is clean), nothing changes below `min_support`, the decision
 //! does not depend on the order memory was filled, and the new settings are validated.
 
+mod consensus_fixtures;
+
+use consensus_fixtures::{clean, expert, memory_of, segment, track};
 use consistency_core::*;
 use proptest::prelude::*;
-
-/// The clean expert: a smooth function of the 2-D context.
-fn expert(x: &[f32]) -> Vec<f32> {
-    vec![(1.3 * x[0]).sin() * 0.8, 0.5 * x[1] - 0.2 * x[0]]
-}
-
-fn segment(states: &[f32], actions: Vec<f32>, episode: u64) -> Segment {
-    let l = states.len() / 2;
-    Segment::new(
-        states.to_vec(),
-        2,
-        actions,
-        2,
-        vec![0.0; l],
-        Origin {
-            episode,
-            ..Origin::default()
-        },
-    )
-    .expect("valid by construction")
-}
-
-fn clean(states: &[f32]) -> Vec<f32> {
-    states.chunks(2).flat_map(expert).collect()
-}
-
-/// A track of `l` steps with 2-D states in [−1, 1]², steps at least 0.05 apart.
-fn track(l: std::ops::RangeInclusive<usize>) -> impl Strategy<Value = Vec<f32>> {
-    l.prop_flat_map(|l| prop::collection::vec(-1.0f32..1.0, 2 * l))
-        .prop_filter("distinct steps", |s| {
-            s.chunks(2).enumerate().all(|(i, a)| {
-                s.chunks(2)
-                    .skip(i + 1)
-                    .all(|b| (a[0] - b[0]).hypot(a[1] - b[1]) > 0.05)
-            })
-        })
-}
-
-fn memory_of(segments: &[Segment], enc: &ContextEncoder) -> CosineMemory {
-    let mut m = CosineMemory::new(enc.dim()).unwrap();
-    for s in segments {
-        m.insert(s.clone(), &enc.encode(s).unwrap()).unwrap();
-    }
-    m
-}
 
 fn config(k_steps: usize, min_support: usize, radius: f32, kappa: f32) -> ConsensusConfig {
     ConsensusConfig {

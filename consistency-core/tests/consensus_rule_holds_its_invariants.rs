@@ -2,50 +2,11 @@
 //! corrupted step in a well-supported context is exactly what gets corrected, nothing changes
 //! below `min_support`, and the decision does not depend on the order memory was filled.
 
+mod consensus_fixtures;
+
+use consensus_fixtures::{clean, expert, memory_of, segment, track};
 use consistency_core::*;
 use proptest::prelude::*;
-
-/// The clean expert: a smooth function of the 2-D context.
-fn expert(x: &[f32]) -> Vec<f32> {
-    vec![(1.3 * x[0]).sin() * 0.8, 0.5 * x[1] - 0.2 * x[0]]
-}
-
-fn segment(states: &[f32], actions: Vec<f32>) -> Segment {
-    let l = states.len() / 2;
-    Segment::new(
-        states.to_vec(),
-        2,
-        actions,
-        2,
-        vec![0.0; l],
-        Origin::default(),
-    )
-    .expect("valid by construction")
-}
-
-fn clean(states: &[f32]) -> Vec<f32> {
-    states.chunks(2).flat_map(expert).collect()
-}
-
-/// A track of `l` steps with 2-D states in [−1, 1]², steps at least 0.05 apart.
-fn track(l: std::ops::RangeInclusive<usize>) -> impl Strategy<Value = Vec<f32>> {
-    l.prop_flat_map(|l| prop::collection::vec(-1.0f32..1.0, 2 * l))
-        .prop_filter("distinct steps", |s| {
-            s.chunks(2).enumerate().all(|(i, a)| {
-                s.chunks(2)
-                    .skip(i + 1)
-                    .all(|b| (a[0] - b[0]).hypot(a[1] - b[1]) > 0.05)
-            })
-        })
-}
-
-fn memory_of(segments: &[Segment], enc: &ContextEncoder) -> CosineMemory {
-    let mut m = CosineMemory::new(enc.dim()).unwrap();
-    for s in segments {
-        m.insert(s.clone(), &enc.encode(s).unwrap()).unwrap();
-    }
-    m
-}
 
 fn config(k_steps: usize, min_support: usize, radius: f32) -> ConsensusConfig {
     ConsensusConfig {
@@ -68,11 +29,11 @@ proptest! {
         others in prop::collection::vec(track(2..=8), 0..6),
     ) {
         let enc = ContextEncoder::new(2, 1.4).unwrap();
-        let mut segs: Vec<Segment> = (0..copies).map(|_| segment(&states, clean(&states))).collect();
-        segs.extend(others.iter().map(|o| segment(o, clean(o))));
+        let mut segs: Vec<Segment> = (0..copies).map(|_| segment(&states, clean(&states), 0)).collect();
+        segs.extend(others.iter().map(|o| segment(o, clean(o), 0)));
         let memory = memory_of(&segs, &enc);
         let rule = ConsensusRule::new(config(8, 5, 1.5)).unwrap();
-        let cand = segment(&states, clean(&states));
+        let cand = segment(&states, clean(&states), 0);
         let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
         prop_assert_eq!(d.kind(), DecisionKind::Keep, "{:?}", d);
         let r = resolve(&d, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
@@ -89,7 +50,7 @@ proptest! {
         push in (0.5f32..1.5, 0.0f32..std::f32::consts::TAU),
     ) {
         let enc = ContextEncoder::new(2, 1.4).unwrap();
-        let segs: Vec<Segment> = (0..copies).map(|_| segment(&states, clean(&states))).collect();
+        let segs: Vec<Segment> = (0..copies).map(|_| segment(&states, clean(&states), 0)).collect();
         let memory = memory_of(&segs, &enc);
         let rule = ConsensusRule::new(config(8, 5, 1.5)).unwrap();
         let l = states.len() / 2;
@@ -97,7 +58,7 @@ proptest! {
         let mut actions = clean(&states);
         actions[2 * t] += push.0 * push.1.cos();
         actions[2 * t + 1] += push.0 * push.1.sin();
-        let cand = segment(&states, actions);
+        let cand = segment(&states, actions, 0);
         let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
         match &d {
             Decision::Correct { steps, replacement, .. } => {
@@ -119,16 +80,16 @@ proptest! {
         others in prop::collection::vec(track(2..=8), 1..6),
     ) {
         let enc = ContextEncoder::new(2, 1.4).unwrap();
-        let mut segs: Vec<Segment> = (0..copies).map(|_| segment(&states, clean(&states))).collect();
+        let mut segs: Vec<Segment> = (0..copies).map(|_| segment(&states, clean(&states), 0)).collect();
         // Elsewhere: shifted far beyond the radius.
         segs.extend(others.iter().map(|o| {
             let far: Vec<f32> = o.iter().map(|v| v + 10.0).collect();
-            segment(&far, clean(&far))
+            segment(&far, clean(&far), 0)
         }));
         let memory = memory_of(&segs, &enc);
         let rule = ConsensusRule::new(config(8, 5, 0.01)).unwrap();
         let l = states.len() / 2;
-        let cand = segment(&states, actions[..2 * l].to_vec());
+        let cand = segment(&states, actions[..2 * l].to_vec(), 0);
         let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
         prop_assert_eq!(d.kind(), DecisionKind::Keep);
         let r = resolve(&d, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
@@ -148,7 +109,7 @@ proptest! {
         let enc = ContextEncoder::new(2, 1.4).unwrap();
         let segs: Vec<Segment> = entries
             .iter()
-            .map(|(s, a)| segment(s, a[..s.len()].to_vec()))
+            .map(|(s, a)| segment(s, a[..s.len()].to_vec(), 0))
             .collect();
         let mut shuffled = segs.clone();
         // A deterministic Fisher–Yates shuffle from the seed.
@@ -158,7 +119,7 @@ proptest! {
             shuffled.swap(i, (z >> 33) as usize % (i + 1));
         }
         let rule = ConsensusRule::new(config(6, 3, 0.8)).unwrap();
-        let cand = segment(&cand_states, cand_actions[..cand_states.len()].to_vec());
+        let cand = segment(&cand_states, cand_actions[..cand_states.len()].to_vec(), 0);
         let z_c = enc.encode(&cand).unwrap();
         let a = rule.decide(&cand, &z_c, &memory_of(&segs, &enc)).unwrap();
         let b = rule.decide(&cand, &z_c, &memory_of(&shuffled, &enc)).unwrap();
@@ -181,11 +142,11 @@ fn substituted_chunks_are_not_references() {
     let enc = ContextEncoder::new(2, 1.4).unwrap();
     let mut memory = CosineMemory::new(enc.dim()).unwrap();
     for _ in 0..10 {
-        let s = segment(&states, clean(&states)).with_admission(Admission::Substituted);
+        let s = segment(&states, clean(&states), 0).with_admission(Admission::Substituted);
         memory.insert(s.clone(), &enc.encode(&s).unwrap()).unwrap();
     }
     let rule = ConsensusRule::new(ConsensusConfig::default()).unwrap();
-    let cand = segment(&states, vec![1.0; 8]);
+    let cand = segment(&states, vec![1.0; 8], 0);
     let d = rule
         .decide(&cand, &enc.encode(&cand).unwrap(), &memory)
         .unwrap();
@@ -208,10 +169,12 @@ fn a_label_shared_by_enough_neighbours_is_a_mode_not_noise() {
     let majority = vec![1.0; 8];
     let mut minority = majority.clone();
     minority[4] = -1.0; // step 2 closes the gripper in three of eleven demos
-    let mut segs: Vec<Segment> = (0..8).map(|_| segment(&states, majority.clone())).collect();
-    segs.extend((0..3).map(|_| segment(&states, minority.clone())));
+    let mut segs: Vec<Segment> = (0..8)
+        .map(|_| segment(&states, majority.clone(), 0))
+        .collect();
+    segs.extend((0..3).map(|_| segment(&states, minority.clone(), 0)));
     let memory = memory_of(&segs, &enc);
-    let cand = segment(&states, minority.clone());
+    let cand = segment(&states, minority.clone(), 0);
     let z = enc.encode(&cand).unwrap();
     let plain = ConsensusRule::new(config(16, 5, 1.5)).unwrap();
     assert_eq!(
@@ -230,7 +193,7 @@ fn a_label_shared_by_enough_neighbours_is_a_mode_not_noise() {
     // A label no neighbour shares is still corrected.
     let mut noisy = majority.clone();
     noisy[4] = -0.3;
-    let cand = segment(&states, noisy);
+    let cand = segment(&states, noisy, 0);
     assert_eq!(
         modal.decide(&cand, &z, &memory).unwrap().kind(),
         DecisionKind::Correct
