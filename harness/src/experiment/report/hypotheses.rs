@@ -227,17 +227,18 @@ fn verdict(
     per_env: impl Fn(&[RunResult], EnvKind) -> (Vec<Comparison>, Vec<String>),
 ) -> Verdict {
     let envs = envs_primary_first(runs);
-    let per: Vec<(EnvKind, Vec<Comparison>, Vec<String>)> = envs
+    // Each environment's comparisons, context and verdict.
+    let per: Vec<(EnvKind, VerdictKind, Vec<Comparison>, Vec<String>)> = envs
         .iter()
         .map(|&e| {
             let (c, ctx) = per_env(runs, e);
-            (e, c, ctx)
+            (e, judge(&c), c, ctx)
         })
         .collect();
     // Judged on the first environment with a signal; the primary one when none has.
     let judged = per
         .iter()
-        .position(|(_, c, _)| !matches!(judge(c), VerdictKind::NoSignal | VerdictKind::NoData))
+        .position(|(_, v, _, _)| !matches!(v, VerdictKind::NoSignal | VerdictKind::NoData))
         .unwrap_or(0);
     let mut out = Verdict {
         id,
@@ -247,23 +248,18 @@ fn verdict(
         comparisons: vec![],
         context: vec![],
     };
-    for (i, (e, comparisons, context)) in per.into_iter().enumerate() {
+    for (i, (e, kind, comparisons, context)) in per.into_iter().enumerate() {
         if i == judged {
-            out.verdict = judge(&comparisons);
+            out.verdict = kind;
             out.comparisons = comparisons;
-            out.context.extend(context);
         } else {
-            let no_signal = if judge(&comparisons) == VerdictKind::NoSignal {
-                format!(
+            if kind == VerdictKind::NoSignal {
+                out.context.push(format!(
                     "{}: no signal, every compared arm at the floor (mean success < {:.0}%): not judged here",
                     env_label(e),
                     100.0 * FLOOR
-                )
-            } else {
-                String::new()
-            };
-            out.context
-                .extend((!no_signal.is_empty()).then_some(no_signal));
+                ));
+            }
             out.context.extend(comparisons.iter().map(|c| {
                 let floor = if c.at_floor() {
                     " (both arms at the floor)"
@@ -272,8 +268,8 @@ fn verdict(
                 };
                 format!("{}: {}{floor}", c.label, pts(&c.diff))
             }));
-            out.context.extend(context);
         }
+        out.context.extend(context);
     }
     out
 }
