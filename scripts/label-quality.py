@@ -29,17 +29,33 @@ def load(folder):
     return runs
 
 
-def label(c):
+def label(d):
+    c = d["config"]
     m = c["method"]
     if m in ("similarity-only", "no-requery", "full"):
-        return f"{m} ({c.get('rule', 'consensus')})"
+        rule = c.get("rule", "consensus")
+        cons = d.get("settings", {}).get("consensus", {})
+        if rule == "consensus" and cons.get("noise_kappa", 0.0) > 0.0:
+            # the noise-aware mode: kappa, demo label variance, block gate
+            rg = d.get("settings", {}).get("run_gate", {})
+            run = (
+                f", run gate {rg['ratio']:g} open {rg.get('open', 0.0):g}"
+                if rg.get("ratio", 0.0) > 0.0
+                else ""
+            )
+            return (
+                f"{m} (consensus, noise κ {cons['noise_kappa']:g}, "
+                f"σ_d² {cons.get('noise_demo_var', 0.0):g}, gate {cons.get('noise_gate', 0.0):g}{run})"
+            )
+        return f"{m} ({rule})"
     return m
 
 
-def regime(fb):
+def regime(c):
+    fb = c["feedback_noise"]
     if fb["sigma"] == 0 or fb["p"] == 0:
         return "clean feedback"
-    return f"feedback σ {fb['sigma']:g} p {fb['p']:g}"
+    return f"feedback σ {fb['sigma']:g} p {fb['p']:g}, {c.get('noise_semantics', 'executed')}"
 
 
 def mean(xs):
@@ -68,7 +84,7 @@ def main():
     cells = defaultdict(lambda: defaultdict(dict))  # (env, regime) -> label -> seed -> run
     for d in runs:
         c = d["config"]
-        cells[(c["env"], regime(c["feedback_noise"]))][label(c)][c["seed"]] = d
+        cells[(c["env"], regime(c))][label(d)][c["seed"]] = d
     rng = random.Random(0)
     order = ["thrifty", "full (paper)", "full (consensus)", "oracle"]
     for (env, reg) in sorted(cells):

@@ -17,9 +17,10 @@ use super::{FilterKind, Method, RuleFamily, RunConfig, RunError};
 use crate::env::{Env, Expert};
 use crate::models::LstmEncoder;
 use consistency_core::{
-    AdmissionRule, AdmittedStep, ConsensusRule, ConsistencyFilter, ConsistencyRule, ContextEncoder,
-    CosineMemory, Episode, FilterConfig, FilterStats, RequeryOracle, RequeryPolicy, Segment,
-    SegmentEncoder, SimilarityGate, Source, Standardizer,
+    AdmissionRule, AdmittedStep, ConsensusConfig, ConsensusRule, ConsistencyFilter,
+    ConsistencyRule, ContextEncoder, CosineMemory, Episode, FilterConfig, FilterStats,
+    RequeryOracle, RequeryPolicy, ResidualTally, Segment, SegmentEncoder, SimilarityGate, Source,
+    Standardizer,
 };
 
 type Filter = ConsistencyFilter<Box<dyn SegmentEncoder>, CosineMemory, Box<dyn AdmissionRule>>;
@@ -37,7 +38,30 @@ pub(crate) enum LabelGate {
         filter: Box<Filter>,
         /// The demos' context standardisation (rule family `consensus`).
         contexts: Option<Standardizer>,
+        /// The run-level noise gate ([`super::settings::RunGate`]), when on.
+        run_gate: Option<RunGateState>,
     },
+}
+
+/// The state of a run-level noise gate: the consensus rule's config, the gate's thresholds and the
+/// tally of every decision so far.
+pub(crate) struct RunGateState {
+    config: ConsensusConfig,
+    ratio: f64,
+    open: f32,
+    tally: ResidualTally,
+}
+
+impl RunGateState {
+    /// The block gate for the next episode: the configured one before any evidence, then `open`
+    /// while the run's residual ratio exceeds `ratio` and closed (`f32::MAX`) otherwise.
+    fn block_gate(&self) -> f32 {
+        match self.tally.ratio() {
+            None => self.config.noise_gate,
+            Some(r) if r > self.ratio => self.open,
+            Some(_) => f32::MAX,
+        }
+    }
 }
 
 /// Context rows of `r`'s steps (T × C, as the environment gives them).
@@ -152,6 +176,19 @@ impl LabelGate {
                 (f, Some(scaler), None)
             }
         };
+        let run_gate = match (config.rule, kind) {
+            (RuleFamily::Consensus, FilterKind::Consistency { .. })
+                if settings.consensus.noise_kappa > 0.0 && settings.run_gate.ratio > 0.0 =>
+            {
+                Some(RunGateState {
+                    config: settings.consensus,
+                    ratio: f64::from(settings.run_gate.ratio),
+                    open: settings.run_gate.open,
+                    tally: ResidualTally::default(),
+                })
+            }
+            _ => None,
+        };
         for (i, d) in demos.iter().enumerate() {
             f.seed_demo(&filter_episode_of(
                 d,
@@ -165,6 +202,7 @@ impl LabelGate {
             LabelGate::Filter {
                 filter: Box::new(f),
                 contexts: scaler,
+                run_gate,
             },
             encoder_loss,
         ))
@@ -184,7 +222,7 @@ impl LabelGate {
     ) -> Result<Admitted, RunError> {
         let mut out = Admitted::default();
         let expert_steps = (0..r.len()).filter(|&t| r.expert[t]);
-        let (f, scaler) = match self {
+        let (f, scaler, run_gate) = match self {
             LabelGate::AdmitAll | LabelGate::Oracle => {
                 let labels = if matches!(self, LabelGate::Oracle) {
                     &r.clean
@@ -203,8 +241,19 @@ impl LabelGate {
                     .collect();
                 return Ok(out);
             }
-            LabelGate::Filter { filter, contexts } => (filter, contexts.as_ref()),
+            LabelGate::Filter {
+                filter,
+                contexts,
+                run_gate,
+            } => (filter, contexts.as_ref(), run_gate),
         };
+        if let Some(g) = run_gate.as_ref() {
+            let config = ConsensusConfig {
+                noise_gate: g.block_gate(),
+                ..g.config
+            };
+            *f.rule_mut() = Box::new(ConsensusRule::new(config)?);
+        }
         let episode = filter_episode_of(r, episode_id, (s_dim, a_dim), env, scaler)?;
         let mut failure: Option<RunError> = None;
         let mut oracle = |seg: &Segment, _proposal: &[f32]| -> Option<Vec<f32>> {
@@ -224,6 +273,11 @@ impl LabelGate {
         let filtered = f.filter_episode(&episode, &mut oracle as &mut dyn RequeryOracle)?;
         if let Some(e) = failure {
             return Err(e);
+        }
+        if let Some(g) = run_gate.as_mut() {
+            for d in filtered.blocks.iter().filter_map(|b| b.decision.as_ref()) {
+                g.tally.observe(d.evidence());
+            }
         }
         out.stats = filtered.stats;
         out.steps = filtered.admitted;
@@ -266,4 +320,37 @@ fn phase_segments(
         }
     }
     Ok((segs, labels))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(residual2: f64, expected: f64) -> RunGateState {
+        RunGateState {
+            config: ConsensusConfig {
+                noise_kappa: 2.0,
+                noise_gate: 10.0,
+                ..ConsensusConfig::default()
+            },
+            ratio: 2.0,
+            open: 0.5,
+            tally: ResidualTally {
+                residual2,
+                expected,
+                steps: 1,
+            },
+        }
+    }
+
+    #[test]
+    fn the_run_gate_uses_the_block_gate_first_then_opens_only_for_a_noisy_run() {
+        // No evidence yet: the configured block gate.
+        assert_eq!(state(0.0, 0.0).block_gate(), 10.0);
+        // Residuals 3x what clean labels explain: open (block gate `open`).
+        assert_eq!(state(3.0, 1.0).block_gate(), 0.5);
+        // At or below the ratio: closed, so no block can pass the gate.
+        assert_eq!(state(2.0, 1.0).block_gate(), f32::MAX);
+        assert_eq!(state(1.0, 1.0).block_gate(), f32::MAX);
+    }
 }

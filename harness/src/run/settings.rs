@@ -15,6 +15,14 @@ use consistency_core::{ConsensusConfig, ConsistencyConfig};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
+/// κ of the consensus rule's noise-aware mode, the harness default on both environments
+/// (docs/consensus.md, "Noise-aware mode").
+pub const NOISE_KAPPA: f32 = 2.0;
+/// The noise-aware mode's block gate, the harness default on both environments: a block is
+/// altered only when its squared residuals exceed 30 times what clean labels are expected to have
+/// (calibrated in the learning loop on seeds 1000-1004, docs/consensus.md).
+pub const NOISE_GATE: f32 = 30.0;
+
 /// Everything a run needs beyond [`super::RunConfig`]'s experimental factors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -55,6 +63,9 @@ pub struct Settings {
     /// The consensus rule's thresholds (rule family `consensus`; its radius also sets the
     /// similarity gate of `similarity-only` there).
     pub consensus: ConsensusConfig,
+    /// The run-level gate of the consensus rule's noise-aware mode (off when `ratio` is 0).
+    #[serde(default)]
+    pub run_gate: RunGate,
     /// Ensemble policy.
     pub ensemble: EnsembleConfig,
     /// Risk critic.
@@ -88,12 +99,15 @@ impl Settings {
             refit_min_samples: 25,
             rule,
             consensus: ConsensusConfig::default(),
+            run_gate: RunGate::default(),
             ensemble: EnsembleConfig::default(),
             critic: CriticConfig::default(),
             encoder: LstmEncoderConfig::default(),
         };
         // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
-        // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002.
+        // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002; the consensus
+        // rule's noise-aware mode (κ, σ_d², gate): docs/consensus.md, "Noise-aware mode" (σ_d² is
+        // the probe's pair estimate per environment, the gate from the loop on seeds 1000-1004).
         let mut s = match env {
             EnvKind::Panda => Settings {
                 target_rate: 0.1,
@@ -106,6 +120,9 @@ impl Settings {
                 consensus: ConsensusConfig {
                     radius: 1.5,
                     z: 3.0,
+                    noise_kappa: NOISE_KAPPA,
+                    noise_demo_var: 0.09,
+                    noise_gate: NOISE_GATE,
                     ..ConsensusConfig::default()
                 },
                 ..base
@@ -121,6 +138,9 @@ impl Settings {
                 consensus: ConsensusConfig {
                     radius: 1.5,
                     z: 5.0,
+                    noise_kappa: NOISE_KAPPA,
+                    noise_demo_var: 0.06,
+                    noise_gate: NOISE_GATE,
                     ..ConsensusConfig::default()
                 },
                 iterations: 3,
@@ -212,6 +232,50 @@ impl Settings {
         self.consensus
             .validate()
             .map_err(|e| RunError::Config(format!("consensus rule: {e}")))?;
+        self.run_gate.validate()?;
+        Ok(())
+    }
+}
+
+/// The run-level gate of the consensus rule's noise-aware mode
+/// ([`ConsensusConfig::noise_kappa`] > 0): whether this run's feedback is noisier than its
+/// memory explains, judged from every decision so far.
+///
+/// The filter sums, over the supported steps of every decision of the run, the squared residual
+/// to the consensus and the squared residual a clean label is expected to have
+/// ([`consistency_core::ResidualTally`]). The first filtered episode uses the block gate
+/// `consensus.noise_gate`. From then on the gate is *open* (block gate `open`) while the tally's
+/// ratio exceeds `ratio`, and *closed* otherwise (no label is altered). A single block's ratio is
+/// too noisy to tell clean from noisy feedback; the run's ratio is not (docs/consensus.md).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunGate {
+    /// Tally ratio above which the gate is open; 0 switches the run-level gate off (the block gate
+    /// `consensus.noise_gate` is then used for every episode).
+    pub ratio: f32,
+    /// The block gate (`consensus.noise_gate`'s meaning) while the run-level gate is open.
+    pub open: f32,
+}
+
+impl Default for RunGate {
+    fn default() -> Self {
+        RunGate {
+            ratio: 0.0,
+            open: 0.0,
+        }
+    }
+}
+
+impl RunGate {
+    /// Checks that both values are finite and non-negative.
+    pub fn validate(&self) -> Result<(), RunError> {
+        for (what, v) in [("run_gate.ratio", self.ratio), ("run_gate.open", self.open)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(RunError::Config(format!(
+                    "{what}: must be finite and >= 0, got {v}"
+                )));
+            }
+        }
         Ok(())
     }
 }
@@ -396,10 +460,33 @@ mod tests {
         )
         .unwrap();
         assert_eq!(toml, o);
-        // Off by default; a bad value is an error naming it.
-        let d = Settings::resolve(EnvKind::Panda, Profile::Paper, &SettingOverrides::default())
-            .unwrap();
+        // On by default in the harness (off in the core), with each environment's demo label
+        // variance; `noise_kappa=0` switches it off; a bad value is an error naming it.
+        for (env, var) in [(EnvKind::Panda, 0.09), (EnvKind::Lander, 0.06)] {
+            let d = Settings::resolve(env, Profile::Paper, &SettingOverrides::default()).unwrap();
+            let c = d.consensus;
+            assert_eq!(
+                (c.noise_kappa, c.noise_demo_var, c.noise_gate),
+                (NOISE_KAPPA, var, NOISE_GATE)
+            );
+            assert_eq!(d.run_gate, RunGate::default());
+        }
+        assert_eq!(ConsensusConfig::default().noise_kappa, 0.0);
+        let off = SettingOverrides::from_pairs(&["consensus.noise_kappa=0"]).unwrap();
+        let d = Settings::resolve(EnvKind::Panda, Profile::Paper, &off).unwrap();
         assert_eq!(d.consensus.noise_kappa, 0.0);
+        let rg = SettingOverrides::from_pairs(&["run_gate.ratio=2", "run_gate.open=0.5"]).unwrap();
+        let d = Settings::resolve(EnvKind::Lander, Profile::Paper, &rg).unwrap();
+        assert_eq!(
+            d.run_gate,
+            RunGate {
+                ratio: 2.0,
+                open: 0.5
+            }
+        );
+        let bad_rg = SettingOverrides::from_pairs(&["run_gate.ratio=-1"]).unwrap();
+        let e = Settings::resolve(EnvKind::Lander, Profile::Paper, &bad_rg).unwrap_err();
+        assert!(e.to_string().contains("run_gate.ratio"), "{e}");
         let bad = SettingOverrides::from_pairs(&["consensus.noise_kappa=-1"]).unwrap();
         let e = Settings::resolve(EnvKind::Panda, Profile::Paper, &bad).unwrap_err();
         assert!(e.to_string().contains("noise_kappa"), "{e}");
