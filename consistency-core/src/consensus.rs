@@ -54,7 +54,8 @@ pub struct ConsensusConfig {
     /// per-dimension median.
     pub ridge: Option<f32>,
     /// Noise-aware mode (0 = off, the core's default; the project's harness runs κ 2). With
-    /// κ > 0 a supported step is judged against the squared residual a *clean* label is expected to have at its context,
+    /// κ > 0 a supported step is judged against the squared residual a *clean* label is
+    /// expected to have at its context,
     /// V_t = (s_t² − A · `noise_demo_var`)₊ + se_t², where s_t² is the mean squared distance of
     /// the supporting labels to the consensus c_t (the neighbours' spread not explained by
     /// the memory's own label noise, i.e. the context bias, plus the consensus's squared standard
