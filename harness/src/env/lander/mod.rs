@@ -101,6 +101,9 @@ pub const LEG_DAMPING_GROUND: f32 = 5.0;
 pub const LEG_DAMPING_AIR: f32 = 2.0;
 /// Linear and angular damping (1/s) of the hull while a leg touches the ground.
 pub const HULL_GROUND_DAMPING: f32 = 10.0;
+/// Relative angular speed (rad / s) of a leg about the hull below which a jointed leg on the ground
+/// is welded to the hull (Box2D's 2 degrees / s rest tolerance).
+pub const LEG_WELD_ANGULAR_SPEED: f32 = REST_ANGULAR_SPEED;
 
 const LANDER_POLY: [(f32, f32); 6] = [
     (-14.0, 17.0),
@@ -115,6 +118,8 @@ const LEG_DOWN: f32 = 18.0;
 const LEG_W: f32 = 2.0;
 const LEG_H: f32 = 8.0;
 const LEG_SPRING_TORQUE: f32 = 40.0;
+/// Joint side of `legs[0]` and `legs[1]` (the leg on side −1 sits at `+x`).
+const LEG_SIDES: [f32; 2] = [-1.0, 1.0];
 const LEG_REST_ANGLE: f32 = 0.4;
 const LEG_MAX_ANGLE: f32 = 0.9;
 const SIDE_ENGINE_HEIGHT: f32 = 14.0;
@@ -150,6 +155,12 @@ struct Sim {
     hull: ColliderHandle,
     leg_colliders: [ColliderHandle; 2],
     ground: ColliderHandle,
+    /// Whether each leg is welded to the hull (its collider on the hull body, its own body and joint
+    /// disabled) or jointed (its collider on its own body, sprung by [`Sim::apply_leg_springs`]).
+    welded: [bool; 2],
+    /// The hull collider's own centre of mass in the hull body's frame (the body's centre of mass
+    /// moves while legs are welded to it; the hull's observed velocity is taken at this point).
+    hull_com: Vector,
 }
 
 impl Sim {
@@ -244,6 +255,7 @@ impl Sim {
             leg_colliders[k] = leg_collider;
         }
 
+        let hull_com = world.colliders[hull].mass_properties().local_com;
         Sim {
             world,
             lander,
@@ -251,6 +263,8 @@ impl Sim {
             hull,
             leg_colliders,
             ground,
+            welded: [false; 2],
+            hull_com,
         }
     }
 
@@ -263,6 +277,10 @@ impl Sim {
         for (k, side) in [-1.0f32, 1.0].into_iter().enumerate() {
             let leg = &mut self.world.bodies[self.legs[k]];
             leg.reset_torques(false);
+            if self.welded[k] {
+                // Held rigidly by the weld: no spring, no damping.
+                continue;
+            }
             // How far the leg is folded past its resting limit (rad, >= 0 when folded).
             let joint_angle = wrap_angle(leg.rotation().angle() - hull_angle);
             let folded = -side * joint_angle - LEG_REST_ANGLE;
@@ -300,12 +318,160 @@ impl Sim {
             })
     }
 
+    /// Linear velocity and angular velocity of the hull, as Box2D's hull body has them: at the hull
+    /// collider's own centre of mass (with welded legs the Rapier body's centre of mass is that of
+    /// hull and welded legs together).
+    fn hull_velocity(&self) -> (Vector, f32) {
+        let hull = &self.world.bodies[self.lander];
+        let linvel = if self.welded[0] || self.welded[1] {
+            hull.velocity_at_point(hull.position() * self.hull_com)
+        } else {
+            hull.linvel()
+        };
+        (linvel, hull.angvel())
+    }
+
+    /// Linear and angular velocity of leg `k`: its own body's while jointed; while welded, the hull's
+    /// velocity at the leg's centre (what Box2D measures for a leg its motor holds at the limit).
+    fn leg_velocity(&self, k: usize) -> (Vector, f32) {
+        if self.welded[k] {
+            let hull = &self.world.bodies[self.lander];
+            let centre = self.world.colliders[self.leg_colliders[k]]
+                .position()
+                .translation;
+            (hull.velocity_at_point(centre), hull.angvel())
+        } else {
+            let leg = &self.world.bodies[self.legs[k]];
+            (leg.linvel(), leg.angvel())
+        }
+    }
+
+    /// End-of-step speeds (linear, |angular|) of hull, leg 0 and leg 1.
+    fn speeds(&self) -> [(f32, f32); 3] {
+        let (v, w) = self.hull_velocity();
+        let (v0, w0) = self.leg_velocity(0);
+        let (v1, w1) = self.leg_velocity(1);
+        [
+            (v.length(), w.abs()),
+            (v0.length(), w0.abs()),
+            (v1.length(), w1.abs()),
+        ]
+    }
+
     /// Whether every body of the lander is below both rest speeds.
     fn below_rest_speeds(&self) -> bool {
-        [self.lander, self.legs[0], self.legs[1]].iter().all(|&h| {
-            let body = &self.world.bodies[h];
-            body.linvel().length() < REST_LINEAR_SPEED && body.angvel().abs() < REST_ANGULAR_SPEED
-        })
+        self.speeds()
+            .iter()
+            .all(|&(v, w)| v < REST_LINEAR_SPEED && w < REST_ANGULAR_SPEED)
+    }
+
+    /// How far leg `k` is folded past its resting limit (rad, >= 0 when folded).
+    fn fold(&self, k: usize) -> f32 {
+        let side = LEG_SIDES[k];
+        let hull_angle = self.world.bodies[self.lander].rotation().angle();
+        let leg_angle = self.world.colliders[self.leg_colliders[k]]
+            .position()
+            .rotation
+            .angle();
+        -side * wrap_angle(leg_angle - hull_angle) - LEG_REST_ANGLE
+    }
+
+    /// Torque (N·m) of the ground's contact forces on leg `k` during the last step about the leg's
+    /// joint anchor (the hull origin), positive in the direction that folds the leg: the normal and
+    /// friction impulses of the pair's solver contacts, divided by the step, at the contact points.
+    fn ground_fold_torque(&self, k: usize) -> f32 {
+        let collider = self.leg_colliders[k];
+        let Some(pair) = self.world.narrow_phase.contact_pair(collider, self.ground) else {
+            return 0.0;
+        };
+        // Impulses are those applied to collider1's body; the leg's are their opposite if it is
+        // collider2.
+        let sign = if pair.collider1 == collider {
+            1.0
+        } else {
+            -1.0
+        };
+        let anchor = self.world.bodies[self.lander].translation();
+        let dt = self.world.integration_parameters.dt;
+        let mut torque = 0.0;
+        for manifold in pair.solver_manifolds() {
+            // The solver pushes body 1 along -normal, with friction along its perpendicular.
+            let dir = -manifold.data.normal;
+            let tangent = Vector::new(-dir.y, dir.x);
+            for contact in &manifold.data.solver_contacts {
+                let id = contact.contact_indices()[0] as usize;
+                let Some(point) = manifold.points.get(id) else {
+                    continue;
+                };
+                let impulse = dir * point.data.impulse + tangent * point.data.tangent_impulse.x;
+                let force = impulse * (sign / dt);
+                let (p1, p2) = manifold
+                    .data
+                    .solver_contact_world_points(contact, &self.world.bodies);
+                let at = (p1 + p2) * 0.5 - anchor;
+                torque += at.perp_dot(force);
+            }
+        }
+        // A positive (counter-clockwise) torque folds the leg on side -1, a negative one the leg on
+        // side +1.
+        -LEG_SIDES[k] * torque
+    }
+
+    /// Welds leg `k` to the hull at its current pose relative to the hull: its collider moves to
+    /// the hull body, its own body (and with it the joint) is disabled.
+    fn weld(&mut self, k: usize) {
+        let collider = self.leg_colliders[k];
+        let hull_pose = *self.world.bodies[self.lander].position();
+        let leg_pose = *self.world.colliders[collider].position();
+        let relative = hull_pose.inv_mul(&leg_pose);
+        // The pose relative to the new parent is set first: `set_parent` keeps it and attaches
+        // the collider's mass to the hull with it.
+        self.world.colliders[collider].set_position_wrt_parent(relative);
+        self.world
+            .colliders
+            .set_parent(collider, Some(self.lander), &mut self.world.bodies);
+        self.world.bodies[self.legs[k]].set_enabled(false);
+        self.welded[k] = true;
+    }
+
+    /// Releases welded leg `k`: its body is re-enabled where the collider is, moving with the
+    /// hull's velocity there, and takes the collider back; the joint re-enables with the body.
+    fn release(&mut self, k: usize) {
+        let collider = self.leg_colliders[k];
+        let pose = *self.world.colliders[collider].position();
+        let hull = &self.world.bodies[self.lander];
+        let (linvel, angvel) = (hull.velocity_at_point(pose.translation), hull.angvel());
+        let leg = &mut self.world.bodies[self.legs[k]];
+        leg.set_enabled(true);
+        leg.set_position(pose, true);
+        leg.set_linvel(linvel, true);
+        leg.set_angvel(angvel, true);
+        self.world.colliders[collider].set_position_wrt_parent(Pose::IDENTITY);
+        self.world
+            .colliders
+            .set_parent(collider, Some(self.legs[k]), &mut self.world.bodies);
+        self.welded[k] = false;
+    }
+
+    /// The two-regime leg model (see the module docs), after a step with contact state
+    /// `leg_contact`: a welded leg is released when it left the ground or the ground's load on it
+    /// exceeds the 40 N·m the motor can hold; a jointed leg on the ground, folded by less than the
+    /// spring ramp and turning relative to the hull slower than [`LEG_WELD_ANGULAR_SPEED`], is
+    /// welded. A leg released in this call is not welded again before the next step.
+    fn update_leg_regimes(&mut self, leg_contact: [bool; 2]) {
+        for k in 0..2 {
+            if self.welded[k] {
+                if !leg_contact[k] || self.ground_fold_torque(k) > LEG_SPRING_TORQUE {
+                    self.release(k);
+                }
+            } else if leg_contact[k] && self.fold(k) < LEG_SPRING_RAMP {
+                let hull_omega = self.world.bodies[self.lander].angvel();
+                let relative = self.world.bodies[self.legs[k]].angvel() - hull_omega;
+                if relative.abs() < LEG_WELD_ANGULAR_SPEED {
+                    self.weld(k);
+                }
+            }
+        }
     }
 }
 
@@ -418,27 +584,20 @@ impl LunarLander {
     /// and [`REST_ANGULAR_SPEED`]. `None` before the first reset. For diagnostics
     /// (`examples/lander_rest_probe.rs`).
     pub fn body_speeds(&self) -> Option<[(f32, f32); 3]> {
-        self.sim.as_ref().map(|s| {
-            [s.lander, s.legs[0], s.legs[1]].map(|h| {
-                let b = &s.world.bodies[h];
-                (b.linvel().length(), b.angvel().abs())
-            })
-        })
+        self.sim.as_ref().map(Sim::speeds)
     }
 
     /// Masses of the hull and of the two legs, and the hull's angular inertia about its centre of
     /// mass; `None` before the first reset. For diagnostics.
     pub fn body_masses(&self) -> Option<(f32, f32, f32, f32)> {
         self.sim.as_ref().map(|s| {
-            let b = &s.world.bodies;
+            let c = &s.world.colliders;
+            let hull = c[s.hull].mass_properties();
             (
-                b[s.lander].mass(),
-                b[s.legs[0]].mass(),
-                b[s.legs[1]].mass(),
-                b[s.lander]
-                    .mass_properties()
-                    .local_mprops
-                    .principal_inertia(),
+                hull.mass(),
+                c[s.leg_colliders[0]].mass(),
+                c[s.leg_colliders[1]].mass(),
+                hull.principal_inertia(),
             )
         })
     }
@@ -507,9 +666,10 @@ impl LunarLander {
 
         let body = &sim.world.bodies[sim.lander];
         let pos = body.translation();
-        let vel = body.linvel();
         let raw = body.rotation().angle();
-        let omega = body.angvel();
+        let (vel, omega) = sim.hull_velocity();
+        // After the step's contacts and speeds are read: weld or release the legs for the next step.
+        sim.update_leg_regimes(leg_contact);
 
         // Unwrap the angle across ±π, like Box2D's cumulative body angle.
         let delta = raw - self.raw_angle;
