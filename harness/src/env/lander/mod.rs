@@ -834,3 +834,48 @@ impl Env for LunarLander {
         episode_return >= SUCCESS_RETURN
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::Expert;
+
+    /// Runs the clean expert on `seed`; calls `each` after every step.
+    fn land(seed: u64, mut each: impl FnMut(&LunarLander, &Step)) -> LunarLander {
+        let mut env = LunarLander::new();
+        let mut obs = env.reset(seed);
+        loop {
+            let step = env.step(&LanderExpert.act(&obs)).expect("valid action");
+            each(&env, &step);
+            if step.terminated || step.truncated {
+                return env;
+            }
+            obs = step.obs;
+        }
+    }
+
+    #[test]
+    fn a_landed_lander_stands_on_welded_legs_that_carry_its_weight() {
+        let mut switches = 0;
+        let mut last = [false; 2];
+        let env = land(0, |env, _| {
+            let welded = env.sim.as_ref().expect("reset").welded;
+            switches += welded.iter().zip(last).filter(|(a, b)| **a != *b).count();
+            last = welded;
+        });
+        assert_eq!(env.outcome(), Some(LanderOutcome::Landed));
+        let sim = env.sim.as_ref().expect("reset");
+        assert_eq!(sim.welded, [true, true]);
+        // Each leg carries part of the lander's weight: a fold torque of the same sign as the
+        // spring's load at rest, and under the 40 N·m that would release it.
+        for k in 0..2 {
+            let torque = sim.ground_fold_torque(k);
+            assert!(
+                torque > 5.0 && torque < LEG_SPRING_TORQUE,
+                "leg {k}: fold torque {torque}"
+            );
+        }
+        // Welding and releasing must not chatter on a clean landing.
+        assert!(switches <= 6, "{switches} regime switches");
+    }
+}
