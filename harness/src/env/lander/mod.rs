@@ -459,12 +459,12 @@ impl Sim {
     /// spring ramp and turning relative to the hull slower than [`LEG_WELD_ANGULAR_SPEED`], is
     /// welded. A leg released in this call is not welded again before the next step.
     fn update_leg_regimes(&mut self, leg_contact: [bool; 2]) {
-        for k in 0..2 {
+        for (k, touching) in leg_contact.into_iter().enumerate() {
             if self.welded[k] {
-                if !leg_contact[k] || self.ground_fold_torque(k) > LEG_SPRING_TORQUE {
+                if !touching || self.ground_fold_torque(k) > LEG_SPRING_TORQUE {
                     self.release(k);
                 }
-            } else if leg_contact[k] && self.fold(k) < LEG_SPRING_RAMP {
+            } else if touching && self.fold(k) < LEG_SPRING_RAMP {
                 let hull_omega = self.world.bodies[self.lander].angvel();
                 let relative = self.world.bodies[self.legs[k]].angvel() - hull_omega;
                 if relative.abs() < LEG_WELD_ANGULAR_SPEED {
