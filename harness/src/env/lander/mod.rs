@@ -26,21 +26,41 @@
 //!   momentum, so the legs are created where Box2D's reset step leaves them: on their joint anchor, at
 //!   their resting joint limit (±0.4 rad).
 //! * **Leg motors**: Box2D holds each leg against its resting limit with a velocity motor (speed
-//!   0.3 rad/s towards the limit, torque at most 40), solved together with the contacts. Rapier's
-//!   solver (0.36) solves joints before contacts and lets the contacts win, so a torque-bounded motor
-//!   on a leg that touches the ground gives no support at all (the legs fold flat under the hull). The
-//!   leg joints are therefore Rapier revolute joints with Box2D's limits but no motor, and the motor is
-//!   an explicit torque pair between hull and leg, applied every step:
-//!   * a spring holding the leg at its limit: 40 · clamp(fold / [`LEG_SPRING_RAMP`], 0, 1), where
-//!     `fold` is how far the leg is folded past its resting limit; the ramp keeps the torque from
-//!     fighting the limit at rest. As in Box2D, a leg folds once the load exceeds 40 N·m;
-//!   * damping of the leg's rotation relative to the hull ([`LEG_DAMPING_AIR`],
-//!     [`LEG_DAMPING_GROUND`]), which with the spring is clamped to ±40 N·m;
-//!   * Box2D's stiff motor also damps the lander's bouncing and rocking on its legs, which explicit
-//!     torques cannot do stably at 50 Hz; the hull gets [`HULL_GROUND_DAMPING`] linear and angular
-//!     damping while a leg touches the ground (none in flight).
+//!   0.3 rad/s towards the limit, torque at most 40), solved together with the contacts, so a leg
+//!   is rigid until its load exceeds 40 N·m and then folds. Rapier's solver (0.36) solves joints
+//!   before contacts and lets the contacts win, so a torque-bounded motor on a leg that touches the
+//!   ground gives no support at all (the legs fold flat under the hull). Each leg therefore has two
+//!   regimes (`Sim::update_leg_regimes`, after every step):
+//!   * **jointed** (in flight, at touchdown, and whenever the load exceeds 40 N·m): the leg is its own
+//!     body on a Rapier revolute joint with Box2D's anchors and limits but no motor, and the motor is
+//!     an explicit torque pair between hull and leg, applied every step:
+//!     * a spring holding the leg at its limit: 40 · clamp(fold / [`LEG_SPRING_RAMP`], 0, 1), where
+//!       `fold` is how far the leg is folded past its resting limit; the ramp keeps the torque from
+//!       fighting the limit at rest. As in Box2D, a leg folds once the load exceeds 40 N·m (so hard
+//!       landings fold the legs and a free fall crashes);
+//!     * damping of the leg's rotation relative to the hull ([`LEG_DAMPING_AIR`],
+//!       [`LEG_DAMPING_GROUND`]), which with the spring is clamped to ±40 N·m;
+//!   * **welded** (Box2D's leg held by its motor): a jointed leg that touches the ground, is folded by
+//!     less than [`LEG_SPRING_RAMP`] (spring torque under 40 N·m) and turns relative to the hull
+//!     slower than [`LEG_WELD_ANGULAR_SPEED`] is welded where it is: its collider moves to the hull
+//!     body at its current pose relative to the hull, its own body (and with it the joint) is
+//!     disabled and its torques are off. The lander is then one rigid body on rigid contacts, as in
+//!     Box2D. A welded leg is released (its body re-enabled at the collider's pose, moving with the
+//!     hull's velocity there, the collider back on it) when it leaves the ground or when the ground's
+//!     contact forces of the last step (normal and friction impulses over the step, at the solver
+//!     contact points) exert more than 40 N·m about its joint anchor in the fold direction. While
+//!     welded, a leg's speeds for the at-rest rule are the hull's velocity at the leg's centre (what
+//!     Box2D measures for a held leg), and the hull's observed velocity is taken at the hull's own
+//!     centre of mass. (The weld keeps the hull's velocity and drops the leg's own motion relative to
+//!     it, under 2°/s; the leg is 1.5% of the lander's mass.)
 //!
-//!   With these, the scripted expert lands as in Gymnasium (see `docs/environments.md`).
+//!   Box2D's stiff motor also damps the lander's bouncing and rocking on its legs; the hull gets
+//!   [`HULL_GROUND_DAMPING`] linear and angular damping while a leg touches the ground (none in
+//!   flight). With jointed legs only, the landed hull bounced on the leg springs (3.6 Hz) and at
+//!   executed noise σ 0.5 the expert came to rest in 1% of episodes against Gymnasium's 20%; with the
+//!   two regimes 22.5% (σ 0 / 0.1 / 0.3: 99.5 / 99.5 / 99.0% against 99.5 / 99.5 / 98.5%) and the
+//!   clean expert's episodes last 208 steps instead of 239 (Gymnasium 204); see
+//!   `docs/environments.md`, "fourth pass".
 //! * **Friction** combines by the geometric mean, as in Box2D (legs keep Box2D's default 0.2).
 //! * **Angle**: the observed angle is unwrapped (continuous over full turns), like Box2D's body angle.
 //!
@@ -93,7 +113,8 @@ pub const REST_LINEAR_SPEED: f32 = 0.01;
 pub const REST_ANGULAR_SPEED: f32 = 2.0 * std::f32::consts::PI / 180.0;
 /// Consecutive steps below both speeds after which the lander is at rest (0.5 s).
 pub const REST_STEPS: u32 = 25;
-/// Fold angle (rad) over which the leg spring torque ramps from 0 (at the resting limit) to 40.
+/// Fold angle (rad) over which the leg spring torque ramps from 0 (at the resting limit) to 40;
+/// also the largest fold at which a leg on the ground is welded to the hull (spring under 40 N·m).
 pub const LEG_SPRING_RAMP: f32 = 0.05;
 /// Damping gain (N·m·s/rad) of a leg's relative rotation while it touches the ground.
 pub const LEG_DAMPING_GROUND: f32 = 5.0;
@@ -102,7 +123,9 @@ pub const LEG_DAMPING_AIR: f32 = 2.0;
 /// Linear and angular damping (1/s) of the hull while a leg touches the ground.
 pub const HULL_GROUND_DAMPING: f32 = 10.0;
 /// Relative angular speed (rad / s) of a leg about the hull below which a jointed leg on the ground
-/// is welded to the hull (Box2D's 2 degrees / s rest tolerance).
+/// (folded by less than [`LEG_SPRING_RAMP`]) is welded to the hull: Box2D's 2°/s rest tolerance, so
+/// a leg that still swings on its spring stays jointed. With the welds, the expert at executed noise
+/// σ 0.5 comes to rest in 22.5% of 200 episodes (1% with jointed legs only, Gymnasium 20%).
 pub const LEG_WELD_ANGULAR_SPEED: f32 = REST_ANGULAR_SPEED;
 
 const LANDER_POLY: [(f32, f32); 6] = [
@@ -581,14 +604,16 @@ impl LunarLander {
 
     /// End-of-step linear speed (world units / s) and absolute angular speed (rad / s) of the hull,
     /// `legs[0]` and `legs[1]`: the quantities the at-rest rule compares with [`REST_LINEAR_SPEED`]
-    /// and [`REST_ANGULAR_SPEED`]. `None` before the first reset. For diagnostics
-    /// (`examples/lander_rest_probe.rs`).
+    /// and [`REST_ANGULAR_SPEED`] (the hull's at its own centre of mass; a leg welded to the hull
+    /// moves with the hull's velocity at the leg's centre, see the module docs). `None` before the
+    /// first reset. For diagnostics (`examples/lander_rest_probe.rs`).
     pub fn body_speeds(&self) -> Option<[(f32, f32); 3]> {
         self.sim.as_ref().map(Sim::speeds)
     }
 
     /// Masses of the hull and of the two legs, and the hull's angular inertia about its centre of
-    /// mass; `None` before the first reset. For diagnostics.
+    /// mass (from their colliders, so the same whether the legs are welded to the hull or not);
+    /// `None` before the first reset. For diagnostics.
     pub fn body_masses(&self) -> Option<(f32, f32, f32, f32)> {
         self.sim.as_ref().map(|s| {
             let c = &s.world.colliders;
