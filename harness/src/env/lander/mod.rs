@@ -891,6 +891,13 @@ mod tests {
         assert_eq!(env.outcome(), Some(LanderOutcome::Landed));
         let sim = env.sim.as_ref().expect("reset");
         assert_eq!(sim.welded, [true, true]);
+        // Disabling the welded legs' bodies disables their joints.
+        assert!(sim
+            .world
+            .impulse_joints
+            .iter()
+            .all(|(_, j)| !j.data.is_enabled()));
+        assert!(sim.legs.iter().all(|&h| !sim.world.bodies[h].is_enabled()));
         // Each leg carries part of the lander's weight: a fold torque of the same sign as the
         // spring's load at rest, and under the 40 N·m that would release it.
         for k in 0..2 {
