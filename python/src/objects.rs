@@ -181,6 +181,18 @@ impl PyEvidence {
     fn step_thresholds<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
         PyArray1::from_slice(py, &self.inner.step_thresholds)
     }
+    /// Consensus rule, noise-aware mode: per-step squared residual a clean label is expected to
+    /// have, V_t (L; empty otherwise).
+    #[getter]
+    fn step_expected<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, &self.inner.step_expected)
+    }
+    /// Consensus rule, noise-aware mode: per-step shrinkage weight w_t towards the consensus (L;
+    /// empty otherwise).
+    #[getter]
+    fn step_weights<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, &self.inner.step_weights)
+    }
     /// Consensus rule: per-step consensus action (L × A; 0 rows for other rules).
     #[getter]
     fn consensus<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {

@@ -52,6 +52,8 @@ def check_decision(d, exp, action_dim):
     assert same_f32(ev.step_gaps, e["step_gaps"])
     assert np.array_equal(ev.step_support, np.asarray(e.get("step_support", []), dtype=np.uint32))
     assert same_f32(ev.step_thresholds, e.get("step_thresholds", []))
+    assert same_f32(ev.step_expected, e.get("step_expected", []))
+    assert same_f32(ev.step_weights, e.get("step_weights", []))
     assert same_f32(ev.consensus, f32(e.get("consensus", [])).reshape(-1, action_dim))
     assert len(ev.neighbours) == len(e["neighbours"])
     for n, ne in zip(ev.neighbours, e["neighbours"]):

@@ -105,6 +105,18 @@ fn inputs() -> Value {
         ..ConsensusConfig::default()
     })
     .unwrap();
+    // The noise-aware mode: shrinkage towards the consensus beyond the context bias, no block gate.
+    let noise_aware = serde_json::to_value(ConsensusConfig {
+        k_segments: 8,
+        k_steps: 8,
+        min_support: 3,
+        chunk_support: 4,
+        radius: 0.6,
+        noise_kappa: 2.0,
+        noise_demo_var: 0.0004,
+        ..ConsensusConfig::default()
+    })
+    .unwrap();
     let paper = serde_json::to_value(ConsistencyConfig {
         tau_sim: 0.95,
         tau_a: 0.15,
@@ -118,6 +130,8 @@ fn inputs() -> Value {
                "encoder": context, "segment_len": 4, "requery": "proposal"}),
         json!({"name": "consensus, requery by the expert (oracle: the proposal reversed in time)", "rule": {"family": "consensus", "config": consensus},
                "encoder": context, "segment_len": 4, "requery": "expert"}),
+        json!({"name": "consensus, noise-aware mode", "rule": {"family": "consensus", "config": noise_aware},
+               "encoder": context, "segment_len": 4, "requery": "proposal"}),
         json!({"name": "paper rule, mean-pool encoder, requery dropped", "rule": {"family": "consistency", "config": paper},
                "encoder": mean_pool, "segment_len": 4, "requery": "drop"}),
         json!({"name": "paper rule, requery by proposal, bounded memory", "rule": {"family": "consistency", "config": paper},
@@ -158,12 +172,20 @@ fn inputs() -> Value {
         ..ConsensusConfig::default()
     })
     .unwrap();
+    let single_noise_aware = serde_json::to_value(ConsensusConfig {
+        min_support: 3,
+        chunk_support: 3,
+        noise_kappa: 2.0,
+        ..ConsensusConfig::default()
+    })
+    .unwrap();
     let decisions = json!({
         "memory": {"dim": 3, "entries": memory},
         "candidates": candidates,
         "rules": [
             {"family": "consistency", "config": paper},
             {"family": "consensus", "config": single_consensus},
+            {"family": "consensus", "config": single_noise_aware},
             {"family": "similarity", "config": {"tau_sim": 0.9}},
             {"family": "admit_all", "config": {}},
         ],
@@ -373,6 +395,23 @@ fn kinds(expected: &Value) -> Vec<String> {
     kinds.into_iter().collect()
 }
 
+/// The largest `step_weights` entry anywhere in `v` (0 when there is none).
+fn max_step_weight(v: &Value) -> f64 {
+    match v {
+        Value::Object(m) => m
+            .iter()
+            .map(|(k, x)| match (k.as_str(), x) {
+                ("step_weights", Value::Array(w)) => {
+                    w.iter().filter_map(Value::as_f64).fold(0.0, f64::max)
+                }
+                _ => max_step_weight(x),
+            })
+            .fold(0.0, f64::max),
+        Value::Array(a) => a.iter().map(max_step_weight).fold(0.0, f64::max),
+        _ => 0.0,
+    }
+}
+
 #[test]
 fn the_fixture_holds_the_core_decisions_on_its_inputs() {
     let path = fixture_path();
@@ -396,5 +435,10 @@ fn the_fixture_holds_the_core_decisions_on_its_inputs() {
     assert_eq!(
         kinds(&recomputed),
         ["correct", "discard", "keep", "requery"]
+    );
+    // The noise-aware mode's evidence is exercised: some step got a positive shrinkage weight.
+    assert!(
+        max_step_weight(&recomputed) > 0.0,
+        "no noise-aware shrinkage in the fixture"
     );
 }
