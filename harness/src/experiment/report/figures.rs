@@ -465,26 +465,36 @@ fn draw_heat<DB: DrawingBackend>(
 ) -> Result<(), String> {
     let (w, _) = area.dim_in_pixel();
     let (map_area, bar_area) = area.split_horizontally(w.saturating_sub(70));
-    let nx = h.x_names.len().max(1) as i32;
-    let ny = h.y_names.len().max(1) as i32;
+    // Continuous coordinates with cell (col, row) over [col, col + 1] × [row, row + 1]: unlike a
+    // segmented axis, they stay well defined for a single row or column.
+    let nx = h.x_names.len().max(1);
+    let ny = h.y_names.len().max(1);
     let mut chart = builder(&map_area, &h.title, text)
-        .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())
+        .build_cartesian_2d(0.0..nx as f64, 0.0..ny as f64)
         .map_err(s)?;
     if text {
-        let (xn, yn) = (h.x_names.clone(), h.y_names.clone());
+        // Ticks every quarter cell; only the cell centres are labelled (as in `draw_cats`).
+        let centre_name = |names: Vec<String>| {
+            move |v: &f64| {
+                let i = v.floor();
+                if (v - i - 0.5).abs() < 1e-6 && i >= 0.0 {
+                    names.get(i as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            }
+        };
+        let (xf, yf) = (
+            centre_name(h.x_names.clone()),
+            centre_name(h.y_names.clone()),
+        );
         chart
             .configure_mesh()
             .disable_mesh()
-            .x_labels(h.x_names.len() + 1)
-            .y_labels(h.y_names.len() + 1)
-            .x_label_formatter(&move |v| match v {
-                SegmentValue::CenterOf(i) => xn.get(*i as usize).cloned().unwrap_or_default(),
-                _ => String::new(),
-            })
-            .y_label_formatter(&move |v| match v {
-                SegmentValue::CenterOf(i) => yn.get(*i as usize).cloned().unwrap_or_default(),
-                _ => String::new(),
-            })
+            .x_labels(4 * nx + 1)
+            .y_labels(4 * ny + 1)
+            .x_label_formatter(&xf)
+            .y_label_formatter(&yf)
             .x_desc(h.x_desc.as_str())
             .y_desc(h.y_desc.as_str())
             .draw()
@@ -493,17 +503,14 @@ fn draw_heat<DB: DrawingBackend>(
     let anchor = Pos::new(HPos::Center, VPos::Center);
     for (row, cells) in h.cells.iter().enumerate() {
         for (col, cell) in cells.iter().enumerate() {
-            let (c, r) = (col as i32, row as i32);
-            let corners = [
-                (SegmentValue::Exact(c), SegmentValue::Exact(r)),
-                (SegmentValue::Exact(c + 1), SegmentValue::Exact(r + 1)),
-            ];
+            let (c, r) = (col as f64, row as f64);
+            let corners = [(c, r), (c + 1.0, r + 1.0)];
             let fill = match cell {
                 Some(v) => heat_color(v.mean).filled(),
                 None => RGBColor(225, 225, 225).filled(),
             };
             chart
-                .draw_series(std::iter::once(Rectangle::new(corners.clone(), fill)))
+                .draw_series(std::iter::once(Rectangle::new(corners, fill)))
                 .map_err(s)?;
             chart
                 .draw_series(std::iter::once(Rectangle::new(
@@ -514,7 +521,7 @@ fn draw_heat<DB: DrawingBackend>(
             if !text {
                 continue;
             }
-            let at = (SegmentValue::CenterOf(c), SegmentValue::CenterOf(r));
+            let at = (c + 0.5, r + 0.5);
             let paper = h.paper.get(row).and_then(|r| r.get(col)).copied().flatten();
             let ink = if cell.is_some_and(|v| v.mean > 0.5) {
                 WHITE
@@ -539,7 +546,7 @@ fn draw_heat<DB: DrawingBackend>(
                 lines.push((format!("paper {:.1}%", 100.0 * p), 21, small));
             }
             for (t, dy, style) in lines {
-                let label = EmptyElement::at(at.clone()) + Text::new(t, (0, dy), style);
+                let label = EmptyElement::at(at) + Text::new(t, (0, dy), style);
                 chart.draw_series(std::iter::once(label)).map_err(s)?;
             }
         }
@@ -581,4 +588,82 @@ fn draw_colour_bar<DB: DrawingBackend>(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Renders `h` without text into an RGB buffer and returns the pixel colour at the centre of
+    /// the map area's cell `(col, row)` of an `nx × ny` grid.
+    fn cell_pixel(h: &Heat, nx: usize, ny: usize, col: usize, row: usize) -> (u8, u8, u8) {
+        let (w, ht) = (400u32, 300u32);
+        let mut buf = vec![0u8; (w * ht * 3) as usize];
+        {
+            let area = BitMapBackend::with_buffer(&mut buf, (w, ht)).into_drawing_area();
+            area.fill(&WHITE).unwrap();
+            draw_heat(&area, h, false).unwrap();
+            area.present().unwrap();
+        }
+        // Without text the map spans the area minus the 12 px margin and the 70 px colour bar.
+        let (x0, x1) = (12.0, f64::from(w - 70) - 12.0);
+        let (y0, y1) = (12.0, f64::from(ht) - 12.0);
+        let x = x0 + (x1 - x0) * (col as f64 + 0.5) / nx as f64;
+        let y = y1 - (y1 - y0) * (row as f64 + 0.5) / ny as f64;
+        let i = ((y as u32 * w + x as u32) * 3) as usize;
+        (buf[i], buf[i + 1], buf[i + 2])
+    }
+
+    fn heat(cells: Vec<Vec<Option<f64>>>) -> Heat {
+        let ny = cells.len();
+        let nx = cells.first().map_or(0, Vec::len);
+        Heat {
+            title: String::new(),
+            x_desc: String::new(),
+            y_desc: String::new(),
+            x_names: (0..nx).map(|i| i.to_string()).collect(),
+            y_names: (0..ny).map(|i| i.to_string()).collect(),
+            cells: cells
+                .into_iter()
+                .map(|r| {
+                    r.into_iter()
+                        .map(|v| {
+                            v.map(|mean| Summary {
+                                n: 1,
+                                mean,
+                                lo: mean,
+                                hi: mean,
+                            })
+                        })
+                        .collect()
+                })
+                .collect(),
+            paper: vec![],
+        }
+    }
+
+    #[test]
+    fn heat_maps_with_one_row_or_one_column_paint_their_cells() {
+        let colour = |v: f64| {
+            let c = heat_color(v);
+            (c.0, c.1, c.2)
+        };
+        // One column (BC's noise grid: one feedback level), four rows.
+        let h = heat(vec![
+            vec![Some(0.9)],
+            vec![Some(0.1)],
+            vec![None],
+            vec![Some(1.0)],
+        ]);
+        assert_eq!(cell_pixel(&h, 1, 4, 0, 0), colour(0.9));
+        assert_eq!(cell_pixel(&h, 1, 4, 0, 1), colour(0.1));
+        assert_eq!(cell_pixel(&h, 1, 4, 0, 2), (225, 225, 225));
+        assert_eq!(cell_pixel(&h, 1, 4, 0, 3), colour(1.0));
+        // One row, and a single cell.
+        let h = heat(vec![vec![Some(0.8), Some(0.3)]]);
+        assert_eq!(cell_pixel(&h, 2, 1, 0, 0), colour(0.8));
+        assert_eq!(cell_pixel(&h, 2, 1, 1, 0), colour(0.3));
+        let h = heat(vec![vec![Some(0.6)]]);
+        assert_eq!(cell_pixel(&h, 1, 1, 0, 0), colour(0.6));
+    }
 }

@@ -498,9 +498,17 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                     .filter(|r| r.config.env == env)
                     .cloned()
                     .collect();
-                let fb = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
+                let fb_all = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
                 let dm = distinct(&sub, |r| NoiseKey(r.config.demo_noise));
                 for a in tables::arms(&sub) {
+                    // An offline arm (BC) runs at one feedback level only: draw just that column.
+                    let fb = if a.method.is_online() {
+                        fb_all.clone()
+                    } else {
+                        let mine: Vec<RunResult> =
+                            sub.iter().filter(|r| a.matches(r)).cloned().collect();
+                        distinct(&mine, |r| NoiseKey(r.config.feedback_noise))
+                    };
                     let cells = dm
                         .iter()
                         .map(|&d| {
