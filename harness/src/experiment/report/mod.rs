@@ -422,7 +422,17 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
                 .filter(|r| r.config.env == env)
                 .cloned()
                 .collect();
-            let levels = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
+            // The experiment's own factor on the x axis: demo counts for the demo-count sweep
+            // (at one feedback level), feedback noise otherwise.
+            let by_demos = e.kind == ExperimentKind::DemoCount;
+            let key = |r: &RunResult| {
+                if by_demos {
+                    (r.config.demos, None)
+                } else {
+                    (0, Some(NoiseKey(r.config.feedback_noise)))
+                }
+            };
+            let levels = distinct(&sub, key);
             let series = tables::arms(&sub)
                 .into_iter()
                 .map(|a| Series {
@@ -433,7 +443,7 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
                         .map(|&l| {
                             let v: Vec<f64> = sub
                                 .iter()
-                                .filter(|r| a.matches(r) && NoiseKey(r.config.feedback_noise) == l)
+                                .filter(|r| a.matches(r) && key(r) == l)
                                 .filter_map(|r| r.labels.online.online_error_admitted)
                                 .collect();
                             stats::summarize(&v)
@@ -448,10 +458,20 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
                     env_label(env),
                     e.name
                 ),
-                x_desc: "Feedback noise".into(),
+                x_desc: if by_demos {
+                    "Bootstrap demos".into()
+                } else {
+                    "Feedback noise".into()
+                },
                 y_desc: "Mean ‖label − clean action‖ (admitted)".into(),
                 percent: false,
-                x_names: levels.iter().map(|l| l.short()).collect(),
+                x_names: levels
+                    .iter()
+                    .map(|(demos, fb)| match fb {
+                        Some(l) => l.short(),
+                        None => demos.to_string(),
+                    })
+                    .collect(),
                 series,
                 style: Style::Bars,
             })

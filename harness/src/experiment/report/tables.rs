@@ -990,12 +990,20 @@ pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
         .filter(|r| r.config.method.is_online())
         .cloned()
         .collect();
+    // A demo-count sweep gets a row per demo count; elsewhere the demo count is fixed.
+    let many_demos = distinct(&online, |r| r.config.demos).len() > 1;
+    let demos_of = |r: &RunResult| if many_demos { r.config.demos } else { 0 };
     let rows_of = distinct(&online, |r| {
-        (r.config.env, Arm::of(r), NoiseKey(r.config.feedback_noise))
+        (
+            r.config.env,
+            Arm::of(r),
+            NoiseKey(r.config.feedback_noise),
+            demos_of(r),
+        )
     });
     let cells = rows_of
         .iter()
-        .map(|&(e, a, f)| {
+        .map(|&(e, a, f, d)| {
             metrics
                 .iter()
                 .map(|(_, _, _, get)| {
@@ -1005,6 +1013,7 @@ pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
                             r.config.env == e
                                 && a.matches(r)
                                 && NoiseKey(r.config.feedback_noise) == f
+                                && demos_of(r) == d
                         })
                         .filter_map(get)
                         .collect();
@@ -1023,13 +1032,25 @@ pub fn label_quality(experiment: &str, runs: &[RunResult]) -> Table {
              change: of every label the noise changed at all). Online error: mean ‖label − clean expert action‖₂, \
              raw over every online label, admitted over those in the final buffer; admitted / raw is taken per run. \
              Clean labels altered: share of uncorrupted labels changed or dropped. Expert share: expert steps over \
-             all environment steps. Rows pool demo-noise levels and seeds."
+             all environment steps. Rows pool demo-noise levels and seeds (and have one row per demo count \
+             when the experiment varies it)."
                 .into(),
         ],
-        row_header: "Env / method / feedback noise".into(),
+        row_header: if many_demos {
+            "Env / method / feedback noise / demos".into()
+        } else {
+            "Env / method / feedback noise".into()
+        },
         rows: rows_of
             .iter()
-            .map(|&(e, a, f)| format!("{} / {} / {}", env_label(e), a.label(), f.short()))
+            .map(|&(e, a, f, d)| {
+                let row = format!("{} / {} / {}", env_label(e), a.label(), f.short());
+                if many_demos {
+                    format!("{row} / {d} demo{}", if d == 1 { "" } else { "s" })
+                } else {
+                    row
+                }
+            })
             .collect(),
         columns: metrics.iter().map(|&(n, k, m, _)| col(n.into(), k.into(), m)).collect(),
         cells,
