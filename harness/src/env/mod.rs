@@ -91,7 +91,8 @@ pub fn check_action(action: &[f32], expected: usize) -> Result<(), EnvError> {
 
 /// A single (non-vectorised) environment with Gymnasium's reset/step semantics.
 ///
-/// Same seed and same action sequence give bit-identical observations.
+/// Same seed and same action sequence give bit-identical observations, whatever episodes ran
+/// before on the same instance (an episode depends only on its seed and its actions).
 pub trait Env: Send {
     /// Length of the observation vector returned by `reset` and `step`.
     fn obs_dim(&self) -> usize;
@@ -135,6 +136,14 @@ pub trait Env: Send {
     fn episode_success(&self, episode_return: f64, last: &Step) -> bool {
         let _ = episode_return;
         last.success
+    }
+    /// A new instance with the same configuration, or `None` when the environment cannot make
+    /// one (the default). The harness runs evaluation episodes side by side on such instances,
+    /// so that one batched forward pass of the policy serves every running episode; since an
+    /// episode depends only on its seed and its actions, the episodes are the same as when run
+    /// one after another.
+    fn spawn(&self) -> Option<Box<dyn Env>> {
+        None
     }
 }
 

@@ -252,3 +252,49 @@ impl EnsemblePolicy {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn batched_prediction_equals_row_by_row_prediction_bit_for_bit() {
+        for (obs_dim, act_dim) in [(22usize, 4usize), (8, 2)] {
+            let mut rng = StdRng::seed_from_u64(obs_dim as u64);
+            let low = vec![-1.0; act_dim];
+            let high = vec![1.0; act_dim];
+            let policy = EnsemblePolicy::new(
+                obs_dim,
+                act_dim,
+                &low,
+                &high,
+                EnsembleConfig::default(),
+                &mut rng,
+            )
+            .unwrap();
+            for n in [1usize, 2, 3, 7, 16, 17, 50, 64, 65, 100] {
+                let obs: Vec<f32> = (0..n * obs_dim)
+                    .map(|_| rng.random_range(-2.0..2.0))
+                    .collect();
+                let batch = policy.predict(&obs).unwrap();
+                for i in 0..n {
+                    let one = policy
+                        .predict(&obs[i * obs_dim..(i + 1) * obs_dim])
+                        .unwrap();
+                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(
+                        bits(&one.mean),
+                        bits(&batch.mean[i * act_dim..(i + 1) * act_dim]),
+                        "mean n {n} row {i} obs {obs_dim}"
+                    );
+                    assert_eq!(
+                        one.novelty[0].to_bits(),
+                        batch.novelty[i].to_bits(),
+                        "novelty n {n} row {i}"
+                    );
+                }
+            }
+        }
+    }
+}

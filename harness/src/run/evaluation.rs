@@ -33,8 +33,7 @@ impl Evaluation {
         mut critic_data: Option<&mut QData>,
     ) -> Result<(f64, f64), RunError> {
         let (mut succ, mut ret) = (0usize, 0.0f64);
-        for &s in &self.seeds {
-            let r = driver.robot_episode(s, policy)?;
+        for r in driver.robot_episodes(&self.seeds, policy)? {
             succ += r.success as usize;
             ret += r.ret;
             if let Some(q) = critic_data.as_deref_mut() {
@@ -59,21 +58,24 @@ pub(crate) fn final_evaluation(
     seed: u64,
     episodes: usize,
 ) -> Result<FinalEvaluation, RunError> {
-    let (mut successes, mut skipped, mut ret, mut run) = (0u64, 0u64, 0.0f64, 0u64);
+    let (mut skipped, mut layouts) = (0u64, Vec::with_capacity(episodes));
     let mut j = 0u64;
-    while run < episodes as u64 && j < FINAL_DRAW_LIMIT {
+    while layouts.len() < episodes && j < FINAL_DRAW_LIMIT {
         let s = derive_seed(seed, stream::FINAL_EVAL_ENV, j);
         j += 1;
         let obs = driver.env.reset(s);
         if driver.env.solved_at_reset(&obs) {
             skipped += 1;
-            continue;
+        } else {
+            layouts.push(s);
         }
-        let r = driver.robot_episode(s, policy)?;
+    }
+    let (mut successes, mut ret) = (0u64, 0.0f64);
+    for r in driver.robot_episodes(&layouts, policy)? {
         successes += u64::from(r.success);
         ret += r.ret;
-        run += 1;
     }
+    let run = layouts.len() as u64;
     let n = run.max(1) as f64;
     Ok(FinalEvaluation {
         episodes: run,

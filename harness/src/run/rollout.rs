@@ -204,8 +204,7 @@ impl<'a> EnvDriver<'a> {
     }
 
     pub(crate) fn finish(&self, r: &mut Rollout, last: &Step) {
-        r.terminated = last.terminated;
-        r.success = self.env.episode_success(r.ret, last);
+        finish_on(&*self.env, r, last);
     }
 
     /// An expert demonstration; the executed action is the (noisy) label.
@@ -245,5 +244,113 @@ impl<'a> EnvDriver<'a> {
             }
         }
         Ok(r)
+    }
+
+    /// Robot-only episodes with the ensemble mean, one per seed, in seed order: the same rollouts
+    /// as [`EnvDriver::robot_episode`] on each seed. When the environment can
+    /// [spawn](Env::spawn) instances, the episodes run side by side and each step makes one
+    /// batched forward pass over the running ones (a batched prediction equals the row-by-row
+    /// one bit for bit, tested in `models::ensemble`), which reads the ensemble's weights once per
+    /// step instead of once per episode and step.
+    pub(crate) fn robot_episodes(
+        &mut self,
+        seeds: &[u64],
+        policy: &EnsemblePolicy,
+    ) -> Result<Vec<Rollout>, RunError> {
+        let spawned: Option<Vec<Box<dyn Env>>> = seeds.iter().map(|_| self.env.spawn()).collect();
+        let Some(mut envs) = spawned.filter(|e| e.len() > 1) else {
+            return seeds
+                .iter()
+                .map(|&s| self.robot_episode(s, policy))
+                .collect();
+        };
+        let (s_dim, a_dim) = (self.s_dim, self.a_dim);
+        let mut rollouts = Vec::with_capacity(seeds.len());
+        for (env, &seed) in envs.iter_mut().zip(seeds) {
+            let mut r = Rollout::default();
+            r.start(env.reset(seed), s_dim)?;
+            rollouts.push(r);
+        }
+        let zeros = vec![0.0; a_dim];
+        let mut running: Vec<usize> = (0..seeds.len()).collect();
+        let mut obs = Vec::with_capacity(seeds.len() * s_dim);
+        for t in 0..self.max_steps {
+            if running.is_empty() {
+                break;
+            }
+            obs.clear();
+            for &i in &running {
+                obs.extend_from_slice(&rollouts[i].pobs[t * s_dim..(t + 1) * s_dim]);
+            }
+            let out = policy.predict(&obs)?;
+            let mut still = Vec::with_capacity(running.len());
+            for (row, &i) in running.iter().enumerate() {
+                let action = &out.mean[row * a_dim..(row + 1) * a_dim];
+                let step = envs[i].step(action)?;
+                let r = &mut rollouts[i];
+                r.push(action, action, &zeros, false, false, &step, s_dim)?;
+                if step.terminated || step.truncated {
+                    finish_on(&*envs[i], r, &step);
+                } else {
+                    still.push(i);
+                }
+            }
+            running = still;
+        }
+        Ok(rollouts)
+    }
+}
+
+/// Records how an episode on `env` ended with step `last`.
+fn finish_on(env: &dyn Env, r: &mut Rollout, last: &Step) {
+    r.terminated = last.terminated;
+    r.success = env.episode_success(r.ret, last);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{make_env, make_expert, EnvKind};
+    use crate::models::EnsembleConfig;
+    use rand::SeedableRng;
+
+    #[test]
+    fn side_by_side_robot_episodes_equal_one_after_another() {
+        for kind in [EnvKind::Lander, EnvKind::Panda] {
+            let mut env = make_env(kind).unwrap();
+            let expert = make_expert(kind).unwrap();
+            let mut driver = EnvDriver::new(env.as_mut(), expert.as_ref());
+            let config = EnsembleConfig {
+                hidden: 32,
+                ..EnsembleConfig::default()
+            };
+            let mut rng = StdRng::seed_from_u64(11);
+            let policy = EnsemblePolicy::new(
+                driver.s_dim,
+                driver.a_dim,
+                &driver.low,
+                &driver.high,
+                config,
+                &mut rng,
+            )
+            .unwrap();
+            let seeds = [5u64, 17, 2, 40];
+            let together = driver.robot_episodes(&seeds, &policy).unwrap();
+            let apart: Vec<Rollout> = seeds
+                .iter()
+                .map(|&s| driver.robot_episode(s, &policy).unwrap())
+                .collect();
+            assert_eq!(together.len(), seeds.len());
+            let lengths: Vec<usize> = together.iter().map(Rollout::len).collect();
+            assert!(lengths.iter().all(|&t| t > 0), "{kind:?}: {lengths:?}");
+            if kind == EnvKind::Lander {
+                // Episodes that end at different steps leave the batch one by one.
+                assert!(lengths.windows(2).any(|w| w[0] != w[1]), "{lengths:?}");
+            }
+            assert!(
+                together == apart,
+                "{kind:?}: side-by-side rollouts differ from sequential ones (lengths {lengths:?})"
+            );
+        }
     }
 }

@@ -1,6 +1,7 @@
 //! The `consistency-il` command-line program: argument parsing and printing over the `harness`
 //! library (one module per command family).
 
+mod allocator;
 mod calibrate;
 mod filter;
 mod reproduce;
@@ -104,6 +105,7 @@ struct EnvArgs {
 }
 
 fn main() -> Result<()> {
+    allocator::keep_freed_memory();
     // One thread: faster than two for these small networks, and lets two runs share the machine.
     if std::env::var_os("RAYON_NUM_THREADS").is_none() {
         std::env::set_var("RAYON_NUM_THREADS", "1");

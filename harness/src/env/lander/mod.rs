@@ -787,6 +787,10 @@ pub fn fuel_cost(action: &[f32]) -> f32 {
 }
 
 impl Env for LunarLander {
+    fn spawn(&self) -> Option<Box<dyn Env>> {
+        Some(Box::new(LunarLander::new()))
+    }
+
     fn obs_dim(&self) -> usize {
         OBS_DIM
     }
