@@ -21,6 +21,22 @@ pub struct Provenance {
     pub settings_hash: String,
     /// `real` (the learning loop) or `synthetic` (the test fixture).
     pub learner: String,
+    /// Matrix-product kernels other than the default ones: `avx512` for a build with the
+    /// `avx512` feature running on a CPU that has AVX-512. Absent (and not written) otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kernels: Option<String>,
+}
+
+/// Whether Candle's matrix products run gemm's AVX-512 kernels in this process.
+pub fn avx512_kernels() -> bool {
+    #[cfg(all(feature = "avx512", target_arch = "x86_64"))]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(all(feature = "avx512", target_arch = "x86_64")))]
+    {
+        false
+    }
 }
 
 impl Provenance {
@@ -40,6 +56,7 @@ impl Provenance {
             },
             settings_hash: digest.iter().take(8).map(|b| format!("{b:02x}")).collect(),
             learner: learner.to_string(),
+            kernels: avx512_kernels().then(|| "avx512".to_string()),
         }
     }
 
@@ -81,6 +98,14 @@ impl Provenance {
         if o.learner != self.learner {
             return Some(format!("learner {} ≠ {}", o.learner, self.learner));
         }
+        if o.kernels != self.kernels {
+            let name = |k: &Option<String>| k.clone().unwrap_or_else(|| "default".into());
+            return Some(format!(
+                "matrix kernels {} ≠ {}",
+                name(&o.kernels),
+                name(&self.kernels)
+            ));
+        }
         None
     }
 }
@@ -98,6 +123,15 @@ mod tests {
         let c = Provenance::current(&serde_json::json!({"k": 1}), "synthetic");
         assert!(a.differs(Some(&c)).unwrap().starts_with("learner"));
         assert!(a.differs(None).unwrap().contains("no provenance"));
+        let d = Provenance {
+            kernels: Some("avx512".into()),
+            ..a.clone()
+        };
+        if a.kernels.is_none() {
+            assert!(a.differs(Some(&d)).unwrap().starts_with("matrix kernels"));
+            // The default build writes no `kernels` key, so earlier results read the same.
+            assert!(!serde_json::to_string(&a).unwrap().contains("kernels"));
+        }
         assert_eq!(a.crate_version, env!("CARGO_PKG_VERSION"));
     }
 }

@@ -202,6 +202,93 @@ pub(crate) fn adam_update(
     })?
 }
 
+/// Lanes of the dot products in [`matmul_to_scalar`]: those of gemm's 256-bit (AVX2) kernels.
+const DOT_LANES: usize = 8;
+/// Depth of one block of gemm's horizontal kernels.
+const DOT_BLOCK: usize = 1024;
+
+/// One dot product in the order of gemm 0.19's AVX2 horizontal f32 kernel: eight partial sums
+/// `acc[l] = fma(a[i], b[i], acc[l])` over `i ≡ l (mod 8)` in blocks of 1,024, the last partial
+/// chunk padded with zeros, then reduced as `((acc0 + acc4) + (acc2 + acc6)) + ((acc1 + acc5) +
+/// (acc3 + acc7))`; a later block is added to the earlier ones' result.
+#[inline(always)]
+fn dot_avx2_order(a: &[f32], b: &[f32]) -> f32 {
+    let mut total = 0f32;
+    for (block, (a, b)) in a.chunks(DOT_BLOCK).zip(b.chunks(DOT_BLOCK)).enumerate() {
+        let mut acc = [0f32; DOT_LANES];
+        for (ca, cb) in a.chunks(DOT_LANES).zip(b.chunks(DOT_LANES)) {
+            for (l, acc) in acc.iter_mut().enumerate() {
+                let (x, y) = (
+                    ca.get(l).copied().unwrap_or(0.0),
+                    cb.get(l).copied().unwrap_or(0.0),
+                );
+                *acc = x.mul_add(y, *acc);
+            }
+        }
+        let q = [
+            acc[0] + acc[4],
+            acc[1] + acc[5],
+            acc[2] + acc[6],
+            acc[3] + acc[7],
+        ];
+        let r = (q[0] + q[2]) + (q[1] + q[3]);
+        total = if block == 0 { r } else { r + total };
+    }
+    total
+}
+
+/// `x.matmul(w)` for `x: [M, B, K]` and a one-column `w: [M, K, 1]` (a critic's output layer),
+/// with every dot product in the order of gemm 0.19's AVX2 kernel ([`dot_avx2_order`]).
+///
+/// Candle sends such products to gemm's horizontal kernels, whose reduction order depends on the
+/// vector width the CPU offers (8 lanes with AVX2, 16 with AVX-512). Computing them here keeps
+/// every result the same bits on both, so that the AVX-512 kernels can serve the other products,
+/// which reduce in the same order at either width (each output is one chain of FMAs along `K`).
+pub(crate) fn matmul_to_scalar(x: &Tensor, w: &Tensor) -> candle_core::Result<Tensor> {
+    let (m, n, k) = x.dims3()?;
+    if w.dims3()? != (m, k, 1) {
+        return Err(candle_core::Error::Msg(format!(
+            "matmul_to_scalar: weights {:?} do not fit input {:?}",
+            w.dims(),
+            x.dims()
+        )));
+    }
+    let mut out = vec![0f32; m * n];
+    with_f32(x, "matmul_to_scalar input", |xs| {
+        with_f32(w, "matmul_to_scalar weights", |ws| {
+            with_fma(|| {
+                for (mm, out) in out.chunks_exact_mut(n).enumerate() {
+                    let col = &ws[mm * k..(mm + 1) * k];
+                    let rows = &xs[mm * n * k..(mm + 1) * n * k];
+                    for (o, row) in out.iter_mut().zip(rows.chunks_exact(k)) {
+                        *o = dot_avx2_order(row, col);
+                    }
+                }
+            })
+        })
+    })??;
+    Tensor::from_vec(out, (m, n, 1), x.device())
+}
+
+/// Runs `f` compiled with FMA instructions when the CPU has them; `f32::mul_add` is the same
+/// correctly rounded operation either way, only faster with them.
+#[inline(always)]
+fn with_fma<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2,fma")]
+        fn fast<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU has AVX2 and FMA, checked just above.
+            return unsafe { fast(f) };
+        }
+    }
+    f()
+}
+
 /// `target ← target·p + live·(1 − p)` in place, with Candle's `affine` rounding of each product
 /// (`(t·p + 0) + (l·q + 0)`, `q = (1 − p)` in `f64` rounded to `f32`).
 struct PolyakKernel<'a> {
@@ -312,6 +399,78 @@ mod tests {
         let want = ((&target * p).unwrap() + (&live * (1.0 - p)).unwrap()).unwrap();
         polyak_update(&target, &live, p).unwrap();
         assert_eq!(bits(&target), bits(&want));
+    }
+
+    /// The dot products of `matmul_to_scalar` written out lane by lane, with plain loops.
+    fn dot_reference(a: &[f32], b: &[f32]) -> f32 {
+        let mut total = 0f32;
+        let blocks = a.len().div_ceil(1024);
+        for blk in 0..blocks {
+            let (lo, hi) = (blk * 1024, ((blk + 1) * 1024).min(a.len()));
+            let mut acc = [0f32; 8];
+            let mut i = lo;
+            while i < hi {
+                for (l, acc) in acc.iter_mut().enumerate() {
+                    let (x, y) = if i + l < hi {
+                        (a[i + l], b[i + l])
+                    } else {
+                        (0.0, 0.0)
+                    };
+                    *acc = x.mul_add(y, *acc);
+                }
+                i += 8;
+            }
+            let lo4: Vec<f32> = (0..4).map(|l| acc[l] + acc[l + 4]).collect();
+            let r = (lo4[0] + lo4[2]) + (lo4[1] + lo4[3]);
+            total = if blk == 0 { r } else { r + total };
+        }
+        total
+    }
+
+    #[test]
+    fn one_column_products_reduce_in_the_avx2_order_on_every_cpu() {
+        for (m, n, k) in [
+            (2, 50, 256),
+            (2, 1, 256),
+            (1, 3, 13),
+            (2, 4, 7),
+            (1, 2, 2100),
+        ] {
+            let x = sample((m, n, k), 9);
+            let w = sample((m, k, 1), 10).affine(0.01, 0.0).unwrap();
+            let got = matmul_to_scalar(&x, &w).unwrap();
+            assert_eq!(got.dims(), &[m, n, 1]);
+            let xs: Vec<f32> = x.flatten_all().unwrap().to_vec1().unwrap();
+            let ws: Vec<f32> = w.flatten_all().unwrap().to_vec1().unwrap();
+            let want: Vec<u32> = (0..m * n)
+                .map(|r| {
+                    let mm = r / n;
+                    dot_reference(&xs[r * k..(r + 1) * k], &ws[mm * k..(mm + 1) * k]).to_bits()
+                })
+                .collect();
+            assert_eq!(bits(&got), want, "({m}, {n}, {k})");
+            // Candle gives the same numbers up to rounding, and the same bits where its gemm runs
+            // the AVX2 kernels (a CPU without AVX-512).
+            let candle = x.matmul(&w).unwrap();
+            let diff: f32 = (&got - &candle)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .max(0)
+                .unwrap()
+                .to_scalar()
+                .unwrap();
+            assert!(diff < 1e-4, "({m}, {n}, {k}): {diff}");
+            #[cfg(target_arch = "x86_64")]
+            if !std::arch::is_x86_feature_detected!("avx512f") {
+                assert_eq!(bits(&got), bits(&candle), "({m}, {n}, {k})");
+            }
+        }
+        // A weight matrix of the wrong shape is an error, not a panic.
+        let x = sample((2, 3, 4), 11);
+        assert!(matmul_to_scalar(&x, &sample((2, 4, 2), 12)).is_err());
     }
 
     #[test]

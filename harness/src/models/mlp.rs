@@ -72,7 +72,7 @@ impl StackedMlp {
     pub(crate) fn forward_with(weights: &[Tensor], x: &Tensor) -> candle_core::Result<Tensor> {
         let h = kernels::bias_relu(&x.matmul(&weights[0])?, &weights[1])?;
         let h = kernels::bias_relu(&h.matmul(&weights[2])?, &weights[3])?;
-        h.matmul(&weights[4])?.broadcast_add(&weights[5])
+        output_layer(&h, &weights[4])?.broadcast_add(&weights[5])
     }
 
     /// Forward pass with the live weights (no gradient graph: the fused kernels are opaque to
@@ -90,7 +90,7 @@ impl StackedMlp {
         let w: Vec<Tensor> = self.vars.iter().map(|v| v.as_tensor().detach()).collect();
         let h1 = kernels::bias_relu(&x.matmul(&w[0])?, &w[1])?;
         let h2 = kernels::bias_relu(&h1.matmul(&w[2])?, &w[3])?;
-        let z3 = h2.matmul(&w[4])?.broadcast_add(&w[5])?;
+        let z3 = output_layer(&h2, &w[4])?.broadcast_add(&w[5])?;
         Ok((h1, h2, z3))
     }
 
@@ -152,6 +152,17 @@ impl StackedMlp {
             .affine(2.0 / b, 0.0)?
             .mul(&q.mul(&q.affine(-1.0, 1.0)?)?)?;
         Ok((loss, self.backward(x, &h1, &h2, &dz3)?))
+    }
+}
+
+/// `h · w` for the output layer. A one-output layer (the critic's) goes through
+/// [`kernels::matmul_to_scalar`], whose dot products reduce in the same order on every x86 CPU;
+/// gemm's own kernel for that shape reduces in an order that depends on the vector width.
+fn output_layer(h: &Tensor, w: &Tensor) -> candle_core::Result<Tensor> {
+    if w.dim(2)? == 1 {
+        kernels::matmul_to_scalar(h, w)
+    } else {
+        h.matmul(w)
     }
 }
 
