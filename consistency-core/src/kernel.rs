@@ -1,5 +1,9 @@
 //! The similarity scans: dot products of one query against many contiguous rows.
 //!
+//! The 8-bit pre-scan ([`approx_scores`]) has an AVX-512 VNNI kernel, an AVX2 kernel and a portable
+//! loop, picked at run time; its integer sums are exact, so all three give the same scores. (Without
+//! the AVX2 kernel, a CPU lacking VNNI ran the portable loop, about 9× slower at 10k segments.)
+//!
 //! Each portable body is written so the compiler vectorises it; on x86-64 the same body is compiled
 //! a second time with AVX2 enabled and picked at run time. Both versions perform the same operations
 //! in the same order (no fused multiply-add; integer sums are exact), so the scores are bit-identical
@@ -169,8 +173,76 @@ pub(crate) fn approx_scores(
             unsafe { approx_scores_vnni(query, blocks, dim4, scales, out, block_max) };
             return;
         }
+        if has_avx2()
+            && query.len() == dim4
+            && blocks.len() == out.len() * dim4
+            && scales.len() == out.len()
+            && block_max.len() * BLOCK == out.len()
+        {
+            // SAFETY: the CPU supports AVX2 (checked just above), and every buffer has the length
+            // the unchecked loads and stores below rely on (also checked above).
+            unsafe { approx_scores_avx2(query, blocks, dim4, scales, out, block_max) };
+            return;
+        }
     }
     approx_scores_portable(query, blocks, dim4, scales, out, block_max)
+}
+
+/// The AVX2 scan (CPUs without AVX-512 VNNI): per group of 4 dimensions, the stored bytes
+/// `code + 128` become the signed codes again (`xor 0x80`), `_mm256_sign_epi8` moves the query's
+/// signs onto them and `_mm256_maddubs_epi16` multiplies by `|query|`. Each product is at most
+/// 127 · 127 in magnitude, so the pair sums (≤ 32,258) never saturate 16 bits, and
+/// `_mm256_madd_epi16` adds the two pairs of a row into 32 bits: the same exact integer dot product
+/// as the other scans, hence the same scores.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn approx_scores_avx2(
+    query: &[i8],
+    blocks: &[u8],
+    dim4: usize,
+    scales: &[f32],
+    out: &mut [f32],
+    block_max: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let groups = dim4 / 4;
+    let flip = _mm256_set1_epi8(-128);
+    let ones = _mm256_set1_epi16(1);
+    let qb: Vec<(__m256i, __m256i)> = query
+        .chunks_exact(4)
+        .map(|q| {
+            let v = _mm256_set1_epi32(i32::from_le_bytes([
+                q[0] as u8, q[1] as u8, q[2] as u8, q[3] as u8,
+            ]));
+            (v, _mm256_abs_epi8(v))
+        })
+        .collect();
+    for (b, bmax) in block_max.iter_mut().enumerate() {
+        // SAFETY: the caller guarantees blocks.len() == block_max.len() · BLOCK · dim4 and
+        // scales.len() == out.len() == block_max.len() · BLOCK, so every load and store below reads or
+        // writes inside its buffer (64 bytes = one group of 16 rows; 16 floats = one block).
+        unsafe {
+            let base = blocks.as_ptr().add(b * BLOCK * dim4);
+            let (mut lo, mut hi) = (_mm256_setzero_si256(), _mm256_setzero_si256());
+            for (g, &(q, q_abs)) in qb.iter().enumerate().take(groups) {
+                let ptr = base.add(g * 4 * BLOCK);
+                let c0 = _mm256_xor_si256(_mm256_loadu_si256(ptr as *const __m256i), flip);
+                let c1 = _mm256_xor_si256(_mm256_loadu_si256(ptr.add(32) as *const __m256i), flip);
+                let p0 = _mm256_maddubs_epi16(q_abs, _mm256_sign_epi8(c0, q));
+                let p1 = _mm256_maddubs_epi16(q_abs, _mm256_sign_epi8(c1, q));
+                lo = _mm256_add_epi32(lo, _mm256_madd_epi16(p0, ones));
+                hi = _mm256_add_epi32(hi, _mm256_madd_epi16(p1, ones));
+            }
+            let s = scales.as_ptr().add(b * BLOCK);
+            let f0 = _mm256_mul_ps(_mm256_cvtepi32_ps(lo), _mm256_loadu_ps(s));
+            let f1 = _mm256_mul_ps(_mm256_cvtepi32_ps(hi), _mm256_loadu_ps(s.add(8)));
+            _mm256_storeu_ps(out.as_mut_ptr().add(b * BLOCK), f0);
+            _mm256_storeu_ps(out.as_mut_ptr().add(b * BLOCK + 8), f1);
+            let mut m = [0f32; 8];
+            _mm256_storeu_ps(m.as_mut_ptr(), _mm256_max_ps(f0, f1));
+            *bmax = m.iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v));
+        }
+    }
 }
 
 fn correction(query: &[i8]) -> i32 {
@@ -281,23 +353,51 @@ mod tests {
             let mut blocks = vec![128u8; rows * dim4];
             let mut scales = vec![0f32; rows];
             for (slot, scale) in scales.iter_mut().enumerate() {
-                let v: Vec<f32> = (0..dim).map(|_| rnd()).collect();
+                // Every fifth row is all ±1: codes of ±127 throughout, the largest products.
+                let v: Vec<f32> = if slot % 5 == 0 {
+                    (0..dim)
+                        .map(|d| if (d + slot) % 3 == 0 { -1.0 } else { 1.0 })
+                        .collect()
+                } else {
+                    (0..dim).map(|_| rnd()).collect()
+                };
                 let mut code = Vec::new();
                 *scale = quantise(&v, &mut code).0;
                 write_code(&mut blocks, dim4, slot, &code);
             }
-            let mut q = Vec::new();
-            quantise(&(0..dim).map(|_| rnd()).collect::<Vec<_>>(), &mut q);
-            q.resize(dim4, 0);
-            let (mut a, mut am) = (vec![0f32; rows], vec![0f32; rows / BLOCK]);
-            let (mut b, mut bm) = (vec![0f32; rows], vec![0f32; rows / BLOCK]);
-            approx_scores(&q, &blocks, dim4, &scales, &mut a, &mut am);
-            approx_scores_portable(&q, &blocks, dim4, &scales, &mut b, &mut bm);
-            assert_eq!(
-                a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-                b.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
-            );
-            assert_eq!(am, bm);
+            // A random query, and one of ±127 codes against the ±127 rows.
+            for extreme in [false, true] {
+                let qv: Vec<f32> = if extreme {
+                    (0..dim)
+                        .map(|d| if d % 2 == 0 { -1.0 } else { 1.0 })
+                        .collect()
+                } else {
+                    (0..dim).map(|_| rnd()).collect()
+                };
+                let mut q = Vec::new();
+                quantise(&qv, &mut q);
+                q.resize(dim4, 0);
+                let (mut a, mut am) = (vec![0f32; rows], vec![0f32; rows / BLOCK]);
+                let (mut b, mut bm) = (vec![0f32; rows], vec![0f32; rows / BLOCK]);
+                approx_scores(&q, &blocks, dim4, &scales, &mut a, &mut am);
+                approx_scores_portable(&q, &blocks, dim4, &scales, &mut b, &mut bm);
+                assert_eq!(
+                    a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    b.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+                );
+                assert_eq!(am, bm);
+                #[cfg(target_arch = "x86_64")]
+                if has_avx2() {
+                    let (mut c, mut cm) = (vec![0f32; rows], vec![0f32; rows / BLOCK]);
+                    // SAFETY: AVX2 is present and the buffers have the lengths the scan needs.
+                    unsafe { approx_scores_avx2(&q, &blocks, dim4, &scales, &mut c, &mut cm) };
+                    assert_eq!(
+                        c.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        b.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+                    );
+                    assert_eq!(cm, bm);
+                }
+            }
             let (u, w): (Vec<f32>, Vec<f32>) = (
                 (0..dim).map(|_| rnd()).collect(),
                 (0..dim * 5).map(|_| rnd()).collect(),
