@@ -3,7 +3,7 @@
 
 use crate::decision::{Decision, DiscardReason, Evidence, KeepReason, Neighbour};
 use crate::error::{Error, Result};
-use crate::kernel::{from_order_key, order_key, sq_dists};
+use crate::kernel::{self, from_order_key, order_key, sq_dists};
 use crate::memory::SegmentMemory;
 use crate::rule::{check_tau_sim, l2, retrieve, AdmissionRule};
 use crate::segment::{mean_rows_into, Segment};
@@ -459,6 +459,35 @@ fn middle_keys<const N: usize>(keys: &[i32]) -> (i32, i32) {
     (lo, hi)
 }
 
+/// The indices, ascending, of the in-radius distances (`d ≤ r2`) at or below a bound that is at
+/// least the `n`-th smallest of them (1 ≤ n < their count): a superset of the `n` nearest steps,
+/// usually a small one (16 of 256 steps: a few dozen). The bound: split the distances into at least
+/// `n` chunks; each chunk's smallest in-radius distance is at most the largest of those minima, so
+/// at least `n` in-radius distances lie at or below it (a chunk without any makes the bound `r2`).
+fn nearest_candidates(dist: &[f64], r2: f64, n: usize, out: &mut Vec<usize>) {
+    let size = dist.len() / n.max(1);
+    let bound = if size >= 2 {
+        dist.chunks(size)
+            .map(|ch| {
+                ch.iter()
+                    .fold(f64::INFINITY, |m, &d| if d <= r2 { m.min(d) } else { m })
+            })
+            .fold(0f64, f64::max)
+            .min(r2)
+    } else {
+        r2
+    };
+    // Branch-free compaction (k ≤ g throughout).
+    out.clear();
+    out.resize(dist.len(), 0);
+    let mut k = 0;
+    for (g, &d) in dist.iter().enumerate() {
+        out[k] = g;
+        k += usize::from(d <= bound);
+    }
+    out.truncate(k);
+}
+
 /// Rows of the sorting network of the per-step medians (at most this many supporting labels).
 const NETWORK_ROWS: usize = 16;
 
@@ -488,18 +517,10 @@ fn sorting_network(n: usize) -> Vec<(usize, usize)> {
     pairs
 }
 
-/// Sorts every lane (column) of `rows` ascending with the comparators `network`.
+/// Sorts every lane (column) of `rows` ascending with the comparators `network`
+/// ([`kernel::sort_lanes`]).
 fn sort_lanes(rows: &mut [[i32; LANES]; NETWORK_ROWS], network: &[(usize, usize)]) {
-    for &(i, j) in network {
-        let (a, b) = (rows[i], rows[j]);
-        let (mut lo, mut hi) = ([0i32; LANES], [0i32; LANES]);
-        for l in 0..LANES {
-            lo[l] = a[l].min(b[l]);
-            hi[l] = a[l].max(b[l]);
-        }
-        rows[i] = lo;
-        rows[j] = hi;
-    }
+    kernel::sort_lanes(rows, network)
 }
 
 /// Solves the symmetric positive-definite system `m · x = b` (m is p × p, row-major; b is p × q)
@@ -629,7 +650,14 @@ impl AdmissionRule for ConsensusRule {
             candidate.action_dim(),
             candidate.context_dim(),
         );
-        // (1) the reference pool.
+        // (1) the reference pool. The retrieved segments lie anywhere in a large memory: start
+        // loading their contexts and actions for all of them before reading any (a hint only).
+        for &(id, _) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
+            if let Some(seg) = memory.get(id) {
+                kernel::prefetch(seg.contexts());
+                kernel::prefetch(seg.actions());
+            }
+        }
         let mut pool: Vec<(u64, &Segment)> = Vec::with_capacity(retrieved.len());
         let cand_mean_a = candidate.mean_action();
         let cand_mean_r = candidate.mean_reward();
@@ -667,7 +695,7 @@ impl AdmissionRule for ConsensusRule {
         // runs over steps and vectorises; actions row-major; and each step's rank in (segment id,
         // step) order, the tie-break between equal distances.
         let total: usize = pool.iter().map(|(_, seg)| seg.len()).sum();
-        let mut ctx = vec![0f64; total * c_dim];
+        let mut ctx = vec![0f32; total * c_dim];
         let mut acts: Vec<f32> = Vec::with_capacity(total * a_dim);
         let mut owner: Vec<(usize, usize)> = Vec::with_capacity(total);
         let mut first = Vec::with_capacity(pool.len());
@@ -676,7 +704,7 @@ impl AdmissionRule for ConsensusRule {
             for j in 0..seg.len() {
                 let g = owner.len();
                 for (d, &v) in seg.context(j).iter().enumerate() {
-                    ctx[d * total + g] = f64::from(v);
+                    ctx[d * total + g] = v;
                 }
                 acts.extend_from_slice(seg.action(j));
                 owner.push((p, j));
@@ -707,6 +735,7 @@ impl AdmissionRule for ConsensusRule {
         // patterns order like their values.
         let mut bits: Vec<u64> = Vec::with_capacity(total);
         let mut ties: Vec<(usize, usize)> = Vec::new();
+        let mut cands: Vec<usize> = Vec::with_capacity(total);
         let mut near: Vec<(f64, u64, usize, usize)> = Vec::new();
         let mut sel: Vec<usize> = Vec::with_capacity(c.k_steps);
         let network = sorting_network(NETWORK_ROWS);
@@ -729,9 +758,8 @@ impl AdmissionRule for ConsensusRule {
             dist.clear();
             dist.resize(total, 0.0);
             sq_dists(x_t, &ctx, &mut dist);
-            bits.clear();
-            bits.extend(dist.iter().filter(|&&d| d <= r2).map(|d| d.to_bits()));
-            let n = bits.len().min(c.k_steps);
+            let in_radius = dist.iter().filter(|&&d| d <= r2).count();
+            let n = in_radius.min(c.k_steps);
             let a_t = candidate.action(t);
             if n < c.min_support {
                 evidence.step_support.push(n as u32);
@@ -761,15 +789,18 @@ impl AdmissionRule for ConsensusRule {
                     near.truncate(n);
                 }
                 sel.extend(near.iter().map(|&(_, _, p, j)| first[p] + j));
-            } else if bits.len() == n {
+            } else if in_radius == n {
                 sel.extend((0..total).filter(|&g| dist[g] <= r2));
             } else {
                 // Every step nearer than the n-th smallest distance, then the steps at exactly that
                 // distance by rank.
+                nearest_candidates(&dist, r2, n, &mut cands);
+                bits.clear();
+                bits.extend(cands.iter().map(|&g| dist[g].to_bits()));
                 let nth = *bits.select_nth_unstable(n - 1).1;
                 ties.clear();
-                for (g, d) in dist.iter().enumerate() {
-                    let b = d.to_bits();
+                for &g in &cands {
+                    let b = dist[g].to_bits();
                     if b < nth {
                         sel.push(g);
                     } else if b == nth {
@@ -791,7 +822,7 @@ impl AdmissionRule for ConsensusRule {
                     xs.extend(
                         x_t.iter()
                             .enumerate()
-                            .map(|(d, &o)| ctx[d * total + g] - f64::from(o)),
+                            .map(|(d, &o)| f64::from(ctx[d * total + g]) - f64::from(o)),
                     );
                     ys.extend(
                         acts[g * a_dim..(g + 1) * a_dim]
@@ -1269,6 +1300,41 @@ mod tests {
                     let got = rule.decide(&cand, &[1.0, 0.5], &memory).unwrap();
                     let want = reference::decide(&rule, &cand, &[1.0, 0.5], &memory).unwrap();
                     assert_eq!(format!("{got:?}"), format!("{want:?}"), "{cfg:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn nearest_candidates_hold_the_n_nearest_in_radius_steps() {
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        let mut out = Vec::new();
+        for len in [2usize, 15, 16, 17, 31, 32, 33, 100, 256, 257, 1000] {
+            for n in [1usize, 2, 3, 8, 16, 17, 32] {
+                for (spread, r2) in [(4u64, 2.0), (1 << 20, 1e5), (1 << 20, f64::INFINITY)] {
+                    let dist: Vec<f64> = (0..len)
+                        .map(|_| {
+                            x ^= x << 13;
+                            x ^= x >> 7;
+                            x ^= x << 17;
+                            (x % spread) as f64
+                        })
+                        .collect();
+                    let inside: Vec<usize> = (0..len).filter(|&g| dist[g] <= r2).collect();
+                    if n >= inside.len() {
+                        continue;
+                    }
+                    let mut sorted: Vec<f64> = inside.iter().map(|&g| dist[g]).collect();
+                    sorted.sort_by(f64::total_cmp);
+                    nearest_candidates(&dist, r2, n, &mut out);
+                    assert!(out.windows(2).all(|w| w[0] < w[1]), "ascending");
+                    assert!(out.iter().all(|&g| dist[g] <= r2), "in radius");
+                    // Every step at or below the n-th smallest in-radius distance is a candidate.
+                    for &g in &inside {
+                        if dist[g] <= sorted[n - 1] {
+                            assert!(out.contains(&g), "len {len} n {n}: step {g} missing");
+                        }
+                    }
                 }
             }
         }

@@ -64,13 +64,13 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
 }
 
 #[inline(always)]
-fn sq_dists_body(x: &[f32], columns: &[f64], out: &mut [f64]) {
+fn sq_dists_body(x: &[f32], columns: &[f32], out: &mut [f64]) {
     let n = out.len();
     out.fill(0.0);
     for (&x, col) in x.iter().zip(columns.chunks_exact(n.max(1))) {
         let x = f64::from(x);
         for (acc, &y) in out.iter_mut().zip(col) {
-            let diff = x - y;
+            let diff = x - f64::from(y);
             *acc += diff * diff;
         }
     }
@@ -78,14 +78,15 @@ fn sq_dists_body(x: &[f32], columns: &[f64], out: &mut [f64]) {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn sq_dists_avx2(x: &[f32], columns: &[f64], out: &mut [f64]) {
+fn sq_dists_avx2(x: &[f32], columns: &[f32], out: &mut [f64]) {
     sq_dists_body(x, columns, out)
 }
 
 /// Squared Euclidean distances of the point `x` (d values) to `out.len()` points stored
-/// dimension-major in `columns` (d × `out.len()`): `out[j] = Σ_i (x_i − columns[i][j])²`, summed in
-/// f64 in dimension order, exactly as one point at a time would be (no fused multiply-add).
-pub(crate) fn sq_dists(x: &[f32], columns: &[f64], out: &mut [f64]) {
+/// dimension-major in `columns` (d × `out.len()`): `out[j] = Σ_i (x_i − columns[i][j])²`, each value
+/// widened to f64 and summed in dimension order, exactly as one point at a time would be (no fused
+/// multiply-add).
+pub(crate) fn sq_dists(x: &[f32], columns: &[f32], out: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     {
         if has_avx2() {
@@ -95,6 +96,61 @@ pub(crate) fn sq_dists(x: &[f32], columns: &[f64], out: &mut [f64]) {
         }
     }
     sq_dists_body(x, columns, out)
+}
+
+#[inline(always)]
+fn sort_lanes_body<const R: usize>(rows: &mut [[i32; 4]; R], network: &[(usize, usize)]) {
+    for &(i, j) in network {
+        let (a, b) = (rows[i], rows[j]);
+        let (mut lo, mut hi) = ([0i32; 4], [0i32; 4]);
+        for l in 0..4 {
+            lo[l] = a[l].min(b[l]);
+            hi[l] = a[l].max(b[l]);
+        }
+        rows[i] = lo;
+        rows[j] = hi;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse4.1")]
+fn sort_lanes_sse41<const R: usize>(rows: &mut [[i32; 4]; R], network: &[(usize, usize)]) {
+    sort_lanes_body(rows, network)
+}
+
+/// Applies the compare-exchange `network` (pairs `i < j` of row indices below `R`) to every one of
+/// the four lanes (columns) of `rows`: row `i` gets the lane-wise minimum, row `j` the maximum.
+/// With SSE4.1 each compare-exchange is one `pminsd` and one `pmaxsd`; integer minima and maxima
+/// are the same whichever instructions compute them.
+pub(crate) fn sort_lanes<const R: usize>(rows: &mut [[i32; 4]; R], network: &[(usize, usize)]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("sse4.1") {
+            // SAFETY: the CPU supports SSE4.1 (checked just above); there is no other precondition.
+            unsafe { sort_lanes_sse41(rows, network) };
+            return;
+        }
+    }
+    sort_lanes_body(rows, network)
+}
+
+/// Asks the CPU to start loading every cache line of `data` (x86-64: `prefetcht0`; elsewhere
+/// nothing). A hint only: no effect on any value.
+#[inline]
+pub(crate) fn prefetch<T>(data: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let bytes = std::mem::size_of_val(data);
+        let base = data.as_ptr() as *const i8;
+        for offset in (0..bytes).step_by(64) {
+            // SAFETY: a prefetch never faults and reads nothing into the program; the address is
+            // inside `data` (offset < its size in bytes).
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(base.add(offset)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = data;
 }
 
 /// The key of `x` in the total order of [`f32::total_cmp`] (the same transformation): keys compare
@@ -402,7 +458,7 @@ mod tests {
                 (0..dim).map(|_| rnd()).collect(),
                 (0..dim * 5).map(|_| rnd()).collect(),
             );
-            let pts: Vec<f64> = (0..dim * 7).map(|_| f64::from(rnd())).collect();
+            let pts: Vec<f32> = (0..dim * 7).map(|_| rnd()).collect();
             let mut d1 = vec![0f64; 7];
             sq_dists(&u, &pts, &mut d1);
             let mut d2 = vec![0f64; 7];
@@ -410,7 +466,7 @@ mod tests {
             for (j, &d) in d1.iter().enumerate() {
                 let mut acc = 0f64;
                 for (i, &x) in u.iter().enumerate() {
-                    acc += (f64::from(x) - pts[i * 7 + j]).powi(2);
+                    acc += (f64::from(x) - f64::from(pts[i * 7 + j])).powi(2);
                 }
                 assert_eq!(d.to_bits(), acc.to_bits());
                 assert_eq!(d.to_bits(), d2[j].to_bits());
