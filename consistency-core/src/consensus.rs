@@ -730,7 +730,8 @@ impl AdmissionRule for ConsensusRule {
             rank[g] = r;
         }
         let r2 = f64::from(c.radius).powi(2);
-        let mut dist: Vec<f64> = Vec::with_capacity(total);
+        // Squared distances of one candidate step to every pool step (`sq_dists` overwrites it).
+        let mut dist: Vec<f64> = vec![0.0; total];
         // Bit patterns of the supporting steps' distances: distances are ≥ +0, so their bit
         // patterns order like their values.
         let mut bits: Vec<u64> = Vec::with_capacity(total);
@@ -755,8 +756,6 @@ impl AdmissionRule for ConsensusRule {
         for t in 0..l {
             let x_t = candidate.context(t);
             // Squared distances summed in f64 dimension by dimension, as one step at a time would.
-            dist.clear();
-            dist.resize(total, 0.0);
             sq_dists(x_t, &ctx, &mut dist);
             let in_radius = dist.iter().filter(|&&d| d <= r2).count();
             let n = in_radius.min(c.k_steps);
