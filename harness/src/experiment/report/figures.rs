@@ -324,6 +324,19 @@ fn offset_x(cat: usize, i: usize, k: usize, width: f64) -> f64 {
     cat as f64 + 0.5 + (i as f64 + 0.5 - k / 2.0) * width / k
 }
 
+/// Tick label formatter for category axes with ticks every quarter cell: the name of the category
+/// at each cell centre (`i + 0.5`), nothing elsewhere.
+fn centre_names(names: Vec<String>) -> impl Fn(&f64) -> String {
+    move |v: &f64| {
+        let i = v.floor();
+        if (v - i - 0.5).abs() < 1e-6 && i >= 0.0 {
+            names.get(i as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    }
+}
+
 fn draw_cats<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     c: &Cats,
@@ -355,20 +368,13 @@ fn draw_cats<DB: DrawingBackend>(
         .build_cartesian_2d(0.0..n as f64, 0.0..y_max)
         .map_err(s)?;
     if text {
-        let names = c.x_names.clone();
+        let names = centre_names(c.x_names.clone());
         let percent = c.percent;
         chart
             .configure_mesh()
             .disable_x_mesh()
             .x_labels(4 * n + 1)
-            .x_label_formatter(&move |v| {
-                let i = v.floor();
-                if (v - i - 0.5).abs() < 1e-6 && i >= 0.0 {
-                    names.get(i as usize).cloned().unwrap_or_default()
-                } else {
-                    String::new()
-                }
-            })
+            .x_label_formatter(&names)
             .x_desc(c.x_desc.as_str())
             .y_desc(c.y_desc.as_str())
             .y_label_formatter(&move |v| {
@@ -474,19 +480,9 @@ fn draw_heat<DB: DrawingBackend>(
         .map_err(s)?;
     if text {
         // Ticks every quarter cell; only the cell centres are labelled (as in `draw_cats`).
-        let centre_name = |names: Vec<String>| {
-            move |v: &f64| {
-                let i = v.floor();
-                if (v - i - 0.5).abs() < 1e-6 && i >= 0.0 {
-                    names.get(i as usize).cloned().unwrap_or_default()
-                } else {
-                    String::new()
-                }
-            }
-        };
         let (xf, yf) = (
-            centre_name(h.x_names.clone()),
-            centre_name(h.y_names.clone()),
+            centre_names(h.x_names.clone()),
+            centre_names(h.y_names.clone()),
         );
         chart
             .configure_mesh()
