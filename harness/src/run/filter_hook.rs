@@ -23,7 +23,33 @@ use consistency_core::{
     Standardizer,
 };
 
-type Filter = ConsistencyFilter<Box<dyn SegmentEncoder>, CosineMemory, Box<dyn AdmissionRule>>;
+type Filter = ConsistencyFilter<Box<dyn SegmentEncoder>, CosineMemory, Rule>;
+
+/// The admission rule of a filter method: one of the core's rules, chosen at run time, reachable
+/// by its type (the run-level gate changes the consensus rule's config between episodes).
+pub(crate) enum Rule {
+    /// Similarity only: no action check.
+    Similarity(SimilarityGate),
+    /// The paper-literal rule.
+    Paper(ConsistencyRule),
+    /// The project's consensus rule.
+    Consensus(ConsensusRule),
+}
+
+impl AdmissionRule for Rule {
+    fn decide(
+        &self,
+        candidate: &Segment,
+        embedding: &[f32],
+        memory: &dyn consistency_core::SegmentMemory,
+    ) -> consistency_core::Result<consistency_core::Decision> {
+        match self {
+            Rule::Similarity(r) => r.decide(candidate, embedding, memory),
+            Rule::Paper(r) => r.decide(candidate, embedding, memory),
+            Rule::Consensus(r) => r.decide(candidate, embedding, memory),
+        }
+    }
+}
 
 /// The gate in front of the human buffer.
 pub(crate) enum LabelGate {
@@ -144,10 +170,12 @@ impl LabelGate {
                         losses.last().copied().unwrap_or(0.0),
                     ));
                 }
-                let rule: Box<dyn AdmissionRule> = match kind {
-                    FilterKind::Similarity => Box::new(SimilarityGate::new(settings.rule.tau_sim)?),
+                let rule = match kind {
+                    FilterKind::Similarity => {
+                        Rule::Similarity(SimilarityGate::new(settings.rule.tau_sim)?)
+                    }
                     FilterKind::Consistency { .. } => {
-                        Box::new(ConsistencyRule::new(settings.rule)?)
+                        Rule::Paper(ConsistencyRule::new(settings.rule)?)
                     }
                 };
                 let dim = encoder.dim();
@@ -162,13 +190,13 @@ impl LabelGate {
                 let length_scale = (c_dim as f32).sqrt();
                 let encoder = ContextEncoder::new(c_dim, length_scale)?;
                 let c = settings.consensus;
-                let rule: Box<dyn AdmissionRule> = match kind {
+                let rule = match kind {
                     // The gate at the similarity of two contexts `radius` apart near the mean:
                     // cos = 1 − 2 (radius / length_scale)² (the lift's formula, |x| ≈ 0).
-                    FilterKind::Similarity => Box::new(SimilarityGate::new(
+                    FilterKind::Similarity => Rule::Similarity(SimilarityGate::new(
                         (1.0 - 2.0 * (c.radius / length_scale).powi(2)).max(-1.0),
                     )?),
-                    FilterKind::Consistency { .. } => Box::new(ConsensusRule::new(c)?),
+                    FilterKind::Consistency { .. } => Rule::Consensus(ConsensusRule::new(c)?),
                 };
                 let dim = encoder.dim();
                 let encoder: Box<dyn SegmentEncoder> = Box::new(encoder);
@@ -247,12 +275,11 @@ impl LabelGate {
                 run_gate,
             } => (filter, contexts.as_ref(), run_gate),
         };
-        if let Some(g) = run_gate.as_ref() {
-            let config = ConsensusConfig {
+        if let (Some(g), Rule::Consensus(rule)) = (run_gate.as_ref(), f.rule_mut()) {
+            rule.set_config(ConsensusConfig {
                 noise_gate: g.block_gate(),
                 ..g.config
-            };
-            *f.rule_mut() = Box::new(ConsensusRule::new(config)?);
+            })?;
         }
         let episode = filter_episode_of(r, episode_id, (s_dim, a_dim), env, scaler)?;
         let mut failure: Option<RunError> = None;
