@@ -217,26 +217,23 @@ pub(crate) fn approx_scores(
 ) {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vnni")
-            && query.len() == dim4
+        // The lengths the SIMD kernels' unchecked loads and stores rely on.
+        let fits = query.len() == dim4
             && blocks.len() == out.len() * dim4
             && scales.len() == out.len()
-            && block_max.len() * BLOCK == out.len()
+            && block_max.len() * BLOCK == out.len();
+        if fits
+            && std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vnni")
         {
-            // SAFETY: the CPU supports AVX-512F and VNNI (checked just above), and every buffer has
-            // the length the unchecked loads and stores below rely on (also checked above).
+            // SAFETY: the CPU supports AVX-512F and VNNI, and every buffer has the length the
+            // kernel relies on (both checked just above).
             unsafe { approx_scores_vnni(query, blocks, dim4, scales, out, block_max) };
             return;
         }
-        if has_avx2()
-            && query.len() == dim4
-            && blocks.len() == out.len() * dim4
-            && scales.len() == out.len()
-            && block_max.len() * BLOCK == out.len()
-        {
-            // SAFETY: the CPU supports AVX2 (checked just above), and every buffer has the length
-            // the unchecked loads and stores below rely on (also checked above).
+        if fits && has_avx2() {
+            // SAFETY: the CPU supports AVX2, and every buffer has the length the kernel relies on
+            // (both checked just above).
             unsafe { approx_scores_avx2(query, blocks, dim4, scales, out, block_max) };
             return;
         }
