@@ -517,12 +517,6 @@ fn sorting_network(n: usize) -> Vec<(usize, usize)> {
     pairs
 }
 
-/// Sorts every lane (column) of `rows` ascending with the comparators `network`
-/// ([`kernel::sort_lanes`]).
-fn sort_lanes(rows: &mut [[i32; LANES]; NETWORK_ROWS], network: &[(usize, usize)]) {
-    kernel::sort_lanes(rows, network)
-}
-
 /// Solves the symmetric positive-definite system `m · x = b` (m is p × p, row-major; b is p × q)
 /// in place by Cholesky factorisation; `None` when m is not positive definite.
 fn cholesky_solve(m: &mut [f64], p: usize, b: &mut [f64], q: usize) -> Option<()> {
@@ -732,8 +726,8 @@ impl AdmissionRule for ConsensusRule {
         let r2 = f64::from(c.radius).powi(2);
         // Squared distances of one candidate step to every pool step (`sq_dists` overwrites it).
         let mut dist: Vec<f64> = vec![0.0; total];
-        // Bit patterns of the supporting steps' distances: distances are ≥ +0, so their bit
-        // patterns order like their values.
+        // Bit patterns of the candidate steps' distances (`nearest_candidates`): distances are
+        // ≥ +0, so their bit patterns order like their values.
         let mut bits: Vec<u64> = Vec::with_capacity(total);
         let mut ties: Vec<(usize, usize)> = Vec::new();
         let mut cands: Vec<usize> = Vec::with_capacity(total);
@@ -861,7 +855,7 @@ impl AdmissionRule for ConsensusRule {
                                 *key = order_key(v);
                             }
                         }
-                        sort_lanes(&mut rows, &network);
+                        kernel::sort_lanes(&mut rows, &network);
                         let mut devs = [[i32::MAX; LANES]; NETWORK_ROWS];
                         let mut meds = [0f32; LANES];
                         for (l, m) in meds.iter_mut().enumerate().take(lanes) {
@@ -872,7 +866,7 @@ impl AdmissionRule for ConsensusRule {
                                 dev_row[l] = order_key((from_order_key(row[l]) - meds[l]).abs());
                             }
                         }
-                        sort_lanes(&mut devs, &network);
+                        kernel::sort_lanes(&mut devs, &network);
                         for (l, &med) in meds.iter().enumerate().take(lanes) {
                             let sigma = 1.4826 * f64::from(middle(&devs, l));
                             spread2 += sigma * sigma;
@@ -1359,7 +1353,7 @@ mod tests {
                 }
             }
             let mut want = rows;
-            sort_lanes(&mut rows, &network);
+            kernel::sort_lanes(&mut rows, &network);
             for l in 0..LANES {
                 let mut col: Vec<i32> = want.iter().map(|r| r[l]).collect();
                 col.sort_unstable();

@@ -69,10 +69,10 @@ pub(crate) enum LabelGate {
     },
 }
 
-/// The state of a run-level noise gate: the consensus rule's config, the gate's thresholds and the
-/// tally of every decision so far.
+/// The state of a run-level noise gate: the configured block gate, the gate's thresholds and the
+/// tally of every decision so far (the rest of the rule's config lives in the rule).
 pub(crate) struct RunGateState {
-    config: ConsensusConfig,
+    block_gate: f32,
     ratio: f64,
     open: f32,
     tally: ResidualTally,
@@ -83,7 +83,7 @@ impl RunGateState {
     /// while the run's residual ratio exceeds `ratio` and closed (`f32::MAX`) otherwise.
     fn block_gate(&self) -> f32 {
         match self.tally.ratio() {
-            None => self.config.noise_gate,
+            None => self.block_gate,
             Some(r) if r > self.ratio => self.open,
             Some(_) => f32::MAX,
         }
@@ -209,7 +209,7 @@ impl LabelGate {
                 if settings.consensus.noise_kappa > 0.0 && settings.run_gate.ratio > 0.0 =>
             {
                 Some(RunGateState {
-                    config: settings.consensus,
+                    block_gate: settings.consensus.noise_gate,
                     ratio: f64::from(settings.run_gate.ratio),
                     open: settings.run_gate.open,
                     tally: ResidualTally::default(),
@@ -278,7 +278,7 @@ impl LabelGate {
         if let (Some(g), Rule::Consensus(rule)) = (run_gate.as_ref(), f.rule_mut()) {
             rule.set_config(ConsensusConfig {
                 noise_gate: g.block_gate(),
-                ..g.config
+                ..*rule.config()
             })?;
         }
         let episode = filter_episode_of(r, episode_id, (s_dim, a_dim), env, scaler)?;
@@ -355,11 +355,7 @@ mod tests {
 
     fn state(residual2: f64, expected: f64) -> RunGateState {
         RunGateState {
-            config: ConsensusConfig {
-                noise_kappa: 2.0,
-                noise_gate: 10.0,
-                ..ConsensusConfig::default()
-            },
+            block_gate: 10.0,
             ratio: 2.0,
             open: 0.5,
             tally: ResidualTally {

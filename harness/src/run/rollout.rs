@@ -232,17 +232,10 @@ impl<'a> EnvDriver<'a> {
         seed: u64,
         policy: &EnsemblePolicy,
     ) -> Result<Rollout, RunError> {
-        let mut r = self.reset(seed)?;
-        let zeros = vec![0.0; self.a_dim];
-        for t in 0..self.max_steps {
-            let (action, _) = policy.act(&r.pobs[t * self.s_dim..(t + 1) * self.s_dim])?;
-            let step = self.env.step(&action)?;
-            r.push(&action, &action, &zeros, false, false, &step, self.s_dim)?;
-            if step.terminated || step.truncated {
-                self.finish(&mut r, &step);
-                break;
-            }
-        }
+        let shape = (self.s_dim, self.a_dim, self.max_steps);
+        let mut out = [Rollout::default()];
+        side_by_side(&mut [&mut *self.env], &[seed], policy, shape, &mut out)?;
+        let [r] = out;
         Ok(r)
     }
 
@@ -264,41 +257,55 @@ impl<'a> EnvDriver<'a> {
                 .map(|&s| self.robot_episode(s, policy))
                 .collect();
         };
-        let (s_dim, a_dim) = (self.s_dim, self.a_dim);
-        let mut rollouts = Vec::with_capacity(seeds.len());
-        for (env, &seed) in envs.iter_mut().zip(seeds) {
-            let mut r = Rollout::default();
-            r.start(env.reset(seed), s_dim)?;
-            rollouts.push(r);
-        }
-        let zeros = vec![0.0; a_dim];
-        let mut running: Vec<usize> = (0..seeds.len()).collect();
-        let mut obs = Vec::with_capacity(seeds.len() * s_dim);
-        for t in 0..self.max_steps {
-            if running.is_empty() {
-                break;
-            }
-            obs.clear();
-            for &i in &running {
-                obs.extend_from_slice(&rollouts[i].pobs[t * s_dim..(t + 1) * s_dim]);
-            }
-            let out = policy.predict(&obs)?;
-            let mut still = Vec::with_capacity(running.len());
-            for (row, &i) in running.iter().enumerate() {
-                let action = &out.mean[row * a_dim..(row + 1) * a_dim];
-                let step = envs[i].step(action)?;
-                let r = &mut rollouts[i];
-                r.push(action, action, &zeros, false, false, &step, s_dim)?;
-                if step.terminated || step.truncated {
-                    finish_on(&*envs[i], r, &step);
-                } else {
-                    still.push(i);
-                }
-            }
-            running = still;
-        }
-        Ok(rollouts)
+        let mut envs: Vec<&mut dyn Env> = envs.iter_mut().map(|e| &mut **e as _).collect();
+        let mut out = vec![Rollout::default(); seeds.len()];
+        let shape = (self.s_dim, self.a_dim, self.max_steps);
+        side_by_side(&mut envs, seeds, policy, shape, &mut out)?;
+        Ok(out)
     }
+}
+
+/// Robot-only episodes with the ensemble mean into `rollouts` (fresh ones, one per seed): episode
+/// `i` from `seeds[i]` on `envs[i]`, all advanced together, each step one batched prediction over
+/// the episodes still running. `shape` is (policy observation length, action length, step limit).
+fn side_by_side(
+    envs: &mut [&mut dyn Env],
+    seeds: &[u64],
+    policy: &EnsemblePolicy,
+    (s_dim, a_dim, max_steps): (usize, usize, usize),
+    rollouts: &mut [Rollout],
+) -> Result<(), RunError> {
+    for ((env, &seed), r) in envs.iter_mut().zip(seeds).zip(rollouts.iter_mut()) {
+        r.start(env.reset(seed), s_dim)?;
+    }
+    let zeros = vec![0.0; a_dim];
+    let episodes = envs.len().min(seeds.len()).min(rollouts.len());
+    let mut running: Vec<usize> = (0..episodes).collect();
+    let mut obs = Vec::with_capacity(episodes * s_dim);
+    for t in 0..max_steps {
+        if running.is_empty() {
+            break;
+        }
+        obs.clear();
+        for &i in &running {
+            obs.extend_from_slice(&rollouts[i].pobs[t * s_dim..(t + 1) * s_dim]);
+        }
+        let out = policy.predict(&obs)?;
+        let mut still = Vec::with_capacity(running.len());
+        for (row, &i) in running.iter().enumerate() {
+            let action = &out.mean[row * a_dim..(row + 1) * a_dim];
+            let step = envs[i].step(action)?;
+            let r = &mut rollouts[i];
+            r.push(action, action, &zeros, false, false, &step, s_dim)?;
+            if step.terminated || step.truncated {
+                finish_on(&*envs[i], r, &step);
+            } else {
+                still.push(i);
+            }
+        }
+        running = still;
+    }
+    Ok(())
 }
 
 /// Records how an episode on `env` ended with step `last`.

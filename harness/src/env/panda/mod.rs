@@ -473,14 +473,9 @@ fn quat_to_euler(x: f32, y: f32, z: f32, w: f32) -> [f32; 3] {
 
 impl Env for PandaPickAndPlace {
     fn spawn(&self) -> Option<Box<dyn Env>> {
-        Some(Box::new(PandaPickAndPlace {
-            cfg: self.cfg,
-            kin: self.kin,
-            scene: None,
-            goal: [0.0; 3],
-            steps: 0,
-            done: true,
-        }))
+        // `self.cfg` passed validation when `self` was made.
+        let env = PandaPickAndPlace::with_config(self.cfg).ok()?;
+        Some(Box::new(env))
     }
 
     fn obs_dim(&self) -> usize {
