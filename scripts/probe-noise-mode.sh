@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# probe3.sh ENV ARGS... : one row: p1 ratio | p.25 prec recall raw adm ratio | clean adm altered
-P=/work/wt-consensus/target/release/examples/label_probe
+# scripts/probe-noise-mode.sh ENV ARGS... : one row: p1 ratio | p.25 prec recall raw adm ratio | clean adm altered
+P="$(cd "$(dirname "$0")/.." && pwd)/target/release/examples/label_probe"
 env=$1; shift
 fa() { sed -E "s/.*admitted ([0-9.]+) ratio.*/\1/"; }
 f() { sed -E "s/.*$1 ([^ ]+).*/\1/"; }

@@ -98,6 +98,12 @@ struct Args {
     /// Length scale of the context encoder's lift (default √C).
     #[arg(long)]
     length_scale: Option<f32>,
+    /// Also print the detection ceiling of the rule's consensus: the best any threshold on the
+    /// residual ‖a_t − c_t‖ could do (chosen with the truth), against the same statistics for a
+    /// consensus free of context bias (the median of `k_steps` labels of the clean action, each
+    /// with the demo noise).
+    #[arg(long)]
+    ceiling: bool,
 }
 
 struct Recorded {
@@ -176,6 +182,7 @@ fn main() -> anyhow::Result<()> {
     let (mut block_rho, mut episode_rho, mut sum_g2, mut sum_v) =
         (Vec::<f64>::new(), Vec::<f64>::new(), 0f64, 0f64);
     let mut stats = FilterStats::default();
+    let mut steps: Vec<ceiling::Step> = Vec::new();
     for seed in a.seed..a.seed + a.seeds {
         let mut env = make_env(a.env)?;
         let expert = make_expert(a.env)?;
@@ -335,6 +342,16 @@ fn main() -> anyhow::Result<()> {
                 let row = i * a_dim..(i + 1) * a_dim;
                 tally.push(&r.raw[row.clone()], &r.clean[row], *adm);
             }
+            if a.ceiling {
+                ceiling::collect(
+                    &out.blocks,
+                    &r.raw,
+                    &r.clean,
+                    a_dim,
+                    cfg.min_support,
+                    &mut steps,
+                );
+            }
         }
         stats.add(&filter.stats());
     }
@@ -349,6 +366,20 @@ fn main() -> anyhow::Result<()> {
             sum_g2 / sum_v,
             q(&mut block_rho),
             q(&mut episode_rho)
+        );
+    }
+    if a.ceiling {
+        let a_dim = steps.first().map_or(1, |st| st.a_dim);
+        println!("{}", ceiling::report("rule's consensus", &steps, a.fb_p));
+        let k = cfg.k_steps;
+        let synthetic = ceiling::synthetic(a_dim, k, a.demo_sigma, a.fb_sigma, a.fb_p, a.seed);
+        println!(
+            "{}",
+            ceiling::report(
+                &format!("bias-free median of {k} demo-noise labels"),
+                &synthetic,
+                a.fb_p
+            )
         );
     }
     let m = tally.metrics();
@@ -376,4 +407,183 @@ fn main() -> anyhow::Result<()> {
         stats.passed_through
     );
     Ok(())
+}
+
+/// The detection ceiling of a consensus: per online label, the residual to the consensus that any
+/// per-step test sees, and the truth it does not.
+mod ceiling {
+    use consistency_core::BlockReport;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    /// One online label.
+    pub struct Step {
+        pub a_dim: usize,
+        /// The noise moved it by more than δ = 0.1·√A.
+        pub corrupted: bool,
+        /// ‖a_t − c_t‖ when the step had `min_support` supporters (else it cannot be flagged).
+        pub residual: Option<f64>,
+        /// ‖a_t − a*_t‖.
+        pub raw_error: f64,
+        /// ‖c_t − a*_t‖ (supported steps).
+        pub reference_error: Option<f64>,
+    }
+
+    fn dist(x: &[f32], y: &[f32]) -> f64 {
+        x.iter()
+            .zip(y)
+            .map(|(p, q)| f64::from(p - q).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    /// Every step of the episode: those of the filtered blocks with their consensus, the others
+    /// unsupported.
+    pub fn collect(
+        blocks: &[BlockReport],
+        raw: &[f32],
+        clean: &[f32],
+        a_dim: usize,
+        min_support: usize,
+        out: &mut Vec<Step>,
+    ) {
+        let t = raw.len() / a_dim;
+        let delta = 0.1 * (a_dim as f64).sqrt();
+        let mut consensus: Vec<Option<&[f32]>> = vec![None; t];
+        for b in blocks {
+            let Some(d) = &b.decision else { continue };
+            let e = d.evidence();
+            for i in 0..b.len {
+                let supported = e
+                    .step_support
+                    .get(i)
+                    .is_some_and(|&n| n as usize >= min_support);
+                if supported {
+                    consensus[b.start + i] = e.consensus.get(i * a_dim..(i + 1) * a_dim);
+                }
+            }
+        }
+        for (i, c) in consensus.iter().enumerate() {
+            let row = i * a_dim..(i + 1) * a_dim;
+            let (r, a) = (&raw[row.clone()], &clean[row]);
+            out.push(Step {
+                a_dim,
+                corrupted: dist(r, a) > delta,
+                residual: c.map(|c| dist(r, c)),
+                raw_error: dist(r, a),
+                reference_error: c.map(|c| dist(c, a)),
+            });
+        }
+    }
+
+    /// Labels drawn as the probe's noise draws them, without clipping, against a consensus with no
+    /// context bias: the per-dimension median of `k` copies of the clean action with demo noise.
+    pub fn synthetic(a_dim: usize, k: usize, demo: f32, fb: f32, p: f32, seed: u64) -> Vec<Step> {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let delta = 0.1 * (a_dim as f64).sqrt();
+        let normal = move |rng: &mut StdRng| -> f32 { rng.sample(rand_distr::StandardNormal) };
+        (0..200_000)
+            .map(|_| {
+                let noisy = rng.random::<f32>() < p;
+                let label: Vec<f32> = (0..a_dim)
+                    .map(|_| if noisy { fb * normal(&mut rng) } else { 0.0 })
+                    .collect();
+                let cons: Vec<f32> = (0..a_dim)
+                    .map(|_| {
+                        let mut v: Vec<f32> = (0..k).map(|_| demo * normal(&mut rng)).collect();
+                        v.sort_by(f32::total_cmp);
+                        if k % 2 == 1 {
+                            v[k / 2]
+                        } else {
+                            (v[k / 2 - 1] + v[k / 2]) / 2.0
+                        }
+                    })
+                    .collect();
+                let zero = vec![0.0; a_dim];
+                Step {
+                    a_dim,
+                    corrupted: dist(&label, &zero) > delta,
+                    residual: Some(dist(&label, &cons)),
+                    raw_error: dist(&label, &zero),
+                    reference_error: Some(dist(&cons, &zero)),
+                }
+            })
+            .collect()
+    }
+
+    fn quantile(v: &mut [f64], q: f64) -> f64 {
+        if v.is_empty() {
+            return f64::NAN;
+        }
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * q).round() as usize]
+    }
+
+    /// The best a threshold on the residual can do, chosen knowing the truth: flag `r > τ` (and
+    /// replace the flagged labels by the consensus) for every τ among the residuals.
+    pub fn report(name: &str, steps: &[Step], p: f32) -> String {
+        let corrupted = steps.iter().filter(|s| s.corrupted).count();
+        let clean = steps.len() - corrupted;
+        let supported = steps.iter().filter(|s| s.residual.is_some()).count();
+        let raw_total: f64 = steps.iter().map(|s| s.raw_error).sum();
+        let mut sup: Vec<&Step> = steps.iter().filter(|s| s.residual.is_some()).collect();
+        // Descending residual: lowering τ flags one more step at a time.
+        sup.sort_by(|x, y| {
+            y.residual
+                .unwrap_or(0.0)
+                .total_cmp(&x.residual.unwrap_or(0.0))
+        });
+        let (mut tp, mut fp, mut admitted) = (0usize, 0usize, raw_total);
+        let (mut best_ratio, mut recall_at_p90, mut precision_at_r80) = (1.0f64, 0.0f64, 0.0f64);
+        let mut recall_at_clean2 = 0.0f64;
+        for s in &sup {
+            if s.corrupted {
+                tp += 1;
+            } else {
+                fp += 1;
+            }
+            admitted += s.reference_error.unwrap_or(s.raw_error) - s.raw_error;
+            let precision = tp as f64 / (tp + fp) as f64;
+            let recall = tp as f64 / corrupted.max(1) as f64;
+            best_ratio = best_ratio.min(admitted / raw_total.max(1e-12));
+            if precision >= 0.9 {
+                recall_at_p90 = recall_at_p90.max(recall);
+            }
+            if recall >= 0.8 {
+                precision_at_r80 = precision_at_r80.max(precision);
+            }
+            if fp as f64 <= 0.02 * clean as f64 {
+                recall_at_clean2 = recall_at_clean2.max(recall);
+            }
+        }
+        let oracle: f64 = steps
+            .iter()
+            .map(|s| {
+                s.reference_error
+                    .map_or(s.raw_error, |r| r.min(s.raw_error))
+            })
+            .sum();
+        let mut ref_err: Vec<f64> = sup.iter().filter_map(|s| s.reference_error).collect();
+        let mut raw_bad: Vec<f64> = steps
+            .iter()
+            .filter(|s| s.corrupted)
+            .map(|s| s.raw_error)
+            .collect();
+        format!(
+            "ceiling ({name}, p {p}): labels {} corrupted {corrupted} supported {:.3} | \
+             reference error q50/q90 {:.3}/{:.3}, corrupted raw error q50 {:.3} | \
+             best τ: recall at precision ≥ 0.9 {:.3}, precision at recall ≥ 0.8 {:.3}, \
+             recall with ≤ 2% clean flagged {:.3} | admitted/raw best τ {:.3}, per-step oracle {:.3}",
+            steps.len(),
+            supported as f64 / steps.len().max(1) as f64,
+            quantile(&mut ref_err, 0.5),
+            quantile(&mut ref_err, 0.9),
+            quantile(&mut raw_bad, 0.5),
+            recall_at_p90,
+            precision_at_r80,
+            recall_at_clean2,
+            best_ratio,
+            oracle / raw_total.max(1e-12),
+        )
+    }
 }

@@ -151,16 +151,19 @@ impl QuantisedIndex {
             // The final floor: the k-th best approximate score over all slots (every slot at or
             // above it is a candidate) minus the band.
             let floor = kth_best(approx, cands, k, kth) - band;
+            cands.retain(|&slot| approx[slot] >= floor);
+            // The survivors' embeddings lie anywhere in the memory: start loading all of them
+            // before the first exact score waits for one (a hint only).
+            for &slot in cands.iter() {
+                kernel::prefetch(&memory.embeddings[slot * dim..(slot + 1) * dim]);
+            }
             select(
-                cands
-                    .iter()
-                    .filter(|&&slot| approx[slot] >= floor)
-                    .map(|&slot| {
-                        (
-                            kernel::dot(q, &memory.embeddings[slot * dim..(slot + 1) * dim]),
-                            memory.ids[slot],
-                        )
-                    }),
+                cands.iter().map(|&slot| {
+                    (
+                        kernel::dot(q, &memory.embeddings[slot * dim..(slot + 1) * dim]),
+                        memory.ids[slot],
+                    )
+                }),
                 k,
             )
         })
