@@ -427,6 +427,8 @@ mod ceiling {
         pub raw_error: f64,
         /// ‖c_t − a*_t‖ (supported steps).
         pub reference_error: Option<f64>,
+        /// |c_t − a*_t| per action dimension (supported steps; empty otherwise).
+        pub reference_gaps: Vec<f64>,
     }
 
     fn dist(x: &[f32], y: &[f32]) -> f64 {
@@ -472,6 +474,12 @@ mod ceiling {
                 residual: c.map(|c| dist(r, c)),
                 raw_error: dist(r, a),
                 reference_error: c.map(|c| dist(c, a)),
+                reference_gaps: c.map_or(Vec::new(), |c| {
+                    c.iter()
+                        .zip(a)
+                        .map(|(p, q)| f64::from(p - q).abs())
+                        .collect()
+                }),
             });
         }
     }
@@ -506,6 +514,7 @@ mod ceiling {
                     residual: Some(dist(&label, &cons)),
                     raw_error: dist(&label, &zero),
                     reference_error: Some(dist(&cons, &zero)),
+                    reference_gaps: cons.iter().map(|&c| f64::from(c).abs()).collect(),
                 }
             })
             .collect()
@@ -569,13 +578,31 @@ mod ceiling {
             .filter(|s| s.corrupted)
             .map(|s| s.raw_error)
             .collect();
+        let a_dim = steps.first().map_or(0, |s| s.a_dim);
+        // Each dimension's share of Σ‖c_t − a*_t‖², and its 90th percentile of |c_t − a*_t|.
+        let total2: f64 = sup
+            .iter()
+            .flat_map(|s| s.reference_gaps.iter().map(|g| g * g))
+            .sum();
+        let per_dim: Vec<String> = (0..a_dim)
+            .map(|d| {
+                let mut g: Vec<f64> = sup
+                    .iter()
+                    .filter_map(|s| s.reference_gaps.get(d).copied())
+                    .collect();
+                let share = g.iter().map(|x| x * x).sum::<f64>() / total2.max(1e-12);
+                format!("{:.3} ({:.0}%)", quantile(&mut g, 0.9), 100.0 * share)
+            })
+            .collect();
         format!(
             "ceiling ({name}, p {p}): labels {} corrupted {corrupted} supported {:.3} | \
+             reference error per dimension q90 (share of squares) {} | \
              reference error q50/q90 {:.3}/{:.3}, corrupted raw error q50 {:.3} | \
              best τ: recall at precision ≥ 0.9 {:.3}, precision at recall ≥ 0.8 {:.3}, \
              recall with ≤ 2% clean flagged {:.3} | admitted/raw best τ {:.3}, per-step oracle {:.3}",
             steps.len(),
             supported as f64 / steps.len().max(1) as f64,
+            per_dim.join(" / "),
             quantile(&mut ref_err, 0.5),
             quantile(&mut ref_err, 0.9),
             quantile(&mut raw_bad, 0.5),
