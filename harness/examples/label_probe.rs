@@ -104,6 +104,10 @@ struct Args {
     /// with the demo noise).
     #[arg(long)]
     ceiling: bool,
+    /// With `--ceiling`: action dimensions (comma-separated) the consensus leaves alone, as a
+    /// per-dimension rule would: the label's own value stands in for the consensus there.
+    #[arg(long, value_delimiter = ',')]
+    ceiling_keep_dims: Vec<usize>,
 }
 
 struct Recorded {
@@ -349,6 +353,7 @@ fn main() -> anyhow::Result<()> {
                     &r.clean,
                     a_dim,
                     cfg.min_support,
+                    &a.ceiling_keep_dims,
                     &mut steps,
                 );
             }
@@ -447,6 +452,7 @@ mod ceiling {
         clean: &[f32],
         a_dim: usize,
         min_support: usize,
+        keep_dims: &[usize],
         out: &mut Vec<Step>,
     ) {
         let t = raw.len() / a_dim;
@@ -468,6 +474,14 @@ mod ceiling {
         for (i, c) in consensus.iter().enumerate() {
             let row = i * a_dim..(i + 1) * a_dim;
             let (r, a) = (&raw[row.clone()], &clean[row]);
+            let kept: Option<Vec<f32>> = c.map(|c| {
+                c.iter()
+                    .zip(r)
+                    .enumerate()
+                    .map(|(d, (&c, &r))| if keep_dims.contains(&d) { r } else { c })
+                    .collect()
+            });
+            let c = kept.as_deref();
             out.push(Step {
                 a_dim,
                 corrupted: dist(r, a) > delta,
