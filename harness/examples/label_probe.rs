@@ -108,6 +108,14 @@ struct Args {
     /// per-dimension rule would: the label's own value stands in for the consensus there.
     #[arg(long, value_delimiter = ',')]
     ceiling_keep_dims: Vec<usize>,
+    /// Context metric learned from the demos (a probe of the reference, not a harness option):
+    /// `weights` scales each standardised context dimension by the norm of its coefficients in a
+    /// ridge regression of the demo labels on the contexts (RMS weight 1); `append` adds the
+    /// regression's predicted action times `--metric-gain` to the context.
+    #[arg(long)]
+    metric: Option<String>,
+    #[arg(long, default_value_t = 1.0)]
+    metric_gain: f32,
 }
 
 struct Recorded {
@@ -244,6 +252,18 @@ fn main() -> anyhow::Result<()> {
         }
         let all: Vec<f32> = demos.iter().flat_map(|d| d.contexts.clone()).collect();
         let scaler = Standardizer::fit(&all, c_dim)?;
+        let labels: Vec<f32> = demos.iter().flat_map(|d| d.raw.clone()).collect();
+        let mut standardised = Vec::new();
+        scaler.apply_into(&all, &mut standardised)?;
+        let map = metric::Map::fit(
+            a.metric.as_deref(),
+            a.metric_gain,
+            &standardised,
+            c_dim,
+            &labels,
+            a_dim,
+        )?;
+        let c_dim = map.out_dim();
         let encoder = ContextEncoder::new(c_dim, a.length_scale.unwrap_or((c_dim as f32).sqrt()))?;
         let requery = if a.drop_requery {
             RequeryPolicy::Drop
@@ -262,8 +282,9 @@ fn main() -> anyhow::Result<()> {
         )?;
         let episode = |id: u64, r: &Recorded, expert: bool| -> anyhow::Result<Episode> {
             let t = r.raw.len() / a_dim;
-            let mut ctx = Vec::with_capacity(r.contexts.len());
-            scaler.apply_into(&r.contexts, &mut ctx)?;
+            let mut std_ctx = Vec::with_capacity(r.contexts.len());
+            scaler.apply_into(&r.contexts, &mut std_ctx)?;
+            let ctx = map.apply(&std_ctx);
             Ok(Episode::new(
                 id,
                 r.states.clone(),
@@ -626,5 +647,152 @@ mod ceiling {
             best_ratio,
             oracle / raw_total.max(1e-12),
         )
+    }
+}
+
+/// A context metric learned from the demos' (noisy) labels: per-dimension weights or an appended
+/// linear prediction of the action.
+mod metric {
+    pub struct Map {
+        kind: Kind,
+        c_dim: usize,
+        weights: Vec<f32>,
+        /// Ridge coefficients, (C + 1) × A (the last row the intercept).
+        coef: Vec<f64>,
+        a_dim: usize,
+        gain: f32,
+    }
+
+    #[derive(PartialEq)]
+    enum Kind {
+        Identity,
+        Weights,
+        Append,
+    }
+
+    impl Map {
+        pub fn fit(
+            kind: Option<&str>,
+            gain: f32,
+            x: &[f32],
+            c_dim: usize,
+            y: &[f32],
+            a_dim: usize,
+        ) -> anyhow::Result<Map> {
+            let kind = match kind {
+                None => Kind::Identity,
+                Some("weights") => Kind::Weights,
+                Some("append") => Kind::Append,
+                Some(other) => anyhow::bail!("unknown --metric {other}: weights or append"),
+            };
+            // Ridge normal equations with an intercept: (XᵀX + λI) B = XᵀY.
+            let p = c_dim + 1;
+            let n = x.len() / c_dim;
+            let (mut m, mut b) = (vec![0f64; p * p], vec![0f64; p * a_dim]);
+            for i in 0..n {
+                let row: Vec<f64> = x[i * c_dim..(i + 1) * c_dim]
+                    .iter()
+                    .map(|&v| f64::from(v))
+                    .chain(std::iter::once(1.0))
+                    .collect();
+                for r in 0..p {
+                    for c in 0..p {
+                        m[r * p + c] += row[r] * row[c];
+                    }
+                    for k in 0..a_dim {
+                        b[r * a_dim + k] += row[r] * f64::from(y[i * a_dim + k]);
+                    }
+                }
+            }
+            for r in 0..c_dim {
+                m[r * p + r] += 1e-3 * n as f64;
+            }
+            let coef = solve(m, b, p, a_dim).ok_or_else(|| anyhow::anyhow!("singular ridge"))?;
+            let mut weights: Vec<f32> = (0..c_dim)
+                .map(|d| {
+                    (0..a_dim)
+                        .map(|k| coef[d * a_dim + k].powi(2))
+                        .sum::<f64>()
+                        .sqrt() as f32
+                })
+                .collect();
+            let rms = (weights.iter().map(|w| w * w).sum::<f32>() / c_dim as f32).sqrt();
+            for w in &mut weights {
+                *w /= rms.max(1e-12);
+            }
+            eprintln!("metric weights {weights:.2?}");
+            Ok(Map {
+                kind,
+                c_dim,
+                weights,
+                coef,
+                a_dim,
+                gain,
+            })
+        }
+
+        pub fn out_dim(&self) -> usize {
+            match self.kind {
+                Kind::Append => self.c_dim + self.a_dim,
+                _ => self.c_dim,
+            }
+        }
+
+        pub fn apply(&self, x: &[f32]) -> Vec<f32> {
+            let mut out = Vec::with_capacity(x.len() / self.c_dim * self.out_dim());
+            for row in x.chunks_exact(self.c_dim) {
+                match self.kind {
+                    Kind::Identity => out.extend_from_slice(row),
+                    Kind::Weights => out.extend(row.iter().zip(&self.weights).map(|(v, w)| v * w)),
+                    Kind::Append => {
+                        out.extend_from_slice(row);
+                        for k in 0..self.a_dim {
+                            let mut v = self.coef[self.c_dim * self.a_dim + k];
+                            for (d, &xd) in row.iter().enumerate() {
+                                v += self.coef[d * self.a_dim + k] * f64::from(xd);
+                            }
+                            out.push(self.gain * v as f32);
+                        }
+                    }
+                }
+            }
+            out
+        }
+    }
+
+    /// Gaussian elimination with partial pivoting: M (p × p) · B = R (p × q).
+    fn solve(mut m: Vec<f64>, mut r: Vec<f64>, p: usize, q: usize) -> Option<Vec<f64>> {
+        for col in 0..p {
+            let piv =
+                (col..p).max_by(|&a, &b| m[a * p + col].abs().total_cmp(&m[b * p + col].abs()))?;
+            if m[piv * p + col].abs() < 1e-12 {
+                return None;
+            }
+            for c in 0..p {
+                m.swap(col * p + c, piv * p + c);
+            }
+            for c in 0..q {
+                r.swap(col * q + c, piv * q + c);
+            }
+            for row in 0..p {
+                if row == col {
+                    continue;
+                }
+                let f = m[row * p + col] / m[col * p + col];
+                for c in 0..p {
+                    m[row * p + c] -= f * m[col * p + c];
+                }
+                for c in 0..q {
+                    r[row * q + c] -= f * r[col * q + c];
+                }
+            }
+        }
+        for row in 0..p {
+            let d = m[row * p + row];
+            for c in 0..q {
+                r[row * q + c] /= d;
+            }
+        }
+        Some(r)
     }
 }
