@@ -110,6 +110,116 @@ impl LabelTally {
     }
 }
 
+/// The detection ceiling of a consensus reference (consensus rule only): the best that any
+/// threshold τ on the residual ‖raw − consensus‖ could do, τ chosen knowing which labels are
+/// corrupted, when every supported label above τ is flagged and replaced by its consensus. A
+/// label without `min_support` supporters cannot be flagged. See docs/consensus.md, "The ceiling
+/// of the consensus reference".
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CeilingMetrics {
+    /// Share of online labels with a supported consensus.
+    pub supported_share: f64,
+    /// Median of ‖consensus − clean‖ over supported labels.
+    pub reference_error_q50: f64,
+    /// 90th percentile of ‖consensus − clean‖ over supported labels.
+    pub reference_error_q90: f64,
+    /// Highest recall of any τ whose flags have precision ≥ 0.9 (0 when none has).
+    pub recall_at_precision_0_9: f64,
+    /// Highest precision of any τ whose flags have recall ≥ 0.8 (0 when none has).
+    pub precision_at_recall_0_8: f64,
+    /// Lowest mean admitted error over mean raw error of any τ (1 = no τ helps).
+    pub admitted_ratio_best: Option<f64>,
+    /// The same when each supported label independently keeps the better of raw and consensus:
+    /// the bound of any keep-or-replace filter with this reference.
+    pub admitted_ratio_oracle: Option<f64>,
+}
+
+/// One online label for [`CeilingTally`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CeilingStep {
+    corrupted: bool,
+    raw_error: f64,
+    /// (‖raw − consensus‖, ‖consensus − clean‖) when supported.
+    supported: Option<(f64, f64)>,
+}
+
+/// Collects online labels with their consensus for [`CeilingMetrics`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CeilingTally {
+    steps: Vec<CeilingStep>,
+}
+
+impl CeilingTally {
+    /// Counts one online label: its `raw` value, the `clean` expert action and the rule's
+    /// `consensus` when the step was supported.
+    pub fn push(&mut self, raw: &[f32], clean: &[f32], consensus: Option<&[f32]>) {
+        let delta = 0.1 * (raw.len() as f64).sqrt();
+        let raw_error = l2(raw, clean);
+        self.steps.push(CeilingStep {
+            corrupted: raw_error > delta,
+            raw_error,
+            supported: consensus.map(|c| (l2(raw, c), l2(c, clean))),
+        });
+    }
+
+    /// The ceiling, or `None` when no label had a supported consensus.
+    pub fn metrics(&self) -> Option<CeilingMetrics> {
+        let mut sup: Vec<(f64, f64, bool, f64)> = self
+            .steps
+            .iter()
+            .filter_map(|s| s.supported.map(|(r, e)| (r, e, s.corrupted, s.raw_error)))
+            .collect();
+        if sup.is_empty() {
+            return None;
+        }
+        let n = self.steps.len() as f64;
+        let corrupted = self.steps.iter().filter(|s| s.corrupted).count();
+        let raw_total: f64 = self.steps.iter().map(|s| s.raw_error).sum();
+        let oracle: f64 = raw_total
+            - sup
+                .iter()
+                .map(|&(_, e, _, raw)| (raw - e).max(0.0))
+                .sum::<f64>();
+        let mut errors: Vec<f64> = sup.iter().map(|s| s.1).collect();
+        errors.sort_by(f64::total_cmp);
+        let q = |p: f64| errors[((errors.len() - 1) as f64 * p).round() as usize];
+        // Lowering τ past each residual (largest first) flags one more label; equal residuals
+        // are flagged together, as one threshold would.
+        sup.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let (mut tp, mut fp, mut admitted) = (0usize, 0usize, raw_total);
+        let mut m = CeilingMetrics {
+            supported_share: sup.len() as f64 / n,
+            reference_error_q50: q(0.5),
+            reference_error_q90: q(0.9),
+            ..CeilingMetrics::default()
+        };
+        let mut best = 1.0f64;
+        for (i, &(r, e, bad, raw)) in sup.iter().enumerate() {
+            tp += usize::from(bad);
+            fp += usize::from(!bad);
+            admitted += e - raw;
+            if sup.get(i + 1).is_some_and(|next| next.0 == r) {
+                continue;
+            }
+            let precision = tp as f64 / (tp + fp) as f64;
+            let recall = ratio(tp as u64, corrupted as u64).unwrap_or(0.0);
+            if precision >= 0.9 {
+                m.recall_at_precision_0_9 = m.recall_at_precision_0_9.max(recall);
+            }
+            if recall >= 0.8 {
+                m.precision_at_recall_0_8 = m.precision_at_recall_0_8.max(precision);
+            }
+            if raw_total > 0.0 {
+                best = best.min(admitted / raw_total);
+            }
+        }
+        m.admitted_ratio_best = (raw_total > 0.0).then_some(best);
+        m.admitted_ratio_oracle = (raw_total > 0.0).then(|| oracle / raw_total);
+        Some(m)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -135,5 +245,49 @@ mod tests {
         assert!((m.online_error_raw.unwrap() - raw).abs() < 1e-6);
         assert!((m.online_error_admitted.unwrap() - 0.05 / 3.0).abs() < 1e-6);
         assert_eq!(m.admitted_share, Some(0.75));
+    }
+
+    #[test]
+    fn ceiling_of_a_perfect_reference_separates_every_label() {
+        let mut t = CeilingTally::default();
+        // Consensus = clean action: every corrupted label has residual ≥ its noise, every clean
+        // label residual 0, so one τ flags exactly the corrupted ones and repairs them.
+        for i in 0..10 {
+            let clean = [0.1 * i as f32];
+            t.push(&[clean[0] + 0.5], &clean, Some(&clean));
+            t.push(&clean, &clean, Some(&clean));
+        }
+        let m = t.metrics().unwrap();
+        assert_eq!(m.supported_share, 1.0);
+        assert_eq!(m.recall_at_precision_0_9, 1.0);
+        assert_eq!(m.precision_at_recall_0_8, 1.0);
+        assert!(m.admitted_ratio_best.unwrap().abs() < 1e-12);
+        assert!(m.admitted_ratio_oracle.unwrap().abs() < 1e-12);
+        assert_eq!((m.reference_error_q50, m.reference_error_q90), (0.0, 0.0));
+    }
+
+    #[test]
+    fn ceiling_of_a_useless_reference_helps_nothing() {
+        let mut t = CeilingTally::default();
+        // The consensus sits at the clean labels' side for corrupted labels and 1.0 away from the
+        // clean ones: the clean labels always have the larger residual.
+        for _ in 0..10 {
+            t.push(&[0.5], &[0.0], Some(&[0.4]));
+            t.push(&[0.0], &[0.0], Some(&[1.0]));
+        }
+        // An unsupported label counts in the recall's denominator but cannot be flagged.
+        t.push(&[0.5], &[0.0], None);
+        let m = t.metrics().unwrap();
+        assert_eq!(m.supported_share, 20.0 / 21.0);
+        assert_eq!(m.recall_at_precision_0_9, 0.0);
+        // Recall 10/11 ≥ 0.8 needs τ below 0.1, which flags all 20: precision 0.5.
+        assert_eq!(m.precision_at_recall_0_8, 0.5);
+        // Flagging only the clean labels (τ in (0.1, 1.0)) makes things worse; flagging all
+        // replaces 0.5 by 0.4 ten times and 0 by 1.0 ten times: no τ beats admitting raw.
+        assert_eq!(m.admitted_ratio_best, Some(1.0));
+        // Per-label oracle: only the corrupted labels improve (0.5 → 0.4).
+        let oracle = (11.0 * 0.5 - 10.0 * 0.1) / (11.0 * 0.5);
+        assert!((m.admitted_ratio_oracle.unwrap() - oracle).abs() < 1e-6);
+        assert_eq!(CeilingTally::default().metrics(), None);
     }
 }

@@ -180,6 +180,7 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
         noisy_discarded,
         buffer_size: buffer,
         online: Default::default(),
+        ceiling: None,
     };
     let iterations: Vec<IterationRecord> = (0..3)
         .map(|i| IterationRecord {

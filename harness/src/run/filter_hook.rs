@@ -124,6 +124,9 @@ pub(crate) struct Admitted {
     pub(crate) steps: Vec<AdmittedStep>,
     /// The filter's counts for this episode (zero for [`LabelGate::AdmitAll`]).
     pub(crate) stats: FilterStats,
+    /// Consensus rule only: each supported step's consensus action, by episode index (for the
+    /// label ceiling, [`crate::labels::CeilingTally`]).
+    pub(crate) consensus: Vec<(usize, Vec<f32>)>,
 }
 
 /// The contrastive loss of the encoder's first and last pre-training steps.
@@ -304,6 +307,20 @@ impl LabelGate {
         if let Some(g) = run_gate.as_mut() {
             for d in filtered.blocks.iter().filter_map(|b| b.decision.as_ref()) {
                 g.tally.observe(d.evidence());
+            }
+        }
+        if let Rule::Consensus(rule) = f.rule() {
+            let min_support = rule.config().min_support;
+            for b in &filtered.blocks {
+                let Some(d) = &b.decision else { continue };
+                let e = d.evidence();
+                for (i, &n) in e.step_support.iter().enumerate().take(b.len) {
+                    if n as usize >= min_support {
+                        if let Some(c) = e.consensus.get(i * a_dim..(i + 1) * a_dim) {
+                            out.consensus.push((b.start + i, c.to_vec()));
+                        }
+                    }
+                }
             }
         }
         out.stats = filtered.stats;

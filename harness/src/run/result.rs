@@ -87,6 +87,10 @@ pub struct LabelQuality {
     /// ([`crate::labels`]).
     #[serde(flatten)]
     pub online: crate::labels::LabelMetrics,
+    /// Consensus rule only: the best any threshold on the residual to the rule's consensus
+    /// could have done with these labels ([`crate::labels::CeilingMetrics`]; absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ceiling: Option<crate::labels::CeilingMetrics>,
 }
 
 /// Training diagnostics of a run.

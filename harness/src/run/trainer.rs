@@ -99,6 +99,7 @@ struct Totals {
     raw_error_sum: f64,
     raw_labels: u64,
     tally: crate::labels::LabelTally,
+    ceiling: crate::labels::CeilingTally,
 }
 
 /// What [`Trainer::admit_episode`] did with one episode's expert labels.
@@ -385,11 +386,24 @@ impl<'a> Trainer<'a> {
         for step in &admitted.steps {
             admitted_at[step.index] = Some(&step.action);
         }
+        let mut consensus_at: Vec<Option<&[f32]>> = vec![None; r.len()];
+        for (t, c) in &admitted.consensus {
+            if let Some(slot) = consensus_at.get_mut(*t) {
+                *slot = Some(c);
+            }
+        }
         for &t in &expert_steps {
             let row = t * a_dim..(t + 1) * a_dim;
+            self.totals.tally.push(
+                &r.actions[row.clone()],
+                &r.clean[row.clone()],
+                admitted_at[t],
+            );
+            // Every label counts (an unsupported one cannot be flagged); without a consensus
+            // rule no label has a consensus and the run records no ceiling.
             self.totals
-                .tally
-                .push(&r.actions[row.clone()], &r.clean[row], admitted_at[t]);
+                .ceiling
+                .push(&r.actions[row.clone()], &r.clean[row], consensus_at[t]);
         }
         let mut out = EpisodeLabels {
             expert_steps: expert_steps.len() as u64,
@@ -521,6 +535,7 @@ impl<'a> Trainer<'a> {
         labels.label_error_mean = err_all;
         labels.buffer_size = self.human.len() as u64;
         labels.online = self.totals.tally.metrics();
+        labels.ceiling = self.totals.ceiling.metrics();
         self.report(Stage::Done, self.rounds_done);
         let totals = self.totals;
         Ok(RunResult {
