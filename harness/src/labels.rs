@@ -124,9 +124,11 @@ pub struct CeilingMetrics {
     pub reference_error_q50: f64,
     /// 90th percentile of ‖consensus − clean‖ over supported labels.
     pub reference_error_q90: f64,
-    /// Highest recall of any τ whose flags have precision ≥ 0.9 (0 when none has).
+    /// Highest recall of any τ whose flags have precision ≥ 0.9 (0 when none has, and when no
+    /// label is corrupted: see the run's `corrupted`).
     pub recall_at_precision_0_9: f64,
-    /// Highest precision of any τ whose flags have recall ≥ 0.8 (0 when none has).
+    /// Highest precision of any τ whose flags have recall ≥ 0.8 (0 when none has, and when no
+    /// label is corrupted).
     pub precision_at_recall_0_8: f64,
     /// Lowest mean admitted error over mean raw error of any τ (1 = no τ helps).
     pub admitted_ratio_best: Option<f64>,
