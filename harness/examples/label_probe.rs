@@ -6,6 +6,11 @@
 //! ```sh
 //! cargo run --release -p harness --example label_probe -- --env lander --fb-sigma 0.3 --fb-p 1
 //! ```
+//!
+//! `--ceiling` also prints the best any threshold on the residual to the rule's consensus could
+//! do, chosen knowing which labels are corrupted, next to the same for a consensus free of context
+//! bias (`scripts/consensus-ceiling.sh` tabulates it; docs/consensus.md, "The ceiling of the
+//! consensus reference").
 
 use clap::Parser;
 use consistency_core::{
