@@ -199,7 +199,7 @@ fn main() -> anyhow::Result<()> {
     let (mut block_rho, mut episode_rho, mut sum_g2, mut sum_v) =
         (Vec::<f64>::new(), Vec::<f64>::new(), 0f64, 0f64);
     let mut stats = FilterStats::default();
-    let mut steps: Vec<ceiling::Step> = Vec::new();
+    let mut steps = ceiling::Ceiling::default();
     for seed in a.seed..a.seed + a.seeds {
         let mut env = make_env(a.env)?;
         let expert = make_expert(a.env)?;
@@ -400,15 +400,17 @@ fn main() -> anyhow::Result<()> {
         );
     }
     if a.ceiling {
-        let a_dim = steps.first().map_or(1, |st| st.a_dim);
-        println!("{}", ceiling::report("rule's consensus", &steps, a.fb_p));
-        let k = cfg.k_steps;
-        let synthetic = ceiling::synthetic(a_dim, k, a.demo_sigma, a.fb_sigma, a.fb_p, a.seed);
+        println!(
+            "{}",
+            ceiling::report("rule's consensus", &mut steps, a.fb_p)
+        );
+        let (k, a_dim) = (cfg.k_steps, make_env(a.env)?.act_dim());
+        let mut synthetic = ceiling::synthetic(a_dim, k, a.demo_sigma, a.fb_sigma, a.fb_p, a.seed);
         println!(
             "{}",
             ceiling::report(
                 &format!("bias-free median of {k} demo-noise labels"),
-                &synthetic,
+                &mut synthetic,
                 a.fb_p
             )
         );
@@ -440,38 +442,42 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The detection ceiling of a consensus: per online label, the residual to the consensus that any
-/// per-step test sees, and the truth it does not.
+/// The detection ceiling of a consensus ([`harness::labels::CeilingTally`], as every consensus run
+/// records it), with what the probe adds: the per-dimension split of the reference error, the raw
+/// error of the corrupted labels and the recall at ≤ 2% clean labels flagged.
 mod ceiling {
     use consistency_core::BlockReport;
+    use harness::labels::{label_noise, supported_consensus, CeilingTally};
     use rand::rngs::StdRng;
     use rand::{Rng, SeedableRng};
 
-    /// One online label.
-    pub struct Step {
-        pub a_dim: usize,
-        /// The noise moved it by more than δ = 0.1·√A.
-        pub corrupted: bool,
-        /// ‖a_t − c_t‖ when the step had `min_support` supporters (else it cannot be flagged).
-        pub residual: Option<f64>,
-        /// ‖a_t − a*_t‖.
-        pub raw_error: f64,
-        /// ‖c_t − a*_t‖ (supported steps).
-        pub reference_error: Option<f64>,
-        /// |c_t − a*_t| per action dimension (supported steps; empty otherwise).
-        pub reference_gaps: Vec<f64>,
+    #[derive(Default)]
+    pub struct Ceiling {
+        tally: CeilingTally,
+        /// |c_t − a*_t| per action dimension, over supported labels (sized by the first).
+        gaps: Vec<Vec<f64>>,
+        /// ‖a_t − a*_t‖ of the corrupted labels.
+        corrupted_raw: Vec<f64>,
     }
 
-    fn dist(x: &[f32], y: &[f32]) -> f64 {
-        x.iter()
-            .zip(y)
-            .map(|(p, q)| f64::from(p - q).powi(2))
-            .sum::<f64>()
-            .sqrt()
+    impl Ceiling {
+        fn push(&mut self, raw: &[f32], clean: &[f32], consensus: Option<&[f32]>) {
+            let (noise, corrupted) = label_noise(raw, clean);
+            if corrupted {
+                self.corrupted_raw.push(noise);
+            }
+            if let Some(c) = consensus {
+                self.gaps.resize(self.gaps.len().max(c.len()), Vec::new());
+                for ((g, &c), &a) in self.gaps.iter_mut().zip(c).zip(clean) {
+                    g.push(f64::from(c - a).abs());
+                }
+            }
+            self.tally.push(raw, clean, consensus);
+        }
     }
 
     /// Every step of the episode: those of the filtered blocks with their consensus, the others
-    /// unsupported.
+    /// unsupported; `keep_dims` take the label's own value in place of the consensus.
     pub fn collect(
         blocks: &[BlockReport],
         raw: &[f32],
@@ -479,85 +485,50 @@ mod ceiling {
         a_dim: usize,
         min_support: usize,
         keep_dims: &[usize],
-        out: &mut Vec<Step>,
+        out: &mut Ceiling,
     ) {
-        let t = raw.len() / a_dim;
-        let delta = 0.1 * (a_dim as f64).sqrt();
-        let mut consensus: Vec<Option<&[f32]>> = vec![None; t];
-        for b in blocks {
-            let Some(d) = &b.decision else { continue };
-            let e = d.evidence();
-            for i in 0..b.len {
-                let supported = e
-                    .step_support
-                    .get(i)
-                    .is_some_and(|&n| n as usize >= min_support);
-                if supported {
-                    consensus[b.start + i] = e.consensus.get(i * a_dim..(i + 1) * a_dim);
-                }
-            }
-        }
-        for (i, c) in consensus.iter().enumerate() {
+        let consensus = supported_consensus(blocks, raw.len() / a_dim, a_dim, min_support);
+        for (i, c) in consensus.into_iter().enumerate() {
             let row = i * a_dim..(i + 1) * a_dim;
             let (r, a) = (&raw[row.clone()], &clean[row]);
-            let kept: Option<Vec<f32>> = c.map(|c| {
-                c.iter()
-                    .zip(r)
-                    .enumerate()
-                    .map(|(d, (&c, &r))| if keep_dims.contains(&d) { r } else { c })
-                    .collect()
+            let c = c.map(|mut c| {
+                for &d in keep_dims {
+                    if let (Some(v), Some(&own)) = (c.get_mut(d), r.get(d)) {
+                        *v = own;
+                    }
+                }
+                c
             });
-            let c = kept.as_deref();
-            out.push(Step {
-                a_dim,
-                corrupted: dist(r, a) > delta,
-                residual: c.map(|c| dist(r, c)),
-                raw_error: dist(r, a),
-                reference_error: c.map(|c| dist(c, a)),
-                reference_gaps: c.map_or(Vec::new(), |c| {
-                    c.iter()
-                        .zip(a)
-                        .map(|(p, q)| f64::from(p - q).abs())
-                        .collect()
-                }),
-            });
+            out.push(r, a, c.as_deref());
         }
     }
 
     /// Labels drawn as the probe's noise draws them, without clipping, against a consensus with no
     /// context bias: the per-dimension median of `k` copies of the clean action with demo noise.
-    pub fn synthetic(a_dim: usize, k: usize, demo: f32, fb: f32, p: f32, seed: u64) -> Vec<Step> {
+    pub fn synthetic(a_dim: usize, k: usize, demo: f32, fb: f32, p: f32, seed: u64) -> Ceiling {
         let mut rng = StdRng::seed_from_u64(seed);
-        let delta = 0.1 * (a_dim as f64).sqrt();
         let normal = move |rng: &mut StdRng| -> f32 { rng.sample(rand_distr::StandardNormal) };
-        (0..200_000)
-            .map(|_| {
-                let noisy = rng.random::<f32>() < p;
-                let label: Vec<f32> = (0..a_dim)
-                    .map(|_| if noisy { fb * normal(&mut rng) } else { 0.0 })
-                    .collect();
-                let cons: Vec<f32> = (0..a_dim)
-                    .map(|_| {
-                        let mut v: Vec<f32> = (0..k).map(|_| demo * normal(&mut rng)).collect();
-                        v.sort_by(f32::total_cmp);
-                        if k % 2 == 1 {
-                            v[k / 2]
-                        } else {
-                            (v[k / 2 - 1] + v[k / 2]) / 2.0
-                        }
-                    })
-                    .collect();
-                let zero = vec![0.0; a_dim];
-                Step {
-                    a_dim,
-                    corrupted: dist(&label, &zero) > delta,
-                    residual: Some(dist(&label, &cons)),
-                    raw_error: dist(&label, &zero),
-                    reference_error: Some(dist(&cons, &zero)),
-                    reference_gaps: cons.iter().map(|&c| f64::from(c).abs()).collect(),
-                }
-            })
-            .collect()
+        let zero = vec![0.0; a_dim];
+        let mut out = Ceiling::default();
+        for _ in 0..200_000 {
+            let noisy = rng.random::<f32>() < p;
+            let label: Vec<f32> = (0..a_dim)
+                .map(|_| if noisy { fb * normal(&mut rng) } else { 0.0 })
+                .collect();
+            let cons: Vec<f32> = (0..a_dim)
+                .map(|_| {
+                    let mut v: Vec<f32> = (0..k).map(|_| demo * normal(&mut rng)).collect();
+                    v.sort_by(f32::total_cmp);
+                    if k % 2 == 1 {
+                        v[k / 2]
+                    } else {
+                        (v[k / 2 - 1] + v[k / 2]) / 2.0
+                    }
+                })
+                .collect();
+            out.push(&label, &zero, Some(&cons));
+        }
+        out
     }
 
     fn quantile(v: &mut [f64], q: f64) -> f64 {
@@ -570,87 +541,45 @@ mod ceiling {
 
     /// The best a threshold on the residual can do, chosen knowing the truth: flag `r > τ` (and
     /// replace the flagged labels by the consensus) for every τ among the residuals.
-    pub fn report(name: &str, steps: &[Step], p: f32) -> String {
-        let corrupted = steps.iter().filter(|s| s.corrupted).count();
-        let clean = steps.len() - corrupted;
-        let supported = steps.iter().filter(|s| s.residual.is_some()).count();
-        let raw_total: f64 = steps.iter().map(|s| s.raw_error).sum();
-        let mut sup: Vec<&Step> = steps.iter().filter(|s| s.residual.is_some()).collect();
-        // Descending residual: lowering τ flags one more step at a time.
-        sup.sort_by(|x, y| {
-            y.residual
-                .unwrap_or(0.0)
-                .total_cmp(&x.residual.unwrap_or(0.0))
-        });
-        let (mut tp, mut fp, mut admitted) = (0usize, 0usize, raw_total);
-        let (mut best_ratio, mut recall_at_p90, mut precision_at_r80) = (1.0f64, 0.0f64, 0.0f64);
-        let mut recall_at_clean2 = 0.0f64;
-        for s in &sup {
-            if s.corrupted {
-                tp += 1;
-            } else {
-                fp += 1;
-            }
-            admitted += s.reference_error.unwrap_or(s.raw_error) - s.raw_error;
-            let precision = tp as f64 / (tp + fp) as f64;
-            let recall = tp as f64 / corrupted.max(1) as f64;
-            best_ratio = best_ratio.min(admitted / raw_total.max(1e-12));
-            if precision >= 0.9 {
-                recall_at_p90 = recall_at_p90.max(recall);
-            }
-            if recall >= 0.8 {
-                precision_at_r80 = precision_at_r80.max(precision);
-            }
-            if fp as f64 <= 0.02 * clean as f64 {
-                recall_at_clean2 = recall_at_clean2.max(recall);
-            }
-        }
-        let oracle: f64 = steps
+    pub fn report(name: &str, c: &mut Ceiling, p: f32) -> String {
+        let (labels, corrupted) = (c.tally.labels(), c.tally.corrupted());
+        let Some(m) = c.tally.metrics() else {
+            return format!("ceiling ({name}, p {p}): labels {labels}, no supported step");
+        };
+        let clean = labels - corrupted;
+        let recall_at_clean2 = c
+            .tally
+            .sweep()
             .iter()
-            .map(|s| {
-                s.reference_error
-                    .map_or(s.raw_error, |r| r.min(s.raw_error))
-            })
-            .sum();
-        let mut ref_err: Vec<f64> = sup.iter().filter_map(|s| s.reference_error).collect();
-        let mut raw_bad: Vec<f64> = steps
-            .iter()
-            .filter(|s| s.corrupted)
-            .map(|s| s.raw_error)
-            .collect();
-        let a_dim = steps.first().map_or(0, |s| s.a_dim);
+            .filter(|t| t.flagged_clean as f64 <= 0.02 * clean as f64)
+            .map(|t| t.flagged_corrupted as f64 / corrupted.max(1) as f64)
+            .fold(0.0, f64::max);
         // Each dimension's share of Σ‖c_t − a*_t‖², and its 90th percentile of |c_t − a*_t|.
-        let total2: f64 = sup
-            .iter()
-            .flat_map(|s| s.reference_gaps.iter().map(|g| g * g))
-            .sum();
-        let per_dim: Vec<String> = (0..a_dim)
-            .map(|d| {
-                let mut g: Vec<f64> = sup
-                    .iter()
-                    .filter_map(|s| s.reference_gaps.get(d).copied())
-                    .collect();
+        let total2: f64 = c.gaps.iter().flatten().map(|g| g * g).sum();
+        let per_dim: Vec<String> = c
+            .gaps
+            .iter_mut()
+            .map(|g| {
                 let share = g.iter().map(|x| x * x).sum::<f64>() / total2.max(1e-12);
-                format!("{:.3} ({:.0}%)", quantile(&mut g, 0.9), 100.0 * share)
+                format!("{:.3} ({:.0}%)", quantile(g, 0.9), 100.0 * share)
             })
             .collect();
         format!(
-            "ceiling ({name}, p {p}): labels {} corrupted {corrupted} supported {:.3} | \
+            "ceiling ({name}, p {p}): labels {labels} corrupted {corrupted} supported {:.3} | \
              reference error per dimension q90 (share of squares) {} | \
              reference error q50/q90 {:.3}/{:.3}, corrupted raw error q50 {:.3} | \
              best τ: recall at precision ≥ 0.9 {:.3}, precision at recall ≥ 0.8 {:.3}, \
              recall with ≤ 2% clean flagged {:.3} | admitted/raw best τ {:.3}, per-step oracle {:.3}",
-            steps.len(),
-            supported as f64 / steps.len().max(1) as f64,
+            m.supported_share,
             per_dim.join(" / "),
-            quantile(&mut ref_err, 0.5),
-            quantile(&mut ref_err, 0.9),
-            quantile(&mut raw_bad, 0.5),
-            recall_at_p90,
-            precision_at_r80,
+            m.reference_error_q50,
+            m.reference_error_q90,
+            quantile(&mut c.corrupted_raw, 0.5),
+            m.recall_at_precision_0_9,
+            m.precision_at_recall_0_8,
             recall_at_clean2,
-            best_ratio,
-            oracle / raw_total.max(1e-12),
+            m.admitted_ratio_best.unwrap_or(f64::NAN),
+            m.admitted_ratio_oracle.unwrap_or(f64::NAN),
         )
     }
 }

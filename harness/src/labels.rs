@@ -64,6 +64,13 @@ fn l2(a: &[f32], b: &[f32]) -> f64 {
         .sqrt()
 }
 
+/// How far the noise moved a label, ‖raw − clean‖, and whether that makes it *corrupted*
+/// (more than δ = 0.1·√A).
+pub fn label_noise(raw: &[f32], clean: &[f32]) -> (f64, bool) {
+    let noise = l2(raw, clean);
+    (noise, noise > 0.1 * (raw.len() as f64).sqrt())
+}
+
 fn ratio(num: u64, den: u64) -> Option<f64> {
     (den > 0).then(|| num as f64 / den as f64)
 }
@@ -72,9 +79,7 @@ impl LabelTally {
     /// Counts one online label: its `raw` value (what the noisy expert gave), the `clean` expert
     /// action and what the filter `admitted` (`None` when dropped).
     pub fn push(&mut self, raw: &[f32], clean: &[f32], admitted: Option<&[f32]>) {
-        let delta = 0.1 * (raw.len() as f64).sqrt();
-        let noise = l2(raw, clean);
-        let corrupted = noise > delta;
+        let (noise, corrupted) = label_noise(raw, clean);
         let changed = raw != clean;
         let flagged = admitted != Some(raw);
         self.labels += 1;
@@ -137,6 +142,33 @@ pub struct CeilingMetrics {
     pub admitted_ratio_oracle: Option<f64>,
 }
 
+/// Each step's consensus action in the consensus rule's decisions on an episode of `steps` steps
+/// (`a_dim` action dimensions): `Some` where the step had at least `min_support` supporters, `None`
+/// elsewhere (unsupported steps, unfiltered blocks, other rules' evidence).
+pub fn supported_consensus(
+    blocks: &[consistency_core::BlockReport],
+    steps: usize,
+    a_dim: usize,
+    min_support: usize,
+) -> Vec<Option<Vec<f32>>> {
+    let mut out = vec![None; steps];
+    for b in blocks {
+        let Some(d) = &b.decision else { continue };
+        let e = d.evidence();
+        for (i, &n) in e.step_support.iter().enumerate().take(b.len) {
+            if n as usize >= min_support {
+                if let (Some(slot), Some(c)) = (
+                    out.get_mut(b.start + i),
+                    e.consensus.get(i * a_dim..(i + 1) * a_dim),
+                ) {
+                    *slot = Some(c.to_vec());
+                }
+            }
+        }
+    }
+    out
+}
+
 /// One online label for [`CeilingTally`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct CeilingStep {
@@ -152,60 +184,102 @@ pub struct CeilingTally {
     steps: Vec<CeilingStep>,
 }
 
+/// One threshold τ of [`CeilingTally::sweep`]: what flagging every supported label whose
+/// residual exceeds it (and replacing it by its consensus) gives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Threshold {
+    /// Flagged labels that are corrupted.
+    pub flagged_corrupted: usize,
+    /// Flagged labels that are not.
+    pub flagged_clean: usize,
+    /// Σ ‖admitted − clean‖ over every label, the flagged ones replaced by their consensus.
+    pub admitted_error: f64,
+}
+
 impl CeilingTally {
     /// Counts one online label: its `raw` value, the `clean` expert action and the rule's
     /// `consensus` when the step was supported.
     pub fn push(&mut self, raw: &[f32], clean: &[f32], consensus: Option<&[f32]>) {
-        let delta = 0.1 * (raw.len() as f64).sqrt();
-        let raw_error = l2(raw, clean);
+        let (raw_error, corrupted) = label_noise(raw, clean);
         self.steps.push(CeilingStep {
-            corrupted: raw_error > delta,
+            corrupted,
             raw_error,
             supported: consensus.map(|c| (l2(raw, c), l2(c, clean))),
         });
     }
 
-    /// The ceiling, or `None` when no label had a supported consensus.
-    pub fn metrics(&self) -> Option<CeilingMetrics> {
+    /// Labels counted.
+    pub fn labels(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// Corrupted labels counted.
+    pub fn corrupted(&self) -> usize {
+        self.steps.iter().filter(|s| s.corrupted).count()
+    }
+
+    /// Σ ‖raw − clean‖ over every label.
+    pub fn raw_error(&self) -> f64 {
+        self.steps.iter().map(|s| s.raw_error).sum()
+    }
+
+    /// Every threshold that flags a different set of labels, from the highest (one residual
+    /// flagged, or several equal ones together) to the lowest (every supported label).
+    pub fn sweep(&self) -> Vec<Threshold> {
         let mut sup: Vec<(f64, f64, bool, f64)> = self
             .steps
             .iter()
             .filter_map(|s| s.supported.map(|(r, e)| (r, e, s.corrupted, s.raw_error)))
             .collect();
-        if sup.is_empty() {
+        sup.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut t = Threshold {
+            flagged_corrupted: 0,
+            flagged_clean: 0,
+            admitted_error: self.raw_error(),
+        };
+        let mut out = Vec::new();
+        for (i, &(r, e, bad, raw)) in sup.iter().enumerate() {
+            t.flagged_corrupted += usize::from(bad);
+            t.flagged_clean += usize::from(!bad);
+            t.admitted_error += e - raw;
+            if sup.get(i + 1).is_none_or(|next| next.0 != r) {
+                out.push(t);
+            }
+        }
+        out
+    }
+
+    /// The ceiling, or `None` when no label had a supported consensus.
+    pub fn metrics(&self) -> Option<CeilingMetrics> {
+        let mut errors: Vec<f64> = self
+            .steps
+            .iter()
+            .filter_map(|s| s.supported.map(|(_, e)| e))
+            .collect();
+        if errors.is_empty() {
             return None;
         }
-        let n = self.steps.len() as f64;
-        let corrupted = self.steps.iter().filter(|s| s.corrupted).count();
-        let raw_total: f64 = self.steps.iter().map(|s| s.raw_error).sum();
-        let oracle: f64 = raw_total
-            - sup
-                .iter()
-                .map(|&(_, e, _, raw)| (raw - e).max(0.0))
-                .sum::<f64>();
-        let mut errors: Vec<f64> = sup.iter().map(|s| s.1).collect();
         errors.sort_by(f64::total_cmp);
         let q = |p: f64| errors[((errors.len() - 1) as f64 * p).round() as usize];
-        // Lowering τ past each residual (largest first) flags one more label; equal residuals
-        // are flagged together, as one threshold would.
-        sup.sort_by(|a, b| b.0.total_cmp(&a.0));
-        let (mut tp, mut fp, mut admitted) = (0usize, 0usize, raw_total);
+        let corrupted = self.corrupted();
+        let raw_total = self.raw_error();
+        let oracle: f64 = raw_total
+            - self
+                .steps
+                .iter()
+                .filter_map(|s| s.supported.map(|(_, e)| (s.raw_error - e).max(0.0)))
+                .sum::<f64>();
         let mut m = CeilingMetrics {
-            supported_share: sup.len() as f64 / n,
+            supported_share: errors.len() as f64 / self.steps.len() as f64,
             reference_error_q50: q(0.5),
             reference_error_q90: q(0.9),
             ..CeilingMetrics::default()
         };
         let mut best = 1.0f64;
-        for (i, &(r, e, bad, raw)) in sup.iter().enumerate() {
-            tp += usize::from(bad);
-            fp += usize::from(!bad);
-            admitted += e - raw;
-            if sup.get(i + 1).is_some_and(|next| next.0 == r) {
-                continue;
-            }
-            let precision = tp as f64 / (tp + fp) as f64;
-            let recall = ratio(tp as u64, corrupted as u64).unwrap_or(0.0);
+        for t in self.sweep() {
+            let precision =
+                t.flagged_corrupted as f64 / (t.flagged_corrupted + t.flagged_clean) as f64;
+            let recall = ratio(t.flagged_corrupted as u64, corrupted as u64).unwrap_or(0.0);
             if precision >= 0.9 {
                 m.recall_at_precision_0_9 = m.recall_at_precision_0_9.max(recall);
             }
@@ -213,7 +287,7 @@ impl CeilingTally {
                 m.precision_at_recall_0_8 = m.precision_at_recall_0_8.max(precision);
             }
             if raw_total > 0.0 {
-                best = best.min(admitted / raw_total);
+                best = best.min(t.admitted_error / raw_total);
             }
         }
         m.admitted_ratio_best = (raw_total > 0.0).then_some(best);
@@ -290,6 +364,14 @@ mod tests {
         // Per-label oracle: only the corrupted labels improve (0.5 → 0.4).
         let oracle = (11.0 * 0.5 - 10.0 * 0.1) / (11.0 * 0.5);
         assert!((m.admitted_ratio_oracle.unwrap() - oracle).abs() < 1e-6);
+        // Equal residuals are flagged together: the ten clean labels (residual 1.0), then the
+        // ten supported corrupted ones (0.1).
+        let flags: Vec<(usize, usize)> = t
+            .sweep()
+            .iter()
+            .map(|t| (t.flagged_corrupted, t.flagged_clean))
+            .collect();
+        assert_eq!(flags, vec![(0, 10), (10, 10)]);
         assert_eq!(CeilingTally::default().metrics(), None);
     }
 }

@@ -124,9 +124,9 @@ pub(crate) struct Admitted {
     pub(crate) steps: Vec<AdmittedStep>,
     /// The filter's counts for this episode (zero for [`LabelGate::AdmitAll`]).
     pub(crate) stats: FilterStats,
-    /// Consensus rule only: each supported step's consensus action, by episode index (for the
-    /// label ceiling, [`crate::labels::CeilingTally`]).
-    pub(crate) consensus: Vec<(usize, Vec<f32>)>,
+    /// Consensus rule only: each step's consensus action where it was supported, by episode
+    /// index (empty otherwise; for the label ceiling, [`crate::labels::CeilingTally`]).
+    pub(crate) consensus: Vec<Option<Vec<f32>>>,
 }
 
 /// The contrastive loss of the encoder's first and last pre-training steps.
@@ -310,18 +310,12 @@ impl LabelGate {
             }
         }
         if let Rule::Consensus(rule) = f.rule() {
-            let min_support = rule.config().min_support;
-            for b in &filtered.blocks {
-                let Some(d) = &b.decision else { continue };
-                let e = d.evidence();
-                for (i, &n) in e.step_support.iter().enumerate().take(b.len) {
-                    if n as usize >= min_support {
-                        if let Some(c) = e.consensus.get(i * a_dim..(i + 1) * a_dim) {
-                            out.consensus.push((b.start + i, c.to_vec()));
-                        }
-                    }
-                }
-            }
+            out.consensus = crate::labels::supported_consensus(
+                &filtered.blocks,
+                r.len(),
+                a_dim,
+                rule.config().min_support,
+            );
         }
         out.stats = filtered.stats;
         out.steps = filtered.admitted;

@@ -386,12 +386,6 @@ impl<'a> Trainer<'a> {
         for step in &admitted.steps {
             admitted_at[step.index] = Some(&step.action);
         }
-        let mut consensus_at: Vec<Option<&[f32]>> = vec![None; r.len()];
-        for (t, c) in &admitted.consensus {
-            if let Some(slot) = consensus_at.get_mut(*t) {
-                *slot = Some(c);
-            }
-        }
         for &t in &expert_steps {
             let row = t * a_dim..(t + 1) * a_dim;
             self.totals.tally.push(
@@ -401,9 +395,10 @@ impl<'a> Trainer<'a> {
             );
             // Every label counts (an unsupported one cannot be flagged); without a consensus
             // rule no label has a consensus and the run records no ceiling.
+            let consensus = admitted.consensus.get(t).and_then(Option::as_deref);
             self.totals
                 .ceiling
-                .push(&r.actions[row.clone()], &r.clean[row], consensus_at[t]);
+                .push(&r.actions[row.clone()], &r.clean[row], consensus);
         }
         let mut out = EpisodeLabels {
             expert_steps: expert_steps.len() as u64,
