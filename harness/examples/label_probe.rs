@@ -641,7 +641,12 @@ mod metric {
             for r in 0..c_dim {
                 m[r * p + r] += 1e-3 * n as f64;
             }
-            let coef = solve(m, b, p, a_dim).ok_or_else(|| anyhow::anyhow!("singular ridge"))?;
+            let coef = nalgebra::DMatrix::from_row_slice(p, p, &m)
+                .cholesky()
+                .map(|ch| ch.solve(&nalgebra::DMatrix::from_row_slice(p, a_dim, &b)))
+                .ok_or_else(|| anyhow::anyhow!("the ridge system is not positive definite"))?;
+            // Row-major (C + 1) × A, as `apply` reads it.
+            let coef: Vec<f64> = coef.transpose().iter().copied().collect();
             let mut weights: Vec<f32> = (0..c_dim)
                 .map(|d| {
                     (0..a_dim)
@@ -692,41 +697,5 @@ mod metric {
             }
             out
         }
-    }
-
-    /// Gaussian elimination with partial pivoting: M (p × p) · B = R (p × q).
-    fn solve(mut m: Vec<f64>, mut r: Vec<f64>, p: usize, q: usize) -> Option<Vec<f64>> {
-        for col in 0..p {
-            let piv =
-                (col..p).max_by(|&a, &b| m[a * p + col].abs().total_cmp(&m[b * p + col].abs()))?;
-            if m[piv * p + col].abs() < 1e-12 {
-                return None;
-            }
-            for c in 0..p {
-                m.swap(col * p + c, piv * p + c);
-            }
-            for c in 0..q {
-                r.swap(col * q + c, piv * q + c);
-            }
-            for row in 0..p {
-                if row == col {
-                    continue;
-                }
-                let f = m[row * p + col] / m[col * p + col];
-                for c in 0..p {
-                    m[row * p + c] -= f * m[col * p + c];
-                }
-                for c in 0..q {
-                    r[row * q + c] -= f * r[col * q + c];
-                }
-            }
-        }
-        for row in 0..p {
-            let d = m[row * p + row];
-            for c in 0..q {
-                r[row * q + c] /= d;
-            }
-        }
-        Some(r)
     }
 }
