@@ -78,6 +78,14 @@ def fmt(x, d=3):
     return "–" if x is None else f"{x:.{d}f}"
 
 
+ORDER = ["thrifty", "full (paper)", "full (consensus)", "oracle"]
+
+
+def ordered(methods):
+    """Method labels in table order: the ORDER ones first, then the rest as they sort."""
+    return sorted(methods, key=lambda k: ORDER.index(k) if k in ORDER else 99)
+
+
 def main():
     folder = sys.argv[1] if len(sys.argv) > 1 else "results/label-quality"
     runs = load(folder)
@@ -88,13 +96,12 @@ def main():
         c = d["config"]
         cells[(c["env"], regime(c))][label(d)][c["seed"]] = d
     rng = random.Random(0)
-    order = ["thrifty", "full (paper)", "full (consensus)", "oracle"]
     for (env, reg) in sorted(cells):
         methods = cells[(env, reg)]
         print(f"\n### {env}, {reg}, medium demo noise\n")
         print("| method | seeds | raw error | admitted error | admitted/raw | precision | recall | recall (any change) | clean labels altered | success | expert share |")
         print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-        for m in sorted(methods, key=lambda k: order.index(k) if k in order else 99):
+        for m in ordered(methods):
             rs = list(methods[m].values())
             lab = [r["labels"] for r in rs]
             raw = mean([l.get("online_error_raw") for l in lab])
@@ -111,7 +118,7 @@ def main():
             )
         base = methods.get("thrifty", {})
         lines = []
-        for m in sorted(methods, key=lambda k: order.index(k) if k in order else 99):
+        for m in ordered(methods):
             if m == "thrifty":
                 continue
             seeds = sorted(set(base) & set(methods[m]))
@@ -128,7 +135,7 @@ def main():
             print("|---|---:|---:|---|")
             print("\n".join(lines))
         ceil = []
-        for m in sorted(methods, key=lambda k: order.index(k) if k in order else 99):
+        for m in ordered(methods):
             cs = [r["labels"]["ceiling"] for r in methods[m].values() if r["labels"].get("ceiling")]
             if not cs:
                 continue
