@@ -264,9 +264,7 @@ unsafe fn approx_scores_avx2(
     let qb: Vec<(__m256i, __m256i)> = query
         .chunks_exact(4)
         .map(|q| {
-            let v = _mm256_set1_epi32(i32::from_le_bytes([
-                q[0] as u8, q[1] as u8, q[2] as u8, q[3] as u8,
-            ]));
+            let v = _mm256_set1_epi32(group_word(q));
             (v, _mm256_abs_epi8(v))
         })
         .collect();
@@ -296,6 +294,13 @@ unsafe fn approx_scores_avx2(
             *bmax = m.iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v));
         }
     }
+}
+
+/// One group of 4 query codes as the 32-bit word the SIMD scans broadcast (little-endian bytes,
+/// as the stored codes are laid out).
+#[cfg(target_arch = "x86_64")]
+fn group_word(q: &[i8]) -> i32 {
+    i32::from_le_bytes([q[0] as u8, q[1] as u8, q[2] as u8, q[3] as u8])
 }
 
 fn correction(query: &[i8]) -> i32 {
@@ -351,11 +356,7 @@ unsafe fn approx_scores_vnni(
     let groups = dim4 / 4;
     let qb: Vec<__m512i> = query
         .chunks_exact(4)
-        .map(|q| {
-            _mm512_set1_epi32(i32::from_le_bytes([
-                q[0] as u8, q[1] as u8, q[2] as u8, q[3] as u8,
-            ]))
-        })
+        .map(|q| _mm512_set1_epi32(group_word(q)))
         .collect();
     for (b, bmax) in block_max.iter_mut().enumerate() {
         // SAFETY: the caller guarantees blocks.len() == block_max.len() · BLOCK · dim4 and
