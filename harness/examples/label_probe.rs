@@ -121,6 +121,10 @@ struct Args {
     metric: Option<String>,
     #[arg(long, default_value_t = 1.0)]
     metric_gain: f32,
+    /// With `--ceiling`: also the ceiling of a temporal reference, the per-dimension median of the
+    /// candidate's own labels at t ± 1..W (leave-one-out, no memory at all).
+    #[arg(long)]
+    ceiling_temporal: Option<usize>,
 }
 
 struct Recorded {
@@ -200,6 +204,7 @@ fn main() -> anyhow::Result<()> {
         (Vec::<f64>::new(), Vec::<f64>::new(), 0f64, 0f64);
     let mut stats = FilterStats::default();
     let mut steps = ceiling::Ceiling::default();
+    let mut temporal = ceiling::Ceiling::default();
     for seed in a.seed..a.seed + a.seeds {
         let mut env = make_env(a.env)?;
         let expert = make_expert(a.env)?;
@@ -382,6 +387,9 @@ fn main() -> anyhow::Result<()> {
                     &a.ceiling_keep_dims,
                     &mut steps,
                 );
+                if let Some(w) = a.ceiling_temporal {
+                    ceiling::collect_temporal(&r.raw, &r.clean, a_dim, w, &mut temporal);
+                }
             }
         }
         stats.add(&filter.stats());
@@ -404,6 +412,16 @@ fn main() -> anyhow::Result<()> {
             "{}",
             ceiling::report("rule's consensus", &mut steps, a.fb_p)
         );
+        if let Some(w) = a.ceiling_temporal {
+            println!(
+                "{}",
+                ceiling::report(
+                    &format!("temporal median of t ± 1..{w}"),
+                    &mut temporal,
+                    a.fb_p
+                )
+            );
+        }
         let (k, a_dim) = (cfg.k_steps, make_env(a.env)?.act_dim());
         let mut synthetic = ceiling::synthetic(a_dim, k, a.demo_sigma, a.fb_sigma, a.fb_p, a.seed);
         println!(
@@ -500,6 +518,33 @@ mod ceiling {
                 c
             });
             out.push(r, a, c.as_deref());
+        }
+    }
+
+    /// The candidate's own labels as reference: the per-dimension median of the labels at
+    /// t ± 1..w (leave-one-out), unsupported with fewer than two of them.
+    pub fn collect_temporal(raw: &[f32], clean: &[f32], a_dim: usize, w: usize, out: &mut Ceiling) {
+        let t = raw.len() / a_dim;
+        for i in 0..t {
+            let nb: Vec<usize> = (i.saturating_sub(w)..(i + w + 1).min(t))
+                .filter(|&j| j != i)
+                .collect();
+            let c = (nb.len() >= 2).then(|| {
+                (0..a_dim)
+                    .map(|k| {
+                        let mut v: Vec<f32> = nb.iter().map(|&j| raw[j * a_dim + k]).collect();
+                        v.sort_by(f32::total_cmp);
+                        let n = v.len();
+                        if n % 2 == 1 {
+                            v[n / 2]
+                        } else {
+                            (v[n / 2 - 1] + v[n / 2]) / 2.0
+                        }
+                    })
+                    .collect::<Vec<f32>>()
+            });
+            let row = i * a_dim..(i + 1) * a_dim;
+            out.push(&raw[row.clone()], &clean[row], c.as_deref());
         }
     }
 

@@ -115,11 +115,12 @@ impl LabelTally {
     }
 }
 
-/// The detection ceiling of a consensus reference (consensus rule only): the best that any
-/// threshold τ on the residual ‖raw − consensus‖ could do, τ chosen knowing which labels are
-/// corrupted, when every supported label above τ is flagged and replaced by its consensus. A
-/// label without `min_support` supporters cannot be flagged. See docs/consensus.md, "The ceiling
-/// of the consensus reference".
+/// The detection ceiling of a reference action (a run's `labels.ceiling`: the consensus rule's
+/// consensus; `labels.policy_ceiling`: the learner's own prediction): the best that any
+/// threshold τ on the residual ‖raw − reference‖ could do, τ chosen knowing which labels are
+/// corrupted, when every supported label above τ is flagged and replaced by its reference. A
+/// label without a reference (for the consensus: fewer than `min_support` supporters) cannot be
+/// flagged. See docs/consensus.md, "The ceiling of the consensus reference".
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct CeilingMetrics {
@@ -178,7 +179,8 @@ struct CeilingStep {
     supported: Option<(f64, f64)>,
 }
 
-/// Collects online labels with their consensus for [`CeilingMetrics`].
+/// Collects online labels with their reference action (a consensus, or the policy's prediction) for
+/// [`CeilingMetrics`].
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct CeilingTally {
     steps: Vec<CeilingStep>,

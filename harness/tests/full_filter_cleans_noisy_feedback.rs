@@ -34,6 +34,18 @@ fn full_method_has_lower_label_error_than_thrifty() {
         full.labels.label_error_mean,
         thrifty.labels.label_error_mean
     );
+    // Both record the learner's policy as a reference for every online label; only the consensus
+    // rule has a consensus ceiling.
+    for r in [&thrifty, &full] {
+        let p = r
+            .labels
+            .policy_ceiling
+            .expect("online runs record the policy ceiling");
+        assert_eq!(p.supported_share, 1.0);
+        assert!(p.reference_error_q50 <= p.reference_error_q90);
+        assert!(p.admitted_ratio_best.is_some_and(|x| x <= 1.0));
+    }
+    assert!(thrifty.labels.ceiling.is_none() && full.labels.ceiling.is_some());
     // ThriftyDAgger admits every noisy label; the filter accounts for every one of its noisy labels.
     assert_eq!(thrifty.labels.noisy_admitted, thrifty.labels.noisy_labels);
     let l = full.labels;

@@ -181,6 +181,7 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
         buffer_size: buffer,
         online: Default::default(),
         ceiling: None,
+        policy_ceiling: None,
     };
     let iterations: Vec<IterationRecord> = (0..3)
         .map(|i| IterationRecord {

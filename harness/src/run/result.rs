@@ -91,6 +91,12 @@ pub struct LabelQuality {
     /// could have done with these labels ([`crate::labels::CeilingMetrics`]; absent otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ceiling: Option<crate::labels::CeilingMetrics>,
+    /// Online methods: the same ceiling with the learner's own ensemble mean (the policy before
+    /// this episode's labels were trained on) as the reference in place of a consensus — whether
+    /// the policy would make a better reference than the memory (docs/consensus.md, "The
+    /// learner's policy as the reference"). Absent for BC.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub policy_ceiling: Option<crate::labels::CeilingMetrics>,
 }
 
 /// Training diagnostics of a run.

@@ -100,6 +100,8 @@ struct Totals {
     raw_labels: u64,
     tally: crate::labels::LabelTally,
     ceiling: crate::labels::CeilingTally,
+    /// The same ceiling with the learner's own prediction as the reference.
+    policy_ceiling: crate::labels::CeilingTally,
 }
 
 /// What [`Trainer::admit_episode`] did with one episode's expert labels.
@@ -382,6 +384,14 @@ impl<'a> Trainer<'a> {
         let admitted =
             self.gate
                 .admit(r, episode_id, (s_dim, a_dim), &*driver.env, &mut relabel)?;
+        // The policy being trained (it has not seen this episode's labels yet): its mean action at
+        // every step, the reference of `labels.policy_ceiling`. A pure evaluation: no random
+        // number is drawn and nothing the run decides depends on it.
+        let policy_mean = if r.is_empty() {
+            Vec::new()
+        } else {
+            self.policy.predict(&r.pobs)?.mean
+        };
         let mut admitted_at: Vec<Option<&[f32]>> = vec![None; r.len()];
         for step in &admitted.steps {
             admitted_at[step.index] = Some(&step.action);
@@ -398,7 +408,12 @@ impl<'a> Trainer<'a> {
             let consensus = admitted.consensus.get(t).and_then(Option::as_deref);
             self.totals
                 .ceiling
-                .push(&r.actions[row.clone()], &r.clean[row], consensus);
+                .push(&r.actions[row.clone()], &r.clean[row.clone()], consensus);
+            self.totals.policy_ceiling.push(
+                &r.actions[row.clone()],
+                &r.clean[row.clone()],
+                policy_mean.get(row),
+            );
         }
         let mut out = EpisodeLabels {
             expert_steps: expert_steps.len() as u64,
@@ -531,6 +546,7 @@ impl<'a> Trainer<'a> {
         labels.buffer_size = self.human.len() as u64;
         labels.online = self.totals.tally.metrics();
         labels.ceiling = self.totals.ceiling.metrics();
+        labels.policy_ceiling = self.totals.policy_ceiling.metrics();
         self.report(Stage::Done, self.rounds_done);
         let totals = self.totals;
         Ok(RunResult {
