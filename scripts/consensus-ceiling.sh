@@ -14,8 +14,15 @@ row() {
     local env=$1 base=$2 label=$3; shift 3
     local out=()
     for p in 0.25 1; do
-        # First line: the rule's consensus; second: the bias-free median.
-        out+=("$("$P" --env "$env" --fb-p "$p" --ceiling $base "$@" 2>/dev/null | sed -n 1,2p)")
+        # The rule's consensus (first line) and the bias-free median (last line); a temporal row
+        # takes the probe's temporal reference in place of the consensus.
+        local all
+        all="$("$P" --env "$env" --fb-p "$p" --ceiling $base "$@" 2>/dev/null)"
+        if [ "${label#temporal}" != "$label" ]; then
+            out+=("$(echo "$all" | grep '^ceiling (temporal')")
+        else
+            out+=("$(echo "$all" | grep '^ceiling (' | sed -n '1p;$p')")
+        fi
     done
     parse() {
         sed -E 's/.*supported ([0-9.]+).*reference error q50\/q90 ([0-9.]+)\/([0-9.]+).*precision ≥ 0.9 ([0-9.]+), precision at recall ≥ 0.8 ([0-9.]+).*admitted\/raw best τ ([0-9.]+), per-step oracle ([0-9.]+)/\1 \2 \3 \4 \5 \6 \7/'
@@ -38,9 +45,11 @@ row lander "$lander" "k_steps 64, k_segments 64" --radius 1.5 --k-steps 64 --k-s
 row lander "$lander" "local-linear (ridge 0.1, k_steps 32)" --radius 1.5 --ridge 0.1 --k-steps 32
 row lander "$lander" "clean demos" --radius 1.5 --demo-sigma 0
 row lander "$lander" "30 clean demos" --radius 1.5 --demo-sigma 0 --demos 30
+row lander "$lander" "temporal median of the label's own episode, t ± 1..3 (no memory)" --radius 1.5 --ceiling-temporal 3
 row panda "$panda" default --radius 1.5
 row panda "$panda" "radius 3" --radius 3
 row panda "$panda" "radius 3, k_steps 32, k_segments 64" --radius 3 --k-steps 32 --k-segments 64
 row panda "$panda" "local-linear (ridge 0.1, k_steps 32)" --radius 1.5 --ridge 0.1 --k-steps 32
 row panda "$panda" "clean demos" --radius 1.5 --demo-sigma 0
 row panda "$panda" "30 clean demos" --radius 1.5 --demo-sigma 0 --demos 30
+row panda "$panda" "temporal median of the label's own episode, t ± 1..3 (no memory)" --radius 1.5 --ceiling-temporal 3

@@ -9,7 +9,8 @@ labels altered, final success and the expert share of environment steps; then pe
 differences of success against ThriftyDAgger with a 95% bootstrap interval (10,000 resamples,
 fixed seed); and, for the runs that record it (consensus rule), the ceiling of the rule's
 consensus (`labels.ceiling`: the best any threshold on the residual could do, chosen with the
-truth; docs/consensus.md). Standard library only.
+truth; docs/consensus.md), and the same ceiling with the learner's own policy as the reference
+(`labels.policy_ceiling`, every online run that records it). Standard library only.
 """
 import glob
 import json
@@ -134,28 +135,41 @@ def main():
             print("| comparison | seeds | mean difference | 95% bootstrap interval |")
             print("|---|---:|---:|---|")
             print("\n".join(lines))
-        ceil = []
-        for m in ordered(methods):
-            cs = [r["labels"]["ceiling"] for r in methods[m].values() if r["labels"].get("ceiling")]
-            if not cs:
-                continue
-            g = lambda k: mean([c.get(k) for c in cs])
-            # Without corrupted labels (clean feedback) recall and precision are undefined.
-            noisy = any(r["labels"].get("corrupted", 0) > 0 for r in methods[m].values())
-            r90 = g("recall_at_precision_0_9") if noisy else None
-            p80 = g("precision_at_recall_0_8") if noisy else None
-            ceil.append(
-                f"| {m} | {len(cs)} | {fmt(g('supported_share'), 2)} | "
-                f"{fmt(g('reference_error_q50'))} / {fmt(g('reference_error_q90'))} | "
-                f"{fmt(r90, 2)} | {fmt(p80, 2)} | "
-                f"{fmt(g('admitted_ratio_best'), 2)} | {fmt(g('admitted_ratio_oracle'), 2)} |"
-            )
-        if ceil:
-            print("\nCeiling of the rule's consensus (best threshold on the residual, chosen with the truth; mean over seeds):\n")
-            print("| method | seeds | supported | reference error q50 / q90 | recall at precision ≥ 0.9 | precision at recall ≥ 0.8 | admitted/raw, best τ | admitted/raw, per-label oracle |")
-            print("|---|---:|---:|---:|---:|---:|---:|---:|")
-            print("\n".join(ceil))
+        ceiling_table(
+            methods,
+            "ceiling",
+            "Ceiling of the rule's consensus (best threshold on the residual, chosen with the truth; mean over seeds):",
+        )
+        ceiling_table(
+            methods,
+            "policy_ceiling",
+            "Ceiling of the learner's own policy as the reference (its ensemble mean before it trains on the episode; best threshold, chosen with the truth; mean over seeds):",
+        )
 
+
+def ceiling_table(methods, key, title):
+    """One row per method of the runs that record `labels[key]` (a CeilingMetrics)."""
+    rows = []
+    for m in ordered(methods):
+        cs = [r["labels"][key] for r in methods[m].values() if r["labels"].get(key)]
+        if not cs:
+            continue
+        g = lambda k: mean([c.get(k) for c in cs])
+        # Without corrupted labels (clean feedback) recall and precision are undefined.
+        noisy = any(r["labels"].get("corrupted", 0) > 0 for r in methods[m].values())
+        r90 = g("recall_at_precision_0_9") if noisy else None
+        p80 = g("precision_at_recall_0_8") if noisy else None
+        rows.append(
+            f"| {m} | {len(cs)} | {fmt(g('supported_share'), 2)} | "
+            f"{fmt(g('reference_error_q50'))} / {fmt(g('reference_error_q90'))} | "
+            f"{fmt(r90, 2)} | {fmt(p80, 2)} | "
+            f"{fmt(g('admitted_ratio_best'), 2)} | {fmt(g('admitted_ratio_oracle'), 2)} |"
+        )
+    if rows:
+        print(f"\n{title}\n")
+        print("| method | seeds | supported | reference error q50 / q90 | recall at precision ≥ 0.9 | precision at recall ≥ 0.8 | admitted/raw, best τ | admitted/raw, per-label oracle |")
+        print("|---|---:|---:|---:|---:|---:|---:|---:|")
+        print("\n".join(rows))
 
 if __name__ == "__main__":
     main()
