@@ -115,6 +115,36 @@ impl LabelTally {
     }
 }
 
+/// One online expert label as the run saw it, for per-label analysis outside the run
+/// (`consistency-il run --dump-labels`, [`crate::run::Trainer::record_labels`]): the label, the
+/// clean action it stands for, what the filter admitted, and the two references a filter could
+/// judge it by.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
+pub struct LabelRecord {
+    /// The filter's id of the online episode.
+    pub episode: u64,
+    /// Step index in the episode.
+    pub step: usize,
+    /// ‖raw − clean‖ after clipping.
+    pub noise: f64,
+    /// Whether the noise moved the label by more than δ = 0.1·√A ([`label_noise`]).
+    pub corrupted: bool,
+    /// The label as recorded (the feedback, noisy or not).
+    pub raw: Vec<f32>,
+    /// The scripted expert's clean action (ground truth the filter never sees).
+    pub clean: Vec<f32>,
+    /// What reached the human buffer (`None`: dropped).
+    pub admitted: Option<Vec<f32>>,
+    /// The consensus rule's supported consensus at this step (`None`: another rule, or fewer
+    /// than `min_support` supporters).
+    pub consensus: Option<Vec<f32>>,
+    /// The learner's ensemble mean at this step, before it trained on the episode.
+    pub policy: Vec<f32>,
+    /// The ensemble's novelty (mean member variance) at this step.
+    pub novelty: f32,
+}
+
 /// The detection ceiling of a reference action (a run's `labels.ceiling`: the consensus rule's
 /// consensus; `labels.policy_ceiling`: the learner's own prediction): the best that any
 /// threshold τ on the residual ‖raw − reference‖ could do, τ chosen knowing which labels are

@@ -71,6 +71,8 @@ pub struct Trainer<'a> {
     encoder_loss: EncoderLoss,
     success_rate: f64,
     mean_return: f64,
+    /// Every online label, when [`Trainer::record_labels`] asked for them.
+    label_records: Option<Vec<crate::labels::LabelRecord>>,
 }
 
 struct Online {
@@ -235,8 +237,22 @@ impl<'a> Trainer<'a> {
             encoder_loss,
             success_rate: sr0,
             mean_return: ret0,
+            label_records: None,
             run,
         })
+    }
+
+    /// From now on, keep a [`crate::labels::LabelRecord`] of every online label that
+    /// [`Trainer::admit_episode`] sees (for analysis outside the run; nothing the run computes
+    /// changes).
+    pub fn record_labels(&mut self) {
+        self.label_records.get_or_insert_with(Vec::new);
+    }
+
+    /// The online labels recorded since [`Trainer::record_labels`], in admission order (empty
+    /// before it was called).
+    pub fn label_records(&self) -> &[crate::labels::LabelRecord] {
+        self.label_records.as_deref().unwrap_or_default()
     }
 
     /// The run being trained.
@@ -387,10 +403,11 @@ impl<'a> Trainer<'a> {
         // The policy being trained (it has not seen this episode's labels yet): its mean action at
         // every step, the reference of `labels.policy_ceiling`. A pure evaluation: no random
         // number is drawn and nothing the run decides depends on it.
-        let policy_mean = if r.is_empty() {
-            Vec::new()
+        let (policy_mean, novelty) = if r.is_empty() {
+            (Vec::new(), Vec::new())
         } else {
-            self.policy.predict(&r.pobs)?.mean
+            let out = self.policy.predict(&r.pobs)?;
+            (out.mean, out.novelty)
         };
         let mut admitted_at: Vec<Option<&[f32]>> = vec![None; r.len()];
         for step in &admitted.steps {
@@ -412,8 +429,27 @@ impl<'a> Trainer<'a> {
             self.totals.policy_ceiling.push(
                 &r.actions[row.clone()],
                 &r.clean[row.clone()],
-                policy_mean.get(row),
+                policy_mean.get(row.clone()),
             );
+            if let Some(records) = self.label_records.as_mut() {
+                let (noise, corrupted) =
+                    crate::labels::label_noise(&r.actions[row.clone()], &r.clean[row.clone()]);
+                records.push(crate::labels::LabelRecord {
+                    episode: episode_id,
+                    step: t,
+                    noise,
+                    corrupted,
+                    raw: r.actions[row.clone()].to_vec(),
+                    clean: r.clean[row.clone()].to_vec(),
+                    admitted: admitted_at[t].map(<[f32]>::to_vec),
+                    consensus: consensus.map(<[f32]>::to_vec),
+                    policy: policy_mean
+                        .get(row)
+                        .map(<[f32]>::to_vec)
+                        .unwrap_or_default(),
+                    novelty: novelty.get(t).copied().unwrap_or(f32::NAN),
+                });
+            }
         }
         let mut out = EpisodeLabels {
             expert_steps: expert_steps.len() as u64,

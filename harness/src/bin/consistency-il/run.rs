@@ -5,10 +5,11 @@ use clap::Args;
 use harness::env::EnvKind;
 use harness::noise::NoiseSpec;
 use harness::run::{
-    execute, requery, Method, NoiseSemantics, Profile, ProgressEvent, RuleFamily, RunConfig,
-    SettingOverrides, Stage,
+    environment, execute, requery, Method, NoiseSemantics, Profile, ProgressEvent, RuleFamily,
+    RunConfig, RunResult, SettingOverrides, Stage, Trainer,
 };
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::Write;
 use std::path::PathBuf;
 
 /// Arguments of `consistency-il run`.
@@ -61,6 +62,12 @@ pub struct RunArgs {
     /// Write the JSON result here (default: stdout).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Also write every online label as one JSON line here: raw, clean, admitted, the consensus
+    /// rule's consensus, the learner's prediction and novelty (`harness::labels::LabelRecord`;
+    /// for analysis such as scripts/reference-agreement.py). The result is the same with or
+    /// without it.
+    #[arg(long)]
+    dump_labels: Option<PathBuf>,
 }
 
 impl RunArgs {
@@ -145,17 +152,45 @@ fn check_writable(path: &std::path::Path) -> Result<()> {
     Ok(())
 }
 
+/// The run of [`harness::run::execute`], round by round, with every online label recorded and
+/// written to `path` as JSON Lines before the final evaluation.
+fn run_dumping_labels(
+    config: &RunConfig,
+    report: &dyn Fn(ProgressEvent),
+    path: &std::path::Path,
+) -> Result<RunResult> {
+    let (mut env, expert) = environment(config.env)?;
+    let mut trainer = Trainer::bootstrap(config.resolve()?, env.as_mut(), expert.as_ref(), report)?;
+    trainer.record_labels();
+    while trainer.rounds_left() > 0 {
+        trainer.round()?;
+    }
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    for record in trainer.label_records() {
+        serde_json::to_writer(&mut w, record)?;
+        w.write_all(b"\n")?;
+    }
+    w.flush()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(trainer.finish()?)
+}
+
 /// `consistency-il run`.
 pub fn run(args: RunArgs) -> Result<()> {
     let config = args.config()?;
-    if let Some(path) = &args.out {
+    for path in args.out.iter().chain(&args.dump_labels) {
         check_writable(path)?;
     }
     let (bar, report) = progress_bar(format!(
         "{} {} seed {}",
         config.env, config.method, config.seed
     ));
-    let result = execute(&config, &report)?;
+    let result = match &args.dump_labels {
+        None => execute(&config, &report)?,
+        Some(path) => run_dumping_labels(&config, &report, path)?,
+    };
     bar.finish_and_clear();
     eprintln!(
         "{} {} seed {}: success {:.1}%, return {:.1}, expert steps {}, {:.1} s",
