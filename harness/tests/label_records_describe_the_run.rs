@@ -1,24 +1,17 @@
 //! `Trainer::record_labels` (behind `consistency-il run --dump-labels`) records every online label
 //! without changing the run, and its records add up to the run's own label metrics.
 
-use harness::env::{make_env, make_expert, EnvKind};
+mod support;
+
+use harness::env::EnvKind;
 use harness::noise::NoiseSpec;
-use harness::run::{execute, Method, RunConfig, RunResult, SettingOverrides, Trainer};
+use harness::run::{execute, Method, RunConfig, RunResult, Trainer};
 
 fn config(method: Method) -> RunConfig {
     let mut config = RunConfig::new(EnvKind::Lander, method);
     config.seed = 4;
     config.feedback_noise = NoiseSpec { sigma: 0.3, p: 0.5 };
-    config.settings = SettingOverrides::from_pairs(&[
-        "iterations=2",
-        "steps_per_iteration=300",
-        "eval_episodes=2",
-        "bc_initial_steps=40",
-        "bc_steps_per_iteration=20",
-        "critic_initial_steps=20",
-        "critic_steps_per_iteration=10",
-    ])
-    .unwrap();
+    config.settings = support::short_run_settings();
     config
 }
 
@@ -33,10 +26,7 @@ fn recorded_labels_match_the_run_and_leave_it_unchanged() {
     for method in [Method::Thrifty, Method::Full] {
         let config = config(method);
         let plain = execute(&config, &|_| {}).unwrap();
-        let (mut env, expert) = (
-            make_env(config.env).unwrap(),
-            make_expert(config.env).unwrap(),
-        );
+        let (mut env, expert) = support::env(config.env);
         let mut trainer = Trainer::bootstrap(
             config.resolve().unwrap(),
             env.as_mut(),

@@ -2,23 +2,15 @@
 
 use harness::env::EnvKind;
 use harness::noise::NoiseSpec;
-use harness::run::{execute, Method, RunConfig, RunResult, SettingOverrides};
+mod support;
+
+use harness::run::{execute, Method, RunConfig, RunResult};
 
 fn short_run(method: Method, seed: u64) -> RunResult {
     let mut config = RunConfig::new(EnvKind::Lander, method);
     config.seed = seed;
     config.feedback_noise = NoiseSpec { sigma: 0.3, p: 0.5 };
-    config.settings = SettingOverrides::from_pairs(&[
-        "iterations=2",
-        "steps_per_iteration=300",
-        "eval_episodes=2",
-        "bc_initial_steps=40",
-        "bc_steps_per_iteration=20",
-        "critic_initial_steps=20",
-        "critic_steps_per_iteration=10",
-        "encoder_steps=10",
-    ])
-    .unwrap();
+    config.settings = support::short_run_settings();
     execute(&config, &|_| {}).unwrap()
 }
 

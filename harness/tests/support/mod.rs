@@ -104,3 +104,19 @@ pub fn result_files(folder: &std::path::Path) -> Vec<std::path::PathBuf> {
     v.sort();
     v
 }
+
+/// Setting overrides for a short run (2 iterations of 300 steps, few gradient steps): seconds per
+/// lander run, for tests of a run's bookkeeping rather than of its learning.
+pub fn short_run_settings() -> harness::run::SettingOverrides {
+    harness::run::SettingOverrides::from_pairs(&[
+        "iterations=2",
+        "steps_per_iteration=300",
+        "eval_episodes=2",
+        "bc_initial_steps=40",
+        "bc_steps_per_iteration=20",
+        "critic_initial_steps=20",
+        "critic_steps_per_iteration=10",
+        "encoder_steps=10",
+    ])
+    .expect("valid overrides")
+}
