@@ -35,6 +35,11 @@ pub struct Rollout {
     pub(crate) success: bool,
     /// Ended by termination (not truncation).
     pub(crate) terminated: bool,
+    /// ThriftyDAgger episodes: the policy's mean action at every step, flat T × A, as the
+    /// switching rule computed it (empty for demos and robot-only rollouts).
+    pub(crate) policy: Vec<f32>,
+    /// ThriftyDAgger episodes: the ensemble's novelty at every step, T (empty otherwise).
+    pub(crate) novelty: Vec<f32>,
 }
 
 impl Rollout {

@@ -95,6 +95,8 @@ impl EnvDriver<'_> {
         for t in 0..self.max_steps {
             let s = r.pobs[t * self.s_dim..(t + 1) * self.s_dim].to_vec();
             let (robot_action, novelty) = sw.policy.act(&s)?;
+            r.policy.extend_from_slice(&robot_action);
+            r.novelty.push(novelty);
             let q = sw.critic.q(&s, &robot_action)?;
             if !expert_mode {
                 log.robot_novelty.push(novelty);

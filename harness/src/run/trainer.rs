@@ -249,10 +249,13 @@ impl<'a> Trainer<'a> {
         self.label_records.get_or_insert_with(Vec::new);
     }
 
-    /// The online labels recorded since [`Trainer::record_labels`], in admission order (empty
-    /// before it was called).
-    pub fn label_records(&self) -> &[crate::labels::LabelRecord] {
-        self.label_records.as_deref().unwrap_or_default()
+    /// Hands over the online labels recorded since [`Trainer::record_labels`] (or since the last
+    /// call), in admission order; empty when recording was never asked for. Recording goes on.
+    pub fn take_label_records(&mut self) -> Vec<crate::labels::LabelRecord> {
+        self.label_records
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
     }
 
     /// The run being trained.
@@ -400,54 +403,36 @@ impl<'a> Trainer<'a> {
         let admitted =
             self.gate
                 .admit(r, episode_id, (s_dim, a_dim), &*driver.env, &mut relabel)?;
-        // The policy being trained (it has not seen this episode's labels yet): its mean action at
-        // every step, the reference of `labels.policy_ceiling`. A pure evaluation: no random
-        // number is drawn and nothing the run decides depends on it.
-        let (policy_mean, novelty) = if r.is_empty() {
-            (Vec::new(), Vec::new())
-        } else {
-            let out = self.policy.predict(&r.pobs)?;
-            (out.mean, out.novelty)
-        };
         let mut admitted_at: Vec<Option<&[f32]>> = vec![None; r.len()];
         for step in &admitted.steps {
             admitted_at[step.index] = Some(&step.action);
         }
         for &t in &expert_steps {
             let row = t * a_dim..(t + 1) * a_dim;
-            self.totals.tally.push(
-                &r.actions[row.clone()],
-                &r.clean[row.clone()],
-                admitted_at[t],
-            );
+            let (raw, clean) = (&r.actions[row.clone()], &r.clean[row.clone()]);
+            self.totals.tally.push(raw, clean, admitted_at[t]);
             // Every label counts (an unsupported one cannot be flagged); without a consensus
             // rule no label has a consensus and the run records no ceiling.
             let consensus = admitted.consensus.get(t).and_then(Option::as_deref);
-            self.totals
-                .ceiling
-                .push(&r.actions[row.clone()], &r.clean[row.clone()], consensus);
-            self.totals.policy_ceiling.push(
-                &r.actions[row.clone()],
-                &r.clean[row.clone()],
-                policy_mean.get(row.clone()),
-            );
+            self.totals.ceiling.push(raw, clean, consensus);
+            // The reference of `labels.policy_ceiling`: the policy's mean action as the
+            // switching rule computed it during the episode (the policy has not been trained on
+            // the episode's labels yet).
+            let policy = r.policy.get(row);
+            self.totals.policy_ceiling.push(raw, clean, policy);
             if let Some(records) = self.label_records.as_mut() {
-                let (noise, corrupted) =
-                    crate::labels::label_noise(&r.actions[row.clone()], &r.clean[row.clone()]);
+                let (noise, corrupted) = crate::labels::label_noise(raw, clean);
                 records.push(crate::labels::LabelRecord {
                     episode: episode_id,
                     step: t,
                     noise,
                     corrupted,
-                    raw: r.actions[row.clone()].to_vec(),
-                    clean: r.clean[row.clone()].to_vec(),
+                    raw: raw.to_vec(),
+                    clean: clean.to_vec(),
                     admitted: admitted_at[t].map(<[f32]>::to_vec),
                     consensus: consensus.map(<[f32]>::to_vec),
-                    policy: policy_mean
-                        .get(row)
-                        .map(<[f32]>::to_vec)
-                        .unwrap_or_default(),
-                    novelty: novelty.get(t).copied().unwrap_or(f32::NAN),
+                    policy: policy.map(<[f32]>::to_vec).unwrap_or_default(),
+                    novelty: r.novelty.get(t).copied().unwrap_or(f32::NAN),
                 });
             }
         }
