@@ -34,12 +34,12 @@ fn recorded_labels_match_the_run_and_leave_it_unchanged() {
             &|_| {},
         )
         .unwrap();
-        assert!(trainer.label_records().is_empty());
+        assert!(trainer.take_label_records().is_empty());
         trainer.record_labels();
         while trainer.rounds_left() > 0 {
             trainer.round().unwrap();
         }
-        let records = trainer.label_records().to_vec();
+        let records = trainer.take_label_records();
         let recorded = trainer.finish().unwrap();
         assert_eq!(
             without_wall_clock(&plain),

@@ -59,6 +59,17 @@ pub fn execute(
     execute_with(run, env.as_mut(), expert.as_ref(), progress)
 }
 
+/// [`execute`], also returning a [`crate::labels::LabelRecord`] of every online label (what
+/// `consistency-il run --dump-labels` writes). The result is the one [`execute`] gives.
+pub fn execute_recording_labels(
+    config: &RunConfig,
+    progress: &dyn Fn(ProgressEvent),
+) -> Result<(RunResult, Vec<crate::labels::LabelRecord>), RunError> {
+    let run = config.resolve()?;
+    let (mut env, expert) = environment(config.env)?;
+    drive(run, env.as_mut(), expert.as_ref(), progress, true)
+}
+
 /// Runs a resolved run on the given environment and expert (the same pair every time for a
 /// reproducible result): iteration 0, then every planned round.
 pub fn execute_with(
@@ -67,11 +78,27 @@ pub fn execute_with(
     expert: &dyn Expert,
     progress: &dyn Fn(ProgressEvent),
 ) -> Result<RunResult, RunError> {
+    Ok(drive(run, env, expert, progress, false)?.0)
+}
+
+/// Iteration 0, every planned round and the final evaluation, with the online labels' records
+/// when `record_labels` (empty otherwise).
+fn drive(
+    run: ResolvedRun,
+    env: &mut dyn Env,
+    expert: &dyn Expert,
+    progress: &dyn Fn(ProgressEvent),
+    record_labels: bool,
+) -> Result<(RunResult, Vec<crate::labels::LabelRecord>), RunError> {
     let mut trainer = Trainer::bootstrap(run, env, expert, progress)?;
+    if record_labels {
+        trainer.record_labels();
+    }
     while trainer.rounds_left() > 0 {
         trainer.round()?;
     }
-    trainer.finish()
+    let records = trainer.take_label_records();
+    Ok((trainer.finish()?, records))
 }
 
 /// An environment with its scripted expert.

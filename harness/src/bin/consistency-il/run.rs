@@ -3,10 +3,11 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use harness::env::EnvKind;
+use harness::labels::LabelRecord;
 use harness::noise::NoiseSpec;
 use harness::run::{
-    environment, execute, requery, Method, NoiseSemantics, Profile, ProgressEvent, RuleFamily,
-    RunConfig, RunResult, SettingOverrides, Stage, Trainer,
+    execute, execute_recording_labels, requery, Method, NoiseSemantics, Profile, ProgressEvent,
+    RuleFamily, RunConfig, SettingOverrides, Stage,
 };
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::Write;
@@ -152,29 +153,17 @@ fn check_writable(path: &std::path::Path) -> Result<()> {
     Ok(())
 }
 
-/// The run of [`harness::run::execute`], round by round, with every online label recorded and
-/// written to `path` as JSON Lines before the final evaluation.
-fn run_dumping_labels(
-    config: &RunConfig,
-    report: &dyn Fn(ProgressEvent),
-    path: &std::path::Path,
-) -> Result<RunResult> {
-    let (mut env, expert) = environment(config.env)?;
-    let mut trainer = Trainer::bootstrap(config.resolve()?, env.as_mut(), expert.as_ref(), report)?;
-    trainer.record_labels();
-    while trainer.rounds_left() > 0 {
-        trainer.round()?;
-    }
+/// Writes `records` to `path` as JSON Lines.
+fn write_label_records(path: &std::path::Path, records: &[LabelRecord]) -> Result<()> {
     let file =
         std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
-    for record in trainer.label_records() {
+    for record in records {
         serde_json::to_writer(&mut w, record)?;
         w.write_all(b"\n")?;
     }
     w.flush()
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(trainer.finish()?)
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// `consistency-il run`.
@@ -189,7 +178,11 @@ pub fn run(args: RunArgs) -> Result<()> {
     ));
     let result = match &args.dump_labels {
         None => execute(&config, &report)?,
-        Some(path) => run_dumping_labels(&config, &report, path)?,
+        Some(path) => {
+            let (result, records) = execute_recording_labels(&config, &report)?;
+            write_label_records(path, &records)?;
+            result
+        }
     };
     bar.finish_and_clear();
     eprintln!(
