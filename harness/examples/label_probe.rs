@@ -244,10 +244,12 @@ fn main() -> anyhow::Result<()> {
                     // Per-dimension median of the 4 temporal neighbours.
                     let med: Vec<f32> = (0..a_dim)
                         .map(|k| {
-                            let mut v =
-                                [row(i - 2)[k], row(i - 1)[k], row(i + 1)[k], row(i + 2)[k]];
-                            v.sort_by(f32::total_cmp);
-                            (v[1] + v[2]) / 2.0
+                            ceiling::median(&mut [
+                                row(i - 2)[k],
+                                row(i - 1)[k],
+                                row(i + 1)[k],
+                                row(i + 2)[k],
+                            ])
                         })
                         .collect();
                     far += usize::from(dist(row(i), &med) > delta);
@@ -521,6 +523,17 @@ mod ceiling {
         }
     }
 
+    /// Median of `v` (sorted in place; the mean of the two middle values for an even count).
+    pub fn median(v: &mut [f32]) -> f32 {
+        v.sort_by(f32::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            (v[n / 2 - 1] + v[n / 2]) / 2.0
+        }
+    }
+
     /// The candidate's own labels as reference: the per-dimension median of the labels at
     /// t ± 1..w (leave-one-out), unsupported with fewer than two of them.
     pub fn collect_temporal(raw: &[f32], clean: &[f32], a_dim: usize, w: usize, out: &mut Ceiling) {
@@ -533,13 +546,7 @@ mod ceiling {
                 (0..a_dim)
                     .map(|k| {
                         let mut v: Vec<f32> = nb.iter().map(|&j| raw[j * a_dim + k]).collect();
-                        v.sort_by(f32::total_cmp);
-                        let n = v.len();
-                        if n % 2 == 1 {
-                            v[n / 2]
-                        } else {
-                            (v[n / 2 - 1] + v[n / 2]) / 2.0
-                        }
+                        median(&mut v)
                     })
                     .collect::<Vec<f32>>()
             });
@@ -563,12 +570,7 @@ mod ceiling {
             let cons: Vec<f32> = (0..a_dim)
                 .map(|_| {
                     let mut v: Vec<f32> = (0..k).map(|_| demo * normal(&mut rng)).collect();
-                    v.sort_by(f32::total_cmp);
-                    if k % 2 == 1 {
-                        v[k / 2]
-                    } else {
-                        (v[k / 2 - 1] + v[k / 2]) / 2.0
-                    }
+                    median(&mut v)
                 })
                 .collect();
             out.push(&label, &zero, Some(&cons));
