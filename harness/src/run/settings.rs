@@ -18,15 +18,14 @@ use serde_json::{Map, Value};
 /// κ of the consensus rule's noise-aware mode, the harness default on both environments
 /// (docs/consensus.md, "Noise-aware mode").
 pub const NOISE_KAPPA: f32 = 2.0;
-/// The noise-aware mode's block gate, the harness default on Panda: a block is altered only when
-/// its squared residuals exceed 30 times what clean labels are expected to have (calibrated in
-/// the learning loop on seeds 1000-1004, docs/consensus.md).
-pub const NOISE_GATE: f32 = 30.0;
-/// The lander's block gate: 120, where the loop calibration (seeds 1000-1004) met the clean-feedback
-/// targets (admitted error 0.005, 0.5% of clean labels altered, against 0.024 and 5.5% at 30) and
-/// made sparse noise less harmful (admitted/raw 1.07 against 1.17 at p 0.25), at the price of
-/// hardly altering noisy labels at p 1 (docs/consensus.md, "Raising the lander's block gate").
-pub const LANDER_NOISE_GATE: f32 = 120.0;
+/// The noise-aware mode's block gate, the harness default on both environments: a block is altered
+/// only when its squared residuals exceed 120 times what clean labels are expected to have.
+/// Calibrated in the learning loop on seeds 1000-1004 for each environment (docs/consensus.md,
+/// "Raising the lander's block gate" and "Raising Panda's block gate"): against the earlier 30 it
+/// met the clean-feedback targets on the lander (admitted error 0.005, 0.5% of clean labels altered,
+/// against 0.024 and 5.5%) and made sparse noise less harmful on both (admitted/raw at p 0.25: lander
+/// 1.07 against 1.17, Panda 1.02 against 1.10), at the price of hardly altering noisy labels at p 1.
+pub const NOISE_GATE: f32 = 120.0;
 
 /// Everything a run needs beyond [`super::RunConfig`]'s experimental factors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -145,7 +144,7 @@ impl Settings {
                     z: 5.0,
                     noise_kappa: NOISE_KAPPA,
                     noise_demo_var: 0.06,
-                    noise_gate: LANDER_NOISE_GATE,
+                    noise_gate: NOISE_GATE,
                     ..ConsensusConfig::default()
                 },
                 iterations: 3,
@@ -469,7 +468,7 @@ mod tests {
         // variance; `noise_kappa=0` switches it off; a bad value is an error naming it.
         for (env, var, gate) in [
             (EnvKind::Panda, 0.09, NOISE_GATE),
-            (EnvKind::Lander, 0.06, LANDER_NOISE_GATE),
+            (EnvKind::Lander, 0.06, NOISE_GATE),
         ] {
             let d = Settings::resolve(env, Profile::Paper, &SettingOverrides::default()).unwrap();
             let c = d.consensus;
