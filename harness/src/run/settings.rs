@@ -76,6 +76,18 @@ pub struct Settings {
     pub critic: CriticConfig,
     /// Segment encoder.
     pub encoder: LstmEncoderConfig,
+    /// A probe, not part of any method (0, the default, is off): this much is added to the first
+    /// action dimension of the run's first admitted online label on its way into the training
+    /// buffer (subtracted instead when adding would leave the action bounds). The label metrics
+    /// still describe the filter's output. A run with a tiny ε against the same run without it
+    /// measures how far a run's outcome moves when one label changes by an amount too small to
+    /// matter (docs/REPRODUCTION.md, "The chaos floor").
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub probe_label_epsilon: f32,
+}
+
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
 }
 
 impl Settings {
@@ -107,6 +119,7 @@ impl Settings {
             ensemble: EnsembleConfig::default(),
             critic: CriticConfig::default(),
             encoder: LstmEncoderConfig::default(),
+            probe_label_epsilon: 0.0,
         };
         // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
         // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002; the consensus
@@ -229,6 +242,15 @@ impl Settings {
         }
         if self.bc_initial_steps == 0 {
             return bad("bc_initial_steps", "must be >= 1".into());
+        }
+        if !self.probe_label_epsilon.is_finite() || self.probe_label_epsilon.abs() > 0.1 {
+            return bad(
+                "probe_label_epsilon",
+                format!(
+                    "must be finite and at most 0.1 in size (a probe of a negligible change), got {}",
+                    self.probe_label_epsilon
+                ),
+            );
         }
         self.rule
             .validate()
@@ -372,6 +394,12 @@ impl SettingOverrides {
             key: String::new(),
             message: e.to_string(),
         })?;
+        // A setting left out of the JSON at its default (the probe, so that results without it
+        // record the same settings as before it existed) can still be set.
+        if let Value::Object(m) = &mut tree {
+            m.entry("probe_label_epsilon")
+                .or_insert_with(|| Value::from(base.probe_label_epsilon));
+        }
         overlay(&mut tree, &self.0, "")?;
         serde_json::from_value(tree).map_err(|e| RunError::Setting {
             key: leaf_keys(&self.0, "").join(", "),

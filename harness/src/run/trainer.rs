@@ -73,6 +73,8 @@ pub struct Trainer<'a> {
     mean_return: f64,
     /// Every online label, when [`Trainer::record_labels`] asked for them.
     label_records: Option<Vec<crate::labels::LabelRecord>>,
+    /// Whether `probe_label_epsilon` has been applied (it is, to one label per run).
+    probed: bool,
 }
 
 struct Online {
@@ -238,6 +240,7 @@ impl<'a> Trainer<'a> {
             success_rate: sr0,
             mean_return: ret0,
             label_records: None,
+            probed: false,
             run,
         })
     }
@@ -442,12 +445,28 @@ impl<'a> Trainer<'a> {
             ..Default::default()
         };
         let mut kept = vec![false; r.len()];
+        let epsilon = self.run.settings().probe_label_epsilon;
         for step in &admitted.steps {
             let t = step.index;
             kept[t] = true;
+            let mut probed_action = None;
+            if epsilon != 0.0 && !self.probed {
+                self.probed = true;
+                let (low, high) = self.driver.env.action_bounds();
+                let mut a = step.action.clone();
+                if let (Some(v), Some(&lo), Some(&hi)) = (a.first_mut(), low.first(), high.first())
+                {
+                    *v = if (lo..=hi).contains(&(*v + epsilon)) {
+                        *v + epsilon
+                    } else {
+                        *v - epsilon
+                    };
+                }
+                probed_action = Some(a);
+            }
             self.human.push(
                 &r.pobs[t * s_dim..(t + 1) * s_dim],
-                &step.action,
+                probed_action.as_deref().unwrap_or(&step.action),
                 &r.clean[t * a_dim..(t + 1) * a_dim],
                 true,
             );
