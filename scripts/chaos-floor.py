@@ -30,7 +30,8 @@ def epsilon(d):
 
 def cell(d):
     c = d["config"]
-    return (c["env"], lq.regime(c))
+    n = (d.get("final_eval") or {}).get("episodes", 50)
+    return (c["env"], lq.regime(c) + ("" if n == 50 else f", {n} final episodes"))
 
 
 def sd(xs):
