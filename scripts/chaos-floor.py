@@ -5,8 +5,8 @@ Usage: scripts/chaos-floor.py CHAOS_DIR [LABEL_QUALITY_DIR]
 
 CHAOS_DIR holds ThriftyDAgger runs with `probe_label_epsilon` 0 and the probe's ε values: the same
 run with one online label moved by ε. Per environment and feedback regime, the per-seed paired
-success difference (probed − plain): mean with a 95% bootstrap interval (10,000 resamples, fixed
-seed), standard deviation, largest |Δ| and how many seeds moved at all. With LABEL_QUALITY_DIR
+success difference (probed − plain): mean with a 95% bootstrap interval (10,000 resamples, seed 0
+for every row), standard deviation, largest |Δ| and how many seeds moved at all. With LABEL_QUALITY_DIR
 (the label-quality grid, same seeds and cells), the same for full (consensus) − thrifty next to
 it, with the share of labels the filter altered, and a check that the plain arm reproduces the
 grid's thrifty runs. Standard library only.
@@ -41,11 +41,12 @@ def sd(xs):
     return math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1))
 
 
-def paired(a, b, rng):
-    """Per-seed differences a − b (success, points) over the seeds both have."""
+def paired(a, b):
+    """Per-seed differences a − b (success, points) over the seeds both have; the bootstrap has its
+    own fixed seed, so a row's interval does not depend on the rows printed before it."""
     seeds = sorted(set(a) & set(b))
     diffs = [100.0 * (a[s]["success_rate"] - b[s]["success_rate"]) for s in seeds]
-    lo, hi = lq.boot_ci(diffs, rng)
+    lo, hi = lq.boot_ci(diffs, random.Random(0))
     return {
         "n": len(diffs),
         "mean": sum(diffs) / len(diffs) if diffs else None,
@@ -93,7 +94,6 @@ def main():
         for d in lq.load(sys.argv[2]):
             if d["config"].get("noise_semantics", "executed") == "executed":
                 grid[(cell(d), lq.label(d))][d["config"]["seed"]] = d
-    rng = random.Random(0)
     head = ["env", "feedback", "thrifty success %"]
     head += [f"Δ ε {e:g} (points)" for e in eps]
     if grid:
@@ -104,13 +104,13 @@ def main():
     for c in cells:
         plain = arms.get((c, 0.0), {})
         row = [c[0], c[1], lq.fmt(lq.mean([100.0 * d["success_rate"] for d in plain.values()]), 1)]
-        row += [fmt_paired(paired(arms.get((c, e), {}), plain, rng)) for e in eps]
+        row += [fmt_paired(paired(arms.get((c, e), {}), plain)) for e in eps]
         if grid:
             full = next(
                 (v for (gc, m), v in grid.items() if gc == c and m.startswith("full (consensus")),
                 {},
             )
-            row.append(fmt_paired(paired(full, plain, rng)) if full else "–")
+            row.append(fmt_paired(paired(full, plain)) if full else "–")
             altered = [altered_share(d) for d in full.values()]
             row.append(f"{100.0 * lq.mean(altered):.2f}%" if altered else "–")
             grid_thrifty = grid.get((c, "thrifty"), {})
@@ -122,6 +122,21 @@ def main():
         print("| " + " | ".join(row) + " |")
     if grid:
         print(f"\nplain arm equals the label-quality grid's thrifty run (success, steps, labels): {same}/{total}")
+    # Runs that differ only in the final evaluation's size must have trained identically.
+    base = {}
+    for (c, e), m in arms.items():
+        for seed, d in m.items():
+            if d["final_eval"]["episodes"] == 50:
+                base[(c[0], lq.regime(d["config"]), e, seed)] = d
+    same = total = 0
+    for (c, e), m in arms.items():
+        for seed, d in m.items():
+            b = base.get((c[0], lq.regime(d["config"]), e, seed))
+            if d["final_eval"]["episodes"] != 50 and b is not None:
+                total += 1
+                same += all(d[k] == b[k] for k in ("expert_steps", "robot_steps", "labels", "iterations"))
+    if total:
+        print(f"runs with a larger final evaluation trained as the 50-episode ones (steps, labels, iterations): {same}/{total}")
 
 
 if __name__ == "__main__":
