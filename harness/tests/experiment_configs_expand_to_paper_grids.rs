@@ -226,3 +226,48 @@ fn config_hash_ignores_key_order_and_sees_every_field() {
     assert_eq!(hashes.len(), variants.len());
     assert_eq!(config_hash(&base), config_hash(&base.clone()));
 }
+
+/// Every `.toml` under `dir`, recursively, sorted.
+fn toml_files(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+    let mut entries: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            toml_files(&p, out);
+        } else if p.extension().is_some_and(|e| e == "toml") {
+            out.push(p);
+        }
+    }
+}
+
+#[test]
+fn every_checked_in_config_parses_and_every_run_resolves() {
+    // The configs the docs tell users to run (label quality, the chaos floor, every calibration
+    // sweep) must stay valid when settings are renamed or ranges tightened: a stale key is a
+    // structured error only when someone runs it, so check them all here.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+    let mut files = Vec::new();
+    toml_files(&dir, &mut files);
+    assert!(files.len() >= 20, "found only {} configs", files.len());
+    let mut runs = 0;
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        let plan =
+            ExperimentPlan::from_toml(&text).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        let planned = plan.runs(None, Profile::Paper);
+        assert!(!planned.is_empty(), "{}: plans no run", f.display());
+        for run in &planned {
+            run.resolve()
+                .unwrap_or_else(|e| panic!("{}: seed {}: {e}", f.display(), run.seed));
+        }
+        runs += planned.len();
+    }
+    assert!(
+        runs > 1_000,
+        "{runs} runs planned over {} configs",
+        files.len()
+    );
+}
