@@ -44,12 +44,11 @@ def sd(xs):
 def paired(a, b):
     """Per-seed differences a − b (success, points) over the seeds both have; the bootstrap has its
     own fixed seed, so a row's interval does not depend on the rows printed before it."""
-    seeds = sorted(set(a) & set(b))
-    diffs = [100.0 * (a[s]["success_rate"] - b[s]["success_rate"]) for s in seeds]
+    diffs = [100.0 * d for d in lq.success_diffs(a, b)]
     lo, hi = lq.boot_ci(diffs, random.Random(0))
     return {
         "n": len(diffs),
-        "mean": sum(diffs) / len(diffs) if diffs else None,
+        "mean": lq.mean(diffs),
         "ci": (lo, hi),
         "sd": sd(diffs),
         "max": max((abs(x) for x in diffs), default=None),

@@ -64,8 +64,7 @@ def verdict(ok):
 
 def paired(a, b, rng):
     """Mean and 95% interval of success(a) - success(b) over their common seeds."""
-    seeds = sorted(set(a) & set(b))
-    diffs = [a[s]["success_rate"] - b[s]["success_rate"] for s in seeds]
+    diffs = lq.success_diffs(a, b)
     if not diffs:
         return None
     lo, hi = lq.boot_ci(diffs, rng)

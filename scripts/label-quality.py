@@ -66,6 +66,11 @@ def mean(xs):
     return sum(xs) / len(xs) if xs else None
 
 
+def success_diffs(a, b):
+    """Per-seed success differences a − b over the seeds both arms have (seed -> run maps)."""
+    return [a[s]["success_rate"] - b[s]["success_rate"] for s in sorted(set(a) & set(b))]
+
+
 def boot_ci(diffs, rng, n=10_000):
     if len(diffs) < 2:
         return (None, None)
@@ -122,8 +127,7 @@ def main():
         for m in ordered(methods):
             if m == "thrifty":
                 continue
-            seeds = sorted(set(base) & set(methods[m]))
-            diffs = [methods[m][s]["success_rate"] - base[s]["success_rate"] for s in seeds]
+            diffs = success_diffs(methods[m], base)
             if not diffs:
                 continue
             lo, hi = boot_ci(diffs, rng)
