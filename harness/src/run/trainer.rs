@@ -449,21 +449,10 @@ impl<'a> Trainer<'a> {
         for step in &admitted.steps {
             let t = step.index;
             kept[t] = true;
-            let mut probed_action = None;
-            if epsilon != 0.0 && !self.probed {
+            let probed_action = (epsilon != 0.0 && !self.probed).then(|| {
                 self.probed = true;
-                let (low, high) = self.driver.env.action_bounds();
-                let mut a = step.action.clone();
-                if let (Some(v), Some(&lo), Some(&hi)) = (a.first_mut(), low.first(), high.first())
-                {
-                    *v = if (lo..=hi).contains(&(*v + epsilon)) {
-                        *v + epsilon
-                    } else {
-                        *v - epsilon
-                    };
-                }
-                probed_action = Some(a);
-            }
+                nudge_first(&step.action, epsilon, &self.driver.env.action_bounds())
+            });
             self.human.push(
                 &r.pobs[t * s_dim..(t + 1) * s_dim],
                 probed_action.as_deref().unwrap_or(&step.action),
@@ -620,4 +609,18 @@ impl<'a> Trainer<'a> {
             wall_seconds: self.started.elapsed().as_secs_f64(),
         })
     }
+}
+
+/// `action` with `epsilon` added to its first dimension, or subtracted when adding would leave
+/// the bounds `(low, high)` (the `probe_label_epsilon` probe).
+fn nudge_first(action: &[f32], epsilon: f32, (low, high): &(Vec<f32>, Vec<f32>)) -> Vec<f32> {
+    let mut a = action.to_vec();
+    if let (Some(v), Some(&lo), Some(&hi)) = (a.first_mut(), low.first(), high.first()) {
+        *v = if (lo..=hi).contains(&(*v + epsilon)) {
+            *v + epsilon
+        } else {
+            *v - epsilon
+        };
+    }
+    a
 }
