@@ -125,10 +125,20 @@ struct Args {
     /// candidate's own labels at t ± 1..W (leave-one-out, no memory at all).
     #[arg(long)]
     ceiling_temporal: Option<usize>,
+    /// Feedback noise is recorded, not executed: the clean action runs and only the label is
+    /// noisy (demos keep executed noise, as in the harness).
+    #[arg(long)]
+    recorded: bool,
+    /// Transition-aware context: append the change of the context over the step,
+    /// context(o_{t+1}) − context(o_t), standardised and multiplied by this gain (0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    transition_gain: f32,
 }
 
 struct Recorded {
     contexts: Vec<f32>,
+    /// Context of the observation after each step (T × C).
+    next_contexts: Vec<f32>,
     states: Vec<f32>,
     raw: Vec<f32>,
     clean: Vec<f32>,
@@ -139,6 +149,7 @@ fn rollout(
     expert: &dyn Expert,
     seed: u64,
     noise: &NoiseSpec,
+    recorded: bool,
     rng: &mut StdRng,
 ) -> anyhow::Result<Recorded> {
     let (low, high) = env.action_bounds();
@@ -146,6 +157,7 @@ fn rollout(
     let mut obs = env.reset(seed);
     let mut r = Recorded {
         contexts: Vec::new(),
+        next_contexts: Vec::new(),
         states: Vec::new(),
         raw: Vec::new(),
         clean: Vec::new(),
@@ -157,8 +169,9 @@ fn rollout(
         r.states.extend_from_slice(&obs[..s_dim]);
         r.raw.extend_from_slice(&label.action);
         r.clean.extend_from_slice(&clean);
-        let step = env.step(&label.action)?;
+        let step = env.step(if recorded { &clean } else { &label.action })?;
         obs = step.obs.clone();
+        r.next_contexts.extend(env.context(&obs));
         if step.terminated || step.truncated {
             break;
         }
@@ -221,6 +234,7 @@ fn main() -> anyhow::Result<()> {
                     expert.as_ref(),
                     seed * 1000 + i as u64,
                     &demo_noise,
+                    false,
                     &mut rng,
                 )
             })
@@ -262,11 +276,40 @@ fn main() -> anyhow::Result<()> {
             );
             continue;
         }
-        let all: Vec<f32> = demos.iter().flat_map(|d| d.contexts.clone()).collect();
+        let transition = a.transition_gain != 0.0;
+        // Context rows as the filter compares them: with `--transition-gain`, each row is followed
+        // by the context's change over the step (scaled by the gain after standardisation).
+        let rows = |r: &Recorded| -> Vec<f32> {
+            if !transition {
+                return r.contexts.clone();
+            }
+            r.contexts
+                .chunks_exact(c_dim)
+                .zip(r.next_contexts.chunks_exact(c_dim))
+                .flat_map(|(c, n)| {
+                    c.iter()
+                        .copied()
+                        .chain(n.iter().zip(c).map(|(n, c)| n - c))
+                        .collect::<Vec<_>>()
+                })
+                .collect()
+        };
+        let gain_dims = |v: &mut [f32], width: usize| {
+            if transition {
+                for row in v.chunks_exact_mut(width) {
+                    for x in &mut row[width / 2..] {
+                        *x *= a.transition_gain;
+                    }
+                }
+            }
+        };
+        let c_dim = if transition { 2 * c_dim } else { c_dim };
+        let all: Vec<f32> = demos.iter().flat_map(&rows).collect();
         let scaler = Standardizer::fit(&all, c_dim)?;
         let labels: Vec<f32> = demos.iter().flat_map(|d| d.raw.clone()).collect();
         let mut standardised = Vec::new();
         scaler.apply_into(&all, &mut standardised)?;
+        gain_dims(&mut standardised, c_dim);
         let map = metric::Map::fit(
             a.metric.as_deref(),
             a.metric_gain,
@@ -295,7 +338,8 @@ fn main() -> anyhow::Result<()> {
         let episode = |id: u64, r: &Recorded, expert: bool| -> anyhow::Result<Episode> {
             let t = r.raw.len() / a_dim;
             let mut std_ctx = Vec::with_capacity(r.contexts.len());
-            scaler.apply_into(&r.contexts, &mut std_ctx)?;
+            scaler.apply_into(&rows(r), &mut std_ctx)?;
+            gain_dims(&mut std_ctx, scaler.dim());
             let ctx = map.apply(&std_ctx);
             Ok(Episode::new(
                 id,
@@ -335,6 +379,7 @@ fn main() -> anyhow::Result<()> {
                 expert.as_ref(),
                 seed * 1000 + 500 + e as u64,
                 &fb,
+                a.recorded,
                 &mut rng,
             )?;
             let ep = episode(10_000 + e as u64, &r, true)?;
