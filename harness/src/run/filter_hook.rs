@@ -62,8 +62,8 @@ pub(crate) enum LabelGate {
     Filter {
         /// The filter.
         filter: Box<Filter>,
-        /// The demos' context standardisation (rule family `consensus`).
-        contexts: Option<Standardizer>,
+        /// The per-step contexts (rule family `consensus`).
+        contexts: Option<ContextMap>,
         /// The run-level noise gate ([`super::settings::RunGate`]), when on.
         run_gate: Option<RunGateState>,
     },
@@ -90,29 +90,84 @@ impl RunGateState {
     }
 }
 
-/// Context rows of `r`'s steps (T × C, as the environment gives them).
-fn context_rows(r: &Rollout, env: &dyn Env) -> Vec<f32> {
-    r.full_obs[..r.len()]
-        .iter()
-        .flat_map(|obs| env.context(obs))
+/// How a consensus filter's per-step contexts are made from a rollout: the environment's
+/// features ([`Env::context`]), with a transition-aware context
+/// ([`Settings::transition_context_gain`]) followed by their change over the step, standardised on
+/// the bootstrap demos; the change's columns are then multiplied by the gain.
+pub(crate) struct ContextMap {
+    scaler: Standardizer,
+    /// 0: the environment's features alone.
+    transition_gain: f32,
+}
+
+impl ContextMap {
+    /// The map standardised on `demos`.
+    fn fit(demos: &[Rollout], env: &dyn Env, transition_gain: f32) -> Result<Self, RunError> {
+        let rows: Vec<f32> = demos
+            .iter()
+            .flat_map(|d| context_rows(d, env, transition_gain != 0.0))
+            .collect();
+        let dim = env.context_dim() * if transition_gain != 0.0 { 2 } else { 1 };
+        Ok(ContextMap {
+            scaler: Standardizer::fit(&rows, dim)?,
+            transition_gain,
+        })
+    }
+
+    /// Context features per step.
+    pub(crate) fn dim(&self) -> usize {
+        self.scaler.dim()
+    }
+
+    /// The contexts of `r`'s steps, T × [`ContextMap::dim`].
+    pub(crate) fn contexts(&self, r: &Rollout, env: &dyn Env) -> Result<Vec<f32>, RunError> {
+        let transition = self.transition_gain != 0.0;
+        let mut out = Vec::with_capacity(r.len() * self.dim());
+        self.scaler
+            .apply_into(&context_rows(r, env, transition), &mut out)?;
+        if transition {
+            let (dim, half) = (self.dim(), self.dim() / 2);
+            for row in out.chunks_exact_mut(dim) {
+                for x in &mut row[half..] {
+                    *x *= self.transition_gain;
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// Context rows of `r`'s steps, T × C as the environment gives them; with `transition`, T × 2C:
+/// each row followed by its change over the step, `context(o_{t+1}) − context(o_t)`.
+fn context_rows(r: &Rollout, env: &dyn Env, transition: bool) -> Vec<f32> {
+    let rows: Vec<Vec<f32>> = r.full_obs.iter().map(|obs| env.context(obs)).collect();
+    let steps = r.len().min(rows.len());
+    if !transition {
+        return rows[..steps].concat();
+    }
+    rows.windows(2)
+        .take(steps)
+        .flat_map(|w| {
+            let (now, next) = (&w[0], &w[1]);
+            now.iter()
+                .copied()
+                .chain(next.iter().zip(now).map(|(n, c)| n - c))
+                .collect::<Vec<_>>()
+        })
         .collect()
 }
 
-/// Episode `id` of `r` as the filter sees it (with contexts when `scaler` is given).
+/// Episode `id` of `r` as the filter sees it (with contexts when `contexts` is given).
 fn filter_episode_of(
     r: &Rollout,
     id: u64,
     (s_dim, a_dim): (usize, usize),
     env: &dyn Env,
-    scaler: Option<&Standardizer>,
+    contexts: Option<&ContextMap>,
 ) -> Result<Episode, RunError> {
     let ep = r.episode(id, s_dim, a_dim)?;
-    Ok(match scaler {
-        Some(sc) => {
-            let mut standardised = Vec::with_capacity(r.len() * sc.dim());
-            sc.apply_into(&context_rows(r, env), &mut standardised)?;
-            ep.with_contexts(standardised, sc.dim())?
-        }
+    Ok(match contexts {
+        Some(map) => ep.with_contexts(map.contexts(r, env)?, map.dim())?,
         None => ep,
     })
 }
@@ -158,7 +213,7 @@ impl LabelGate {
             segment_len: settings.segment_len,
             requery,
         };
-        let (mut f, scaler, encoder_loss) = match config.rule {
+        let (mut f, contexts, encoder_loss) = match config.rule {
             RuleFamily::Paper => {
                 let mut enc_rng = rng(config.seed, stream::ENCODER, 0);
                 let mut encoder = LstmEncoder::new(s_dim, a_dim, settings.encoder, &mut enc_rng)?;
@@ -187,9 +242,8 @@ impl LabelGate {
                 (f, None, encoder_loss)
             }
             RuleFamily::Consensus => {
-                let c_dim = env.context_dim();
-                let rows: Vec<f32> = demos.iter().flat_map(|d| context_rows(d, env)).collect();
-                let scaler = Standardizer::fit(&rows, c_dim)?;
+                let map = ContextMap::fit(demos, env, settings.transition_context_gain)?;
+                let c_dim = map.dim();
                 let length_scale = (c_dim as f32).sqrt();
                 let encoder = ContextEncoder::new(c_dim, length_scale)?;
                 let c = settings.consensus;
@@ -204,7 +258,7 @@ impl LabelGate {
                 let dim = encoder.dim();
                 let encoder: Box<dyn SegmentEncoder> = Box::new(encoder);
                 let f = ConsistencyFilter::new(encoder, CosineMemory::new(dim)?, rule, config_of)?;
-                (f, Some(scaler), None)
+                (f, Some(map), None)
             }
         };
         let run_gate = match (config.rule, kind) {
@@ -226,13 +280,13 @@ impl LabelGate {
                 i as u64,
                 (s_dim, a_dim),
                 env,
-                scaler.as_ref(),
+                contexts.as_ref(),
             )?)?;
         }
         Ok((
             LabelGate::Filter {
                 filter: Box::new(f),
-                contexts: scaler,
+                contexts,
                 run_gate,
             },
             encoder_loss,
@@ -253,7 +307,7 @@ impl LabelGate {
     ) -> Result<Admitted, RunError> {
         let mut out = Admitted::default();
         let expert_steps = (0..r.len()).filter(|&t| r.expert[t]);
-        let (f, scaler, run_gate) = match self {
+        let (f, contexts, run_gate) = match self {
             LabelGate::AdmitAll | LabelGate::Oracle => {
                 let labels = if matches!(self, LabelGate::Oracle) {
                     &r.clean
@@ -284,7 +338,7 @@ impl LabelGate {
                 ..*rule.config()
             })?;
         }
-        let episode = filter_episode_of(r, episode_id, (s_dim, a_dim), env, scaler)?;
+        let episode = filter_episode_of(r, episode_id, (s_dim, a_dim), env, contexts)?;
         let mut failure: Option<RunError> = None;
         let mut oracle = |seg: &Segment, _proposal: &[f32]| -> Option<Vec<f32>> {
             let start = seg.origin().start;

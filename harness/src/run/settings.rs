@@ -84,6 +84,17 @@ pub struct Settings {
     /// matter (docs/REPRODUCTION.md, "The chaos floor").
     #[serde(default, skip_serializing_if = "is_zero")]
     pub probe_label_epsilon: f32,
+    /// Rule family `consensus`: a transition-aware context (0, the default, is off). Each step's
+    /// context features are followed by their change over the step, `context(o_{t+1}) −
+    /// context(o_t)`, standardised on the demos and multiplied by this gain, so that the
+    /// consensus asks "was the expert in the same situation, and did the same thing happen?".
+    /// Meant for feedback noise that is `recorded` (the clean action ran): there the change
+    /// tells what was executed and the nearest steps' labels form an inverse-dynamics reference.
+    /// Under `executed` noise the change follows the noisy label under test, so the consensus
+    /// agrees with it and the filter alters nothing; leave it off there (docs/consensus.md,
+    /// "A transition-aware context").
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub transition_context_gain: f32,
 }
 
 fn is_zero(v: &f32) -> bool {
@@ -120,6 +131,7 @@ impl Settings {
             critic: CriticConfig::default(),
             encoder: LstmEncoderConfig::default(),
             probe_label_epsilon: 0.0,
+            transition_context_gain: 0.0,
         };
         // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
         // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002; the consensus
@@ -249,6 +261,15 @@ impl Settings {
                 format!(
                     "must be finite and at most 0.1 in size (a probe of a negligible change), got {}",
                     self.probe_label_epsilon
+                ),
+            );
+        }
+        if !self.transition_context_gain.is_finite() || self.transition_context_gain < 0.0 {
+            return bad(
+                "transition_context_gain",
+                format!(
+                    "must be finite and >= 0, got {}",
+                    self.transition_context_gain
                 ),
             );
         }
@@ -394,11 +415,15 @@ impl SettingOverrides {
             key: String::new(),
             message: e.to_string(),
         })?;
-        // A setting left out of the JSON at its default (the probe, so that results without it
-        // record the same settings as before it existed) can still be set.
+        // Settings left out of the JSON at their default (so that results without them record
+        // the same settings as before they existed) can still be set.
         if let Value::Object(m) = &mut tree {
-            m.entry("probe_label_epsilon")
-                .or_insert_with(|| Value::from(base.probe_label_epsilon));
+            for (key, value) in [
+                ("probe_label_epsilon", base.probe_label_epsilon),
+                ("transition_context_gain", base.transition_context_gain),
+            ] {
+                m.entry(key).or_insert_with(|| Value::from(value));
+            }
         }
         overlay(&mut tree, &self.0, "")?;
         serde_json::from_value(tree).map_err(|e| RunError::Setting {
