@@ -46,9 +46,15 @@ def label(d):
                 if rg.get("ratio", 0.0) > 0.0
                 else ""
             )
+            gain = d.get("settings", {}).get("transition_context_gain", 0.0)
+            transition = (
+                f", transition gain {gain:g}, radius {cons.get('radius', 0.0):g}"
+                if gain > 0.0
+                else ""
+            )
             return (
                 f"{m} (consensus, noise κ {cons['noise_kappa']:g}, "
-                f"σ_d² {cons.get('noise_demo_var', 0.0):g}, gate {cons.get('noise_gate', 0.0):g}{run})"
+                f"σ_d² {cons.get('noise_demo_var', 0.0):g}, gate {cons.get('noise_gate', 0.0):g}{run}{transition})"
             )
         return f"{m} ({rule})"
     return m

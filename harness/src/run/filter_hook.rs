@@ -441,4 +441,65 @@ mod tests {
         assert_eq!(state(2.0, 1.0).block_gate(), f32::MAX);
         assert_eq!(state(1.0, 1.0).block_gate(), f32::MAX);
     }
+
+    #[test]
+    fn a_transition_aware_context_appends_the_change_over_each_step_scaled_by_the_gain() {
+        use super::super::rollout::EnvDriver;
+        use crate::env::{make_env, make_expert, EnvKind};
+        use crate::noise::NoiseSpec;
+        use rand::SeedableRng;
+        let mut env = make_env(EnvKind::Panda).unwrap();
+        let expert = make_expert(EnvKind::Panda).unwrap();
+        let noise = NoiseSpec { sigma: 0.3, p: 1.0 };
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let mut driver = EnvDriver::new(env.as_mut(), expert.as_ref());
+        let demos: Vec<Rollout> = (0..3)
+            .map(|i| driver.demo(100 + i, &noise, &mut rng).unwrap())
+            .collect();
+        let env = make_env(EnvKind::Panda).unwrap();
+        let c = env.context_dim();
+        let r = &demos[0];
+        let t = r.len();
+        assert!(t > 2);
+
+        // Raw rows: each step's features, then context(o_{t+1}) − context(o_t).
+        let plain = context_rows(r, env.as_ref(), false);
+        let rows = context_rows(r, env.as_ref(), true);
+        assert_eq!((plain.len(), rows.len()), (t * c, t * 2 * c));
+        for step in 0..t {
+            let (now, next) = (env.context(&r.full_obs[step]), env.context(&r.full_obs[step + 1]));
+            let row = &rows[step * 2 * c..(step + 1) * 2 * c];
+            assert_eq!(&row[..c], &now[..]);
+            assert_eq!(&plain[step * c..(step + 1) * c], &now[..]);
+            for k in 0..c {
+                assert_eq!(row[c + k], next[k] - now[k]);
+            }
+        }
+
+        // Standardised: the features' columns are those of the plain map, the change's columns
+        // scale with the gain.
+        let off = ContextMap::fit(&demos, env.as_ref(), 0.0).unwrap();
+        let one = ContextMap::fit(&demos, env.as_ref(), 1.0).unwrap();
+        let two = ContextMap::fit(&demos, env.as_ref(), 2.0).unwrap();
+        assert_eq!((off.dim(), one.dim(), two.dim()), (c, 2 * c, 2 * c));
+        let (off, one, two) = (
+            off.contexts(r, env.as_ref()).unwrap(),
+            one.contexts(r, env.as_ref()).unwrap(),
+            two.contexts(r, env.as_ref()).unwrap(),
+        );
+        for step in 0..t {
+            let (o, a, b) = (
+                &off[step * c..(step + 1) * c],
+                &one[step * 2 * c..(step + 1) * 2 * c],
+                &two[step * 2 * c..(step + 1) * 2 * c],
+            );
+            assert_eq!(&a[..c], o);
+            assert_eq!(&b[..c], o);
+            for k in c..2 * c {
+                assert_eq!(b[k], 2.0 * a[k]);
+            }
+        }
+        // The change is not constant: the expert moves the gripper.
+        assert!(one.chunks_exact(2 * c).any(|row| row[c..].iter().any(|&x| x.abs() > 0.5)));
+    }
 }
