@@ -467,7 +467,10 @@ mod tests {
         let rows = context_rows(r, env.as_ref(), true);
         assert_eq!((plain.len(), rows.len()), (t * c, t * 2 * c));
         for step in 0..t {
-            let (now, next) = (env.context(&r.full_obs[step]), env.context(&r.full_obs[step + 1]));
+            let (now, next) = (
+                env.context(&r.full_obs[step]),
+                env.context(&r.full_obs[step + 1]),
+            );
             let row = &rows[step * 2 * c..(step + 1) * 2 * c];
             assert_eq!(&row[..c], &now[..]);
             assert_eq!(&plain[step * c..(step + 1) * c], &now[..]);
@@ -500,6 +503,8 @@ mod tests {
             }
         }
         // The change is not constant: the expert moves the gripper.
-        assert!(one.chunks_exact(2 * c).any(|row| row[c..].iter().any(|&x| x.abs() > 0.5)));
+        assert!(one
+            .chunks_exact(2 * c)
+            .any(|row| row[c..].iter().any(|&x| x.abs() > 0.5)));
     }
 }

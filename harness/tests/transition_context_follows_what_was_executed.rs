@@ -1,0 +1,76 @@
+//! The transition-aware context (`transition_context_gain`): under recorded feedback noise the
+//! state change tells what was executed, so the consensus of the steps nearest in context and
+//! change is close to the clean action and the filter admits much cleaner labels than it receives,
+//! where the plain context leaves them as they are. The gain is recorded with the settings, and a
+//! negative or non-finite gain is an error.
+
+mod support;
+
+use harness::env::EnvKind;
+use harness::noise::NoiseSpec;
+use harness::run::{execute, Method, NoiseSemantics, RunConfig, RunResult, SettingOverrides};
+
+fn run(transition: bool) -> RunResult {
+    let mut config = RunConfig::new(EnvKind::Panda, Method::Full);
+    config.seed = 1003;
+    config.feedback_noise = NoiseSpec { sigma: 0.3, p: 1.0 };
+    config.noise_semantics = NoiseSemantics::Recorded;
+    let mut pairs = vec!["consensus.noise_gate=12".to_string()];
+    if transition {
+        pairs.extend([
+            "transition_context_gain=2".into(),
+            "consensus.radius=4".into(),
+        ]);
+    }
+    config.settings =
+        support::short_run_settings().merged(&SettingOverrides::from_pairs(&pairs).unwrap());
+    execute(&config, &|_| {}).unwrap()
+}
+
+fn ratio(r: &RunResult) -> f64 {
+    let l = &r.labels.online;
+    l.online_error_admitted.unwrap() / l.online_error_raw.unwrap()
+}
+
+#[test]
+fn under_recorded_noise_the_change_over_the_step_makes_the_consensus_a_cleaner_reference() {
+    let plain = run(false);
+    let transition = run(true);
+    let (p, t) = (ratio(&plain), ratio(&transition));
+    eprintln!("admitted/raw: plain context {p:.3}, transition-aware {t:.3}");
+    assert!(transition.labels.online.online_labels_seen > 50);
+    assert!(t < 0.85, "transition-aware context: admitted/raw {t}");
+    assert!(t < p - 0.1, "transition {t} vs plain {p}");
+    // What it flags is mostly corrupted.
+    assert!(transition
+        .labels
+        .online
+        .detection_precision
+        .is_some_and(|x| x >= 0.8));
+    assert_eq!(
+        transition
+            .settings
+            .as_ref()
+            .unwrap()
+            .transition_context_gain,
+        2.0
+    );
+    assert_eq!(
+        plain.settings.as_ref().unwrap().transition_context_gain,
+        0.0
+    );
+}
+
+#[test]
+fn a_negative_or_non_finite_gain_is_an_error() {
+    for bad in ["-1", "NaN", "inf"] {
+        let mut config = RunConfig::new(EnvKind::Panda, Method::Full);
+        config.settings =
+            SettingOverrides::from_pairs(&[format!("transition_context_gain={bad}")]).unwrap();
+        let msg = match execute(&config, &|_| {}) {
+            Ok(_) => panic!("transition_context_gain={bad} was accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(msg.contains("transition_context_gain"), "{bad}: {msg}");
+    }
+}
