@@ -3,7 +3,9 @@
 # consensus reference"). For each row, `label_probe --ceiling` (seeds 1000-1002, 10 expert-driven
 # episodes per seed, executed noise) prints what the best threshold on the residual ‖a_t − c_t‖
 # could reach, chosen knowing which labels are corrupted, and the same for a consensus without
-# context bias. Prints a markdown table. Build first:
+# context bias. Rows marked "recorded noise" execute the clean action and record the noisy label;
+# rows with a transition gain append the context's change over the step to each step's context
+# (docs/consensus.md, "A transition-aware context"). Prints a markdown table. Build first:
 #   cargo build --release -p harness --example label_probe
 set -euo pipefail
 P="$(cd "$(dirname "$0")/.." && pwd)/target/release/examples/label_probe"
@@ -46,6 +48,8 @@ row lander "$lander" "local-linear (ridge 0.1, k_steps 32)" --radius 1.5 --ridge
 row lander "$lander" "clean demos" --radius 1.5 --demo-sigma 0
 row lander "$lander" "30 clean demos" --radius 1.5 --demo-sigma 0 --demos 30
 row lander "$lander" "temporal median of the label's own episode, t ± 1..3 (no memory)" --radius 1.5 --ceiling-temporal 3
+row lander "$lander" "recorded noise" --radius 1.5 --recorded
+row lander "$lander" "recorded noise, transition gain 1, radius 2.5" --radius 2.5 --recorded --transition-gain 1
 row panda "$panda" default --radius 1.5
 row panda "$panda" "radius 3" --radius 3
 row panda "$panda" "radius 3, k_steps 32, k_segments 64" --radius 3 --k-steps 32 --k-segments 64
@@ -53,3 +57,6 @@ row panda "$panda" "local-linear (ridge 0.1, k_steps 32)" --radius 1.5 --ridge 0
 row panda "$panda" "clean demos" --radius 1.5 --demo-sigma 0
 row panda "$panda" "30 clean demos" --radius 1.5 --demo-sigma 0 --demos 30
 row panda "$panda" "temporal median of the label's own episode, t ± 1..3 (no memory)" --radius 1.5 --ceiling-temporal 3
+row panda "$panda" "transition gain 2, radius 4" --radius 4 --transition-gain 2
+row panda "$panda" "recorded noise" --radius 1.5 --recorded
+row panda "$panda" "recorded noise, transition gain 2, radius 4" --radius 4 --recorded --transition-gain 2

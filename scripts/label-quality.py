@@ -52,6 +52,12 @@ def label(d):
                 if gain > 0.0
                 else ""
             )
+            if cons.get("min_support", 5) != 5:
+                transition += f", min support {cons['min_support']}"
+            probe = d.get("settings", {}).get("probe_clean_labels", "off")
+            if probe != "off":
+                transition += f"; probe: clean labels where {probe}"
+
             return (
                 f"{m} (consensus, noise κ {cons['noise_kappa']:g}, "
                 f"σ_d² {cons.get('noise_demo_var', 0.0):g}, gate {cons.get('noise_gate', 0.0):g}{run}{transition})"

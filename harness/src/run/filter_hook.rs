@@ -12,7 +12,7 @@
 
 use super::rollout::Rollout;
 use super::seeds::{rng, stream};
-use super::settings::Settings;
+use super::settings::{CleanLabelProbe, Settings};
 use super::{FilterKind, Method, RuleFamily, RunConfig, RunError};
 use crate::env::{Env, Expert};
 use crate::models::LstmEncoder;
@@ -66,6 +66,8 @@ pub(crate) enum LabelGate {
         contexts: Option<ContextMap>,
         /// The run-level noise gate ([`super::settings::RunGate`]), when on.
         run_gate: Option<RunGateState>,
+        /// [`Settings::probe_clean_labels`].
+        probe: CleanLabelProbe,
     },
 }
 
@@ -198,6 +200,16 @@ impl LabelGate {
         expert: &dyn Expert,
         (s_dim, a_dim): (usize, usize),
     ) -> Result<(LabelGate, EncoderLoss), RunError> {
+        let consensus_filter = matches!(
+            (config.rule, config.method.filter()),
+            (RuleFamily::Consensus, Some(FilterKind::Consistency { .. }))
+        );
+        if settings.probe_clean_labels != CleanLabelProbe::Off && !consensus_filter {
+            return Err(RunError::Config(
+                "probe_clean_labels: needs a consensus filter (method no-requery or full, rule consensus)"
+                    .into(),
+            ));
+        }
         let Some(kind) = config.method.filter() else {
             let gate = match config.method {
                 Method::Oracle => LabelGate::Oracle,
@@ -288,6 +300,7 @@ impl LabelGate {
                 filter: Box::new(f),
                 contexts,
                 run_gate,
+                probe: settings.probe_clean_labels,
             },
             encoder_loss,
         ))
@@ -307,7 +320,7 @@ impl LabelGate {
     ) -> Result<Admitted, RunError> {
         let mut out = Admitted::default();
         let expert_steps = (0..r.len()).filter(|&t| r.expert[t]);
-        let (f, contexts, run_gate) = match self {
+        let (f, contexts, run_gate, probe) = match self {
             LabelGate::AdmitAll | LabelGate::Oracle => {
                 let labels = if matches!(self, LabelGate::Oracle) {
                     &r.clean
@@ -330,7 +343,8 @@ impl LabelGate {
                 filter,
                 contexts,
                 run_gate,
-            } => (filter, contexts.as_ref(), run_gate),
+                probe,
+            } => (filter, contexts.as_ref(), run_gate, *probe),
         };
         if let (Some(g), Rule::Consensus(rule)) = (run_gate.as_ref(), f.rule_mut()) {
             rule.set_config(ConsensusConfig {
@@ -373,6 +387,21 @@ impl LabelGate {
         }
         out.stats = filtered.stats;
         out.steps = filtered.admitted;
+        if probe != CleanLabelProbe::Off {
+            let want_supported = probe == CleanLabelProbe::Supported;
+            for s in &mut out.steps {
+                let supported = out.consensus.get(s.index).is_some_and(Option::is_some);
+                let row = s.index * a_dim..(s.index + 1) * a_dim;
+                if let (true, Some(clean), Some(raw)) = (
+                    supported == want_supported,
+                    r.clean.get(row.clone()),
+                    r.actions.get(row),
+                ) {
+                    s.action = clean.to_vec();
+                    s.changed = clean != raw;
+                }
+            }
+        }
         Ok(out)
     }
 }

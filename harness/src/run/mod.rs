@@ -42,7 +42,7 @@ pub use result::{
 };
 pub use rollout::Rollout;
 pub use seeds::derive_seed;
-pub use settings::{RunGate, SettingOverrides, Settings};
+pub use settings::{CleanLabelProbe, RunGate, SettingOverrides, Settings};
 pub use switching::{quantile, Thresholds};
 pub use trainer::{EpisodeLabels, Trainer};
 

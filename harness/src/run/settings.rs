@@ -95,6 +95,34 @@ pub struct Settings {
     /// "A transition-aware context").
     #[serde(default, skip_serializing_if = "is_zero")]
     pub transition_context_gain: f32,
+    /// A probe, not part of any method ([`CleanLabelProbe::Off`], the default, is off): a
+    /// consensus filter's admitted labels are replaced by the clean expert action on the steps
+    /// where its consensus was supported, or on those where it was not. The two arms split the
+    /// oracle's gain by where a memory-based filter can act (docs/consensus.md, "A
+    /// transition-aware context"). The label metrics describe the labels admitted, probe
+    /// included; the filter's memory is not changed.
+    #[serde(default, skip_serializing_if = "CleanLabelProbe::is_off")]
+    pub probe_clean_labels: CleanLabelProbe,
+}
+
+/// Which admitted labels [`Settings::probe_clean_labels`] replaces by the clean expert action.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+#[non_exhaustive]
+pub enum CleanLabelProbe {
+    /// No label is replaced.
+    #[default]
+    Off,
+    /// The labels of steps the consensus supported (at least `min_support` supporters).
+    Supported,
+    /// The labels of steps it did not support.
+    Unsupported,
+}
+
+impl CleanLabelProbe {
+    fn is_off(&self) -> bool {
+        *self == CleanLabelProbe::Off
+    }
 }
 
 fn is_zero(v: &f32) -> bool {
@@ -132,6 +160,7 @@ impl Settings {
             encoder: LstmEncoderConfig::default(),
             probe_label_epsilon: 0.0,
             transition_context_gain: 0.0,
+            probe_clean_labels: CleanLabelProbe::Off,
         };
         // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
         // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002; the consensus
@@ -419,10 +448,17 @@ impl SettingOverrides {
         // the same settings as before they existed) can still be set.
         if let Value::Object(m) = &mut tree {
             for (key, value) in [
-                ("probe_label_epsilon", base.probe_label_epsilon),
-                ("transition_context_gain", base.transition_context_gain),
+                ("probe_label_epsilon", Value::from(base.probe_label_epsilon)),
+                (
+                    "transition_context_gain",
+                    Value::from(base.transition_context_gain),
+                ),
+                (
+                    "probe_clean_labels",
+                    serde_json::to_value(base.probe_clean_labels).unwrap_or(Value::Null),
+                ),
             ] {
-                m.entry(key).or_insert_with(|| Value::from(value));
+                m.entry(key).or_insert(value);
             }
         }
         overlay(&mut tree, &self.0, "")?;
