@@ -2,15 +2,19 @@
 //! state change tells what was executed, so the consensus of the steps nearest in context and
 //! change is close to the clean action and the filter admits much cleaner labels than it receives,
 //! where the plain context leaves them as they are. The gain is recorded with the settings, and a
-//! negative or non-finite gain is an error.
+//! negative or non-finite gain is an error. The `probe_clean_labels` probe admits the clean action
+//! exactly on the steps it names (supported or unsupported by the consensus).
 
 mod support;
 
 use harness::env::EnvKind;
 use harness::noise::NoiseSpec;
-use harness::run::{execute, Method, NoiseSemantics, RunConfig, RunResult, SettingOverrides};
+use harness::run::{
+    execute, execute_recording_labels, Method, NoiseSemantics, RunConfig, RunResult,
+    SettingOverrides,
+};
 
-fn run(transition: bool) -> RunResult {
+fn config(transition: bool, extra: &[&str]) -> RunConfig {
     let mut config = RunConfig::new(EnvKind::Panda, Method::Full);
     config.seed = 1003;
     config.feedback_noise = NoiseSpec { sigma: 0.3, p: 1.0 };
@@ -22,9 +26,14 @@ fn run(transition: bool) -> RunResult {
             "consensus.radius=4".into(),
         ]);
     }
+    pairs.extend(extra.iter().map(|p| p.to_string()));
     config.settings =
         support::short_run_settings().merged(&SettingOverrides::from_pairs(&pairs).unwrap());
-    execute(&config, &|_| {}).unwrap()
+    config
+}
+
+fn run(transition: bool) -> RunResult {
+    execute(&config(transition, &[]), &|_| {}).unwrap()
 }
 
 fn ratio(r: &RunResult) -> f64 {
@@ -73,4 +82,44 @@ fn a_negative_or_non_finite_gain_is_an_error() {
         };
         assert!(msg.contains("transition_context_gain"), "{bad}: {msg}");
     }
+}
+
+#[test]
+fn the_clean_label_probe_replaces_exactly_the_labels_it_names() {
+    for (probe, supported) in [("supported", true), ("unsupported", false)] {
+        let pair = format!("probe_clean_labels={probe}");
+        let (result, records) = execute_recording_labels(&config(true, &[&pair]), &|_| {}).unwrap();
+        let (mut named, mut others_changed) = (0, 0);
+        for r in &records {
+            let Some(admitted) = &r.admitted else {
+                continue;
+            };
+            if r.consensus.is_some() == supported {
+                assert_eq!(
+                    admitted, &r.clean,
+                    "{probe}: step {} of {}",
+                    r.step, r.episode
+                );
+                named += 1;
+            } else {
+                others_changed += usize::from(admitted != &r.raw && admitted != &r.clean);
+            }
+        }
+        assert!(named > 10, "{probe}: {named} labels named");
+        // The other labels are the filter's: with supported steps left to it, it corrects some.
+        if !supported {
+            assert!(
+                others_changed > 0,
+                "the filter corrected no supported label"
+            );
+        }
+        assert_eq!(
+            format!("{:?}", result.settings.as_ref().unwrap().probe_clean_labels).to_lowercase(),
+            probe
+        );
+    }
+    // Only a consensus filter has supported steps to name.
+    let mut thrifty = config(false, &["probe_clean_labels=supported"]);
+    thrifty.method = Method::Thrifty;
+    assert!(execute(&thrifty, &|_| {}).is_err());
 }
