@@ -7,8 +7,9 @@
 //! paper §3). Rule family `paper`: the LSTM + SupCon encoder over states and actions with
 //! `SimilarityGate` / `ConsistencyRule`. Rule family `consensus`: per-step context features from
 //! [`Env::context`], standardised on the bootstrap demos, the [`ContextEncoder`] (which never reads
-//! the labels) and `SimilarityGate` / [`ConsensusRule`]. A requery asks the caller's `relabel`
-//! function for fresh (noisy) labels.
+//! the labels) and `SimilarityGate` / [`ConsensusRule`]; with
+//! [`Settings::transition_context_gain`] each step's context is followed by its change over the
+//! step ([`ContextMap`]). A requery asks the caller's `relabel` function for fresh (noisy) labels.
 
 use super::rollout::Rollout;
 use super::seeds::{rng, stream};
