@@ -10,7 +10,8 @@ differences of success against ThriftyDAgger with a 95% bootstrap interval (10,0
 fixed seed); and, for the runs that record it (consensus rule), the ceiling of the rule's
 consensus (`labels.ceiling`: the best any threshold on the residual could do, chosen with the
 truth; docs/consensus.md), and the same ceiling with the learner's own policy as the reference
-(`labels.policy_ceiling`, every online run that records it). Standard library only.
+(`labels.policy_ceiling`, every online run that records it); and, for the runs that record them,
+the error correlations of consecutive labels (`labels.error_correlation_*`). Standard library only.
 """
 import glob
 import json
@@ -151,6 +152,7 @@ def main():
             print("| comparison | seeds | mean difference | 95% bootstrap interval |")
             print("|---|---:|---:|---|")
             print("\n".join(lines))
+        correlation_table(methods)
         ceiling_table(
             methods,
             "ceiling",
@@ -161,6 +163,29 @@ def main():
             "policy_ceiling",
             "Ceiling of the learner's own policy as the reference (its ensemble mean before it trains on the episode; best threshold, chosen with the truth; mean over seeds):",
         )
+
+
+def correlation_table(methods):
+    """The error correlation of consecutive labels, for the runs that record it (labels
+    `error_correlation_raw`, `_admitted`, `_changed`; runs made before it existed have none)."""
+    rows = []
+    for m in ordered(methods):
+        lab = [r["labels"] for r in methods[m].values() if "error_correlation_raw" in r["labels"]]
+        if not lab:
+            continue
+        g = lambda k: mean([l.get(k) for l in lab])
+        rows.append(
+            f"| {m} | {len(lab)} | {fmt(g('error_correlation_raw'), 2)} | "
+            f"{fmt(g('error_correlation_admitted'), 2)} | {fmt(g('error_correlation_changed'), 2)} |"
+        )
+    if rows:
+        print(
+            "\nError correlation of consecutive labels (Σ e_{t−1}·e_t / Σ (‖e_{t−1}‖² + ‖e_t‖²)/2, "
+            "e = label − clean action; about 0 for independent noise; mean over seeds):\n"
+        )
+        print("| method | seeds | raw labels | admitted labels | labels the filter changed |")
+        print("|---|---:|---:|---:|---:|")
+        print("\n".join(rows))
 
 
 def ceiling_table(methods, key, title):

@@ -30,7 +30,46 @@ pub struct LabelTally {
     pub raw_error_sum: f64,
     /// Σ ‖admitted − clean‖ over admitted labels.
     pub admitted_error_sum: f64,
+    /// Error correlation of consecutive labels ([`LabelTally::push_consecutive`]): for the raw
+    /// labels, the admitted ones and those the filter changed, Σ e_{t−1}·e_t and
+    /// Σ (‖e_{t−1}‖² + ‖e_t‖²) / 2 over pairs of consecutive steps (e = label − clean).
+    #[serde(default)]
+    pub lag: [ErrorPairs; 3],
 }
+
+/// Sums over pairs of consecutive label errors (see [`LabelTally::lag`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ErrorPairs {
+    /// Σ e_{t−1}·e_t.
+    pub cross: f64,
+    /// Σ (‖e_{t−1}‖² + ‖e_t‖²) / 2.
+    pub energy: f64,
+    /// Pairs counted.
+    pub pairs: u64,
+}
+
+impl ErrorPairs {
+    fn push(&mut self, prev: &[f32], prev_clean: &[f32], cur: &[f32], cur_clean: &[f32]) {
+        let (mut cross, mut energy) = (0f64, 0f64);
+        for (((&p, &pc), &c), &cc) in prev.iter().zip(prev_clean).zip(cur).zip(cur_clean) {
+            let (a, b) = (f64::from(p) - f64::from(pc), f64::from(c) - f64::from(cc));
+            cross += a * b;
+            energy += 0.5 * (a * a + b * b);
+        }
+        self.cross += cross;
+        self.energy += energy;
+        self.pairs += 1;
+    }
+
+    /// Σ e_{t−1}·e_t / Σ (‖e_{t−1}‖² + ‖e_t‖²) / 2, in [−1, 1] (`None` without error energy).
+    fn correlation(&self) -> Option<f64> {
+        (self.pairs > 0 && self.energy > 0.0).then(|| self.cross / self.energy)
+    }
+}
+
+/// One online label for [`LabelTally::push_consecutive`]: the raw label, the clean action and
+/// what was admitted (`None`: dropped).
+pub type LabelTriple<'a> = (&'a [f32], &'a [f32], Option<&'a [f32]>);
 
 /// Rates derived from a [`LabelTally`] (`None` where the denominator is 0).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -54,6 +93,18 @@ pub struct LabelMetrics {
     pub clean_labels_altered: Option<f64>,
     /// Share of online labels admitted.
     pub admitted_share: Option<f64>,
+    /// How much the errors (label − clean action) of labels at consecutive steps of an episode
+    /// agree: Σ e_{t−1}·e_t / Σ (‖e_{t−1}‖² + ‖e_t‖²) / 2 over such pairs, for the raw labels.
+    /// Independent noise gives about 0; an error that persists from step to step, which a
+    /// learner cannot average out, up to 1 (docs/consensus.md, "A transition-aware context").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error_correlation_raw: Option<f64>,
+    /// The same over pairs of admitted labels.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error_correlation_admitted: Option<f64>,
+    /// The same over pairs of labels both changed by the filter.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error_correlation_changed: Option<f64>,
 }
 
 fn l2(a: &[f32], b: &[f32]) -> f64 {
@@ -98,6 +149,20 @@ impl LabelTally {
         }
     }
 
+    /// Counts the pair of labels at consecutive steps t − 1 and t of one episode, for the error
+    /// correlations ([`LabelMetrics::error_correlation_raw`] and its siblings). Call it once per
+    /// such pair, next to [`LabelTally::push`] for each label.
+    pub fn push_consecutive(&mut self, prev: LabelTriple<'_>, cur: LabelTriple<'_>) {
+        let ((p_raw, p_clean, p_adm), (c_raw, c_clean, c_adm)) = (prev, cur);
+        self.lag[0].push(p_raw, p_clean, c_raw, c_clean);
+        if let (Some(pa), Some(ca)) = (p_adm, c_adm) {
+            self.lag[1].push(pa, p_clean, ca, c_clean);
+            if pa != p_raw && ca != c_raw {
+                self.lag[2].push(pa, p_clean, ca, c_clean);
+            }
+        }
+    }
+
     /// The rates.
     pub fn metrics(&self) -> LabelMetrics {
         LabelMetrics {
@@ -111,6 +176,9 @@ impl LabelTally {
                 .then(|| self.admitted_error_sum / self.admitted as f64),
             clean_labels_altered: ratio(self.clean_altered, self.labels - self.corrupted),
             admitted_share: ratio(self.admitted, self.labels),
+            error_correlation_raw: self.lag[0].correlation(),
+            error_correlation_admitted: self.lag[1].correlation(),
+            error_correlation_changed: self.lag[2].correlation(),
         }
     }
 }
@@ -353,6 +421,37 @@ mod tests {
         assert!((m.online_error_raw.unwrap() - raw).abs() < 1e-6);
         assert!((m.online_error_admitted.unwrap() - 0.05 / 3.0).abs() < 1e-6);
         assert_eq!(m.admitted_share, Some(0.75));
+    }
+
+    #[test]
+    fn error_correlation_tells_a_persistent_error_from_independent_noise() {
+        let mut t = LabelTally::default();
+        let clean = [0.0f32, 0.0];
+        // Raw noise alternating in sign (correlation −1); the filter replaces both labels of a
+        // pair by the same biased value (correlation +1); a dropped label takes no admitted pair.
+        let (a, b, bias) = ([0.3f32, 0.0], [-0.3f32, 0.0], [0.1f32, 0.1]);
+        for _ in 0..5 {
+            t.push_consecutive((&a, &clean, Some(&bias)), (&b, &clean, Some(&bias)));
+        }
+        t.push_consecutive((&a, &clean, Some(&a)), (&b, &clean, None));
+        let m = t.metrics();
+        assert_eq!(m.error_correlation_raw, Some(-1.0));
+        assert_eq!(m.error_correlation_changed, Some(1.0));
+        assert!((m.error_correlation_admitted.unwrap() - 1.0).abs() < 1e-12);
+        // Labels left as they were: the admitted pairs are the raw ones; none was changed.
+        let mut u = LabelTally::default();
+        u.push_consecutive((&a, &clean, Some(&a)), (&a, &clean, Some(&a)));
+        let m = u.metrics();
+        assert_eq!(m.error_correlation_raw, m.error_correlation_admitted);
+        assert_eq!(m.error_correlation_raw, Some(1.0));
+        assert_eq!(m.error_correlation_changed, None);
+        // Clean labels carry no error energy: no correlation to report.
+        let mut z = LabelTally::default();
+        z.push_consecutive(
+            (&clean, &clean, Some(&clean)),
+            (&clean, &clean, Some(&clean)),
+        );
+        assert_eq!(z.metrics().error_correlation_raw, None);
     }
 
     #[test]

@@ -410,10 +410,19 @@ impl<'a> Trainer<'a> {
         for step in &admitted.steps {
             admitted_at[step.index] = Some(&step.action);
         }
-        for &t in &expert_steps {
+        for (i, &t) in expert_steps.iter().enumerate() {
             let row = t * a_dim..(t + 1) * a_dim;
             let (raw, clean) = (&r.actions[row.clone()], &r.clean[row.clone()]);
             self.totals.tally.push(raw, clean, admitted_at[t]);
+            if let Some(&p) = i.checked_sub(1).and_then(|j| expert_steps.get(j)) {
+                if p + 1 == t {
+                    let prev = p * a_dim..(p + 1) * a_dim;
+                    self.totals.tally.push_consecutive(
+                        (&r.actions[prev.clone()], &r.clean[prev], admitted_at[p]),
+                        (raw, clean, admitted_at[t]),
+                    );
+                }
+            }
             // Every label counts (an unsupported one cannot be flagged); without a consensus
             // rule no label has a consensus and the run records no ceiling.
             let consensus = admitted.consensus.get(t).and_then(Option::as_deref);
