@@ -170,7 +170,8 @@ def correlation_table(methods):
     `error_correlation_raw`, `_admitted`, `_changed`; runs made before it existed have none)."""
     rows = []
     for m in ordered(methods):
-        lab = [r["labels"] for r in methods[m].values() if "error_correlation_raw" in r["labels"]]
+        keys = ("error_correlation_raw", "error_correlation_admitted", "error_correlation_changed")
+        lab = [r["labels"] for r in methods[m].values() if any(k in r["labels"] for k in keys)]
         if not lab:
             continue
         g = lambda k: mean([l.get(k) for l in lab])
