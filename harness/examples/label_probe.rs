@@ -21,6 +21,7 @@ use consistency_core::{
 use harness::env::{make_env, make_expert, Env, EnvKind, Expert};
 use harness::labels::LabelTally;
 use harness::noise::NoiseSpec;
+use harness::run::{scale_transition, transition_rows};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 
@@ -137,8 +138,8 @@ struct Args {
 
 struct Recorded {
     contexts: Vec<f32>,
-    /// Context of the observation after each step (T × C).
-    next_contexts: Vec<f32>,
+    /// Context of the observation after the last step.
+    final_context: Vec<f32>,
     states: Vec<f32>,
     raw: Vec<f32>,
     clean: Vec<f32>,
@@ -157,7 +158,7 @@ fn rollout(
     let mut obs = env.reset(seed);
     let mut r = Recorded {
         contexts: Vec::new(),
-        next_contexts: Vec::new(),
+        final_context: Vec::new(),
         states: Vec::new(),
         raw: Vec::new(),
         clean: Vec::new(),
@@ -171,11 +172,11 @@ fn rollout(
         r.clean.extend_from_slice(&clean);
         let step = env.step(if recorded { &clean } else { &label.action })?;
         obs = step.obs.clone();
-        r.next_contexts.extend(env.context(&obs));
         if step.terminated || step.truncated {
             break;
         }
     }
+    r.final_context = env.context(&obs);
     Ok(r)
 }
 
@@ -277,30 +278,19 @@ fn main() -> anyhow::Result<()> {
             continue;
         }
         let transition = a.transition_gain != 0.0;
-        // Context rows as the filter compares them: with `--transition-gain`, each row is followed
-        // by the context's change over the step (scaled by the gain after standardisation).
+        // Context rows as the filter compares them: with `--transition-gain`, the harness's
+        // transition-aware rows (scaled by the gain after standardisation).
         let rows = |r: &Recorded| -> Vec<f32> {
             if !transition {
                 return r.contexts.clone();
             }
-            r.contexts
-                .chunks_exact(c_dim)
-                .zip(r.next_contexts.chunks_exact(c_dim))
-                .flat_map(|(c, n)| {
-                    c.iter()
-                        .copied()
-                        .chain(n.iter().zip(c).map(|(n, c)| n - c))
-                        .collect::<Vec<_>>()
-                })
-                .collect()
+            let mut observed = r.contexts.clone();
+            observed.extend_from_slice(&r.final_context);
+            transition_rows(&observed, c_dim)
         };
         let gain_dims = |v: &mut [f32], width: usize| {
             if transition {
-                for row in v.chunks_exact_mut(width) {
-                    for x in &mut row[width / 2..] {
-                        *x *= a.transition_gain;
-                    }
-                }
+                scale_transition(v, width, a.transition_gain);
             }
         };
         let c_dim = if transition { 2 * c_dim } else { c_dim };

@@ -129,35 +129,53 @@ impl ContextMap {
         self.scaler
             .apply_into(&context_rows(r, env, transition), &mut out)?;
         if transition {
-            let (dim, half) = (self.dim(), self.dim() / 2);
-            for row in out.chunks_exact_mut(dim) {
-                for x in &mut row[half..] {
-                    *x *= self.transition_gain;
-                }
-            }
+            scale_transition(&mut out, self.dim(), self.transition_gain);
         }
         Ok(out)
     }
 }
 
-/// Context rows of `r`'s steps, T × C as the environment gives them; with `transition`, T × 2C:
-/// each row followed by its change over the step, `context(o_{t+1}) − context(o_t)`.
+/// Context rows of `r`'s steps, T × C as the environment gives them; with `transition`, T × 2C
+/// ([`transition_rows`]).
 fn context_rows(r: &Rollout, env: &dyn Env, transition: bool) -> Vec<f32> {
-    let rows: Vec<Vec<f32>> = r.full_obs.iter().map(|obs| env.context(obs)).collect();
-    let steps = r.len().min(rows.len());
-    if !transition {
-        return rows[..steps].concat();
+    let observed = (r.len() + usize::from(transition)).min(r.full_obs.len());
+    let rows: Vec<f32> = r.full_obs[..observed]
+        .iter()
+        .flat_map(|obs| env.context(obs))
+        .collect();
+    if transition {
+        transition_rows(&rows, env.context_dim())
+    } else {
+        rows
     }
+}
+
+/// The transition-aware context rows ([`Settings::transition_context_gain`]) of T + 1 per-
+/// observation context rows `contexts` (flat, `c` values each): T rows of 2`c` values, each
+/// observation's context followed by its change over the step, context(o_{t+1}) − context(o_t).
+pub fn transition_rows(contexts: &[f32], c: usize) -> Vec<f32> {
+    if c == 0 {
+        return Vec::new();
+    }
+    let rows: Vec<&[f32]> = contexts.chunks_exact(c).collect();
     rows.windows(2)
-        .take(steps)
         .flat_map(|w| {
-            let (now, next) = (&w[0], &w[1]);
+            let (now, next) = (w[0], w[1]);
             now.iter()
                 .copied()
                 .chain(next.iter().zip(now).map(|(n, c)| n - c))
-                .collect::<Vec<_>>()
         })
         .collect()
+}
+
+/// Multiplies the change half of every standardised [`transition_rows`] row (width `dim`) by
+/// `gain`.
+pub fn scale_transition(rows: &mut [f32], dim: usize, gain: f32) {
+    for row in rows.chunks_exact_mut(dim.max(1)) {
+        for x in &mut row[dim / 2..] {
+            *x *= gain;
+        }
+    }
 }
 
 /// Episode `id` of `r` as the filter sees it (with contexts when `contexts` is given).

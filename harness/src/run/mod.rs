@@ -36,6 +36,7 @@ pub use config::{
     MAX_DEMOS,
 };
 pub use error::RunError;
+pub use filter_hook::{scale_transition, transition_rows};
 pub use progress::{ProgressEvent, Stage};
 pub use result::{
     Diagnostics, FinalEvaluation, IterationRecord, LabelQuality, RunResult, Switches,
