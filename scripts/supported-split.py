@@ -6,11 +6,8 @@ Usage: scripts/supported-split.py DUMP.jsonl [DUMP.jsonl ...]
 
 Prints a markdown table, one row per dump and a pooled row: the share of supported labels, the
 mean raw and admitted error (‖label − clean action‖, dropped labels left out) on supported and on
-unsupported labels, the ensemble's mean novelty on each, and how correlated the errors of
-consecutive labels of an episode are (Σ e_t·e_{t+1} / Σ (‖e_t‖² + ‖e_{t+1}‖²)/2 over consecutive
-pairs, e = label − clean action): for the raw labels, and for the labels the filter changed.
-Independent noise gives about 0; an error that persists from step to step (a bias a learner
-cannot average out) gives up to 1. docs/consensus.md, "A
+unsupported labels, and the ensemble's mean novelty on each. (How correlated consecutive labels'
+errors are is a run metric, `labels.error_correlation_*`, printed by scripts/label-quality.py.) docs/consensus.md, "A
 transition-aware context", makes the dumps with:
 
     for s in 0 1 2; do
@@ -38,28 +35,6 @@ def mean(v):
     return sum(v) / len(v) if v else float("nan")
 
 
-def lag1(recs, key, changed_only):
-    """Lag-1 correlation of the label errors over consecutive steps of each episode."""
-    by = {}
-    for r in recs:
-        by.setdefault((r.get("_dump"), r["episode"]), []).append(r)
-    num = den = 0.0
-    for ep in by.values():
-        ep.sort(key=lambda r: r["step"])
-        errs = []
-        for r in ep:
-            a = r[key]
-            if a is None or (changed_only and a == r["raw"]):
-                errs.append(None)
-            else:
-                errs.append([x - c for x, c in zip(a, r["clean"])])
-        for a, b in zip(errs, errs[1:]):
-            if a is not None and b is not None:
-                num += sum(x * y for x, y in zip(a, b))
-                den += 0.5 * (sum(x * x for x in a) + sum(y * y for y in b))
-    return num / den if den else float("nan")
-
-
 def row(name, recs):
     sup = [r for r in recs if r["consensus"] is not None]
     uns = [r for r in recs if r["consensus"] is None]
@@ -73,8 +48,7 @@ def row(name, recs):
     return (
         f"| {name} | {len(recs)} | {len(sup) / len(recs):.2f} | {err(sup, 'raw'):.3f} | "
         f"{err(sup, 'admitted'):.3f} | {nov(sup):.4f} | {err(uns, 'raw'):.3f} | "
-        f"{err(uns, 'admitted'):.3f} | {nov(uns):.4f} | {lag1(recs, 'raw', False):.2f} | "
-        f"{lag1(recs, 'admitted', True):.2f} |"
+        f"{err(uns, 'admitted'):.3f} | {nov(uns):.4f} |"
     )
 
 
@@ -84,13 +58,13 @@ def main(paths):
     print(
         "| dump | labels | supported | raw error (supported) | admitted error (supported) | "
         "novelty (supported) | raw error (unsupported) | admitted error (unsupported) | "
-        "novelty (unsupported) | error correlation, raw | error correlation, changed labels |"
+        "novelty (unsupported) |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     pooled = []
     for p in paths:
         with open(p) as f:
-            recs = [dict(json.loads(line), _dump=p) for line in f if line.strip()]
+            recs = [json.loads(line) for line in f if line.strip()]
         if not recs:
             continue
         pooled += recs
