@@ -47,21 +47,21 @@ def label(d):
                 if rg.get("ratio", 0.0) > 0.0
                 else ""
             )
+            # settings away from the harness defaults that a calibration varies
             gain = d.get("settings", {}).get("transition_context_gain", 0.0)
-            transition = (
+            extra = (
                 f", transition gain {gain:g}, radius {cons.get('radius', 0.0):g}"
                 if gain > 0.0
                 else ""
             )
             if cons.get("min_support", 5) != 5:
-                transition += f", min support {cons['min_support']}"
+                extra += f", min support {cons['min_support']}"
             probe = d.get("settings", {}).get("probe_clean_labels", "off")
             if probe != "off":
-                transition += f"; probe: clean labels where {probe}"
-
+                extra += f"; probe: clean labels where {probe}"
             return (
                 f"{m} (consensus, noise κ {cons['noise_kappa']:g}, "
-                f"σ_d² {cons.get('noise_demo_var', 0.0):g}, gate {cons.get('noise_gate', 0.0):g}{run}{transition})"
+                f"σ_d² {cons.get('noise_demo_var', 0.0):g}, gate {cons.get('noise_gate', 0.0):g}{run}{extra})"
             )
         return f"{m} ({rule})"
     return m
