@@ -3,7 +3,9 @@
 //! change is close to the clean action and the filter admits much cleaner labels than it receives,
 //! where the plain context leaves them as they are. The gain is recorded with the settings, and a
 //! negative or non-finite gain is an error. The `probe_clean_labels` probe admits the clean action
-//! exactly on the steps it names (supported or unsupported by the consensus).
+//! exactly on the steps it names (supported or unsupported by the consensus). The
+//! `changed_labels = "drop"` ablation leaves out of the human buffer exactly the labels the filter
+//! would have changed.
 
 mod support;
 
@@ -120,6 +122,54 @@ fn the_clean_label_probe_replaces_exactly_the_labels_it_names() {
     }
     // Only a consensus filter has supported steps to name.
     let mut thrifty = config(false, &["probe_clean_labels=supported"]);
+    thrifty.method = Method::Thrifty;
+    assert!(execute(&thrifty, &|_| {}).is_err());
+}
+
+#[test]
+fn dropping_changed_labels_leaves_out_exactly_the_labels_the_filter_changed() {
+    let (admit, admit_records) = execute_recording_labels(&config(true, &[]), &|_| {}).unwrap();
+    let (drop, drop_records) =
+        execute_recording_labels(&config(true, &["changed_labels=drop"]), &|_| {}).unwrap();
+    // Every label that reaches the buffer is the raw label, and some do not reach it.
+    let mut dropped = 0;
+    for r in &drop_records {
+        match &r.admitted {
+            Some(a) => assert_eq!(a, &r.raw, "step {} of {}", r.step, r.episode),
+            None => dropped += 1,
+        }
+    }
+    assert!(dropped > 10, "{dropped} labels dropped");
+    // The first online episode is the same in both runs (same policy, same filter state), so its
+    // dropped labels are exactly the ones the method changed or discarded.
+    let first = admit_records[0].episode;
+    let a: Vec<_> = admit_records
+        .iter()
+        .filter(|r| r.episode == first)
+        .collect();
+    let d: Vec<_> = drop_records.iter().filter(|r| r.episode == first).collect();
+    assert_eq!(a.len(), d.len());
+    let mut changed_in_first = 0;
+    for (a, d) in a.iter().zip(&d) {
+        assert_eq!((a.step, &a.raw), (d.step, &d.raw));
+        let kept_as_is = a.admitted.as_ref() == Some(&a.raw);
+        changed_in_first += usize::from(a.admitted.is_some() && !kept_as_is);
+        assert_eq!(d.admitted.is_some(), kept_as_is, "step {}", a.step);
+    }
+    assert!(
+        changed_in_first > 0,
+        "the first episode has no changed label"
+    );
+    // The dropped labels were the noisier ones: what is admitted is cleaner than what came in.
+    let l = &drop.labels.online;
+    assert!(l.online_error_admitted.unwrap() < l.online_error_raw.unwrap());
+    let recorded = |r: &RunResult| format!("{:?}", r.settings.as_ref().unwrap().changed_labels);
+    assert_eq!(
+        (recorded(&admit), recorded(&drop)),
+        ("Admit".into(), "Drop".into())
+    );
+    // Only a filter that changes labels has any to drop.
+    let mut thrifty = config(false, &["changed_labels=drop"]);
     thrifty.method = Method::Thrifty;
     assert!(execute(&thrifty, &|_| {}).is_err());
 }

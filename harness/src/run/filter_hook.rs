@@ -13,7 +13,7 @@
 
 use super::rollout::Rollout;
 use super::seeds::{rng, stream};
-use super::settings::{CleanLabelProbe, Settings};
+use super::settings::{ChangedLabels, CleanLabelProbe, Settings};
 use super::{FilterKind, Method, RuleFamily, RunConfig, RunError};
 use crate::env::{Env, Expert};
 use crate::models::LstmEncoder;
@@ -69,6 +69,8 @@ pub(crate) enum LabelGate {
         run_gate: Option<RunGateState>,
         /// [`Settings::probe_clean_labels`].
         probe: CleanLabelProbe,
+        /// [`Settings::changed_labels`].
+        changed: ChangedLabels,
     },
 }
 
@@ -229,6 +231,14 @@ impl LabelGate {
                     .into(),
             ));
         }
+        if settings.changed_labels != ChangedLabels::Admit
+            && !matches!(config.method.filter(), Some(FilterKind::Consistency { .. }))
+        {
+            return Err(RunError::Config(
+                "changed_labels: needs a filter that changes labels (method no-requery or full)"
+                    .into(),
+            ));
+        }
         let Some(kind) = config.method.filter() else {
             let gate = match config.method {
                 Method::Oracle => LabelGate::Oracle,
@@ -320,6 +330,7 @@ impl LabelGate {
                 contexts,
                 run_gate,
                 probe: settings.probe_clean_labels,
+                changed: settings.changed_labels,
             },
             encoder_loss,
         ))
@@ -339,7 +350,7 @@ impl LabelGate {
     ) -> Result<Admitted, RunError> {
         let mut out = Admitted::default();
         let expert_steps = (0..r.len()).filter(|&t| r.expert[t]);
-        let (f, contexts, run_gate, probe) = match self {
+        let (f, contexts, run_gate, probe, changed) = match self {
             LabelGate::AdmitAll | LabelGate::Oracle => {
                 let labels = if matches!(self, LabelGate::Oracle) {
                     &r.clean
@@ -363,7 +374,8 @@ impl LabelGate {
                 contexts,
                 run_gate,
                 probe,
-            } => (filter, contexts.as_ref(), run_gate, *probe),
+                changed,
+            } => (filter, contexts.as_ref(), run_gate, *probe, *changed),
         };
         if let (Some(g), Rule::Consensus(rule)) = (run_gate.as_ref(), f.rule_mut()) {
             rule.set_config(ConsensusConfig {
@@ -406,6 +418,9 @@ impl LabelGate {
         }
         out.stats = filtered.stats;
         out.steps = filtered.admitted;
+        if changed == ChangedLabels::Drop {
+            out.steps.retain(|s| !s.changed);
+        }
         if probe != CleanLabelProbe::Off {
             let want_supported = probe == CleanLabelProbe::Supported;
             for s in &mut out.steps {

@@ -103,6 +103,33 @@ pub struct Settings {
     /// included; the filter's memory is not changed.
     #[serde(default, skip_serializing_if = "CleanLabelProbe::is_off")]
     pub probe_clean_labels: CleanLabelProbe,
+    /// An ablation of the consistency methods ([`ChangedLabels::Admit`], the default, is the
+    /// method): what becomes of the labels the filter changed (corrected steps, the steps of a
+    /// substituted or re-asked chunk, shrunk labels). With [`ChangedLabels::Drop`] only the labels
+    /// the filter left as they were reach the human buffer, so the filter acts by detection
+    /// alone and adds no label of its own; its memory stores what the filter admitted, as
+    /// without it. It asks whether a filter's corrections or its detection carry its effect
+    /// (docs/consensus.md, "Dropping instead of correcting").
+    #[serde(default, skip_serializing_if = "ChangedLabels::is_admit")]
+    pub changed_labels: ChangedLabels,
+}
+
+/// What becomes of the labels a consistency filter changed ([`Settings::changed_labels`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+#[non_exhaustive]
+pub enum ChangedLabels {
+    /// They reach the human buffer as the filter changed them (the method).
+    #[default]
+    Admit,
+    /// They are left out of the human buffer.
+    Drop,
+}
+
+impl ChangedLabels {
+    fn is_admit(&self) -> bool {
+        *self == ChangedLabels::Admit
+    }
 }
 
 /// Which admitted labels [`Settings::probe_clean_labels`] replaces by the clean expert action.
@@ -161,6 +188,7 @@ impl Settings {
             probe_label_epsilon: 0.0,
             transition_context_gain: 0.0,
             probe_clean_labels: CleanLabelProbe::Off,
+            changed_labels: ChangedLabels::Admit,
         };
         // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
         // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002; the consensus
@@ -456,6 +484,10 @@ impl SettingOverrides {
                 (
                     "probe_clean_labels",
                     serde_json::to_value(base.probe_clean_labels).unwrap_or(Value::Null),
+                ),
+                (
+                    "changed_labels",
+                    serde_json::to_value(base.changed_labels).unwrap_or(Value::Null),
                 ),
             ] {
                 m.entry(key).or_insert(value);
