@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Summarise a label-quality grid (harness/configs/label-quality.toml) as markdown tables.
 
-Usage: scripts/label-quality.py [RESULTS_DIR]   (default results/label-quality)
+Usage: scripts/label-quality.py [RESULTS_DIR ...]   (default results/label-quality)
+
+Several folders are read as one grid (runs of the same arm and seed in two folders: the last wins).
 
 Per environment and feedback regime, for each method (and rule family): mean over seeds of the raw
 and admitted online label error and their ratio, detection precision and recall, the share of clean
@@ -38,6 +40,12 @@ def label(d):
     m = c["method"]
     if m in ("similarity-only", "no-requery", "full"):
         rule = c.get("rule", "consensus")
+        # ablations away from the method: requery answered otherwise, changed labels dropped
+        ablation = ""
+        if c.get("requery", "proposal") != "proposal":
+            ablation += f"; requery by {c['requery']}"
+        if d.get("settings", {}).get("changed_labels", "admit") != "admit":
+            ablation += "; changed labels dropped"
         cons = d.get("settings", {}).get("consensus", {})
         if rule == "consensus" and cons.get("noise_kappa", 0.0) > 0.0:
             # the noise-aware mode: kappa, demo label variance, block gate
@@ -61,9 +69,9 @@ def label(d):
                 extra += f"; probe: clean labels where {probe}"
             return (
                 f"{m} (consensus, noise κ {cons['noise_kappa']:g}, "
-                f"σ_d² {cons.get('noise_demo_var', 0.0):g}, gate {cons.get('noise_gate', 0.0):g}{run}{extra})"
+                f"σ_d² {cons.get('noise_demo_var', 0.0):g}, gate {cons.get('noise_gate', 0.0):g}{run}{extra}{ablation})"
             )
-        return f"{m} ({rule})"
+        return f"{m} ({rule}{ablation})"
     return m
 
 
@@ -106,10 +114,10 @@ def ordered(methods):
 
 
 def main():
-    folder = sys.argv[1] if len(sys.argv) > 1 else "results/label-quality"
-    runs = load(folder)
+    folders = sys.argv[1:] or ["results/label-quality"]
+    runs = [d for folder in folders for d in load(folder)]
     if not runs:
-        sys.exit(f"no results in {folder}")
+        sys.exit(f"no results in {' '.join(folders)}")
     cells = defaultdict(lambda: defaultdict(dict))  # (env, regime) -> label -> seed -> run
     for d in runs:
         c = d["config"]
