@@ -5,11 +5,12 @@
 //! negative or non-finite gain is an error. The `probe_clean_labels` probe admits the clean action
 //! exactly on the steps it names (supported or unsupported by the consensus). The
 //! `changed_labels = "drop"` ablation leaves out of the human buffer exactly the labels the filter
-//! would have changed.
+//! would have changed; `changed_labels = "ask"` replaces exactly those by fresh expert labels.
 
 mod support;
 
 use harness::env::EnvKind;
+use harness::labels::LabelRecord;
 use harness::noise::NoiseSpec;
 use harness::run::{
     execute, execute_recording_labels, Method, NoiseSemantics, RunConfig, RunResult,
@@ -127,11 +128,13 @@ fn the_clean_label_probe_replaces_exactly_the_labels_it_names() {
 }
 
 #[test]
-fn dropping_changed_labels_leaves_out_exactly_the_labels_the_filter_changed() {
+fn dropped_or_asked_again_are_exactly_the_labels_the_filter_changed() {
     let (admit, admit_records) = execute_recording_labels(&config(true, &[]), &|_| {}).unwrap();
     let (drop, drop_records) =
         execute_recording_labels(&config(true, &["changed_labels=drop"]), &|_| {}).unwrap();
-    // Every label that reaches the buffer is the raw label, and some do not reach it.
+    let (ask, ask_records) =
+        execute_recording_labels(&config(true, &["changed_labels=ask"]), &|_| {}).unwrap();
+    // Dropped: every label that reaches the buffer is the raw label, and some do not reach it.
     let mut dropped = 0;
     for r in &drop_records {
         match &r.admitted {
@@ -140,21 +143,38 @@ fn dropping_changed_labels_leaves_out_exactly_the_labels_the_filter_changed() {
         }
     }
     assert!(dropped > 10, "{dropped} labels dropped");
-    // The first online episode is the same in both runs (same policy, same filter state), so its
-    // dropped labels are exactly the ones the method changed or discarded.
+    // The first online episode is the same in the three runs (same policy, same filter state), so
+    // its dropped (asked) labels are exactly the ones the method changed.
     let first = admit_records[0].episode;
-    let a: Vec<_> = admit_records
-        .iter()
-        .filter(|r| r.episode == first)
-        .collect();
-    let d: Vec<_> = drop_records.iter().filter(|r| r.episode == first).collect();
-    assert_eq!(a.len(), d.len());
+    let in_first = |records: &[LabelRecord]| -> Vec<LabelRecord> {
+        records
+            .iter()
+            .filter(|r| r.episode == first)
+            .cloned()
+            .collect()
+    };
+    let (a, d, q) = (
+        in_first(&admit_records),
+        in_first(&drop_records),
+        in_first(&ask_records),
+    );
+    assert_eq!((a.len(), a.len()), (d.len(), q.len()));
     let mut changed_in_first = 0;
-    for (a, d) in a.iter().zip(&d) {
+    for ((a, d), q) in a.iter().zip(&d).zip(&q) {
         assert_eq!((a.step, &a.raw), (d.step, &d.raw));
+        assert_eq!((a.step, &a.raw), (q.step, &q.raw));
         let kept_as_is = a.admitted.as_ref() == Some(&a.raw);
-        changed_in_first += usize::from(a.admitted.is_some() && !kept_as_is);
+        changed_in_first += usize::from(!kept_as_is);
         assert_eq!(d.admitted.is_some(), kept_as_is, "step {}", a.step);
+        // Asked again: a fresh noisy label (every label is noisy here, p 1), neither the raw
+        // label nor the filter's correction; the labels the filter left alone stay raw.
+        let asked = q.admitted.as_ref().expect("ask drops no label");
+        if kept_as_is {
+            assert_eq!(asked, &a.raw, "step {}", a.step);
+        } else {
+            assert_ne!(asked, &a.raw, "step {}", a.step);
+            assert_ne!(Some(asked), a.admitted.as_ref(), "step {}", a.step);
+        }
     }
     assert!(
         changed_in_first > 0,
@@ -163,10 +183,17 @@ fn dropping_changed_labels_leaves_out_exactly_the_labels_the_filter_changed() {
     // The dropped labels were the noisier ones: what is admitted is cleaner than what came in.
     let l = &drop.labels.online;
     assert!(l.online_error_admitted.unwrap() < l.online_error_raw.unwrap());
+    // The fresh labels are expert steps: the asking run spends more of them per labelled step.
+    let share = |r: &RunResult| {
+        let expert: u64 = r.iterations.iter().map(|i| i.expert_steps).sum();
+        expert as f64 / r.labels.online.online_labels_seen as f64
+    };
+    assert!((share(&admit) - 1.0).abs() < 1e-9, "{}", share(&admit));
+    assert!(share(&ask) > 1.05, "{}", share(&ask));
     let recorded = |r: &RunResult| format!("{:?}", r.settings.as_ref().unwrap().changed_labels);
     assert_eq!(
-        (recorded(&admit), recorded(&drop)),
-        ("Admit".into(), "Drop".into())
+        (recorded(&admit), recorded(&drop), recorded(&ask)),
+        ("Admit".into(), "Drop".into(), "Ask".into())
     );
     // Only a filter that changes labels has any to drop.
     let mut thrifty = config(false, &["changed_labels=drop"]);

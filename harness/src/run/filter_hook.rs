@@ -337,7 +337,8 @@ impl LabelGate {
     }
 
     /// The admitted labels of episode `r` (core id `episode_id`). `relabel(t)` gives a fresh label
-    /// for step `t` when a segment is requeried with [`RequeryPolicy::AskExpert`]; its first error
+    /// for step `t` when a segment is requeried with [`RequeryPolicy::AskExpert`] or a changed
+    /// label is asked again ([`ChangedLabels::Ask`]); its first error
     /// ends the call.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn admit(
@@ -418,8 +419,18 @@ impl LabelGate {
         }
         out.stats = filtered.stats;
         out.steps = filtered.admitted;
-        if changed == ChangedLabels::Drop {
-            out.steps.retain(|s| !s.changed);
+        match changed {
+            ChangedLabels::Admit => {}
+            ChangedLabels::Drop => out.steps.retain(|s| !s.changed),
+            ChangedLabels::Ask => {
+                for s in out.steps.iter_mut().filter(|s| s.changed) {
+                    let fresh = relabel(s.index)?;
+                    s.changed =
+                        r.actions.get(s.index * a_dim..(s.index + 1) * a_dim) != Some(&fresh[..]);
+                    s.action = fresh;
+                    out.stats.requery_expert_steps += 1;
+                }
+            }
         }
         if probe != CleanLabelProbe::Off {
             let want_supported = probe == CleanLabelProbe::Supported;

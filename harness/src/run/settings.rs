@@ -107,9 +107,11 @@ pub struct Settings {
     /// method): what becomes of the labels the filter changed (corrected steps, the steps of a
     /// substituted or re-asked chunk, shrunk labels). With [`ChangedLabels::Drop`] only the labels
     /// the filter left as they were reach the human buffer, so the filter acts by detection
-    /// alone and adds no label of its own; its memory stores what the filter admitted, as
-    /// without it. It asks whether a filter's corrections or its detection carry its effect
-    /// (docs/consensus.md, "Dropping instead of correcting").
+    /// alone and adds no label of its own. With [`ChangedLabels::Ask`] each of them is replaced by
+    /// a fresh label from the (noisy) expert at the same state, counted as an expert step. The
+    /// filter's memory stores what the filter admitted either way. It asks whether a filter's
+    /// corrections or its detection carry its effect (docs/consensus.md, "What to do with a
+    /// flagged label").
     #[serde(default, skip_serializing_if = "ChangedLabels::is_admit")]
     pub changed_labels: ChangedLabels,
 }
@@ -124,6 +126,9 @@ pub enum ChangedLabels {
     Admit,
     /// They are left out of the human buffer.
     Drop,
+    /// Each is replaced by a fresh label of the feedback expert (its noise drawn anew), which
+    /// counts as an expert step of the round.
+    Ask,
 }
 
 impl ChangedLabels {
