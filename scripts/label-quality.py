@@ -44,8 +44,11 @@ def label(d):
         ablation = ""
         if c.get("requery", "proposal") != "proposal":
             ablation += f"; requery by {c['requery']}"
-        if d.get("settings", {}).get("changed_labels", "admit") != "admit":
-            ablation += "; changed labels dropped"
+        changed = d.get("settings", {}).get("changed_labels", "admit")
+        if changed != "admit":
+            ablation += {"drop": "; changed labels dropped", "ask": "; changed labels asked again"}.get(
+                changed, f"; changed labels: {changed}"
+            )
         cons = d.get("settings", {}).get("consensus", {})
         if rule == "consensus" and cons.get("noise_kappa", 0.0) > 0.0:
             # the noise-aware mode: kappa, demo label variance, block gate
