@@ -74,6 +74,15 @@ def label(d):
                 f"{m} (consensus, noise κ {cons['noise_kappa']:g}, "
                 f"σ_d² {cons.get('noise_demo_var', 0.0):g}, gate {cons.get('noise_gate', 0.0):g}{run}{extra}{ablation})"
             )
+        if rule == "consensus" and cons.get("tau_a") is not None:
+            # a fixed outlier threshold instead of the noise-scaled one
+            gain = d.get("settings", {}).get("transition_context_gain", 0.0)
+            extra = (
+                f", transition gain {gain:g}, radius {cons.get('radius', 0.0):g}"
+                if gain > 0.0
+                else ""
+            )
+            return f"{m} (consensus, fixed τ_a {cons['tau_a']:g}{extra}{ablation})"
         return f"{m} ({rule}{ablation})"
     return m
 
