@@ -6,6 +6,7 @@
 //! exactly on the steps it names (supported or unsupported by the consensus). The
 //! `changed_labels = "drop"` ablation leaves out of the human buffer exactly the labels the filter
 //! would have changed; `changed_labels = "ask"` replaces exactly those by fresh expert labels.
+//! With a fixed outlier threshold the same consensus catches sparse gross errors.
 
 mod support;
 
@@ -199,4 +200,33 @@ fn dropped_or_asked_again_are_exactly_the_labels_the_filter_changed() {
     let mut thrifty = config(false, &["changed_labels=drop"]);
     thrifty.method = Method::Thrifty;
     assert!(execute(&thrifty, &|_| {}).is_err());
+}
+
+#[test]
+fn a_fixed_threshold_catches_sparse_gross_errors_and_leaves_the_rest_alone() {
+    // Sparse gross errors (sigma 1.0 on a quarter of the labels), recorded: the transition-aware
+    // consensus with a fixed outlier threshold replaces mostly corrupted labels and brings the
+    // admitted error far below the raw one (docs/consensus.md, "Sparse gross errors").
+    let mut c = config(true, &["consensus.noise_kappa=0", "consensus.tau_a=0.75"]);
+    c.feedback_noise = NoiseSpec {
+        sigma: 1.0,
+        p: 0.25,
+    };
+    let r = execute(&c, &|_| {}).unwrap();
+    let l = &r.labels.online;
+    let (precision, ratio_) = (l.detection_precision.unwrap(), ratio(&r));
+    eprintln!(
+        "precision {precision:.3}, recall {:?}, admitted/raw {ratio_:.3}, clean altered {:?}",
+        l.detection_recall, l.clean_labels_altered
+    );
+    assert!(l.corrupted > 10, "{} corrupted labels", l.corrupted);
+    assert!(precision >= 0.8, "precision {precision}");
+    assert!(ratio_ < 0.7, "admitted/raw {ratio_}");
+    assert!(l.clean_labels_altered.unwrap() < 0.05);
+    // The noise-aware mode is off, the threshold is the one given.
+    let s = r.settings.as_ref().unwrap();
+    assert_eq!(
+        (s.consensus.noise_kappa, s.consensus.tau_a),
+        (0.0, Some(0.75))
+    );
 }
