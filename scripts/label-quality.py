@@ -50,6 +50,10 @@ def label(d):
                 changed, f"; changed labels: {changed}"
             )
         cons = d.get("settings", {}).get("consensus", {})
+        gain = d.get("settings", {}).get("transition_context_gain", 0.0)
+        transition = (
+            f", transition gain {gain:g}, radius {cons.get('radius', 0.0):g}" if gain > 0.0 else ""
+        )
         if rule == "consensus" and cons.get("noise_kappa", 0.0) > 0.0:
             # the noise-aware mode: kappa, demo label variance, block gate
             rg = d.get("settings", {}).get("run_gate", {})
@@ -59,12 +63,7 @@ def label(d):
                 else ""
             )
             # settings away from the harness defaults that a calibration varies
-            gain = d.get("settings", {}).get("transition_context_gain", 0.0)
-            extra = (
-                f", transition gain {gain:g}, radius {cons.get('radius', 0.0):g}"
-                if gain > 0.0
-                else ""
-            )
+            extra = transition
             if cons.get("min_support", 5) != 5:
                 extra += f", min support {cons['min_support']}"
             probe = d.get("settings", {}).get("probe_clean_labels", "off")
@@ -76,13 +75,7 @@ def label(d):
             )
         if rule == "consensus" and cons.get("tau_a") is not None:
             # a fixed outlier threshold instead of the noise-scaled one
-            gain = d.get("settings", {}).get("transition_context_gain", 0.0)
-            extra = (
-                f", transition gain {gain:g}, radius {cons.get('radius', 0.0):g}"
-                if gain > 0.0
-                else ""
-            )
-            return f"{m} (consensus, fixed τ_a {cons['tau_a']:g}{extra}{ablation})"
+            return f"{m} (consensus, fixed τ_a {cons['tau_a']:g}{transition}{ablation})"
         return f"{m} ({rule}{ablation})"
     return m
 
