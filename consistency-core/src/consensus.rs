@@ -79,12 +79,138 @@ pub struct ConsensusConfig {
     /// memory's bias alone). The ratio is recoverable from the evidence (`step_gaps`,
     /// `step_expected`).
     pub noise_gate: f32,
+    /// Action dimensions the rule leaves to the label (none by default): they are neither tested
+    /// nor corrected, and their consensus is the label's own value. For a command that switches
+    /// between modes at a step that varies from demo to demo (a gripper that closes one step
+    /// earlier in some demos), the nearest steps disagree there by the whole range, and that
+    /// disagreement would otherwise decide every test of the step (docs/consensus.md, "Leaving the
+    /// gripper to the label"). Every step's residual, spread, expected residual, agreement count
+    /// and the neighbours' action gaps are then taken over the other dimensions only; with the
+    /// noise-aware mode, `noise_demo_var` counts only those. A dimension the candidate does not
+    /// have is an error of [`decide`](AdmissionRule::decide).
+    #[cfg_attr(
+        feature = "serde",
+        serde(default, skip_serializing_if = "ActionDims::is_empty")
+    )]
+    pub exempt_dims: ActionDims,
+}
+
+/// A set of action dimensions, indices `0..ActionDims::CAPACITY` (see
+/// [`ConsensusConfig::exempt_dims`]). With the `serde` feature it reads and writes as a list of
+/// indices, e.g. `[3]`.
+///
+/// ```
+/// use consistency_core::ActionDims;
+/// let dims = ActionDims::from_indices([3, 1])?;
+/// assert!(dims.contains(3) && !dims.contains(0));
+/// assert_eq!(dims.iter().collect::<Vec<_>>(), vec![1, 3]);
+/// assert!(ActionDims::from_indices([64]).is_err());
+/// # Ok::<(), consistency_core::Error>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct ActionDims(u64);
+
+impl ActionDims {
+    /// The largest dimension count a set can index.
+    pub const CAPACITY: usize = 64;
+
+    /// The empty set.
+    pub const fn none() -> Self {
+        ActionDims(0)
+    }
+
+    /// The set of `indices` (duplicates allowed).
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for an index ≥ [`ActionDims::CAPACITY`].
+    pub fn from_indices(indices: impl IntoIterator<Item = usize>) -> Result<Self> {
+        let mut bits = 0u64;
+        for d in indices {
+            if d >= Self::CAPACITY {
+                return Err(Error::config(
+                    "exempt_dims",
+                    d,
+                    "action dimension indices below 64",
+                ));
+            }
+            bits |= 1 << d;
+        }
+        Ok(ActionDims(bits))
+    }
+
+    /// Whether dimension `d` is in the set.
+    pub fn contains(self, d: usize) -> bool {
+        d < Self::CAPACITY && self.0 & (1 << d) != 0
+    }
+
+    /// Whether the set is empty.
+    pub fn is_empty(&self) -> bool {
+        self.0 == 0
+    }
+
+    /// How many dimensions the set holds.
+    pub fn len(&self) -> usize {
+        self.0.count_ones() as usize
+    }
+
+    /// The indices, in increasing order.
+    pub fn iter(self) -> impl Iterator<Item = usize> {
+        (0..Self::CAPACITY).filter(move |&d| self.contains(d))
+    }
+
+    /// Dimensions of an `a_dim`-dimensional action outside the set.
+    pub(crate) fn tested(self, a_dim: usize) -> usize {
+        a_dim - self.iter().filter(|&d| d < a_dim).count()
+    }
+
+    /// An error when the set names a dimension an `a_dim`-dimensional action does not have.
+    pub(crate) fn check(self, a_dim: usize) -> Result<()> {
+        match self.iter().find(|&d| d >= a_dim) {
+            Some(d) => Err(Error::config(
+                "exempt_dims",
+                d,
+                "dimensions the candidate's actions have",
+            )),
+            None => Ok(()),
+        }
+    }
+
+    /// L2 distance of `a` and `b` over the dimensions outside the set (the whole distance when
+    /// the set is empty, bit for bit).
+    pub(crate) fn l2(self, a: &[f32], b: &[f32]) -> f32 {
+        if self.is_empty() {
+            return l2(a, b);
+        }
+        a.iter()
+            .zip(b)
+            .enumerate()
+            .filter(|(d, _)| !self.contains(*d))
+            .map(|(_, (&x, &y))| (f64::from(x) - f64::from(y)).powi(2))
+            .sum::<f64>()
+            .sqrt() as f32
+    }
+}
+
+#[cfg(feature = "serde")]
+impl serde::Serialize for ActionDims {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_seq(self.iter())
+    }
+}
+
+#[cfg(feature = "serde")]
+impl<'de> serde::Deserialize<'de> for ActionDims {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let v = <Vec<usize>>::deserialize(d)?;
+        ActionDims::from_indices(v).map_err(serde::de::Error::custom)
+    }
 }
 
 impl Default for ConsensusConfig {
     /// k_segments 32, τ_sim −1 (every retrieved segment), k_steps 16, radius 1.5, min_support 5,
     /// z 3.0, τ_floor 0.05, no fixed τ_a, chunk_frac 0.5, chunk_support 8, min_agree 0, no ridge,
-    /// noise-aware mode off (κ 0; min weight 0.5, demo variance 0 when it is switched on).
+    /// noise-aware mode off (κ 0; min weight 0.5, demo variance 0 when it is switched on), no
+    /// exempt dimensions.
     fn default() -> Self {
         ConsensusConfig {
             k_segments: 32,
@@ -103,6 +229,7 @@ impl Default for ConsensusConfig {
             noise_min_weight: 0.5,
             noise_demo_var: 0.0,
             noise_gate: 0.0,
+            exempt_dims: ActionDims::none(),
         }
     }
 }
@@ -644,6 +771,8 @@ impl AdmissionRule for ConsensusRule {
             candidate.action_dim(),
             candidate.context_dim(),
         );
+        let exempt = c.exempt_dims;
+        exempt.check(a_dim)?;
         // (1) the reference pool. The retrieved segments lie anywhere in a large memory: start
         // loading their contexts and actions for all of them before reading any (a hint only).
         for &(id, _) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
@@ -708,7 +837,7 @@ impl AdmissionRule for ConsensusRule {
         for (p, (nb, &(_, seg))) in evidence.neighbours.iter_mut().zip(&pool).enumerate() {
             let rows = &acts[first[p] * a_dim..(first[p] + seg.len()) * a_dim];
             mean_rows_into(rows, a_dim, &mut acc, &mut mean);
-            nb.action_gap = l2(&cand_mean_a, &mean);
+            nb.action_gap = exempt.l2(&cand_mean_a, &mean);
             nb.reward_gap = (cand_mean_r - seg.mean_reward()).abs();
         }
         let mut by_id: Vec<usize> = (0..pool.len()).collect();
@@ -828,7 +957,12 @@ impl AdmissionRule for ConsensusRule {
             let se = match fitted {
                 Some((intercept, leverage, scale)) => {
                     consensus.extend(intercept.iter().map(|&v| v as f32));
-                    let spread2: f64 = scale.iter().map(|s| s * s).sum();
+                    let spread2: f64 = scale
+                        .iter()
+                        .enumerate()
+                        .filter(|&(d, _)| !exempt.contains(d))
+                        .map(|(_, s)| s * s)
+                        .sum();
                     spread2.sqrt() * leverage.max(0.0).sqrt()
                 }
                 None if (1..=NETWORK_ROWS).contains(&n) => {
@@ -869,7 +1003,9 @@ impl AdmissionRule for ConsensusRule {
                         kernel::sort_lanes(&mut devs, &network);
                         for (l, &med) in meds.iter().enumerate().take(lanes) {
                             let sigma = 1.4826 * f64::from(middle(&devs, l));
-                            spread2 += sigma * sigma;
+                            if !exempt.contains(d0 + l) {
+                                spread2 += sigma * sigma;
+                            }
                             consensus.push(med);
                         }
                     }
@@ -888,13 +1024,19 @@ impl AdmissionRule for ConsensusRule {
                                 .map(|&k| order_key((from_order_key(k) - med).abs())),
                         );
                         let sigma = 1.4826 * f64::from(median_of_keys(&mut dev));
-                        spread2 += sigma * sigma;
+                        if !exempt.contains(d) {
+                            spread2 += sigma * sigma;
+                        }
                         consensus.push(med);
                     }
                     spread2.sqrt() * 1.2533 / (n as f64).sqrt()
                 }
             };
-            let gap = l2(a_t, &consensus[start..start + a_dim]);
+            // An exempt dimension's consensus is the label's own value: no residual, no correction.
+            for d in exempt.iter() {
+                consensus[start + d] = a_t[d];
+            }
+            let gap = exempt.l2(a_t, &consensus[start..start + a_dim]);
             if noise_aware {
                 // Expected squared residual of a clean label: the spread the memory's own label
                 // noise does not explain (context bias) plus the consensus's squared error.
@@ -907,12 +1049,15 @@ impl AdmissionRule for ConsensusRule {
                         acts[g * a_dim..(g + 1) * a_dim]
                             .iter()
                             .zip(cons_t)
-                            .map(|(&y, &m)| (f64::from(y) - f64::from(m)).powi(2))
+                            .enumerate()
+                            .filter(|&(d, _)| !exempt.contains(d))
+                            .map(|(_, (&y, &m))| (f64::from(y) - f64::from(m)).powi(2))
                             .sum::<f64>()
                     })
                     .sum::<f64>()
                     / n as f64;
-                let v = (ms2 - a_dim as f64 * f64::from(c.noise_demo_var)).max(0.0) + se * se;
+                let v = (ms2 - exempt.tested(a_dim) as f64 * f64::from(c.noise_demo_var)).max(0.0)
+                    + se * se;
                 let kv = f64::from(c.noise_kappa) * v;
                 let g2 = f64::from(gap) * f64::from(gap);
                 let w = if g2 > 0.0 {
@@ -934,7 +1079,7 @@ impl AdmissionRule for ConsensusRule {
                     && (c.min_agree == 0
                         || sel
                             .iter()
-                            .filter(|&&g| l2(a_t, &acts[g * a_dim..(g + 1) * a_dim]) <= tau)
+                            .filter(|&&g| exempt.l2(a_t, &acts[g * a_dim..(g + 1) * a_dim]) <= tau)
                             .count()
                             < c.min_agree);
                 evidence
@@ -959,7 +1104,7 @@ impl AdmissionRule for ConsensusRule {
             supported.push(t);
             let agreeing = || {
                 sel.iter()
-                    .filter(|&&g| l2(a_t, &acts[g * a_dim..(g + 1) * a_dim]) <= tau)
+                    .filter(|&&g| exempt.l2(a_t, &acts[g * a_dim..(g + 1) * a_dim]) <= tau)
                     .count()
             };
             if gap > tau && (c.min_agree == 0 || agreeing() < c.min_agree) {
@@ -1142,6 +1287,8 @@ mod tests {
             prop::option::of(0.05f32..1.0),
             (0.1f32..=1.0, 1usize..6, 0usize..4),
             prop::option::of(prop::sample::select(vec![0.0f32, 0.01, 0.5])),
+            // Dimension 0 exists in every generated case (1-6 action dimensions).
+            prop::sample::select(vec![false, false, false, true]),
         )
             .prop_map(
                 |(
@@ -1151,6 +1298,7 @@ mod tests {
                     tau_a,
                     (chunk_frac, chunk_support, min_agree),
                     ridge,
+                    exempt,
                 )| {
                     ConsensusConfig {
                         k_segments,
@@ -1165,10 +1313,58 @@ mod tests {
                         chunk_support,
                         min_agree,
                         ridge,
+                        exempt_dims: if exempt {
+                            ActionDims(1)
+                        } else {
+                            ActionDims::none()
+                        },
                         ..ConsensusConfig::default()
                     }
                 },
             )
+    }
+
+    /// `seg` with only the action dimensions outside `exempt`.
+    fn projected(seg: &Segment, exempt: ActionDims) -> Segment {
+        let a = seg.action_dim();
+        let actions = seg
+            .actions()
+            .chunks_exact(a)
+            .flat_map(|row| {
+                row.iter()
+                    .enumerate()
+                    .filter(|&(d, _)| !exempt.contains(d))
+                    .map(|(_, &v)| v)
+            })
+            .collect();
+        Segment::new(
+            seg.states().to_vec(),
+            seg.state_dim(),
+            actions,
+            exempt.tested(a),
+            seg.rewards().to_vec(),
+            seg.origin(),
+        )
+        .and_then(|s| s.with_contexts(seg.contexts().to_vec(), seg.context_dim()))
+        .expect("a projection of a valid segment")
+        .with_admission(seg.admission())
+    }
+
+    /// Rows of `full` (rows of `a` values) outside `exempt`, and whether its exempt values equal
+    /// those of `label` (rows of the candidate's actions, one per row of `full`).
+    fn split_rows(full: &[f32], a: usize, exempt: ActionDims, label: &[f32]) -> (Vec<f32>, bool) {
+        let mut tested = Vec::new();
+        let mut kept = true;
+        for (row, lab) in full.chunks_exact(a).zip(label.chunks_exact(a)) {
+            for d in 0..a {
+                if exempt.contains(d) {
+                    kept &= row[d].to_bits() == lab[d].to_bits();
+                } else {
+                    tested.push(row[d]);
+                }
+            }
+        }
+        (tested, kept)
     }
 
     /// Stored (segment, embedding) entries, a candidate and its embedding.
@@ -1209,6 +1405,137 @@ mod tests {
             prop_assert_eq!(format!("{got:?}"), format!("{want:?}"));
             prop_assert_eq!(got, want);
         }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(1500))]
+
+        /// Exempting action dimensions decides exactly as the same rule on actions without those
+        /// dimensions, bit for bit (outcome, steps, support, gaps, thresholds, expected residuals,
+        /// weights, neighbours' gaps), and every exempt value of the consensus, the corrections
+        /// and the proposal is the candidate's own: in both modes, with either consensus kind.
+        #[test]
+        fn exempt_dimensions_decide_as_if_the_actions_lacked_them(
+            ((entries, cand, z), mask) in (2usize..7, 1usize..4, any::<bool>())
+                .prop_flat_map(|(a, c, coarse)| {
+                    (
+                        (
+                            prop::collection::vec(
+                                (1usize..7).prop_flat_map(move |len| {
+                                    (segment(len, a, c, coarse), embedding(coarse))
+                                }),
+                                0..40,
+                            ),
+                            (1usize..9).prop_flat_map(move |len| segment(len, a, c, coarse)),
+                            embedding(coarse),
+                        ),
+                        // A proper, non-empty subset of the a dimensions.
+                        1u64..(1 << a) - 1,
+                    )
+                }),
+            cfg in config(),
+            noise in prop::option::of((0.5f32..3.0, 0.0f32..0.2, prop::sample::select(vec![0.0f32, 2.0]))),
+        ) {
+            let exempt = ActionDims(mask);
+            let mut cfg = ConsensusConfig { exempt_dims: ActionDims::none(), ..cfg };
+            if let Some((kappa, demo_var, gate)) = noise {
+                cfg.noise_kappa = kappa;
+                cfg.noise_demo_var = demo_var;
+                cfg.noise_gate = gate;
+            }
+            let (mut full, mut proj) = (CosineMemory::new(3).unwrap(), CosineMemory::new(3).unwrap());
+            for (s, e) in &entries {
+                full.insert(s.clone(), e).unwrap();
+                proj.insert(projected(s, exempt), e).unwrap();
+            }
+            let a = cand.action_dim();
+            let with = ConsensusRule::new(ConsensusConfig { exempt_dims: exempt, ..cfg })
+                .unwrap()
+                .decide(&cand, &z, &full)
+                .unwrap();
+            let without = ConsensusRule::new(cfg)
+                .unwrap()
+                .decide(&projected(&cand, exempt), &z, &proj)
+                .unwrap();
+            prop_assert_eq!(with.kind(), without.kind());
+            let (ew, eo) = (with.evidence(), without.evidence());
+            prop_assert_eq!(&ew.step_support, &eo.step_support);
+            prop_assert_eq!(&ew.step_gaps, &eo.step_gaps);
+            prop_assert_eq!(&ew.step_thresholds, &eo.step_thresholds);
+            prop_assert_eq!(&ew.step_expected, &eo.step_expected);
+            prop_assert_eq!(&ew.step_weights, &eo.step_weights);
+            prop_assert_eq!(&ew.neighbours, &eo.neighbours);
+            prop_assert_eq!(ew.conflict_fraction.to_bits(), eo.conflict_fraction.to_bits());
+            let (cons, kept) = split_rows(&ew.consensus, a, exempt, cand.actions());
+            prop_assert!(kept, "an exempt dimension's consensus is the label");
+            prop_assert_eq!(&cons, &eo.consensus);
+            match (&with, &without) {
+                (
+                    Decision::Correct { steps, replacement, .. },
+                    Decision::Correct { steps: s2, replacement: r2, .. },
+                ) => {
+                    prop_assert_eq!(steps, s2);
+                    let label: Vec<f32> =
+                        steps.iter().flat_map(|&t| cand.action(t).iter().copied()).collect();
+                    let (rep, kept) = split_rows(replacement, a, exempt, &label);
+                    prop_assert!(kept, "a correction keeps the exempt values");
+                    prop_assert_eq!(&rep, r2);
+                }
+                (
+                    Decision::Requery { outliers, proposal, .. },
+                    Decision::Requery { outliers: o2, proposal: p2, .. },
+                ) => {
+                    prop_assert_eq!(outliers, o2);
+                    let (prop_rows, kept) = split_rows(proposal, a, exempt, cand.actions());
+                    prop_assert!(kept, "a proposal keeps the exempt values");
+                    prop_assert_eq!(&prop_rows, p2);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// An exempt dimension the candidate lacks is an error, not a panic.
+    #[test]
+    fn an_exempt_dimension_beyond_the_action_is_an_error() {
+        let seg = |a: usize| {
+            Segment::new(
+                vec![0.0; 4],
+                2,
+                vec![0.5; 2 * a],
+                a,
+                vec![0.0; 2],
+                Origin::default(),
+            )
+            .and_then(|s| s.with_contexts(vec![0.0; 2], 1))
+            .unwrap()
+        };
+        let mut memory = CosineMemory::new(3).unwrap();
+        for _ in 0..6 {
+            memory.insert(seg(2), &[1.0, 0.0, 0.0]).unwrap();
+        }
+        let rule = ConsensusRule::new(ConsensusConfig {
+            exempt_dims: ActionDims::from_indices([2]).unwrap(),
+            ..ConsensusConfig::default()
+        })
+        .unwrap();
+        let err = rule.decide(&seg(2), &[1.0, 0.0, 0.0], &memory).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                Error::InvalidConfig {
+                    field: "exempt_dims",
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        let ok = ConsensusRule::new(ConsensusConfig {
+            exempt_dims: ActionDims::from_indices([1]).unwrap(),
+            ..ConsensusConfig::default()
+        })
+        .unwrap();
+        assert!(ok.decide(&seg(2), &[1.0, 0.0, 0.0], &memory).is_ok());
     }
 
     /// The generated cases reach every outcome, both consensus kinds and fits that fail, so the

@@ -6,7 +6,7 @@ use super::{median, ConsensusRule, Fit};
 use crate::decision::{Decision, DiscardReason, KeepReason, Neighbour};
 use crate::error::{Error, Result};
 use crate::memory::SegmentMemory;
-use crate::rule::{l2, retrieve};
+use crate::rule::retrieve;
 use crate::segment::Segment;
 
 /// Squared Euclidean distance in f64, or `None` as soon as it exceeds `r2`.
@@ -38,6 +38,8 @@ pub(super) fn decide(
         candidate.action_dim(),
         candidate.context_dim(),
     );
+    let exempt = c.exempt_dims;
+    exempt.check(a_dim)?;
     // (1) the reference pool.
     let mut pool: Vec<(u64, &Segment)> = Vec::with_capacity(retrieved.len());
     let cand_mean_a = candidate.mean_action();
@@ -64,7 +66,7 @@ pub(super) fn decide(
         evidence.neighbours.push(Neighbour {
             id,
             similarity,
-            action_gap: l2(&cand_mean_a, &seg.mean_action()),
+            action_gap: exempt.l2(&cand_mean_a, &seg.mean_action()),
             reward_gap: (cand_mean_r - seg.mean_reward()).abs(),
             conflicting: false,
         });
@@ -124,7 +126,12 @@ pub(super) fn decide(
         let se = match fitted {
             Some((intercept, leverage, scale)) => {
                 consensus.extend(intercept.iter().map(|&v| v as f32));
-                let spread2: f64 = scale.iter().map(|s| s * s).sum();
+                let spread2: f64 = scale
+                    .iter()
+                    .enumerate()
+                    .filter(|&(d, _)| !exempt.contains(d))
+                    .map(|(_, s)| s * s)
+                    .sum();
                 spread2.sqrt() * leverage.max(0.0).sqrt()
             }
             None => {
@@ -136,24 +143,29 @@ pub(super) fn decide(
                     dev.clear();
                     dev.extend(column.iter().map(|&v| (v - med).abs()));
                     let sigma = 1.4826 * f64::from(median(&mut dev));
-                    spread2 += sigma * sigma;
+                    if !exempt.contains(d) {
+                        spread2 += sigma * sigma;
+                    }
                     consensus.push(med);
                 }
                 spread2.sqrt() * 1.2533 / (n as f64).sqrt()
             }
         };
+        for d in exempt.iter() {
+            consensus[start + d] = a_t[d];
+        }
         let tau = match c.tau_a {
             Some(tau) => tau,
             None => ((f64::from(c.z) * se) as f32).max(c.tau_floor),
         };
-        let gap = l2(a_t, &consensus[start..start + a_dim]);
+        let gap = exempt.l2(a_t, &consensus[start..start + a_dim]);
         evidence.step_support.push(n as u32);
         evidence.step_gaps.push(gap);
         evidence.step_thresholds.push(tau);
         supported.push(t);
         let agreeing = || {
             near.iter()
-                .filter(|&&(_, _, p, j)| l2(a_t, pool[p].1.action(j)) <= tau)
+                .filter(|&&(_, _, p, j)| exempt.l2(a_t, pool[p].1.action(j)) <= tau)
                 .count()
         };
         if gap > tau && (c.min_agree == 0 || agreeing() < c.min_agree) {

@@ -92,7 +92,7 @@ mod rule;
 mod segment;
 
 pub use consensus::{
-    estimate_label_noise, ConsensusConfig, ConsensusRule, LabelNoise, ResidualTally,
+    estimate_label_noise, ActionDims, ConsensusConfig, ConsensusRule, LabelNoise, ResidualTally,
 };
 pub use context::{ContextEncoder, Standardizer};
 pub use decision::{Decision, DecisionKind, DiscardReason, Evidence, KeepReason, Neighbour};

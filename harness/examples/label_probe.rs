@@ -14,9 +14,9 @@
 
 use clap::Parser;
 use consistency_core::{
-    estimate_label_noise, ConsensusConfig, ConsensusRule, ConsistencyFilter, ContextEncoder,
-    CosineMemory, Episode, FilterConfig, FilterStats, NoOracle, RequeryPolicy, ResidualTally,
-    SegmentEncoder, SegmentMemory, Standardizer,
+    estimate_label_noise, ActionDims, ConsensusConfig, ConsensusRule, ConsistencyFilter,
+    ContextEncoder, CosineMemory, Episode, FilterConfig, FilterStats, NoOracle, RequeryPolicy,
+    ResidualTally, SegmentEncoder, SegmentMemory, Standardizer,
 };
 use harness::env::{make_env, make_expert, Env, EnvKind, Expert};
 use harness::labels::LabelTally;
@@ -86,6 +86,9 @@ struct Args {
     /// Noise-aware mode: block gate (Σ residual² > gate · Σ expected).
     #[arg(long)]
     noise_gate: Option<f32>,
+    /// Action dimensions (comma-separated) the rule leaves to the label (`exempt_dims`).
+    #[arg(long, value_delimiter = ',')]
+    exempt_dims: Vec<usize>,
     /// Noise-aware mode, across episodes: from the second episode of a seed on, the block gate is
     /// open (`--open-gate`) when Σ residual² / Σ expected over the seed's earlier episodes exceeds
     /// this, and closed otherwise; the first episode uses `--noise-gate`.
@@ -203,6 +206,7 @@ fn main() -> anyhow::Result<()> {
     );
     cfg.tau_a = a.tau_a;
     cfg.ridge = a.ridge;
+    cfg.exempt_dims = ActionDims::from_indices(a.exempt_dims.iter().copied())?;
     let rule = ConsensusRule::new(cfg)?;
     let demo_noise = NoiseSpec {
         sigma: a.demo_sigma,

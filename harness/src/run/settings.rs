@@ -497,6 +497,11 @@ impl SettingOverrides {
             ] {
                 m.entry(key).or_insert(value);
             }
+            if let Some(Value::Object(c)) = m.get_mut("consensus") {
+                c.entry("exempt_dims").or_insert_with(|| {
+                    serde_json::to_value(base.consensus.exempt_dims).unwrap_or(Value::Null)
+                });
+            }
         }
         overlay(&mut tree, &self.0, "")?;
         serde_json::from_value(tree).map_err(|e| RunError::Setting {
@@ -623,6 +628,28 @@ mod tests {
         let bad = SettingOverrides::from_pairs(&["consensus.noise_kappa=-1"]).unwrap();
         let e = Settings::resolve(EnvKind::Panda, Profile::Paper, &bad).unwrap_err();
         assert!(e.to_string().contains("noise_kappa"), "{e}");
+    }
+
+    #[test]
+    fn exempt_action_dimensions_are_set_by_name_and_left_out_at_their_default() {
+        let default =
+            Settings::resolve(EnvKind::Panda, Profile::Paper, &SettingOverrides::default())
+                .unwrap();
+        let json = serde_json::to_string(&default).unwrap();
+        assert!(!json.contains("exempt_dims"), "{json}");
+        let o = SettingOverrides::from_pairs(&["consensus.exempt_dims=[3]"]).unwrap();
+        let s = Settings::resolve(EnvKind::Panda, Profile::Paper, &o).unwrap();
+        assert_eq!(s.consensus.exempt_dims.iter().collect::<Vec<_>>(), vec![3]);
+        assert!(serde_json::to_string(&s)
+            .unwrap()
+            .contains("\"exempt_dims\":[3]"));
+        let toml: SettingOverrides = toml::from_str("[consensus]\nexempt_dims = [3]").unwrap();
+        assert_eq!(toml, o);
+        for bad in ["consensus.exempt_dims=[64]", "consensus.exempt_dims=3"] {
+            let o = SettingOverrides::from_pairs(&[bad]).unwrap();
+            let e = Settings::resolve(EnvKind::Panda, Profile::Paper, &o).unwrap_err();
+            assert!(e.to_string().contains("exempt_dims"), "{bad}: {e}");
+        }
     }
 
     #[test]
