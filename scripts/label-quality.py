@@ -54,6 +54,9 @@ def label(d):
         transition = (
             f", transition gain {gain:g}, radius {cons.get('radius', 0.0):g}" if gain > 0.0 else ""
         )
+        # action dimensions left to the label (absent from results that predate the setting)
+        if cons.get("exempt_dims"):
+            transition += f", action dims {','.join(map(str, cons['exempt_dims']))} exempt"
         if rule == "consensus" and cons.get("noise_kappa", 0.0) > 0.0:
             # the noise-aware mode: kappa, demo label variance, block gate
             rg = d.get("settings", {}).get("run_gate", {})

@@ -858,5 +858,20 @@ mod tests {
             );
         }
         assert!(FilterSettings::from_toml("[rule]\ntau_simm = 0.5\n").is_err());
+        // A list: the action dimensions the consensus rule leaves to the label.
+        let s = FilterSettings::default()
+            .with_pairs(&["consensus.exempt_dims=[3, 1]"])
+            .unwrap();
+        assert_eq!(
+            s.consensus.exempt_dims.iter().collect::<Vec<_>>(),
+            vec![1, 3]
+        );
+        assert_eq!(
+            s,
+            FilterSettings::from_toml("[consensus]\nexempt_dims = [1, 3]\n").unwrap()
+        );
+        assert!(FilterSettings::default()
+            .with_pairs(&["consensus.exempt_dims=[99]"])
+            .is_err());
     }
 }

@@ -6,7 +6,8 @@
 //! exactly on the steps it names (supported or unsupported by the consensus). The
 //! `changed_labels = "drop"` ablation leaves out of the human buffer exactly the labels the filter
 //! would have changed; `changed_labels = "ask"` replaces exactly those by fresh expert labels.
-//! With a fixed outlier threshold the same consensus catches sparse gross errors.
+//! With a fixed outlier threshold the same consensus catches sparse gross errors; under executed
+//! noise, leaving the gripper command to the label (`consensus.exempt_dims`) sharpens that test.
 
 mod support;
 
@@ -229,4 +230,56 @@ fn a_fixed_threshold_catches_sparse_gross_errors_and_leaves_the_rest_alone() {
         (s.consensus.noise_kappa, s.consensus.tau_a),
         (0.0, Some(0.75))
     );
+}
+
+#[test]
+fn an_exempt_gripper_is_left_to_the_label_and_sharpens_the_test_under_executed_noise() {
+    // Sparse gross errors, executed, plain context (the transition cannot help there): with the
+    // gripper command (dimension 3) exempt, no admitted gripper value differs from the raw label,
+    // and the fixed threshold flags fewer uncorrupted labels than the same rule testing all four
+    // dimensions, whose tail is the gripper's switching step (docs/consensus.md, "Leaving the
+    // gripper to the label").
+    let gross = |extra: &[&str]| {
+        let mut pairs = vec!["consensus.noise_kappa=0", "consensus.tau_a=1.0"];
+        pairs.extend(extra);
+        let mut c = config(false, &pairs);
+        c.noise_semantics = NoiseSemantics::Executed;
+        c.feedback_noise = NoiseSpec {
+            sigma: 1.0,
+            p: 0.25,
+        };
+        execute_recording_labels(&c, &|_| {}).unwrap()
+    };
+    let (exempt, records) = gross(&["consensus.exempt_dims=[3]"]);
+    let (all_dims, _) = gross(&[]);
+    let mut altered = 0;
+    for r in &records {
+        let a = r
+            .admitted
+            .as_ref()
+            .expect("a correcting filter drops nothing here");
+        assert_eq!(
+            a[3].to_bits(),
+            r.raw[3].to_bits(),
+            "step {} of {}",
+            r.step,
+            r.episode
+        );
+        altered += usize::from(a != &r.raw);
+    }
+    assert!(altered > 5, "{altered} labels altered");
+    let (e, f) = (&exempt.labels.online, &all_dims.labels.online);
+    eprintln!(
+        "exempt: precision {:?} recall {:?} clean altered {:?}; all dimensions: {:?} {:?} {:?}",
+        e.detection_precision,
+        e.detection_recall,
+        e.clean_labels_altered,
+        f.detection_precision,
+        f.detection_recall,
+        f.clean_labels_altered
+    );
+    assert!(e.detection_precision.unwrap() > f.detection_precision.unwrap());
+    assert!(e.clean_labels_altered.unwrap() < f.clean_labels_altered.unwrap());
+    let s = exempt.settings.as_ref().unwrap();
+    assert_eq!(s.consensus.exempt_dims.iter().collect::<Vec<_>>(), vec![3]);
 }

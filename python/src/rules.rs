@@ -45,11 +45,13 @@ impl AdmissionRule for AnyRule {
 }
 
 /// `defaults` with the keyword arguments applied, through the core's serde form (so names, types
-/// and unknown keys are checked by the core's own definitions).
+/// and unknown keys are checked by the core's own definitions). `optional` names settings that the
+/// serde form leaves out at their default (the core's `exempt_dims`).
 fn configured<T: Serialize + DeserializeOwned>(
     defaults: T,
     kwargs: Option<&Bound<'_, PyDict>>,
     what: &str,
+    optional: &[&str],
 ) -> PyResult<T> {
     let mut tree = serde_json::to_value(defaults).map_err(|e| input_err(e.to_string()))?;
     let obj = tree
@@ -57,8 +59,9 @@ fn configured<T: Serialize + DeserializeOwned>(
         .ok_or_else(|| input_err(format!("{what} did not serialise to an object")))?;
     for (key, value) in kwargs.into_iter().flatten() {
         let key: String = key.extract()?;
-        if !obj.contains_key(&key) {
-            let known: Vec<&String> = obj.keys().collect();
+        if !obj.contains_key(&key) && !optional.contains(&key.as_str()) {
+            let mut known: Vec<&str> = obj.keys().map(String::as_str).collect();
+            known.extend(optional);
             return Err(PyTypeError::new_err(format!(
                 "{what} has no setting {key:?} (known: {known:?})"
             )));
@@ -76,9 +79,11 @@ fn configured<T: Serialize + DeserializeOwned>(
             serde_json::Number::from_f64(x)
                 .map(serde_json::Value::Number)
                 .ok_or_else(|| input_err(format!("invalid config: {key} = {x} (a finite value)")))?
+        } else if let Ok(list) = value.extract::<Vec<i64>>() {
+            serde_json::Value::from(list)
         } else {
             return Err(PyTypeError::new_err(format!(
-                "{what}.{key} must be a number or None"
+                "{what}.{key} must be a number, a list of integers or None"
             )));
         };
         obj.insert(key, json);
@@ -151,7 +156,7 @@ impl PyConsistencyRule {
     #[new]
     #[pyo3(signature = (**kwargs))]
     fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<PyClassInitializer<Self>> {
-        let config = configured(ConsistencyConfig::default(), kwargs, "ConsistencyRule")?;
+        let config = configured(ConsistencyConfig::default(), kwargs, "ConsistencyRule", &[])?;
         let rule = ConsistencyRule::new(config).map_err(core_err)?;
         Ok(PyClassInitializer::from(PyAdmissionRule {
             rule: AnyRule::Consistency(rule),
@@ -165,7 +170,8 @@ impl PyConsistencyRule {
 ///
 /// Keyword arguments: `k_segments`, `tau_sim`, `k_steps`, `radius`, `min_support`, `z`,
 /// `tau_floor`, `tau_a`, `chunk_frac`, `chunk_support`, `min_agree`, `ridge`, `noise_kappa`,
-/// `noise_min_weight`, `noise_demo_var`, `noise_gate` (the core's
+/// `noise_min_weight`, `noise_demo_var`, `noise_gate`, `exempt_dims` (a list of action
+/// dimensions left to the label, e.g. `[3]` for a gripper command) (the core's
 /// `ConsensusConfig`; unnamed ones keep the core's defaults).
 #[pyclass(module = "consistency_il", name = "ConsensusRule", extends = PyAdmissionRule, frozen)]
 pub struct PyConsensusRule;
@@ -175,7 +181,12 @@ impl PyConsensusRule {
     #[new]
     #[pyo3(signature = (**kwargs))]
     fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<PyClassInitializer<Self>> {
-        let config = configured(ConsensusConfig::default(), kwargs, "ConsensusRule")?;
+        let config = configured(
+            ConsensusConfig::default(),
+            kwargs,
+            "ConsensusRule",
+            &["exempt_dims"],
+        )?;
         let rule = ConsensusRule::new(config).map_err(core_err)?;
         Ok(PyClassInitializer::from(PyAdmissionRule {
             rule: AnyRule::Consensus(rule),

@@ -221,6 +221,11 @@ class ConsensusRule(AdmissionRule):
         chunk_support: int = ...,
         min_agree: int = ...,
         ridge: Optional[float] = ...,
+        noise_kappa: float = ...,
+        noise_min_weight: float = ...,
+        noise_demo_var: float = ...,
+        noise_gate: float = ...,
+        exempt_dims: Sequence[int] = ...,
     ) -> None: ...
 
 class SimilarityGate(AdmissionRule):

@@ -11,7 +11,7 @@ pub struct FilterArgs {
     /// threshold tables `[rule]` (the paper rule: tau_sim, tau_a, tau_frac, k, rho, tau_r) and
     /// `[consensus]` (k_segments, tau_sim, k_steps, radius, min_support, z, tau_floor, tau_a,
     /// chunk_frac, chunk_support, min_agree, ridge, noise_kappa, noise_min_weight, noise_demo_var,
-    /// noise_gate); tables may be partial. `--set` and the flags override it.
+    /// noise_gate, exempt_dims, a list of action dimensions); tables may be partial. `--set` and the flags override it.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
     /// Admission rule: consistency (the paper's, default), consensus, similarity or admit-all.
@@ -52,6 +52,6 @@ pub fn defaults_help() -> String {
     let toml = toml::to_string(&defaults).unwrap_or_else(|e| format!("(unavailable: {e})\n"));
     format!(
         "Defaults (as a --config file; unset optional thresholds such as rule.tau_r, consensus.tau_a and \
-         consensus.ridge are off):\n\n{toml}"
+         consensus.ridge are off; consensus.exempt_dims is empty):\n\n{toml}"
     )
 }
