@@ -268,6 +268,18 @@ impl Settings {
     ) -> Result<Settings, RunError> {
         let settings = overrides.apply(Settings::defaults(env, profile))?;
         settings.validate()?;
+        // An exempt action dimension the environment does not have would only fail at the first
+        // filter decision, after the demos: refuse it here.
+        if let Some(d) = settings.consensus.exempt_dims.iter().last() {
+            let a_dim = crate::env::make_env(env)
+                .map_err(|e| RunError::Config(e.to_string()))?
+                .act_dim();
+            if d >= a_dim {
+                return Err(RunError::Config(format!(
+                    "consensus.exempt_dims: {env} has {a_dim} action dimensions (0..{a_dim}), not {d}"
+                )));
+            }
+        }
         Ok(settings)
     }
 
@@ -650,6 +662,14 @@ mod tests {
             let e = Settings::resolve(EnvKind::Panda, Profile::Paper, &o).unwrap_err();
             assert!(e.to_string().contains("exempt_dims"), "{bad}: {e}");
         }
+        // The lander's actions have two dimensions: dimension 3 is refused before any run.
+        let e = Settings::resolve(EnvKind::Lander, Profile::Paper, &o).unwrap_err();
+        assert!(
+            e.to_string().contains("lander has 2 action dimensions"),
+            "{e}"
+        );
+        let one = SettingOverrides::from_pairs(&["consensus.exempt_dims=[1]"]).unwrap();
+        assert!(Settings::resolve(EnvKind::Lander, Profile::Paper, &one).is_ok());
     }
 
     #[test]
