@@ -762,6 +762,8 @@ impl AdmissionRule for ConsensusRule {
         // A rule deserialised with the `serde` feature did not pass through `new`: check here, so
         // a bad config is an error, never a panic (a few comparisons per decision).
         c.validate()?;
+        // Before retrieval, so that a bad set is an error even against an empty memory.
+        c.exempt_dims.check(candidate.action_dim())?;
         let (retrieved, mut evidence) = match retrieve(memory, embedding, c.k_segments)? {
             Ok(hits) => hits,
             Err(keep) => return Ok(keep),
@@ -772,7 +774,6 @@ impl AdmissionRule for ConsensusRule {
             candidate.context_dim(),
         );
         let exempt = c.exempt_dims;
-        exempt.check(a_dim)?;
         // (1) the reference pool. The retrieved segments lie anywhere in a large memory: start
         // loading their contexts and actions for all of them before reading any (a hint only).
         for &(id, _) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
@@ -1510,26 +1511,30 @@ mod tests {
             .and_then(|s| s.with_contexts(vec![0.0; 2], 1))
             .unwrap()
         };
-        let mut memory = CosineMemory::new(3).unwrap();
-        for _ in 0..6 {
-            memory.insert(seg(2), &[1.0, 0.0, 0.0]).unwrap();
-        }
         let rule = ConsensusRule::new(ConsensusConfig {
             exempt_dims: ActionDims::from_indices([2]).unwrap(),
             ..ConsensusConfig::default()
         })
         .unwrap();
-        let err = rule.decide(&seg(2), &[1.0, 0.0, 0.0], &memory).unwrap_err();
-        assert!(
-            matches!(
-                err,
-                Error::InvalidConfig {
-                    field: "exempt_dims",
-                    ..
-                }
-            ),
-            "{err:?}"
-        );
+        // Against an empty memory too: the set is checked before anything is retrieved.
+        let empty = CosineMemory::new(3).unwrap();
+        let mut memory = CosineMemory::new(3).unwrap();
+        for _ in 0..6 {
+            memory.insert(seg(2), &[1.0, 0.0, 0.0]).unwrap();
+        }
+        for m in [&empty, &memory] {
+            let err = rule.decide(&seg(2), &[1.0, 0.0, 0.0], m).unwrap_err();
+            assert!(
+                matches!(
+                    err,
+                    Error::InvalidConfig {
+                        field: "exempt_dims",
+                        ..
+                    }
+                ),
+                "{err:?}"
+            );
+        }
         let ok = ConsensusRule::new(ConsensusConfig {
             exempt_dims: ActionDims::from_indices([1]).unwrap(),
             ..ConsensusConfig::default()

@@ -29,6 +29,7 @@ pub(super) fn decide(
     memory: &dyn SegmentMemory,
 ) -> Result<Decision> {
     let c = &rule.config;
+    c.exempt_dims.check(candidate.action_dim())?;
     let (retrieved, mut evidence) = match retrieve(memory, embedding, c.k_segments)? {
         Ok(hits) => hits,
         Err(keep) => return Ok(keep),
@@ -39,7 +40,6 @@ pub(super) fn decide(
         candidate.context_dim(),
     );
     let exempt = c.exempt_dims;
-    exempt.check(a_dim)?;
     // (1) the reference pool.
     let mut pool: Vec<(u64, &Segment)> = Vec::with_capacity(retrieved.len());
     let cand_mean_a = candidate.mean_action();
