@@ -51,12 +51,13 @@ def label(d):
             )
         cons = d.get("settings", {}).get("consensus", {})
         gain = d.get("settings", {}).get("transition_context_gain", 0.0)
-        transition = (
+        # how the consensus sees a step: transition-aware context, action dimensions left to the
+        # label (both absent from results that predate them)
+        context = (
             f", transition gain {gain:g}, radius {cons.get('radius', 0.0):g}" if gain > 0.0 else ""
         )
-        # action dimensions left to the label (absent from results that predate the setting)
         if cons.get("exempt_dims"):
-            transition += f", action dims {','.join(map(str, cons['exempt_dims']))} exempt"
+            context += f", action dims {','.join(map(str, cons['exempt_dims']))} exempt"
         if rule == "consensus" and cons.get("noise_kappa", 0.0) > 0.0:
             # the noise-aware mode: kappa, demo label variance, block gate
             rg = d.get("settings", {}).get("run_gate", {})
@@ -66,7 +67,7 @@ def label(d):
                 else ""
             )
             # settings away from the harness defaults that a calibration varies
-            extra = transition
+            extra = context
             if cons.get("min_support", 5) != 5:
                 extra += f", min support {cons['min_support']}"
             probe = d.get("settings", {}).get("probe_clean_labels", "off")
@@ -78,7 +79,7 @@ def label(d):
             )
         if rule == "consensus" and cons.get("tau_a") is not None:
             # a fixed outlier threshold instead of the noise-scaled one
-            return f"{m} (consensus, fixed τ_a {cons['tau_a']:g}{transition}{ablation})"
+            return f"{m} (consensus, fixed τ_a {cons['tau_a']:g}{context}{ablation})"
         return f"{m} ({rule}{ablation})"
     return m
 

@@ -153,14 +153,26 @@ impl ActionDims {
         self.0.count_ones() as usize
     }
 
-    /// The indices, in increasing order.
+    /// The indices, in increasing order (one step per index in the set, none for the empty set).
     pub fn iter(self) -> impl Iterator<Item = usize> {
-        (0..Self::CAPACITY).filter(move |&d| self.contains(d))
+        let mut bits = self.0;
+        std::iter::from_fn(move || {
+            (bits != 0).then(|| {
+                let d = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                d
+            })
+        })
     }
 
     /// Dimensions of an `a_dim`-dimensional action outside the set.
     pub(crate) fn tested(self, a_dim: usize) -> usize {
-        a_dim - self.iter().filter(|&d| d < a_dim).count()
+        let below = if a_dim >= Self::CAPACITY {
+            self.0
+        } else {
+            self.0 & ((1u64 << a_dim) - 1)
+        };
+        a_dim - below.count_ones() as usize
     }
 
     /// An error when the set names a dimension an `a_dim`-dimensional action does not have.
