@@ -81,7 +81,18 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// (its defaults, with a radius that makes every pool step a supporter: the rule's most expensive
 /// path) against a [`CosineMemory`] of each size (segments of 8 steps, 22-D states, 9-D contexts,
 /// 4-D actions: the Panda shape), and insert throughput.
-pub fn bench_core(sizes: &[usize], dim: usize, k: usize, seed: u64) -> Vec<CoreRow> {
+///
+/// Both rules decide on the same memory and the same queries, taking turns (paper, consensus,
+/// paper, …), so a change in the machine's speed during the run affects both rules alike and their
+/// ratio (issue 10's latency target) stays comparable. `decisions` overrides the number of decisions
+/// timed per rule and size (default: 2,000,000 / size, clamped to 200..=20,000).
+pub fn bench_core(
+    sizes: &[usize],
+    dim: usize,
+    k: usize,
+    seed: u64,
+    decisions: Option<usize>,
+) -> Vec<CoreRow> {
     let paper = ConsistencyRule::new(ConsistencyConfig {
         tau_sim: 0.2,
         tau_a: 0.3,
@@ -96,25 +107,9 @@ pub fn bench_core(sizes: &[usize], dim: usize, k: usize, seed: u64) -> Vec<CoreR
         ..ConsensusConfig::default()
     })
     .expect("valid config");
-    let mut rows = Vec::new();
     let k_consensus = consensus.config().k_segments;
-    for (name, rule, k) in [
-        ("paper", &paper as &dyn AdmissionRule, k),
-        ("consensus", &consensus, k_consensus),
-    ] {
-        rows.extend(bench_rule(name, rule, sizes, dim, k, seed));
-    }
-    rows
-}
-
-fn bench_rule(
-    name: &'static str,
-    rule: &dyn AdmissionRule,
-    sizes: &[usize],
-    dim: usize,
-    k: usize,
-    seed: u64,
-) -> Vec<CoreRow> {
+    let rules: [(&'static str, &dyn AdmissionRule, usize); 2] =
+        [("paper", &paper, k), ("consensus", &consensus, k_consensus)];
     let mut rows = Vec::new();
     for &n in sizes {
         let mut rng = StdRng::seed_from_u64(seed ^ n as u64);
@@ -131,35 +126,56 @@ fn bench_rule(
                 .expect("valid embedding");
         }
         let inserts_per_second = n as f64 / t0.elapsed().as_secs_f64();
-        let decisions = (2_000_000 / n).clamp(200, 20_000);
-        let queries: Vec<Vec<f32>> = (0..decisions).map(|_| random_unit(&mut rng, dim)).collect();
+        let count = decisions.unwrap_or((2_000_000 / n.max(1)).clamp(200, 20_000));
+        let queries: Vec<Vec<f32>> = (0..count).map(|_| random_unit(&mut rng, dim)).collect();
         let cand = random_segment(&mut rng, 8, 22, 4, u64::MAX);
         // Warm-up.
         for q in queries.iter().take(10) {
-            std::hint::black_box(rule.decide(&cand, q, &memory).expect("valid query"));
+            for (_, rule, _) in &rules {
+                std::hint::black_box(rule.decide(&cand, q, &memory).expect("valid query"));
+            }
         }
-        let mut lat: Vec<f64> = queries
-            .iter()
-            .map(|q| {
+        // The rules take turns; at each turn they decide different queries (half the sequence
+        // apart), so neither finds the segments of its query already in cache from the other's
+        // decision on the same query.
+        let mut lat = [Vec::with_capacity(count), Vec::with_capacity(count)];
+        for i in 0..count {
+            for (r, ((_, rule, _), lat)) in rules.iter().zip(&mut lat).enumerate() {
+                let q = &queries[(i + r * count / 2) % count];
                 let t = Instant::now();
                 std::hint::black_box(rule.decide(&cand, q, &memory).expect("valid query"));
-                t.elapsed().as_secs_f64() * 1e6
-            })
-            .collect();
-        lat.sort_by(f64::total_cmp);
-        rows.push(CoreRow {
-            rule: name,
-            memory_size: n,
-            dim,
-            k,
-            decisions,
-            median_us: percentile(&lat, 0.5),
-            p99_us: percentile(&lat, 0.99),
-            inserts_per_second,
-        });
+                lat.push(t.elapsed().as_secs_f64() * 1e6);
+            }
+        }
+        for ((name, _, k), mut lat) in rules.iter().zip(lat) {
+            lat.sort_by(f64::total_cmp);
+            rows.push(CoreRow {
+                rule: name,
+                memory_size: n,
+                dim,
+                k: *k,
+                decisions: count,
+                median_us: percentile(&lat, 0.5),
+                p99_us: percentile(&lat, 0.99),
+                inserts_per_second,
+            });
+        }
         debug_assert_eq!(memory.len(), n);
     }
     rows
+}
+
+/// The consensus rule's median latency over the paper rule's, per memory size, from
+/// [`bench_core`]'s rows (issue 10's target: at most 2 at 10k segments).
+pub fn latency_ratios(rows: &[CoreRow]) -> Vec<(usize, f64)> {
+    rows.iter()
+        .filter(|r| r.rule == "consensus")
+        .filter_map(|c| {
+            rows.iter()
+                .find(|p| p.rule == "paper" && p.memory_size == c.memory_size)
+                .map(|p| (c.memory_size, c.median_us / p.median_us))
+        })
+        .collect()
 }
 
 /// Formats core benchmark rows as a markdown table.
@@ -179,6 +195,14 @@ pub fn core_table(rows: &[CoreRow]) -> String {
             r.p99_us,
             r.inserts_per_second
         ));
+    }
+    for (size, ratio) in latency_ratios(rows) {
+        s.push_str(&format!(
+            "\nconsensus / paper median at {size} segments: {ratio:.2}×"
+        ));
+    }
+    if !latency_ratios(rows).is_empty() {
+        s.push('\n');
     }
     s
 }
@@ -279,8 +303,35 @@ pub fn learn_table(rows: &[LearnRow]) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::{learn_table, LearnRow};
+    use super::{bench_core, core_table, latency_ratios, learn_table, LearnRow};
     use crate::env::EnvKind;
+
+    #[test]
+    fn both_rules_are_timed_on_each_memory_and_their_ratio_is_printed() {
+        let rows = bench_core(&[40, 300], 8, 3, 7, Some(4));
+        let names: Vec<(&str, usize, usize)> =
+            rows.iter().map(|r| (r.rule, r.memory_size, r.k)).collect();
+        assert_eq!(
+            names,
+            [
+                ("paper", 40, 3),
+                ("consensus", 40, 32),
+                ("paper", 300, 3),
+                ("consensus", 300, 32)
+            ]
+        );
+        assert!(rows.iter().all(|r| r.decisions == 4 && r.median_us > 0.0));
+        // One memory per size, shared by both rules: the same insert throughput.
+        assert_eq!(rows[0].inserts_per_second, rows[1].inserts_per_second);
+        let ratios = latency_ratios(&rows);
+        assert_eq!(ratios.len(), 2);
+        assert_eq!(ratios[1].1, rows[3].median_us / rows[2].median_us);
+        let table = core_table(&rows);
+        assert!(
+            table.contains("consensus / paper median at 300 segments: "),
+            "{table}"
+        );
+    }
 
     #[test]
     fn learn_table_lists_every_stage_and_marks_missing_ones() {

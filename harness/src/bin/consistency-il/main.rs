@@ -70,6 +70,9 @@ enum BenchWhat {
         /// Neighbours retrieved.
         #[arg(long, default_value_t = 5)]
         k: usize,
+        /// Decisions timed per rule and size (default: 2,000,000 / size, within 200..=20,000).
+        #[arg(long)]
+        decisions: Option<usize>,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
@@ -125,11 +128,13 @@ fn main() -> Result<()> {
                     sizes,
                     dim,
                     k,
+                    decisions,
                     json,
                 },
         } => {
             anyhow::ensure!(dim > 0 && k > 0, "--dim and --k must be at least 1");
-            let rows = harness::bench::bench_core(&sizes, dim, k, 0);
+            anyhow::ensure!(decisions != Some(0), "--decisions must be at least 1");
+            let rows = harness::bench::bench_core(&sizes, dim, k, 0, decisions);
             if json {
                 println!("{}", serde_json::to_string_pretty(&rows)?);
             } else {
