@@ -14,7 +14,6 @@ grid's thrifty runs. Standard library only.
 import importlib.util
 import math
 import os
-import random
 import sys
 from collections import defaultdict
 
@@ -45,7 +44,7 @@ def paired(a, b):
     """Per-seed differences a − b (success, points) over the seeds both have; the bootstrap has its
     own fixed seed, so a row's interval does not depend on the rows printed before it."""
     diffs = [100.0 * d for d in lq.success_diffs(a, b)]
-    lo, hi = lq.boot_ci(diffs, random.Random(0))
+    lo, hi = lq.boot_ci(diffs)
     return {
         "n": len(diffs),
         "mean": lq.mean(diffs),

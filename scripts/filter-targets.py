@@ -19,7 +19,6 @@ resamples, fixed seed). Standard library only.
 """
 import importlib.util
 import os
-import random
 import sys
 from collections import defaultdict
 
@@ -62,12 +61,12 @@ def verdict(ok):
     return "met" if ok else "**missed**"
 
 
-def paired(a, b, rng):
+def paired(a, b):
     """Mean and 95% interval of success(a) - success(b) over their common seeds."""
     diffs = lq.success_diffs(a, b)
     if not diffs:
         return None
-    lo, hi = lq.boot_ci(diffs, rng)
+    lo, hi = lq.boot_ci(diffs)
     return len(diffs), lq.mean(diffs), lo, hi
 
 
@@ -88,7 +87,6 @@ def main():
     if not runs:
         sys.exit(f"no results under {root}")
     by_exp = {exp: index([d for e, d in runs if e == exp]) for exp in ("ablation", "frequency", "noise-grid")}
-    rng = random.Random(0)
     medium = (0.3, 1.0)
     full, thrifty, oracle = ("full", "consensus"), ("thrifty", None), ("oracle", None)
     envs = sorted({d["config"]["env"] for _, d in runs})
@@ -134,7 +132,7 @@ def main():
             for p in (0.25, 0.5, 0.75, 1.0):
                 f = by_exp["frequency"].get((env, sem, (0.3, p), medium, full), {})
                 t = by_exp["frequency"].get((env, sem, (0.3, p), medium, thrifty), {})
-                d = paired(f, t, rng)
+                d = paired(f, t)
                 if d:
                     print(
                         f"| {env} | {sem} | frequency σ 0.3 p {p:g} | full − thrifty | {fmt_paired(d)} | "
@@ -142,7 +140,7 @@ def main():
                     )
             cells = {a: by_exp["ablation"].get((env, sem, (0.3, 1.0), medium, a), {}) for a in (full, thrifty, oracle)}
             for name, a, b in (("oracle − full", oracle, full), ("full − thrifty", full, thrifty)):
-                d = paired(cells[a], cells[b], rng)
+                d = paired(cells[a], cells[b])
                 if d:
                     print(
                         f"| {env} | {sem} | ablation σ 0.3 p 1 | {name} | {fmt_paired(d)} | "

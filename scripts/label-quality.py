@@ -9,7 +9,8 @@ Per environment and feedback regime, for each method (and rule family): mean ove
 and admitted online label error and their ratio, detection precision and recall, the share of clean
 labels altered, final success and the expert share of environment steps; then per-seed paired
 differences of success against ThriftyDAgger with a 95% bootstrap interval (10,000 resamples,
-fixed seed); and, for the runs that record it (consensus rule), the ceiling of the rule's
+each interval from its own stream seeded 0, so it does not depend on the other arms read); and,
+for the runs that record it (consensus rule), the ceiling of the rule's
 consensus (`labels.ceiling`: the best any threshold on the residual could do, chosen with the
 truth; docs/consensus.md), and the same ceiling with the learner's own policy as the reference
 (`labels.policy_ceiling`, every online run that records it); and, for the runs that record them,
@@ -101,9 +102,13 @@ def success_diffs(a, b):
     return [a[s]["success_rate"] - b[s]["success_rate"] for s in sorted(set(a) & set(b))]
 
 
-def boot_ci(diffs, rng, n=10_000):
+def boot_ci(diffs, n=10_000):
+    """95% percentile bootstrap interval of the mean of `diffs` (n resamples). Every interval draws
+    from its own random stream, seeded 0, so it depends on its own differences only, never on
+    which other arms or folders a call reads."""
     if len(diffs) < 2:
         return (None, None)
+    rng = random.Random(0)
     means = sorted(
         sum(rng.choice(diffs) for _ in diffs) / len(diffs) for _ in range(n)
     )
@@ -131,7 +136,6 @@ def main():
     for d in runs:
         c = d["config"]
         cells[(c["env"], regime(c))][label(d)][c["seed"]] = d
-    rng = random.Random(0)
     for (env, reg) in sorted(cells):
         methods = cells[(env, reg)]
         print(f"\n### {env}, {reg}, medium demo noise\n")
@@ -160,7 +164,7 @@ def main():
             diffs = success_diffs(methods[m], base)
             if not diffs:
                 continue
-            lo, hi = boot_ci(diffs, rng)
+            lo, hi = boot_ci(diffs)
             lines.append(
                 f"| {m} − thrifty | {len(diffs)} | {fmt(mean(diffs), 2)} | [{fmt(lo, 2)}, {fmt(hi, 2)}] |"
             )
