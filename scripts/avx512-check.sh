@@ -7,8 +7,9 @@
 # same 12 learning runs with both (both environments; BC, ThriftyDAgger, every Consistency-IL
 # variant with the consensus and the paper rule, the paper's LSTM encoder, the oracle, recorded
 # noise, p 0.25 and clean feedback) and compares each pair of result JSONs without `wall_seconds`
-# and `provenance`. Prints one line per run and exits non-zero when any pair differs. About 2
-# release builds plus 2.5 minutes of runs on 2 cores.
+# and `provenance`; then the same for the 68 runs of the quick ablation. Prints one line per run
+# (and a count for the ablation) and exits non-zero when any pair differs. About 2 release builds
+# plus 4 minutes of runs on 2 cores.
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -58,4 +59,38 @@ sys.exit(1 if diff else 0)
 PY
     then echo "  ${runs[$i]}"; else echo "  ${runs[$i]}"; status=1; fi
 done
+
+# The quick ablation (68 runs: both environments, every method of the ablation, the paper rule
+# with its LSTM encoder, executed and recorded noise), compared file by file. On 2026-12-23 it
+# found the one difference the 12 runs above missed (the encoder's one-segment products).
+for build in default avx512; do
+    bin="$default_bin"
+    [ "$build" = avx512 ] && bin="$avx512_bin"
+    rm -rf "$out/$build-ablation"
+    mkdir -p "$out/$build-ablation"
+    (cd "$out/$build-ablation" && "$bin" reproduce ablation --profile quick --jobs 2 >/dev/null 2>&1)
+done
+if python3 - "$out/default-ablation/results/ablation" "$out/avx512-ablation/results/ablation" <<'PY'
+import glob, json, os, sys
+a_dir, b_dir = sys.argv[1:3]
+same, different = 0, []
+for path in sorted(glob.glob(os.path.join(a_dir, "*.json"))):
+    name = os.path.basename(path)
+    if name == "plan.json":
+        continue
+    a, b = (json.load(open(p)) for p in (path, os.path.join(b_dir, name)))
+    for r in (a, b):
+        r.pop("wall_seconds", None)
+        r.pop("provenance", None)
+    if a == b:
+        same += 1
+    else:
+        c = a["config"]
+        different.append(f"{name} ({c['env']} {c['method']}, {c.get('rule')} rule, seed {c['seed']})")
+print(f"quick ablation: {same} same, {len(different)} different")
+for d in different:
+    print("  DIFFERENT " + d)
+sys.exit(1 if different or same == 0 else 0)
+PY
+then :; else status=1; fi
 exit $status

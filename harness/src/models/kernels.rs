@@ -270,6 +270,47 @@ pub(crate) fn matmul_to_scalar(x: &Tensor, w: &Tensor) -> candle_core::Result<Te
     Tensor::from_vec(out, (m, n, 1), x.device())
 }
 
+/// The largest `B·N` for which gemm 0.19 sends a product `[B, K] · [K, N]` with unit-stride rows
+/// on the left and unit-stride columns on the right to its horizontal kernels (`m·n ≤ 16·16`).
+const HORIZONTAL_MAX: usize = 16 * 16;
+
+/// `x.matmul(&w.t()?)` for `x: [B, K]` and `w: [N, K]` (a linear layer's weights), with the same
+/// bits on every CPU.
+///
+/// When `B·N ≤ 256` Candle's gemm computes this product with its horizontal kernels, whose
+/// reduction order depends on the vector width (as for [`matmul_to_scalar`]): then every dot
+/// product runs here, in the order of gemm's AVX2 kernel ([`dot_avx2_order`]). Larger products go
+/// to Candle (the other kernels reduce each output in one chain of FMAs along `K`, the same at
+/// either width), so gradients flow through them as before; the small ones carry none (they serve
+/// inference, e.g. the paper's LSTM encoder embedding one segment).
+pub(crate) fn matmul_by_transposed(x: &Tensor, w: &Tensor) -> candle_core::Result<Tensor> {
+    let (b, k) = x.dims2()?;
+    let (n, kw) = w.dims2()?;
+    if kw != k {
+        return Err(candle_core::Error::Msg(format!(
+            "matmul_by_transposed: weights {:?} do not fit input {:?}",
+            w.dims(),
+            x.dims()
+        )));
+    }
+    if b * n > HORIZONTAL_MAX {
+        return x.matmul(&w.t()?);
+    }
+    let mut out = vec![0f32; b * n];
+    with_f32(x, "matmul_by_transposed input", |xs| {
+        with_f32(w, "matmul_by_transposed weights", |ws| {
+            with_fma(|| {
+                for (out, row) in out.chunks_exact_mut(n).zip(xs.chunks_exact(k)) {
+                    for (o, col) in out.iter_mut().zip(ws.chunks_exact(k)) {
+                        *o = dot_avx2_order(row, col);
+                    }
+                }
+            })
+        })
+    })??;
+    Tensor::from_vec(out, (b, n), x.device())
+}
+
 /// Runs `f` compiled with FMA instructions when the CPU has them; `f32::mul_add` is the same
 /// correctly rounded operation either way, only faster with them.
 #[inline(always)]
@@ -463,14 +504,59 @@ mod tests {
                 .to_scalar()
                 .unwrap();
             assert!(diff < 1e-4, "({m}, {n}, {k}): {diff}");
-            #[cfg(target_arch = "x86_64")]
-            if !std::arch::is_x86_feature_detected!("avx512f") {
+            if !crate::provenance::avx512_kernels() {
                 assert_eq!(bits(&got), bits(&candle), "({m}, {n}, {k})");
             }
         }
         // A weight matrix of the wrong shape is an error, not a panic.
         let x = sample((2, 3, 4), 11);
         assert!(matmul_to_scalar(&x, &sample((2, 4, 2), 12)).is_err());
+    }
+
+    #[test]
+    fn small_products_by_transposed_weights_reduce_in_the_avx2_order_on_every_cpu() {
+        // (B, N, K): one segment through the paper's LSTM (N = 4 × hidden 64, K = lander and
+        // Panda inputs, and the hidden state), the bound itself, a long K over two blocks, and
+        // products above the bound, which are Candle's.
+        for (b, n, k) in [
+            (1, 256, 10),
+            (1, 256, 23),
+            (1, 256, 64),
+            (2, 128, 7),
+            (16, 16, 9),
+            (1, 3, 2100),
+            (2, 256, 64),
+            (64, 256, 10),
+        ] {
+            let x = sample((1, b, k), 13).squeeze(0).unwrap();
+            let w = sample((1, n, k), 14)
+                .squeeze(0)
+                .unwrap()
+                .affine(0.01, 0.0)
+                .unwrap();
+            let got = matmul_by_transposed(&x, &w).unwrap();
+            assert_eq!(got.dims(), &[b, n]);
+            let candle = x.matmul(&w.t().unwrap()).unwrap();
+            if b * n > HORIZONTAL_MAX {
+                assert_eq!(bits(&got), bits(&candle), "({b}, {n}, {k})");
+                continue;
+            }
+            let xs: Vec<f32> = x.flatten_all().unwrap().to_vec1().unwrap();
+            let ws: Vec<f32> = w.flatten_all().unwrap().to_vec1().unwrap();
+            let want: Vec<u32> = (0..b * n)
+                .map(|r| {
+                    let (i, j) = (r / n, r % n);
+                    dot_reference(&xs[i * k..(i + 1) * k], &ws[j * k..(j + 1) * k]).to_bits()
+                })
+                .collect();
+            assert_eq!(bits(&got), want, "({b}, {n}, {k})");
+            // Where Candle's gemm runs the AVX2 kernels, it gives the same bits.
+            if !crate::provenance::avx512_kernels() {
+                assert_eq!(bits(&got), bits(&candle), "({b}, {n}, {k})");
+            }
+        }
+        let x = sample((1, 2, 4), 15).squeeze(0).unwrap();
+        assert!(matmul_by_transposed(&x, &sample((1, 3, 5), 16).squeeze(0).unwrap()).is_err());
     }
 
     #[test]

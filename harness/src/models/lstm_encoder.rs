@@ -4,9 +4,10 @@
 
 use super::adam::Adam;
 use super::init;
+use super::kernels;
 use super::{ModelError, Result};
 use candle_core::{Device, Tensor, Var};
-use candle_nn::rnn::{LSTMConfig, LSTM, RNN};
+use candle_nn::rnn::LSTMState;
 use candle_nn::{VarBuilder, VarMap};
 use consistency_core::{Segment, SegmentEncoder};
 use rand::rngs::StdRng;
@@ -57,7 +58,12 @@ impl Default for LstmEncoderConfig {
 pub struct LstmEncoder {
     config: LstmEncoderConfig,
     varmap: VarMap,
-    lstm: LSTM,
+    /// The LSTM's input and recurrent weights `[4H, S+A]`, `[4H, H]` and biases `[4H]` (gates in
+    /// the order input, forget, cell, output), under candle-nn's names (`lstm.weight_ih_l0`, ...).
+    w_ih: Var,
+    w_hh: Var,
+    b_ih: Var,
+    b_hh: Var,
     proj_w: Var,
     proj_b: Var,
     mean: Var,
@@ -131,19 +137,23 @@ impl LstmEncoder {
         state_dim: usize,
         action_dim: usize,
     ) -> Result<Self> {
+        // candle-nn's LSTM layer checks the shapes of the four weights under its names.
         let vb = VarBuilder::from_varmap(&varmap, candle_core::DType::F32, &Device::Cpu);
-        let lstm = candle_nn::rnn::lstm(
+        candle_nn::rnn::lstm(
             state_dim + action_dim,
             config.hidden,
-            LSTMConfig::default(),
+            candle_nn::rnn::LSTMConfig::default(),
             vb.pp("lstm"),
         )?;
         Ok(LstmEncoder {
+            w_ih: init::get(&varmap, "lstm.weight_ih_l0")?,
+            w_hh: init::get(&varmap, "lstm.weight_hh_l0")?,
+            b_ih: init::get(&varmap, "lstm.bias_ih_l0")?,
+            b_hh: init::get(&varmap, "lstm.bias_hh_l0")?,
             proj_w: init::get(&varmap, "proj.weight")?,
             proj_b: init::get(&varmap, "proj.bias")?,
             mean: init::get(&varmap, "norm.mean")?,
             std: init::get(&varmap, "norm.std")?,
-            lstm,
             varmap,
             config,
             state_dim,
@@ -190,12 +200,20 @@ impl LstmEncoder {
     /// Embeds equally long segments: `[B, embed_dim]`, rows of unit L2 norm.
     fn embed(&self, segments: &[&Segment]) -> Result<Tensor> {
         let steps = self.steps(segments)?;
-        let mut state = self.lstm.zero_state(segments.len())?;
+        let zeros = Tensor::zeros(
+            (segments.len(), self.config.hidden),
+            candle_core::DType::F32,
+            &Device::Cpu,
+        )?;
+        let mut state = LSTMState {
+            h: zeros.clone(),
+            c: zeros,
+        };
         for x in steps {
             let x = x
                 .broadcast_sub(self.mean.as_tensor())?
                 .broadcast_div(self.std.as_tensor())?;
-            state = self.lstm.step(&x, &state)?;
+            state = self.step(&x, &state)?;
         }
         let z = state
             .h()
@@ -203,6 +221,25 @@ impl LstmEncoder {
             .broadcast_add(self.proj_b.as_tensor())?;
         let norm = (z.sqr()?.sum_keepdim(1)? + 1e-12)?.sqrt()?;
         Ok(z.broadcast_div(&norm)?)
+    }
+
+    /// One LSTM step: candle-nn's `LSTM::step` operation for operation, except that the two
+    /// products by the weights go through [`kernels::matmul_by_transposed`], which keeps a small
+    /// batch (one segment) from gemm's width-dependent horizontal kernels, so an embedding is the
+    /// same bits with the `avx512` feature on an AVX-512 CPU as on AVX2.
+    fn step(&self, x: &Tensor, state: &LSTMState) -> Result<LSTMState> {
+        let w_ih = kernels::matmul_by_transposed(x, self.w_ih.as_tensor())?
+            .broadcast_add(self.b_ih.as_tensor())?;
+        let w_hh = kernels::matmul_by_transposed(&state.h, self.w_hh.as_tensor())?
+            .broadcast_add(self.b_hh.as_tensor())?;
+        let chunks = (&w_ih + &w_hh)?.chunk(4, 1)?;
+        let in_gate = candle_nn::ops::sigmoid(&chunks[0])?;
+        let forget_gate = candle_nn::ops::sigmoid(&chunks[1])?;
+        let cell_gate = chunks[2].tanh()?;
+        let out_gate = candle_nn::ops::sigmoid(&chunks[3])?;
+        let c = ((forget_gate * &state.c)? + (in_gate * cell_gate)?)?;
+        let h = (out_gate * c.tanh()?)?;
+        Ok(LSTMState { h, c })
     }
 
     /// Sets the input standardisation from the per-feature mean and standard deviation of every step
@@ -353,15 +390,12 @@ impl LstmEncoder {
     }
 
     fn lstm_vars(&self) -> Result<Vec<Var>> {
-        [
-            "lstm.weight_ih_l0",
-            "lstm.weight_hh_l0",
-            "lstm.bias_ih_l0",
-            "lstm.bias_hh_l0",
-        ]
-        .iter()
-        .map(|n| init::get(&self.varmap, n).map_err(ModelError::from))
-        .collect()
+        Ok(vec![
+            self.w_ih.clone(),
+            self.w_hh.clone(),
+            self.b_ih.clone(),
+            self.b_hh.clone(),
+        ])
     }
 
     /// Saves weights and normalisation statistics as safetensors.
@@ -446,5 +480,89 @@ impl SegmentEncoder for LstmEncoder {
             }
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_nn::rnn::RNN;
+    use consistency_core::Origin;
+    use rand::SeedableRng;
+
+    fn segments(n: usize, len: usize, s: usize, a: usize, rng: &mut StdRng) -> Vec<Segment> {
+        (0..n)
+            .map(|_| {
+                let states = (0..len * s).map(|_| rng.random_range(-2.0..2.0)).collect();
+                let actions = (0..len * a).map(|_| rng.random_range(-1.0..1.0)).collect();
+                Segment::new(states, s, actions, a, vec![0.0; len], Origin::default()).unwrap()
+            })
+            .collect()
+    }
+
+    /// What the encoder computed with candle-nn's LSTM layer before it had its own step.
+    fn candle_nn_embedding(enc: &LstmEncoder, segs: &[&Segment]) -> Vec<u32> {
+        let vb = VarBuilder::from_varmap(&enc.varmap, candle_core::DType::F32, &Device::Cpu);
+        let lstm = candle_nn::rnn::lstm(
+            enc.state_dim + enc.action_dim,
+            enc.config.hidden,
+            candle_nn::rnn::LSTMConfig::default(),
+            vb.pp("lstm"),
+        )
+        .unwrap();
+        let mut state = lstm.zero_state(segs.len()).unwrap();
+        for x in enc.steps(segs).unwrap() {
+            let x = x
+                .broadcast_sub(enc.mean.as_tensor())
+                .unwrap()
+                .broadcast_div(enc.std.as_tensor())
+                .unwrap();
+            state = lstm.step(&x, &state).unwrap();
+        }
+        let z = state
+            .h()
+            .matmul(enc.proj_w.as_tensor())
+            .unwrap()
+            .broadcast_add(enc.proj_b.as_tensor())
+            .unwrap();
+        let norm = (z.sqr().unwrap().sum_keepdim(1).unwrap() + 1e-12)
+            .unwrap()
+            .sqrt()
+            .unwrap();
+        let z = z.broadcast_div(&norm).unwrap();
+        let v: Vec<f32> = z.flatten_all().unwrap().to_vec1().unwrap();
+        v.into_iter().map(f32::to_bits).collect()
+    }
+
+    #[test]
+    fn embeddings_equal_candle_nn_lstm_bit_for_bit_where_gemm_runs_avx2() {
+        let mut rng = StdRng::seed_from_u64(3);
+        // The lander's and Panda's policy inputs.
+        for (s, a) in [(8, 2), (22, 4)] {
+            let mut enc = LstmEncoder::new(s, a, LstmEncoderConfig::default(), &mut rng).unwrap();
+            let segs = segments(5, 8, s, a, &mut rng);
+            enc.fit_normalisation(&segs).unwrap();
+            // One segment at a time (the filter's case, the small products) and a batch.
+            for batch in [&segs[..1], &segs[1..2], &segs[..]] {
+                let refs: Vec<&Segment> = batch.iter().collect();
+                let got: Vec<u32> = enc
+                    .embed(&refs)
+                    .unwrap()
+                    .flatten_all()
+                    .unwrap()
+                    .to_vec1::<f32>()
+                    .unwrap()
+                    .into_iter()
+                    .map(f32::to_bits)
+                    .collect();
+                let want = candle_nn_embedding(&enc, &refs);
+                assert_eq!(got.len(), want.len());
+                if crate::provenance::avx512_kernels() && refs.len() == 1 {
+                    // Candle's own small products reduce 16 lanes wide here; ours do not.
+                    continue;
+                }
+                assert_eq!(got, want, "state {s}, action {a}, batch {}", refs.len());
+            }
+        }
     }
 }
