@@ -53,6 +53,13 @@ impl Default for LstmEncoderConfig {
     }
 }
 
+/// Whether an embedding is for inference or for pre-training (which needs the gradients).
+#[derive(Debug, Clone, Copy)]
+enum Pass {
+    Infer,
+    Train,
+}
+
 /// LSTM segment encoder. Inputs are standardised per feature with statistics fitted on the
 /// pre-training segments (stored with the weights). Implements [`SegmentEncoder`].
 pub struct LstmEncoder {
@@ -198,7 +205,7 @@ impl LstmEncoder {
     }
 
     /// Embeds equally long segments: `[B, embed_dim]`, rows of unit L2 norm.
-    fn embed(&self, segments: &[&Segment]) -> Result<Tensor> {
+    fn embed(&self, segments: &[&Segment], pass: Pass) -> Result<Tensor> {
         let steps = self.steps(segments)?;
         let zeros = Tensor::zeros(
             (segments.len(), self.config.hidden),
@@ -213,7 +220,7 @@ impl LstmEncoder {
             let x = x
                 .broadcast_sub(self.mean.as_tensor())?
                 .broadcast_div(self.std.as_tensor())?;
-            state = self.step(&x, &state)?;
+            state = self.step(&x, &state, pass)?;
         }
         let z = state
             .h()
@@ -223,15 +230,19 @@ impl LstmEncoder {
         Ok(z.broadcast_div(&norm)?)
     }
 
-    /// One LSTM step: candle-nn's `LSTM::step` operation for operation, except that the two
-    /// products by the weights go through [`kernels::matmul_by_transposed`], which keeps a small
-    /// batch (one segment) from gemm's width-dependent horizontal kernels, so an embedding is the
-    /// same bits with the `avx512` feature on an AVX-512 CPU as on AVX2.
-    fn step(&self, x: &Tensor, state: &LSTMState) -> Result<LSTMState> {
-        let w_ih = kernels::matmul_by_transposed(x, self.w_ih.as_tensor())?
-            .broadcast_add(self.b_ih.as_tensor())?;
-        let w_hh = kernels::matmul_by_transposed(&state.h, self.w_hh.as_tensor())?
-            .broadcast_add(self.b_hh.as_tensor())?;
+    /// One LSTM step: candle-nn's `LSTM::step` operation for operation, except that for
+    /// inference the two products by the weights go through [`kernels::matmul_by_transposed`],
+    /// which keeps a small batch (one segment) from gemm's width-dependent horizontal kernels, so
+    /// an embedding is the same bits with the `avx512` feature on an AVX-512 CPU as on AVX2.
+    /// Pre-training keeps Candle's products, which carry the gradients (with the default sizes,
+    /// batch 64 × 4 gates × hidden 64, they never reach the horizontal kernels).
+    fn step(&self, x: &Tensor, state: &LSTMState, pass: Pass) -> Result<LSTMState> {
+        let product = |x: &Tensor, w: &Var| match pass {
+            Pass::Infer => kernels::matmul_by_transposed(x, w.as_tensor()),
+            Pass::Train => x.matmul(&w.as_tensor().t()?),
+        };
+        let w_ih = product(x, &self.w_ih)?.broadcast_add(self.b_ih.as_tensor())?;
+        let w_hh = product(&state.h, &self.w_hh)?.broadcast_add(self.b_hh.as_tensor())?;
         let chunks = (&w_ih + &w_hh)?.chunk(4, 1)?;
         let in_gate = candle_nn::ops::sigmoid(&chunks[0])?;
         let forget_gate = candle_nn::ops::sigmoid(&chunks[1])?;
@@ -304,7 +315,7 @@ impl LstmEncoder {
                 });
             }
         }
-        let z = self.embed(segments)?;
+        let z = self.embed(segments, Pass::Train)?;
         let sim = z
             .matmul(&z.t()?)?
             .affine(1.0 / self.config.temperature as f64, 0.0)?;
@@ -450,7 +461,7 @@ impl SegmentEncoder for LstmEncoder {
         self.check(segment)
             .map_err(consistency_core::Error::encoder)?;
         let z = self
-            .embed(&[segment])
+            .embed(&[segment], Pass::Infer)
             .map_err(consistency_core::Error::encoder)?;
         z.flatten_all()
             .and_then(|t| t.to_vec1())
@@ -472,7 +483,7 @@ impl SegmentEncoder for LstmEncoder {
                 self.check(s).map_err(consistency_core::Error::encoder)?;
             }
             let z = self
-                .embed(&group)
+                .embed(&group, Pass::Infer)
                 .map_err(consistency_core::Error::encoder)?;
             let rows: Vec<Vec<f32>> = z.to_vec2().map_err(consistency_core::Error::encoder)?;
             for (i, row) in idx.into_iter().zip(rows) {
@@ -546,7 +557,7 @@ mod tests {
             for batch in [&segs[..1], &segs[1..2], &segs[..]] {
                 let refs: Vec<&Segment> = batch.iter().collect();
                 let got: Vec<u32> = enc
-                    .embed(&refs)
+                    .embed(&refs, Pass::Infer)
                     .unwrap()
                     .flatten_all()
                     .unwrap()
@@ -563,6 +574,35 @@ mod tests {
                 }
                 assert_eq!(got, want, "state {s}, action {a}, batch {}", refs.len());
             }
+        }
+    }
+
+    #[test]
+    fn pretraining_a_small_encoder_trains_the_lstm() {
+        // Batch 4 × 4 gates × hidden 8 = 128 outputs per product, below the horizontal-kernel
+        // bound: pre-training must still use the products that carry gradients. (With a batch of
+        // 2 the contrastive loss is constant: each anchor's only other segment is its positive.)
+        let mut rng = StdRng::seed_from_u64(4);
+        let config = LstmEncoderConfig {
+            hidden: 8,
+            embed_dim: 4,
+            batch: 4,
+            ..LstmEncoderConfig::default()
+        };
+        let mut enc = LstmEncoder::new(3, 1, config, &mut rng).unwrap();
+        let segs = segments(6, 4, 3, 1, &mut rng);
+        let labels = [0, 0, 0, 1, 1, 1];
+        let before: Vec<Vec<f32>> = enc
+            .lstm_vars()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_tensor().flatten_all().unwrap().to_vec1().unwrap())
+            .collect();
+        let losses = enc.pretrain(&segs, &labels, 5, &mut rng).unwrap();
+        assert!(!losses.is_empty());
+        for (v, b) in enc.lstm_vars().unwrap().iter().zip(&before) {
+            let after: Vec<f32> = v.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+            assert_ne!(&after, b, "an LSTM weight did not move in pre-training");
         }
     }
 }
