@@ -204,7 +204,8 @@ impl LstmEncoder {
         Ok(out)
     }
 
-    /// Embeds equally long segments: `[B, embed_dim]`, rows of unit L2 norm.
+    /// Embeds equally long segments: `[B, embed_dim]`, rows of unit L2 norm (`pass`: see
+    /// [`LstmEncoder::step`]).
     fn embed(&self, segments: &[&Segment], pass: Pass) -> Result<Tensor> {
         let steps = self.steps(segments)?;
         let zeros = Tensor::zeros(
@@ -375,7 +376,7 @@ impl LstmEncoder {
             .iter()
             .map(|c| (0..labels.len()).filter(|&i| labels[i] == *c).collect())
             .collect();
-        let mut vars = self.lstm_vars()?;
+        let mut vars = self.lstm_vars();
         vars.push(self.proj_w.clone());
         vars.push(self.proj_b.clone());
         let mut opt = Adam::new(vars, self.config.lr);
@@ -400,13 +401,13 @@ impl LstmEncoder {
         Ok(losses)
     }
 
-    fn lstm_vars(&self) -> Result<Vec<Var>> {
-        Ok(vec![
+    fn lstm_vars(&self) -> Vec<Var> {
+        vec![
             self.w_ih.clone(),
             self.w_hh.clone(),
             self.b_ih.clone(),
             self.b_hh.clone(),
-        ])
+        ]
     }
 
     /// Saves weights and normalisation statistics as safetensors.
@@ -594,13 +595,12 @@ mod tests {
         let labels = [0, 0, 0, 1, 1, 1];
         let before: Vec<Vec<f32>> = enc
             .lstm_vars()
-            .unwrap()
             .iter()
             .map(|v| v.as_tensor().flatten_all().unwrap().to_vec1().unwrap())
             .collect();
         let losses = enc.pretrain(&segs, &labels, 5, &mut rng).unwrap();
         assert!(!losses.is_empty());
-        for (v, b) in enc.lstm_vars().unwrap().iter().zip(&before) {
+        for (v, b) in enc.lstm_vars().iter().zip(&before) {
             let after: Vec<f32> = v.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
             assert_ne!(&after, b, "an LSTM weight did not move in pre-training");
         }
