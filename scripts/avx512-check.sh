@@ -27,6 +27,43 @@ CARGO_TARGET_DIR="$root/target/avx512" cargo build --release -p harness --featur
 default_bin="$root/target/release/consistency-il"
 avx512_bin="$root/target/avx512/release/consistency-il"
 
+# Compares two result JSONs without `wall_seconds` and `provenance` (prints `same` or the keys that
+# differ, no newline), or two folders of them file by file (prints a count and each difference).
+# Exits non-zero on any difference, or on a folder without results.
+compare="$out/compare.py"
+cat > "$compare" <<'PY'
+import glob, json, os, sys
+
+
+def differing_keys(path_a, path_b):
+    a, b = (json.load(open(p)) for p in (path_a, path_b))
+    for r in (a, b):
+        r.pop("wall_seconds", None)
+        r.pop("provenance", None)
+    return [k for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)], a["config"]
+
+
+a_path, b_path = sys.argv[1:3]
+if not os.path.isdir(a_path):
+    diff, _ = differing_keys(a_path, b_path)
+    print("same" if not diff else "DIFFERENT in " + ", ".join(diff), end="")
+    sys.exit(1 if diff else 0)
+same, different = 0, []
+for path in sorted(glob.glob(os.path.join(a_path, "*.json"))):
+    name = os.path.basename(path)
+    if name == "plan.json":
+        continue
+    diff, c = differing_keys(path, os.path.join(b_path, name))
+    if diff:
+        different.append(f"{name} ({c['env']} {c['method']}, {c.get('rule')} rule, seed {c['seed']})")
+    else:
+        same += 1
+print(f"quick ablation: {same} same, {len(different)} different")
+for d in different:
+    print("  DIFFERENT " + d)
+sys.exit(1 if different or same == 0 else 0)
+PY
+
 runs=(
     "--env panda --method thrifty --seed 1"
     "--env lander --method thrifty --seed 1"
@@ -47,17 +84,7 @@ for i in "${!runs[@]}"; do
     "$default_bin" run ${runs[$i]} --out "$out/default/$i.json" >/dev/null 2>&1
     # shellcheck disable=SC2086
     "$avx512_bin" run ${runs[$i]} --out "$out/avx512/$i.json" >/dev/null 2>&1
-    if python3 - "$out/default/$i.json" "$out/avx512/$i.json" <<'PY'
-import json, sys
-a, b = (json.load(open(p)) for p in sys.argv[1:3])
-for r in (a, b):
-    r.pop("wall_seconds", None)
-    r.pop("provenance", None)
-diff = [k for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
-print("same" if not diff else "DIFFERENT in " + ", ".join(diff), end="")
-sys.exit(1 if diff else 0)
-PY
-    then echo "  ${runs[$i]}"; else echo "  ${runs[$i]}"; status=1; fi
+    if python3 "$compare" "$out/default/$i.json" "$out/avx512/$i.json"; then echo "  ${runs[$i]}"; else echo "  ${runs[$i]}"; status=1; fi
 done
 
 # The quick ablation (68 runs: both environments, every method of the ablation, the paper rule
@@ -70,27 +97,6 @@ for build in default avx512; do
     mkdir -p "$out/$build-ablation"
     (cd "$out/$build-ablation" && "$bin" reproduce ablation --profile quick --jobs 2 >/dev/null 2>&1)
 done
-if python3 - "$out/default-ablation/results/ablation" "$out/avx512-ablation/results/ablation" <<'PY'
-import glob, json, os, sys
-a_dir, b_dir = sys.argv[1:3]
-same, different = 0, []
-for path in sorted(glob.glob(os.path.join(a_dir, "*.json"))):
-    name = os.path.basename(path)
-    if name == "plan.json":
-        continue
-    a, b = (json.load(open(p)) for p in (path, os.path.join(b_dir, name)))
-    for r in (a, b):
-        r.pop("wall_seconds", None)
-        r.pop("provenance", None)
-    if a == b:
-        same += 1
-    else:
-        c = a["config"]
-        different.append(f"{name} ({c['env']} {c['method']}, {c.get('rule')} rule, seed {c['seed']})")
-print(f"quick ablation: {same} same, {len(different)} different")
-for d in different:
-    print("  DIFFERENT " + d)
-sys.exit(1 if different or same == 0 else 0)
-PY
-then :; else status=1; fi
+python3 "$compare" "$out/default-ablation/results/ablation" "$out/avx512-ablation/results/ablation" ||
+    status=1
 exit $status

@@ -196,12 +196,13 @@ pub fn core_table(rows: &[CoreRow]) -> String {
             r.inserts_per_second
         ));
     }
-    for (size, ratio) in latency_ratios(rows) {
+    let ratios = latency_ratios(rows);
+    for (size, ratio) in &ratios {
         s.push_str(&format!(
             "\nconsensus / paper median at {size} segments: {ratio:.2}×"
         ));
     }
-    if !latency_ratios(rows).is_empty() {
+    if !ratios.is_empty() {
         s.push('\n');
     }
     s
