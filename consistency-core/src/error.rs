@@ -70,7 +70,7 @@ pub enum Error {
         /// The given value, formatted.
         value: String,
         /// What was expected.
-        expected: &'static str,
+        expected: std::borrow::Cow<'static, str>,
     },
     /// A memory snapshot that is internally inconsistent.
     #[error("invalid memory snapshot: {0}")]
@@ -109,12 +109,12 @@ impl Error {
     pub(crate) fn config(
         field: &'static str,
         value: impl fmt::Display,
-        expected: &'static str,
+        expected: impl Into<std::borrow::Cow<'static, str>>,
     ) -> Self {
         Error::InvalidConfig {
             field,
             value: value.to_string(),
-            expected,
+            expected: expected.into(),
         }
     }
 }

@@ -224,6 +224,11 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
         &self.encoder
     }
 
+    /// The encoder, mutably (e.g. to install an encoder built after the filter).
+    pub fn encoder_mut(&mut self) -> &mut E {
+        &mut self.encoder
+    }
+
     /// The admission rule.
     pub fn rule(&self) -> &R {
         &self.rule
@@ -231,7 +236,7 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
 
     /// The admission rule, mutable: for state kept across episodes by the caller, e.g. a
     /// [`ResidualTally`](crate::ResidualTally) that opens or closes the consensus rule's noise gate
-    /// ([`ConsensusConfig::noise_gate`](crate::ConsensusConfig::noise_gate)) between episodes.
+    /// ([`NoiseAwareTest::gate`](crate::consensus::NoiseAwareTest::gate)) between episodes.
     pub fn rule_mut(&mut self) -> &mut R {
         &mut self.rule
     }
@@ -305,6 +310,57 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
         oracle: &mut dyn RequeryOracle,
     ) -> Result<Admitted> {
         let z = self.encoder.encode(candidate)?;
+        self.admit_embedded(candidate, z, true, oracle)
+    }
+
+    /// [`admit`](Self::admit) with the caller's embedding of `candidate` instead of the encoder's:
+    /// for callers that embed segments themselves (the filter service's requests that carry an
+    /// `embedding`). The admitted segment is stored under `embedding` as given, also when the
+    /// decision changed its labels (an action-aware embedding is the caller's to recompute).
+    ///
+    /// # Errors
+    /// As [`admit`](Self::admit), and an `embedding` the memory rejects (wrong dimension, zero
+    /// norm, non-finite).
+    pub fn admit_with_embedding(
+        &mut self,
+        candidate: &Segment,
+        embedding: Vec<f32>,
+        oracle: &mut dyn RequeryOracle,
+    ) -> Result<Admitted> {
+        self.admit_embedded(candidate, embedding, false, oracle)
+    }
+
+    /// [`decide`](Self::decide) with the caller's embedding (read-only).
+    ///
+    /// # Errors
+    /// As [`decide`](Self::decide).
+    pub fn decide_with_embedding(
+        &self,
+        candidate: &Segment,
+        embedding: &[f32],
+    ) -> Result<Decision> {
+        self.rule.decide(candidate, embedding, &self.memory)
+    }
+
+    /// [`seed_segment`](Self::seed_segment) with the caller's embedding.
+    ///
+    /// # Errors
+    /// An `embedding` the memory rejects.
+    pub fn seed_segment_with_embedding(
+        &mut self,
+        segment: Segment,
+        embedding: &[f32],
+    ) -> Result<SegmentId> {
+        self.memory.insert(segment, embedding)
+    }
+
+    fn admit_embedded(
+        &mut self,
+        candidate: &Segment,
+        z: Vec<f32>,
+        reembed: bool,
+        oracle: &mut dyn RequeryOracle,
+    ) -> Result<Admitted> {
         let decision = self.rule.decide(candidate, &z, &self.memory)?;
         let resolved = resolve(&decision, candidate, self.config.requery, oracle)?;
         let n_changed = resolved.changed.iter().filter(|&&c| c).count();
@@ -317,7 +373,7 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
                     _ => Admission::Kept,
                 };
                 // Changed actions change an action-aware embedding: re-encode before storing.
-                let z = if n_changed > 0 {
+                let z = if n_changed > 0 && reembed {
                     self.encoder.encode(seg)?
                 } else {
                     z

@@ -22,7 +22,10 @@
 //! - [`AdmissionRule`]: [`AdmitAll`] (ThriftyDAgger), [`SimilarityGate`] (the "similarity only"
 //!   ablation), [`ConsistencyRule`] (the paper's rule, literally) and [`ConsensusRule`] (the
 //!   project's default: each step against a robust consensus of the memory steps nearest in
-//!   context, with explicit support). Each [`Decision`] carries its [`Evidence`].
+//!   context, with explicit support). Each [`Decision`] carries its [`Evidence`]. [`RuleConfig`]
+//!   names any of them with its thresholds and builds it ([`AnyRule`]); the [`consensus`] module
+//!   holds the consensus rule's typed configuration ([`ConsensusConfig`], its
+//!   [`presets`](consensus::Preset)) and its noise tools.
 //! - [`resolve`] applies a decision with the caller's [`RequeryPolicy`] and [`RequeryOracle`].
 //! - [`ConsistencyFilter`] runs the whole post-episode pipeline: it cuts expert blocks into
 //!   candidates ([`Episode::expert_segments`]) and [`admit`](ConsistencyFilter::admit)s each one
@@ -52,9 +55,10 @@
 //! (4..12).for_each(|t| actions[t] = (t % 2) as f32); // jittery labels: 0, 1, 0, 1, ...
 //! let episode = Episode::new(1, demo_states, state_dim, actions, action_dim, vec![0.0; 12], expert_in_control)?;
 //!
-//! // Filter it: the takeover is cut into two candidates of 4 steps; each disagrees with the
-//! // well-supported consensus (0.5) at every step, so each is requeried and labelled again by
-//! // your expert (here: a stand-in returning 0.5).
+//! // Filter it: the takeover is cut into two candidates of 4 steps. Every label is far from the
+//! // well-supported consensus (0.5), much further than a clean label there would be, so the
+//! // default (noise-aware) consensus rule shrinks each one to the consensus. A rule that
+//! // re-asks the expert (e.g. the paper's) calls `ask_expert` instead; this one never needs to.
 //! let mut expert_steps = 0;
 //! let mut ask_expert = |seg: &Segment, _proposal: &[f32]| {
 //!     expert_steps += seg.len();
@@ -65,8 +69,8 @@
 //!     // human_buffer.push(state_at(step.index), step.action.clone());
 //!     assert!((step.action[0] - 0.5).abs() < 1e-6);
 //! }
-//! assert_eq!(out.stats.requeried, 2);
-//! assert_eq!(expert_steps, 8);
+//! assert_eq!((out.stats.corrected, out.stats.steps_changed), (2, 8));
+//! assert_eq!(expert_steps, 0);
 //! # Ok(()) }
 //! ```
 //!
@@ -77,7 +81,8 @@
 #![deny(unsafe_op_in_unsafe_fn)]
 #![deny(unsafe_code)]
 
-mod consensus;
+mod any_rule;
+pub mod consensus;
 mod context;
 mod decision;
 mod encoder;
@@ -91,8 +96,10 @@ mod requery;
 mod rule;
 mod segment;
 
+pub use any_rule::{AnyRule, RuleConfig};
 pub use consensus::{
-    estimate_label_noise, ActionDims, ConsensusConfig, ConsensusRule, LabelNoise, ResidualTally,
+    estimate_label_noise, ActionDims, ConsensusConfig, ConsensusRule, FlatConsensus, LabelNoise,
+    ResidualTally,
 };
 pub use context::{ContextEncoder, Standardizer};
 pub use decision::{Decision, DecisionKind, DiscardReason, Evidence, KeepReason, Neighbour};

@@ -18,6 +18,33 @@ pub enum RequeryPolicy {
     Drop,
 }
 
+impl RequeryPolicy {
+    /// The configuration names of the policies, in declaration order: `proposal` (substitute the
+    /// rule's proposal), `expert` (ask again), `drop`.
+    pub const NAMES: [&'static str; 3] = ["proposal", "expert", "drop"];
+
+    /// The configuration name (`proposal`, `expert` or `drop`), as the harness, the service and
+    /// the Python binding write it.
+    pub fn name(self) -> &'static str {
+        match self {
+            RequeryPolicy::Substitute => "proposal",
+            RequeryPolicy::AskExpert => "expert",
+            RequeryPolicy::Drop => "drop",
+        }
+    }
+
+    /// The policy of a configuration name ([`RequeryPolicy::NAMES`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        [
+            RequeryPolicy::Substitute,
+            RequeryPolicy::AskExpert,
+            RequeryPolicy::Drop,
+        ]
+        .into_iter()
+        .find(|p| p.name() == name)
+    }
+}
+
 /// Asks the expert to label a segment's states again (for [`RequeryPolicy::AskExpert`]).
 pub trait RequeryOracle {
     /// Fresh actions for every step of `segment`, flat (L × A), or `None` to drop it. `proposal` is the

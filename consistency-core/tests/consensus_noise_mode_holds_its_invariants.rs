@@ -9,13 +9,13 @@ use consensus_fixtures::{clean, expert, memory_of, segment, track};
 use consistency_core::*;
 use proptest::prelude::*;
 
-fn config(k_steps: usize, min_support: usize, radius: f32, kappa: f32) -> ConsensusConfig {
-    ConsensusConfig {
+fn config(k_steps: usize, min_support: usize, radius: f32, kappa: f32) -> FlatConsensus {
+    FlatConsensus {
         k_steps,
         min_support,
         radius,
         noise_kappa: kappa,
-        ..ConsensusConfig::default()
+        ..FlatConsensus::default()
     }
 }
 
@@ -46,7 +46,7 @@ proptest! {
         let mut segs: Vec<Segment> = (0..copies).map(|i| segment(&states, clean(&states), i as u64)).collect();
         segs.extend(others.iter().enumerate().map(|(i, o)| segment(o, clean(o), 100 + i as u64)));
         let memory = memory_of(&segs, &enc);
-        let rule = ConsensusRule::new(ConsensusConfig {
+        let rule = ConsensusRule::from_flat(FlatConsensus {
             noise_demo_var: demo_var,
             noise_min_weight: min_weight,
             ..config(8, 5, 1.5, kappa)
@@ -73,7 +73,7 @@ proptest! {
         let enc = ContextEncoder::new(2, 1.4).unwrap();
         let segs: Vec<Segment> = (0..copies).map(|i| segment(&states, clean(&states), i as u64)).collect();
         let memory = memory_of(&segs, &enc);
-        let rule = ConsensusRule::new(config(8, 5, 1.5, kappa)).unwrap();
+        let rule = ConsensusRule::from_flat(config(8, 5, 1.5, kappa)).unwrap();
         let l = states.len() / 2;
         let t = step.index(l);
         let mut actions = clean(&states);
@@ -117,7 +117,7 @@ proptest! {
             })
             .collect();
         let memory = memory_of(&segs, &enc);
-        let rule = ConsensusRule::new(config(16, 5, 1.5, 2.0)).unwrap();
+        let rule = ConsensusRule::from_flat(config(16, 5, 1.5, 2.0)).unwrap();
         let l = states.len() / 2;
         let t = step.index(l);
         let mut actions = clean(&states);
@@ -158,7 +158,7 @@ proptest! {
             segment(&far, clean(&far), 100 + i as u64)
         }));
         let memory = memory_of(&segs, &enc);
-        let rule = ConsensusRule::new(config(8, 5, 0.01, kappa)).unwrap();
+        let rule = ConsensusRule::from_flat(config(8, 5, 0.01, kappa)).unwrap();
         let l = states.len() / 2;
         let cand = segment(&states, actions[..2 * l].to_vec(), 999);
         let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
@@ -191,7 +191,7 @@ proptest! {
             z = z.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             shuffled.swap(i, (z >> 33) as usize % (i + 1));
         }
-        let rule = ConsensusRule::new(ConsensusConfig {
+        let rule = ConsensusRule::from_flat(FlatConsensus {
             noise_demo_var: demo_var,
             ..config(6, 3, 0.8, kappa)
         })
@@ -227,7 +227,7 @@ proptest! {
             .enumerate()
             .map(|(i, (s, a))| segment(s, a[..s.len()].to_vec(), i as u64))
             .collect();
-        let rule = ConsensusRule::new(config(8, 3, 1.0, kappa)).unwrap();
+        let rule = ConsensusRule::from_flat(config(8, 3, 1.0, kappa)).unwrap();
         let cand = segment(&cand_states, cand_actions[..cand_states.len()].to_vec(), 999);
         let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory_of(&segs, &enc)).unwrap();
         match &d {
@@ -235,7 +235,7 @@ proptest! {
             Decision::Correct { steps, replacement, evidence } => {
                 for (k, &t) in steps.iter().enumerate() {
                     let w = evidence.step_weights[t];
-                    prop_assert!(w >= rule.config().noise_min_weight && w <= 1.0);
+                    prop_assert!(w >= rule.flat().noise_min_weight && w <= 1.0);
                     for dim in 0..2 {
                         let (a, c) = (cand.action(t)[dim], evidence.consensus[2 * t + dim]);
                         let r = replacement[2 * k + dim];
@@ -263,11 +263,11 @@ fn a_split_context_is_left_alone() {
     let memory = memory_of(&segs, &enc);
     let cand = segment(&states, closed.clone(), 999);
     let z = enc.encode(&cand).unwrap();
-    let rule = ConsensusRule::new(config(16, 5, 1.5, 2.0)).unwrap();
+    let rule = ConsensusRule::from_flat(config(16, 5, 1.5, 2.0)).unwrap();
     let d = rule.decide(&cand, &z, &memory).unwrap();
     assert_eq!(d.kind(), DecisionKind::Keep, "{d:?}");
     // The default rule corrects the minority's label to the majority's.
-    let plain = ConsensusRule::new(config(16, 5, 1.5, 0.0)).unwrap();
+    let plain = ConsensusRule::from_flat(config(16, 5, 1.5, 0.0)).unwrap();
     assert_eq!(
         plain.decide(&cand, &z, &memory).unwrap().kind(),
         DecisionKind::Correct
@@ -277,45 +277,48 @@ fn a_split_context_is_left_alone() {
 #[test]
 fn the_new_settings_are_validated() {
     for bad in [
-        ConsensusConfig {
+        FlatConsensus {
             noise_kappa: -1.0,
-            ..ConsensusConfig::default()
+            ..FlatConsensus::default()
         },
-        ConsensusConfig {
+        FlatConsensus {
             noise_kappa: f32::NAN,
-            ..ConsensusConfig::default()
+            ..FlatConsensus::default()
         },
-        ConsensusConfig {
+        FlatConsensus {
             noise_kappa: f32::INFINITY,
-            ..ConsensusConfig::default()
+            ..FlatConsensus::default()
         },
-        ConsensusConfig {
+        FlatConsensus {
             noise_min_weight: 1.0,
-            ..ConsensusConfig::default()
+            ..FlatConsensus::default()
         },
-        ConsensusConfig {
+        FlatConsensus {
             noise_min_weight: -0.1,
-            ..ConsensusConfig::default()
+            ..FlatConsensus::default()
         },
-        ConsensusConfig {
+        FlatConsensus {
             noise_min_weight: f32::NAN,
-            ..ConsensusConfig::default()
+            ..FlatConsensus::default()
         },
-        ConsensusConfig {
+        FlatConsensus {
             noise_demo_var: -0.01,
-            ..ConsensusConfig::default()
+            ..FlatConsensus::default()
         },
-        ConsensusConfig {
+        FlatConsensus {
             noise_demo_var: f32::NAN,
-            ..ConsensusConfig::default()
+            ..FlatConsensus::default()
         },
     ] {
         assert!(
-            matches!(ConsensusRule::new(bad), Err(Error::InvalidConfig { .. })),
+            matches!(
+                ConsensusRule::from_flat(bad),
+                Err(Error::InvalidConfig { .. })
+            ),
             "{bad:?}"
         );
     }
-    assert!(ConsensusRule::new(config(16, 5, 1.5, 3.0)).is_ok());
+    assert!(ConsensusRule::from_flat(config(16, 5, 1.5, 3.0)).is_ok());
 }
 
 /// The estimate of the memory's label noise from cross-episode pairs at nearly the same context.
@@ -375,7 +378,7 @@ fn the_gate_keeps_explained_blocks_and_the_tally_adds_evidence() {
     actions[2] += 0.6; // one step well beyond the spread
     let cand = segment(&states, actions, 999);
     let z = enc.encode(&cand).unwrap();
-    let open = ConsensusRule::new(config(16, 5, 1.5, 2.0)).unwrap();
+    let open = ConsensusRule::from_flat(config(16, 5, 1.5, 2.0)).unwrap();
     let d = open.decide(&cand, &z, &memory).unwrap();
     assert_eq!(d.kind(), DecisionKind::Correct, "{d:?}");
     let e = d.evidence();
@@ -384,28 +387,28 @@ fn the_gate_keeps_explained_blocks_and_the_tally_adds_evidence() {
     // A gate above the block's ratio keeps it; below, it is corrected as without a gate.
     let mut gated = open;
     gated
-        .set_config(ConsensusConfig {
+        .set_config(ConsensusConfig::from(FlatConsensus {
             noise_gate: (g2 / v * 1.01) as f32,
-            ..*open.config()
-        })
+            ..*open.flat()
+        }))
         .unwrap();
     let kept = gated.decide(&cand, &z, &memory).unwrap();
     assert_eq!(kept.kind(), DecisionKind::Keep, "{kept:?}");
     assert!(kept.evidence().step_weights.iter().all(|&w| w == 0.0));
     assert_eq!(kept.evidence().step_gaps, e.step_gaps);
     gated
-        .set_config(ConsensusConfig {
+        .set_config(ConsensusConfig::from(FlatConsensus {
             noise_gate: (g2 / v * 0.99) as f32,
-            ..*open.config()
-        })
+            ..*open.flat()
+        }))
         .unwrap();
     assert_eq!(gated.decide(&cand, &z, &memory).unwrap(), d);
     // A bad config is refused and the rule stays as it was.
     assert!(gated
-        .set_config(ConsensusConfig {
+        .set_config(ConsensusConfig::from(FlatConsensus {
             noise_gate: -1.0,
-            ..*open.config()
-        })
+            ..*open.flat()
+        }))
         .is_err());
     assert_eq!(gated.decide(&cand, &z, &memory).unwrap(), d);
     let mut tally = ResidualTally::default();
@@ -414,7 +417,7 @@ fn the_gate_keeps_explained_blocks_and_the_tally_adds_evidence() {
     assert_eq!(tally.steps, 4);
     assert!((tally.ratio().unwrap() - g2 / v).abs() < 1e-9);
     // A default-mode decision carries no expected residuals: nothing is added.
-    let plain = ConsensusRule::new(config(16, 5, 1.5, 0.0)).unwrap();
+    let plain = ConsensusRule::from_flat(config(16, 5, 1.5, 0.0)).unwrap();
     tally.observe(plain.decide(&cand, &z, &memory).unwrap().evidence());
     assert_eq!(tally.steps, 4);
 }
@@ -423,14 +426,14 @@ fn the_gate_keeps_explained_blocks_and_the_tally_adds_evidence() {
 #[cfg(feature = "serde")]
 #[test]
 fn old_configs_deserialise_with_the_mode_off() {
-    let c: ConsensusConfig = serde_json::from_str(r#"{"z": 5.0, "radius": 1.5}"#).unwrap();
+    let c: FlatConsensus = serde_json::from_str(r#"{"z": 5.0, "radius": 1.5}"#).unwrap();
     assert_eq!(c.noise_kappa, 0.0);
     assert_eq!(c.noise_gate, 0.0);
     assert_eq!(
         c,
-        ConsensusConfig {
+        FlatConsensus {
             z: 5.0,
-            ..ConsensusConfig::default()
+            ..FlatConsensus::default()
         }
     );
 }

@@ -8,12 +8,12 @@ use consensus_fixtures::{clean, expert, memory_of, segment, track};
 use consistency_core::*;
 use proptest::prelude::*;
 
-fn config(k_steps: usize, min_support: usize, radius: f32) -> ConsensusConfig {
-    ConsensusConfig {
+fn config(k_steps: usize, min_support: usize, radius: f32) -> FlatConsensus {
+    FlatConsensus {
         k_steps,
         min_support,
         radius,
-        ..ConsensusConfig::default()
+        ..FlatConsensus::default()
     }
 }
 
@@ -32,7 +32,7 @@ proptest! {
         let mut segs: Vec<Segment> = (0..copies).map(|_| segment(&states, clean(&states), 0)).collect();
         segs.extend(others.iter().map(|o| segment(o, clean(o), 0)));
         let memory = memory_of(&segs, &enc);
-        let rule = ConsensusRule::new(config(8, 5, 1.5)).unwrap();
+        let rule = ConsensusRule::from_flat(config(8, 5, 1.5)).unwrap();
         let cand = segment(&states, clean(&states), 0);
         let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
         prop_assert_eq!(d.kind(), DecisionKind::Keep, "{:?}", d);
@@ -52,7 +52,7 @@ proptest! {
         let enc = ContextEncoder::new(2, 1.4).unwrap();
         let segs: Vec<Segment> = (0..copies).map(|_| segment(&states, clean(&states), 0)).collect();
         let memory = memory_of(&segs, &enc);
-        let rule = ConsensusRule::new(config(8, 5, 1.5)).unwrap();
+        let rule = ConsensusRule::from_flat(config(8, 5, 1.5)).unwrap();
         let l = states.len() / 2;
         let t = step.index(l);
         let mut actions = clean(&states);
@@ -87,7 +87,7 @@ proptest! {
             segment(&far, clean(&far), 0)
         }));
         let memory = memory_of(&segs, &enc);
-        let rule = ConsensusRule::new(config(8, 5, 0.01)).unwrap();
+        let rule = ConsensusRule::from_flat(config(8, 5, 0.01)).unwrap();
         let l = states.len() / 2;
         let cand = segment(&states, actions[..2 * l].to_vec(), 0);
         let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
@@ -118,7 +118,7 @@ proptest! {
             z = z.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             shuffled.swap(i, (z >> 33) as usize % (i + 1));
         }
-        let rule = ConsensusRule::new(config(6, 3, 0.8)).unwrap();
+        let rule = ConsensusRule::from_flat(config(6, 3, 0.8)).unwrap();
         let cand = segment(&cand_states, cand_actions[..cand_states.len()].to_vec(), 0);
         let z_c = enc.encode(&cand).unwrap();
         let a = rule.decide(&cand, &z_c, &memory_of(&segs, &enc)).unwrap();
@@ -145,7 +145,7 @@ fn substituted_chunks_are_not_references() {
         let s = segment(&states, clean(&states), 0).with_admission(Admission::Substituted);
         memory.insert(s.clone(), &enc.encode(&s).unwrap()).unwrap();
     }
-    let rule = ConsensusRule::new(ConsensusConfig::default()).unwrap();
+    let rule = ConsensusRule::from_flat(FlatConsensus::default()).unwrap();
     let cand = segment(&states, vec![1.0; 8], 0);
     let d = rule
         .decide(&cand, &enc.encode(&cand).unwrap(), &memory)
@@ -176,12 +176,12 @@ fn a_label_shared_by_enough_neighbours_is_a_mode_not_noise() {
     let memory = memory_of(&segs, &enc);
     let cand = segment(&states, minority.clone(), 0);
     let z = enc.encode(&cand).unwrap();
-    let plain = ConsensusRule::new(config(16, 5, 1.5)).unwrap();
+    let plain = ConsensusRule::from_flat(config(16, 5, 1.5)).unwrap();
     assert_eq!(
         plain.decide(&cand, &z, &memory).unwrap().kind(),
         DecisionKind::Correct
     );
-    let modal = ConsensusRule::new(ConsensusConfig {
+    let modal = ConsensusRule::from_flat(FlatConsensus {
         min_agree: 3,
         ..config(16, 5, 1.5)
     })

@@ -7,7 +7,7 @@
 
 use consistency_core::RequeryPolicy;
 use harness::experiment::{config_hash, ExperimentPlan};
-use harness::protocol::{EncoderKind, FilterService, FilterSettings, RuleKind};
+use harness::protocol::{EncoderKind, FilterService, FilterSettings};
 use harness::run::{Profile, RunConfig};
 use serde_json::Value;
 
@@ -21,7 +21,7 @@ fn stream_settings() -> [FilterSettings; 2] {
     [
         FilterSettings::default(),
         FilterSettings {
-            admission: RuleKind::Similarity,
+            admission: "similarity".into(),
             encoder: EncoderKind::MeanPool,
             capacity: Some(2),
             requery: RequeryPolicy::Drop,

@@ -13,10 +13,11 @@
 //! consensus reference").
 
 use clap::Parser;
+use consistency_core::consensus::FlatConsensus;
 use consistency_core::{
-    estimate_label_noise, ActionDims, ConsensusConfig, ConsensusRule, ConsistencyFilter,
-    ContextEncoder, CosineMemory, Episode, FilterConfig, FilterStats, NoOracle, RequeryPolicy,
-    ResidualTally, SegmentEncoder, SegmentMemory, Standardizer,
+    estimate_label_noise, ActionDims, ConsensusRule, ConsistencyFilter, ContextEncoder,
+    CosineMemory, Episode, FilterConfig, FilterStats, NoOracle, RequeryPolicy, ResidualTally,
+    SegmentEncoder, SegmentMemory, Standardizer,
 };
 use harness::env::{make_env, make_expert, Env, EnvKind, Expert};
 use harness::labels::LabelTally;
@@ -185,7 +186,7 @@ fn rollout(
 
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
-    let mut cfg = ConsensusConfig::default();
+    let mut cfg = FlatConsensus::default();
     macro_rules! set {
         ($($f:ident),*) => { $(if let Some(v) = a.$f { cfg.$f = v; })* };
     }
@@ -207,7 +208,7 @@ fn main() -> anyhow::Result<()> {
     cfg.tau_a = a.tau_a;
     cfg.ridge = a.ridge;
     cfg.exempt_dims = ActionDims::from_indices(a.exempt_dims.iter().copied())?;
-    let rule = ConsensusRule::new(cfg)?;
+    let rule = ConsensusRule::from_flat(cfg)?;
     let demo_noise = NoiseSpec {
         sigma: a.demo_sigma,
         p: 1.0,
@@ -354,12 +355,12 @@ fn main() -> anyhow::Result<()> {
             let ids = memory.ids();
             let est = estimate_label_noise(ids.iter().filter_map(|&id| memory.get(id)), radius)?;
             eprintln!("seed {seed}: demo label variance estimate {est:?}");
-            let mut c = *rule.config();
+            let mut c = *rule.flat();
             c.noise_demo_var = est.map_or(0.0, |e| e.var);
             filter = ConsistencyFilter::new(
                 encoder.clone(),
                 CosineMemory::new(encoder.dim())?,
-                ConsensusRule::new(c)?,
+                ConsensusRule::from_flat(c)?,
                 filter_config,
             )?;
             for (i, d) in demos.iter().enumerate() {
@@ -378,13 +379,13 @@ fn main() -> anyhow::Result<()> {
             )?;
             let ep = episode(10_000 + e as u64, &r, true)?;
             if let (Some(gate), Some(ratio)) = (a.cumulative_gate, run_tally.ratio()) {
-                let mut c = *filter.rule().config();
+                let mut c = *filter.rule().flat();
                 c.noise_gate = if ratio > f64::from(gate) {
                     a.open_gate
                 } else {
                     f32::MAX
                 };
-                filter.rule_mut().set_config(c)?;
+                filter.rule_mut().set_config(c.into())?;
             }
             let out = filter.filter_episode(&ep, &mut NoOracle)?;
             for b in &out.blocks {

@@ -4,9 +4,10 @@
 //! Timings use `std::time::Instant` around many repetitions on one thread; each row reports the
 //! median and the 99th percentile of per-call latency. Run in release mode on an idle machine.
 
+use consistency_core::consensus::FlatConsensus;
 use consistency_core::{
-    AdmissionRule, ConsensusConfig, ConsensusRule, ConsistencyConfig, ConsistencyRule,
-    CosineMemory, Origin, Segment, SegmentMemory, Source,
+    AdmissionRule, ConsensusRule, ConsistencyConfig, ConsistencyRule, CosineMemory, Origin,
+    Segment, SegmentMemory, Source,
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -102,12 +103,12 @@ pub fn bench_core(
         tau_r: None,
     })
     .expect("valid config");
-    let consensus = ConsensusRule::new(ConsensusConfig {
+    let consensus = ConsensusRule::from_flat(FlatConsensus {
         radius: 100.0,
-        ..ConsensusConfig::default()
+        ..FlatConsensus::default()
     })
     .expect("valid config");
-    let k_consensus = consensus.config().k_segments;
+    let k_consensus = consensus.config().retrieval.k_segments;
     let rules: [(&'static str, &dyn AdmissionRule, usize); 2] =
         [("paper", &paper, k), ("consensus", &consensus, k_consensus)];
     let mut rows = Vec::new();

@@ -8,6 +8,8 @@
 use crate::convert::{rows as read_rows, to_python, to_rows, vector, Steps};
 use crate::memory::PyCosineMemory;
 use crate::{core_err, input_err};
+use consistency_core::consensus::{FlatConsensus, Preset};
+pub(crate) use consistency_core::AnyRule;
 use consistency_core::{
     AdmissionRule, AdmitAll, ConsensusConfig, ConsensusRule, ConsistencyConfig, ConsistencyRule,
     ContextEncoder, Decision, MeanPoolEncoder, Origin, Segment, SegmentEncoder, SegmentMemory,
@@ -18,31 +20,6 @@ use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt};
 use serde::{de::DeserializeOwned, Serialize};
-
-/// One of the core's rules.
-#[derive(Debug, Clone, Copy)]
-pub(crate) enum AnyRule {
-    Consistency(ConsistencyRule),
-    Consensus(ConsensusRule),
-    Similarity(SimilarityGate),
-    AdmitAll(AdmitAll),
-}
-
-impl AdmissionRule for AnyRule {
-    fn decide(
-        &self,
-        candidate: &Segment,
-        embedding: &[f32],
-        memory: &dyn SegmentMemory,
-    ) -> consistency_core::Result<Decision> {
-        match self {
-            AnyRule::Consistency(r) => r.decide(candidate, embedding, memory),
-            AnyRule::Consensus(r) => r.decide(candidate, embedding, memory),
-            AnyRule::Similarity(r) => r.decide(candidate, embedding, memory),
-            AnyRule::AdmitAll(r) => r.decide(candidate, embedding, memory),
-        }
-    }
-}
 
 /// `defaults` with the keyword arguments applied, through the core's serde form (so names, types
 /// and unknown keys are checked by the core's own definitions). `optional` names settings that the
@@ -130,10 +107,10 @@ impl PyAdmissionRule {
     #[getter]
     fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         match self.rule {
-            AnyRule::Consistency(r) => to_python(py, r.config()),
-            AnyRule::Consensus(r) => to_python(py, r.config()),
+            AnyRule::Paper(r) => to_python(py, r.config()),
+            AnyRule::Consensus(r) => to_python(py, r.flat()),
             AnyRule::Similarity(r) => to_python(py, &serde_json::json!({"tau_sim": r.tau_sim()})),
-            AnyRule::AdmitAll(_) => to_python(py, &serde_json::json!({})),
+            _ => to_python(py, &serde_json::json!({})),
         }
     }
 
@@ -159,7 +136,7 @@ impl PyConsistencyRule {
         let config = configured(ConsistencyConfig::default(), kwargs, "ConsistencyRule", &[])?;
         let rule = ConsistencyRule::new(config).map_err(core_err)?;
         Ok(PyClassInitializer::from(PyAdmissionRule {
-            rule: AnyRule::Consistency(rule),
+            rule: AnyRule::Paper(rule),
         })
         .add_subclass(PyConsistencyRule))
     }
@@ -168,11 +145,15 @@ impl PyConsistencyRule {
 /// The consensus rule (each step against a robust consensus of the memory steps nearest in
 /// context): the project's default.
 ///
-/// Keyword arguments: `k_segments`, `tau_sim`, `k_steps`, `radius`, `min_support`, `z`,
-/// `tau_floor`, `tau_a`, `chunk_frac`, `chunk_support`, `min_agree`, `ridge`, `noise_kappa`,
-/// `noise_min_weight`, `noise_demo_var`, `noise_gate`, `exempt_dims` (a list of action
-/// dimensions left to the label, e.g. `[3]` for a gripper command) (the core's
-/// `ConsensusConfig`; unnamed ones keep the core's defaults).
+/// The default is the measured-safe noise-aware mode (`noise_kappa` 2, `noise_gate` 120,
+/// `noise_demo_var` 0). Keyword arguments (the core's flat `FlatConsensus` names; unnamed ones keep
+/// the default): retrieval `k_segments`, `tau_sim`, `k_steps`, `radius` (context units),
+/// `min_support`, `min_agree`, `ridge`, `exempt_dims` (a list of action dimensions left to the
+/// label, e.g. `[3]` for a gripper command); the noise-aware test (`noise_kappa` > 0):
+/// `noise_min_weight`, `noise_demo_var`, `noise_gate`, `tau_floor`; with `noise_kappa=0` the fixed
+/// test `tau_a` (action units), `chunk_frac`, `chunk_support`, or without `tau_a` the noise-scaled
+/// test `z`, `tau_floor`, `chunk_frac`, `chunk_support`. A keyword of a test that is not active is
+/// a `ValueError` naming it. `ConsensusRule.preset(name)` gives a measured configuration.
 #[pyclass(module = "consistency_il", name = "ConsensusRule", extends = PyAdmissionRule, frozen)]
 pub struct PyConsensusRule;
 
@@ -181,17 +162,52 @@ impl PyConsensusRule {
     #[new]
     #[pyo3(signature = (**kwargs))]
     fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<PyClassInitializer<Self>> {
-        let config = configured(
-            ConsensusConfig::default(),
+        let flat = configured(
+            FlatConsensus::from(&ConsensusConfig::default()),
             kwargs,
             "ConsensusRule",
             &["exempt_dims"],
         )?;
-        let rule = ConsensusRule::new(config).map_err(core_err)?;
+        let mut keys = Vec::new();
+        for key in kwargs.into_iter().flat_map(|d| d.keys()) {
+            keys.push(key.extract::<String>()?);
+        }
+        flat.check_keys(keys.iter().map(String::as_str))
+            .map_err(core_err)?;
+        let rule = ConsensusRule::from_flat(flat).map_err(core_err)?;
         Ok(PyClassInitializer::from(PyAdmissionRule {
             rule: AnyRule::Consensus(rule),
         })
         .add_subclass(PyConsensusRule))
+    }
+
+    /// A measured configuration: `"safe"` (the default), `"panda"` and `"lander"` (the harness's
+    /// defaults there: the demo variance measured on their demos), `"gross-errors-recorded"`
+    /// (recorded labels with occasional gross errors: fixed τ_a 0.75, radius 4, for
+    /// transition-aware contexts; its success gain on Panda did not replicate on a second seed
+    /// block, so calibrate it on your task) or `"noise-scaled"` (v0.1's default, for comparison).
+    #[staticmethod]
+    fn preset(py: Python<'_>, name: &str) -> PyResult<Py<PyConsensusRule>> {
+        let preset = match name {
+            "safe" => Preset::Safe,
+            "panda" => Preset::Panda,
+            "lander" => Preset::Lander,
+            "gross-errors-recorded" => Preset::GrossErrorsRecorded,
+            "noise-scaled" => Preset::NoiseScaled,
+            other => {
+                return Err(input_err(format!(
+                    "unknown preset {other:?} (expected safe, panda, lander, gross-errors-recorded or noise-scaled)"
+                )))
+            }
+        };
+        let rule = ConsensusRule::new(ConsensusConfig::preset(preset)).map_err(core_err)?;
+        Py::new(
+            py,
+            PyClassInitializer::from(PyAdmissionRule {
+                rule: AnyRule::Consensus(rule),
+            })
+            .add_subclass(PyConsensusRule),
+        )
     }
 }
 

@@ -24,8 +24,25 @@ def fixture():
         return json.load(f)
 
 
+# The flat consensus keys each test mode does not read: the binding refuses them (no setting is
+# accepted and ignored), so the fixture's full flat configs are passed without them.
+IGNORED = {
+    "noise-aware": {"z", "tau_a", "chunk_frac", "chunk_support"},
+    "fixed": {"z", "tau_floor", "noise_min_weight", "noise_demo_var", "noise_gate"},
+    "noise-scaled": {"tau_a", "noise_min_weight", "noise_demo_var", "noise_gate"},
+}
+
+
+def consensus_mode(config):
+    if config.get("noise_kappa", 0.0) > 0:
+        return "noise-aware"
+    return "fixed" if config.get("tau_a") is not None else "noise-scaled"
+
+
 def make_rule(spec):
     family, config = spec["family"], spec["config"]
+    if family == "consensus":
+        config = {k: v for k, v in config.items() if k not in IGNORED[consensus_mode(config)]}
     if family == "consistency":
         return cil.ConsistencyRule(**config)
     if family == "consensus":

@@ -69,7 +69,7 @@ def demo(rng, steps=32):
 
 def test_filter_save_load_gives_the_same_decisions(tmp_path):
     rng = np.random.default_rng(1)
-    make = lambda: cil.ConsistencyFilter(cil.ContextEncoder(2, 1.0), cil.ConsensusRule(min_support=3, chunk_support=3), segment_len=4)
+    make = lambda: cil.ConsistencyFilter(cil.ContextEncoder(2, 1.0), cil.ConsensusRule(min_support=3, chunk_support=3, noise_kappa=0.0), segment_len=4)
     f = make()
     for _ in range(3):
         f.seed_demo(*demo(rng))

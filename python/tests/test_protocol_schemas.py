@@ -114,5 +114,5 @@ def test_the_help_names_the_ops_and_defaults(cli_binary):
     text = subprocess.run([cli_binary, "filter", "--help"], capture_output=True, text=True, check=True).stdout
     for op in OPS:
         assert f"`{op}`" in text, op
-    for setting in ("admission = \"consistency\"", "encoder = \"none\"", "requery = \"proposal\"", "segment_len = 8", "[rule]", "[consensus]"):
+    for setting in ("admission = \"consensus\"", "encoder = \"none\"", "requery = \"proposal\"", "segment_len = 8", "[rule]", "[consensus]"):
         assert setting in text, setting

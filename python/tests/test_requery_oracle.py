@@ -7,7 +7,7 @@ import consistency_il as cil
 
 
 def make_filter(requery="expert"):
-    f = cil.ConsistencyFilter(cil.ContextEncoder(2, 1.4), cil.ConsensusRule(), segment_len=4, requery=requery)
+    f = cil.ConsistencyFilter(cil.ContextEncoder(2, 1.4), cil.ConsensusRule.preset("noise-scaled"), segment_len=4, requery=requery)
     states = np.stack([np.arange(12) * 0.1, np.ones(12)], axis=1)
     f.seed_demo(states, np.full((12, 1), 0.5))
     return f, states

@@ -8,11 +8,12 @@
 //! Regenerate (after a deliberate change of the rules' behaviour) with
 //! `CIL_WRITE_FIXTURE=1 cargo test --release -p integration-tests --test python_binding_decisions_match_core`.
 
+use consistency_core::consensus::FlatConsensus;
 use consistency_core::{
-    AdmissionRule, AdmitAll, ConsensusConfig, ConsensusRule, ConsistencyConfig, ConsistencyFilter,
-    ConsistencyRule, ContextEncoder, CosineMemory, Decision, Episode, FilterConfig,
-    MeanPoolEncoder, MemorySnapshot, NoOracle, Origin, RequeryOracle, RequeryPolicy, Segment,
-    SegmentEncoder, SegmentMemory, SimilarityGate, Source,
+    AdmissionRule, AdmitAll, ConsensusRule, ConsistencyConfig, ConsistencyFilter, ConsistencyRule,
+    ContextEncoder, CosineMemory, Decision, Episode, FilterConfig, MeanPoolEncoder, MemorySnapshot,
+    NoOracle, Origin, RequeryOracle, RequeryPolicy, Segment, SegmentEncoder, SegmentMemory,
+    SimilarityGate, Source,
 };
 use serde_json::{json, Value};
 use std::path::PathBuf;
@@ -96,17 +97,17 @@ fn inputs() -> Value {
         online(&mut g, 22, &[6, 13], 0.0, 0.0),
         online(&mut g, 14, &[], 0.0, 0.0),
     ];
-    let consensus = serde_json::to_value(ConsensusConfig {
+    let consensus = serde_json::to_value(FlatConsensus {
         k_segments: 8,
         k_steps: 8,
         min_support: 3,
         chunk_support: 4,
         radius: 0.6,
-        ..ConsensusConfig::default()
+        ..FlatConsensus::default()
     })
     .unwrap();
     // The noise-aware mode: shrinkage towards the consensus beyond the context bias, no block gate.
-    let noise_aware = serde_json::to_value(ConsensusConfig {
+    let noise_aware = serde_json::to_value(FlatConsensus {
         k_segments: 8,
         k_steps: 8,
         min_support: 3,
@@ -114,7 +115,7 @@ fn inputs() -> Value {
         radius: 0.6,
         noise_kappa: 2.0,
         noise_demo_var: 0.0004,
-        ..ConsensusConfig::default()
+        ..FlatConsensus::default()
     })
     .unwrap();
     let paper = serde_json::to_value(ConsistencyConfig {
@@ -166,17 +167,17 @@ fn inputs() -> Value {
         c["embedding"] = json!(z);
         candidates.push(c);
     }
-    let single_consensus = serde_json::to_value(ConsensusConfig {
+    let single_consensus = serde_json::to_value(FlatConsensus {
         min_support: 3,
         chunk_support: 3,
-        ..ConsensusConfig::default()
+        ..FlatConsensus::default()
     })
     .unwrap();
-    let single_noise_aware = serde_json::to_value(ConsensusConfig {
+    let single_noise_aware = serde_json::to_value(FlatConsensus {
         min_support: 3,
         chunk_support: 3,
         noise_kappa: 2.0,
-        ..ConsensusConfig::default()
+        ..FlatConsensus::default()
     })
     .unwrap();
     let decisions = json!({
@@ -250,7 +251,7 @@ fn rule(spec: &Value) -> Box<dyn AdmissionRule> {
             Box::new(ConsistencyRule::new(serde_json::from_value(config).unwrap()).unwrap())
         }
         "consensus" => {
-            Box::new(ConsensusRule::new(serde_json::from_value(config).unwrap()).unwrap())
+            Box::new(ConsensusRule::from_flat(serde_json::from_value(config).unwrap()).unwrap())
         }
         "similarity" => {
             Box::new(SimilarityGate::new(config["tau_sim"].as_f64().unwrap() as f32).unwrap())

@@ -6,7 +6,7 @@ use crate::kernel;
 mod quantised;
 use quantised::QuantisedIndex;
 
-use crate::segment::Segment;
+use crate::segment::{Admission, Segment, Source};
 
 /// Handle of a stored segment, handed out by [`SegmentMemory::insert`]. Ids increase by one per
 /// insertion and are never reused.
@@ -188,17 +188,33 @@ impl CosineMemory {
         })
     }
 
+    /// The largest `capacity` a memory accepts ([`with_capacity`](CosineMemory::with_capacity) and
+    /// snapshots): 10,000,000 segments. A capacity is only an upper bound (storage grows with the
+    /// segments actually stored), but no real use comes near it: at dimension 16 the embeddings of
+    /// a full memory alone take 640 MB. Checked before anything is allocated.
+    pub const MAX_CAPACITY: usize = 10_000_000;
+
     /// A memory holding at most `capacity` segments; inserting into a full memory evicts the oldest.
     ///
     /// # Errors
-    /// [`Error::ZeroDim`] when `dim` or `capacity` is 0.
+    /// [`Error::ZeroDim`] when `dim` or `capacity` is 0, [`Error::InvalidConfig`] when `capacity`
+    /// exceeds [`MAX_CAPACITY`](CosineMemory::MAX_CAPACITY).
     pub fn with_capacity(dim: usize, capacity: usize) -> Result<Self> {
         if capacity == 0 {
             return Err(Error::ZeroDim { what: "capacity" });
         }
+        if capacity > Self::MAX_CAPACITY {
+            return Err(Error::config(
+                "capacity",
+                capacity,
+                "capacity <= 10000000 (CosineMemory::MAX_CAPACITY)",
+            ));
+        }
         let mut m = CosineMemory::new(dim)?;
         m.capacity = Some(capacity);
-        m.embeddings.reserve(capacity.min(1 << 20) * dim);
+        // At most 4 MB up front, whatever `capacity` and `dim` say; the rest grows as needed.
+        m.embeddings
+            .reserve(capacity.saturating_mul(dim).min(1 << 20));
         Ok(m)
     }
 
@@ -341,13 +357,22 @@ impl SegmentMemory for CosineMemory {
     }
 }
 
-/// Serialisable snapshot of a [`CosineMemory`]: its configuration and entries, oldest first.
-/// Loading re-validates everything (dimensions, finiteness, norms, ids, capacity).
+/// Serialisable snapshot of a [`CosineMemory`]: its configuration and entries, oldest first, and
+/// a checksum of all of it.
+///
+/// Loading ([`CosineMemory::try_from`]) checks, in this order and before building anything: the
+/// format [`version`](MemorySnapshot::version) ([`MemorySnapshot::VERSION`]; version-1 snapshots,
+/// which had no checksum, are refused with an error naming the version), the capacity
+/// (at most [`CosineMemory::MAX_CAPACITY`]), the [`checksum`](MemorySnapshot::checksum) over the
+/// payload, then every field: dimensions, finiteness, unit norms (within
+/// [`MemorySnapshot::NORM_TOLERANCE`]; an unnormalised embedding is an error, never silently
+/// renormalised), ids and the capacity's eviction layout. Any error leaves nothing built: a
+/// caller that replaces its memory only with a loaded one keeps the old memory intact.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct MemorySnapshot {
-    /// Format version (currently 1).
+    /// Format version ([`MemorySnapshot::VERSION`], currently 2).
     pub version: u32,
     /// Embedding dimension.
     pub dim: usize,
@@ -357,6 +382,10 @@ pub struct MemorySnapshot {
     pub next_id: u64,
     /// Entries, oldest first (ids `next_id - len .. next_id`).
     pub entries: Vec<SnapshotEntry>,
+    /// [`MemorySnapshot::payload_checksum`] of the other fields, as 16 lowercase hex digits
+    /// (absent in version 1; a snapshot without it reads as `""` and is refused).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub checksum: String,
 }
 
 /// One stored segment in a [`MemorySnapshot`].
@@ -370,6 +399,119 @@ pub struct SnapshotEntry {
     pub embedding: Vec<f32>,
     /// The segment.
     pub segment: Segment,
+}
+
+/// FNV-1a, 64 bits (offset basis 0xcbf29ce484222325, prime 0x100000001b3), fed the payload's
+/// canonical bytes.
+///
+/// Why this checksum: the core depends on nothing but `thiserror` (and `serde`), so it cannot use
+/// a CRC or hash crate, and the check guards against corruption and careless edits, not against
+/// an adversary (anyone can recompute it). FNV-1a is a few lines, fast, and has the property that
+/// matters here: each step `h ↦ (h ⊕ byte)·prime mod 2⁶⁴` is a bijection of the state for a given
+/// byte (the prime is odd) and injective in the byte for a given state, so inputs of equal length
+/// that differ in exactly one byte (every single flipped bit, e.g. a label 0.5 → 1.5) always get
+/// different checksums; other changes collide with probability about 2⁻⁶⁴. Test vectors from the
+/// FNV reference are in this module's tests.
+#[derive(Debug, Clone, Copy)]
+struct Fnv1a64(u64);
+
+impl Fnv1a64 {
+    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+    const PRIME: u64 = 0x0000_0100_0000_01b3;
+
+    fn new() -> Self {
+        Fnv1a64(Self::OFFSET)
+    }
+
+    fn bytes(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(Self::PRIME);
+        }
+    }
+
+    /// An unsigned integer as 8 little-endian bytes (`usize` widened, so 32- and 64-bit targets
+    /// agree).
+    fn u64(&mut self, v: u64) {
+        self.bytes(&v.to_le_bytes());
+    }
+
+    /// A length-prefixed run of f32 bit patterns (little-endian): `-0.0` and `0.0` differ.
+    fn f32s(&mut self, values: &[f32]) {
+        self.u64(values.len() as u64);
+        for v in values {
+            self.bytes(&v.to_bits().to_le_bytes());
+        }
+    }
+}
+
+impl MemorySnapshot {
+    /// The snapshot format version this build writes and reads.
+    pub const VERSION: u32 = 2;
+
+    /// How far the L2 norm of a snapshot embedding (computed in f64) may be from 1: 1e-6. The
+    /// memory stores each embedding as its f64 unit vector rounded to f32, whose norm is within
+    /// about 6e-8 of 1 (half an f32 ulp per component), so every embedding a memory wrote passes
+    /// with a 16× margin, and anything that was not normalised fails.
+    pub const NORM_TOLERANCE: f64 = 1e-6;
+
+    /// The checksum of the payload (every field but `checksum`) as 16 lowercase hex digits:
+    /// FNV-1a 64 over a canonical byte encoding of the content, not over any text form, so it is
+    /// the same however the snapshot is serialised (JSON spacing, key order, number spelling).
+    ///
+    /// The encoding, all integers as u64 little-endian and floats as their f32 bit patterns
+    /// (little-endian), every list prefixed by its length: `version`, `dim`, `capacity` (0 for
+    /// unbounded, else 1 then the capacity), `next_id`, the number of entries, then per entry: `id`,
+    /// `embedding`, and the segment's `state_dim`, `action_dim`, `states`, `actions`, `rewards`,
+    /// `context_dim`, `contexts`, origin `episode`, `start`, `source` (0 bootstrap, 1 online) and
+    /// `admission` (0 unfiltered, 1 kept, 2 corrected, 3 substituted, 4 relabelled).
+    pub fn payload_checksum(&self) -> String {
+        let mut h = Fnv1a64::new();
+        h.u64(u64::from(self.version));
+        h.u64(self.dim as u64);
+        match self.capacity {
+            None => h.u64(0),
+            Some(c) => {
+                h.u64(1);
+                h.u64(c as u64);
+            }
+        }
+        h.u64(self.next_id);
+        h.u64(self.entries.len() as u64);
+        for e in &self.entries {
+            h.u64(e.id.0);
+            h.f32s(&e.embedding);
+            let s = &e.segment;
+            h.u64(s.state_dim() as u64);
+            h.u64(s.action_dim() as u64);
+            h.f32s(s.states());
+            h.f32s(s.actions());
+            h.f32s(s.rewards());
+            h.u64(s.context_dim() as u64);
+            h.f32s(s.contexts());
+            let origin = s.origin();
+            h.u64(origin.episode);
+            h.u64(origin.start as u64);
+            h.u64(match origin.source {
+                Source::Bootstrap => 0,
+                Source::Online => 1,
+            });
+            h.u64(match s.admission() {
+                Admission::Unfiltered => 0,
+                Admission::Kept => 1,
+                Admission::Corrected => 2,
+                Admission::Substituted => 3,
+                Admission::Relabelled => 4,
+            });
+        }
+        format!("{:016x}", h.0)
+    }
+
+    /// Sets [`checksum`](MemorySnapshot::checksum) to the payload's (for a snapshot built or
+    /// edited by hand).
+    pub fn with_checksum(mut self) -> Self {
+        self.checksum = self.payload_checksum();
+        self
+    }
 }
 
 impl From<CosineMemory> for MemorySnapshot {
@@ -393,12 +535,14 @@ impl From<&CosineMemory> for MemorySnapshot {
             })
             .collect();
         MemorySnapshot {
-            version: 1,
+            version: MemorySnapshot::VERSION,
             dim: m.dim,
             capacity: m.capacity,
             next_id: m.next_id,
             entries,
+            checksum: String::new(),
         }
+        .with_checksum()
     }
 }
 
@@ -406,13 +550,39 @@ impl TryFrom<MemorySnapshot> for CosineMemory {
     type Error = Error;
     fn try_from(s: MemorySnapshot) -> Result<Self> {
         let bad = |msg: String| Err(Error::InvalidSnapshot(msg));
-        if s.version != 1 {
-            return bad(format!("unsupported version {}", s.version));
+        if s.version != MemorySnapshot::VERSION {
+            return bad(format!(
+                "unsupported snapshot version {} (this build reads version {} only{})",
+                s.version,
+                MemorySnapshot::VERSION,
+                if s.version == 1 {
+                    "; version 1 had no checksum: save the memory again with the build that wrote it, \
+                     or rebuild it from its segments"
+                } else {
+                    ""
+                }
+            ));
         }
-        let mut m = match s.capacity {
-            Some(c) => CosineMemory::with_capacity(s.dim, c)?,
-            None => CosineMemory::new(s.dim)?,
-        };
+        if let Some(c) = s.capacity {
+            if c > CosineMemory::MAX_CAPACITY {
+                return bad(format!(
+                    "capacity {c} is above the limit of {} segments",
+                    CosineMemory::MAX_CAPACITY
+                ));
+            }
+        }
+        let computed = s.payload_checksum();
+        if s.checksum != computed {
+            return bad(if s.checksum.is_empty() {
+                format!("no checksum (the payload's is {computed})")
+            } else {
+                format!(
+                    "checksum mismatch: the snapshot says {:?}, its content gives {computed} \
+                     (changed or corrupted after it was written)",
+                    s.checksum
+                )
+            });
+        }
         let n = s.entries.len();
         let Some(first) = s.next_id.checked_sub(n as u64) else {
             return bad(format!(
@@ -429,30 +599,46 @@ impl TryFrom<MemorySnapshot> for CosineMemory {
             None if first != 0 => return bad("an unbounded memory holds every id from 0".into()),
             _ => {}
         }
-        // Slot layout as built by insertion: slot = id (unbounded or not yet full) or id % capacity.
-        let mut slots: Vec<Option<(Segment, Vec<f32>)>> = vec![None; n];
-        for (i, e) in s.entries.into_iter().enumerate() {
+        for (i, e) in s.entries.iter().enumerate() {
             let id = first + i as u64;
             if e.id.0 != id {
                 return bad(format!("entry {i} has id {}, expected {id}", e.id.0));
             }
+            if e.embedding.len() != s.dim {
+                return Err(Error::DimensionMismatch {
+                    what: "snapshot embedding",
+                    expected: s.dim,
+                    got: e.embedding.len(),
+                });
+            }
+            check_finite("snapshot embedding", &e.embedding)?;
             let norm = e
                 .embedding
                 .iter()
                 .map(|&x| f64::from(x) * f64::from(x))
                 .sum::<f64>()
                 .sqrt();
-            let unit = if e.embedding.len() == s.dim && (norm - 1.0).abs() < 1e-6 {
-                check_finite("snapshot embedding", &e.embedding)?;
-                e.embedding
-            } else {
-                normalised("snapshot embedding", &e.embedding, s.dim)?
-            };
+            if (norm - 1.0).abs() > MemorySnapshot::NORM_TOLERANCE {
+                return bad(format!(
+                    "entry {i} (id {id}): embedding norm {norm} is not 1 (tolerance {:e}); \
+                     snapshot embeddings are stored unit-norm",
+                    MemorySnapshot::NORM_TOLERANCE
+                ));
+            }
+        }
+        let mut m = match s.capacity {
+            Some(c) => CosineMemory::with_capacity(s.dim, c)?,
+            None => CosineMemory::new(s.dim)?,
+        };
+        // Slot layout as built by insertion: slot = id (unbounded or not yet full) or id % capacity.
+        let mut slots: Vec<Option<(Segment, Vec<f32>)>> = vec![None; n];
+        for (i, e) in s.entries.into_iter().enumerate() {
+            let id = first + i as u64;
             let slot = match s.capacity {
                 Some(c) => (id % c as u64) as usize,
                 None => id as usize,
             };
-            slots[slot] = Some((e.segment, unit));
+            slots[slot] = Some((e.segment, e.embedding));
         }
         for (slot, entry) in slots.into_iter().enumerate() {
             let Some((segment, unit)) = entry else {
@@ -504,6 +690,49 @@ mod tests {
         all.into_iter()
             .map(|(s, id)| (SegmentId(id), s.clamp(-1.0, 1.0)))
             .collect()
+    }
+
+    /// FNV-1a 64 test vectors from the FNV reference (Landon Curt Noll's `test_fnv.c`).
+    #[test]
+    fn fnv1a_64_matches_the_reference_vectors() {
+        for (input, want) in [
+            (&b""[..], 0xcbf2_9ce4_8422_2325u64),
+            (b"a", 0xaf63_dc4c_8601_ec8c),
+            (b"foobar", 0x8594_4171_f739_67e8),
+        ] {
+            let mut h = Fnv1a64::new();
+            h.bytes(input);
+            assert_eq!(h.0, want, "{input:?}");
+        }
+    }
+
+    /// A snapshot's checksum changes with every single-bit flip of any f32 or integer it covers.
+    #[test]
+    fn every_single_bit_of_the_payload_changes_the_checksum() {
+        let seg = Segment::new(
+            vec![0.5, 1.0],
+            1,
+            vec![0.5, -2.0],
+            1,
+            vec![0.0, 1.0],
+            Origin::default(),
+        )
+        .unwrap();
+        let mut m = CosineMemory::new(2).unwrap();
+        m.insert(seg, &[3.0, 4.0]).unwrap();
+        let snap = MemorySnapshot::from(&m);
+        let base = snap.payload_checksum();
+        for bit in 0..32 {
+            let mut s = snap.clone();
+            s.entries[0].embedding[1] =
+                f32::from_bits(s.entries[0].embedding[1].to_bits() ^ (1 << bit));
+            assert_ne!(s.payload_checksum(), base, "embedding bit {bit}");
+        }
+        for bit in 0..64 {
+            let mut s = snap.clone();
+            s.next_id ^= 1 << bit;
+            assert_ne!(s.payload_checksum(), base, "next_id bit {bit}");
+        }
     }
 
     proptest! {

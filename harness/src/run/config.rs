@@ -108,31 +108,18 @@ pub mod requery {
     use consistency_core::RequeryPolicy;
     use serde::{Deserialize, Deserializer, Serializer};
 
-    const NAMES: [(RequeryPolicy, &str); 3] = [
-        (RequeryPolicy::Substitute, "proposal"),
-        (RequeryPolicy::AskExpert, "expert"),
-        (RequeryPolicy::Drop, "drop"),
-    ];
-
     /// The config name of `policy`.
     pub fn name(policy: RequeryPolicy) -> &'static str {
-        NAMES
-            .iter()
-            .find(|(p, _)| *p == policy)
-            .map_or("proposal", |(_, n)| n)
+        policy.name()
     }
 
     /// The policy named `s`.
     pub fn parse(s: &str) -> Result<RequeryPolicy, UnknownName> {
-        NAMES
-            .iter()
-            .find(|(_, n)| *n == s)
-            .map(|(p, _)| *p)
-            .ok_or_else(|| UnknownName {
-                kind: "requery mode",
-                given: s.to_string(),
-                expected: &["proposal", "expert", "drop"],
-            })
+        RequeryPolicy::from_name(s).ok_or_else(|| UnknownName {
+            kind: "requery mode",
+            given: s.to_string(),
+            expected: &RequeryPolicy::NAMES,
+        })
     }
 
     pub(crate) fn serialize<S: Serializer>(p: &RequeryPolicy, s: S) -> Result<S::Ok, S::Error> {

@@ -18,39 +18,12 @@ use super::{FilterKind, Method, RuleFamily, RunConfig, RunError};
 use crate::env::{Env, Expert};
 use crate::models::LstmEncoder;
 use consistency_core::{
-    AdmissionRule, AdmittedStep, ConsensusConfig, ConsensusRule, ConsistencyFilter,
-    ConsistencyRule, ContextEncoder, CosineMemory, Episode, FilterConfig, FilterStats,
-    RequeryOracle, RequeryPolicy, ResidualTally, Segment, SegmentEncoder, SimilarityGate, Source,
-    Standardizer,
+    AdmittedStep, AnyRule, ConsensusRule, ConsistencyFilter, ConsistencyRule, ContextEncoder,
+    CosineMemory, Episode, FilterConfig, FilterStats, RequeryOracle, RequeryPolicy, ResidualTally,
+    Segment, SegmentEncoder, SimilarityGate, Source, Standardizer,
 };
 
-type Filter = ConsistencyFilter<Box<dyn SegmentEncoder>, CosineMemory, Rule>;
-
-/// The admission rule of a filter method: one of the core's rules, chosen at run time, reachable
-/// by its type (the run-level gate changes the consensus rule's config between episodes).
-pub(crate) enum Rule {
-    /// Similarity only: no action check.
-    Similarity(SimilarityGate),
-    /// The paper-literal rule.
-    Paper(ConsistencyRule),
-    /// The project's consensus rule.
-    Consensus(ConsensusRule),
-}
-
-impl AdmissionRule for Rule {
-    fn decide(
-        &self,
-        candidate: &Segment,
-        embedding: &[f32],
-        memory: &dyn consistency_core::SegmentMemory,
-    ) -> consistency_core::Result<consistency_core::Decision> {
-        match self {
-            Rule::Similarity(r) => r.decide(candidate, embedding, memory),
-            Rule::Paper(r) => r.decide(candidate, embedding, memory),
-            Rule::Consensus(r) => r.decide(candidate, embedding, memory),
-        }
-    }
-}
+type Filter = ConsistencyFilter<Box<dyn SegmentEncoder>, CosineMemory, AnyRule>;
 
 /// The gate in front of the human buffer.
 pub(crate) enum LabelGate {
@@ -271,10 +244,10 @@ impl LabelGate {
                 }
                 let rule = match kind {
                     FilterKind::Similarity => {
-                        Rule::Similarity(SimilarityGate::new(settings.rule.tau_sim)?)
+                        AnyRule::Similarity(SimilarityGate::new(settings.rule.tau_sim)?)
                     }
                     FilterKind::Consistency { .. } => {
-                        Rule::Paper(ConsistencyRule::new(settings.rule)?)
+                        AnyRule::Paper(ConsistencyRule::new(settings.rule)?)
                     }
                 };
                 let dim = encoder.dim();
@@ -291,10 +264,12 @@ impl LabelGate {
                 let rule = match kind {
                     // The gate at the similarity of two contexts `radius` apart near the mean:
                     // cos = 1 − 2 (radius / length_scale)² (the lift's formula, |x| ≈ 0).
-                    FilterKind::Similarity => Rule::Similarity(SimilarityGate::new(
+                    FilterKind::Similarity => AnyRule::Similarity(SimilarityGate::new(
                         (1.0 - 2.0 * (c.radius / length_scale).powi(2)).max(-1.0),
                     )?),
-                    FilterKind::Consistency { .. } => Rule::Consensus(ConsensusRule::new(c)?),
+                    FilterKind::Consistency { .. } => {
+                        AnyRule::Consensus(ConsensusRule::from_flat(c)?)
+                    }
                 };
                 let dim = encoder.dim();
                 let encoder: Box<dyn SegmentEncoder> = Box::new(encoder);
@@ -378,11 +353,10 @@ impl LabelGate {
                 changed,
             } => (filter, contexts.as_ref(), run_gate, *probe, *changed),
         };
-        if let (Some(g), Rule::Consensus(rule)) = (run_gate.as_ref(), f.rule_mut()) {
-            rule.set_config(ConsensusConfig {
-                noise_gate: g.block_gate(),
-                ..*rule.config()
-            })?;
+        if let (Some(g), Some(rule)) = (run_gate.as_ref(), f.rule_mut().as_consensus_mut()) {
+            let mut config = *rule.config();
+            config.set_noise_gate(g.block_gate())?;
+            rule.set_config(config)?;
         }
         let episode = filter_episode_of(r, episode_id, (s_dim, a_dim), env, contexts)?;
         let mut failure: Option<RunError> = None;
@@ -409,12 +383,12 @@ impl LabelGate {
                 g.tally.observe(d.evidence());
             }
         }
-        if let Rule::Consensus(rule) = f.rule() {
+        if let Some(rule) = f.rule().as_consensus() {
             out.consensus = crate::labels::supported_consensus(
                 &filtered.blocks,
                 r.len(),
                 a_dim,
-                rule.config().min_support,
+                rule.config().retrieval.min_support,
             );
         }
         out.stats = filtered.stats;

@@ -11,9 +11,10 @@
 use super::{Profile, RunError};
 use crate::env::EnvKind;
 use crate::models::{CriticConfig, EnsembleConfig, LstmEncoderConfig};
-use consistency_core::{ConsensusConfig, ConsistencyConfig};
+use consistency_core::consensus::FlatConsensus;
+use consistency_core::ConsistencyConfig;
 use serde::{Deserialize, Serialize};
-use serde_json::{Map, Value};
+use serde_json::Value;
 
 /// κ of the consensus rule's noise-aware mode, the harness default on both environments
 /// (docs/consensus.md, "Noise-aware mode").
@@ -66,7 +67,7 @@ pub struct Settings {
     pub rule: ConsistencyConfig,
     /// The consensus rule's thresholds (rule family `consensus`; its radius also sets the
     /// similarity gate of `similarity-only` there).
-    pub consensus: ConsensusConfig,
+    pub consensus: FlatConsensus,
     /// The run-level gate of the consensus rule's noise-aware mode (off when `ratio` is 0).
     #[serde(default)]
     pub run_gate: RunGate,
@@ -185,7 +186,7 @@ impl Settings {
             initial_eps_r: 0.495,
             refit_min_samples: 25,
             rule,
-            consensus: ConsensusConfig::default(),
+            consensus: FlatConsensus::default(),
             run_gate: RunGate::default(),
             ensemble: EnsembleConfig::default(),
             critic: CriticConfig::default(),
@@ -208,13 +209,13 @@ impl Settings {
                     tau_a: 0.3,
                     ..rule
                 },
-                consensus: ConsensusConfig {
+                consensus: FlatConsensus {
                     radius: 1.5,
                     z: 3.0,
                     noise_kappa: NOISE_KAPPA,
                     noise_demo_var: 0.09,
                     noise_gate: NOISE_GATE,
-                    ..ConsensusConfig::default()
+                    ..FlatConsensus::default()
                 },
                 ..base
             },
@@ -226,13 +227,13 @@ impl Settings {
                     tau_a: 0.3,
                     ..rule
                 },
-                consensus: ConsensusConfig {
+                consensus: FlatConsensus {
                     radius: 1.5,
                     z: 5.0,
                     noise_kappa: NOISE_KAPPA,
                     noise_demo_var: 0.06,
                     noise_gate: NOISE_GATE,
-                    ..ConsensusConfig::default()
+                    ..FlatConsensus::default()
                 },
                 iterations: 3,
                 steps_per_iteration: 1000,
@@ -266,7 +267,7 @@ impl Settings {
         profile: Profile,
         overrides: &SettingOverrides,
     ) -> Result<Settings, RunError> {
-        let settings = overrides.apply(Settings::defaults(env, profile))?;
+        let settings = apply_overrides(overrides, Settings::defaults(env, profile))?;
         settings.validate()?;
         // An exempt action dimension the environment does not have would only fail at the first
         // filter decision, after the demos: refuse it here.
@@ -359,7 +360,7 @@ impl Settings {
 }
 
 /// The run-level gate of the consensus rule's noise-aware mode
-/// ([`ConsensusConfig::noise_kappa`] > 0): whether this run's feedback is noisier than its
+/// (`consensus.noise_kappa` > 0): whether this run's feedback is noisier than its
 /// memory explains, judged from every decision so far.
 ///
 /// The filter sums, over the supported steps of every decision of the run, the squared residual
@@ -401,171 +402,61 @@ impl RunGate {
     }
 }
 
-/// Overrides of [`Settings`], nested as the result's `settings` (`{"rule": {"tau_sim": 0.97}}`).
-/// Parsed from any serde format (an experiment config's `[settings]` table) or from dotted
-/// `KEY=VALUE` pairs ([`SettingOverrides::set`]); checked against [`Settings`] when applied.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(transparent)]
-pub struct SettingOverrides(Map<String, Value>);
+/// Overrides of [`Settings`], nested as the result's `settings` (`{"rule": {"tau_sim": 0.97}}`):
+/// the project's one dotted-settings engine ([`consistency_service::Overrides`]), parsed from any
+/// serde format (an experiment config's `[settings]` table) or from dotted `KEY=VALUE` pairs;
+/// checked against [`Settings`] by [`Settings::resolve`].
+pub type SettingOverrides = consistency_service::Overrides;
 
-impl SettingOverrides {
-    /// Whether nothing is overridden.
-    pub fn is_empty(&self) -> bool {
-        self.0.is_empty()
-    }
-
-    /// The overrides as a nested JSON object.
-    pub fn as_map(&self) -> &Map<String, Value> {
-        &self.0
-    }
-
-    /// Sets the setting at dotted path `key` (`rule.tau_sim`) to `value`, replacing an earlier value.
-    pub fn set(&mut self, key: &str, value: Value) -> Result<(), RunError> {
-        let parts: Vec<&str> = key.split('.').map(str::trim).collect();
-        if parts.iter().any(|p| p.is_empty()) {
-            return Err(RunError::Setting {
-                key: key.to_string(),
-                message: "empty name".into(),
-            });
+impl From<consistency_service::OverrideError> for RunError {
+    fn from(e: consistency_service::OverrideError) -> Self {
+        RunError::Setting {
+            key: e.key,
+            message: e.message,
         }
-        let (last, init) = parts.split_last().ok_or_else(|| RunError::Setting {
-            key: key.to_string(),
-            message: "empty name".into(),
+    }
+}
+
+/// `base` with `overrides` applied (every overridden name must exist; the result must
+/// deserialise as [`Settings`]), then the consensus keys set checked against the test they select
+/// (a key that test does not read is an error naming it).
+fn apply_overrides(overrides: &SettingOverrides, base: Settings) -> Result<Settings, RunError> {
+    // Settings left out of the JSON at their default (so that results without them record the
+    // same settings as before they existed) can still be set.
+    let omitted = [
+        ("probe_label_epsilon", Value::from(base.probe_label_epsilon)),
+        (
+            "transition_context_gain",
+            Value::from(base.transition_context_gain),
+        ),
+        (
+            "probe_clean_labels",
+            serde_json::to_value(base.probe_clean_labels).unwrap_or(Value::Null),
+        ),
+        (
+            "changed_labels",
+            serde_json::to_value(base.changed_labels).unwrap_or(Value::Null),
+        ),
+        (
+            "consensus.exempt_dims",
+            serde_json::to_value(base.consensus.exempt_dims).unwrap_or(Value::Null),
+        ),
+    ];
+    let settings = overrides.apply_with(base, &omitted)?;
+    let keys = overrides.keys_in("consensus");
+    settings
+        .consensus
+        .check_keys(keys.iter().map(String::as_str))
+        .map_err(|e| match e {
+            consistency_core::Error::InvalidConfig {
+                field, expected, ..
+            } => RunError::Setting {
+                key: format!("consensus.{field}"),
+                message: expected.into_owned(),
+            },
+            other => RunError::Config(other.to_string()),
         })?;
-        let mut map = &mut self.0;
-        for part in init {
-            let entry = map
-                .entry(part.to_string())
-                .or_insert_with(|| Value::Object(Map::new()));
-            if !entry.is_object() {
-                *entry = Value::Object(Map::new());
-            }
-            map = entry.as_object_mut().ok_or_else(|| RunError::Setting {
-                key: key.to_string(),
-                message: "is not a table of settings".into(),
-            })?;
-        }
-        map.insert(last.to_string(), value);
-        Ok(())
-    }
-
-    /// Parses `KEY=VALUE` (as given to `--set`): the value is JSON (`0.97`, `2`, `true`, `null`,
-    /// `"text"`) or, when it is not, a bare string (`paper`).
-    pub fn set_pair(&mut self, pair: &str) -> Result<(), RunError> {
-        let Some((k, v)) = pair.split_once('=') else {
-            return Err(RunError::Setting {
-                key: pair.to_string(),
-                message: "expected KEY=VALUE".into(),
-            });
-        };
-        let v = v.trim();
-        let value = serde_json::from_str(v).unwrap_or_else(|_| Value::String(v.to_string()));
-        self.set(k.trim(), value)
-    }
-
-    /// Overrides from `KEY=VALUE` pairs, later pairs winning.
-    pub fn from_pairs<S: AsRef<str>>(pairs: &[S]) -> Result<Self, RunError> {
-        let mut o = SettingOverrides::default();
-        for p in pairs {
-            o.set_pair(p.as_ref())?;
-        }
-        Ok(o)
-    }
-
-    /// `other` applied on top of `self` (nested tables merge; values of `other` win).
-    pub fn merged(&self, other: &SettingOverrides) -> SettingOverrides {
-        let mut out = self.0.clone();
-        merge_into(&mut out, &other.0);
-        SettingOverrides(out)
-    }
-
-    /// `base` with these overrides applied: every overridden name must exist in `base` (nested
-    /// tables recurse) and the result must deserialise as [`Settings`].
-    pub fn apply(&self, base: Settings) -> Result<Settings, RunError> {
-        if self.is_empty() {
-            return Ok(base);
-        }
-        let mut tree = serde_json::to_value(&base).map_err(|e| RunError::Setting {
-            key: String::new(),
-            message: e.to_string(),
-        })?;
-        // Settings left out of the JSON at their default (so that results without them record
-        // the same settings as before they existed) can still be set.
-        if let Value::Object(m) = &mut tree {
-            for (key, value) in [
-                ("probe_label_epsilon", Value::from(base.probe_label_epsilon)),
-                (
-                    "transition_context_gain",
-                    Value::from(base.transition_context_gain),
-                ),
-                (
-                    "probe_clean_labels",
-                    serde_json::to_value(base.probe_clean_labels).unwrap_or(Value::Null),
-                ),
-                (
-                    "changed_labels",
-                    serde_json::to_value(base.changed_labels).unwrap_or(Value::Null),
-                ),
-            ] {
-                m.entry(key).or_insert(value);
-            }
-            if let Some(Value::Object(c)) = m.get_mut("consensus") {
-                c.entry("exempt_dims").or_insert_with(|| {
-                    serde_json::to_value(base.consensus.exempt_dims).unwrap_or(Value::Null)
-                });
-            }
-        }
-        overlay(&mut tree, &self.0, "")?;
-        serde_json::from_value(tree).map_err(|e| RunError::Setting {
-            key: leaf_keys(&self.0, "").join(", "),
-            message: e.to_string(),
-        })
-    }
-}
-
-fn merge_into(into: &mut Map<String, Value>, from: &Map<String, Value>) {
-    for (k, v) in from {
-        match (into.get_mut(k), v) {
-            (Some(Value::Object(a)), Value::Object(b)) => merge_into(a, b),
-            _ => {
-                into.insert(k.clone(), v.clone());
-            }
-        }
-    }
-}
-
-fn overlay(tree: &mut Value, over: &Map<String, Value>, prefix: &str) -> Result<(), RunError> {
-    let Value::Object(target) = tree else {
-        return Err(RunError::Setting {
-            key: prefix.trim_end_matches('.').to_string(),
-            message: "is not a table of settings".into(),
-        });
-    };
-    for (k, v) in over {
-        let path = format!("{prefix}{k}");
-        let Some(slot) = target.get_mut(k) else {
-            let mut known: Vec<&str> = target.keys().map(String::as_str).collect();
-            known.sort_unstable();
-            return Err(RunError::Setting {
-                key: path,
-                message: format!("unknown setting (known here: {})", known.join(", ")),
-            });
-        };
-        match v {
-            Value::Object(inner) => overlay(slot, inner, &format!("{path}."))?,
-            other => *slot = other.clone(),
-        }
-    }
-    Ok(())
-}
-
-fn leaf_keys(map: &Map<String, Value>, prefix: &str) -> Vec<String> {
-    map.iter()
-        .flat_map(|(k, v)| match v {
-            Value::Object(inner) => leaf_keys(inner, &format!("{prefix}{k}.")),
-            _ => vec![format!("{prefix}{k}")],
-        })
-        .collect()
+    Ok(settings)
 }
 
 #[cfg(test)]
@@ -621,7 +512,7 @@ mod tests {
             );
             assert_eq!(d.run_gate, RunGate::default());
         }
-        assert_eq!(ConsensusConfig::default().noise_kappa, 0.0);
+        assert_eq!(FlatConsensus::default().noise_kappa, 0.0);
         let off = SettingOverrides::from_pairs(&["consensus.noise_kappa=0"]).unwrap();
         let d = Settings::resolve(EnvKind::Panda, Profile::Paper, &off).unwrap();
         assert_eq!(d.consensus.noise_kappa, 0.0);

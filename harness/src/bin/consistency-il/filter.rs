@@ -9,16 +9,20 @@ use anyhow::Result;
 pub struct FilterArgs {
     /// TOML settings file: `admission` (the rule), `encoder`, `capacity`, `requery`, `segment_len`, and the
     /// threshold tables `[rule]` (the paper rule: tau_sim, tau_a, tau_frac, k, rho, tau_r) and
-    /// `[consensus]` (k_segments, tau_sim, k_steps, radius, min_support, z, tau_floor, tau_a,
-    /// chunk_frac, chunk_support, min_agree, ridge, noise_kappa, noise_min_weight, noise_demo_var,
-    /// noise_gate, exempt_dims, a list of action dimensions); tables may be partial. `--set` and the flags override it.
+    /// `[consensus]` (k_segments, tau_sim, k_steps, radius, min_support, min_agree, ridge,
+    /// exempt_dims, a list of action dimensions; the noise-aware test, the default: noise_kappa > 0,
+    /// noise_min_weight, noise_demo_var, noise_gate, tau_floor; with noise_kappa = 0 the fixed
+    /// test, tau_a, chunk_frac, chunk_support, or without tau_a the noise-scaled test, z,
+    /// tau_floor, chunk_frac, chunk_support); tables may be partial, and a key of a test that is
+    /// not active is an error. `--set` and the flags override it.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
-    /// Admission rule: consistency (the paper's, default), consensus, similarity or admit-all.
-    #[arg(long, value_enum)]
-    rule: Option<harness::protocol::RuleKind>,
+    /// Admission rule: consensus (the project's, default), paper (the paper's; `consistency`, its
+    /// earlier name, also reads), similarity or admit-all.
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(["consensus", "paper", "consistency", "similarity", "admit-all"]))]
+    rule: Option<String>,
     /// Built-in encoder for requests without an embedding: none (default), mean-pool or context.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = str::parse::<harness::protocol::EncoderKind>)]
     encoder: Option<harness::protocol::EncoderKind>,
     /// Override a setting by name, e.g. `--set rule.tau_sim=0.95 --set consensus.radius=1.0
     /// --set requery=drop` (the names of the TOML file; the thresholds named as in a run's
@@ -40,7 +44,9 @@ pub fn settings(a: FilterArgs) -> Result<harness::protocol::FilterSettings> {
     }
     .with_pairs(&a.set)
     .context("--set")?;
-    s.admission = a.rule.unwrap_or(s.admission);
+    if let Some(rule) = a.rule {
+        s.admission = rule;
+    }
     s.encoder = a.encoder.unwrap_or(s.encoder);
     Ok(s)
 }

@@ -2,8 +2,9 @@
 //! issue 10), kept for tests: the optimised [`ConsensusRule::decide`](super::ConsensusRule) must
 //! return exactly the same decisions, evidence and corrected actions.
 
-use super::{median, ConsensusRule, Fit};
-use crate::decision::{Decision, DiscardReason, KeepReason, Neighbour};
+use super::stats::median;
+use super::{ConsensusRule, Fit};
+use crate::decision::{Decision, Neighbour};
 use crate::error::{Error, Result};
 use crate::memory::SegmentMemory;
 use crate::rule::retrieve;
@@ -28,7 +29,7 @@ pub(super) fn decide(
     embedding: &[f32],
     memory: &dyn SegmentMemory,
 ) -> Result<Decision> {
-    let c = &rule.config;
+    let c = &rule.flat;
     c.exempt_dims.check(candidate.action_dim())?;
     let (retrieved, mut evidence) = match retrieve(memory, embedding, c.k_segments)? {
         Ok(hits) => hits,
@@ -172,73 +173,8 @@ pub(super) fn decide(
             outliers.push(t);
         }
     }
-    // (3) nothing to judge, or nothing wrong.
-    if supported.is_empty() {
-        evidence.consensus = consensus;
-        return Ok(Decision::Keep {
-            reason: KeepReason::Unsupported,
-            evidence,
-        });
-    }
-    let mut taus: Vec<f32> = supported
-        .iter()
-        .map(|&t| evidence.step_thresholds[t])
-        .collect();
-    let tau_med = median(&mut taus);
-    for nb in &mut evidence.neighbours {
-        nb.conflicting = nb.action_gap > tau_med;
-    }
-    evidence.conflict_fraction = outliers.len() as f32 / l as f32;
-    if outliers.is_empty() {
-        evidence.consensus = consensus;
-        return Ok(Decision::Keep {
-            reason: KeepReason::Consistent,
-            evidence,
-        });
-    }
-    // (4) a well-supported block that mostly disagrees.
-    let mean_support = supported
-        .iter()
-        .map(|&t| f64::from(evidence.step_support[t]))
-        .sum::<f64>()
-        / supported.len() as f64;
-    if outliers.len() as f64 > f64::from(c.chunk_frac) * l as f64
-        && mean_support >= c.chunk_support as f64
-    {
-        let mut mean_res = vec![0f64; a_dim];
-        for &t in &supported {
-            for (d, m) in mean_res.iter_mut().enumerate() {
-                *m += f64::from(candidate.action(t)[d]) - f64::from(consensus[t * a_dim + d]);
-            }
-        }
-        let norm = mean_res
-            .iter()
-            .map(|m| (m / supported.len() as f64).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        evidence.consensus = consensus;
-        if norm > f64::from(tau_med) {
-            return Ok(Decision::Discard {
-                reason: DiscardReason::Disagrees,
-                evidence,
-            });
-        }
-        let proposal = evidence.consensus.clone();
-        return Ok(Decision::Requery {
-            evidence,
-            outliers,
-            proposal,
-        });
-    }
-    // (5) correct exactly the outliers.
-    let replacement = outliers
-        .iter()
-        .flat_map(|&t| consensus[t * a_dim..(t + 1) * a_dim].iter().copied())
-        .collect();
-    evidence.consensus = consensus;
-    Ok(Decision::Correct {
-        evidence,
-        steps: outliers,
-        replacement,
-    })
+    // (3)-(5): the block's decision, shared with `decide`.
+    Ok(super::block::judge(
+        candidate, evidence, consensus, &supported, outliers, None, c,
+    ))
 }
