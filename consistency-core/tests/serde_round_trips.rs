@@ -45,7 +45,13 @@ fn malformed_snapshots_are_errors() {
     let seg = serde_json::json!({"state_dim": 1, "action_dim": 1, "states": [0.0], "actions": [0.0], "rewards": [0.0]});
     let snap = |dim: usize, cap: Option<usize>, next: u64, ids: &[u64], emb: serde_json::Value| {
         let entries: Vec<_> = ids.iter().map(|&id| serde_json::json!({"id": id, "embedding": emb.clone(), "segment": seg.clone()})).collect();
-        serde_json::json!({"version": 1, "dim": dim, "capacity": cap, "next_id": next, "entries": entries}).to_string()
+        // A well-formed version-2 snapshot with a valid checksum, so that the structural checks
+        // behind the checksum are the ones exercised.
+        let raw = serde_json::json!({"version": 2, "dim": dim, "capacity": cap, "next_id": next, "entries": entries, "checksum": ""});
+        let sealed = serde_json::from_value::<MemorySnapshot>(raw)
+            .unwrap()
+            .with_checksum();
+        serde_json::to_string(&sealed).unwrap()
     };
     let ok = snap(2, Some(2), 5, &[3, 4], serde_json::json!([1.0, 0.0]));
     assert!(serde_json::from_str::<CosineMemory>(&ok).is_ok());
@@ -59,10 +65,10 @@ fn malformed_snapshots_are_errors() {
         snap(2, None, 2, &[0, 1], serde_json::json!([1.0])),         // wrong dimension
         snap(0, None, 0, &[], serde_json::json!([])),                // zero dimension
         snap(2, Some(0), 0, &[], serde_json::json!([])),             // zero capacity
-        r#"{"version": 2, "dim": 2, "capacity": null, "next_id": 0, "entries": []}"#.to_string(),
-        r#"{"version": 1, "dim": 2, "capacity": null, "next_id": 0, "entries": [], "extra": 1}"#
+        r#"{"version": 3, "dim": 2, "capacity": null, "next_id": 0, "entries": []}"#.to_string(),
+        r#"{"version": 2, "dim": 2, "capacity": null, "next_id": 0, "entries": [], "extra": 1}"#
             .to_string(),
-        r#"{"version": 1, "dim": 2"#.to_string(),
+        r#"{"version": 2, "dim": 2"#.to_string(),
     ] {
         assert!(
             serde_json::from_str::<CosineMemory>(&bad).is_err(),

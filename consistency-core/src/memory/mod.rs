@@ -462,7 +462,8 @@ impl MemorySnapshot {
     /// (little-endian), every list prefixed by its length: `version`, `dim`, `capacity` (0 for
     /// unbounded, else 1 then the capacity), `next_id`, the number of entries, then per entry: `id`,
     /// `embedding`, and the segment's `state_dim`, `action_dim`, `states`, `actions`, `rewards`,
-    /// `context_dim`, `contexts`, origin `episode`, `start`, `source` (0 bootstrap, 1 online) and
+    /// `context_dim` and `contexts` (0 and empty without attached context features, as in the
+    /// JSON), origin `episode`, `start`, `source` (0 bootstrap, 1 online) and
     /// `admission` (0 unfiltered, 1 kept, 2 corrected, 3 substituted, 4 relabelled).
     pub fn payload_checksum(&self) -> String {
         let mut h = Fnv1a64::new();
@@ -486,8 +487,15 @@ impl MemorySnapshot {
             h.f32s(s.states());
             h.f32s(s.actions());
             h.f32s(s.rewards());
-            h.u64(s.context_dim() as u64);
-            h.f32s(s.contexts());
+            // The attached context features as stored (0 and none when the states are the
+            // context), not `Segment::contexts`, which falls back to the states.
+            if s.has_contexts() {
+                h.u64(s.context_dim() as u64);
+                h.f32s(s.contexts());
+            } else {
+                h.u64(0);
+                h.f32s(&[]);
+            }
             let origin = s.origin();
             h.u64(origin.episode);
             h.u64(origin.start as u64);
