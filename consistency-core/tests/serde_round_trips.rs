@@ -80,15 +80,18 @@ fn malformed_snapshots_are_errors() {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(32))]
 
-    /// A consensus rule read from JSON skips `ConsensusRule::new`; a bad config in it is an error
-    /// at decision time, never a panic.
+    /// A consensus rule read from JSON passes through `ConsensusRule::new`: a bad config in it is
+    /// refused when it is read, naming the field, and a good one decides as the rule it came from.
     #[test]
     fn deserialised_bad_consensus_configs_are_errors(es in entries(1..10, D), cand in segment(4, 2, 2), z in embedding(D)) {
-        let good = ConsensusRule::new(ConsensusConfig::default()).unwrap();
-        let mut json = serde_json::to_value(good).unwrap();
-        json["config"]["k_steps"] = serde_json::json!(0);
-        let bad: ConsensusRule = serde_json::from_value(json).unwrap();
-        let result = bad.decide(&cand, &z, &memory_of(D, &es));
-        prop_assert!(matches!(result, Err(Error::InvalidConfig { .. })), "{:?}", result);
+        let good = ConsensusRule::default();
+        let json = serde_json::to_value(good).unwrap();
+        let back: ConsensusRule = serde_json::from_value(json.clone()).unwrap();
+        let memory = memory_of(D, &es);
+        prop_assert_eq!(back.decide(&cand, &z, &memory).unwrap(), good.decide(&cand, &z, &memory).unwrap());
+        let mut bad = json;
+        bad["retrieval"]["k_steps"] = serde_json::json!(0);
+        let err = serde_json::from_value::<ConsensusRule>(bad).unwrap_err().to_string();
+        prop_assert!(err.contains("k_steps"), "{}", err);
     }
 }
