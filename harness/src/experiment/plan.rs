@@ -129,6 +129,16 @@ pub enum PlanError {
     /// non-finite numbers: such a value would silently read as "unset".)
     #[error("setting {0} is not a finite number (nan and inf cannot be overrides)")]
     NonFiniteSetting(String),
+    /// A plan of more runs than [`MAX_PLAN_RUNS`] (counted before any run is listed).
+    #[error(
+        "the plan has {runs} runs, more than the {max} a plan may have (fewer seeds, or split it into several configs)",
+        max = MAX_PLAN_RUNS
+    )]
+    TooManyRuns {
+        /// The planned runs (an upper bound: identical configurations are counted once per
+        /// block that lists them).
+        runs: u64,
+    },
     /// The folder name is empty or contains characters other than `[A-Za-z0-9_-]`.
     #[error("invalid experiment name {0:?}: use letters, digits, '-' and '_'")]
     BadName(String),
@@ -177,6 +187,12 @@ fn default_requery() -> RequeryPolicy {
 
 /// The most seeds per cell a plan expands (`seeds` in a config and `--seeds`).
 pub const MAX_SEEDS: u64 = 100_000;
+
+/// The most runs one plan (one config, with its seeds) may have: 200,000. Checked by
+/// [`ExperimentPlan::new`] for the config's own seeds and by [`ExperimentPlan::checked_runs`] for
+/// others, from the sizes of the grid's axes, before any run is listed (a plan of that size
+/// takes about 100 MB to list; the paper's largest grid has a few thousand runs).
+pub const MAX_PLAN_RUNS: u64 = 200_000;
 
 /// An experiment config file, as written in TOML.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -256,12 +272,16 @@ impl ExperimentPlan {
             return Err(PlanError::NoGrid);
         }
         for (block, g) in config.grid.iter().enumerate() {
-            let lists: [(&'static str, bool); 5] = [
+            // Every axis, `rules` and `noise_semantics` included: an empty one would make the
+            // block's product empty and drop even the methods it does not apply to.
+            let lists: [(&'static str, bool); 7] = [
                 ("envs", g.envs.is_empty()),
                 ("methods", g.methods.is_empty()),
                 ("demos", g.demos.is_empty()),
                 ("demo_noise", g.demo_noise.is_empty()),
                 ("feedback_noise", g.feedback_noise.is_empty()),
+                ("rules", g.rules.is_empty()),
+                ("noise_semantics", g.noise_semantics.is_empty()),
             ];
             if let Some((field, _)) = lists.iter().find(|(_, empty)| *empty) {
                 return Err(PlanError::EmptyList { block, field });
@@ -305,7 +325,69 @@ impl ExperimentPlan {
         if !valid || name == "report" {
             return Err(PlanError::BadName(name));
         }
-        Ok(ExperimentPlan { config, name })
+        let plan = ExperimentPlan { config, name };
+        plan.check_size(None)?;
+        Ok(plan)
+    }
+
+    /// How many runs [`runs`](ExperimentPlan::runs) lists for `seeds` (as there), counted from the
+    /// sizes of the axes without listing them: per block and method, environments × demo counts
+    /// × demo noise × feedback noise × rules (filtering methods only) × noise semantics (online
+    /// methods only) × seeds. An upper bound: a configuration listed by two blocks, or twice in
+    /// one list, is counted each time (and listed once). Saturates instead of overflowing.
+    pub fn planned_runs(&self, seeds: Option<u64>) -> u64 {
+        let seeds = seeds.unwrap_or(self.config.seeds).clamp(1, MAX_SEEDS);
+        let n = |len: usize| len as u64;
+        self.config
+            .grid
+            .iter()
+            .flat_map(|g| {
+                g.methods.iter().map(move |m| {
+                    let rules = if m.filter().is_some() {
+                        n(g.rules.len())
+                    } else {
+                        1
+                    };
+                    let semantics = if m.is_online() {
+                        n(g.noise_semantics.len())
+                    } else {
+                        1
+                    };
+                    [
+                        n(g.envs.len()),
+                        n(g.demos.len()),
+                        n(g.demo_noise.len()),
+                        n(g.feedback_noise.len()),
+                        rules,
+                        semantics,
+                        seeds,
+                    ]
+                    .into_iter()
+                    .fold(1u64, u64::saturating_mul)
+                })
+            })
+            .fold(0u64, u64::saturating_add)
+    }
+
+    /// [`PlanError::TooManyRuns`] when the plan for `seeds` has more than [`MAX_PLAN_RUNS`] runs.
+    fn check_size(&self, seeds: Option<u64>) -> Result<(), PlanError> {
+        let runs = self.planned_runs(seeds);
+        if runs > MAX_PLAN_RUNS {
+            return Err(PlanError::TooManyRuns { runs });
+        }
+        Ok(())
+    }
+
+    /// [`runs`](ExperimentPlan::runs), after checking that the plan for `seeds` has at most
+    /// [`MAX_PLAN_RUNS`] runs ([`PlanError::TooManyRuns`] otherwise, before anything is listed).
+    /// `reproduce` plans through this.
+    pub fn checked_runs(
+        &self,
+        seeds: Option<u64>,
+        profile: Profile,
+    ) -> Result<Vec<RunConfig>, PlanError> {
+        self.check_size(seeds)?;
+        Ok(self.runs(seeds, profile))
     }
 
     /// The experiment (report layout).
@@ -330,7 +412,9 @@ impl ExperimentPlan {
 
     /// Expands the plan into runs, in a fixed order (blocks, then env, method, demos, demo noise,
     /// feedback noise, seed). `seeds` overrides the config's seeds per cell (`None`: the config's;
-    /// `Some(0)` is treated as 1). Identical configurations are listed once.
+    /// `Some(0)` is treated as 1). Identical configurations are listed once. Lists whatever the
+    /// size; [`checked_runs`](ExperimentPlan::checked_runs) refuses a plan above [`MAX_PLAN_RUNS`]
+    /// first.
     pub fn runs(&self, seeds: Option<u64>, profile: Profile) -> Vec<RunConfig> {
         let seeds = seeds.unwrap_or(self.config.seeds).clamp(1, MAX_SEEDS);
         let mut seen = HashSet::new();

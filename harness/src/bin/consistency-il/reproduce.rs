@@ -327,7 +327,9 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
             }
             (None, _) => plan.default_seeds(),
         };
-        let runs = plan.runs(Some(plan_seeds), profile);
+        let runs = plan
+            .checked_runs(Some(plan_seeds), profile)
+            .with_context(|| format!("{} with {plan_seeds} seed(s) per cell", plan.name()))?;
         manifests.push(PlanManifest {
             experiment: plan.kind(),
             name: plan.name().to_string(),
