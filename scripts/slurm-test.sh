@@ -130,6 +130,8 @@ demo_noise = ["medium"]
 feedback_noise = ["medium"]
 EOF
     learner_args="--learner synthetic --synthetic-sleep-ms 100"
+    # `report` refuses results marked synthetic unless told.
+    report_args="--allow-synthetic"
 else
     cat > "$work/grid.toml" <<'EOF'
 experiment = "ablation"
@@ -169,6 +171,6 @@ ondisk=$(find "$work/out/slurmgrid" -maxdepth 1 -name '[0-9a-f]*.json' -printf '
 # Each run executed by exactly one task: the tasks' "finished now" counts add up to the plan.
 ran=$(grep -ho '[0-9]* finished now' "$work"/logs/task-*.out | awk '{s += $1} END {print s + 0}')
 [ "$ran" = "$total" ] || { echo "slurm-test: tasks executed $ran runs, plan has $total" >&2; exit 1; }
-"$CIL" report "$work/out" --require-complete | tee "$work/report.txt"
+"$CIL" report "$work/out" --require-complete ${report_args:-} | tee "$work/report.txt"
 grep -q "coverage slurmgrid (ablation): planned $total, found $total, missing 0, unplanned 0, duplicates 0, misnamed 0, unreadable 0" "$work/report.txt"
 echo "slurm-test: OK ($total runs in $tasks array tasks, each run exactly once)"

@@ -25,6 +25,13 @@ pub struct Provenance {
     /// `avx512` feature running on a CPU that has AVX-512. Absent (and not written) otherwise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kernels: Option<String>,
+    /// Digest of the result's content, written by the grid runner with the result
+    /// ([`crate::experiment::runner::result_digest`]: everything but `wall_seconds` and
+    /// `provenance`), so that a result edited after its run is detected on reuse and by `report`.
+    /// Absent in results written before it existed (and by `run --out`); not part of
+    /// [`differs`](Provenance::differs), which compares code and settings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub result_digest: Option<String>,
 }
 
 /// Whether Candle's matrix products run gemm's AVX-512 kernels in this process.
@@ -57,6 +64,7 @@ impl Provenance {
             settings_hash: digest.iter().take(8).map(|b| format!("{b:02x}")).collect(),
             learner: learner.to_string(),
             kernels: avx512_kernels().then(|| "avx512".to_string()),
+            result_digest: None,
         }
     }
 

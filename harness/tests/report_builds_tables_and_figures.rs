@@ -262,6 +262,7 @@ fn without_a_font_figures_are_still_written_and_the_report_says_so() {
     let rep = std::process::Command::new(bin)
         .arg("report")
         .arg(&dir)
+        .arg("--allow-synthetic")
         .env("CONSISTENCY_IL_FONT", "none")
         .output()
         .unwrap();

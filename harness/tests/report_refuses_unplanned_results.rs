@@ -61,7 +61,10 @@ fn a_foreign_result_is_refused_before_anything_is_written() {
         !dir.join("quick/report").exists(),
         "nothing written before refusing"
     );
-    let allowed = run(&["report", "quick", "--allow-unplanned"], &dir);
+    let allowed = run(
+        &["report", "quick", "--allow-unplanned", "--allow-synthetic"],
+        &dir,
+    );
     assert!(
         allowed.status.success(),
         "{}",

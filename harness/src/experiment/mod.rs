@@ -25,9 +25,9 @@ pub mod synthetic;
 
 pub use plan::{ExperimentConfig, ExperimentKind, ExperimentPlan, PlanError};
 pub use runner::{
-    config_hash, is_done, plan_jobs, run_jobs, stale_results, write_atomic, write_manifest,
-    GridObserver, GridSummary, GroupSummary, Job, JobOutcome, RunnerError, Shard, ShardError,
-    Silent,
+    config_hash, digest_mismatch, edited_results, is_done, plan_jobs, result_digest, run_jobs,
+    sealed_json, stale_results, write_atomic, write_manifest, Expected, GridObserver, GridSummary,
+    GroupSummary, Job, JobOutcome, RunnerError, Shard, ShardError, Silent,
 };
 
 /// Which learner a grid runs.

@@ -277,22 +277,168 @@ pub fn is_done(job: &Job) -> bool {
     }
 }
 
+/// The first 16 hex digits of the SHA-256 of the canonical JSON of `value`.
+fn short_hash(value: &Value) -> String {
+    let digest = Sha256::digest(canonical_json(value).as_bytes());
+    digest.iter().take(8).map(|b| format!("{b:02x}")).collect()
+}
+
+/// The content digest of a result (as JSON): the first 16 hex digits of the SHA-256 of its
+/// [`canonical_json`] without `wall_seconds` and `provenance` (which holds the digest).
+/// Everything a report reads (config, metrics, label quality, iterations, settings) is covered;
+/// the key order and spacing of the file are not.
+pub fn result_digest(result: &Value) -> String {
+    let mut v = result.clone();
+    if let Some(obj) = v.as_object_mut() {
+        obj.remove("wall_seconds");
+        obj.remove("provenance");
+    }
+    short_hash(&v)
+}
+
+/// The JSON text of `result` as the runner writes it, with its
+/// [`result_digest`](crate::provenance::Provenance::result_digest) recorded in its provenance
+/// (a result without provenance is written as it is). The digest is computed over the text as
+/// written and read back, so that reading the file gives exactly the same digest: numbers are
+/// compared as the JSON parser reads them, on both sides.
+pub fn sealed_json(result: &mut RunResult) -> Result<String, serde_json::Error> {
+    let Some(p) = result.provenance.as_mut() else {
+        return serde_json::to_string_pretty(result);
+    };
+    p.result_digest = None;
+    let unsealed: Value = serde_json::from_str(&serde_json::to_string_pretty(result)?)?;
+    let digest = result_digest(&unsealed);
+    if let Some(p) = result.provenance.as_mut() {
+        p.result_digest = Some(digest);
+    }
+    serde_json::to_string_pretty(result)
+}
+
+/// Why the result `value` does not match the content digest it records (`None` when it matches
+/// or records none, as results written before digests existed).
+pub fn digest_mismatch(value: &Value) -> Option<String> {
+    let recorded = value.get("provenance")?.get("result_digest")?;
+    let now = result_digest(value);
+    match recorded.as_str() {
+        Some(r) if r == now => None,
+        Some(r) => Some(format!(
+            "its content does not match the digest it records ({r} ≠ {now}): edited or corrupted after its run"
+        )),
+        None => Some(format!("its result_digest {recorded} is not a string")),
+    }
+}
+
+/// Existing results of `jobs` (config-matching, so they would be skipped) whose content does not
+/// match the digest they record ([`digest_mismatch`]), with the reason. `reproduce` refuses them
+/// whatever `--reuse-stale` says: they were not made by any run.
+pub fn edited_results(jobs: &[Job]) -> Vec<(PathBuf, String)> {
+    jobs.iter()
+        .filter_map(|job| {
+            let (value, _) = existing_result(job)?;
+            digest_mismatch(&value).map(|why| (job.path.clone(), why))
+        })
+        .collect()
+}
+
+/// The existing result of `job` (as JSON and parsed) when its file parses and holds the job's
+/// config, i.e. when [`run_jobs`] would skip the job.
+fn existing_result(job: &Job) -> Option<(Value, RunResult)> {
+    let bytes = fs::read(&job.path).ok()?;
+    let value: Value = serde_json::from_slice(&bytes).ok()?;
+    let r = serde_json::from_value::<RunResult>(value.clone()).ok()?;
+    (r.config == job.config).then_some((value, r))
+}
+
+/// What a run of a config would record now ([`stale_results`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Expected {
+    /// Its provenance.
+    pub provenance: crate::provenance::Provenance,
+    /// The JSON of the settings it would record (`serde_json::to_string` of them, as the result
+    /// writes them), or `None` when results do not record settings (the synthetic learner, whose
+    /// only settings are the config's overrides, compared with the config itself).
+    pub settings_json: Option<String>,
+}
+
+/// The first key path at which `a` and `b` differ (`None` when equal).
+fn first_difference(a: &Value, b: &Value, path: &str) -> Option<String> {
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            keys.into_iter().find_map(|k| {
+                let p = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                match (x.get(k), y.get(k)) {
+                    (Some(u), Some(v)) => first_difference(u, v, &p),
+                    _ => Some(p),
+                }
+            })
+        }
+        (Value::Array(x), Value::Array(y)) if x.len() == y.len() => x
+            .iter()
+            .zip(y)
+            .enumerate()
+            .find_map(|(i, (u, v))| first_difference(u, v, &format!("{path}[{i}]"))),
+        _ if a == b => None,
+        _ => Some(if path.is_empty() {
+            "(the whole value)".into()
+        } else {
+            path.to_string()
+        }),
+    }
+}
+
+/// Why the `settings` recorded in the result `value` are not `expected` (the JSON the run would
+/// record now), recomputing the settings hash from the file's own settings body rather than
+/// trusting the hash the file records.
+fn settings_mismatch(value: &Value, expected: &str) -> Option<String> {
+    // Parsed by the same parser as the file, so equal settings compare equal number by number.
+    let now: Value = serde_json::from_str(expected).ok()?;
+    let Some(recorded) = value.get("settings") else {
+        return Some("it records no settings".into());
+    };
+    let path = first_difference(recorded, &now, "")?;
+    let shown = |v: &Value| {
+        path.split('.')
+            .try_fold(v, |v, k| v.get(k))
+            .map_or_else(|| "absent".to_string(), Value::to_string)
+    };
+    let values = if path.contains('[') {
+        String::new()
+    } else {
+        format!(" = {} in the file, {} now", shown(recorded), shown(&now))
+    };
+    Some(format!(
+        "settings {} ≠ {} (recomputed from the file's settings; first difference: {path}{values})",
+        short_hash(recorded),
+        short_hash(&now),
+    ))
+}
+
 /// Existing results of `jobs` (config-matching, so they would be skipped) that were not made by the
-/// same code, settings and learner as `current` (see [`crate::provenance`]), with the reason.
-/// `current` maps a job's config to the provenance a run of it would record now.
+/// same code, settings and learner as `current` says a run would be now (see
+/// [`crate::provenance`]), with the reason. `current` maps a job's config to what a run of it
+/// would record now ([`Expected`]). The settings are compared by recomputing their hash from the
+/// result's own `settings` body, so a result whose settings were edited is stale even when its
+/// recorded `settings_hash` was left as it was.
 pub fn stale_results(
     jobs: &[Job],
-    current: &dyn Fn(&RunConfig) -> Option<crate::provenance::Provenance>,
+    current: &dyn Fn(&RunConfig) -> Option<Expected>,
 ) -> Vec<(PathBuf, String)> {
     jobs.iter()
         .filter_map(|job| {
-            let bytes = fs::read(&job.path).ok()?;
-            let r = serde_json::from_slice::<RunResult>(&bytes).ok()?;
-            if r.config != job.config {
-                return None;
-            }
+            let (value, r) = existing_result(job)?;
             let now = current(&job.config)?;
-            now.differs(r.provenance.as_ref())
+            now.provenance
+                .differs(r.provenance.as_ref())
+                .or_else(|| {
+                    now.settings_json
+                        .as_deref()
+                        .and_then(|s| settings_mismatch(&value, s))
+                })
                 .map(|why| (job.path.clone(), why))
         })
         .collect()
@@ -399,7 +545,8 @@ fn execute_one<E: fmt::Display>(
             message: "the result's config differs from the run's config".to_string(),
         };
     }
-    let text = match serde_json::to_string_pretty(&result) {
+    let mut result = result;
+    let text = match sealed_json(&mut result) {
         Ok(t) => t,
         Err(e) => {
             return JobOutcome::Failed {

@@ -80,17 +80,22 @@ pub fn phase_windows(
     (segs, labels)
 }
 
-/// Runs `consistency-il report DIR --require-complete`, asserts that it succeeds and returns its
-/// standard output (the coverage lines the grid tests check).
+/// Runs `consistency-il report DIR --require-complete --allow-synthetic` (the grid tests run the
+/// synthetic learner), asserts that it succeeds and returns its standard output (the coverage
+/// lines the grid tests check).
 pub fn report_complete(dir: &std::path::Path) -> String {
     let rep = std::process::Command::new(env!("CARGO_BIN_EXE_consistency-il"))
         .arg("report")
         .arg(dir)
-        .arg("--require-complete")
+        .args(["--require-complete", "--allow-synthetic"])
         .output()
         .expect("report runs");
     let text = String::from_utf8_lossy(&rep.stdout).into_owned();
-    assert!(rep.status.success(), "{text}");
+    assert!(
+        rep.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&rep.stderr)
+    );
     text
 }
 

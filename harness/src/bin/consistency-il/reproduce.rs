@@ -91,10 +91,19 @@ pub struct ReportArgs {
     /// Exit with an error unless every planned run has exactly one readable result.
     #[arg(long)]
     require_complete: bool,
-    /// Use results that are not in the folder's plan or of another profile (by default `report`
-    /// refuses them, naming the files, before writing anything).
+    /// Use results that are not in the folder's plan, of another profile, or in a folder without
+    /// a plan.json (by default `report` refuses them, naming the files, before writing anything);
+    /// the report then says so.
     #[arg(long)]
     allow_unplanned: bool,
+    /// Use results marked synthetic (the test fixture; refused by default); the report then says
+    /// so.
+    #[arg(long)]
+    allow_synthetic: bool,
+    /// Use results made by more than one code version (git commit and dirty flag; refused by
+    /// default); the report then lists the versions with their counts.
+    #[arg(long)]
+    allow_mixed_commits: bool,
 }
 
 /// The real learner: one run of the learning loop ([`harness::run::execute`]), its stages shown on
@@ -292,6 +301,19 @@ fn load_plans(
     Ok(plans)
 }
 
+/// The first ten `(file, reason)` pairs, one per line, and `...` when there are more.
+fn file_list(files: &[(PathBuf, String)]) -> String {
+    let mut lines: Vec<String> = files
+        .iter()
+        .take(10)
+        .map(|(p, why)| format!("  {}: {why}", p.display()))
+        .collect();
+    if files.len() > 10 {
+        lines.push("  ...".into());
+    }
+    lines.join("\n")
+}
+
 /// Runs `reproduce`.
 pub fn reproduce(args: ReproduceArgs) -> Result<()> {
     let learner = args.learner();
@@ -368,35 +390,39 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
         }
         return Ok(());
     }
+    // A result whose content no longer matches its digest was edited after its run: never reused.
+    let edited = harness::experiment::edited_results(&all_jobs);
+    if !edited.is_empty() {
+        anyhow::bail!(
+            "{} existing result(s) were changed after their run; delete them to rerun those runs \
+             (--reuse-stale does not cover them):\n{}",
+            edited.len(),
+            file_list(&edited)
+        );
+    }
     if !reuse_stale {
         let synthetic = matches!(learner, Learner::Synthetic(_));
         let current = |c: &RunConfig| {
             if synthetic {
-                Some(harness::provenance::Provenance::current(
-                    &c.settings,
-                    "synthetic",
-                ))
+                Some(harness::experiment::Expected {
+                    provenance: harness::provenance::Provenance::current(&c.settings, "synthetic"),
+                    settings_json: None,
+                })
             } else {
                 let run = c.resolve().ok()?;
-                Some(harness::provenance::Provenance::current(
-                    run.settings(),
-                    "real",
-                ))
+                Some(harness::experiment::Expected {
+                    provenance: harness::provenance::Provenance::current(run.settings(), "real"),
+                    settings_json: serde_json::to_string(run.settings()).ok(),
+                })
             }
         };
         let stale = harness::experiment::stale_results(&all_jobs, &current);
         if !stale.is_empty() {
-            let list: Vec<String> = stale
-                .iter()
-                .take(10)
-                .map(|(p, why)| format!("  {}: {why}", p.display()))
-                .collect();
             anyhow::bail!(
                 "{} existing result(s) were made by different code, settings or learner; delete them, \
-                 use another --out, or pass --reuse-stale to keep them:\n{}{}",
+                 use another --out, or pass --reuse-stale to keep them:\n{}",
                 stale.len(),
-                list.join("\n"),
-                if stale.len() > 10 { "\n  ..." } else { "" }
+                file_list(&stale)
             );
         }
     }
@@ -455,30 +481,102 @@ pub fn report(args: ReportArgs) -> Result<()> {
         out,
         require_complete,
         allow_unplanned,
+        allow_synthetic,
+        allow_mixed_commits,
     } = args;
     let (dir, out) = (dir.as_path(), out.as_deref());
-    if !allow_unplanned {
-        let mut foreign = Vec::new();
-        for e in harness::experiment::report::load(dir)? {
-            for p in &e.coverage.unplanned_files {
-                foreign.push(format!("  {}: not in {}'s plan", p.display(), e.name));
-            }
-            for p in &e.coverage.foreign_profile {
-                foreign.push(format!(
-                    "  {}: another profile than {}'s plan",
-                    p.display(),
-                    e.name
-                ));
-            }
+    // Everything `report` refuses by default, each with the flag that allows it; refused before
+    // anything is written.
+    let loaded = harness::experiment::report::load(dir)?;
+    let mut refused: Vec<String> = Vec::new();
+    let mut allowed: Vec<&str> = Vec::new();
+    let mut note = |allow: bool, what: &str, flag: &'static str, lines: Vec<String>| {
+        if lines.is_empty() {
+            return;
         }
-        if !foreign.is_empty() {
-            anyhow::bail!(
-                "{} result file(s) do not belong to their folder's plan; move them away or pass \
-                 --allow-unplanned:\n{}",
-                foreign.len(),
-                foreign.join("\n")
-            );
+        if allow {
+            allowed.push(flag);
+        } else {
+            refused.push(format!("{what} (pass {flag} to use them):"));
+            refused.extend(lines);
         }
+    };
+    let mut unplanned = Vec::new();
+    let mut synthetic = Vec::new();
+    let mut edited = Vec::new();
+    for e in &loaded {
+        let c = &e.coverage;
+        if c.planned.is_none() && c.found > 0 {
+            unplanned.push(format!(
+                "  {}/: no plan.json ({} results that no plan lists)",
+                e.name, c.found
+            ));
+        }
+        for p in &c.unplanned_files {
+            unplanned.push(format!("  {}: not in {}'s plan", p.display(), e.name));
+        }
+        for p in &c.foreign_profile {
+            unplanned.push(format!(
+                "  {}: another profile than {}'s plan",
+                p.display(),
+                e.name
+            ));
+        }
+        if !c.synthetic_files.is_empty() {
+            synthetic.push(format!(
+                "  {}/: {} result(s) marked synthetic, e.g. {}",
+                e.name,
+                c.synthetic_files.len(),
+                c.synthetic_files[0].display()
+            ));
+        }
+        for p in &c.edited_files {
+            edited.push(format!(
+                "  {}: does not match the content digest it records (edited after its run)",
+                p.display()
+            ));
+        }
+    }
+    let versions = harness::experiment::report::code_versions(&loaded);
+    let mixed = if versions.len() > 1 {
+        vec![format!(
+            "  {} code versions: {}",
+            versions.len(),
+            versions
+                .iter()
+                .map(|(v, n)| format!("{v} ({n})"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )]
+    } else {
+        Vec::new()
+    };
+    note(
+        allow_unplanned,
+        "not planned",
+        "--allow-unplanned",
+        unplanned,
+    );
+    note(allow_synthetic, "synthetic", "--allow-synthetic", synthetic);
+    note(
+        allow_mixed_commits,
+        "made by more than one code version",
+        "--allow-mixed-commits",
+        mixed,
+    );
+    if !edited.is_empty() {
+        refused.push("edited after their run (restore or delete them; no flag uses them):".into());
+        refused.extend(edited);
+    }
+    if !refused.is_empty() {
+        anyhow::bail!(
+            "report refuses results under {}, before writing anything:\n{}",
+            dir.display(),
+            refused.join("\n")
+        );
+    }
+    for flag in &allowed {
+        eprintln!("warning: {flag}: results it allows are used; the report's \"Result provenance\" section and warnings say which");
     }
     let out = out
         .map(Path::to_path_buf)

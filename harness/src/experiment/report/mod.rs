@@ -25,7 +25,7 @@ use super::runner::{config_hash, write_atomic, RunnerError};
 use crate::env::EnvKind;
 use crate::run::{Method, RunResult};
 use figures::{Cats, Figure, Heat, Panel, Series, Style};
-use std::collections::{BTreeSet, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -81,6 +81,28 @@ pub struct Coverage {
     pub misnamed: usize,
     /// `.json` files that do not parse as a result.
     pub unreadable: Vec<PathBuf>,
+    /// Results marked `synthetic` in their provenance (the test fixture: their numbers mean
+    /// nothing). Included; `report` refuses them unless `--allow-synthetic`.
+    pub synthetic_files: Vec<PathBuf>,
+    /// Results whose content does not match the digest they record (edited or corrupted after
+    /// their run, [`super::runner::digest_mismatch`]). Included; `report` refuses them.
+    pub edited_files: Vec<PathBuf>,
+    /// Results per code version that made them ([`code_version`]), over the distinct results.
+    pub code_versions: BTreeMap<String, usize>,
+}
+
+/// The code version a result records: its git commit, `(dirty)` for a dirty tree, `unknown`
+/// without a commit or provenance.
+pub fn code_version(result: &RunResult) -> String {
+    let Some(p) = &result.provenance else {
+        return "unknown (no provenance)".into();
+    };
+    let commit = p.git_commit.as_deref().unwrap_or("unknown");
+    if p.git_dirty == Some(true) {
+        format!("{commit} (dirty)")
+    } else {
+        commit.to_string()
+    }
 }
 
 impl Coverage {
@@ -160,8 +182,9 @@ pub fn load_experiment(dir: &Path) -> Result<Option<LoadedExperiment>, ReportErr
         }
         let parsed = fs::read(&path)
             .ok()
-            .and_then(|b| serde_json::from_slice::<RunResult>(&b).ok());
-        let Some(result) = parsed else {
+            .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+            .and_then(|v| Some((serde_json::from_value::<RunResult>(v.clone()).ok()?, v)));
+        let Some((result, value)) = parsed else {
             coverage.unreadable.push(path);
             continue;
         };
@@ -170,6 +193,16 @@ pub fn load_experiment(dir: &Path) -> Result<Option<LoadedExperiment>, ReportErr
             coverage.duplicates += 1;
             continue;
         }
+        if super::runner::digest_mismatch(&value).is_some() {
+            coverage.edited_files.push(path.clone());
+        }
+        if result.provenance.as_ref().map(|p| p.learner.as_str()) == Some("synthetic") {
+            coverage.synthetic_files.push(path.clone());
+        }
+        *coverage
+            .code_versions
+            .entry(code_version(&result))
+            .or_default() += 1;
         if let Some(m) = &manifest {
             if !m.runs.contains(&hash) {
                 coverage.unplanned_files.push(path.clone());
@@ -661,6 +694,83 @@ fn coverage_markdown(exps: &[LoadedExperiment]) -> String {
     s
 }
 
+/// The code versions of the results of every experiment, with their counts.
+pub fn code_versions(exps: &[LoadedExperiment]) -> BTreeMap<String, usize> {
+    let mut all = BTreeMap::new();
+    for e in exps {
+        for (v, n) in &e.coverage.code_versions {
+            *all.entry(v.clone()).or_default() += n;
+        }
+    }
+    all
+}
+
+/// The "Result provenance" section of `report.md` (plan, code versions, synthetic and edited
+/// results per experiment) and a warning for each thing a reader should know: a folder without
+/// `plan.json`, results of several code versions, synthetic results, edited results.
+fn provenance_markdown(exps: &[LoadedExperiment]) -> (String, Vec<String>) {
+    let mut s = String::from(
+        "\n## Result provenance\n\n\
+         | Experiment | plan.json | Code versions (results) | Synthetic | Edited after the run |\n\
+         |---|---|---|---|---|\n",
+    );
+    let mut warnings = Vec::new();
+    let counts = |m: &BTreeMap<String, usize>| {
+        m.iter()
+            .map(|(v, n)| format!("{v} ({n})"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    for e in exps {
+        let c = &e.coverage;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} |",
+            e.name,
+            if c.planned.is_some() { "yes" } else { "**no**" },
+            counts(&c.code_versions),
+            c.synthetic_files.len(),
+            c.edited_files.len()
+        );
+        if c.planned.is_none() {
+            warnings.push(format!(
+                "{}: no plan.json: the layout comes from the folder's name and no plan says which runs belong",
+                e.name
+            ));
+        }
+        if !c.synthetic_files.is_empty() {
+            warnings.push(format!(
+                "{}: {} result(s) marked synthetic (the test fixture; their numbers mean nothing)",
+                e.name,
+                c.synthetic_files.len()
+            ));
+        }
+        if !c.edited_files.is_empty() {
+            warnings.push(format!(
+                "{}: {} result(s) do not match the content digest they record (edited after their run): {}",
+                e.name,
+                c.edited_files.len(),
+                c.edited_files
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        }
+    }
+    let all = code_versions(exps);
+    if all.len() > 1 {
+        let w = format!(
+            "the results come from {} code versions: {}",
+            all.len(),
+            counts(&all)
+        );
+        let _ = writeln!(s, "\nWarning: {w}.");
+        warnings.push(w);
+    }
+    (s, warnings)
+}
+
 /// The columns of `runs.csv`, in order.
 pub const RUNS_CSV_COLUMNS: [&str; 42] = [
     "experiment",
@@ -798,6 +908,9 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
          rate after training, in percent.\n\n## Coverage\n\n",
     );
     md.push_str(&coverage_markdown(&exps));
+    let (provenance_md, provenance_warnings) = provenance_markdown(&exps);
+    md.push_str(&provenance_md);
+    summary.warnings.extend(provenance_warnings);
     for e in &exps {
         let profiles: BTreeSet<String> = e
             .runs
