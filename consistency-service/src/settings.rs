@@ -144,7 +144,17 @@ impl FilterSettings {
             self.clone(),
             &[("consensus.exempt_dims", serde_json::Value::Array(vec![]))],
         )?;
-        let keys = over.keys_in("consensus");
+        // A key set to the value it already has changes nothing either way (a settings file
+        // written by `toml::to_string` of loaded settings names every key): only changes count.
+        let (before, after) = (
+            serde_json::to_value(self.consensus).unwrap_or_default(),
+            serde_json::to_value(out.consensus).unwrap_or_default(),
+        );
+        let keys: Vec<String> = over
+            .keys_in("consensus")
+            .into_iter()
+            .filter(|k| before.get(k) != after.get(k))
+            .collect();
         out.consensus
             .check_keys(keys.iter().map(String::as_str))
             .map_err(|e| match e {

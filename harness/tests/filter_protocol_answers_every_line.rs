@@ -45,6 +45,8 @@ fn decisions_evidence_and_actions_follow_the_rule() {
     .join("\n");
     let out = serve(
         &[
+            "--rule",
+            "paper",
             "--encoder",
             "mean-pool",
             "--set",

@@ -31,7 +31,12 @@ fn episode_rows() -> (Vec<Vec<f32>>, Vec<Vec<f32>>, Vec<bool>) {
 
 fn settings() -> FilterSettings {
     FilterSettings::default()
-        .with_pairs(&["admission=consensus", "encoder=context", "segment_len=4"])
+        .with_pairs(&[
+            "admission=consensus",
+            "encoder=context",
+            "segment_len=4",
+            "consensus.noise_kappa=0",
+        ])
         .unwrap()
 }
 
@@ -57,7 +62,10 @@ fn filter_episode_answers_the_cores_output() {
 
     // The core on the same inputs, with the service's built-in context encoder (length scale √C).
     let encoder = ContextEncoder::new(2, 2f32.sqrt()).unwrap();
-    let rule = ConsensusRule::new(ConsensusConfig::default()).unwrap();
+    let rule = ConsensusRule::new(ConsensusConfig::preset(
+        consistency_core::consensus::Preset::NoiseScaled,
+    ))
+    .unwrap();
     let config = FilterConfig {
         segment_len: 4,
         requery: RequeryPolicy::Substitute,
