@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import consistency_il as cil
-from consistency_il.client import FilterClient, ServiceError
+from consistency_il.client import FilterClient, ServiceError, ServiceTimeout
 
 
 def episode():
@@ -86,3 +86,79 @@ def test_unknown_settings_are_refused():
         cil.filter_from_settings({"admision": "consensus"}, 2, 1)
     with pytest.raises(cil.ConsistencyError, match="encoder must be"):
         cil.filter_from_settings({"encoder": "none"}, 2, 1)
+
+
+# Issue 32, defect 9: a timeout per request, the service's stderr when it dies, the real error for
+# NaN/Inf, and the package's own error type after close().
+
+
+def test_a_request_without_an_answer_times_out_and_closes_the_client(cli_binary):
+    import os
+    import signal
+    import time
+
+    client = FilterClient(cli_binary, timeout=1.0)
+    assert client.stats()["memory_size"] == 0
+    os.kill(client._proc.pid, signal.SIGSTOP)  # a hung service: reads nothing, answers nothing
+    start = time.monotonic()
+    with pytest.raises(ServiceTimeout, match="no answer from the filter service within 1.0 s"):
+        client.stats()
+    assert time.monotonic() - start < 10
+    assert client._proc.poll() is not None  # stopped, not left behind
+    with pytest.raises(ServiceError, match="closed"):
+        client.stats()
+    client.close()
+
+
+def test_the_default_timeout_is_documented_and_settable(cli_binary):
+    from consistency_il import client as module
+
+    assert module.DEFAULT_TIMEOUT == 60.0
+    with FilterClient(cli_binary) as client:
+        assert client.timeout == 60.0
+        client.timeout = None  # no limit
+        assert client.stats()["version"] == 2
+
+
+def test_a_service_that_dies_is_reported_with_its_stderr(cli_binary):
+    # The service refuses an unknown setting at start: its message is on stderr.
+    client = FilterClient(cli_binary, settings={"no_such_setting": 1})
+    with pytest.raises(ServiceError, match=r"(?s)exited with status \d+: .*no_such_setting"):
+        client.stats()
+    with pytest.raises(ServiceError, match="closed"):
+        client.stats()
+    # A killed one says so too, instead of an empty message.
+    import os
+    import signal
+
+    client = FilterClient(cli_binary)
+    assert client.stats()["memory_size"] == 0
+    os.kill(client._proc.pid, signal.SIGKILL)
+    client._proc.wait()
+    with pytest.raises(ServiceError, match="killed by signal 9"):
+        client.stats()
+
+
+def test_nan_and_inf_are_refused_with_the_real_error(cli_binary):
+    with FilterClient(cli_binary) as client:
+        for bad in (float("nan"), float("inf"), -np.inf):
+            with pytest.raises(ServiceError, match=r"request\['embedding'\]\[1\] is not a finite number"):
+                client.insert([[0.0, 1.0]], [[1.0]], embedding=np.array([1.0, bad]))
+        with pytest.raises(ServiceError, match=r"request\['states'\]\[0\]\[0\] is not a finite number"):
+            client.decide(np.array([[np.nan, 1.0]]), [[1.0]], embedding=[1.0, 0.0])
+        # Nothing was sent: the stream is in step and the memory empty.
+        assert client.insert([[0.0, 1.0]], [[1.0]], embedding=[1.0, 0.0])["stored_as"] == 0
+        assert client.stats()["memory_size"] == 1
+        # Too large for float32: the service's own error comes back, matched to its request.
+        with pytest.raises(ServiceError, match="not finite|finite|1e39|out of range") as e:
+            client.insert([[1e39, 1.0]], [[1.0]], embedding=[1.0, 0.0])
+        assert "out of order" not in str(e.value)
+
+
+def test_a_closed_client_raises_the_packages_own_error(cli_binary):
+    client = FilterClient(cli_binary)
+    client.close()
+    client.close()  # harmless
+    with pytest.raises(ServiceError, match="the client is closed") as e:
+        client.stats()
+    assert isinstance(e.value, cil.ConsistencyError) and isinstance(e.value, ValueError)
