@@ -103,3 +103,31 @@ def test_a_filter_can_start_from_a_memory():
     assert (d.kind, d.reason, d.evidence.reference) == ("keep", "consistent", 0)
     f.seed_segment(np.zeros((4, 1)), np.ones((4, 1)))
     assert len(f) == 2 and len(m) == 1  # the filter holds a copy
+
+
+def test_a_changed_snapshot_is_refused_and_the_memory_kept(tmp_path):
+    """Issue 32, defect 4: the checksum catches a changed label; a refused load changes nothing."""
+    import json
+
+    rng = np.random.default_rng(2)
+    f = cil.ConsistencyFilter(cil.ContextEncoder(2, 1.0), cil.ConsensusRule(), segment_len=4)
+    f.seed_demo(*demo(rng))
+    path = tmp_path / "m.json"
+    f.save(path)
+    snapshot = json.loads(path.read_text())
+    assert snapshot["version"] == 2 and len(snapshot["checksum"]) == 16
+    before = f.memory
+    snapshot["entries"][0]["segment"]["actions"][0] += 1.0  # e.g. a label 0.5 -> 1.5
+    changed = tmp_path / "changed.json"
+    changed.write_text(json.dumps(snapshot))
+    with pytest.raises(cil.ConsistencyError, match="checksum mismatch"):
+        f.load(changed)
+    with pytest.raises(cil.ConsistencyError, match="checksum mismatch"):
+        cil.CosineMemory.load(changed)
+    assert f.memory == before
+    snapshot["version"] = 1
+    del snapshot["checksum"]
+    changed.write_text(json.dumps(snapshot))
+    with pytest.raises(cil.ConsistencyError, match="unsupported snapshot version 1"):
+        f.load(changed)
+    assert f.memory == before
