@@ -64,6 +64,10 @@ impl FilterService {
     /// [`ServiceError::Core`] for thresholds out of range.
     pub fn new(settings: FilterSettings) -> Result<Self, ServiceError> {
         settings.rule_config()?.build()?;
+        // Both threshold tables are checked, the one not in use too (it could only hold its
+        // defaults through `overlaid`, but settings may also be built in code).
+        settings.rule.validate()?;
+        consistency_core::ConsensusRule::from_flat(settings.consensus)?;
         if settings.capacity == Some(0) {
             return Err(ServiceError::Core(consistency_core::Error::ZeroDim {
                 what: "capacity",
@@ -231,6 +235,11 @@ impl FilterService {
     }
 
     fn handle(&mut self, mut value: Value) -> Result<Value, String> {
+        // Without a memory, a built-in encoder left by an earlier request (read-only or rejected,
+        // which keep nothing) must not fix this request's dimensions (issue 32, defect 8).
+        if self.filter.is_none() {
+            self.builtin = None;
+        }
         if let Some(obj) = value.as_object_mut() {
             obj.remove("id");
             if let Some(v) = obj.remove("version") {

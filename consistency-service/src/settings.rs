@@ -163,6 +163,36 @@ impl FilterSettings {
                 } => ServiceError::Settings(format!("consensus.{field}: {expected}")),
                 other => ServiceError::Core(other),
             })?;
+        // The threshold table of a rule that is not in use would be ignored: refuse a change to
+        // it (the similarity gate reads `rule.tau_sim` only).
+        let (before, after) = (
+            serde_json::to_value(self.rule).unwrap_or_default(),
+            serde_json::to_value(out.rule).unwrap_or_default(),
+        );
+        let rule_keys: Vec<String> = over
+            .keys_in("rule")
+            .into_iter()
+            .filter(|k| before.get(k) != after.get(k))
+            .collect();
+        let admission = out.admission.as_str();
+        let reads_rule = |k: &str| match admission {
+            "paper" | "consistency" => true,
+            "similarity" => k == "tau_sim",
+            _ => false,
+        };
+        if let Some(k) = rule_keys.iter().find(|k| !reads_rule(k)) {
+            return Err(ServiceError::Settings(format!(
+                "rule.{k}: a threshold of the paper rule (tau_sim also of the similarity gate); \
+                 the active rule is {admission} and would ignore it"
+            )));
+        }
+        if admission != "consensus" && !keys.is_empty() {
+            return Err(ServiceError::Settings(format!(
+                "consensus.{}: a threshold of the consensus rule; the active rule is {admission} \
+                 and would ignore it",
+                keys[0]
+            )));
+        }
         Ok(out)
     }
 
@@ -207,16 +237,11 @@ mod tests {
     #[test]
     fn one_name_per_setting_in_toml_and_set_pairs() {
         let from_toml = FilterSettings::from_toml(
-            "admission = \"paper\"\nrequery = \"drop\"\n[rule]\ntau_sim = -0.5\n[consensus]\nradius = 1.0\n",
+            "admission = \"paper\"\nrequery = \"drop\"\n[rule]\ntau_sim = -0.5\n",
         )
         .unwrap();
         let from_pairs = FilterSettings::default()
-            .with_pairs(&[
-                "admission=paper",
-                "requery=drop",
-                "rule.tau_sim=-0.5",
-                "consensus.radius=1.0",
-            ])
+            .with_pairs(&["admission=paper", "requery=drop", "rule.tau_sim=-0.5"])
             .unwrap();
         assert_eq!(from_toml, from_pairs);
         assert!(matches!(
@@ -273,6 +298,20 @@ mod tests {
             .with_pairs(&["admission=consistency"])
             .unwrap();
         assert_eq!(old.rule_config().unwrap().name(), "paper");
+        // A threshold table of a rule that is not in use is refused, naming the key.
+        let e = FilterSettings::default()
+            .with_pairs(&["rule.tau_a=0.5"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("rule.tau_a"), "{e}");
+        let e = FilterSettings::default()
+            .with_pairs(&["admission=similarity", "consensus.radius=2"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("consensus.radius"), "{e}");
+        assert!(FilterSettings::default()
+            .with_pairs(&["admission=similarity", "rule.tau_sim=0.5"])
+            .is_ok());
         assert!(FilterSettings::default()
             .with_pairs(&["admission=nonsense"])
             .unwrap()

@@ -118,22 +118,31 @@ fn mean_pool_embeds_states_that_average_to_zero() {
 #[test]
 fn filter_thresholds_take_negative_values_through_set() {
     let o = Command::new(BIN)
-        .args([
-            "filter",
-            "--set",
-            "rule.tau_sim=-0.5",
-            "--set",
-            "consensus.radius=0.8",
-        ])
+        .args(["filter", "--rule", "paper", "--set", "rule.tau_sim=-0.5"])
         .stdin(std::process::Stdio::null())
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let o = Command::new(BIN)
-        .args(["filter", "--set", "rule.tau_sim=-1.5"])
+        .args(["filter", "--rule", "paper", "--set", "rule.tau_sim=-1.5"])
         .stdin(std::process::Stdio::null())
         .output()
         .unwrap();
     assert!(!o.status.success());
     assert!(stderr(&o).contains("tau_sim"), "{}", stderr(&o));
+    // A threshold of a rule that is not in use would be ignored: refused, naming it.
+    let o = Command::new(BIN)
+        .args(["filter", "--set", "rule.tau_sim=-0.5"])
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("rule.tau_sim"), "{}", stderr(&o));
+    let o = Command::new(BIN)
+        .args(["filter", "--rule", "paper", "--set", "consensus.radius=0.8"])
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("consensus.radius"), "{}", stderr(&o));
 }

@@ -24,7 +24,12 @@ fn config(transition: bool, extra: &[&str]) -> RunConfig {
     config.seed = 1003;
     config.feedback_noise = NoiseSpec { sigma: 0.3, p: 1.0 };
     config.noise_semantics = NoiseSemantics::Recorded;
-    let mut pairs = vec!["consensus.noise_gate=12".to_string()];
+    // The noise-aware block gate, unless the run switches that test off (the gate would then be
+    // an ignored setting, which the settings refuse).
+    let mut pairs = Vec::new();
+    if !extra.contains(&"consensus.noise_kappa=0") {
+        pairs.push("consensus.noise_gate=12".to_string());
+    }
     if transition {
         pairs.extend([
             "transition_context_gain=2".into(),

@@ -34,19 +34,24 @@ pub struct FilterArgs {
 /// The service settings: the defaults, the `--config` file, the `--set` pairs, then the flags.
 pub fn settings(a: FilterArgs) -> Result<harness::protocol::FilterSettings> {
     use anyhow::Context;
-    let mut s = match &a.config {
+    use harness::protocol::{FilterSettings, Overrides};
+    // One overlay of everything on the defaults, so that the checks of which table and which test
+    // a key belongs to see the rule the file, the pairs and the flags select together.
+    let mut over = match &a.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading {}", path.display()))?;
-            harness::protocol::FilterSettings::from_toml(&text)?
+            let table: toml::Table =
+                toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+            Overrides::from_toml(table).with_context(|| format!("in {}", path.display()))?
         }
-        None => harness::protocol::FilterSettings::default(),
-    }
-    .with_pairs(&a.set)
-    .context("--set")?;
+        None => Overrides::default(),
+    };
+    over = over.merged(&Overrides::from_pairs(&a.set).context("--set")?);
     if let Some(rule) = a.rule {
-        s.admission = rule;
+        over.set("admission", serde_json::Value::String(rule))?;
     }
+    let mut s = FilterSettings::default().overlaid(&over)?;
     s.encoder = a.encoder.unwrap_or(s.encoder);
     Ok(s)
 }
