@@ -39,10 +39,15 @@ def consensus_mode(config):
     return "fixed" if config.get("tau_a") is not None else "noise-scaled"
 
 
+def consensus_active(config):
+    """The keys of a flat consensus config that its test mode reads."""
+    return {k: v for k, v in config.items() if k not in IGNORED[consensus_mode(config)]}
+
+
 def make_rule(spec):
     family, config = spec["family"], spec["config"]
     if family == "consensus":
-        config = {k: v for k, v in config.items() if k not in IGNORED[consensus_mode(config)]}
+        config = consensus_active(config)
     if family == "consistency":
         return cil.ConsistencyRule(**config)
     if family == "consensus":

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import consistency_il as cil
-from conftest import f32, make_encoder, make_rule
+from conftest import consensus_active, f32, make_encoder, make_rule
 
 
 def canon(x):
@@ -134,7 +134,10 @@ def test_rule_settings_are_the_cores(fixture):
     full config reports exactly that config back."""
     for spec in fixture["inputs"]["filters"]:
         rule = make_rule(spec["rule"])
-        if spec["rule"]["family"] in ("consistency", "consensus"):
+        if spec["rule"]["family"] == "consistency":
             assert canon(rule.config) == canon(spec["rule"]["config"])
+        if spec["rule"]["family"] == "consensus":
+            # The keys its test reads come back as given (the others are not settable).
+            assert canon(consensus_active(rule.config)) == canon(consensus_active(spec["rule"]["config"]))
     with pytest.raises(TypeError, match="tau_simm"):
         cil.ConsistencyRule(tau_simm=0.5)

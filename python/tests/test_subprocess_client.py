@@ -44,7 +44,8 @@ def test_errors_raise_and_the_service_goes_on(cli_binary):
         assert e.value.line == 2
         assert client.insert([[0.0, 1.0]], [[1.0]], embedding=[1.0, 0.0])["stored_as"] == 0
         d = client.decide([[0.0, 1.0]], [[1.0]], embedding=[1.0, 0.0])
-        assert (d["decision"], d["reason"]) == ("keep", "consistent")
+        # The default rule (consensus) needs 5 supporting steps; one stored step supports none.
+        assert (d["decision"], d["reason"]) == ("keep", "unsupported")
         assert client.stats()["memory_size"] == 1
 
 

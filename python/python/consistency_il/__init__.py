@@ -57,8 +57,10 @@ def filter_from_settings(
     """A :class:`ConsistencyFilter` from the settings of ``consistency-il filter`` (the names of its
     ``--config`` file and ``--set`` pairs), built as the service builds its filter.
 
-    ``settings`` is a dict with any of ``admission`` (``"consistency"``, ``"consensus"``,
-    ``"similarity"``, ``"admit-all"``), ``rule`` and ``consensus`` (dicts of thresholds), ``encoder``
+    ``settings`` is a dict with any of ``admission`` (``"consensus"``, the default, ``"paper"``
+    (``"consistency"`` is its earlier name), ``"similarity"``, ``"admit-all"``), ``rule`` and
+    ``consensus`` (dicts of thresholds; a table of a rule not in use is refused, as the service
+    refuses it), ``encoder``
     (``"context"``: a :class:`ContextEncoder` of the contexts with length scale sqrt(C);
     ``"mean-pool"``: a :class:`MeanPoolEncoder` of the states with action weight 0 and a constant
     component), ``capacity``, ``requery`` and ``segment_len``; unnamed settings keep the service's
@@ -68,8 +70,14 @@ def filter_from_settings(
     if unknown:
         raise TypeError(f"unknown settings {sorted(unknown)} (known: {list(_SETTINGS)})")
     rule_cfg, consensus_cfg = dict(settings.get("rule", {})), dict(settings.get("consensus", {}))
-    admission = settings.get("admission", "consistency")
-    if admission == "consistency":
+    admission = settings.get("admission", "consensus")
+    uses = {"paper": ("rule",), "consistency": ("rule",), "similarity": ("rule",), "consensus": ("consensus",)}
+    for table in ("rule", "consensus"):
+        if settings.get(table) and table not in uses.get(admission, ()):
+            raise ConsistencyError(f"{table}: thresholds of a rule that is not in use (admission {admission!r}) would be ignored")
+    if admission == "similarity" and set(rule_cfg) - {"tau_sim"}:
+        raise ConsistencyError(f"rule.{sorted(set(rule_cfg) - {'tau_sim'})[0]}: the similarity gate reads rule.tau_sim only")
+    if admission in ("paper", "consistency"):
         rule = ConsistencyRule(**rule_cfg)
     elif admission == "consensus":
         rule = ConsensusRule(**consensus_cfg)
@@ -78,7 +86,7 @@ def filter_from_settings(
     elif admission == "admit-all":
         rule = AdmitAll()
     else:
-        raise ConsistencyError(f"unknown admission {admission!r} (consistency, consensus, similarity, admit-all)")
+        raise ConsistencyError(f"unknown admission {admission!r} (consensus, paper or consistency, similarity, admit-all)")
     encoder = settings.get("encoder", "context")
     c = context_dim or state_dim
     if encoder == "context":
