@@ -19,11 +19,13 @@
 //! goes on; a rejected request changes nothing (the memory is created by the first request that
 //! stores a segment, with that request's embedding dimension).
 
+mod limits;
 mod overrides;
 mod service;
 mod settings;
 mod wire;
 
+pub use limits::{MAX_LINE_BYTES, MAX_STEPS, MAX_WIDTH};
 pub use overrides::{OverrideError, Overrides};
 pub use service::FilterService;
 pub use settings::{EncoderKind, FilterSettings, ServiceError};

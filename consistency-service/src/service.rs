@@ -158,6 +158,12 @@ impl FilterService {
     ) -> Result<(Embedding, usize), String> {
         if let Some(z) = given {
             let dim = z.len();
+            if dim > crate::limits::MAX_WIDTH {
+                return Err(format!(
+                    "embedding has {dim} values, more than the service takes ({})",
+                    crate::limits::MAX_WIDTH
+                ));
+            }
             return Ok((Embedding::Given(z), dim));
         }
         let slot = match self.filter.as_mut() {
@@ -243,7 +249,8 @@ impl FilterService {
         if let Some(obj) = value.as_object_mut() {
             obj.remove("id");
             if let Some(v) = obj.remove("version") {
-                if v != json!(PROTOCOL_VERSION) {
+                // A number equal to the version (2 or 2.0), as the schema's `const` reads it.
+                if v.as_f64() != Some(f64::from(PROTOCOL_VERSION)) {
                     return Err(format!(
                         "protocol version {v} is not supported (this service speaks {PROTOCOL_VERSION})"
                     ));
@@ -430,10 +437,9 @@ impl FilterService {
                 let text = serde_json::to_string(&MemorySnapshot::from(memory))
                     .map_err(|e| e.to_string())?;
                 let size = memory.len();
-                // Written aside and renamed, so a reader never sees half a snapshot.
-                let tmp = path.with_extension("partial");
-                std::fs::write(&tmp, text)
-                    .and_then(|()| std::fs::rename(&tmp, &path))
+                // Written aside under a name of its own and renamed, so a reader never sees half a
+                // snapshot and no other file is touched.
+                crate::limits::save_atomically(&path, text.as_bytes())
                     .map_err(|e| format!("writing {}: {e}", path.display()))?;
                 Ok(
                     json!({"op": "save", "ok": true, "path": path.display().to_string(), "memory_size": size}),
@@ -493,7 +499,7 @@ impl FilterService {
         let parsed = std::str::from_utf8(bytes)
             .map_err(|e| format!("line is not valid UTF-8: {e}"))
             .and_then(|text| {
-                serde_json::from_str::<Value>(text).map_err(|e| format!("malformed JSON: {e}"))
+                crate::limits::parse_json(text).map_err(|e| format!("malformed JSON: {e}"))
             });
         let id = parsed.as_ref().ok().and_then(|v| v.get("id")).cloned();
         let result = parsed.and_then(|v| self.handle(v));
@@ -526,20 +532,31 @@ impl FilterService {
     ) -> Result<(), ServiceError> {
         let mut buf = Vec::new();
         let mut number = 0u64;
-        loop {
-            buf.clear();
-            if input.read_until(b'\n', &mut buf)? == 0 {
-                return Ok(());
-            }
+        while let Some(line) =
+            crate::limits::read_line(&mut input, &mut buf, crate::limits::MAX_LINE_BYTES)?
+        {
             number += 1;
-            let line = buf.strip_suffix(b"\n").unwrap_or(&buf);
-            let line = line.strip_suffix(b"\r").unwrap_or(line);
-            if line.iter().all(u8::is_ascii_whitespace) {
-                continue;
-            }
-            writeln!(output, "{}", self.respond(line, Some(number)))?;
+            let response = match line {
+                crate::limits::Line::TooLong(n) => json!({
+                    "error": format!(
+                        "line of {n} bytes is longer than the service reads ({} bytes)",
+                        crate::limits::MAX_LINE_BYTES
+                    ),
+                    "line": number,
+                })
+                .to_string(),
+                crate::limits::Line::Text(bytes) => {
+                    let line = bytes.strip_suffix(b"\r").unwrap_or(&bytes);
+                    if line.iter().all(u8::is_ascii_whitespace) {
+                        continue;
+                    }
+                    self.respond(line, Some(number))
+                }
+            };
+            writeln!(output, "{response}")?;
             output.flush()?;
         }
+        Ok(())
     }
 }
 

@@ -72,7 +72,19 @@ pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Flattens rows, checking that they all have the length of the first.
 pub(crate) fn flatten(what: &str, rows: &[Vec<f32>]) -> Result<(Vec<f32>, usize), String> {
+    use crate::limits::{MAX_STEPS, MAX_WIDTH};
+    if rows.len() > MAX_STEPS {
+        return Err(format!(
+            "{what} has {} rows, more than a request may carry ({MAX_STEPS})",
+            rows.len()
+        ));
+    }
     let dim = rows.first().map_or(0, Vec::len);
+    if dim > MAX_WIDTH {
+        return Err(format!(
+            "{what} rows have {dim} values, more than the service takes ({MAX_WIDTH})"
+        ));
+    }
     if let Some((row, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != dim) {
         return Err(format!(
             "{what} row {row} has {} values, expected {dim}",
@@ -98,6 +110,12 @@ pub(crate) fn decision_json(decision: &Decision, action_dim: usize) -> Result<Va
                 .collect();
             *flat = rows;
         }
+    }
+    if let Some(field) = crate::limits::first_non_finite(decision) {
+        return Err(format!(
+            "the decision holds a non-finite {field} (inputs too large for f32 arithmetic); \
+             scale states, actions or contexts to moderate values"
+        ));
     }
     let mut v = to_json(decision)?;
     nest(&mut v, "replacement", action_dim);
