@@ -199,8 +199,12 @@ impl ConsistencyConfig {
                 "a value in (0, 1]",
             ));
         }
-        if self.k == 0 {
-            return Err(Error::config("k", self.k, "k >= 1"));
+        if self.k == 0 || self.k > crate::consensus::MAX_NEIGHBOURS {
+            return Err(Error::config(
+                "k",
+                self.k,
+                format!("1 <= k <= {}", crate::consensus::MAX_NEIGHBOURS),
+            ));
         }
         if !(0.0..=1.0).contains(&self.rho) {
             return Err(Error::config("rho", self.rho, "a value in [0, 1]"));

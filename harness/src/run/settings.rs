@@ -309,6 +309,44 @@ impl Settings {
                 );
             }
         }
+        // Sizes that set allocations before anything runs: bounded here, so that no setting can
+        // abort a process for memory (issue 32). Model widths and batches far beyond any use.
+        for (what, v, max) in [
+            ("segment_len", self.segment_len, 10_000),
+            ("refit_min_samples", self.refit_min_samples, 10_000_000),
+            ("bc_initial_steps", self.bc_initial_steps, 10_000_000),
+            (
+                "bc_steps_per_iteration",
+                self.bc_steps_per_iteration,
+                10_000_000,
+            ),
+            (
+                "critic_initial_steps",
+                self.critic_initial_steps,
+                10_000_000,
+            ),
+            (
+                "critic_steps_per_iteration",
+                self.critic_steps_per_iteration,
+                10_000_000,
+            ),
+            ("encoder_steps", self.encoder_steps, 10_000_000),
+            ("ensemble.members", self.ensemble.members, 64),
+            ("ensemble.hidden", self.ensemble.hidden, 4096),
+            ("ensemble.batch", self.ensemble.batch, 65_536),
+            ("critic.hidden", self.critic.hidden, 4096),
+            ("critic.batch", self.critic.batch, 65_536),
+            ("encoder.hidden", self.encoder.hidden, 4096),
+            ("encoder.embed_dim", self.encoder.embed_dim, 4096),
+            ("encoder.batch", self.encoder.batch, 65_536),
+        ] {
+            if v > max {
+                return bad(
+                    what,
+                    format!("{v} is more than a run can hold (at most {max})"),
+                );
+            }
+        }
         if !(self.target_rate > 0.0 && self.target_rate < 1.0) {
             return bad(
                 "target_rate",
@@ -574,6 +612,44 @@ mod tests {
             let o = SettingOverrides::from_pairs(&[pair]).unwrap();
             let e = Settings::resolve(EnvKind::Panda, Profile::Quick, &o).unwrap_err();
             assert!(e.to_string().contains(needle), "{pair}: {e}");
+        }
+    }
+
+    /// Every size-like setting, set absurdly large, is refused when the settings resolve, naming
+    /// it, before anything is allocated (issue 32: `consensus.k_steps=1000000000000` used to abort
+    /// the process).
+    #[test]
+    fn absurd_sizes_are_refused_before_any_allocation() {
+        for key in [
+            "iterations",
+            "steps_per_iteration",
+            "eval_episodes",
+            "final_eval_episodes",
+            "segment_len",
+            "refit_min_samples",
+            "bc_initial_steps",
+            "bc_steps_per_iteration",
+            "critic_initial_steps",
+            "critic_steps_per_iteration",
+            "encoder_steps",
+            "rule.k",
+            "consensus.k_segments",
+            "consensus.k_steps",
+            "ensemble.members",
+            "ensemble.hidden",
+            "ensemble.batch",
+            "critic.hidden",
+            "critic.batch",
+            "encoder.hidden",
+            "encoder.embed_dim",
+            "encoder.batch",
+        ] {
+            let o = SettingOverrides::from_pairs(&[format!("{key}=1000000000000")]).unwrap();
+            let e = Settings::resolve(EnvKind::Panda, Profile::Quick, &o)
+                .expect_err(key)
+                .to_string();
+            let leaf = key.rsplit('.').next().unwrap();
+            assert!(e.contains(leaf), "{key}: {e}");
         }
     }
 }
