@@ -11,203 +11,31 @@
 //! do, chosen knowing which labels are corrupted, next to the same for a consensus free of context
 //! bias (`scripts/consensus-ceiling.sh` tabulates it; docs/consensus.md, "The ceiling of the
 //! consensus reference").
+//!
+//! Thresholds: the flags `--radius`, `--z`, `--noise-kappa`, … or `--set NAME=VALUE` with the
+//! names of a run's `consensus.*` settings; both go through the project's one override engine.
 
+mod args;
+mod rollout;
+
+use args::Args;
 use clap::Parser;
-use consistency_core::consensus::FlatConsensus;
 use consistency_core::{
-    estimate_label_noise, ActionDims, ConsensusRule, ConsistencyFilter, ContextEncoder,
-    CosineMemory, Episode, FilterConfig, FilterStats, NoOracle, RequeryPolicy, ResidualTally,
-    SegmentEncoder, SegmentMemory, Standardizer,
+    estimate_label_noise, ConsensusRule, ConsistencyFilter, ContextEncoder, CosineMemory, Episode,
+    FilterConfig, FilterStats, NoOracle, RequeryPolicy, ResidualTally, SegmentEncoder,
+    SegmentMemory, Standardizer,
 };
-use harness::env::{make_env, make_expert, Env, EnvKind, Expert};
+use harness::env::{make_env, make_expert, EnvKind};
 use harness::labels::LabelTally;
 use harness::noise::NoiseSpec;
 use harness::run::{scale_transition, transition_rows};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
-
-#[derive(Parser, Debug)]
-struct Args {
-    #[arg(long, default_value = "lander")]
-    env: EnvKind,
-    /// First seed (calibrate on ≥ 1000).
-    #[arg(long, default_value_t = 1000)]
-    seed: u64,
-    #[arg(long, default_value_t = 3)]
-    seeds: u64,
-    #[arg(long, default_value_t = 10)]
-    demos: usize,
-    #[arg(long, default_value_t = 0.3, allow_negative_numbers = true)]
-    demo_sigma: f32,
-    #[arg(long, default_value_t = 0.3)]
-    fb_sigma: f32,
-    #[arg(long, default_value_t = 1.0)]
-    fb_p: f32,
-    /// Online (expert-driven) episodes per seed.
-    #[arg(long, default_value_t = 10)]
-    episodes: usize,
-    /// Segment length L (default: the environment's).
-    #[arg(long)]
-    segment_len: Option<usize>,
-    /// Drop requeried blocks instead of substituting the consensus chunk.
-    #[arg(long)]
-    drop_requery: bool,
-    #[arg(long)]
-    k_segments: Option<usize>,
-    #[arg(long)]
-    k_steps: Option<usize>,
-    #[arg(long)]
-    radius: Option<f32>,
-    #[arg(long)]
-    min_support: Option<usize>,
-    #[arg(long)]
-    z: Option<f32>,
-    #[arg(long)]
-    tau_floor: Option<f32>,
-    #[arg(long)]
-    tau_a: Option<f32>,
-    #[arg(long)]
-    chunk_frac: Option<f32>,
-    #[arg(long)]
-    chunk_support: Option<usize>,
-    #[arg(long)]
-    min_agree: Option<usize>,
-    /// Local-linear consensus with this slope penalty (per supporting step).
-    #[arg(long)]
-    ridge: Option<f32>,
-    /// Noise-aware mode: κ (0 = off).
-    #[arg(long)]
-    noise_kappa: Option<f32>,
-    /// Noise-aware mode: smallest shrinkage weight that alters a step.
-    #[arg(long)]
-    noise_min_weight: Option<f32>,
-    /// Noise-aware mode: per-dimension demo label variance.
-    #[arg(long)]
-    noise_demo_var: Option<f32>,
-    /// Noise-aware mode: block gate (Σ residual² > gate · Σ expected).
-    #[arg(long)]
-    noise_gate: Option<f32>,
-    /// Action dimensions (comma-separated) the rule leaves to the label (`exempt_dims`).
-    #[arg(long, value_delimiter = ',')]
-    exempt_dims: Vec<usize>,
-    /// Noise-aware mode, across episodes: from the second episode of a seed on, the block gate is
-    /// open (`--open-gate`) when Σ residual² / Σ expected over the seed's earlier episodes exceeds
-    /// this, and closed otherwise; the first episode uses `--noise-gate`.
-    #[arg(long)]
-    cumulative_gate: Option<f32>,
-    /// The block gate while the cumulative gate is open.
-    #[arg(long, default_value_t = 0.0)]
-    open_gate: f32,
-    /// Noise-aware mode: estimate the demo label variance from the seeded memory (pairs of steps of
-    /// different demos within this context radius) instead of `--noise-demo-var`.
-    #[arg(long)]
-    estimate_demo_var: Option<f32>,
-    /// Print how smooth the clean expert actions are in time (and exit).
-    #[arg(long)]
-    smoothness: bool,
-    /// Length scale of the context encoder's lift (default √C).
-    #[arg(long)]
-    length_scale: Option<f32>,
-    /// Also print the detection ceiling of the rule's consensus: the best any threshold on the
-    /// residual ‖a_t − c_t‖ could do (chosen with the truth), against the same statistics for a
-    /// consensus free of context bias (the median of `k_steps` labels of the clean action, each
-    /// with the demo noise).
-    #[arg(long)]
-    ceiling: bool,
-    /// With `--ceiling`: action dimensions (comma-separated) the consensus leaves alone, as a
-    /// per-dimension rule would: the label's own value stands in for the consensus there.
-    #[arg(long, value_delimiter = ',')]
-    ceiling_keep_dims: Vec<usize>,
-    /// Context metric learned from the demos (a probe of the reference, not a harness option):
-    /// `weights` scales each standardised context dimension by the norm of its coefficients in a
-    /// ridge regression of the demo labels on the contexts (RMS weight 1); `append` adds the
-    /// regression's predicted action times `--metric-gain` to the context.
-    #[arg(long)]
-    metric: Option<String>,
-    #[arg(long, default_value_t = 1.0)]
-    metric_gain: f32,
-    /// With `--ceiling`: also the ceiling of a temporal reference, the per-dimension median of the
-    /// candidate's own labels at t ± 1..W (leave-one-out, no memory at all).
-    #[arg(long)]
-    ceiling_temporal: Option<usize>,
-    /// Feedback noise is recorded, not executed: the clean action runs and only the label is
-    /// noisy (demos keep executed noise, as in the harness).
-    #[arg(long)]
-    recorded: bool,
-    /// Transition-aware context: append the change of the context over the step,
-    /// context(o_{t+1}) − context(o_t), standardised and multiplied by this gain (0 = off).
-    #[arg(long, default_value_t = 0.0)]
-    transition_gain: f32,
-}
-
-struct Recorded {
-    contexts: Vec<f32>,
-    /// Context of the observation after the last step.
-    final_context: Vec<f32>,
-    states: Vec<f32>,
-    raw: Vec<f32>,
-    clean: Vec<f32>,
-}
-
-fn rollout(
-    env: &mut dyn Env,
-    expert: &dyn Expert,
-    seed: u64,
-    noise: &NoiseSpec,
-    recorded: bool,
-    rng: &mut StdRng,
-) -> anyhow::Result<Recorded> {
-    let (low, high) = env.action_bounds();
-    let s_dim = env.policy_obs_dim();
-    let mut obs = env.reset(seed);
-    let mut r = Recorded {
-        contexts: Vec::new(),
-        final_context: Vec::new(),
-        states: Vec::new(),
-        raw: Vec::new(),
-        clean: Vec::new(),
-    };
-    for _ in 0..env.max_episode_steps() {
-        let clean = expert.act(&obs);
-        let label = noise.corrupt(&clean, &low, &high, rng)?;
-        r.contexts.extend(env.context(&obs));
-        r.states.extend_from_slice(&obs[..s_dim]);
-        r.raw.extend_from_slice(&label.action);
-        r.clean.extend_from_slice(&clean);
-        let step = env.step(if recorded { &clean } else { &label.action })?;
-        obs = step.obs.clone();
-        if step.terminated || step.truncated {
-            break;
-        }
-    }
-    r.final_context = env.context(&obs);
-    Ok(r)
-}
+use rollout::{rollout, Recorded};
 
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
-    let mut cfg = FlatConsensus::default();
-    macro_rules! set {
-        ($($f:ident),*) => { $(if let Some(v) = a.$f { cfg.$f = v; })* };
-    }
-    set!(
-        k_segments,
-        k_steps,
-        radius,
-        min_support,
-        z,
-        tau_floor,
-        chunk_frac,
-        chunk_support,
-        min_agree,
-        noise_kappa,
-        noise_min_weight,
-        noise_demo_var,
-        noise_gate
-    );
-    cfg.tau_a = a.tau_a;
-    cfg.ridge = a.ridge;
-    cfg.exempt_dims = ActionDims::from_indices(a.exempt_dims.iter().copied())?;
+    let cfg = a.consensus()?;
     let rule = ConsensusRule::from_flat(cfg)?;
     let demo_noise = NoiseSpec {
         sigma: a.demo_sigma,
