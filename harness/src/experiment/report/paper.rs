@@ -6,7 +6,7 @@
 //! (the paper ran its own rule). It reports Table 3 for Panda only (the lander grid is summarised as
 //! "99.6% on average") and Tables 4 and 5 for Panda only.
 
-use super::tables::{Arm, NoiseKey};
+use super::arms::{Arm, NoiseKey};
 use crate::env::EnvKind;
 use crate::noise::NoiseSpec;
 use crate::run::{Method, NoiseSemantics};

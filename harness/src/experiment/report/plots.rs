@@ -1,0 +1,393 @@
+//! The report's figures (Figures 1–4 and the label-quality figure) from the loaded runs.
+
+use super::arms::{distinct, env_label, Arm, NoiseKey};
+use super::figures::{Cats, Figure, Heat, Panel, Series, Style};
+use super::load::LoadedExperiment;
+use super::paper;
+use super::stats;
+use super::tables::{self};
+use crate::env::EnvKind;
+use crate::experiment::plan::ExperimentKind;
+use crate::run::{Method, RunResult};
+/// Colour index of an arm: its method's, shifted for the paper rule and for recorded noise.
+fn arm_color(a: Arm) -> usize {
+    let m = Method::ALL.iter().position(|x| *x == a.method).unwrap_or(0);
+    let paper = usize::from(a.rule == Some(crate::run::RuleFamily::Paper));
+    let recorded = usize::from(a.semantics == crate::run::NoiseSemantics::Recorded);
+    m + Method::ALL.len() * paper + 2 * Method::ALL.len() * recorded
+}
+
+fn envs_panda_first(runs: &[RunResult]) -> Vec<EnvKind> {
+    let mut e = distinct(runs, |r| r.config.env);
+    e.sort_by_key(|e| *e != EnvKind::Panda);
+    e
+}
+
+fn success_summary(
+    runs: &[RunResult],
+    keep: impl Fn(&RunResult) -> bool,
+) -> Option<stats::Summary> {
+    tables::cell(runs, keep, tables::success)
+}
+
+/// A categorical line panel of success for `env`: one series per arm, one category per distinct
+/// `x` (sorted), the paper's values from `paper`.
+fn success_lines<K: Ord + Copy>(
+    runs: &[RunResult],
+    env: EnvKind,
+    (title, x_desc): (String, &str),
+    x: impl Fn(&RunResult) -> K,
+    x_name: impl Fn(K) -> String,
+    paper: impl Fn(Arm, K) -> Option<f64>,
+) -> Panel {
+    let sub: Vec<RunResult> = runs
+        .iter()
+        .filter(|r| r.config.env == env)
+        .cloned()
+        .collect();
+    let cats = distinct(&sub, &x);
+    let series = tables::arms(&sub)
+        .into_iter()
+        .map(|a| Series {
+            name: a.label(),
+            color: arm_color(a),
+            values: cats
+                .iter()
+                .map(|&k| success_summary(&sub, |r| a.matches(r) && x(r) == k))
+                .collect(),
+            paper: cats.iter().map(|&k| paper(a, k)).collect(),
+        })
+        .collect();
+    Panel::Cats(Cats {
+        title,
+        x_desc: x_desc.into(),
+        y_desc: "Success (%)".into(),
+        percent: true,
+        x_names: cats.into_iter().map(x_name).collect(),
+        series,
+        style: Style::Lines,
+    })
+}
+
+/// Short method names for a categorical axis.
+fn method_axis_name(m: Method) -> &'static str {
+    match m {
+        Method::Bc => "BC",
+        Method::Thrifty => "ThriftyDAgger",
+        Method::Oracle => "Oracle",
+        Method::SimilarityOnly => "CIL sim. only",
+        Method::NoRequery => "CIL no requery",
+        Method::Full => "CIL full",
+    }
+}
+
+/// Figure 1 for one environment: methods on the x axis, one bar per rule family and noise
+/// semantics (methods without a rule in the consensus slot), the paper's values as hollow markers
+/// (on the paper-rule bars of the Consistency-IL variants).
+fn ablation_panel(runs: &[RunResult], env: EnvKind) -> Panel {
+    use crate::run::{NoiseSemantics, RuleFamily};
+    let sub: Vec<RunResult> = runs
+        .iter()
+        .filter(|r| r.config.env == env)
+        .cloned()
+        .collect();
+    let methods = distinct(&sub, |r| r.config.method);
+    let sems = distinct(&sub, |r| Arm::of(r).semantics);
+    let rules = distinct(&sub, |r| r.config.method.filter().map(|_| r.config.rule));
+    let has_paper_rule = rules.contains(&Some(RuleFamily::Paper));
+    let mut series = Vec::new();
+    for &sem in &sems {
+        for rule in [RuleFamily::Consensus, RuleFamily::Paper] {
+            if rule == RuleFamily::Paper && !has_paper_rule {
+                continue;
+            }
+            let arm_of = |m: Method| -> Option<Arm> {
+                let a = Arm {
+                    method: m,
+                    rule: m.filter().map(|_| rule),
+                    semantics: if m.is_online() {
+                        sem
+                    } else {
+                        NoiseSemantics::default()
+                    },
+                };
+                // Methods without a rule (and BC, without semantics) appear once.
+                let once = (m.filter().is_some() || rule == RuleFamily::Consensus)
+                    && (m.is_online() || sem == NoiseSemantics::default());
+                once.then_some(a)
+            };
+            let sem_name = match sem {
+                NoiseSemantics::Executed => "executed noise",
+                NoiseSemantics::Recorded => "recorded noise",
+            };
+            let rule_name = match rule {
+                RuleFamily::Consensus => "consensus rule (CIL)",
+                RuleFamily::Paper => "paper rule (CIL)",
+            };
+            let paper_slot = if has_paper_rule {
+                |m: Method, r: RuleFamily| {
+                    (m.filter().is_some() && r == RuleFamily::Paper)
+                        || (m.filter().is_none() && r == RuleFamily::Consensus)
+                }
+            } else {
+                |_: Method, _: RuleFamily| true
+            };
+            series.push(Series {
+                name: format!("{sem_name}, {rule_name}"),
+                color: match (sem, rule) {
+                    (NoiseSemantics::Executed, RuleFamily::Consensus) => 4,
+                    (NoiseSemantics::Executed, RuleFamily::Paper) => 1,
+                    (NoiseSemantics::Recorded, RuleFamily::Consensus) => 16,
+                    (NoiseSemantics::Recorded, RuleFamily::Paper) => 13,
+                },
+                values: methods
+                    .iter()
+                    .map(|&m| arm_of(m).and_then(|a| success_summary(&sub, |r| a.matches(r))))
+                    .collect(),
+                paper: methods
+                    .iter()
+                    .map(|&m| {
+                        let a = arm_of(m)?;
+                        if paper_slot(m, rule) {
+                            paper::ablation(env, a)
+                        } else {
+                            None
+                        }
+                    })
+                    .collect(),
+            });
+        }
+    }
+    Panel::Cats(Cats {
+        title: format!("Figure 1: ablation, {}", env_label(env)),
+        x_desc: "Method".into(),
+        y_desc: "Success (%)".into(),
+        percent: true,
+        x_names: methods
+            .iter()
+            .map(|&m| method_axis_name(m).to_string())
+            .collect(),
+        series,
+        style: Style::Bars,
+    })
+}
+
+/// The label-quality figure of an experiment: per environment, the admitted online label error
+/// of every online arm by feedback noise (ThriftyDAgger admits the raw labels; the oracle admits
+/// clean ones).
+fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
+    let online: Vec<RunResult> = e
+        .runs
+        .iter()
+        .filter(|r| r.config.method.is_online())
+        .cloned()
+        .collect();
+    if online.is_empty() {
+        return None;
+    }
+    let panels = envs_panda_first(&online)
+        .into_iter()
+        .map(|env| {
+            let sub: Vec<RunResult> = online
+                .iter()
+                .filter(|r| r.config.env == env)
+                .cloned()
+                .collect();
+            // The experiment's own factor on the x axis: demo counts for the demo-count sweep
+            // (at one feedback level), feedback noise otherwise.
+            let by_demos = e.kind == ExperimentKind::DemoCount;
+            let key = |r: &RunResult| {
+                if by_demos {
+                    (r.config.demos, None)
+                } else {
+                    (0, Some(NoiseKey(r.config.feedback_noise)))
+                }
+            };
+            let levels = distinct(&sub, key);
+            let series = tables::arms(&sub)
+                .into_iter()
+                .map(|a| Series {
+                    name: a.label(),
+                    color: arm_color(a),
+                    values: levels
+                        .iter()
+                        .map(|&l| {
+                            let v: Vec<f64> = sub
+                                .iter()
+                                .filter(|r| a.matches(r) && key(r) == l)
+                                .filter_map(|r| r.labels.online.online_error_admitted)
+                                .collect();
+                            stats::summarize(&v)
+                        })
+                        .collect(),
+                    paper: vec![],
+                })
+                .collect();
+            Panel::Cats(Cats {
+                title: format!(
+                    "Admitted online label error, {} ({})",
+                    env_label(env),
+                    e.name
+                ),
+                x_desc: if by_demos {
+                    "Bootstrap demos".into()
+                } else {
+                    "Feedback noise".into()
+                },
+                y_desc: "Mean ‖label − clean action‖ (admitted)".into(),
+                percent: false,
+                x_names: levels
+                    .iter()
+                    .map(|(demos, fb)| match fb {
+                        Some(l) => l.short(),
+                        None => demos.to_string(),
+                    })
+                    .collect(),
+                series,
+                style: Style::Bars,
+            })
+        })
+        .collect();
+    Some(Figure {
+        // `label_quality_ablation`, or `<folder>_label_quality` for a folder of another name.
+        stem: if prefix.is_empty() {
+            format!("label_quality_{}", e.name.replace('-', "_"))
+        } else {
+            format!("{prefix}label_quality")
+        },
+        panels,
+    })
+}
+
+fn trim_float(v: f32) -> String {
+    let s = format!("{v}");
+    s.strip_suffix(".0").map(str::to_string).unwrap_or(s)
+}
+
+/// Figures of one experiment, then its label-quality figure.
+pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
+    let runs = &e.runs;
+    if runs.is_empty() {
+        return vec![];
+    }
+    let prefix = if e.name != e.kind.name() {
+        format!("{}_", e.name)
+    } else {
+        String::new()
+    };
+    let envs = envs_panda_first(runs);
+    let mut figures = match e.kind {
+        ExperimentKind::Ablation => vec![Figure {
+            stem: format!("{prefix}figure1_ablation"),
+            panels: envs.iter().map(|&env| ablation_panel(runs, env)).collect(),
+        }],
+        ExperimentKind::NoiseGrid => {
+            let mut out = Vec::new();
+            for &env in &envs {
+                let sub: Vec<RunResult> = runs
+                    .iter()
+                    .filter(|r| r.config.env == env)
+                    .cloned()
+                    .collect();
+                let fb_all = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
+                let dm = distinct(&sub, |r| NoiseKey(r.config.demo_noise));
+                for a in tables::arms(&sub) {
+                    // An offline arm (BC) runs at one feedback level only: draw just that column.
+                    let fb = if a.method.is_online() {
+                        fb_all.clone()
+                    } else {
+                        let mine: Vec<RunResult> =
+                            sub.iter().filter(|r| a.matches(r)).cloned().collect();
+                        distinct(&mine, |r| NoiseKey(r.config.feedback_noise))
+                    };
+                    let cells = dm
+                        .iter()
+                        .map(|&d| {
+                            fb.iter()
+                                .map(|&f| {
+                                    success_summary(&sub, |r| {
+                                        a.matches(r)
+                                            && NoiseKey(r.config.demo_noise) == d
+                                            && NoiseKey(r.config.feedback_noise) == f
+                                    })
+                                })
+                                .collect()
+                        })
+                        .collect();
+                    let paper = dm
+                        .iter()
+                        .map(|&d| {
+                            fb.iter()
+                                .map(|&f| paper::noise_grid_cell(env, a, d, f))
+                                .collect()
+                        })
+                        .collect();
+                    out.push(Figure {
+                        stem: format!("{prefix}figure2_noise_grid_{}_{}", env.name(), a.key()),
+                        panels: vec![Panel::Heat(Heat {
+                            title: format!("Figure 2: {} success, {}", env_label(env), a.label()),
+                            x_desc: if a.method.is_online() {
+                                "Feedback noise".into()
+                            } else {
+                                "Feedback noise (BC takes no feedback)".into()
+                            },
+                            y_desc: "Demo noise".into(),
+                            x_names: fb.iter().map(|k| k.short()).collect(),
+                            y_names: dm.iter().map(|k| k.short()).collect(),
+                            cells,
+                            paper,
+                        })],
+                    });
+                }
+            }
+            out
+        }
+        ExperimentKind::Frequency => vec![Figure {
+            stem: format!("{prefix}figure3_frequency"),
+            panels: envs
+                .iter()
+                .map(|&env| {
+                    success_lines(
+                        runs,
+                        env,
+                        (
+                            format!("Figure 3: {}", env_label(env)),
+                            "Feedback noise probability p (σ = 0.3)",
+                        ),
+                        |r| NoiseKey(r.config.feedback_noise),
+                        // A clean level (σ or p = 0) is "none", not its nominal p.
+                        |k| {
+                            if k.0.sigma == 0.0 || k.0.p == 0.0 {
+                                k.short()
+                            } else {
+                                trim_float(k.0.p)
+                            }
+                        },
+                        |a, k| paper::frequency(env, a, k),
+                    )
+                })
+                .collect(),
+        }],
+        ExperimentKind::DemoCount => vec![Figure {
+            stem: format!("{prefix}figure4_demo_count"),
+            panels: envs
+                .iter()
+                .map(|&env| {
+                    success_lines(
+                        runs,
+                        env,
+                        (
+                            format!("Figure 4: {}", env_label(env)),
+                            "Bootstrap demonstrations",
+                        ),
+                        |r| r.config.demos,
+                        |d| d.to_string(),
+                        |a, d| paper::demo_count(env, a, d),
+                    )
+                })
+                .collect(),
+        }],
+    };
+    figures.extend(label_quality_figure(e, &prefix));
+    figures
+}
