@@ -231,9 +231,16 @@ fn report_refuses_unplanned_mixed_synthetic_and_edited_results_unless_told() {
     let o = report(&["--allow-synthetic"]);
     assert!(!o.status.success());
     let err = stderr(&o);
+    // The versions are listed in hash order, so where the current commit falls depends on it
+    // (and a dirty tree adds " (dirty)" after a hash).
+    let other_count = err
+        .split("1111111111111111111111111111111111111111")
+        .nth(1)
+        .and_then(|rest| rest.lines().next())
+        .and_then(|line| line.split(',').next())
+        .unwrap_or_default();
     assert!(
-        err.contains("2 code versions: 1111111111111111111111111111111111111111")
-            && err.contains("(1), "),
+        err.contains("2 code versions: ") && other_count.trim_end().ends_with("(1)"),
         "{err}"
     );
     assert!(!written());
