@@ -501,7 +501,15 @@ impl FilterService {
             .and_then(|text| {
                 crate::limits::parse_json(text).map_err(|e| format!("malformed JSON: {e}"))
             });
-        let id = parsed.as_ref().ok().and_then(|v| v.get("id")).cloned();
+        // The id of a refused line too, when it can be read (e.g. a request with a duplicate key
+        // is refused, and its error still carries the id).
+        let id = match &parsed {
+            Ok(v) => v.get("id").cloned(),
+            Err(_) => std::str::from_utf8(bytes)
+                .ok()
+                .and_then(|text| serde_json::from_str::<Value>(text).ok())
+                .and_then(|v| v.get("id").cloned()),
+        };
         let result = parsed.and_then(|v| self.handle(v));
         let mut response = match result {
             Ok(v) => v,
