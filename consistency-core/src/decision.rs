@@ -76,26 +76,46 @@ pub struct Neighbour {
     pub id: SegmentId,
     /// Cosine similarity of the embeddings, in [−1, 1].
     pub similarity: f32,
-    /// ‖mean_t a_cand − mean_t a_nbr‖₂.
+    /// ‖mean_t a_cand − mean_t a_nbr‖₂ (over the tested dimensions when the consensus rule
+    /// exempts some).
     pub action_gap: f32,
     /// |mean_t r_cand − mean_t r_nbr|.
     pub reward_gap: f32,
-    /// Whether `action_gap > τ_a`.
+    /// Whether `action_gap` exceeds τ_a (paper rule) or the median of the steps' thresholds
+    /// (consensus rule).
     pub conflicting: bool,
 }
 
-/// What a rule saw when it decided.
+/// What a rule saw when it decided. Each rule fills the fields it uses; the rest keep their
+/// defaults (empty, `None` or 0):
+///
+/// | field | [`AdmitAll`](crate::AdmitAll) | [`SimilarityGate`](crate::SimilarityGate) | [`ConsistencyRule`](crate::ConsistencyRule) (paper) | [`ConsensusRule`](crate::ConsensusRule) |
+/// |---|---|---|---|---|
+/// | `max_similarity` | – | ŝ | ŝ | ŝ |
+/// | `neighbours` | – | – | N: similarity ≥ τ_sim, with mean-action gaps | the reference pool: the retrieved segments with similarity ≥ τ_sim that may serve as references, with mean-action gaps |
+/// | `conflict_fraction` | – | – | share of N whose mean action gap exceeds τ_a | share of the candidate's steps that are outliers |
+/// | `reference` | – | – | the time-aligned reference | – |
+/// | `step_gaps` | – | – | ‖a_t − ref_t‖ | ‖a_t − c_t‖ to the step's consensus (0 unsupported) |
+/// | `step_support`, `step_thresholds`, `consensus` | – | – | – | per step |
+/// | `step_expected`, `step_weights` | – | – | – | noise-aware test only |
+///
+/// A neighbour's `conflicting` flag is its mean action gap against τ_a (paper rule) or against the
+/// median of the steps' thresholds (consensus rule).
 #[derive(Debug, Clone, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Evidence {
     /// ŝ, the highest similarity to any stored segment (`None` when the memory is empty or the rule
     /// does not look).
     pub max_similarity: Option<f32>,
-    /// The similar neighbours N (similarity ≥ τ_sim), most similar first.
+    /// Paper rule: the similar neighbours N (similarity ≥ τ_sim), most similar first. Consensus
+    /// rule: the reference pool (retrieved segments at or above τ_sim that may serve as
+    /// references, most similar first). Empty for the other rules.
     pub neighbours: Vec<Neighbour>,
-    /// Fraction of N whose mean action gap exceeds τ_a (0 when N is empty).
+    /// Paper rule: fraction of N whose mean action gap exceeds τ_a (0 when N is empty). Consensus
+    /// rule: fraction of the candidate's steps that are outliers. 0 for the other rules.
     pub conflict_fraction: f32,
-    /// The reference segment (most similar neighbour), when one was used.
+    /// Paper rule: the reference segment (most similar neighbour), when one was used. `None` for
+    /// the other rules.
     pub reference: Option<SegmentId>,
     /// Per-step distance ‖a_t − ref_t‖₂ to the time-aligned reference (paper rule) or to the
     /// step's consensus (consensus rule; 0 for an unsupported step). Empty without a reference.
@@ -171,7 +191,8 @@ pub enum Decision {
         evidence: Evidence,
         /// The outlier steps, ascending.
         outliers: Vec<usize>,
-        /// The proposed chunk from the reference, flat (L × A): `ref_t` for every step.
+        /// The proposed chunk, flat (L × A): the reference's `ref_t` for every step (paper rule)
+        /// or the per-step consensus (consensus rule; an unsupported step keeps its own action).
         proposal: Vec<f32>,
     },
 }
