@@ -75,7 +75,7 @@ pub struct FlatConsensus {
     pub noise_min_weight: f32,
     /// Noise-aware mode: per-dimension variance σ_d² of the memory's labels (≥ 0), subtracted from
     /// the neighbours' spread to leave the context bias. 0 attributes the whole spread to the
-    /// bias (conservative: fewer alterations). [`estimate_label_noise`] estimates it from the
+    /// bias (conservative: fewer alterations). [`estimate_label_noise`](super::estimate_label_noise) estimates it from the
     /// memory.
     pub noise_demo_var: f32,
     /// Noise-aware mode: block gate (≥ 0; 0 = off). A block is altered at all only when its
@@ -92,7 +92,7 @@ pub struct FlatConsensus {
     /// gripper to the label"). Every step's residual, spread, expected residual, agreement count
     /// and the neighbours' action gaps are then taken over the other dimensions only; with the
     /// noise-aware mode, `noise_demo_var` counts only those. A dimension the candidate does not
-    /// have is an error of [`decide`](AdmissionRule::decide).
+    /// have is an error of [`decide`](crate::AdmissionRule::decide).
     #[cfg_attr(
         feature = "serde",
         serde(default, skip_serializing_if = "ActionDims::is_empty")

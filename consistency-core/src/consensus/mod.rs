@@ -39,12 +39,12 @@ use stats::{median_of_keys, nearest_candidates, sorting_network, LANES, NETWORK_
 ///    standard error, so the threshold grows with the noise of the labels in memory. Step t is an
 ///    *outlier* when ‖a_t − c_t‖₂ > τ_a,t, unless `min_agree` > 0 supporting labels lie within
 ///    τ_a,t of a_t (another mode of the expert, not noise).
-/// 3. no supported step → **Keep** ([`KeepReason::Unsupported`]); no outlier → **Keep**
+/// 3. no supported step → **Keep** ([`KeepReason::Unsupported`](crate::KeepReason::Unsupported)); no outlier → **Keep**
 ///    (consistent).
 /// 4. outliers > `chunk_frac` · L and mean support ≥ `chunk_support` (a well-supported block that
 ///    mostly disagrees): if the mean residual ‖mean_t (a_t − c_t)‖₂ over the supported steps exceeds
 ///    the median τ_a,t, the disagreement is systematic → **Discard**
-///    ([`DiscardReason::Disagrees`]); otherwise it is jitter → **Requery** with the consensus chunk
+///    ([`DiscardReason::Disagrees`](crate::DiscardReason::Disagrees)); otherwise it is jitter → **Requery** with the consensus chunk
 ///    as the proposal (unsupported steps keep their own action).
 /// 5. otherwise → **Correct**: exactly the outlier steps take their consensus action.
 ///

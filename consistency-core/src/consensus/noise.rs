@@ -11,7 +11,7 @@ use crate::segment::Segment;
 /// that the feedback is noisier than that. Feed it every decision with [`observe`](Self::observe)
 /// and set [`NoiseAwareTest::gate`](super::NoiseAwareTest::gate) from [`ratio`](Self::ratio) between episodes
 /// ([`ConsistencyFilter::rule_mut`](crate::ConsistencyFilter::rule_mut) and
-/// [`ConsensusRule::set_config`]).
+/// [`ConsensusRule::set_config`](super::ConsensusRule::set_config)).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ResidualTally {
     /// Σ ‖a_t − c_t‖² over the supported steps observed.
