@@ -15,12 +15,14 @@ use std::path::{Path, PathBuf};
 fn grid(dir: &Path) {
     for kind in ExperimentKind::ALL {
         let plan = ExperimentPlan::builtin(kind).unwrap();
-        let runs = plan.runs(Some(3), Profile::Quick);
+        // Five seeds at the paper profile: a report that gives verdicts and the paper column (a
+        // smoke run holds them back: smoke_reports_hold_back_verdicts.rs).
+        let runs = plan.runs(Some(5), Profile::Paper);
         let manifest = PlanManifest {
             experiment: kind,
             name: plan.name().into(),
-            seeds: 3,
-            profile: Profile::Quick,
+            seeds: 5,
+            profile: Profile::Paper,
             runs: runs.iter().map(config_hash).collect(),
         };
         write_manifest(dir, &manifest).unwrap();
@@ -79,7 +81,7 @@ fn report_writes_tables_figures_and_verdicts() {
     let bc = t2.iter().find(|r| r[0] == "BC").unwrap();
     let plan = ExperimentPlan::builtin(ExperimentKind::Ablation)
         .unwrap()
-        .runs(Some(3), Profile::Quick);
+        .runs(Some(5), Profile::Paper);
     let result_of = |method: Method, rule: RuleFamily| -> Vec<RunResult> {
         plan.iter()
             .filter(|c| {
@@ -98,7 +100,7 @@ fn report_writes_tables_figures_and_verdicts() {
     let expected = vals.iter().sum::<f64>() / vals.len() as f64;
     let got: f64 = bc[m].parse().unwrap();
     assert!((got - expected).abs() < 1e-9, "{got} vs {expected}");
-    assert_eq!(bc[n], "3");
+    assert_eq!(bc[n], "5");
     for row in &t2[1..] {
         let (m, lo, hi): (f64, f64, f64) = (
             row[m].parse().unwrap(),
@@ -125,19 +127,19 @@ fn report_writes_tables_figures_and_verdicts() {
     let delta: f64 = row[column(&t2, "delta_vs_thrifty_pts_mean")]
         .parse()
         .unwrap();
-    assert!((delta - diffs.iter().sum::<f64>() / 3.0).abs() < 1e-9);
-    assert_eq!(row[column(&t2, "delta_vs_thrifty_pts_n")], "3");
+    assert!((delta - diffs.iter().sum::<f64>() / 5.0).abs() < 1e-9);
+    assert_eq!(row[column(&t2, "delta_vs_thrifty_pts_n")], "5");
     let paper: f64 = row[column(&t2, "paper_success_pct_mean")].parse().unwrap();
     assert!((paper - 28.3).abs() < 1e-9, "the paper's Table 2: {paper}");
     assert_eq!(row[column(&t2, "paper_success_pct_n")], "0");
 
-    // Table 3 (Panda): feedback levels as rows, each online cell pools 4 demo levels x 3 seeds.
+    // Table 3 (Panda): feedback levels as rows, each online cell pools 4 demo levels x 5 seeds.
     let t3 = csv(out.join("tables/table3_noise_grid_panda.csv"));
     assert_eq!(t3.len(), 1 + 4);
     for row in &t3[1..] {
-        assert_eq!(row[column(&t3, "thrifty_success_pct_n")], "12");
-        assert_eq!(row[column(&t3, "full_consensus_return_n")], "12");
-        assert_eq!(row[column(&t3, "full_consensus_delta_pts_n")], "12");
+        assert_eq!(row[column(&t3, "thrifty_success_pct_n")], "20");
+        assert_eq!(row[column(&t3, "full_consensus_return_n")], "20");
+        assert_eq!(row[column(&t3, "full_consensus_delta_pts_n")], "20");
     }
     // Table 4: the four probabilities, per semantics; Table 5: three methods, the paper's three
     // rows and the paired difference of full, by four demo counts.
@@ -197,7 +199,7 @@ fn report_writes_tables_figures_and_verdicts() {
         "### H2",
         "### H3",
         "### H4",
-        "(n=3)",
+        "(n=5)",
         "![figure1_ablation](figures/figure1_ablation.png)",
     ] {
         assert!(md.contains(needle), "report.md lacks {needle}");
@@ -234,7 +236,7 @@ fn report_writes_tables_figures_and_verdicts() {
         .iter()
         .find(|(n, _, _)| n == "frequency")
         .unwrap();
-    assert_eq!((c.planned, c.found, c.missing), (Some(96), 95, 1));
+    assert_eq!((c.planned, c.found, c.missing), (Some(160), 159, 1));
     assert!(!c.is_complete());
     let _ = fs::remove_dir_all(&dir);
 }

@@ -40,7 +40,14 @@ pub enum VerdictKind {
     NoSignal,
     /// The experiment behind the hypothesis has no runs.
     NoData,
+    /// A smoke run (quick profile, or fewer than [`MIN_VERDICT_SEEDS`] seeds): the numbers are
+    /// shown, the verdict is not given.
+    HeldBack,
 }
+
+/// Seeds an experiment needs before its report gives verdicts and the paper's column (5): below
+/// it, the chaos floor alone moves a cell by ±10 points or more (docs/results.md).
+pub const MIN_VERDICT_SEEDS: usize = 5;
 
 /// Mean success below which an arm is *at the floor*. A comparison whose two arms are both at the
 /// floor carries no signal (every method fails: a difference of 0 is not evidence against the
@@ -56,6 +63,7 @@ impl VerdictKind {
             VerdictKind::NotSupported => "not supported",
             VerdictKind::NoSignal => "no signal (every compared arm at the floor)",
             VerdictKind::NoData => "no data",
+            VerdictKind::HeldBack => "held back (smoke run: quick profile or too few seeds)",
         }
     }
 }

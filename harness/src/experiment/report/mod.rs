@@ -320,17 +320,67 @@ pub fn runs_csv(exps: &[LoadedExperiment]) -> String {
     s
 }
 
-/// Writes the report for the results under `dir` into `out` (see the module docs).
+/// Why a report is a smoke run, if it is: results of the quick profile, or an experiment with
+/// fewer than [`hypotheses::MIN_VERDICT_SEEDS`] seeds.
+fn smoke_reason(exps: &[LoadedExperiment]) -> Option<String> {
+    let quick: Vec<&str> = exps
+        .iter()
+        .filter(|e| {
+            e.runs
+                .iter()
+                .any(|r| r.config.profile == crate::run::Profile::Quick)
+        })
+        .map(|e| e.name.as_str())
+        .collect();
+    if !quick.is_empty() {
+        return Some(format!(
+            "results of the quick profile (a smoke budget) in {}",
+            quick.join(", ")
+        ));
+    }
+    let few: Vec<String> = exps
+        .iter()
+        .filter_map(|e| {
+            let n = tables::distinct(&e.runs, |r| r.config.seed).len();
+            (n < hypotheses::MIN_VERDICT_SEEDS).then(|| format!("{} ({n} seeds)", e.name))
+        })
+        .collect();
+    (!few.is_empty()).then(|| {
+        format!(
+            "fewer than {} seeds in {}",
+            hypotheses::MIN_VERDICT_SEEDS,
+            few.join(", ")
+        )
+    })
+}
+
+/// Writes the report for the results under `dir` into `out` (see the module docs). A smoke run
+/// (quick profile, or too few seeds) says so in its first lines and holds back the verdicts and
+/// the paper's published values.
 pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError> {
     let exps = load(dir)?;
     if exps.is_empty() {
         return Err(ReportError::NoResults(dir.to_path_buf()));
     }
     let mut summary = ReportSummary::default();
+    let smoke = smoke_reason(&exps);
     let mut md = format!(
         "# Consistency-IL reproduction report\n\nResults read from `{}`.\n\n",
         dir.display()
     );
+    if let Some(reason) = &smoke {
+        let _ = writeln!(
+            md,
+            "> **Smoke run, not a result:** {reason}. The numbers below check that the pipeline \
+             works; they cannot support or refute anything, so the hypothesis verdicts and the \
+             paper's published values are held back. Run the paper profile with at least {} seeds \
+             per cell (e.g. `reproduce all`) for a report to read.\n",
+            hypotheses::MIN_VERDICT_SEEDS
+        );
+        summary
+            .warnings
+            .push(format!("smoke run: {reason}; verdicts held back"));
+    }
     md.push_str(
         "Cells: mean over runs, 95% percentile-bootstrap confidence interval over runs \
          (2,000 resamples, fixed seed) and n = number of runs. Success = robot-only evaluation success \
@@ -371,7 +421,10 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
     let mut label_tables = Vec::new();
     md.push_str("\n## Tables\n\n");
     for e in &exps {
-        for t in experiment_tables(e) {
+        for mut t in experiment_tables(e) {
+            if smoke.is_some() {
+                t.drop_published();
+            }
             let path = tables_dir.join(format!("{}.csv", t.id));
             write_atomic(&path, t.to_csv().as_bytes())?;
             summary.files.push(path);
@@ -395,7 +448,12 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
     let inputs = hypotheses::Inputs {
         experiments: exps.iter().map(|e| (e.kind, e.runs.as_slice())).collect(),
     };
-    let verdicts = hypotheses::all(&inputs);
+    let mut verdicts = hypotheses::all(&inputs);
+    if smoke.is_some() {
+        for v in &mut verdicts {
+            v.verdict = hypotheses::VerdictKind::HeldBack;
+        }
+    }
     md.push_str(
         "## Hypotheses\n\nEach hypothesis is reduced to differences of mean success it predicts to be positive \
          (percentage points, 95% bootstrap interval, n = runs in both groups). Judged on Panda when it has runs \

@@ -98,6 +98,53 @@ pub struct Table {
 }
 
 impl Table {
+    /// Removes the paper's published values (rows whose cells are all published, and the columns
+    /// that hold only published values), for a smoke run's report.
+    pub fn drop_published(&mut self) {
+        let published = |c: &Option<Summary>| c.as_ref().is_some_and(|s| s.n == 0);
+        let keep_rows: Vec<bool> = self
+            .cells
+            .iter()
+            .map(|row| {
+                !(row.iter().any(published) && row.iter().all(|c| c.is_none() || published(c)))
+            })
+            .collect();
+        let keep_cols: Vec<bool> = (0..self.columns.len())
+            .map(|j| {
+                let col: Vec<&Option<Summary>> =
+                    self.cells.iter().filter_map(|r| r.get(j)).collect();
+                !(col.iter().any(|c| published(c))
+                    && col.iter().all(|c| c.is_none() || published(c)))
+            })
+            .collect();
+        let mut i = 0;
+        self.rows.retain(|_| {
+            i += 1;
+            keep_rows[i - 1]
+        });
+        let mut i = 0;
+        self.cells.retain(|_| {
+            i += 1;
+            keep_rows[i - 1]
+        });
+        for row in &mut self.cells {
+            let mut j = 0;
+            row.retain(|_| {
+                j += 1;
+                keep_cols[j - 1]
+            });
+        }
+        let mut j = 0;
+        self.columns.retain(|_| {
+            j += 1;
+            keep_cols[j - 1]
+        });
+        self.notes
+            .push("Smoke run: the paper's published values are held back.".into());
+    }
+}
+
+impl Table {
     /// The table in GitHub markdown.
     pub fn to_markdown(&self) -> String {
         let mut s = format!("#### {}\n\n| {} |", self.title, self.row_header);
