@@ -83,29 +83,37 @@ pub(crate) struct Steps {
 }
 
 impl Steps {
-    /// `states` (T × S), `actions` (T × A), optional `rewards` (T, zeros by default) and optional
-    /// `contexts` (T × C).
+    /// `states` (T × S, or T + 1 rows as a Gymnasium rollout records them: the observation after
+    /// the last step is dropped), `actions` (T × A, or (T,) for a 1-D action space), optional
+    /// `rewards` (T, zeros by default) and optional `contexts` (T × C, or T + 1 rows likewise).
+    /// The number of steps T is the actions'; every error names the argument, its shape and the
+    /// shape expected.
     pub(crate) fn read(
         states: &Bound<'_, PyAny>,
         actions: &Bound<'_, PyAny>,
         rewards: Option<&Bound<'_, PyAny>>,
         contexts: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Steps> {
-        let (states, steps, state_dim) = rows(states, "states")?;
-        let (actions, action_rows, action_dim) = rows(actions, "actions")?;
-        if action_rows != steps {
-            return Err(input_err(format!(
-                "actions has {action_rows} rows, states has {steps}"
-            )));
-        }
+        let (actions, steps, action_dim) = action_rows(actions)?;
+        let (states, state_rows, state_dim) = rows(states, "states")?;
+        let states = per_step(states, state_rows, state_dim, steps, "states")?;
         let rewards = match rewards {
-            Some(r) if !r.is_none() => vector(r, "rewards")?,
+            Some(r) if !r.is_none() => {
+                let v = vector(r, "rewards")?;
+                if v.len() != steps {
+                    return Err(input_err(format!(
+                        "rewards has {} values, expected {steps} (one per step; actions has {steps} rows)",
+                        v.len()
+                    )));
+                }
+                v
+            }
             _ => vec![0.0; steps],
         };
         let contexts = match contexts {
             Some(c) if !c.is_none() => {
-                let (v, _, dim) = rows(c, "contexts")?;
-                Some((v, dim))
+                let (v, n, dim) = rows(c, "contexts")?;
+                Some((per_step(v, n, dim, steps, "contexts")?, dim))
             }
             _ => None,
         };
@@ -153,6 +161,40 @@ impl Steps {
             None => Ok(ep),
         }
     }
+}
+
+/// Actions as (flat values, steps, dim): 2-D (T × A), or 1-D (T,) for a 1-D action space.
+pub(crate) fn action_rows(obj: &Bound<'_, PyAny>) -> PyResult<(Vec<f32>, usize, usize)> {
+    let arr = obj
+        .extract::<PyArrayLikeDyn<'_, f32, AllowTypeChange>>()
+        .map_err(|e| input_err(format!("actions is not an array of numbers: {e}")))?;
+    let view = arr.as_array();
+    let shape = view.shape().to_vec();
+    let values: Vec<f32> = view.iter().copied().collect();
+    match shape[..] {
+        [n] => Ok((values, n, 1)),
+        [n, d] => Ok((values, n, d)),
+        _ => Err(input_err(format!(
+            "actions must be a 2-D array (steps, dim) or, for a 1-D action space, (steps,); got shape {shape:?}"
+        ))),
+    }
+}
+
+/// Per-step rows of `what`: `n` rows of `dim` values for `steps` steps, or `steps + 1` rows (a
+/// Gymnasium rollout's observations, with the one after the last step), the last then dropped.
+fn per_step(mut v: Vec<f32>, n: usize, dim: usize, steps: usize, what: &str) -> PyResult<Vec<f32>> {
+    if n == steps + 1 {
+        v.truncate(steps * dim);
+        return Ok(v);
+    }
+    if n != steps {
+        return Err(input_err(format!(
+            "{what} has {n} rows, expected {steps} (one per step, as actions has) or {} (with the \
+             observation after the last step)",
+            steps + 1
+        )));
+    }
+    Ok(v)
 }
 
 /// A segment's source from its name (`"bootstrap"` or `"online"`).

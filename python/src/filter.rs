@@ -154,11 +154,11 @@ impl PyConsistencyFilter {
         actions: &Bound<'_, PyAny>,
         rewards: Option<&Bound<'_, PyAny>>,
         contexts: Option<&Bound<'_, PyAny>>,
-        episode: u64,
+        episode: i64,
     ) -> PyResult<usize> {
         let steps = Self::steps(states, actions, rewards, contexts)?;
         let expert = vec![true; steps.rewards.len()];
-        let demo = steps.episode(episode, expert)?;
+        let demo = steps.episode(episode_id(episode)?, expert)?;
         let filter = &mut self.inner;
         py.detach(|| filter.seed_demo(&demo)).map_err(core_err)
     }
@@ -172,11 +172,11 @@ impl PyConsistencyFilter {
         actions: &Bound<'_, PyAny>,
         rewards: Option<&Bound<'_, PyAny>>,
         contexts: Option<&Bound<'_, PyAny>>,
-        episode: u64,
+        episode: i64,
         start: usize,
     ) -> PyResult<u64> {
         let origin = Origin {
-            episode,
+            episode: episode_id(episode)?,
             start,
             source: Source::Bootstrap,
         };
@@ -203,11 +203,11 @@ impl PyConsistencyFilter {
         rewards: Option<&Bound<'_, PyAny>>,
         contexts: Option<&Bound<'_, PyAny>>,
         oracle: Option<Bound<'_, PyAny>>,
-        episode: u64,
+        episode: i64,
     ) -> PyResult<PyFilterOutput> {
         let steps = Self::steps(states, actions, rewards, contexts)?;
         let action_dim = steps.action_dim;
-        let ep = steps.episode(episode, flags(expert, "expert")?)?;
+        let ep = steps.episode(episode_id(episode)?, flags(expert, "expert")?)?;
         let mut oracle = PyOracle::new(oracle);
         let filter = &mut self.inner;
         let result = py.detach(|| filter.filter_episode(&ep, &mut oracle));
@@ -229,11 +229,11 @@ impl PyConsistencyFilter {
         rewards: Option<&Bound<'_, PyAny>>,
         contexts: Option<&Bound<'_, PyAny>>,
         oracle: Option<Bound<'_, PyAny>>,
-        episode: u64,
+        episode: i64,
         start: usize,
     ) -> PyResult<PyAdmitted> {
         let origin = Origin {
-            episode,
+            episode: episode_id(episode)?,
             start,
             source: Source::Online,
         };
@@ -342,4 +342,14 @@ pub fn expert_segments(
     let ep = Episode::new(0, vec![0.0; t], 1, vec![0.0; t], 1, vec![0.0; t], expert)
         .map_err(core_err)?;
     Ok(ep.expert_segments(segment_len))
+}
+
+/// An episode id from Python: a negative one is a `ConsistencyError` (a `ValueError`) naming it,
+/// not an `OverflowError`.
+fn episode_id(episode: i64) -> PyResult<u64> {
+    u64::try_from(episode).map_err(|_| {
+        crate::input_err(format!(
+            "episode must be a non-negative integer, got {episode}"
+        ))
+    })
 }

@@ -24,12 +24,17 @@ pub(crate) fn from_snapshot_json(text: &str) -> PyResult<CosineMemory> {
 
 pub(crate) fn write_file(py: Python<'_>, path: PathBuf, text: String) -> PyResult<()> {
     py.detach(|| std::fs::write(&path, text))
-        .map_err(|e| PyOSError::new_err(e.to_string()))
+        .map_err(|e| PyOSError::new_err(format!("writing {}: {e}", path.display())))
 }
 
 pub(crate) fn read_file(py: Python<'_>, path: PathBuf) -> PyResult<String> {
-    py.detach(|| std::fs::read_to_string(&path))
-        .map_err(|e| PyOSError::new_err(e.to_string()))
+    py.detach(|| std::fs::read_to_string(&path)).map_err(|e| {
+        let message = format!("reading {}: {e}", path.display());
+        match e.kind() {
+            std::io::ErrorKind::NotFound => pyo3::exceptions::PyFileNotFoundError::new_err(message),
+            _ => PyOSError::new_err(message),
+        }
+    })
 }
 
 /// Accepted segments with their embeddings, answering top-k cosine-similarity queries (highest

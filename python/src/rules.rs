@@ -12,8 +12,7 @@ use consistency_core::consensus::{FlatConsensus, Preset};
 pub(crate) use consistency_core::AnyRule;
 use consistency_core::{
     AdmissionRule, AdmitAll, ConsensusConfig, ConsensusRule, ConsistencyConfig, ConsistencyRule,
-    ContextEncoder, Decision, MeanPoolEncoder, Origin, Segment, SegmentEncoder, SegmentMemory,
-    SimilarityGate, Standardizer,
+    ContextEncoder, MeanPoolEncoder, Origin, Segment, SegmentEncoder, SimilarityGate, Standardizer,
 };
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::PyTypeError;

@@ -21,7 +21,7 @@ def test_the_exception_is_a_value_error():
 @pytest.mark.parametrize(
     "states, actions, expert, message",
     [
-        (np.ones((6, 2)), np.ones((5, 1)), np.ones(6, bool), "actions has 5 rows, states has 6"),
+        (np.ones((7, 2)), np.ones((5, 1)), np.ones(5, bool), r"states has 7 rows, expected 5 \(one per step"),
         (np.ones(6), np.ones((6, 1)), np.ones(6, bool), "states must be a 2-D array"),
         (np.ones((6, 2)), np.ones((6, 1)), np.ones(5, bool), "expert flags: expected 6 values, got 5"),
         (np.ones((6, 2)), np.full((6, 1), np.nan), np.ones(6, bool), "actions value at index 0 is not finite"),

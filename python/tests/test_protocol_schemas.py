@@ -68,7 +68,7 @@ BAD = [
 
 def test_every_request_and_response_matches_its_schema(cli_binary, validators, tmp_path):
     lines = session(tmp_path)
-    out = serve(cli_binary, lines + BAD, "--rule", "consensus", "--encoder", "context", "--set", "segment_len=4")
+    out = serve(cli_binary, lines + BAD, "--rule", "consensus", "--encoder", "context", "--set", "segment_len=4", "--set", "consensus.noise_kappa=0")
     assert len(out) == len(lines) + len(BAD)
     kinds = set()
     for request, response in zip(lines, out):
@@ -100,7 +100,7 @@ def test_every_request_and_response_matches_its_schema(cli_binary, validators, t
 
 
 def test_actions_are_rows_everywhere(cli_binary, tmp_path):
-    out = serve(cli_binary, session(tmp_path), "--rule", "consensus", "--encoder", "context", "--set", "segment_len=4")
+    out = serve(cli_binary, session(tmp_path), "--rule", "consensus", "--encoder", "context", "--set", "segment_len=4", "--set", "consensus.noise_kappa=0")
     by_id = {r["id"]: r for r in out if isinstance(r.get("id"), str)}
     correct, requery, episode = by_id["correct"], by_id["requery"], by_id["episode"]
     assert correct["replacement"] == [[0.5]] and np.asarray(correct["actions"]).shape == (4, 1)
