@@ -91,9 +91,9 @@ mod filter;
 // The SIMD scoring kernels are the only place with `unsafe` (target-feature intrinsics).
 #[allow(unsafe_code)]
 mod kernel;
-mod memory;
+pub mod memory;
 mod requery;
-mod rule;
+pub mod rule;
 mod segment;
 
 pub use any_rule::{AnyRule, RuleConfig};
@@ -115,3 +115,21 @@ pub use memory::{
 pub use requery::{resolve, NoOracle, Outcome, RequeryOracle, RequeryPolicy, Resolved};
 pub use rule::{AdmissionRule, AdmitAll, ConsistencyConfig, ConsistencyRule, SimilarityGate};
 pub use segment::{Admission, Episode, Origin, Segment, Source};
+
+/// What an imitation-learning loop that embeds the filter needs, in one import:
+/// `use consistency_core::prelude::*;`. The specialised names live in their modules
+/// ([`consensus`], [`memory`], [`rule`]); the crate root re-exports them too, as in v0.1.
+///
+/// ```
+/// use consistency_core::prelude::*;
+/// let rule = RuleConfig::default().build()?; // the consensus rule at its measured-safe default
+/// assert_eq!(rule.name(), "consensus");
+/// # Ok::<(), Error>(())
+/// ```
+pub mod prelude {
+    pub use crate::{
+        AdmissionRule, AnyRule, ConsensusConfig, ConsensusRule, ConsistencyFilter, ContextEncoder,
+        CosineMemory, Decision, DecisionKind, Episode, Error, Evidence, FilterConfig, FilterOutput,
+        RequeryPolicy, Result, RuleConfig, Segment, SegmentEncoder, SegmentMemory, Standardizer,
+    };
+}

@@ -11,6 +11,9 @@ use std::process::{Command, Stdio};
 
 const BIN: &str = env!("CARGO_BIN_EXE_consistency-il");
 
+// The 50 MB line below is over the bound.
+const _: () = assert!(MAX_LINE_BYTES < 50 << 20);
+
 fn serve(input: &[u8], args: &[&str]) -> Vec<Value> {
     let mut child = Command::new(BIN)
         .arg("filter")
@@ -81,7 +84,6 @@ fn a_line_longer_than_the_bound_is_refused_without_being_buffered() {
     if let Some(peak) = peak {
         assert!(peak <= 200 << 20, "peak RSS {} MB", peak >> 20);
     }
-    assert!(MAX_LINE_BYTES < 50 << 20);
 }
 
 #[test]
