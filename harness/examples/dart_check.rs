@@ -69,12 +69,12 @@ struct Episode {
     success: bool,
 }
 
+/// What an episode's actor returns at an observation: the executed action and, for demos, the clean
+/// expert action.
+type Act<'a> = dyn FnMut(&[f32]) -> (Vec<f32>, Option<Vec<f32>>) + 'a;
+
 /// One episode from `seed`: `act(obs)` gives (executed action, clean action or none).
-fn episode(
-    env: &mut dyn Env,
-    seed: u64,
-    act: &mut dyn FnMut(&[f32]) -> (Vec<f32>, Option<Vec<f32>>),
-) -> Episode {
+fn episode(env: &mut dyn Env, seed: u64, act: &mut Act<'_>) -> Episode {
     let mut obs = env.reset(seed);
     let mut ep = Episode {
         obs: vec![obs.clone()],
