@@ -43,6 +43,25 @@ def pobs(o):
     return np.concatenate([o["observation"], o["desired_goal"]]).astype(np.float32)
 
 
+def expert(obs, goal, xy_tol):
+    """plain_panda_expert (reopen=True) with the xy tolerance for "over the cube" as a parameter
+    (0.01 there); with 0.01 it calls plain_panda_expert itself."""
+    if xy_tol == 0.01:
+        return plain_panda_expert(obs, goal, reopen=True)
+    k = 10.0
+    ee, width, obj = obs[0:3], obs[6], obs[7:10]
+    if np.linalg.norm(ee - obj) < 0.02 and 0.03 < width < 0.05:
+        a = np.concatenate([k * (goal - obj), [-1.0]])
+    elif np.linalg.norm(ee[:2] - obj[:2]) > xy_tol:
+        a = np.concatenate([k * (obj + np.array([0.0, 0.0, 0.05]) - ee), [1.0]])
+    elif ee[2] - obj[2] > 0.01:
+        a = np.concatenate([k * (obj - ee), [1.0]]) if width > 0.05 else \
+            np.array([k * (obj[0] - ee[0]), k * (obj[1] - ee[1]), 0.0, 1.0])
+    else:
+        a = np.array([k * (obj[0] - ee[0]), k * (obj[1] - ee[1]), 0.0, -1.0])
+    return np.clip(a, -1.0, 1.0)
+
+
 def collect(args):
     env = make_env()
     base = 10_000_000 * (args.seed % 1000 + 1)
@@ -52,7 +71,7 @@ def collect(args):
         o, _ = env.reset(seed=base + i)
         while True:
             s = pobs(o)
-            a = plain_panda_expert(o["observation"], o["desired_goal"], reopen=True)
+            a = expert(o["observation"], o["desired_goal"], args.xy_tol)
             e = a + rng.normal(0.0, args.sigma, size=4) if args.sigma > 0 else a
             e = np.clip(e, -1.0, 1.0).astype(np.float32)
             out["pobs"].extend(float(v) for v in s)
@@ -147,6 +166,8 @@ def main():
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--out", default="demos.json")
     p.add_argument("--weights", default="policy.safetensors")
+    p.add_argument("--xy-tol", type=float, default=0.01,
+                   help="collect: the expert's xy tolerance for 'over the cube' (ablation; 0.01 as panda-gym's notes)")
     args = p.parse_args()
     (collect if args.mode == "collect" else evaluate)(args)
 
