@@ -83,7 +83,7 @@ def bench_client(binary, n=1000, calls=500, seed=0):
     rng = np.random.default_rng(seed)
     states = rng.normal(size=(STEPS, S)).round(3).tolist()
     actions = rng.normal(size=(STEPS, A)).round(3).tolist()
-    with FilterClient(binary, settings={"rule.tau_sim": 0.2}) as client:
+    with FilterClient(binary, settings={"admission": "paper", "rule.tau_sim": 0.2}) as client:
         for z in unit(rng, n):
             client.insert(states, actions, embedding=z.round(4))
         queries = unit(rng, 64).round(4).tolist()
