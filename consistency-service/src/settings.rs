@@ -144,17 +144,7 @@ impl FilterSettings {
             self.clone(),
             &[("consensus.exempt_dims", serde_json::Value::Array(vec![]))],
         )?;
-        // A key set to the value it already has changes nothing either way (a settings file
-        // written by `toml::to_string` of loaded settings names every key): only changes count.
-        let (before, after) = (
-            serde_json::to_value(self.consensus).unwrap_or_default(),
-            serde_json::to_value(out.consensus).unwrap_or_default(),
-        );
-        let keys: Vec<String> = over
-            .keys_in("consensus")
-            .into_iter()
-            .filter(|k| before.get(k) != after.get(k))
-            .collect();
+        let keys = changed_keys(over, "consensus", &self.consensus, &out.consensus);
         out.consensus
             .check_keys(keys.iter().map(String::as_str))
             .map_err(|e| match e {
@@ -165,19 +155,14 @@ impl FilterSettings {
             })?;
         // The threshold table of a rule that is not in use would be ignored: refuse a change to
         // it (the similarity gate reads `rule.tau_sim` only).
-        let (before, after) = (
-            serde_json::to_value(self.rule).unwrap_or_default(),
-            serde_json::to_value(out.rule).unwrap_or_default(),
-        );
-        let rule_keys: Vec<String> = over
-            .keys_in("rule")
-            .into_iter()
-            .filter(|k| before.get(k) != after.get(k))
-            .collect();
+        let rule_keys = changed_keys(over, "rule", &self.rule, &out.rule);
         let admission = out.admission.as_str();
-        let reads_rule = |k: &str| match admission {
-            "paper" | "consistency" => true,
-            "similarity" => k == "tau_sim",
+        // The rule the name selects, by the core's own names (an unknown name reads no table; it
+        // is refused when the rule is built).
+        let selected = out.rule_config().ok();
+        let reads_rule = |k: &str| match selected {
+            Some(RuleConfig::Paper(_)) => true,
+            Some(RuleConfig::Similarity { .. }) => k == "tau_sim",
             _ => false,
         };
         if let Some(k) = rule_keys.iter().find(|k| !reads_rule(k)) {
@@ -186,7 +171,7 @@ impl FilterSettings {
                  the active rule is {admission} and would ignore it"
             )));
         }
-        if admission != "consensus" && !keys.is_empty() {
+        if !matches!(selected, Some(RuleConfig::Consensus(_))) && !keys.is_empty() {
             return Err(ServiceError::Settings(format!(
                 "consensus.{}: a threshold of the consensus rule; the active rule is {admission} \
                  and would ignore it",
@@ -207,6 +192,20 @@ impl FilterSettings {
             ConsensusConfig::from(&self.consensus),
         )?)
     }
+}
+
+/// The names set in table `table` of `over` whose value differs between `before` and `after`: a
+/// key set to the value it already had changes nothing either way (a settings file written by
+/// `toml::to_string` of loaded settings names every key), so only changes count.
+fn changed_keys<T: Serialize>(over: &Overrides, table: &str, before: &T, after: &T) -> Vec<String> {
+    let (before, after) = (
+        serde_json::to_value(before).unwrap_or_default(),
+        serde_json::to_value(after).unwrap_or_default(),
+    );
+    over.keys_in(table)
+        .into_iter()
+        .filter(|k| before.get(k) != after.get(k))
+        .collect()
 }
 
 /// Serde of a [`RequeryPolicy`] by its configuration name.
