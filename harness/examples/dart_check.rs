@@ -576,6 +576,10 @@ fn main() {
     {
         panda_expert.xy_tolerance = tol;
     }
+    // Expert ablation (`DART_FUNNEL=1`, Panda): the continuous approach of `Funnel`.
+    if std::env::var("DART_FUNNEL").is_ok_and(|v| v == "1") {
+        panda_expert.funnel = Some(harness::env::panda::Funnel::default());
+    }
     let expert: Box<dyn Expert> = if kind == EnvKind::Panda {
         Box::new(panda_expert)
     } else {

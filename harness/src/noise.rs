@@ -177,6 +177,20 @@ impl NoiseSpec {
         high: &[f32],
         rng: &mut R,
     ) -> Result<NoisyLabel, NoiseError> {
+        self.corrupt_scaled(clean, &[], low, high, rng)
+    }
+
+    /// [`NoiseSpec::corrupt`] with σ multiplied by `scale[d]` on dimension `d` (a dimension past
+    /// the end of `scale` has scale 1, so an empty `scale` is [`NoiseSpec::corrupt`] bit for bit).
+    /// The same random numbers are drawn whatever the scale.
+    pub fn corrupt_scaled<R: rand::Rng + ?Sized>(
+        &self,
+        clean: &[f32],
+        scale: &[f32],
+        low: &[f32],
+        high: &[f32],
+        rng: &mut R,
+    ) -> Result<NoisyLabel, NoiseError> {
         if low.len() != clean.len() || high.len() != clean.len() {
             return Err(NoiseError::Bounds {
                 action: clean.len(),
@@ -187,9 +201,9 @@ impl NoiseSpec {
         let mut corrupted = false;
         if !self.is_clean() && rng.random::<f32>() < self.p {
             corrupted = true;
-            for a in action.iter_mut() {
+            for (d, a) in action.iter_mut().enumerate() {
                 let z: f32 = rng.sample(rand_distr::StandardNormal);
-                *a += self.sigma * z;
+                *a += self.sigma * scale.get(d).copied().unwrap_or(1.0) * z;
             }
         }
         for ((a, &lo), &hi) in action.iter_mut().zip(low).zip(high) {
@@ -280,6 +294,36 @@ mod tests {
         assert!((rate - 0.5).abs() < 0.02, "rate {rate}");
         let var = sq / (2.0 * hits as f64);
         assert!((var - 0.09).abs() < 0.01, "variance {var}");
+    }
+
+    #[test]
+    fn per_dimension_scales_multiply_sigma_and_draw_the_same_numbers() {
+        let spec = NoiseSpec { sigma: 0.3, p: 1.0 };
+        let (lo, hi) = (vec![-10.0; 3], vec![10.0; 3]);
+        let clean = [0.1, -0.2, 0.3];
+        let draw = |scale: &[f32]| {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+            (0..50)
+                .map(|_| {
+                    spec.corrupt_scaled(&clean, scale, &lo, &hi, &mut rng)
+                        .unwrap()
+                        .action
+                })
+                .collect::<Vec<_>>()
+        };
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let plain: Vec<_> = (0..50)
+            .map(|_| spec.corrupt(&clean, &lo, &hi, &mut rng).unwrap().action)
+            .collect();
+        // No scale and unit scales are `corrupt` bit for bit.
+        assert_eq!(draw(&[]), plain);
+        assert_eq!(draw(&[1.0, 1.0, 1.0]), plain);
+        // Scale 0 leaves a dimension clean; scale 2 doubles its deviation with the same draws.
+        for (s, p) in draw(&[0.0, 2.0]).iter().zip(&plain) {
+            assert_eq!(s[0], clean[0]);
+            assert!(((s[1] - clean[1]) - 2.0 * (p[1] - clean[1])).abs() < 1e-5);
+            assert_eq!(s[2], p[2]);
+        }
     }
 
     #[test]

@@ -93,6 +93,49 @@ fn out_of_range_overrides_are_rejected() {
 }
 
 #[test]
+fn noise_scales_and_the_panda_approach_are_checked_against_the_environment() {
+    let resolve = |env, pairs: &[&str]| {
+        let mut c = RunConfig::new(env, Method::Thrifty);
+        c.settings = SettingOverrides::from_pairs(pairs).unwrap();
+        c.resolve().map(|r| r.settings().clone())
+    };
+    // One scale per action dimension, finite and >= 0.
+    let ok = resolve(EnvKind::Panda, &["noise_scale=[0.4, 0.4, 0.5, 1.0]"]).unwrap();
+    assert_eq!(ok.noise_scale, vec![0.4, 0.4, 0.5, 1.0]);
+    for (env, bad, says) in [
+        (
+            EnvKind::Panda,
+            "noise_scale=[0.4, 0.4]",
+            "4 action dimensions",
+        ),
+        (
+            EnvKind::Lander,
+            "noise_scale=[1, 1, 1, 1]",
+            "2 action dimensions",
+        ),
+        (EnvKind::Lander, "noise_scale=[1, -1]", "finite and >= 0"),
+        (
+            EnvKind::Lander,
+            "panda_approach=\"funnel\"",
+            "no Panda expert",
+        ),
+    ] {
+        let err = resolve(env, &[bad]).unwrap_err().to_string();
+        assert!(err.contains(says), "{bad}: {err}");
+    }
+    assert!(resolve(EnvKind::Panda, &["panda_approach=\"fennel\""]).is_err());
+    let funnel = resolve(EnvKind::Panda, &["panda_approach=\"funnel\""]).unwrap();
+    assert_eq!(funnel.panda_approach.name(), "funnel");
+    // Left at their defaults, neither appears in a result's settings (results made before them
+    // keep their bytes).
+    let json = serde_json::to_string(&resolve(EnvKind::Panda, &[]).unwrap()).unwrap();
+    assert!(
+        !json.contains("noise_scale") && !json.contains("panda_approach"),
+        "{json}"
+    );
+}
+
+#[test]
 fn the_run_command_reports_bad_arguments_clearly() {
     let bin = env!("CARGO_BIN_EXE_consistency-il");
     for (args, expected) in [

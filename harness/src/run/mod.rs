@@ -56,7 +56,7 @@ pub fn execute(
     progress: &dyn Fn(ProgressEvent),
 ) -> Result<RunResult, RunError> {
     let run = config.resolve()?;
-    let (mut env, expert) = environment(config.env)?;
+    let (mut env, expert) = environment_for(&run)?;
     execute_with(run, env.as_mut(), expert.as_ref(), progress)
 }
 
@@ -67,7 +67,7 @@ pub fn execute_recording_labels(
     progress: &dyn Fn(ProgressEvent),
 ) -> Result<(RunResult, Vec<crate::labels::LabelRecord>), RunError> {
     let run = config.resolve()?;
-    let (mut env, expert) = environment(config.env)?;
+    let (mut env, expert) = environment_for(&run)?;
     drive(run, env.as_mut(), expert.as_ref(), progress, true)
 }
 
@@ -105,7 +105,20 @@ fn drive(
 /// An environment with its scripted expert.
 pub type EnvPair = (Box<dyn Env>, Box<dyn Expert>);
 
-/// The environment of `kind` and its scripted expert.
+/// The environment of `kind` and its scripted expert (at the default settings).
 pub fn environment(kind: crate::env::EnvKind) -> Result<EnvPair, RunError> {
     Ok((crate::env::make_env(kind)?, crate::env::make_expert(kind)?))
+}
+
+/// The environment and scripted expert of a resolved run: [`environment`] with the expert the
+/// run's settings select ([`Settings::panda_approach`]).
+pub fn environment_for(run: &ResolvedRun) -> Result<EnvPair, RunError> {
+    let kind = run.config().env;
+    let expert: Box<dyn Expert> = match kind {
+        crate::env::EnvKind::Panda => Box::new(crate::env::PandaExpert::with_approach(
+            run.settings().panda_approach,
+        )),
+        _ => crate::env::make_expert(kind)?,
+    };
+    Ok((crate::env::make_env(kind)?, expert))
 }

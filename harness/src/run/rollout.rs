@@ -150,6 +150,9 @@ pub(crate) struct EnvDriver<'a> {
     pub(crate) low: Vec<f32>,
     pub(crate) high: Vec<f32>,
     pub(crate) max_steps: usize,
+    /// Per-dimension multipliers of every noise process's σ ([`super::Settings::noise_scale`];
+    /// empty: 1 on every dimension).
+    pub(crate) noise_scale: Vec<f32>,
 }
 
 impl<'a> EnvDriver<'a> {
@@ -163,6 +166,7 @@ impl<'a> EnvDriver<'a> {
             high,
             env,
             expert,
+            noise_scale: Vec::new(),
         }
     }
 
@@ -184,7 +188,7 @@ impl<'a> EnvDriver<'a> {
     ) -> Result<(Vec<f32>, Vec<f32>, bool), RunError> {
         let clean = self.expert.act(obs);
         let label = noise
-            .corrupt(&clean, &self.low, &self.high, rng)
+            .corrupt_scaled(&clean, &self.noise_scale, &self.low, &self.high, rng)
             .map_err(|source| RunError::Noise { which, source })?;
         Ok((clean, label.action, label.corrupted))
     }

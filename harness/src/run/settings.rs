@@ -9,6 +9,7 @@
 //! [`Settings`] (and its default to [`Settings::defaults`]) is all it takes to add a setting.
 
 use super::{Profile, RunError};
+use crate::env::panda::PandaApproach;
 use crate::env::EnvKind;
 use crate::models::{CriticConfig, EnsembleConfig, LstmEncoderConfig};
 use consistency_core::consensus::FlatConsensus;
@@ -115,6 +116,19 @@ pub struct Settings {
     /// flagged label").
     #[serde(default, skip_serializing_if = "ChangedLabels::is_admit")]
     pub changed_labels: ChangedLabels,
+    /// Panda only: how the scripted expert approaches the cube ([`PandaApproach::Switch`], the
+    /// default, or [`PandaApproach::Funnel`], whose clean labels stay continuous under executed
+    /// noise; docs/environments.md). Setting it on the lander is an error.
+    #[serde(default, skip_serializing_if = "PandaApproach::is_switch")]
+    pub panda_approach: PandaApproach,
+    /// Per-action-dimension multipliers of the σ of every noise process (bootstrap demos and
+    /// online feedback): dimension `d` gets N(0, (σ · noise_scale[d])²). Empty, the default, is 1
+    /// on every dimension. Set to the clean expert's per-dimension action standard deviation, it
+    /// reads σ as "on the normalised action" (actions standardised per dimension, as
+    /// imitation-learning pipelines do): `cargo run --release -p harness --example
+    /// expert_action_scale -- panda` prints those (docs/environments.md).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub noise_scale: Vec<f32>,
 }
 
 /// What becomes of the labels a consistency filter changed ([`Settings::changed_labels`]).
@@ -195,6 +209,8 @@ impl Settings {
             transition_context_gain: 0.0,
             probe_clean_labels: CleanLabelProbe::Off,
             changed_labels: ChangedLabels::Admit,
+            panda_approach: PandaApproach::Switch,
+            noise_scale: Vec::new(),
         };
         // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
         // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002; the consensus
@@ -281,6 +297,22 @@ impl Settings {
                 )));
             }
         }
+        if !settings.noise_scale.is_empty() {
+            let a_dim = crate::env::make_env(env)
+                .map_err(|e| RunError::Config(e.to_string()))?
+                .act_dim();
+            if settings.noise_scale.len() != a_dim {
+                return Err(RunError::Config(format!(
+                    "noise_scale: {env} has {a_dim} action dimensions, got {} scales",
+                    settings.noise_scale.len()
+                )));
+            }
+        }
+        if env != EnvKind::Panda && !settings.panda_approach.is_switch() {
+            return Err(RunError::Config(format!(
+                "panda_approach: the {env} environment has no Panda expert (leave it at switch)"
+            )));
+        }
         Ok(settings)
     }
 
@@ -289,6 +321,13 @@ impl Settings {
         let bad = |what: &str, why: String| Err(RunError::Config(format!("{what}: {why}")));
         if self.segment_len == 0 {
             return bad("segment_len", "must be >= 1".into());
+        }
+        if let Some(v) = self
+            .noise_scale
+            .iter()
+            .find(|v| !(v.is_finite() && **v >= 0.0))
+        {
+            return bad("noise_scale", format!("must be finite and >= 0, got {v}"));
         }
         if self.steps_per_iteration == 0 {
             return bad(
@@ -478,6 +517,14 @@ fn apply_overrides(overrides: &SettingOverrides, base: Settings) -> Result<Setti
         (
             "consensus.exempt_dims",
             serde_json::to_value(base.consensus.exempt_dims).unwrap_or(Value::Null),
+        ),
+        (
+            "panda_approach",
+            serde_json::to_value(base.panda_approach).unwrap_or(Value::Null),
+        ),
+        (
+            "noise_scale",
+            serde_json::to_value(&base.noise_scale).unwrap_or(Value::Null),
         ),
     ];
     let settings = overrides.apply_with(base, &omitted)?;

@@ -137,6 +137,7 @@ impl<'a> Trainer<'a> {
         let mut driver = EnvDriver::new(env, expert);
         let dims = (driver.s_dim, driver.a_dim);
         let (config, settings) = (run.config(), run.settings());
+        driver.noise_scale.clone_from(&settings.noise_scale);
         let (seed, online) = (config.seed, config.method.is_online());
         let iterations = if online { settings.iterations } else { 0 };
         let report = |stage, success_rate| {

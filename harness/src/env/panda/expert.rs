@@ -19,6 +19,26 @@ pub enum PandaPhase {
 
 const PHASE_NAMES: [&str; 4] = ["approach", "descend", "grasp", "carry"];
 
+crate::named_enum! {
+    /// How the Panda expert approaches the cube (the setting `panda_approach`).
+    #[derive(Default)]
+    pub enum PandaApproach("Panda approach") {
+        /// The switching rules of [`PandaExpert`] (1 cm over the cube, then descend): the default,
+        /// every result before the funnel was measured with it.
+        #[default]
+        Switch = "switch",
+        /// The continuous rules of [`Funnel`] (at its defaults).
+        Funnel = "funnel",
+    }
+}
+
+impl PandaApproach {
+    /// Whether this is the default, [`PandaApproach::Switch`].
+    pub fn is_switch(&self) -> bool {
+        *self == PandaApproach::Switch
+    }
+}
+
 /// A pure function of the observation and goal (the first 22 values suffice), after the expert
 /// measured in panda-gym (99% success there):
 /// 1. holding (grasp target within `hold_distance` of the cube, width in `hold_width`): carry,
@@ -44,6 +64,47 @@ pub struct PandaExpert {
     pub z_tolerance: f32,
     /// Width (m) above which the gripper counts as open.
     pub open_width: f32,
+    /// `None` (the default): the switching rules above. `Some`: the continuous rules of
+    /// [`Funnel`] replace rules 2–4, so that the clean label is a continuous function of the
+    /// state wherever the cube is not held.
+    pub funnel: Option<Funnel>,
+}
+
+/// A continuous approach for [`PandaExpert`]: the grasp target is steered to a height above the cube
+/// that shrinks with the horizontal distance, and the gripper command blends from open to closed
+/// with the distance to the grasp pose, instead of switching at 1 cm.
+///
+/// The switching expert's clean labels over the cube become a mixture of "descend" and "hover"
+/// when executed noise moves the hand by more than its 1 cm tolerance per step (σ 0.3 moves it by
+/// 1.5 cm), and a learner fits the mixture's mean and hovers (docs/notebook/2026-12-24-dart-check.md).
+/// Here, when not holding the cube:
+/// - height target above the cube centre `h = clamp(slope · (xy − xy_free), 0, hover_height)`,
+///   xyz action `gain · (cube + (0, 0, h) − grasp target)`;
+/// - the gripper `clamp((m − close_at) / close_band, −1, 1)` with `m = max(xy, above − z_tolerance)`
+///   the distance to the grasp pose: open far from it, closed at it, linear in between;
+/// - with the gripper not yet open (width ≤ `open_width`) and the cube not within the close band,
+///   the z action is not allowed below 0, so a closed gripper does not push down onto the cube.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Funnel {
+    /// Height gained per metre of horizontal distance (dimensionless).
+    pub slope: f32,
+    /// Horizontal distance (m) under which the target is the cube centre.
+    pub xy_free: f32,
+    /// Distance to the grasp pose (m) at which the gripper command is 0.
+    pub close_at: f32,
+    /// Half-width (m) of the gripper's blend from open to closed.
+    pub close_band: f32,
+}
+
+impl Default for Funnel {
+    fn default() -> Self {
+        Funnel {
+            slope: 2.0,
+            xy_free: 0.005,
+            close_at: 0.012,
+            close_band: 0.005,
+        }
+    }
 }
 
 impl Default for PandaExpert {
@@ -56,11 +117,23 @@ impl Default for PandaExpert {
             hover_height: 0.05,
             z_tolerance: 0.01,
             open_width: 0.05,
+            funnel: None,
         }
     }
 }
 
 impl PandaExpert {
+    /// The default expert with the given approach.
+    pub fn with_approach(approach: PandaApproach) -> Self {
+        PandaExpert {
+            funnel: match approach {
+                PandaApproach::Switch => None,
+                PandaApproach::Funnel => Some(Funnel::default()),
+            },
+            ..PandaExpert::default()
+        }
+    }
+
     /// The action and phase at `obs`, or `None` if `obs` is shorter than 22 values or not finite.
     pub fn decide(&self, obs: &[f32]) -> Option<([f32; ACT_DIM], PandaPhase)> {
         if obs.len() < POLICY_OBS_DIM || obs[..POLICY_OBS_DIM].iter().any(|v| !v.is_finite()) {
@@ -88,6 +161,25 @@ impl PandaExpert {
                     -1.0,
                 ],
                 PandaPhase::Carry,
+            )
+        } else if let Some(f) = self.funnel {
+            let h = (f.slope * (xy - f.xy_free)).clamp(0.0, self.hover_height);
+            let m = xy.max(above - self.z_tolerance);
+            let grip = ((m - f.close_at) / f.close_band).clamp(-1.0, 1.0);
+            let mut az = k * (obj[2] + h - ee[2]);
+            if width <= self.open_width && m > f.close_at + f.close_band {
+                az = az.max(0.0);
+            }
+            let phase = if m <= f.close_at {
+                PandaPhase::Grasp
+            } else if h < self.hover_height {
+                PandaPhase::Descend
+            } else {
+                PandaPhase::Approach
+            };
+            (
+                [k * (obj[0] - ee[0]), k * (obj[1] - ee[1]), az, grip],
+                phase,
             )
         } else if xy > self.xy_tolerance {
             let target = [obj[0], obj[1], obj[2] + self.hover_height];

@@ -56,7 +56,7 @@ mod expert;
 pub mod kinematics;
 mod scene;
 
-pub use expert::{PandaExpert, PandaPhase};
+pub use expert::{Funnel, PandaApproach, PandaExpert, PandaPhase};
 pub use kinematics::{IkParams, PandaKinematics};
 
 use rand::rngs::StdRng;
