@@ -2,7 +2,7 @@
 
 use harness::env::EnvKind;
 use harness::noise::{NoiseError, NoiseSpec};
-use harness::run::{Method, RunConfig, RunError, SettingOverrides};
+use harness::run::{Method, RunConfig, RunError, SettingOverrides, PANDA_NOISE_SCALE};
 
 #[test]
 fn unknown_method_is_rejected_by_name_and_by_json() {
@@ -126,13 +126,26 @@ fn noise_scales_and_the_panda_approach_are_checked_against_the_environment() {
     assert!(resolve(EnvKind::Panda, &["panda_approach=\"fennel\""]).is_err());
     let funnel = resolve(EnvKind::Panda, &["panda_approach=\"funnel\""]).unwrap();
     assert_eq!(funnel.panda_approach.name(), "funnel");
-    // Left at their defaults, neither appears in a result's settings (results made before them
-    // keep their bytes).
-    let json = serde_json::to_string(&resolve(EnvKind::Panda, &[]).unwrap()).unwrap();
+    // Panda's default scale is 1/3 on every dimension, and a result says so; the lander's is 1
+    // (empty), which a result leaves out, as it leaves out the default approach (lander results
+    // made before the setting keep their bytes).
+    let panda = resolve(EnvKind::Panda, &[]).unwrap();
+    assert_eq!(panda.noise_scale, vec![PANDA_NOISE_SCALE; 4]);
+    let json = serde_json::to_string(&panda).unwrap();
+    assert!(
+        json.contains("\"noise_scale\"") && !json.contains("panda_approach"),
+        "{json}"
+    );
+    let lander = resolve(EnvKind::Lander, &[]).unwrap();
+    assert!(lander.noise_scale.is_empty());
+    let json = serde_json::to_string(&lander).unwrap();
     assert!(
         !json.contains("noise_scale") && !json.contains("panda_approach"),
         "{json}"
     );
+    // The v3.2 regime is one setting away.
+    let v32 = resolve(EnvKind::Panda, &["noise_scale=[1, 1, 1, 1]"]).unwrap();
+    assert_eq!(v32.noise_scale, vec![1.0; 4]);
 }
 
 #[test]

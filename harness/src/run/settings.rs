@@ -29,6 +29,15 @@ pub const NOISE_KAPPA: f32 = 2.0;
 /// 1.07 against 1.17, Panda 1.02 against 1.10), at the price of hardly altering noisy labels at p 1.
 pub const NOISE_GATE: f32 = 120.0;
 
+/// Panda's default [`Settings::noise_scale`] on every action dimension: a noise level's σ is in
+/// units of one third of panda-gym's action unit, so the medium level (σ 0.3) moves the hand by
+/// 0.5 cm per step instead of 1.5 cm. At scale 1 the noise crosses the scripted expert's 1 cm
+/// precision every step and every arm, the clean-label oracle included, ends at 0% under executed
+/// noise (docs/notebook/2026-12-24-dart-check.md); at 1/3 ThriftyDAgger at medium demo and
+/// feedback noise sits in the paper's band (docs/notebook/2026-12-24-panda-regime.md, seeds
+/// 1000-1004, `harness/configs/calibration/panda-regime.toml`).
+pub const PANDA_NOISE_SCALE: f32 = 1.0 / 3.0;
+
 /// Everything a run needs beyond [`super::RunConfig`]'s experimental factors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -122,8 +131,9 @@ pub struct Settings {
     #[serde(default, skip_serializing_if = "PandaApproach::is_switch")]
     pub panda_approach: PandaApproach,
     /// Per-action-dimension multipliers of the σ of every noise process (bootstrap demos and
-    /// online feedback): dimension `d` gets N(0, (σ · noise_scale[d])²). Empty, the default, is 1
-    /// on every dimension. Set to the clean expert's per-dimension action standard deviation, it
+    /// online feedback): dimension `d` gets N(0, (σ · noise_scale[d])²). Empty is 1 on every
+    /// dimension (the lander's default); Panda's default is [`PANDA_NOISE_SCALE`] on every
+    /// dimension, `[1, 1, 1, 1]` is the regime of reproduction v3.2. Set to the clean expert's per-dimension action standard deviation, it
     /// reads σ as "on the normalised action" (actions standardised per dimension, as
     /// imitation-learning pipelines do): `cargo run --release -p harness --example
     /// expert_action_scale -- panda` prints those (docs/environments.md).
@@ -233,6 +243,7 @@ impl Settings {
                     noise_gate: NOISE_GATE,
                     ..FlatConsensus::default()
                 },
+                noise_scale: vec![PANDA_NOISE_SCALE; crate::env::panda::ACT_DIM],
                 ..base
             },
             EnvKind::Lander => Settings {
