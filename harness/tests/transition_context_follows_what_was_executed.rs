@@ -26,7 +26,9 @@ fn config(transition: bool, extra: &[&str]) -> RunConfig {
     config.noise_semantics = NoiseSemantics::Recorded;
     // The noise-aware block gate, unless the run switches that test off (the gate would then be
     // an ignored setting, which the settings refuse).
-    let mut pairs = Vec::new();
+    // The noise at panda-gym's action unit (scale 1, reproduction v3.2's regime), where these
+    // mechanisms were measured (docs/consensus.md); Panda's default scale is 1/3.
+    let mut pairs = vec!["noise_scale=[1, 1, 1, 1]".to_string()];
     if !extra.contains(&"consensus.noise_kappa=0") {
         pairs.push("consensus.noise_gate=12".to_string());
     }
