@@ -9,7 +9,10 @@ Every executed action gets independent N(0, sigma) noise per value and is clippe
 Episode i uses env seed `seed + i` and its own noise stream.
 
 Usage: python parity.py [--episodes N] [--seed S] [--sigmas 0,0.1,0.3,0.5]
-                        [--env panda|lander|both] [--ours ours.json] [--json out.json]
+                        [--env panda|lander|both] [--wind W --turbulence T]
+                        [--ours ours.json] [--json out.json]
+`--wind`/`--turbulence` (default 0, calm) make the lander Gymnasium's windy one (`enable_wind=True`
+with that `wind_power` and `turbulence_power`; either non-zero turns the wind on).
 `--ours` is the JSON of `cargo run --release -p harness --example noisy_expert_curve -- --json`;
 with it the tables show both sides.
 """
@@ -139,8 +142,9 @@ def print_panda(ref, ours):
         print("{:5.2f} | {} | {}{}".format(r["sigma"], cells(r), cells(o), diff))
 
 
-def print_lander(ref, ours):
-    print("Lunar lander (continuous), Gymnasium heuristic, executed clipped Gaussian noise")
+def print_lander(ref, ours, wind=0.0, turbulence=0.0):
+    print("Lunar lander (continuous), Gymnasium heuristic, executed clipped Gaussian noise, "
+          "wind {} / turbulence {}".format(wind, turbulence))
     print("sigma | Gymnasium (Box2D): success mean_return len | this project (Rapier): success mean_return len")
     by_sigma = {round(p["sigma"], 4): p for p in (ours or [])}
     for r in ref:
@@ -166,6 +170,8 @@ def main():
     ap.add_argument("--env", default="both", choices=["panda", "lander", "both"])
     ap.add_argument("--expert", default="plain", choices=["plain", "project"],
                     help="project: as the project's PandaExpert, a closed gripper over the cube opens before descending")
+    ap.add_argument("--wind", type=float, default=0.0, help="lander: wind_power (0 and --turbulence 0: calm)")
+    ap.add_argument("--turbulence", type=float, default=0.0, help="lander: turbulence_power")
     ap.add_argument("--ours", help="JSON from the harness example noisy_expert_curve --json")
     ap.add_argument("--json", help="write the reference curves to this file")
     args = ap.parse_args()
@@ -174,10 +180,15 @@ def main():
     if args.ours:
         with open(args.ours) as f:
             ours = json.load(f)
+        got = (ours.get("wind", 0.0), ours.get("turbulence", 0.0))
+        if got != (args.wind, args.turbulence):
+            sys.exit("--ours was measured with wind {} / turbulence {}, not {} / {}".format(
+                *got, args.wind, args.turbulence))
 
     import gymnasium as gym
 
-    out = {"episodes": args.episodes, "seed": args.seed, "expert": args.expert, "panda": [], "lander": []}
+    out = {"episodes": args.episodes, "seed": args.seed, "expert": args.expert,
+           "wind": args.wind, "turbulence": args.turbulence, "panda": [], "lander": []}
     t0 = time.time()
     if args.env in ("panda", "both"):
         import panda_gym  # noqa: F401  (registers the environments)
@@ -189,7 +200,9 @@ def main():
     if args.env in ("lander", "both"):
         try:
             from gymnasium.envs.box2d.lunar_lander import heuristic
-            env = gym.make("LunarLander-v3", continuous=True)
+            windy = args.wind != 0.0 or args.turbulence != 0.0
+            env = gym.make("LunarLander-v3", continuous=True, enable_wind=windy,
+                           wind_power=args.wind, turbulence_power=args.turbulence)
         except Exception as e:  # box2d missing
             print("lander reference unavailable: {}".format(e), file=sys.stderr)
             env = None
@@ -206,10 +219,10 @@ def main():
         print_panda(out["panda"], ours.get("panda"))
         print()
     if out["lander"]:
-        print_lander(out["lander"], ours.get("lander"))
+        print_lander(out["lander"], ours.get("lander"), args.wind, args.turbulence)
     elif args.env in ("lander", "both") and ours.get("lander"):
         print("Lander: Gymnasium side unavailable; this project's curve:")
-        print_lander([dict(p) for p in ours["lander"]], ours["lander"])
+        print_lander([dict(p) for p in ours["lander"]], ours["lander"], args.wind, args.turbulence)
 
 
 if __name__ == "__main__":

@@ -4,12 +4,13 @@
 # side by side with this project's Rapier environments.
 #
 #   scripts/parity.sh [--episodes N] [--seed S] [--sigmas 0,0.1,0.3,0.5] [--env panda|lander|both]
-#                     [--expert plain|project]
+#                     [--expert plain|project] [--wind W --turbulence T]
 #
 # Creates a Python venv (default /tmp/consistency-il-parity-venv, override with PARITY_VENV),
 # pip-installs panda-gym and gymnasium[box2d] from PyPI into it, runs the reference side there and
 # this project's side with `cargo run --release -p harness --example noisy_expert_curve`, and
-# prints both curves. Not part of CI: it downloads packages. About 1.5 minutes on 2 cores once the
+# prints both curves. `--wind`/`--turbulence` (lander only; default 0, calm) compare the windy lander
+# (Gymnasium's enable_wind with that wind_power / turbulence_power). Not part of CI: it downloads packages. About 1.5 minutes on 2 cores once the
 # venv exists (200 episodes per noise level; panda-gym runs ~500 steps/s).
 set -euo pipefail
 

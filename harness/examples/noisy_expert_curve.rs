@@ -3,10 +3,12 @@
 //! Panda's failure modes. `scripts/parity.sh` prints it next to panda-gym's and Gymnasium's.
 //!
 //! `cargo run --release -p harness --example noisy_expert_curve -- [--env panda|lander|both]
-//! [--episodes N] [--seed S] [--sigmas 0,0.1,0.3,0.5] [--expert plain|project] [--json]`
+//! [--episodes N] [--seed S] [--sigmas 0,0.1,0.3,0.5] [--expert plain|project] [--wind W]
+//! [--turbulence T] [--json]`
 //!
 //! Defaults: both environments, 200 episodes from seed 0, sigmas 0, 0.1, 0.3, 0.5, the plain
-//! expert (`project`: the project's `PandaExpert`, which reopens a closed gripper over the cube). `--json`
+//! expert (`project`: the project's `PandaExpert`, which reopens a closed gripper over the cube), the
+//! calm lander (`--wind`/`--turbulence`: Gymnasium's `wind_power`/`turbulence_power`, lander only). `--json`
 //! prints one JSON object instead of the table. Panda physics settings can be overridden for
 //! experiments with the environment variables `SUB` (physics steps per env step), `IT` (solver
 //! iterations), `PGS` (PGS sweeps), `AK`/`AD`/`AA` (arm motor stiffness, damping, armature), `AG`
@@ -22,7 +24,7 @@ use harness::env::parity::{
     lander_noisy_expert, panda_noisy_curve_point, LanderCurvePoint, PandaCurvePoint,
     PandaProbeExpert,
 };
-use harness::env::LunarLander;
+use harness::env::{LunarLander, Wind};
 
 fn config_from_env() -> PandaConfig {
     let mut cfg = PandaConfig::default();
@@ -73,6 +75,8 @@ struct Args {
     sigmas: Vec<f32>,
     json: bool,
     expert: PandaProbeExpert,
+    wind: f32,
+    turbulence: f32,
 }
 
 fn parse() -> Result<Args, String> {
@@ -84,6 +88,8 @@ fn parse() -> Result<Args, String> {
         sigmas: vec![0.0, 0.1, 0.3, 0.5],
         json: false,
         expert: PandaProbeExpert::Plain,
+        wind: 0.0,
+        turbulence: 0.0,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -104,6 +110,8 @@ fn parse() -> Result<Args, String> {
                     .collect::<Result<_, _>>()?
             }
             "--json" => a.json = true,
+            "--wind" => a.wind = value()?.parse().map_err(|e| format!("{e}"))?,
+            "--turbulence" => a.turbulence = value()?.parse().map_err(|e| format!("{e}"))?,
             "--expert" => match value()?.as_str() {
                 "plain" => a.expert = PandaProbeExpert::Plain,
                 "project" => a.expert = PandaProbeExpert::Project,
@@ -145,7 +153,14 @@ fn main() -> ExitCode {
         }
     }
     if args.lander {
-        let mut env = LunarLander::new();
+        let wind = Wind::new(args.wind, args.turbulence);
+        let mut env = match wind.and_then(LunarLander::with_wind) {
+            Ok(e) => e,
+            Err(e) => {
+                eprintln!("noisy_expert_curve: {e}");
+                return ExitCode::from(2);
+            }
+        };
         for &s in &args.sigmas {
             match lander_noisy_expert(&mut env, s, args.episodes, args.seed) {
                 Ok(p) => lander.push(p),
@@ -162,6 +177,8 @@ fn main() -> ExitCode {
             "episodes": args.episodes,
             "seed": args.seed,
             "expert": args.expert,
+            "wind": args.wind,
+            "turbulence": args.turbulence,
             "panda": panda,
             "lander": lander,
             "seconds": secs,
@@ -190,8 +207,8 @@ fn main() -> ExitCode {
     }
     if !lander.is_empty() {
         println!(
-            "Lander, Gymnasium heuristic, executed noise, {} episodes from seed {}",
-            args.episodes, args.seed
+            "Lander, Gymnasium heuristic, executed noise, {} episodes from seed {}, wind {} / turbulence {}",
+            args.episodes, args.seed, args.wind, args.turbulence
         );
         println!("sigma  success  mean_return  mean_len");
         for p in &lander {

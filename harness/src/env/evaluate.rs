@@ -5,7 +5,7 @@ use std::time::Instant;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use super::{make_env, make_expert, Env, EnvError, EnvKind, Expert};
+use super::{make_env, make_expert, Env, EnvError, EnvKind, Expert, Wind};
 
 /// Something that maps observations to actions during an evaluation.
 pub trait Policy {
@@ -236,15 +236,18 @@ pub enum EnvCommandError {
     Evaluate(#[from] EvaluateError),
 }
 
-/// Builds environment `kind` and runs `policy` on it (the `env` command's library side).
-/// The random policy is seeded from `seed` (see [`RandomPolicy::new`]).
+/// Builds environment `kind` with `wind` ([`Wind::CALM`] for the default environment) and runs
+/// `policy` on it (the `env` command's library side). The random policy is seeded from `seed`
+/// (see [`RandomPolicy::new`]). A wind on an environment without wind is an [`EnvError`].
 pub fn evaluate_kind(
     kind: EnvKind,
+    wind: Wind,
     policy: PolicyKind,
     episodes: usize,
     seed: u64,
 ) -> Result<EnvReport, EnvCommandError> {
     let mut env = make_env(kind)?;
+    env.set_wind(wind)?;
     let report = match policy {
         PolicyKind::Expert => {
             let expert = make_expert(kind)?;

@@ -26,7 +26,7 @@ pub mod panda;
 pub mod parity;
 
 pub use evaluate::{evaluate, EnvReport, EvaluateError, Policy, PolicyKind};
-pub use lander::{LanderExpert, LunarLander};
+pub use lander::{LanderExpert, LunarLander, Wind};
 pub use panda::{PandaExpert, PandaPickAndPlace};
 
 /// One environment transition, as returned by [`Env::step`].
@@ -67,6 +67,16 @@ pub enum EnvError {
     /// `step` was called after the episode terminated or was truncated, or before `reset`.
     #[error("the episode has ended (or was never started): call reset first")]
     EpisodeOver,
+    /// A parameter of the environment is outside its range (e.g. the lander's `wind_power`).
+    #[error("{name} = {value}: must be {expected}")]
+    InvalidParameter {
+        /// The parameter's name.
+        name: &'static str,
+        /// The value given.
+        value: f32,
+        /// What the value must be.
+        expected: &'static str,
+    },
     /// The environment is not built into this version of the harness.
     #[error("environment {kind} is not available in this build")]
     Unavailable {
@@ -144,6 +154,25 @@ pub trait Env: Send {
     /// one after another.
     fn spawn(&self) -> Option<Box<dyn Env>> {
         None
+    }
+    /// Sets the wind of the episodes that start from the next [`Env::reset`] (the run's
+    /// `lander.*` settings; [`Wind::CALM`] is every environment's default). The lander blows
+    /// Gymnasium's wind ([`lander::Wind`]); the default, for environments without wind, accepts
+    /// only the calm and refuses any other wind with [`EnvError::InvalidParameter`].
+    fn set_wind(&mut self, wind: Wind) -> Result<(), EnvError> {
+        for (name, value) in [
+            ("wind_power", wind.wind_power),
+            ("turbulence_power", wind.turbulence_power),
+        ] {
+            if value != 0.0 {
+                return Err(EnvError::InvalidParameter {
+                    name,
+                    value,
+                    expected: "0 (this environment has no wind)",
+                });
+            }
+        }
+        Ok(())
     }
 }
 

@@ -9,7 +9,7 @@
 //! [`Settings`] (and its default to [`Settings::defaults`]) is all it takes to add a setting.
 
 use super::{Profile, RunError};
-use crate::env::EnvKind;
+use crate::env::{EnvKind, Wind};
 use crate::models::{CriticConfig, EnsembleConfig, LstmEncoderConfig};
 use consistency_core::consensus::FlatConsensus;
 use consistency_core::ConsistencyConfig;
@@ -115,6 +115,11 @@ pub struct Settings {
     /// flagged label").
     #[serde(default, skip_serializing_if = "ChangedLabels::is_admit")]
     pub changed_labels: ChangedLabels,
+    /// The lander's wind (`lander.wind_power`, `lander.turbulence_power`; Gymnasium's
+    /// `enable_wind`, see [`Wind`]). Both 0, the default, is the calm lander, and leaves the key
+    /// out of the result; only the lander accepts a wind.
+    #[serde(default, skip_serializing_if = "Wind::is_calm")]
+    pub lander: Wind,
 }
 
 /// What becomes of the labels a consistency filter changed ([`Settings::changed_labels`]).
@@ -195,6 +200,7 @@ impl Settings {
             transition_context_gain: 0.0,
             probe_clean_labels: CleanLabelProbe::Off,
             changed_labels: ChangedLabels::Admit,
+            lander: Wind::CALM,
         };
         // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
         // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002; the consensus
@@ -269,6 +275,12 @@ impl Settings {
     ) -> Result<Settings, RunError> {
         let settings = apply_overrides(overrides, Settings::defaults(env, profile))?;
         settings.validate()?;
+        if env != EnvKind::Lander && !settings.lander.is_calm() {
+            return Err(RunError::Setting {
+                key: "lander".into(),
+                message: format!("{env} has no wind; lander.* settings are for the lander"),
+            });
+        }
         // An exempt action dimension the environment does not have would only fail at the first
         // filter decision, after the demos: refuse it here.
         if let Some(d) = settings.consensus.exempt_dims.iter().last() {
@@ -393,6 +405,13 @@ impl Settings {
             .validate()
             .map_err(|e| RunError::Config(format!("consensus rule: {e}")))?;
         self.run_gate.validate()?;
+        self.lander.validate().map_err(|e| match e {
+            crate::env::EnvError::InvalidParameter { name, .. } => RunError::Setting {
+                key: format!("lander.{name}"),
+                message: e.to_string(),
+            },
+            other => RunError::Env(other),
+        })?;
         Ok(())
     }
 }
@@ -478,6 +497,10 @@ fn apply_overrides(overrides: &SettingOverrides, base: Settings) -> Result<Setti
         (
             "consensus.exempt_dims",
             serde_json::to_value(base.consensus.exempt_dims).unwrap_or(Value::Null),
+        ),
+        (
+            "lander",
+            serde_json::to_value(base.lander).unwrap_or(Value::Null),
         ),
     ];
     let settings = overrides.apply_with(base, &omitted)?;
@@ -599,6 +622,51 @@ mod tests {
         );
         let one = SettingOverrides::from_pairs(&["consensus.exempt_dims=[1]"]).unwrap();
         assert!(Settings::resolve(EnvKind::Lander, Profile::Paper, &one).is_ok());
+    }
+
+    #[test]
+    fn the_landers_wind_is_set_by_name_checked_and_left_out_when_calm() {
+        let calm = Settings::resolve(
+            EnvKind::Lander,
+            Profile::Paper,
+            &SettingOverrides::default(),
+        )
+        .unwrap();
+        assert!(calm.lander.is_calm());
+        let json = serde_json::to_string(&calm).unwrap();
+        assert!(!json.contains("wind_power"), "{json}");
+        let o =
+            SettingOverrides::from_pairs(&["lander.wind_power=15", "lander.turbulence_power=1.5"])
+                .unwrap();
+        let s = Settings::resolve(EnvKind::Lander, Profile::Paper, &o).unwrap();
+        assert_eq!(s.lander, Wind::new(15.0, 1.5).unwrap());
+        assert!(serde_json::to_string(&s)
+            .unwrap()
+            .contains("\"lander\":{\"wind_power\":15.0,\"turbulence_power\":1.5}"));
+        let toml: SettingOverrides =
+            toml::from_str("[lander]\nwind_power = 15\nturbulence_power = 1.5").unwrap();
+        assert_eq!(toml, o);
+        // Setting the calm explicitly resolves to the default settings.
+        let zero = SettingOverrides::from_pairs(&["lander.wind_power=0"]).unwrap();
+        assert_eq!(
+            Settings::resolve(EnvKind::Lander, Profile::Paper, &zero).unwrap(),
+            calm
+        );
+        for (pair, key) in [
+            ("lander.wind_power=-1", "lander.wind_power"),
+            ("lander.turbulence_power=-0.5", "lander.turbulence_power"),
+            ("lander.wind_power=1e9", "lander.wind_power"),
+            ("lander.gust=1", "lander.gust"),
+        ] {
+            let o = SettingOverrides::from_pairs(&[pair]).unwrap();
+            match Settings::resolve(EnvKind::Lander, Profile::Paper, &o) {
+                Err(RunError::Setting { key: got, .. }) => assert_eq!(got, key, "{pair}"),
+                other => panic!("{pair}: {other:?}"),
+            }
+        }
+        // Panda has no wind.
+        let e = Settings::resolve(EnvKind::Panda, Profile::Paper, &o).unwrap_err();
+        assert!(e.to_string().contains("panda has no wind"), "{e}");
     }
 
     #[test]

@@ -126,7 +126,8 @@ impl<'a> Trainer<'a> {
     /// Iteration 0 of `run` on `env` and `expert`: records the bootstrap demos, builds the filter
     /// hook (encoder pre-training and memory for the consistency methods), trains the first policy,
     /// sets the first thresholds, evaluates, and trains the critic (online methods). `progress`
-    /// receives a report at every stage of this and later calls.
+    /// receives a report at every stage of this and later calls. `env` gets the run's wind
+    /// (`lander.*` settings, [`Env::set_wind`]) first, so every episode of the run blows it.
     pub fn bootstrap(
         run: ResolvedRun,
         env: &'a mut dyn Env,
@@ -134,6 +135,7 @@ impl<'a> Trainer<'a> {
         progress: &'a dyn Fn(ProgressEvent),
     ) -> Result<Self, RunError> {
         let started = Instant::now();
+        env.set_wind(run.settings().lander)?;
         let mut driver = EnvDriver::new(env, expert);
         let dims = (driver.s_dim, driver.a_dim);
         let (config, settings) = (run.config(), run.settings());

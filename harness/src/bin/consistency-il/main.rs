@@ -9,7 +9,7 @@ mod run;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
-use harness::env::{evaluate::evaluate_kind, EnvKind, EnvReport, PolicyKind};
+use harness::env::{evaluate::evaluate_kind, EnvKind, EnvReport, PolicyKind, Wind};
 
 /// Consistency-IL: a consistency-aware filter for interactive imitation learning.
 #[derive(Debug, Parser)]
@@ -105,6 +105,12 @@ struct EnvArgs {
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
+    /// Lander only: Gymnasium's wind_power (N; 0, the default, is calm; Gymnasium's windy default 15).
+    #[arg(long, default_value_t = 0.0)]
+    wind: f32,
+    /// Lander only: Gymnasium's turbulence_power (N·m; default 0; Gymnasium's windy default 1.5).
+    #[arg(long, default_value_t = 0.0)]
+    turbulence: f32,
 }
 
 fn main() -> Result<()> {
@@ -158,12 +164,14 @@ fn main() -> Result<()> {
 }
 
 fn run_env(args: &EnvArgs) -> Result<()> {
-    let report = evaluate_kind(args.env, args.policy, args.episodes, args.seed)?;
+    let wind = Wind::new(args.wind, args.turbulence)?;
+    let report = evaluate_kind(args.env, wind, args.policy, args.episodes, args.seed)?;
     if args.json {
         println!(
             "{}",
             serde_json::to_string(&EnvJson {
                 env: args.env,
+                wind,
                 policy: args.policy,
                 report: &report
             })?
@@ -178,6 +186,9 @@ fn run_env(args: &EnvArgs) -> Result<()> {
 #[derive(serde::Serialize)]
 struct EnvJson<'a> {
     env: EnvKind,
+    /// Left out when calm, as before the wind existed.
+    #[serde(skip_serializing_if = "Wind::is_calm")]
+    wind: Wind,
     policy: PolicyKind,
     #[serde(flatten)]
     report: &'a EnvReport,
@@ -188,6 +199,12 @@ fn print_report(args: &EnvArgs, r: &EnvReport) {
         "env {} / policy {} / {} episodes from seed {}",
         args.env, args.policy, r.episodes, r.seed
     );
+    if args.wind != 0.0 || args.turbulence != 0.0 {
+        println!(
+            "wind             {} (turbulence {})",
+            args.wind, args.turbulence
+        );
+    }
     println!("success rate     {:.1}%", 100.0 * r.success_rate);
     println!(
         "mean return      {:.2} (std {:.2})",

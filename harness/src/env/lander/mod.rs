@@ -64,6 +64,16 @@
 //! * **Friction** combines by the geometric mean, as in Box2D (legs keep Box2D's default 0.2).
 //! * **Angle**: the observed angle is unwrapped (continuous over full turns), like Box2D's body angle.
 //!
+//! * **Wind**: Gymnasium's wind and turbulence (`enable_wind`) are available as [`Wind`] (module
+//!   [`wind`] says how they blow); [`LunarLander::new`] is the calm lander. On the windy lander the
+//!   ground damping above acts on the hull's vertical and angular motion, and on its horizontal
+//!   motion only while both legs are welded: a lander that the wind carries sideways touches down
+//!   with a horizontal speed the calm lander hardly ever has, and Box2D lets it slide on the
+//!   ground's friction (or tip over onto the hull) where a damped hull would stop within a few
+//!   steps. `cargo run --release -p harness --example lander_wind_probe -- W T N` and its
+//!   Gymnasium peer `scripts/lander_wind_probe.py` compare how the episodes end. The calm lander
+//!   keeps the damping on every motion, so its episodes are unchanged bit for bit.
+//!
 //! Everything else (constants, the engines' impulses and dispersion, the order of random draws) is
 //! Gymnasium's.
 
@@ -75,8 +85,11 @@ use super::{check_action, Env, EnvError, Step};
 
 mod expert;
 mod sim;
+pub mod wind;
 pub use expert::{LanderExpert, LANDER_PHASES};
-use sim::Sim;
+use sim::{GroundDamping, Sim};
+use wind::Gusts;
+pub use wind::{Wind, MAX_WIND_POWER};
 
 /// Env steps per second of simulated time (one Rapier step per env step).
 pub const FPS: f32 = 50.0;
@@ -203,9 +216,17 @@ pub enum LanderOutcome {
 /// println!("return {episode_return:.1}, outcome {:?}", env.outcome());
 /// ```
 ///
+/// With [`LunarLander::with_wind`] (or [`Env::set_wind`]) it blows Gymnasium's wind and
+/// turbulence ([`Wind`]); [`LunarLander::new`] is the calm lander.
+///
 /// See the [module docs](self) for how the Box2D behaviour is reproduced on Rapier.
 pub struct LunarLander {
     sim: Option<Sim>,
+    wind: Wind,
+    /// The current episode's wind phases; `None` when calm.
+    gusts: Option<Gusts>,
+    /// Wind force (N, horizontal) and turbulence torque (N·m) applied to the hull in the last step.
+    last_gust: (f32, f32),
     rng: StdRng,
     smooth_y: [f32; CHUNKS],
     steps: usize,
@@ -230,15 +251,19 @@ impl std::fmt::Debug for LunarLander {
             .field("steps", &self.steps)
             .field("done", &self.done)
             .field("outcome", &self.outcome)
+            .field("wind", &self.wind)
             .finish_non_exhaustive()
     }
 }
 
 impl LunarLander {
-    /// A lander environment; call [`Env::reset`] before stepping.
+    /// The calm lander environment; call [`Env::reset`] before stepping.
     pub fn new() -> Self {
         LunarLander {
             sim: None,
+            wind: Wind::CALM,
+            gusts: None,
+            last_gust: (0.0, 0.0),
             rng: StdRng::seed_from_u64(0),
             smooth_y: [0.0; CHUNKS],
             steps: 0,
@@ -250,6 +275,26 @@ impl LunarLander {
             raw_angle: 0.0,
             turns: 0.0,
         }
+    }
+
+    /// A lander that blows `wind` (checked by [`Wind::validate`]); [`Wind::CALM`] gives the
+    /// same episodes as [`LunarLander::new`].
+    pub fn with_wind(wind: Wind) -> Result<Self, EnvError> {
+        let mut env = LunarLander::new();
+        env.set_wind(wind)?;
+        Ok(env)
+    }
+
+    /// The wind of the episodes this environment runs.
+    pub fn wind(&self) -> Wind {
+        self.wind
+    }
+
+    /// The wind force (N, along +x) and turbulence torque (N·m, counter-clockwise) applied to the
+    /// hull during the last step: both 0 on the calm lander and on every step that started with a
+    /// leg on the ground. For diagnostics and tests.
+    pub fn last_gust(&self) -> (f32, f32) {
+        self.last_gust
     }
 
     /// Terrain heights at `x = W/10 · i`, `i = 0..11` (world units); the helipad spans
@@ -351,6 +396,16 @@ impl LunarLander {
         body.reset_torques(false);
         if let Some(force) = initial_force {
             body.add_force(force, true);
+        }
+        // Gymnasium's wind: only while neither leg touched the ground after the previous step.
+        self.last_gust = (0.0, 0.0);
+        if let Some(gusts) = self.gusts.as_mut() {
+            if !(self.leg_contact[0] || self.leg_contact[1]) {
+                let (force, torque) = gusts.blow();
+                body.add_force(Vector::new(force, 0.0), true);
+                body.add_torque(torque, true);
+                self.last_gust = (force, torque);
+            }
         }
         sim.apply_leg_springs(self.leg_contact);
         sim.world.step();
@@ -462,7 +517,17 @@ pub fn fuel_cost(action: &[f32]) -> f32 {
 
 impl Env for LunarLander {
     fn spawn(&self) -> Option<Box<dyn Env>> {
-        Some(Box::new(LunarLander::new()))
+        let mut env = LunarLander::new();
+        env.wind = self.wind;
+        Some(Box::new(env))
+    }
+
+    /// Sets the wind of the next episodes (checked by [`Wind::validate`]; the current episode keeps
+    /// its own until the next [`Env::reset`]).
+    fn set_wind(&mut self, wind: Wind) -> Result<(), EnvError> {
+        wind.validate()?;
+        self.wind = wind;
+        Ok(())
     }
 
     fn obs_dim(&self) -> usize {
@@ -477,9 +542,10 @@ impl Env for LunarLander {
         MAX_EPISODE_STEPS
     }
 
-    /// Draws the terrain (12 heights), the initial force (2 values) and then, every step, the
-    /// engine dispersion (2 values) from `StdRng::seed_from_u64(seed)`; returns the observation
-    /// after one no-op step, as Gymnasium does.
+    /// Draws the terrain (12 heights), the initial force (2 values), when the wind is on its two
+    /// phases, and then, every step, the engine dispersion (2 values) from
+    /// `StdRng::seed_from_u64(seed)`; returns the observation after one no-op step, as Gymnasium
+    /// does.
     fn reset(&mut self, seed: u64) -> Vec<f32> {
         self.rng = StdRng::seed_from_u64(seed);
         let mut height = [0.0f32; CHUNKS + 1];
@@ -499,8 +565,14 @@ impl Env for LunarLander {
         }
         let fx = self.rng.random_range(-INITIAL_RANDOM..INITIAL_RANDOM);
         let fy = self.rng.random_range(-INITIAL_RANDOM..INITIAL_RANDOM);
+        self.gusts = (!self.wind.is_calm()).then(|| Gusts::draw(self.wind, &mut self.rng));
 
-        self.sim = Some(Sim::new(&self.smooth_y));
+        let ground_damping = if self.wind.is_calm() {
+            GroundDamping::All
+        } else {
+            GroundDamping::HorizontalWhenHeld
+        };
+        self.sim = Some(Sim::new(&self.smooth_y, ground_damping));
         self.steps = 0;
         self.done = false;
         self.outcome = None;
@@ -554,6 +626,39 @@ mod tests {
                 return env;
             }
             obs = step.obs;
+        }
+    }
+
+    /// The wind pushes the lander as the same force does in Box2D: engines off, the windy
+    /// episode's horizontal speed leaves the calm one's (same seed, so same terrain and initial
+    /// force) by the sum of the wind's impulses over the lander's mass (hull and legs).
+    #[test]
+    fn the_wind_accelerates_the_lander_by_its_force_over_the_mass() {
+        let mut calm = LunarLander::new();
+        let mut windy = LunarLander::with_wind(Wind::new(20.0, 0.0).unwrap()).unwrap();
+        let (c0, w0) = (calm.reset(3), windy.reset(3));
+        let (mh, m0, m1, _) = windy.body_masses().unwrap();
+        let speed = |obs: &[f32]| obs[2] / ((W / 2.0) / FPS);
+        let mut impulse = windy.last_gust().0 / FPS;
+        assert!(impulse != 0.0);
+        // The reset step already blew once.
+        let first = speed(&w0) - speed(&c0);
+        assert!(
+            (first - impulse / (mh + m0 + m1)).abs() <= 1e-2 * first.abs().max(1e-2),
+            "reset step: {first} vs {}",
+            impulse / (mh + m0 + m1)
+        );
+        for k in 1..=20 {
+            let c = calm.step(&[-1.0, 0.0]).unwrap().obs;
+            let w = windy.step(&[-1.0, 0.0]).unwrap().obs;
+            assert_eq!(w[6] + w[7], 0.0, "in the air");
+            impulse += windy.last_gust().0 / FPS;
+            let expected = impulse / (mh + m0 + m1);
+            let got = speed(&w) - speed(&c);
+            assert!(
+                (got - expected).abs() <= 1e-2 * expected.abs().max(1e-2),
+                "step {k}: speed difference {got}, expected {expected}"
+            );
         }
     }
 

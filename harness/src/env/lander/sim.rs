@@ -18,12 +18,28 @@ pub(super) struct Sim {
     /// The hull collider's own centre of mass in the hull body's frame (the body's centre of mass
     /// moves while legs are welded to it; the hull's observed velocity is taken at this point).
     pub(super) hull_com: Vector,
+    /// Which motions of the hull [`HULL_GROUND_DAMPING`] damps while a leg touches the ground.
+    pub(super) ground_damping: GroundDamping,
+}
+
+/// Which motions of the hull [`HULL_GROUND_DAMPING`] damps while a leg touches the ground (the
+/// module docs of [`super`], "Wind", say why the two differ).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum GroundDamping {
+    /// Every motion, with Rapier's linear and angular damping (the calm lander).
+    All,
+    /// Vertical and angular motion, and horizontal motion only while both legs are welded (the
+    /// windy lander): a lander standing on both legs held by their motors is Box2D's rigid body
+    /// on static friction, as on the calm lander; otherwise horizontal motion is left to the
+    /// ground's friction, as in Box2D, so a lander the wind carries sideways slides on touchdown
+    /// instead of stopping within a few steps.
+    HorizontalWhenHeld,
 }
 
 impl Sim {
     /// Builds the world: terrain polyline through `(chunk_x[i], smooth_y[i])`, the hull at the top
     /// centre and the two legs on their joints.
-    pub(super) fn new(smooth_y: &[f32; CHUNKS]) -> Self {
+    pub(super) fn new(smooth_y: &[f32; CHUNKS], ground_damping: GroundDamping) -> Self {
         let integration_parameters = IntegrationParameters {
             dt: 1.0 / FPS,
             num_solver_iterations: SOLVER_ITERATIONS,
@@ -122,6 +138,7 @@ impl Sim {
             ground,
             welded: [false; 2],
             hull_com,
+            ground_damping,
         }
     }
 
@@ -159,7 +176,20 @@ impl Sim {
         } else {
             0.0
         };
-        hull.set_linear_damping(damping);
+        let held = self.welded[0] && self.welded[1];
+        match self.ground_damping {
+            GroundDamping::All => hull.set_linear_damping(damping),
+            GroundDamping::HorizontalWhenHeld if held => hull.set_linear_damping(damping),
+            GroundDamping::HorizontalWhenHeld => {
+                hull.set_linear_damping(0.0);
+                // Rapier's damping scales the velocity by 1 / (1 + c·dt) over a step; the same
+                // change of the vertical velocity (from the step's start) as a force.
+                let dt = self.world.integration_parameters.dt;
+                let vy = hull.linvel().y;
+                let force = -hull.mass() * vy * damping / (1.0 + damping * dt);
+                hull.add_force(Vector::new(0.0, force), true);
+            }
+        }
         hull.set_angular_damping(damping);
     }
 
