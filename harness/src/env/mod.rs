@@ -156,7 +156,8 @@ pub trait Env: Send {
         None
     }
     /// Sets the wind of the episodes that start from the next [`Env::reset`] (the run's
-    /// `lander.*` settings; [`Wind::CALM`] is every environment's default). The lander blows
+    /// `lander.*` settings, whose lander default is [`crate::run::LANDER_WIND`]; a newly built
+    /// environment is calm, [`Wind::CALM`]). The lander blows
     /// Gymnasium's wind ([`lander::Wind`]); the default, for environments without wind, accepts
     /// only the calm and refuses any other wind with [`EnvError::InvalidParameter`].
     fn set_wind(&mut self, wind: Wind) -> Result<(), EnvError> {

@@ -43,7 +43,9 @@ pub use result::{
 };
 pub use rollout::Rollout;
 pub use seeds::derive_seed;
-pub use settings::{ChangedLabels, CleanLabelProbe, RunGate, SettingOverrides, Settings};
+pub use settings::{
+    ChangedLabels, CleanLabelProbe, RunGate, SettingOverrides, Settings, LANDER_WIND,
+};
 pub use switching::{quantile, Thresholds};
 pub use trainer::{EpisodeLabels, Trainer};
 

@@ -28,6 +28,18 @@ pub const NOISE_KAPPA: f32 = 2.0;
 /// 1.07 against 1.17, Panda 1.02 against 1.10), at the price of hardly altering noisy labels at p 1.
 pub const NOISE_GATE: f32 = 120.0;
 
+/// The lander's default wind: Gymnasium's own default with `enable_wind=True` (`wind_power` 15,
+/// `turbulence_power` 1.5), under which ThriftyDAgger with 10 medium-noise demos and medium executed
+/// feedback lands 71.6% on calibration seeds 1000-1004 (the clean-label oracle 71.6%; calm, v3.2: 99.2%),
+/// against 86.0% at 10 / 1.0 and 54.8% at 20 / 2.0 (`harness/configs/calibration/lander-wind.toml`,
+/// docs/notebook/2026-12-25-lander-wind.md). Gymnasium's heuristic lands 82% there, 99% calm, so
+/// the learner has room below the expert. The calm lander is `lander.wind_power=0
+/// lander.turbulence_power=0`.
+pub const LANDER_WIND: Wind = Wind {
+    wind_power: 15.0,
+    turbulence_power: 1.5,
+};
+
 /// Everything a run needs beyond [`super::RunConfig`]'s experimental factors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -116,8 +128,8 @@ pub struct Settings {
     #[serde(default, skip_serializing_if = "ChangedLabels::is_admit")]
     pub changed_labels: ChangedLabels,
     /// The lander's wind (`lander.wind_power`, `lander.turbulence_power`; Gymnasium's
-    /// `enable_wind`, see [`Wind`]). Both 0, the default, is the calm lander, and leaves the key
-    /// out of the result; only the lander accepts a wind.
+    /// `enable_wind`, see [`Wind`]). The lander's default is [`LANDER_WIND`]; both 0 is the calm
+    /// lander (every other environment's only value), which leaves the key out of the result.
     #[serde(default, skip_serializing_if = "Wind::is_calm")]
     pub lander: Wind,
 }
@@ -248,6 +260,7 @@ impl Settings {
                 bc_steps_per_iteration: 150,
                 critic_initial_steps: 200,
                 critic_steps_per_iteration: 100,
+                lander: LANDER_WIND,
                 ..base
             },
         };
@@ -626,32 +639,42 @@ mod tests {
 
     #[test]
     fn the_landers_wind_is_set_by_name_checked_and_left_out_when_calm() {
-        let calm = Settings::resolve(
-            EnvKind::Lander,
-            Profile::Paper,
-            &SettingOverrides::default(),
-        )
-        .unwrap();
+        let resolve = |pairs: &[&str]| {
+            let o = SettingOverrides::from_pairs(pairs).unwrap();
+            Settings::resolve(EnvKind::Lander, Profile::Paper, &o).unwrap()
+        };
+        // The lander blows LANDER_WIND by default, and the result says so.
+        let windy = resolve(&[]);
+        assert_eq!(windy.lander, LANDER_WIND);
+        assert!(!windy.lander.is_calm());
+        assert!(serde_json::to_string(&windy)
+            .unwrap()
+            .contains("\"lander\":{\"wind_power\":15.0,\"turbulence_power\":1.5}"));
+        // Panda is calm by default.
+        let panda = Settings::resolve(EnvKind::Panda, Profile::Paper, &SettingOverrides::default())
+            .unwrap();
+        assert!(panda.lander.is_calm());
+        // The calm lander is one setting away (both values), and leaves the key out of the result;
+        // read back, the missing key is the calm again.
+        let calm = resolve(&["lander.wind_power=0", "lander.turbulence_power=0"]);
         assert!(calm.lander.is_calm());
         let json = serde_json::to_string(&calm).unwrap();
         assert!(!json.contains("wind_power"), "{json}");
+        let back: Settings = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, calm);
+        // One value alone keeps the other's default.
+        assert_eq!(
+            resolve(&["lander.wind_power=0"]).lander,
+            Wind::new(0.0, 1.5).unwrap()
+        );
         let o =
-            SettingOverrides::from_pairs(&["lander.wind_power=15", "lander.turbulence_power=1.5"])
+            SettingOverrides::from_pairs(&["lander.wind_power=20", "lander.turbulence_power=2"])
                 .unwrap();
         let s = Settings::resolve(EnvKind::Lander, Profile::Paper, &o).unwrap();
-        assert_eq!(s.lander, Wind::new(15.0, 1.5).unwrap());
-        assert!(serde_json::to_string(&s)
-            .unwrap()
-            .contains("\"lander\":{\"wind_power\":15.0,\"turbulence_power\":1.5}"));
+        assert_eq!(s.lander, Wind::new(20.0, 2.0).unwrap());
         let toml: SettingOverrides =
-            toml::from_str("[lander]\nwind_power = 15\nturbulence_power = 1.5").unwrap();
+            toml::from_str("[lander]\nwind_power = 20\nturbulence_power = 2").unwrap();
         assert_eq!(toml, o);
-        // Setting the calm explicitly resolves to the default settings.
-        let zero = SettingOverrides::from_pairs(&["lander.wind_power=0"]).unwrap();
-        assert_eq!(
-            Settings::resolve(EnvKind::Lander, Profile::Paper, &zero).unwrap(),
-            calm
-        );
         for (pair, key) in [
             ("lander.wind_power=-1", "lander.wind_power"),
             ("lander.turbulence_power=-0.5", "lander.turbulence_power"),

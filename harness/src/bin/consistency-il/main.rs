@@ -105,7 +105,8 @@ struct EnvArgs {
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
-    /// Lander only: Gymnasium's wind_power (N; 0, the default, is calm; Gymnasium's windy default 15).
+    /// Lander only: Gymnasium's wind_power (N; 0, the default here, is calm; Gymnasium's windy
+    /// default 15, which `run` and `reproduce` use on the lander unless lander.wind_power is set).
     #[arg(long, default_value_t = 0.0)]
     wind: f32,
     /// Lander only: Gymnasium's turbulence_power (N·m; default 0; Gymnasium's windy default 1.5).
