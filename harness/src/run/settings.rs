@@ -10,7 +10,7 @@
 
 use super::{Profile, RunError};
 use crate::env::panda::PandaApproach;
-use crate::env::EnvKind;
+use crate::env::{EnvKind, Wind};
 use crate::models::{CriticConfig, EnsembleConfig, LstmEncoderConfig};
 use consistency_core::consensus::FlatConsensus;
 use consistency_core::ConsistencyConfig;
@@ -37,6 +37,17 @@ pub const NOISE_GATE: f32 = 120.0;
 /// feedback noise sits in the paper's band (docs/notebook/2026-12-24-panda-regime.md, seeds
 /// 1000-1004, `harness/configs/calibration/panda-regime.toml`).
 pub const PANDA_NOISE_SCALE: f32 = 1.0 / 3.0;
+/// The lander's default wind: Gymnasium's own default with `enable_wind=True` (`wind_power` 15,
+/// `turbulence_power` 1.5), under which ThriftyDAgger with 10 medium-noise demos and medium executed
+/// feedback lands 71.6% on calibration seeds 1000-1004 (the clean-label oracle 71.6%; calm, v3.2: 99.2%),
+/// against 86.0% at 10 / 1.0 and 54.8% at 20 / 2.0 (`harness/configs/calibration/lander-wind.toml`,
+/// docs/notebook/2026-12-25-lander-wind.md). Gymnasium's heuristic lands 82% there, 99% calm, so
+/// the learner has room below the expert. The calm lander is `lander.wind_power=0
+/// lander.turbulence_power=0`.
+pub const LANDER_WIND: Wind = Wind {
+    wind_power: 15.0,
+    turbulence_power: 1.5,
+};
 
 /// Everything a run needs beyond [`super::RunConfig`]'s experimental factors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -139,6 +150,11 @@ pub struct Settings {
     /// expert_action_scale -- panda` prints those (docs/environments.md).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub noise_scale: Vec<f32>,
+    /// The lander's wind (`lander.wind_power`, `lander.turbulence_power`; Gymnasium's
+    /// `enable_wind`, see [`Wind`]). The lander's default is [`LANDER_WIND`]; both 0 is the calm
+    /// lander (every other environment's only value), which leaves the key out of the result.
+    #[serde(default, skip_serializing_if = "Wind::is_calm")]
+    pub lander: Wind,
 }
 
 /// What becomes of the labels a consistency filter changed ([`Settings::changed_labels`]).
@@ -221,6 +237,7 @@ impl Settings {
             changed_labels: ChangedLabels::Admit,
             panda_approach: PandaApproach::Switch,
             noise_scale: Vec::new(),
+            lander: Wind::CALM,
         };
         // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
         // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002; the consensus
@@ -269,6 +286,7 @@ impl Settings {
                 bc_steps_per_iteration: 150,
                 critic_initial_steps: 200,
                 critic_steps_per_iteration: 100,
+                lander: LANDER_WIND,
                 ..base
             },
         };
@@ -296,6 +314,12 @@ impl Settings {
     ) -> Result<Settings, RunError> {
         let settings = apply_overrides(overrides, Settings::defaults(env, profile))?;
         settings.validate()?;
+        if env != EnvKind::Lander && !settings.lander.is_calm() {
+            return Err(RunError::Setting {
+                key: "lander".into(),
+                message: format!("{env} has no wind; lander.* settings are for the lander"),
+            });
+        }
         // An exempt action dimension the environment does not have would only fail at the first
         // filter decision, after the demos: refuse it here.
         if let Some(d) = settings.consensus.exempt_dims.iter().last() {
@@ -443,6 +467,13 @@ impl Settings {
             .validate()
             .map_err(|e| RunError::Config(format!("consensus rule: {e}")))?;
         self.run_gate.validate()?;
+        self.lander.validate().map_err(|e| match e {
+            crate::env::EnvError::InvalidParameter { name, .. } => RunError::Setting {
+                key: format!("lander.{name}"),
+                message: e.to_string(),
+            },
+            other => RunError::Env(other),
+        })?;
         Ok(())
     }
 }
@@ -536,6 +567,10 @@ fn apply_overrides(overrides: &SettingOverrides, base: Settings) -> Result<Setti
         (
             "noise_scale",
             serde_json::to_value(&base.noise_scale).unwrap_or(Value::Null),
+        ),
+        (
+            "lander",
+            serde_json::to_value(base.lander).unwrap_or(Value::Null),
         ),
     ];
     let settings = overrides.apply_with(base, &omitted)?;
@@ -657,6 +692,61 @@ mod tests {
         );
         let one = SettingOverrides::from_pairs(&["consensus.exempt_dims=[1]"]).unwrap();
         assert!(Settings::resolve(EnvKind::Lander, Profile::Paper, &one).is_ok());
+    }
+
+    #[test]
+    fn the_landers_wind_is_set_by_name_checked_and_left_out_when_calm() {
+        let resolve = |pairs: &[&str]| {
+            let o = SettingOverrides::from_pairs(pairs).unwrap();
+            Settings::resolve(EnvKind::Lander, Profile::Paper, &o).unwrap()
+        };
+        // The lander blows LANDER_WIND by default, and the result says so.
+        let windy = resolve(&[]);
+        assert_eq!(windy.lander, LANDER_WIND);
+        assert!(!windy.lander.is_calm());
+        assert!(serde_json::to_string(&windy)
+            .unwrap()
+            .contains("\"lander\":{\"wind_power\":15.0,\"turbulence_power\":1.5}"));
+        // Panda is calm by default.
+        let panda = Settings::resolve(EnvKind::Panda, Profile::Paper, &SettingOverrides::default())
+            .unwrap();
+        assert!(panda.lander.is_calm());
+        // The calm lander is one setting away (both values), and leaves the key out of the result;
+        // read back, the missing key is the calm again.
+        let calm = resolve(&["lander.wind_power=0", "lander.turbulence_power=0"]);
+        assert!(calm.lander.is_calm());
+        let json = serde_json::to_string(&calm).unwrap();
+        assert!(!json.contains("wind_power"), "{json}");
+        let back: Settings = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, calm);
+        // One value alone keeps the other's default.
+        assert_eq!(
+            resolve(&["lander.wind_power=0"]).lander,
+            Wind::new(0.0, 1.5).unwrap()
+        );
+        let o =
+            SettingOverrides::from_pairs(&["lander.wind_power=20", "lander.turbulence_power=2"])
+                .unwrap();
+        let s = Settings::resolve(EnvKind::Lander, Profile::Paper, &o).unwrap();
+        assert_eq!(s.lander, Wind::new(20.0, 2.0).unwrap());
+        let toml: SettingOverrides =
+            toml::from_str("[lander]\nwind_power = 20\nturbulence_power = 2").unwrap();
+        assert_eq!(toml, o);
+        for (pair, key) in [
+            ("lander.wind_power=-1", "lander.wind_power"),
+            ("lander.turbulence_power=-0.5", "lander.turbulence_power"),
+            ("lander.wind_power=1e9", "lander.wind_power"),
+            ("lander.gust=1", "lander.gust"),
+        ] {
+            let o = SettingOverrides::from_pairs(&[pair]).unwrap();
+            match Settings::resolve(EnvKind::Lander, Profile::Paper, &o) {
+                Err(RunError::Setting { key: got, .. }) => assert_eq!(got, key, "{pair}"),
+                other => panic!("{pair}: {other:?}"),
+            }
+        }
+        // Panda has no wind.
+        let e = Settings::resolve(EnvKind::Panda, Profile::Paper, &o).unwrap_err();
+        assert!(e.to_string().contains("panda has no wind"), "{e}");
     }
 
     #[test]
