@@ -88,15 +88,53 @@ pub enum Error {
         /// The candidate's dimension.
         got: usize,
     },
-    /// A requery oracle returned actions of the wrong shape or with non-finite values.
-    #[error(
-        "requery oracle returned {got} action values, expected {expected} (or a non-finite value)"
-    )]
+    /// A requery oracle returned actions of the wrong shape.
+    #[error("requery oracle returned {got} action values, expected {expected} (L × A)")]
     BadRequery {
         /// Expected number of values (L × A).
         expected: usize,
         /// Returned number of values.
         got: usize,
+    },
+    /// A requery oracle returned a NaN or infinite action value.
+    #[error(
+        "requery oracle returned a non-finite value ({value}) at step {step}, action dimension {dim}"
+    )]
+    NonFiniteRequery {
+        /// Step of the segment.
+        step: usize,
+        /// Action dimension.
+        dim: usize,
+        /// The value, formatted (`NaN`, `inf`, `-inf`).
+        value: String,
+    },
+    /// An action outside the action bounds of a calibration.
+    #[error(
+        "episode {episode}, step {step}: action dimension {dim} is {value}, outside the bounds [{low}, {high}]"
+    )]
+    ActionOutOfBounds {
+        /// Index of the episode in the input.
+        episode: usize,
+        /// Step in the episode.
+        step: usize,
+        /// Action dimension.
+        dim: usize,
+        /// The action value.
+        value: f32,
+        /// The dimension's lower bound.
+        low: f32,
+        /// The dimension's upper bound.
+        high: f32,
+    },
+    /// A snapshot written by a filter with other settings than the one loading it.
+    #[error("snapshot {what} mismatch: the snapshot was written with {snapshot}, this filter has {current}")]
+    SnapshotMismatch {
+        /// Which setting ("rule", "encoder", "segment length").
+        what: &'static str,
+        /// The snapshot's value, formatted.
+        snapshot: String,
+        /// The loading filter's value, formatted.
+        current: String,
     },
 }
 

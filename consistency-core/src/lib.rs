@@ -82,6 +82,7 @@
 #![deny(unsafe_code)]
 
 mod any_rule;
+pub mod calibrate;
 pub mod consensus;
 mod context;
 mod decision;

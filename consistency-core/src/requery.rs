@@ -1,7 +1,7 @@
 //! Applying a decision to its segment, including the caller's requery policy.
 
 use crate::decision::Decision;
-use crate::error::{check_finite, Error, Result};
+use crate::error::{Error, Result};
 use crate::segment::Segment;
 
 /// How a [`Decision::Requery`] is resolved. This is the caller's policy, not the rule's.
@@ -124,7 +124,8 @@ pub struct Resolved {
 /// ```
 ///
 /// # Errors
-/// [`Error::BadRequery`] when the oracle's actions are not L × A finite values, or a decision whose
+/// [`Error::BadRequery`] when the oracle's actions are not L × A values,
+/// [`Error::NonFiniteRequery`] when one is NaN or infinite, or a decision whose
 /// step indices or replacement do not fit the candidate ([`Error::LengthMismatch`]).
 pub fn resolve(
     decision: &Decision,
@@ -197,12 +198,17 @@ pub fn resolve(
             RequeryPolicy::AskExpert => match oracle.requery(candidate, proposal) {
                 None => dropped(Outcome::RequeryDropped),
                 Some(actions) => {
-                    if actions.len() != l * a_dim
-                        || check_finite("requery actions", &actions).is_err()
-                    {
+                    if actions.len() != l * a_dim {
                         return Err(Error::BadRequery {
                             expected: l * a_dim,
                             got: actions.len(),
+                        });
+                    }
+                    if let Some(i) = actions.iter().position(|v| !v.is_finite()) {
+                        return Err(Error::NonFiniteRequery {
+                            step: i / a_dim,
+                            dim: i % a_dim,
+                            value: actions[i].to_string(),
                         });
                     }
                     admit(Outcome::RequeryAnswered, actions)

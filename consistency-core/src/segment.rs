@@ -465,14 +465,14 @@ pub(crate) fn mean_rows_into(values: &[f32], dim: usize, acc: &mut Vec<f64>, out
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Episode {
     id: u64,
-    states: Vec<f32>,
-    actions: Vec<f32>,
+    pub(crate) states: Vec<f32>,
+    pub(crate) actions: Vec<f32>,
     rewards: Vec<f32>,
     expert: Vec<bool>,
     state_dim: usize,
     action_dim: usize,
-    contexts: Vec<f32>,
-    context_dim: usize,
+    pub(crate) contexts: Vec<f32>,
+    pub(crate) context_dim: usize,
 }
 
 impl Episode {

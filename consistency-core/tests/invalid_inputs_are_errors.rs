@@ -181,11 +181,20 @@ fn a_misbehaving_oracle_is_an_error() {
             got: 3
         })
     ));
-    let mut nan = |_: &Segment, _: &[f32]| Some(vec![f32::NAN; 4]);
-    assert!(matches!(
-        f.filter_episode(&ep, &mut nan),
-        Err(Error::BadRequery { .. })
-    ));
+    let mut nan = |_: &Segment, _: &[f32]| Some(vec![0.0, 0.0, f32::NAN, 0.0]);
+    let err = f.filter_episode(&ep, &mut nan).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            Error::NonFiniteRequery {
+                step: 2,
+                dim: 0,
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    assert!(err.to_string().contains("non-finite value (NaN)"), "{err}");
     let mut good = |_: &Segment, _: &[f32]| Some(vec![0.25; 4]);
     let out = f.filter_episode(&ep, &mut good).unwrap();
     assert_eq!(
