@@ -17,8 +17,9 @@
 //!    `demo_var`. Filter with the returned config on actions scaled the same way
 //!    ([`ActionBounds::scale`], and [`ActionBounds::unscale`] for the admitted labels).
 //! 2. the first [`memory_share`](CalibrationConfig::memory_share) of the episodes (in the order
-//!    given; at least one, and at least one left) seed the memory with their clean labels, as
-//!    bootstrap demos ([`ConsistencyFilter::seed_demo`]); the others are *filtered*.
+//!    given; at least one, and at least one left) seed the memory with their clean labels (or,
+//!    with [`noisy_memory`](CalibrationConfig::noisy_memory), noisy ones, as demos of a noisy
+//!    expert), as bootstrap demos ([`ConsistencyFilter::seed_demo`]); the others are *filtered*.
 //! 3. the noise ([`InjectedNoise`]) is drawn on every expert-flagged step of the filtered
 //!    episodes (steps not flagged are the learner's: no label, no noise) and the noisy label is
 //!    clipped to [−1, 1], as an actuator's command is.
@@ -385,11 +386,15 @@ pub struct CalibrationConfig {
     pub grid: CalibrationGrid,
     /// Where the clean labels come from.
     pub source: TrustedSource,
+    /// Whether the memory part's labels get the same noise (drawn after the filtered
+    /// episodes'): for demos recorded by the same noisy expert as the feedback. Off by default
+    /// (the memory holds the clean labels).
+    pub noisy_memory: bool,
 }
 
 impl Default for CalibrationConfig {
     /// Gaussian σ 0.3, seed 1000, L 8, memory share 0.5, clean altered ≤ 1%, the default base
-    /// and grid, trusted labels.
+    /// and grid, trusted labels, a clean memory.
     fn default() -> Self {
         CalibrationConfig {
             noise: InjectedNoise::Gaussian { sigma: 0.3 },
@@ -400,6 +405,7 @@ impl Default for CalibrationConfig {
             base: ConsensusConfig::default(),
             grid: CalibrationGrid::default(),
             source: TrustedSource::Labels,
+            noisy_memory: false,
         }
     }
 }
@@ -493,6 +499,10 @@ impl Calibration {
         (self.raw_error > 0.0).then(|| self.ceiling / self.raw_error)
     }
 }
+
+/// Mixed into the seed for the memory part's noise ([`CalibrationConfig::noisy_memory`]), so that
+/// it is drawn from another stream than the filtered episodes'.
+const MEMORY_STREAM: u64 = 0x6d65_6d6f_7279_0001;
 
 /// SplitMix64: the calibration's noise source (the core has no RNG dependency). Same seed, same
 /// sequence on every platform.
@@ -681,13 +691,19 @@ pub fn calibrate<E: SegmentEncoder>(
         segment_len: config.segment_len,
         requery: RequeryPolicy::Substitute,
     };
+    let noisy = noisy_episodes(filtered, config.noise, config.seed)?;
+    let memory_labels = if config.noisy_memory {
+        noisy_episodes(memory_part, config.noise, config.seed ^ MEMORY_STREAM)?
+    } else {
+        memory_part.to_vec()
+    };
     let mut seeder = ConsistencyFilter::new(
         encoder,
         CosineMemory::new(encoder.dim())?,
         AdmitAll,
         filter_config,
     )?;
-    for ep in memory_part {
+    for ep in &memory_labels {
         seeder.seed_demo(ep)?;
     }
     let memory = seeder.memory().clone();
@@ -717,8 +733,6 @@ pub fn calibrate<E: SegmentEncoder>(
         .iter()
         .map(|c| ConsensusRule::new(*c))
         .collect::<Result<Vec<_>>>()?;
-
-    let noisy = noisy_episodes(filtered, config.noise, config.seed)?;
 
     // What the noise did, the same for every setting.
     let (mut labels, mut corrupted, mut raw_sum, mut ceiling_sum) = (0u64, 0u64, 0f64, 0f64);

@@ -542,6 +542,16 @@ impl Episode {
         Episode::new(id, states, state_dim, actions, action_dim, rewards, expert)
     }
 
+    /// The dimension C of the steps' contexts: that of the attached context features, or the
+    /// state dimension when none are attached (the states are then the context).
+    pub fn context_dim(&self) -> usize {
+        if self.context_dim == 0 {
+            self.state_dim
+        } else {
+            self.context_dim
+        }
+    }
+
     /// The caller's episode identifier.
     pub fn id(&self) -> u64 {
         self.id

@@ -286,6 +286,28 @@ impl PyConsistencyFilter {
         requery_name(self.inner.config().requery)
     }
 
+    /// The consensus rule's noise-aware block gate, or None for another rule or test.
+    #[getter]
+    fn noise_gate(&self) -> Option<f32> {
+        self.inner
+            .rule()
+            .as_consensus()
+            .and_then(|r| r.config().noise_gate())
+    }
+
+    /// Sets the noise-aware block gate between episodes (e.g. from a `ResidualTally`'s ratio); a
+    /// `ConsistencyError` for another rule or test.
+    fn set_noise_gate(&mut self, gate: f32) -> PyResult<()> {
+        let Some(rule) = self.inner.rule_mut().as_consensus_mut() else {
+            return Err(input_err(
+                "noise_gate is a setting of the consensus rule's noise-aware test; this filter has another rule",
+            ));
+        };
+        let mut config = *rule.config();
+        config.set_noise_gate(gate).map_err(core_err)?;
+        rule.set_config(config).map_err(core_err)
+    }
+
     /// A copy of the memory.
     #[getter]
     fn memory(&self) -> PyCosineMemory {

@@ -9,9 +9,11 @@ use pyo3::create_exception;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
+mod calibrate;
 mod convert;
 mod filter;
 mod memory;
+mod noise;
 mod objects;
 mod rules;
 
@@ -55,6 +57,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<objects::PyBlockReport>()?;
     m.add_class::<objects::PyFilterStats>()?;
     m.add_class::<objects::PyFilterOutput>()?;
+    m.add_class::<calibrate::PyCalibration>()?;
+    m.add_class::<noise::PyLabelNoise>()?;
+    m.add_class::<noise::PyResidualTally>()?;
     m.add_function(wrap_pyfunction!(filter::expert_segments, m)?)?;
+    m.add_function(wrap_pyfunction!(calibrate::calibrate, m)?)?;
+    m.add_function(wrap_pyfunction!(noise::estimate_label_noise, m)?)?;
     Ok(())
 }

@@ -23,7 +23,7 @@ use serde::{de::DeserializeOwned, Serialize};
 /// `defaults` with the keyword arguments applied, through the core's serde form (so names, types
 /// and unknown keys are checked by the core's own definitions). `optional` names settings that the
 /// serde form leaves out at their default (the core's `exempt_dims`).
-fn configured<T: Serialize + DeserializeOwned>(
+pub(crate) fn configured<T: Serialize + DeserializeOwned>(
     defaults: T,
     kwargs: Option<&Bound<'_, PyDict>>,
     what: &str,
@@ -200,14 +200,32 @@ impl PyConsensusRule {
             }
         };
         let rule = ConsensusRule::new(ConsensusConfig::preset(preset)).map_err(core_err)?;
-        Py::new(
-            py,
-            PyClassInitializer::from(PyAdmissionRule {
-                rule: AnyRule::Consensus(rule),
-            })
-            .add_subclass(PyConsensusRule),
-        )
+        consensus_rule(py, rule)
     }
+}
+
+/// The flat keyword arguments of `ConsensusRule` that `config`'s test reads (the others left out,
+/// so `ConsensusRule(**keys)` rebuilds it).
+pub(crate) fn consensus_keys(config: &ConsensusConfig) -> serde_json::Value {
+    let flat = FlatConsensus::from(config);
+    let mut v = serde_json::to_value(flat).unwrap_or_default();
+    if let Some(o) = v.as_object_mut() {
+        for k in flat.unused() {
+            o.remove(*k);
+        }
+    }
+    v
+}
+
+/// A core consensus rule as a Python `ConsensusRule`.
+pub(crate) fn consensus_rule(py: Python<'_>, rule: ConsensusRule) -> PyResult<Py<PyConsensusRule>> {
+    Py::new(
+        py,
+        PyClassInitializer::from(PyAdmissionRule {
+            rule: AnyRule::Consensus(rule),
+        })
+        .add_subclass(PyConsensusRule),
+    )
 }
 
 /// The similarity-only ablation: discard below `tau_sim`, keep otherwise.

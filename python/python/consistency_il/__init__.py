@@ -25,6 +25,11 @@ from typing import Any, Mapping, Optional
 
 from ._core import (
     Admitted,
+    Calibration,
+    LabelNoise,
+    ResidualTally,
+    calibrate,
+    estimate_label_noise,
     AdmissionRule,
     AdmitAll,
     BlockReport,
@@ -47,6 +52,26 @@ from ._core import (
     __version__,
     expert_segments,
 )
+
+def scale_actions(actions: Any, low: Any, high: Any) -> Any:
+    """Actions scaled to [-1, 1] per dimension by the action bounds, ``2 (a - low) / (high - low) - 1``
+    (float32): the unit of every action threshold of the consensus rule, and of :func:`calibrate`.
+    Filter scaled actions with a calibrated rule, and :func:`unscale_actions` the labels it admits."""
+    import numpy as np
+
+    a = np.asarray(actions, dtype=np.float64)
+    lo, hi = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+    return (2.0 * (a - lo) / (hi - lo) - 1.0).astype(np.float32)
+
+
+def unscale_actions(scaled: Any, low: Any, high: Any) -> Any:
+    """The inverse of :func:`scale_actions`: ``low + (u + 1) (high - low) / 2`` (float32)."""
+    import numpy as np
+
+    u = np.asarray(scaled, dtype=np.float64)
+    lo, hi = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+    return (lo + (u + 1.0) * (hi - lo) / 2.0).astype(np.float32)
+
 
 _SETTINGS = ("admission", "rule", "consensus", "encoder", "capacity", "requery", "segment_len")
 
@@ -105,6 +130,13 @@ def filter_from_settings(
 
 __all__ = [
     "Admitted",
+    "Calibration",
+    "LabelNoise",
+    "ResidualTally",
+    "calibrate",
+    "estimate_label_noise",
+    "scale_actions",
+    "unscale_actions",
     "AdmissionRule",
     "AdmitAll",
     "BlockReport",
