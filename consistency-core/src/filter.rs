@@ -132,6 +132,65 @@ pub struct BlockReport {
     pub stored_as: Option<SegmentId>,
 }
 
+/// Something about a [`filter_episode`](ConsistencyFilter::filter_episode) call the caller
+/// probably did not intend, returned with its output ([`FilterOutput::diagnostics`]) instead of
+/// logged: the filter never prints.
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[cfg_attr(feature = "serde", serde(tag = "kind", rename_all = "snake_case"))]
+#[non_exhaustive]
+pub enum Diagnostic {
+    /// The memory was empty when the episode was filtered, so its candidates were judged against
+    /// nothing (the consensus rule keeps them all) or against the episode's own earlier blocks:
+    /// seed the memory ([`ConsistencyFilter::seed_demo`]) first.
+    EmptyMemory,
+    /// An oracle was passed, but the requery policy never asks it.
+    UnusedOracle {
+        /// The policy in use.
+        policy: RequeryPolicy,
+    },
+    /// The policy asks the expert ([`RequeryPolicy::AskExpert`]) but no oracle was passed
+    /// ([`NoOracle`](crate::NoOracle)): every requeried block is dropped.
+    NoOracle,
+    /// An expert block shorter than the segment length, admitted unfiltered.
+    ShortTakeover {
+        /// First step of the block.
+        start: usize,
+        /// Its length.
+        len: usize,
+        /// The filter's segment length L.
+        segment_len: usize,
+    },
+}
+
+impl std::fmt::Display for Diagnostic {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Diagnostic::EmptyMemory => write!(
+                f,
+                "the memory is empty: the episode was judged against nothing but its own blocks (seed the memory with demos first)"
+            ),
+            Diagnostic::UnusedOracle { policy } => write!(
+                f,
+                "an oracle was passed but the requery policy {:?} never calls it (use requery \"expert\" to ask it)",
+                policy.name()
+            ),
+            Diagnostic::NoOracle => write!(
+                f,
+                "requery policy \"expert\" without an oracle: every requeried block is dropped"
+            ),
+            Diagnostic::ShortTakeover {
+                start,
+                len,
+                segment_len,
+            } => write!(
+                f,
+                "the expert block at step {start} has {len} steps, fewer than segment_len {segment_len}: admitted unfiltered"
+            ),
+        }
+    }
+}
+
 /// The filter's output for one episode.
 #[derive(Debug, Clone, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
@@ -142,6 +201,10 @@ pub struct FilterOutput {
     pub blocks: Vec<BlockReport>,
     /// This episode's counts.
     pub stats: FilterStats,
+    /// What the caller probably did not intend (empty memory, an unused or missing oracle,
+    /// takeovers shorter than the segment length), in that order.
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Vec::is_empty"))]
+    pub diagnostics: Vec<Diagnostic>,
 }
 
 /// Encoder + memory + admission rule + requery policy: the post-episode filter of Consistency-IL.
@@ -399,7 +462,9 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
     /// Filters one episode (Algorithm 1): every expert block is cut into candidates of
     /// L ≤ length < 2L steps ([`Episode::expert_segments`]), each [`admit`](ConsistencyFilter::admit)ted
     /// in episode order (so a later candidate is compared with an earlier one admitted from the
-    /// same episode). Blocks shorter than L pass through unfiltered.
+    /// same episode). Blocks shorter than L pass through unfiltered. The output's
+    /// [`diagnostics`](FilterOutput::diagnostics) name what the caller probably did not intend
+    /// (an empty memory, an unused or missing oracle, short takeovers).
     ///
     /// # Errors
     /// Encoder, memory and rule errors; a misbehaving oracle ([`Error::BadRequery`]). On error,
@@ -411,8 +476,25 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
     ) -> Result<FilterOutput> {
         let mut out = FilterOutput::default();
         let a_dim = episode.action_dim();
-        for (start, len) in episode.expert_segments(self.config.segment_len) {
+        let candidates = episode.expert_segments(self.config.segment_len);
+        let l = self.config.segment_len;
+        if self.memory.is_empty() && candidates.iter().any(|&(_, len)| len >= l) {
+            out.diagnostics.push(Diagnostic::EmptyMemory);
+        }
+        match (self.config.requery, oracle.is_available()) {
+            (RequeryPolicy::AskExpert, false) => out.diagnostics.push(Diagnostic::NoOracle),
+            (policy, true) if policy != RequeryPolicy::AskExpert => {
+                out.diagnostics.push(Diagnostic::UnusedOracle { policy })
+            }
+            _ => {}
+        }
+        for (start, len) in candidates {
             if len < self.config.segment_len {
+                out.diagnostics.push(Diagnostic::ShortTakeover {
+                    start,
+                    len,
+                    segment_len: l,
+                });
                 out.admitted
                     .extend((start..start + len).map(|t| AdmittedStep {
                         index: t,

@@ -107,7 +107,8 @@ pub use decision::{Decision, DecisionKind, DiscardReason, Evidence, KeepReason, 
 pub use encoder::{MeanPoolEncoder, SegmentEncoder};
 pub use error::{Error, Result};
 pub use filter::{
-    Admitted, AdmittedStep, BlockReport, ConsistencyFilter, FilterConfig, FilterOutput, FilterStats,
+    Admitted, AdmittedStep, BlockReport, ConsistencyFilter, Diagnostic, FilterConfig, FilterOutput,
+    FilterStats,
 };
 pub use memory::{
     cosine_similarity, CosineMemory, MemorySnapshot, ScanStrategy, SegmentId, SegmentMemory,

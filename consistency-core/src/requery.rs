@@ -50,6 +50,13 @@ pub trait RequeryOracle {
     /// Fresh actions for every step of `segment`, flat (L × A), or `None` to drop it. `proposal` is the
     /// rule's proposed chunk (L × A), offered as a hint.
     fn requery(&mut self, segment: &Segment, proposal: &[f32]) -> Option<Vec<f32>>;
+
+    /// Whether this oracle can answer at all ([`NoOracle`] cannot). The filter uses it for its
+    /// diagnostics: an oracle passed under a policy that never asks it, or none under
+    /// [`RequeryPolicy::AskExpert`] ([`Diagnostic`](crate::Diagnostic)). Defaults to true.
+    fn is_available(&self) -> bool {
+        true
+    }
 }
 
 impl<F: FnMut(&Segment, &[f32]) -> Option<Vec<f32>>> RequeryOracle for F {
@@ -65,6 +72,9 @@ pub struct NoOracle;
 impl RequeryOracle for NoOracle {
     fn requery(&mut self, _segment: &Segment, _proposal: &[f32]) -> Option<Vec<f32>> {
         None
+    }
+    fn is_available(&self) -> bool {
+        false
     }
 }
 

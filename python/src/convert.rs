@@ -47,8 +47,36 @@ pub(crate) fn vector(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f32>> {
     Ok(array(obj, what, 1)?.0)
 }
 
-/// A 1-D array-like of booleans.
+/// A 1-D array-like of booleans: a bool array, or integers that are all 0 or 1. Floats are
+/// refused (a `TypeError`): 0.7 has no meaning as "expert in control", and casting it to True
+/// would hide the mistake.
 pub(crate) fn flags(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<bool>> {
+    let np = obj.py().import("numpy")?;
+    let asarray = np.call_method1("asarray", (obj,))?;
+    let dtype = asarray.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    let empty = asarray.getattr("size")?.extract::<usize>()? == 0;
+    match kind.as_str() {
+        _ if empty => {}
+        "b" => {}
+        "i" | "u" => {
+            let binary: bool = np
+                .call_method1("isin", (&asarray, (0, 1)))?
+                .call_method0("all")?
+                .extract()?;
+            if !binary {
+                return Err(input_err(format!(
+                    "{what} must be booleans; integer flags must be 0 or 1"
+                )));
+            }
+        }
+        _ => {
+            return Err(pyo3::exceptions::PyTypeError::new_err(format!(
+                "{what} must be booleans (or integers 0/1), got dtype {}: convert with `flags > 0.5` or `flags.astype(bool)` if that is what you mean",
+                dtype.str()?
+            )))
+        }
+    }
     let arr = obj
         .extract::<PyArrayLikeDyn<'_, bool, AllowTypeChange>>()
         .map_err(|e| input_err(format!("{what} is not an array of booleans: {e}")))?;

@@ -7,9 +7,10 @@ use crate::objects::{PyAdmitted, PyDecision, PyFilterOutput, PyFilterStats, PySe
 use crate::rules::{AnyEncoder, AnyRule, PyAdmissionRule, PySegmentEncoder};
 use crate::{core_err, input_err};
 use consistency_core::{
-    ConsistencyFilter, CosineMemory, Episode, Error, FilterConfig, Origin, RequeryOracle,
-    RequeryPolicy, Segment, SegmentEncoder, SegmentMemory, Source,
+    ConsistencyFilter, CosineMemory, Diagnostic, Episode, Error, FilterConfig, Origin,
+    RequeryOracle, RequeryPolicy, Segment, SegmentEncoder, SegmentMemory, Source,
 };
+use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use std::path::PathBuf;
 
@@ -45,11 +46,22 @@ struct PyOracle {
 }
 
 impl PyOracle {
-    fn new(callable: Option<Bound<'_, PyAny>>) -> PyOracle {
-        PyOracle {
-            callable: callable.filter(|c| !c.is_none()).map(Bound::unbind),
-            error: None,
+    /// The oracle, checked to be callable up front (a `TypeError` otherwise, not only when a
+    /// requery happens).
+    fn new(callable: Option<Bound<'_, PyAny>>) -> PyResult<PyOracle> {
+        let callable = callable.filter(|c| !c.is_none());
+        if let Some(c) = &callable {
+            if !c.is_callable() {
+                return Err(PyTypeError::new_err(format!(
+                    "oracle must be callable as oracle(segment, proposal) -> actions or None, got {}",
+                    c.get_type().name()?
+                )));
+            }
         }
+        Ok(PyOracle {
+            callable: callable.map(Bound::unbind),
+            error: None,
+        })
     }
 
     /// The core's result, with an oracle exception taking precedence over the error it caused.
@@ -62,6 +74,10 @@ impl PyOracle {
 }
 
 impl RequeryOracle for PyOracle {
+    fn is_available(&self) -> bool {
+        self.callable.is_some()
+    }
+
     fn requery(&mut self, segment: &Segment, proposal: &[f32]) -> Option<Vec<f32>> {
         let callable = self.callable.as_ref()?;
         let answer = Python::attach(|py| -> PyResult<Option<Vec<f32>>> {
@@ -190,8 +206,15 @@ impl PyConsistencyFilter {
     /// is re-acquired to call the oracle.
     ///
     /// `oracle(segment, proposal)` gets the candidate `Segment` and the rule's proposal (L × A) and
-    /// returns fresh actions (L × A) or None to drop the block. If it raises, the exception
-    /// propagates; candidates before that block stay admitted (as for any error of the core).
+    /// returns fresh actions (L × A) or None to drop the block; a non-callable oracle is a
+    /// `TypeError` up front. If it raises, the exception propagates; candidates before that block
+    /// stay admitted (as for any error of the core). `expert` must be booleans (or integers 0/1;
+    /// floats are a `TypeError`).
+    ///
+    /// Calls that are legal but probably not meant raise a `ConsistencyWarning` (and are listed
+    /// in the output's `diagnostics`): an empty memory (no `seed_demo` yet), an oracle under a
+    /// requery policy that never calls it, `requery="expert"` without an oracle (requeried blocks
+    /// are dropped), takeovers shorter than `segment_len` (admitted unfiltered).
     #[pyo3(signature = (states, actions, expert, rewards=None, contexts=None, oracle=None, episode=0))]
     #[allow(clippy::too_many_arguments)]
     fn filter_episode(
@@ -208,13 +231,12 @@ impl PyConsistencyFilter {
         let steps = Self::steps(states, actions, rewards, contexts)?;
         let action_dim = steps.action_dim;
         let ep = steps.episode(episode_id(episode)?, flags(expert, "expert")?)?;
-        let mut oracle = PyOracle::new(oracle);
+        let mut oracle = PyOracle::new(oracle)?;
         let filter = &mut self.inner;
         let result = py.detach(|| filter.filter_episode(&ep, &mut oracle));
-        Ok(PyFilterOutput {
-            inner: oracle.finish(result)?,
-            action_dim,
-        })
+        let inner = oracle.finish(result)?;
+        warn(py, &inner.diagnostics)?;
+        Ok(PyFilterOutput { inner, action_dim })
     }
 
     /// Decides one candidate segment, resolves the decision and, when admitted, stores it: the
@@ -238,7 +260,7 @@ impl PyConsistencyFilter {
             source: Source::Online,
         };
         let seg = Self::steps(states, actions, rewards, contexts)?.segment(origin)?;
-        let mut oracle = PyOracle::new(oracle);
+        let mut oracle = PyOracle::new(oracle)?;
         let filter = &mut self.inner;
         let result = py.detach(|| filter.admit(&seg, &mut oracle));
         Ok(PyAdmitted {
@@ -364,6 +386,37 @@ pub fn expert_segments(
     let ep = Episode::new(0, vec![0.0; t], 1, vec![0.0; t], 1, vec![0.0; t], expert)
         .map_err(core_err)?;
     Ok(ep.expert_segments(segment_len))
+}
+
+/// The core's diagnostics as `ConsistencyWarning`s: one per kind, short takeovers in one.
+fn warn(py: Python<'_>, diagnostics: &[Diagnostic]) -> PyResult<()> {
+    let category = py.get_type::<crate::ConsistencyWarning>();
+    let short: Vec<(usize, usize, usize)> = diagnostics
+        .iter()
+        .filter_map(|d| match *d {
+            Diagnostic::ShortTakeover {
+                start,
+                len,
+                segment_len,
+            } => Some((start, len, segment_len)),
+            _ => None,
+        })
+        .collect();
+    for d in diagnostics {
+        if !matches!(d, Diagnostic::ShortTakeover { .. }) {
+            PyErr::warn(py, &category, &std::ffi::CString::new(d.to_string())?, 2)?;
+        }
+    }
+    // One message per segment length (the blocks are in `diagnostics`), so that Python's default
+    // filter shows it once instead of once per episode.
+    if let Some(&(_, _, l)) = short.first() {
+        let message = format!(
+            "expert blocks shorter than segment_len {l} were admitted unfiltered (their steps are in \
+             FilterOutput.diagnostics); a smaller segment_len filters them"
+        );
+        PyErr::warn(py, &category, &std::ffi::CString::new(message)?, 2)?;
+    }
+    Ok(())
 }
 
 /// An episode id from Python: a negative one is a `ConsistencyError` (a `ValueError`) naming it,

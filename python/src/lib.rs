@@ -6,7 +6,7 @@
 //! Retrieval and deciding run with the GIL released.
 
 use pyo3::create_exception;
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyUserWarning, PyValueError};
 use pyo3::prelude::*;
 
 mod calibrate;
@@ -24,6 +24,15 @@ create_exception!(
     "An input or configuration the filter rejects; the message is the core's."
 );
 
+create_exception!(
+    consistency_il,
+    ConsistencyWarning,
+    PyUserWarning,
+    "A call the filter accepted but that was probably not meant: an empty memory, an oracle the \
+     requery policy never calls, requery=\"expert\" without an oracle, takeovers shorter than \
+     segment_len (admitted unfiltered)."
+);
+
 /// A core error as a Python exception.
 pub(crate) fn core_err(e: consistency_core::Error) -> PyErr {
     ConsistencyError::new_err(e.to_string())
@@ -37,6 +46,10 @@ pub(crate) fn input_err(message: impl Into<String>) -> PyErr {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ConsistencyError", m.py().get_type::<ConsistencyError>())?;
+    m.add(
+        "ConsistencyWarning",
+        m.py().get_type::<ConsistencyWarning>(),
+    )?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<rules::PyAdmissionRule>()?;
     m.add_class::<rules::PyConsistencyRule>()?;

@@ -531,7 +531,14 @@ impl PyFilterOutput {
             inner: self.inner.stats,
         }
     }
-    /// The core's serde form (`admitted`, `blocks`, `stats`).
+    /// What the call probably did not intend, as dicts with a `kind` (`empty_memory`,
+    /// `unused_oracle`, `no_oracle`, `short_takeover`) and its fields; each also raised a
+    /// `ConsistencyWarning`.
+    #[getter]
+    fn diagnostics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        to_python(py, &self.inner.diagnostics)
+    }
+    /// The core's serde form (`admitted`, `blocks`, `stats`, and `diagnostics` when there are any).
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         to_python(py, &self.inner)
     }

@@ -91,7 +91,9 @@ def test_episode_filter_outputs_match(fixture):
                 ep["actions"],
                 ep["expert"],
                 rewards=ep["rewards"],
-                oracle=reversed_proposal,
+                # As the Rust side: the oracle only where the policy asks it (elsewhere it would be
+                # unused, which the output's diagnostics name).
+                oracle=reversed_proposal if spec["requery"] == "expert" else None,
                 episode=100 + i,
             )
             admitted = out_exp["admitted"]

@@ -18,6 +18,9 @@ Oracle = Callable[["Segment", F32Rows], Optional[ArrayLike]]
 class ConsistencyError(ValueError):
     """An input or configuration the filter rejects; the message is the core's."""
 
+class ConsistencyWarning(UserWarning):
+    """A call the filter accepted but that was probably not meant."""
+
 class Segment:
     """A block of steps stored in memory or handed to a requery oracle."""
 
@@ -147,6 +150,8 @@ class FilterOutput:
     def blocks(self) -> List[BlockReport]: ...
     @property
     def stats(self) -> FilterStats: ...
+    @property
+    def diagnostics(self) -> List[Dict[str, Any]]: ...
     def to_dict(self) -> Dict[str, Any]: ...
     def __len__(self) -> int: ...
 
