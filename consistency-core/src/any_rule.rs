@@ -49,6 +49,63 @@ impl Default for RuleConfig {
 }
 
 impl RuleConfig {
+    /// A canonical one-line description of the rule and every threshold it reads (the consensus
+    /// rule's in its flat layout, only those of the active test), e.g. `consensus mode=noise-aware
+    /// k_segments=32 ...`. Snapshots record it ([`SnapshotSettings`](crate::memory::SnapshotSettings))
+    /// so that a memory is not loaded into a filter with another rule without a word.
+    ///
+    /// ```
+    /// use consistency_core::RuleConfig;
+    /// assert_eq!(RuleConfig::AdmitAll.describe(), "admit-all");
+    /// assert!(RuleConfig::default().describe().starts_with("consensus mode=noise-aware k_segments=32"));
+    /// ```
+    pub fn describe(&self) -> String {
+        let opt = |v: Option<f32>| v.map_or("none".to_string(), |x| x.to_string());
+        match self {
+            RuleConfig::AdmitAll => "admit-all".into(),
+            RuleConfig::Similarity { tau_sim } => format!("similarity tau_sim={tau_sim}"),
+            RuleConfig::Paper(c) => format!(
+                "paper tau_sim={} tau_a={} tau_frac={} k={} rho={} tau_r={}",
+                c.tau_sim,
+                c.tau_a,
+                c.tau_frac,
+                c.k,
+                c.rho,
+                opt(c.tau_r)
+            ),
+            RuleConfig::Consensus(c) => {
+                let f = crate::consensus::FlatConsensus::from(c);
+                let all: [(&str, String); 17] = [
+                    ("k_segments", f.k_segments.to_string()),
+                    ("tau_sim", f.tau_sim.to_string()),
+                    ("k_steps", f.k_steps.to_string()),
+                    ("radius", f.radius.to_string()),
+                    ("min_support", f.min_support.to_string()),
+                    ("z", f.z.to_string()),
+                    ("tau_floor", f.tau_floor.to_string()),
+                    ("tau_a", opt(f.tau_a)),
+                    ("chunk_frac", f.chunk_frac.to_string()),
+                    ("chunk_support", f.chunk_support.to_string()),
+                    ("min_agree", f.min_agree.to_string()),
+                    ("ridge", opt(f.ridge)),
+                    ("noise_kappa", f.noise_kappa.to_string()),
+                    ("noise_min_weight", f.noise_min_weight.to_string()),
+                    ("noise_demo_var", f.noise_demo_var.to_string()),
+                    ("noise_gate", f.noise_gate.to_string()),
+                    (
+                        "exempt_dims",
+                        format!("{:?}", f.exempt_dims.iter().collect::<Vec<_>>()),
+                    ),
+                ];
+                let mut out = format!("consensus mode={}", c.mode());
+                for (k, v) in all.iter().filter(|(k, _)| !f.unused().contains(k)) {
+                    out.push_str(&format!(" {k}={v}"));
+                }
+                out
+            }
+        }
+    }
+
     /// The rule, with its thresholds validated.
     ///
     /// # Errors
@@ -165,6 +222,10 @@ impl AnyRule {
 }
 
 impl AdmissionRule for AnyRule {
+    fn describe(&self) -> Option<String> {
+        Some(self.config().describe())
+    }
+
     fn decide(
         &self,
         candidate: &Segment,

@@ -211,6 +211,13 @@ impl ContextEncoder {
 }
 
 impl SegmentEncoder for ContextEncoder {
+    fn describe(&self) -> Option<String> {
+        Some(format!(
+            "context context_dim={} length_scale={}",
+            self.context_dim, self.length_scale
+        ))
+    }
+
     fn dim(&self) -> usize {
         self.context_dim + 1
     }

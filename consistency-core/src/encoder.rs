@@ -26,6 +26,13 @@ pub trait SegmentEncoder {
     fn encode_batch(&self, segments: &[Segment]) -> Result<Vec<Vec<f32>>> {
         segments.iter().map(|s| self.encode(s)).collect()
     }
+
+    /// A canonical description of the encoder and its settings, recorded in filter snapshots and
+    /// compared on load ([`ConsistencyFilter::load_snapshot`](crate::ConsistencyFilter::load_snapshot)):
+    /// embeddings of another encoder are not comparable. The default, `None`, is not checked.
+    fn describe(&self) -> Option<String> {
+        None
+    }
 }
 
 impl<T: SegmentEncoder + ?Sized> SegmentEncoder for &T {
@@ -38,6 +45,9 @@ impl<T: SegmentEncoder + ?Sized> SegmentEncoder for &T {
     fn encode_batch(&self, segments: &[Segment]) -> Result<Vec<Vec<f32>>> {
         (**self).encode_batch(segments)
     }
+    fn describe(&self) -> Option<String> {
+        (**self).describe()
+    }
 }
 
 impl<T: SegmentEncoder + ?Sized> SegmentEncoder for Box<T> {
@@ -49,6 +59,9 @@ impl<T: SegmentEncoder + ?Sized> SegmentEncoder for Box<T> {
     }
     fn encode_batch(&self, segments: &[Segment]) -> Result<Vec<Vec<f32>>> {
         (**self).encode_batch(segments)
+    }
+    fn describe(&self) -> Option<String> {
+        (**self).describe()
     }
 }
 
@@ -114,6 +127,13 @@ impl MeanPoolEncoder {
 }
 
 impl SegmentEncoder for MeanPoolEncoder {
+    fn describe(&self) -> Option<String> {
+        Some(format!(
+            "mean-pool state_dim={} action_dim={} action_weight={} bias={}",
+            self.state_dim, self.action_dim, self.action_weight, self.bias
+        ))
+    }
+
     fn dim(&self) -> usize {
         self.state_dim + self.action_dim + usize::from(self.bias != 0.0)
     }

@@ -3,7 +3,7 @@
 use crate::decision::Decision;
 use crate::encoder::SegmentEncoder;
 use crate::error::{Error, Result};
-use crate::memory::{SegmentId, SegmentMemory};
+use crate::memory::{CosineMemory, MemorySnapshot, SegmentId, SegmentMemory, SnapshotSettings};
 use crate::requery::{resolve, Outcome, RequeryOracle, RequeryPolicy};
 use crate::rule::AdmissionRule;
 use crate::segment::{Admission, Episode, Segment, Source};
@@ -314,6 +314,11 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
         self.stats
     }
 
+    /// Replaces the summed counts (e.g. when rebuilding a filter from a saved state).
+    pub fn set_stats(&mut self, stats: FilterStats) {
+        self.stats = stats;
+    }
+
     /// Stores a trusted segment in memory without deciding it.
     ///
     /// # Errors
@@ -532,5 +537,64 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
             });
         }
         Ok(out)
+    }
+}
+
+impl<E: SegmentEncoder, R: AdmissionRule> ConsistencyFilter<E, CosineMemory, R> {
+    /// The settings a snapshot of this filter records: the rule's and the encoder's descriptions
+    /// and the segment length.
+    pub fn settings(&self) -> SnapshotSettings {
+        SnapshotSettings {
+            rule: self.rule.describe(),
+            encoder: self.encoder.describe(),
+            segment_len: self.config.segment_len,
+        }
+    }
+
+    /// The memory's snapshot with this filter's [`settings`](Self::settings).
+    pub fn snapshot(&self) -> MemorySnapshot {
+        MemorySnapshot {
+            settings: Some(self.settings()),
+            ..MemorySnapshot::from(&self.memory)
+        }
+        .with_checksum()
+    }
+
+    /// Replaces the memory with a snapshot's, after checking it: the settings it records (if any)
+    /// against this filter's ([`SnapshotSettings::check`]: a memory admitted under another rule,
+    /// embedded by another encoder or cut to another segment length is refused), then everything
+    /// [`CosineMemory::try_from`] checks, then its dimension against the encoder's. On error the
+    /// memory is unchanged. Counts are kept.
+    ///
+    /// ```
+    /// use consistency_core::*;
+    /// let mut f = ConsistencyFilter::new(ContextEncoder::new(1, 1.0)?, CosineMemory::new(2)?, ConsensusRule::default(), FilterConfig::default())?;
+    /// f.seed_demo(&Episode::demonstration(0, vec![0.5; 16], 1, vec![1.0; 16], 1, vec![0.0; 16])?)?;
+    /// let snapshot = f.snapshot();
+    /// let config = FilterConfig { segment_len: 4, ..FilterConfig::default() };
+    /// let mut other = ConsistencyFilter::new(ContextEncoder::new(1, 1.0)?, CosineMemory::new(2)?, ConsensusRule::default(), config)?;
+    /// let err = other.load_snapshot(snapshot.clone()).unwrap_err();
+    /// assert_eq!(err.to_string(), "snapshot segment length mismatch: the snapshot was written with 8, this filter has 4");
+    /// f.load_snapshot(snapshot)?; // the same settings load
+    /// # Ok::<(), Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::SnapshotMismatch`], [`Error::InvalidSnapshot`] and the other errors of
+    /// [`CosineMemory::try_from`], [`Error::DimensionMismatch`] for another embedding dimension.
+    pub fn load_snapshot(&mut self, snapshot: MemorySnapshot) -> Result<()> {
+        if let Some(saved) = &snapshot.settings {
+            saved.check(&self.settings())?;
+        }
+        let memory = CosineMemory::try_from(snapshot)?;
+        if memory.dim() != self.encoder.dim() {
+            return Err(Error::DimensionMismatch {
+                what: "memory snapshot",
+                expected: self.encoder.dim(),
+                got: memory.dim(),
+            });
+        }
+        self.memory = memory;
+        Ok(())
     }
 }

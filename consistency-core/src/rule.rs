@@ -19,6 +19,14 @@ pub trait AdmissionRule {
         embedding: &[f32],
         memory: &dyn SegmentMemory,
     ) -> Result<Decision>;
+
+    /// A canonical description of the rule and its thresholds, recorded in filter snapshots and
+    /// compared on load ([`ConsistencyFilter::load_snapshot`](crate::ConsistencyFilter::load_snapshot)).
+    /// The crate's rules give [`RuleConfig::describe`](crate::RuleConfig::describe); the default,
+    /// `None`, is not checked.
+    fn describe(&self) -> Option<String> {
+        None
+    }
 }
 
 impl<T: AdmissionRule + ?Sized> AdmissionRule for &T {
@@ -30,6 +38,9 @@ impl<T: AdmissionRule + ?Sized> AdmissionRule for &T {
     ) -> Result<Decision> {
         (**self).decide(candidate, embedding, memory)
     }
+    fn describe(&self) -> Option<String> {
+        (**self).describe()
+    }
 }
 
 impl<T: AdmissionRule + ?Sized> AdmissionRule for Box<T> {
@@ -40,6 +51,9 @@ impl<T: AdmissionRule + ?Sized> AdmissionRule for Box<T> {
         memory: &dyn SegmentMemory,
     ) -> Result<Decision> {
         (**self).decide(candidate, embedding, memory)
+    }
+    fn describe(&self) -> Option<String> {
+        (**self).describe()
     }
 }
 
@@ -59,6 +73,9 @@ impl AdmissionRule for AdmitAll {
             reason: KeepReason::AdmitAll,
             evidence: Evidence::default(),
         })
+    }
+    fn describe(&self) -> Option<String> {
+        Some(crate::RuleConfig::AdmitAll.describe())
     }
 }
 
@@ -123,6 +140,15 @@ impl SimilarityGate {
 }
 
 impl AdmissionRule for SimilarityGate {
+    fn describe(&self) -> Option<String> {
+        Some(
+            crate::RuleConfig::Similarity {
+                tau_sim: self.tau_sim,
+            }
+            .describe(),
+        )
+    }
+
     fn decide(
         &self,
         _candidate: &Segment,
@@ -293,6 +319,10 @@ impl ConsistencyRule {
 }
 
 impl AdmissionRule for ConsistencyRule {
+    fn describe(&self) -> Option<String> {
+        Some(crate::RuleConfig::Paper(self.config).describe())
+    }
+
     fn decide(
         &self,
         candidate: &Segment,

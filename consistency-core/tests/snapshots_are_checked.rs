@@ -264,6 +264,7 @@ fn a_hand_built_snapshot_loads_once_sealed() {
             segment: seg,
         }],
         checksum: String::new(),
+        settings: None,
     };
     assert!(CosineMemory::try_from(snap.clone()).is_err());
     let m = CosineMemory::try_from(snap.with_checksum()).unwrap();

@@ -2,13 +2,14 @@
 //! oracle.
 
 use crate::convert::{flags, flat, Steps};
-use crate::memory::{from_snapshot_json, read_file, snapshot_json, write_file, PyCosineMemory};
+use crate::memory::{read_file, write_file, PyCosineMemory};
 use crate::objects::{PyAdmitted, PyDecision, PyFilterOutput, PyFilterStats, PySegment};
-use crate::rules::{AnyEncoder, AnyRule, PyAdmissionRule, PySegmentEncoder};
+use crate::rules::{py_encoder, py_rule, AnyEncoder, AnyRule, PyAdmissionRule, PySegmentEncoder};
 use crate::{core_err, input_err};
 use consistency_core::{
-    ConsistencyFilter, CosineMemory, Diagnostic, Episode, Error, FilterConfig, Origin,
-    RequeryOracle, RequeryPolicy, Segment, SegmentEncoder, SegmentMemory, Source,
+    ConsistencyFilter, CosineMemory, Diagnostic, Episode, FilterConfig, FilterStats,
+    MemorySnapshot, Origin, RequeryOracle, RequeryPolicy, RuleConfig, Segment, SegmentEncoder,
+    SegmentMemory, Source,
 };
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
@@ -339,38 +340,93 @@ impl PyConsistencyFilter {
     }
 
     /// Writes the memory's snapshot JSON to `path` (the format of `CosineMemory.save` and of the
-    /// `filter` service's `save` op).
+    /// `filter` service's `save` op) with this filter's settings: its rule, its encoder and its
+    /// segment length, which `load` checks.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
-        write_file(py, path, snapshot_json(self.inner.memory())?)
+        let text =
+            serde_json::to_string(&self.inner.snapshot()).map_err(|e| input_err(e.to_string()))?;
+        write_file(py, path, text)
     }
 
-    /// Replaces the memory with the snapshot at `path`; its dimension must be the encoder's.
-    /// Counts are kept.
+    /// Replaces the memory with the snapshot at `path`. A snapshot a filter saved records its rule,
+    /// encoder and segment length: one made with other settings is a `ConsistencyError` naming the
+    /// setting and both values (a memory saved on its own, or by the service, records none and
+    /// loads unchecked). Its dimension must be the encoder's. Counts are kept; on error the memory
+    /// is unchanged.
     fn load(&mut self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
-        let memory = from_snapshot_json(&read_file(py, path)?)?;
-        if memory.dim() != self.inner.encoder().dim() {
-            return Err(core_err(Error::DimensionMismatch {
-                what: "memory snapshot",
-                expected: self.inner.encoder().dim(),
-                got: memory.dim(),
-            }));
-        }
-        *self.inner.memory_mut() = memory;
-        Ok(())
+        let snapshot = parse_snapshot(&read_file(py, path)?)?;
+        self.inner.load_snapshot(snapshot).map_err(core_err)
+    }
+
+    /// Pickling and `copy.deepcopy`: the encoder, the rule, the settings, the memory's snapshot
+    /// and the counts, as JSON.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let state = serde_json::json!({
+            "encoder": self.inner.encoder(),
+            "rule": self.inner.rule().config(),
+            "segment_len": self.inner.config().segment_len,
+            "requery": self.requery(),
+            "snapshot": self.inner.snapshot(),
+            "stats": self.inner.stats(),
+        });
+        Ok((
+            py.import("consistency_il._core")?
+                .getattr("_filter_from_json")?,
+            (state.to_string(),),
+        ))
     }
 
     fn __len__(&self) -> usize {
         self.inner.memory().len()
     }
 
-    fn __repr__(&self) -> String {
-        format!(
-            "ConsistencyFilter(segment_len={}, requery='{}', memory={})",
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let rule = py_rule(py, *self.inner.rule())?
+            .bind(py)
+            .repr()?
+            .to_string();
+        let encoder = py_encoder(py, self.inner.encoder().clone())?
+            .bind(py)
+            .repr()?
+            .to_string();
+        Ok(format!(
+            "ConsistencyFilter(rule={rule}, encoder={encoder}, segment_len={}, requery='{}', memory={})",
             self.inner.config().segment_len,
             self.requery(),
             self.inner.memory().len()
-        )
+        ))
     }
+}
+
+/// A snapshot from JSON (checked when loaded).
+fn parse_snapshot(text: &str) -> PyResult<MemorySnapshot> {
+    serde_json::from_str(text).map_err(|e| input_err(format!("invalid memory snapshot: {e}")))
+}
+
+/// A filter from the state `__reduce__` writes.
+#[pyfunction]
+pub fn _filter_from_json(text: &str) -> PyResult<PyConsistencyFilter> {
+    #[derive(serde::Deserialize)]
+    struct State {
+        encoder: AnyEncoder,
+        rule: RuleConfig,
+        segment_len: usize,
+        requery: String,
+        snapshot: MemorySnapshot,
+        stats: FilterStats,
+    }
+    let s: State =
+        serde_json::from_str(text).map_err(|e| input_err(format!("filter state: {e}")))?;
+    let memory = CosineMemory::new(s.encoder.dim()).map_err(core_err)?;
+    let config = FilterConfig {
+        segment_len: s.segment_len,
+        requery: requery_policy(&s.requery)?,
+    };
+    let rule = s.rule.build().map_err(core_err)?;
+    let mut inner = ConsistencyFilter::new(s.encoder, memory, rule, config).map_err(core_err)?;
+    inner.load_snapshot(s.snapshot).map_err(core_err)?;
+    inner.set_stats(s.stats);
+    Ok(PyConsistencyFilter { inner })
 }
 
 /// The filter's candidates for per-step "expert in control" flags: every maximal run of `True`

@@ -76,5 +76,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(filter::expert_segments, m)?)?;
     m.add_function(wrap_pyfunction!(calibrate::calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(noise::estimate_label_noise, m)?)?;
+    m.add_function(wrap_pyfunction!(rules::_rule_from_json, m)?)?;
+    m.add_function(wrap_pyfunction!(rules::_encoder_from_json, m)?)?;
+    m.add_function(wrap_pyfunction!(filter::_filter_from_json, m)?)?;
     Ok(())
 }

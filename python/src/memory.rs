@@ -162,6 +162,14 @@ impl PyCosineMemory {
         self.inner == other.inner
     }
 
+    /// Pickling and `copy.deepcopy`: `CosineMemory.from_json(snapshot JSON)`.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        Ok((
+            slf.get_type().getattr("from_json")?,
+            (snapshot_json(&slf.borrow().inner)?,),
+        ))
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "CosineMemory(dim={}, len={}, capacity={})",

@@ -12,7 +12,8 @@ use consistency_core::consensus::{FlatConsensus, Preset};
 pub(crate) use consistency_core::AnyRule;
 use consistency_core::{
     AdmissionRule, AdmitAll, ConsensusConfig, ConsensusRule, ConsistencyConfig, ConsistencyRule,
-    ContextEncoder, MeanPoolEncoder, Origin, Segment, SegmentEncoder, SimilarityGate, Standardizer,
+    ContextEncoder, MeanPoolEncoder, Origin, RuleConfig, Segment, SegmentEncoder, SimilarityGate,
+    Standardizer,
 };
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::PyTypeError;
@@ -113,11 +114,74 @@ impl PyAdmissionRule {
         }
     }
 
-    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
-        let class = slf.get_type().name()?;
-        let config = slf.getattr("config")?.repr()?;
-        Ok(format!("{class}({config})"))
+    /// The rule's name, its test mode for the consensus rule, and the thresholds it reads, as
+    /// keyword arguments.
+    fn __repr__(&self) -> String {
+        let kwargs = |v: serde_json::Value| -> String {
+            v.as_object()
+                .map(|o| {
+                    o.iter()
+                        .map(|(k, v)| format!("{k}={}", py_literal(v)))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                })
+                .unwrap_or_default()
+        };
+        match self.rule {
+            AnyRule::Consensus(r) => format!(
+                "ConsensusRule(mode='{}', {})",
+                r.config().mode(),
+                kwargs(consensus_keys(r.config()))
+            ),
+            AnyRule::Paper(r) => format!(
+                "ConsistencyRule({})",
+                kwargs(serde_json::to_value(r.config()).unwrap_or_default())
+            ),
+            AnyRule::Similarity(g) => format!("SimilarityGate(tau_sim={})", g.tau_sim()),
+            _ => "AdmitAll()".into(),
+        }
     }
+
+    /// Pickling and `copy.deepcopy`: rebuilt from the rule's config (the core's `RuleConfig` as
+    /// JSON).
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let json =
+            serde_json::to_string(&self.rule.config()).map_err(|e| input_err(e.to_string()))?;
+        Ok((
+            py.import("consistency_il._core")?
+                .getattr("_rule_from_json")?,
+            (json,),
+        ))
+    }
+}
+
+/// A JSON value written as a Python literal (None, True/False, numbers as they are, lists).
+fn py_literal(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::Null => "None".into(),
+        serde_json::Value::Bool(b) => if *b { "True" } else { "False" }.into(),
+        other => other.to_string(),
+    }
+}
+
+/// A core rule as its Python class (`ConsensusRule`, `ConsistencyRule`, `SimilarityGate`,
+/// `AdmitAll`).
+pub(crate) fn py_rule(py: Python<'_>, rule: AnyRule) -> PyResult<Py<PyAny>> {
+    let base = PyClassInitializer::from(PyAdmissionRule { rule });
+    Ok(match rule {
+        AnyRule::Consensus(_) => Py::new(py, base.add_subclass(PyConsensusRule))?.into_any(),
+        AnyRule::Paper(_) => Py::new(py, base.add_subclass(PyConsistencyRule))?.into_any(),
+        AnyRule::Similarity(_) => Py::new(py, base.add_subclass(PySimilarityGate))?.into_any(),
+        _ => Py::new(py, base.add_subclass(PyAdmitAll))?.into_any(),
+    })
+}
+
+/// A rule from its `RuleConfig` JSON (what `__reduce__` writes).
+#[pyfunction]
+pub fn _rule_from_json(py: Python<'_>, text: &str) -> PyResult<Py<PyAny>> {
+    let config: RuleConfig =
+        serde_json::from_str(text).map_err(|e| input_err(format!("rule config: {e}")))?;
+    py_rule(py, config.build().map_err(core_err)?)
 }
 
 /// The paper's consistency rule (one time-aligned reference per candidate).
@@ -260,7 +324,8 @@ impl PyAdmitAll {
 }
 
 /// One of the core's encoders.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub(crate) enum AnyEncoder {
     Context(ContextEncoder),
     MeanPool(MeanPoolEncoder),
@@ -279,6 +344,31 @@ impl SegmentEncoder for AnyEncoder {
             AnyEncoder::MeanPool(e) => e.encode(segment),
         }
     }
+    fn describe(&self) -> Option<String> {
+        match self {
+            AnyEncoder::Context(e) => e.describe(),
+            AnyEncoder::MeanPool(e) => e.describe(),
+        }
+    }
+}
+
+/// A core encoder as its Python class.
+pub(crate) fn py_encoder(py: Python<'_>, encoder: AnyEncoder) -> PyResult<Py<PyAny>> {
+    let base = PyClassInitializer::from(PySegmentEncoder {
+        encoder: encoder.clone(),
+    });
+    Ok(match encoder {
+        AnyEncoder::Context(_) => Py::new(py, base.add_subclass(PyContextEncoder))?.into_any(),
+        AnyEncoder::MeanPool(_) => Py::new(py, base.add_subclass(PyMeanPoolEncoder))?.into_any(),
+    })
+}
+
+/// An encoder from its JSON (what `__reduce__` writes).
+#[pyfunction]
+pub fn _encoder_from_json(py: Python<'_>, text: &str) -> PyResult<Py<PyAny>> {
+    let encoder: AnyEncoder =
+        serde_json::from_str(text).map_err(|e| input_err(format!("encoder: {e}")))?;
+    py_encoder(py, encoder)
 }
 
 /// The base class of the encoders: segments → embeddings compared by cosine similarity.
@@ -319,6 +409,16 @@ impl PySegmentEncoder {
             ),
             AnyEncoder::MeanPool(e) => format!("MeanPoolEncoder(dim={})", e.dim()),
         }
+    }
+
+    /// Pickling and `copy.deepcopy`.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let json = serde_json::to_string(&self.encoder).map_err(|e| input_err(e.to_string()))?;
+        Ok((
+            py.import("consistency_il._core")?
+                .getattr("_encoder_from_json")?,
+            (json,),
+        ))
     }
 }
 
@@ -438,5 +538,16 @@ impl PyStandardizer {
 
     fn __repr__(&self) -> String {
         format!("Standardizer(dim={})", self.inner.dim())
+    }
+
+    /// Pickling and `copy.deepcopy`: `Standardizer(mean, scale)`.
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Vec<f32>, Vec<f32>))> {
+        let s = slf.get();
+        Ok((
+            slf.get_type().into_any(),
+            (s.inner.mean().to_vec(), s.inner.scale().to_vec()),
+        ))
     }
 }

@@ -159,6 +159,10 @@ impl ConsensusRule {
 }
 
 impl AdmissionRule for ConsensusRule {
+    fn describe(&self) -> Option<String> {
+        Some(crate::RuleConfig::Consensus(self.config).describe())
+    }
+
     fn decide(
         &self,
         candidate: &Segment,

@@ -8,7 +8,7 @@ mod snapshot;
 use quantised::QuantisedIndex;
 #[cfg(test)]
 use snapshot::Fnv1a64;
-pub use snapshot::{MemorySnapshot, SnapshotEntry};
+pub use snapshot::{MemorySnapshot, SnapshotEntry, SnapshotSettings};
 
 use crate::segment::{Admission, Segment, Source};
 

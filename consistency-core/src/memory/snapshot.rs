@@ -31,6 +31,64 @@ pub struct MemorySnapshot {
     /// (absent in version 1; a snapshot without it reads as `""` and is refused).
     #[cfg_attr(feature = "serde", serde(default))]
     pub checksum: String,
+    /// The settings of the filter that wrote it ([`ConsistencyFilter::snapshot`]), checked by
+    /// [`ConsistencyFilter::load_snapshot`]; `None` for a memory saved on its own (and for
+    /// snapshots written before the field existed, which still load, unchecked).
+    ///
+    /// [`ConsistencyFilter::snapshot`]: crate::ConsistencyFilter::snapshot
+    /// [`ConsistencyFilter::load_snapshot`]: crate::ConsistencyFilter::load_snapshot
+    #[cfg_attr(
+        feature = "serde",
+        serde(default, skip_serializing_if = "Option::is_none")
+    )]
+    pub settings: Option<SnapshotSettings>,
+}
+
+/// What a memory's contents depend on besides itself: the rule that admitted them, the encoder
+/// that embedded them and the segment length they were cut to. A filter snapshot records them
+/// and a filter refuses to load one made with other settings ([`SnapshotSettings::check`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct SnapshotSettings {
+    /// [`AdmissionRule::describe`](crate::AdmissionRule::describe) (`None`: not described).
+    pub rule: Option<String>,
+    /// [`SegmentEncoder::describe`](crate::SegmentEncoder::describe) (`None`: not described).
+    pub encoder: Option<String>,
+    /// The segment length L.
+    pub segment_len: usize,
+}
+
+impl SnapshotSettings {
+    /// Checks that a snapshot with these settings may load into a filter with `current`: the same
+    /// segment length, and the same rule and encoder wherever both sides describe them.
+    ///
+    /// # Errors
+    /// [`Error::SnapshotMismatch`] naming the first setting that differs and both values.
+    pub fn check(&self, current: &SnapshotSettings) -> Result<()> {
+        if self.segment_len != current.segment_len {
+            return Err(Error::SnapshotMismatch {
+                what: "segment length",
+                snapshot: self.segment_len.to_string(),
+                current: current.segment_len.to_string(),
+            });
+        }
+        for (what, saved, now) in [
+            ("rule", &self.rule, &current.rule),
+            ("encoder", &self.encoder, &current.encoder),
+        ] {
+            if let (Some(saved), Some(now)) = (saved, now) {
+                if saved != now {
+                    return Err(Error::SnapshotMismatch {
+                        what,
+                        snapshot: saved.clone(),
+                        current: now.clone(),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 /// One stored segment in a [`MemorySnapshot`].
@@ -109,7 +167,10 @@ impl MemorySnapshot {
     /// `embedding`, and the segment's `state_dim`, `action_dim`, `states`, `actions`, `rewards`,
     /// `context_dim` and `contexts` (0 and empty without attached context features, as in the
     /// JSON), origin `episode`, `start`, `source` (0 bootstrap, 1 online) and
-    /// `admission` (0 unfiltered, 1 kept, 2 corrected, 3 substituted, 4 relabelled).
+    /// `admission` (0 unfiltered, 1 kept, 2 corrected, 3 substituted, 4 relabelled); then, only
+    /// when [`settings`](MemorySnapshot::settings) are present (so a snapshot without them has
+    /// the checksum it had before the field existed): 1, `rule` and `encoder` (each 0 for none,
+    /// else 1 and its UTF-8 bytes, length-prefixed) and `segment_len`.
     pub fn payload_checksum(&self) -> String {
         let mut h = Fnv1a64::new();
         h.u64(u64::from(self.version));
@@ -156,6 +217,20 @@ impl MemorySnapshot {
                 Admission::Relabelled => 4,
             });
         }
+        if let Some(st) = &self.settings {
+            h.u64(1);
+            for text in [&st.rule, &st.encoder] {
+                match text {
+                    None => h.u64(0),
+                    Some(t) => {
+                        h.u64(1);
+                        h.u64(t.len() as u64);
+                        h.bytes(t.as_bytes());
+                    }
+                }
+            }
+            h.u64(st.segment_len as u64);
+        }
         format!("{:016x}", h.0)
     }
 
@@ -194,6 +269,7 @@ impl From<&CosineMemory> for MemorySnapshot {
             next_id: m.next_id,
             entries,
             checksum: String::new(),
+            settings: None,
         }
         .with_checksum()
     }
