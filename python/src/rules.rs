@@ -155,6 +155,9 @@ impl PyAdmissionRule {
     }
 }
 
+/// What `__reduce__` returns: a callable and its arguments.
+pub(crate) type Reduced<'py, A> = (Bound<'py, PyAny>, A);
+
 /// A JSON value written as a Python literal (None, True/False, numbers as they are, lists).
 fn py_literal(v: &serde_json::Value) -> String {
     match v {
@@ -541,9 +544,7 @@ impl PyStandardizer {
     }
 
     /// Pickling and `copy.deepcopy`: `Standardizer(mean, scale)`.
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, (Vec<f32>, Vec<f32>))> {
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduced<'py, (Vec<f32>, Vec<f32>)>> {
         let s = slf.get();
         Ok((
             slf.get_type().into_any(),
