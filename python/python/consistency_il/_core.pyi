@@ -1,19 +1,54 @@
 """Type stubs of the extension module (consistency_il._core)."""
 
 from os import PathLike
-from typing import Any, Callable, Dict, List, Literal, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Literal, Optional, Sequence, Tuple, Union, final
+
+from typing_extensions import disjoint_base
 
 import numpy as np
 import numpy.typing as npt
 
 __version__: str
+__all__ = [
+    "ConsistencyError",
+    "ConsistencyWarning",
+    "__version__",
+    "AdmissionRule",
+    "ConsistencyRule",
+    "ConsensusRule",
+    "SimilarityGate",
+    "AdmitAll",
+    "SegmentEncoder",
+    "ContextEncoder",
+    "MeanPoolEncoder",
+    "Standardizer",
+    "CosineMemory",
+    "ConsistencyFilter",
+    "Segment",
+    "Neighbour",
+    "Evidence",
+    "Decision",
+    "Admitted",
+    "BlockReport",
+    "FilterStats",
+    "FilterOutput",
+    "Calibration",
+    "LabelNoise",
+    "ResidualTally",
+    "expert_segments",
+    "calibrate",
+    "estimate_label_noise",
+    "_rule_from_json",
+    "_encoder_from_json",
+    "_filter_from_json",
+]
 
-ArrayLike = npt.ArrayLike
-F32Rows = npt.NDArray[np.float32]  # (steps, dim)
-F32 = npt.NDArray[np.float32]  # (steps,)
-Path = Union[str, "PathLike[str]"]
-RequeryName = Literal["proposal", "expert", "drop"]
-Oracle = Callable[["Segment", F32Rows], Optional[ArrayLike]]
+_ArrayLike = npt.ArrayLike
+_F32Rows = npt.NDArray[np.float32]  # (steps, dim)
+_F32 = npt.NDArray[np.float32]  # (steps,)
+_Path = Union[str, "PathLike[str]"]
+_RequeryName = Literal["proposal", "expert", "drop"]
+_Oracle = Callable[["Segment", _F32Rows], Optional[_ArrayLike]]
 
 class ConsistencyError(ValueError):
     """An input or configuration the filter rejects; the message is the core's."""
@@ -21,17 +56,18 @@ class ConsistencyError(ValueError):
 class ConsistencyWarning(UserWarning):
     """A call the filter accepted but that was probably not meant."""
 
+@final
 class Segment:
     """A block of steps stored in memory or handed to a requery oracle."""
 
     @property
-    def states(self) -> F32Rows: ...
+    def states(self) -> _F32Rows: ...
     @property
-    def actions(self) -> F32Rows: ...
+    def actions(self) -> _F32Rows: ...
     @property
-    def rewards(self) -> F32: ...
+    def rewards(self) -> _F32: ...
     @property
-    def contexts(self) -> F32Rows: ...
+    def contexts(self) -> _F32Rows: ...
     @property
     def has_contexts(self) -> bool: ...
     @property
@@ -44,6 +80,7 @@ class Segment:
     def admission(self) -> Literal["unfiltered", "kept", "corrected", "substituted", "relabelled"]: ...
     def __len__(self) -> int: ...
 
+@final
 class Neighbour:
     id: int
     similarity: float
@@ -51,6 +88,7 @@ class Neighbour:
     reward_gap: float
     conflicting: bool
 
+@final
 class Evidence:
     @property
     def max_similarity(self) -> Optional[float]: ...
@@ -61,19 +99,20 @@ class Evidence:
     @property
     def reference(self) -> Optional[int]: ...
     @property
-    def step_gaps(self) -> F32: ...
+    def step_gaps(self) -> _F32: ...
     @property
     def step_support(self) -> npt.NDArray[np.uint32]: ...
     @property
-    def step_thresholds(self) -> F32: ...
+    def step_thresholds(self) -> _F32: ...
     @property
-    def step_expected(self) -> F32: ...
+    def step_expected(self) -> _F32: ...
     @property
-    def step_weights(self) -> F32: ...
+    def step_weights(self) -> _F32: ...
     @property
-    def consensus(self) -> F32Rows: ...
+    def consensus(self) -> _F32Rows: ...
     def to_dict(self) -> Dict[str, Any]: ...
 
+@final
 class Decision:
     @property
     def kind(self) -> Literal["keep", "discard", "correct", "requery"]: ...
@@ -84,30 +123,32 @@ class Decision:
     @property
     def steps(self) -> Optional[List[int]]: ...
     @property
-    def replacement(self) -> Optional[F32Rows]: ...
+    def replacement(self) -> Optional[_F32Rows]: ...
     @property
     def outliers(self) -> Optional[List[int]]: ...
     @property
-    def proposal(self) -> Optional[F32Rows]: ...
+    def proposal(self) -> Optional[_F32Rows]: ...
     def to_dict(self) -> Dict[str, Any]: ...
-    def __eq__(self, other: object) -> bool: ...
+    def __eq__(self, other: object, /) -> bool: ...
 
-Outcome = Literal[
+_Outcome = Literal[
     "kept", "corrected", "requery_substituted", "requery_answered", "requery_dropped", "discarded", "passed_through"
 ]
 
+@final
 class Admitted:
     @property
     def decision(self) -> Decision: ...
     @property
-    def outcome(self) -> Outcome: ...
+    def outcome(self) -> _Outcome: ...
     @property
-    def actions(self) -> Optional[F32Rows]: ...
+    def actions(self) -> Optional[_F32Rows]: ...
     @property
     def changed(self) -> npt.NDArray[np.bool_]: ...
     @property
     def stored_as(self) -> Optional[int]: ...
 
+@final
 class BlockReport:
     @property
     def start(self) -> int: ...
@@ -116,10 +157,11 @@ class BlockReport:
     @property
     def decision(self) -> Optional[Decision]: ...
     @property
-    def outcome(self) -> Outcome: ...
+    def outcome(self) -> _Outcome: ...
     @property
     def stored_as(self) -> Optional[int]: ...
 
+@final
 class FilterStats:
     @property
     def kept(self) -> int: ...
@@ -139,11 +181,12 @@ class FilterStats:
     def requery_expert_steps(self) -> int: ...
     def to_dict(self) -> Dict[str, int]: ...
 
+@final
 class FilterOutput:
     @property
     def indices(self) -> npt.NDArray[np.int64]: ...
     @property
-    def actions(self) -> F32Rows: ...
+    def actions(self) -> _F32Rows: ...
     @property
     def changed(self) -> npt.NDArray[np.bool_]: ...
     @property
@@ -155,22 +198,23 @@ class FilterOutput:
     def to_dict(self) -> Dict[str, Any]: ...
     def __len__(self) -> int: ...
 
+@final
 class CosineMemory:
-    def __init__(self, dim: int, capacity: Optional[int] = None) -> None: ...
+    def __new__(cls, dim: int, capacity: Optional[int] = None) -> CosineMemory: ...
     def insert(
         self,
-        states: ArrayLike,
-        actions: ArrayLike,
-        embedding: ArrayLike,
-        rewards: Optional[ArrayLike] = None,
-        contexts: Optional[ArrayLike] = None,
+        states: _ArrayLike,
+        actions: _ArrayLike,
+        embedding: _ArrayLike,
+        rewards: Optional[_ArrayLike] = None,
+        contexts: Optional[_ArrayLike] = None,
         episode: int = 0,
         start: int = 0,
         source: Literal["bootstrap", "online"] = "bootstrap",
     ) -> int: ...
-    def top_k(self, query: ArrayLike, k: int) -> List[Tuple[int, float]]: ...
+    def top_k(self, query: _ArrayLike, k: int) -> List[Tuple[int, float]]: ...
     def get(self, id: int) -> Optional[Segment]: ...
-    def embedding(self, id: int) -> Optional[F32]: ...
+    def embedding(self, id: int) -> Optional[_F32]: ...
     def ids(self) -> List[int]: ...
     @property
     def dim(self) -> int: ...
@@ -179,28 +223,30 @@ class CosineMemory:
     def to_json(self) -> str: ...
     @staticmethod
     def from_json(text: str) -> "CosineMemory": ...
-    def save(self, path: Path) -> None: ...
+    def save(self, path: _Path) -> None: ...
     @staticmethod
-    def load(path: Path) -> "CosineMemory": ...
+    def load(path: _Path) -> "CosineMemory": ...
     def __len__(self) -> int: ...
-    def __eq__(self, other: object) -> bool: ...
+    def __eq__(self, other: object, /) -> bool: ...
 
+@disjoint_base
 class AdmissionRule:
     def decide(
         self,
         memory: CosineMemory,
-        states: ArrayLike,
-        actions: ArrayLike,
-        embedding: ArrayLike,
-        rewards: Optional[ArrayLike] = None,
-        contexts: Optional[ArrayLike] = None,
+        states: _ArrayLike,
+        actions: _ArrayLike,
+        embedding: _ArrayLike,
+        rewards: Optional[_ArrayLike] = None,
+        contexts: Optional[_ArrayLike] = None,
     ) -> Decision: ...
     @property
     def config(self) -> Dict[str, Any]: ...
 
+@final
 class ConsistencyRule(AdmissionRule):
-    def __init__(
-        self,
+    def __new__(
+        cls,
         *,
         tau_sim: float = ...,
         tau_a: float = ...,
@@ -208,11 +254,12 @@ class ConsistencyRule(AdmissionRule):
         k: int = ...,
         rho: float = ...,
         tau_r: Optional[float] = ...,
-    ) -> None: ...
+    ) -> ConsistencyRule: ...
 
+@final
 class ConsensusRule(AdmissionRule):
-    def __init__(
-        self,
+    def __new__(
+        cls,
         *,
         k_segments: int = ...,
         tau_sim: float = ...,
@@ -231,116 +278,124 @@ class ConsensusRule(AdmissionRule):
         noise_demo_var: float = ...,
         noise_gate: float = ...,
         exempt_dims: Sequence[int] = ...,
-    ) -> None: ...
+    ) -> ConsensusRule: ...
     @staticmethod
     def preset(name: str) -> ConsensusRule: ...
 
+@final
 class SimilarityGate(AdmissionRule):
-    def __init__(self, tau_sim: float) -> None: ...
+    def __new__(cls, tau_sim: float) -> SimilarityGate: ...
 
+@final
 class AdmitAll(AdmissionRule):
-    def __init__(self) -> None: ...
+    def __new__(cls) -> AdmitAll: ...
 
+@disjoint_base
 class SegmentEncoder:
     @property
     def dim(self) -> int: ...
     def encode(
         self,
-        states: ArrayLike,
-        actions: ArrayLike,
-        rewards: Optional[ArrayLike] = None,
-        contexts: Optional[ArrayLike] = None,
-    ) -> F32: ...
+        states: _ArrayLike,
+        actions: _ArrayLike,
+        rewards: Optional[_ArrayLike] = None,
+        contexts: Optional[_ArrayLike] = None,
+    ) -> _F32: ...
 
+@final
 class ContextEncoder(SegmentEncoder):
-    def __init__(self, context_dim: int, length_scale: float) -> None: ...
+    def __new__(cls, context_dim: int, length_scale: float) -> ContextEncoder: ...
 
+@final
 class MeanPoolEncoder(SegmentEncoder):
-    def __init__(self, state_dim: int, action_dim: int, action_weight: float = 1.0, bias: float = 0.0) -> None: ...
+    def __new__(cls, state_dim: int, action_dim: int, action_weight: float = 1.0, bias: float = 0.0) -> MeanPoolEncoder: ...
 
+@final
 class Standardizer:
-    def __init__(self, mean: ArrayLike, scale: ArrayLike) -> None: ...
+    def __new__(cls, mean: _ArrayLike, scale: _ArrayLike) -> Standardizer: ...
     @staticmethod
-    def fit(rows: ArrayLike) -> "Standardizer": ...
-    def apply(self, rows: ArrayLike) -> F32Rows: ...
+    def fit(rows: _ArrayLike) -> "Standardizer": ...
+    def apply(self, rows: _ArrayLike) -> _F32Rows: ...
     @property
-    def mean(self) -> F32: ...
+    def mean(self) -> _F32: ...
     @property
-    def scale(self) -> F32: ...
+    def scale(self) -> _F32: ...
     @property
     def dim(self) -> int: ...
 
+@final
 class ConsistencyFilter:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         encoder: SegmentEncoder,
         rule: AdmissionRule,
         segment_len: Optional[int] = None,
-        requery: RequeryName = "proposal",
+        requery: _RequeryName = "proposal",
         capacity: Optional[int] = None,
         memory: Optional[CosineMemory] = None,
-    ) -> None: ...
+    ) -> ConsistencyFilter: ...
     def seed_demo(
         self,
-        states: ArrayLike,
-        actions: ArrayLike,
-        rewards: Optional[ArrayLike] = None,
-        contexts: Optional[ArrayLike] = None,
+        states: _ArrayLike,
+        actions: _ArrayLike,
+        rewards: Optional[_ArrayLike] = None,
+        contexts: Optional[_ArrayLike] = None,
         episode: int = 0,
     ) -> int: ...
     def seed_segment(
         self,
-        states: ArrayLike,
-        actions: ArrayLike,
-        rewards: Optional[ArrayLike] = None,
-        contexts: Optional[ArrayLike] = None,
+        states: _ArrayLike,
+        actions: _ArrayLike,
+        rewards: Optional[_ArrayLike] = None,
+        contexts: Optional[_ArrayLike] = None,
         episode: int = 0,
         start: int = 0,
     ) -> int: ...
     def filter_episode(
         self,
-        states: ArrayLike,
-        actions: ArrayLike,
-        expert: ArrayLike,
-        rewards: Optional[ArrayLike] = None,
-        contexts: Optional[ArrayLike] = None,
-        oracle: Optional[Oracle] = None,
+        states: _ArrayLike,
+        actions: _ArrayLike,
+        expert: _ArrayLike,
+        rewards: Optional[_ArrayLike] = None,
+        contexts: Optional[_ArrayLike] = None,
+        oracle: Optional[_Oracle] = None,
         episode: int = 0,
     ) -> FilterOutput: ...
     def admit(
         self,
-        states: ArrayLike,
-        actions: ArrayLike,
-        rewards: Optional[ArrayLike] = None,
-        contexts: Optional[ArrayLike] = None,
-        oracle: Optional[Oracle] = None,
+        states: _ArrayLike,
+        actions: _ArrayLike,
+        rewards: Optional[_ArrayLike] = None,
+        contexts: Optional[_ArrayLike] = None,
+        oracle: Optional[_Oracle] = None,
         episode: int = 0,
         start: int = 0,
     ) -> Admitted: ...
     def decide(
         self,
-        states: ArrayLike,
-        actions: ArrayLike,
-        rewards: Optional[ArrayLike] = None,
-        contexts: Optional[ArrayLike] = None,
+        states: _ArrayLike,
+        actions: _ArrayLike,
+        rewards: Optional[_ArrayLike] = None,
+        contexts: Optional[_ArrayLike] = None,
     ) -> Decision: ...
     @property
     def stats(self) -> FilterStats: ...
     @property
     def segment_len(self) -> int: ...
     @property
-    def requery(self) -> RequeryName: ...
+    def requery(self) -> _RequeryName: ...
     @property
     def noise_gate(self) -> Optional[float]: ...
     def set_noise_gate(self, gate: float) -> None: ...
     @property
     def memory(self) -> CosineMemory: ...
-    def save(self, path: Path) -> None: ...
-    def load(self, path: Path) -> None: ...
+    def save(self, path: _Path) -> None: ...
+    def load(self, path: _Path) -> None: ...
     def __len__(self) -> int: ...
 
-def expert_segments(expert: ArrayLike, segment_len: int) -> List[Tuple[int, int]]: ...
+def expert_segments(expert: _ArrayLike, segment_len: int) -> List[Tuple[int, int]]: ...
 
+@final
 class LabelNoise:
     """Label noise estimated from pairs of stored steps."""
 
@@ -351,10 +406,11 @@ class LabelNoise:
 
 def estimate_label_noise(memory: Union[CosineMemory, Sequence[Segment]], radius: float) -> Optional[LabelNoise]: ...
 
+@final
 class ResidualTally:
     """Residuals of the noise-aware consensus rule against their expected size, over decisions."""
 
-    def __init__(self) -> None: ...
+    def __new__(cls) -> ResidualTally: ...
     def observe(self, item: Union[FilterOutput, Decision, Evidence]) -> None: ...
     @property
     def ratio(self) -> Optional[float]: ...
@@ -365,8 +421,9 @@ class ResidualTally:
     @property
     def steps(self) -> int: ...
 
-CalibrationEpisode = Union[Dict[str, Any], Tuple[ArrayLike, ArrayLike], Tuple[ArrayLike, ArrayLike, ArrayLike]]
+_CalibrationEpisode = Union[Dict[str, Any], Tuple[_ArrayLike, _ArrayLike], Tuple[_ArrayLike, _ArrayLike, _ArrayLike]]
 
+@final
 class Calibration:
     """The report of :func:`calibrate` (errors in actions scaled to [-1, 1] by the bounds)."""
 
@@ -391,7 +448,7 @@ class Calibration:
     def to_dict(self) -> Dict[str, Any]: ...
 
 def calibrate(
-    episodes: List[CalibrationEpisode],
+    episodes: List[_CalibrationEpisode],
     action_low: Sequence[float],
     action_high: Sequence[float],
     *,
@@ -408,3 +465,8 @@ def calibrate(
     source: Literal["labels", "demos"] = "labels",
     noisy_memory: bool = False,
 ) -> Calibration: ...
+
+# Pickling support (the targets of __reduce__).
+def _rule_from_json(text: str) -> AdmissionRule: ...
+def _encoder_from_json(text: str) -> SegmentEncoder: ...
+def _filter_from_json(text: str) -> ConsistencyFilter: ...
