@@ -27,9 +27,17 @@
 //!   holds the consensus rule's typed configuration ([`ConsensusConfig`], its
 //!   [`presets`](consensus::Preset)) and its noise tools.
 //! - [`resolve`] applies a decision with the caller's [`RequeryPolicy`] and [`RequeryOracle`].
+//! - [`calibrate`](mod@calibrate) tunes the consensus rule on the caller's own task: it injects a
+//!   known noise into trusted labels, sweeps a small grid of thresholds and reports precision,
+//!   recall, clean labels altered, admitted/raw error and the label ceiling per setting, with the
+//!   chosen config (actions scaled to [−1, 1] by [`ActionBounds`](calibrate::ActionBounds)).
 //! - [`ConsistencyFilter`] runs the whole post-episode pipeline: it cuts expert blocks into
 //!   candidates ([`Episode::expert_segments`]) and [`admit`](ConsistencyFilter::admit)s each one
-//!   (decide → resolve → re-embed → store, tagged with its [`Admission`]).
+//!   (decide → resolve → re-embed → store, tagged with its [`Admission`]). Its output carries
+//!   [`Diagnostic`]s for calls that are legal but probably not meant (an empty memory, an unused
+//!   or missing oracle, takeovers shorter than the segment length), and its
+//!   [`snapshot`](ConsistencyFilter::snapshot) records the rule, encoder and segment length that
+//!   [`load_snapshot`](ConsistencyFilter::load_snapshot) checks.
 //!
 //! ## Calling the filter after each episode
 //!
