@@ -19,13 +19,16 @@ SEEDS = range(1000, 1005)
 DELTA = 0.1  # a label is corrupted when the noise moved it by more than 0.1 sqrt(A) (A = 1)
 
 
-def readme_loop(seed, sigma, rounds=20):
+def readme_loop(seed, sigma, rule=cil.ConsensusRule, rounds=20):
     """The Python README's loop as a user copies it: standardised states as contexts, the default
-    rule, L 8, the demos of the same noisy expert in memory, torques as they come."""
+    rule (or `rule()`), L 8, the demos of the same noisy expert in memory, torques as they come.
+    Returns the raw and the admitted label error (mean |label - clean| over the labels each
+    admitted), the share of clean labels altered (changed or dropped), the number of clean labels
+    and how many blocks the rule judged."""
     rng = np.random.default_rng(seed)
     ds = demos(rng, 10, sigma)
     std = cil.Standardizer.fit(np.vstack([s[:-1] for s, _, _ in ds]))
-    f = cil.ConsistencyFilter(cil.ContextEncoder(2, np.sqrt(2.0)), cil.ConsensusRule(), segment_len=8)
+    f = cil.ConsistencyFilter(cil.ContextEncoder(2, np.sqrt(2.0)), rule(), segment_len=8)
     for i, (s, a, _) in enumerate(ds):
         f.seed_demo(s, a, contexts=std.apply(s), episode=i)
     policy = Linear()
@@ -35,13 +38,14 @@ def readme_loop(seed, sigma, rounds=20):
     for r in range(rounds):
         states, actions, expert, clean_actions = rollout(policy, rng, sigma)
         out = f.filter_episode(states, actions, expert, contexts=std.apply(states), episode=100 + r)
-        idx = out.indices
-        assert list(idx) == list(np.flatnonzero(expert))  # nothing dropped
-        e_raw = np.abs(actions[idx, 0] - clean_actions[idx, 0])
+        idx, labels = out.indices, np.flatnonzero(expert)
+        e_raw = np.abs(actions[labels, 0] - clean_actions[labels, 0])
         raw.extend(e_raw)
         admitted.extend(np.abs(out.actions[:, 0] - clean_actions[idx, 0]))
+        changed = np.ones(len(actions), bool)  # dropped unless admitted unchanged
+        changed[idx] = out.changed
         clean += int(np.sum(e_raw <= DELTA))
-        altered_clean += int(np.sum(out.changed & (e_raw <= DELTA)))
+        altered_clean += int(np.sum(changed[labels] & (e_raw <= DELTA)))
         buf_s.append(states[:-1][idx])
         buf_a.append(out.actions)
         policy.fit(np.vstack(buf_s), np.vstack(buf_a))
@@ -57,6 +61,14 @@ def test_the_default_does_no_harm_under_gaussian_noise(sigma):
         assert clean > 0
         assert clean_altered <= 0.01, (seed, sigma, clean_altered)
         assert admitted <= 1.02 * raw, (seed, sigma, admitted / raw)
+
+
+def test_the_check_catches_a_harmful_rule():
+    """The same check fails the v0.1 default (the noise-scaled test, measured harmful in the
+    harness): it is not passed by any rule that leaves labels alone."""
+    harmful = [readme_loop(seed, 0.2, rule=lambda: cil.ConsensusRule.preset("noise-scaled")) for seed in SEEDS[:2]]
+    for raw, admitted, clean_altered, _, _ in harmful:
+        assert admitted > 1.02 * raw and clean_altered > 0.01, (admitted / raw, clean_altered)
 
 
 def trusted_episodes(seed, n=24):

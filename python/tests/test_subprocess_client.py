@@ -33,6 +33,13 @@ def test_the_client_matches_the_binding(cli_binary, tmp_path):
     assert got["stats"] == want.stats.to_dict()
     # The service's snapshot loads in Python as the same memory.
     assert cil.CosineMemory.load(tmp_path / "m.json") == f.memory
+    # A Python filter's snapshot (with its settings) loads in the service, as the same memory.
+    f.save(tmp_path / "f.json")
+    with FilterClient(cli_binary, encoder="context", settings=settings) as client:
+        assert client.load(tmp_path / "f.json")["op"] == "load"
+        assert client.stats()["memory_size"] == len(f)
+        client.save(tmp_path / "back.json")
+    assert cil.CosineMemory.load(tmp_path / "back.json") == f.memory
 
 
 def test_errors_raise_and_the_service_goes_on(cli_binary):
