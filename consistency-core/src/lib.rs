@@ -95,6 +95,8 @@ pub mod memory;
 mod requery;
 pub mod rule;
 mod segment;
+#[cfg(feature = "testing")]
+pub mod testing;
 
 pub use any_rule::{AnyRule, RuleConfig};
 pub use consensus::{

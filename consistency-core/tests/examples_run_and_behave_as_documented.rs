@@ -241,3 +241,28 @@ mod evidence {
         assert_eq!(cons("consistent").resolved.outcome, Outcome::Kept);
     }
 }
+
+#[cfg(feature = "testing")]
+#[allow(dead_code)]
+#[path = "../examples/custom_rule_properties.rs"]
+mod custom_rule_properties;
+
+#[cfg(feature = "testing")]
+mod custom_rule {
+    use super::custom_rule_properties::*;
+    use consistency_core::testing::Invariant;
+
+    #[test]
+    fn the_clamp_rule_holds_every_invariant_and_its_own_property() {
+        let passed = check_rule(RULE, 64).expect("the clamp rule holds its properties");
+        assert_eq!(passed.len(), 6, "{passed:?}");
+        assert!(passed.iter().all(|&(_, n)| n == 64), "{passed:?}");
+    }
+
+    #[test]
+    fn a_rule_that_hides_its_support_is_caught() {
+        let (invariant, message) = catch_forgetful(RULE).expect("the violation is found");
+        assert_eq!(invariant, Invariant::Support);
+        assert!(message.contains("step_support"), "{message}");
+    }
+}
