@@ -14,9 +14,8 @@
 //! custom_rule_properties`.
 
 use consistency_core::testing::{
-    check_clean_kept, check_clean_steps_kept, check_decision, check_insertion_order,
-    check_support, check_unsupported_kept, smooth_expert, Case, Corruption, Invariant, Scenes,
-    Shape, Support,
+    check_clean_kept, check_clean_steps_kept, check_decision, check_insertion_order, check_support,
+    check_unsupported_kept, smooth_expert, Case, Corruption, Invariant, Scenes, Shape, Support,
 };
 use consistency_core::*;
 use proptest::prelude::*;
@@ -45,7 +44,11 @@ impl ClampRule {
 }
 
 fn l2(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f32>().sqrt()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f32>()
+        .sqrt()
 }
 
 impl AdmissionRule for ClampRule {
@@ -154,8 +157,9 @@ pub const RULE: ClampRule = ClampRule {
     margin: 0.05,
 };
 
-/// One property's result: its name, and the number of cases it passed.
-pub type Passed = (&'static str, u32);
+/// One property's result: its name, the number of cases it passed, and in how many of them the
+/// rule corrected the candidate (a property that never sees a correction tests little).
+pub type Passed = (&'static str, u32, u32);
 
 /// Runs `test` on `cases` cases of `strategy`, the same cases every run (a deterministic runner,
 /// no regression files).
@@ -163,8 +167,14 @@ fn property<S: Strategy>(
     name: &'static str,
     cases: u32,
     strategy: &S,
-    test: impl Fn(S::Value) -> std::result::Result<(), TestCaseError>,
+    test: impl Fn(S::Value) -> std::result::Result<Decision, TestCaseError>,
 ) -> std::result::Result<Passed, String> {
+    let corrected = std::cell::Cell::new(0);
+    let test = |value| {
+        let decision = test(value)?;
+        corrected.set(corrected.get() + u32::from(decision.kind() == DecisionKind::Correct));
+        Ok(())
+    };
     let config = Config {
         cases,
         failure_persistence: None,
@@ -173,7 +183,7 @@ fn property<S: Strategy>(
     let rng = TestRng::deterministic_rng(config.rng_algorithm);
     let mut runner = TestRunner::new_with_rng(config, rng);
     match runner.run(strategy, test) {
-        Ok(()) => Ok((name, cases)),
+        Ok(()) => Ok((name, cases, corrected.get())),
         Err(e) => Err(format!("{name}: {e}")),
     }
 }
@@ -208,30 +218,24 @@ pub fn check_rule(rule: ClampRule, cases: u32) -> std::result::Result<Vec<Passed
             cases,
             &(arbitrary, any::<u64>()),
             |(case, seed): (Case, u64)| {
-                check_decision(&rule, &case, rule.support())?;
+                let decision = check_decision(&rule, &case, rule.support())?;
                 if !case.has_similarity_ties()? {
                     check_insertion_order(&rule, &case, seed)?;
                 }
-                Ok(())
+                Ok(decision)
             },
         )?,
         property(
             "a clean candidate in a clean memory is kept",
             cases,
             &clean,
-            |case| {
-                check_clean_kept(&rule, &case)?;
-                Ok(())
-            },
+            |case| Ok(check_clean_kept(&rule, &case)?),
         )?,
         property(
             "nothing changes below min_neighbours",
             cases,
             &unsupported,
-            |case| {
-                check_unsupported_kept(&rule, &case)?;
-                Ok(())
-            },
+            |case| Ok(check_unsupported_kept(&rule, &case)?),
         )?,
     ];
     for (name, corruption) in [
@@ -258,7 +262,7 @@ pub fn check_rule(rule: ClampRule, cases: u32) -> std::result::Result<Vec<Passed
                 let after = l2(admitted.action(t), noisy.clean.action(t));
                 prop_assert!(after <= before + 1e-6, "step {t}: {before} -> {after}");
             }
-            Ok(())
+            Ok(decision)
         })?);
     }
     Ok(passed)
@@ -276,7 +280,8 @@ pub fn catch_forgetful(rule: ClampRule) -> Option<(Invariant, String)> {
     let mut run = TestRunner::deterministic();
     for _ in 0..64 {
         let case = noisy.new_tree(&mut run).ok()?.current().case;
-        let decision = Forgetful(rule).decide(&case.candidate, &case.embedding, &case.memory().ok()?);
+        let decision =
+            Forgetful(rule).decide(&case.candidate, &case.embedding, &case.memory().ok()?);
         if let Err(v) = check_support(&decision.ok()?, &case.candidate, rule.support()) {
             return Some((v.invariant, v.to_string()));
         }
@@ -285,8 +290,8 @@ pub fn catch_forgetful(rule: ClampRule) -> Option<(Invariant, String)> {
 }
 
 fn main() -> std::result::Result<(), String> {
-    for (name, cases) in check_rule(RULE, 128)? {
-        println!("passed ({cases} cases): {name}");
+    for (name, cases, corrected) in check_rule(RULE, 128)? {
+        println!("passed ({cases} cases, {corrected} corrected): {name}");
     }
     let (invariant, message) =
         catch_forgetful(RULE).ok_or("the forgetful variant was not caught")?;

@@ -5,7 +5,8 @@
 
 mod consensus_fixtures;
 
-use consensus_fixtures::{clean, expert, memory_of, segment, track};
+use consensus_fixtures::{case, clean, expert, memory_of, noisy, segment, track};
+use consistency_core::testing::*;
 use consistency_core::*;
 use proptest::prelude::*;
 
@@ -16,6 +17,13 @@ fn config(k_steps: usize, min_support: usize, radius: f32, kappa: f32) -> FlatCo
         radius,
         noise_kappa: kappa,
         ..FlatConsensus::default()
+    }
+}
+
+/// The consensus rule's support: every step it changes has `min_support` supporting steps.
+fn support(rule: &ConsensusRule) -> Support {
+    Support::Steps {
+        min_support: rule.flat().min_support as u32,
     }
 }
 
@@ -45,19 +53,16 @@ proptest! {
         let enc = ContextEncoder::new(2, 1.4).unwrap();
         let mut segs: Vec<Segment> = (0..copies).map(|i| segment(&states, clean(&states), i as u64)).collect();
         segs.extend(others.iter().enumerate().map(|(i, o)| segment(o, clean(o), 100 + i as u64)));
-        let memory = memory_of(&segs, &enc);
         let rule = ConsensusRule::from_flat(FlatConsensus {
             noise_demo_var: demo_var,
             noise_min_weight: min_weight,
             ..config(8, 5, 1.5, kappa)
         })
         .unwrap();
-        let cand = segment(&states, clean(&states), 999);
-        let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
-        prop_assert_eq!(d.kind(), DecisionKind::Keep, "{:?}", d);
+        let c = case(&segs, segment(&states, clean(&states), 999), &enc);
+        let d = check_clean_kept(&rule, &c)?;
         prop_assert!(d.evidence().step_weights.iter().all(|&w| w == 0.0));
-        let r = resolve(&d, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
-        prop_assert!(r.changed.iter().all(|c| !c));
+        check_decision(&rule, &c, support(&rule))?;
     }
 
     /// The same clean memory; one step of the candidate is moved by ≥ 0.5: exactly that step is
@@ -72,15 +77,15 @@ proptest! {
     ) {
         let enc = ContextEncoder::new(2, 1.4).unwrap();
         let segs: Vec<Segment> = (0..copies).map(|i| segment(&states, clean(&states), i as u64)).collect();
-        let memory = memory_of(&segs, &enc);
         let rule = ConsensusRule::from_flat(config(8, 5, 1.5, kappa)).unwrap();
         let l = states.len() / 2;
         let t = step.index(l);
         let mut actions = clean(&states);
         actions[2 * t] += push.0 * push.1.cos();
         actions[2 * t + 1] += push.0 * push.1.sin();
-        let cand = segment(&states, actions, 999);
-        let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
+        let n = noisy(&segs, segment(&states, actions, 999), segment(&states, clean(&states), 999), &[t], &enc);
+        check_decision(&rule, &n.case, support(&rule))?;
+        let d = check_clean_steps_kept(&rule, &n)?;
         match &d {
             Decision::Correct { steps, replacement, evidence } => {
                 prop_assert_eq!(steps, &vec![t]);
@@ -116,14 +121,12 @@ proptest! {
                 segment(&states, a, i as u64)
             })
             .collect();
-        let memory = memory_of(&segs, &enc);
         let rule = ConsensusRule::from_flat(config(16, 5, 1.5, 2.0)).unwrap();
         let l = states.len() / 2;
         let t = step.index(l);
         let mut actions = clean(&states);
         actions[2 * t] += 2.0;
-        let cand = segment(&states, actions.clone(), 999);
-        let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
+        let d = check_decision(&rule, &case(&segs, segment(&states, actions.clone(), 999), &enc), support(&rule))?;
         let Decision::Correct { steps, replacement, evidence } = &d else {
             return Err(TestCaseError::fail(format!("expected Correct, got {d:?}")));
         };
@@ -157,19 +160,15 @@ proptest! {
             let far: Vec<f32> = o.iter().map(|v| v + 10.0).collect();
             segment(&far, clean(&far), 100 + i as u64)
         }));
-        let memory = memory_of(&segs, &enc);
         let rule = ConsensusRule::from_flat(config(8, 5, 0.01, kappa)).unwrap();
         let l = states.len() / 2;
-        let cand = segment(&states, actions[..2 * l].to_vec(), 999);
-        let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory).unwrap();
-        prop_assert_eq!(d.kind(), DecisionKind::Keep);
-        let r = resolve(&d, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
-        let admitted = r.segment.unwrap();
-        prop_assert_eq!(admitted.actions(), cand.actions());
+        let c = case(&segs, segment(&states, actions[..2 * l].to_vec(), 999), &enc);
+        check_unsupported_kept(&rule, &c)?;
+        check_decision(&rule, &c, support(&rule))?;
     }
 
     /// The same stored segments inserted in two orders give the same decision (outcome, steps,
-    /// actions, per-step evidence).
+    /// actions, every field of the evidence).
     #[test]
     fn decision_does_not_depend_on_insertion_order(
         entries in prop::collection::vec((track(2..=6), prop::collection::vec(-1.0f32..1.0, 12)), 1..40),
@@ -185,31 +184,15 @@ proptest! {
             .enumerate()
             .map(|(i, (s, a))| segment(s, a[..s.len()].to_vec(), i as u64))
             .collect();
-        let mut shuffled = segs.clone();
-        let mut z = perm_seed;
-        for i in (1..shuffled.len()).rev() {
-            z = z.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            shuffled.swap(i, (z >> 33) as usize % (i + 1));
-        }
         let rule = ConsensusRule::from_flat(FlatConsensus {
             noise_demo_var: demo_var,
             ..config(6, 3, 0.8, kappa)
         })
         .unwrap();
-        let cand = segment(&cand_states, cand_actions[..cand_states.len()].to_vec(), 999);
-        let z_c = enc.encode(&cand).unwrap();
-        let a = rule.decide(&cand, &z_c, &memory_of(&segs, &enc)).unwrap();
-        let b = rule.decide(&cand, &z_c, &memory_of(&shuffled, &enc)).unwrap();
-        prop_assert_eq!(a.kind(), b.kind());
-        let (ea, eb) = (a.evidence(), b.evidence());
-        prop_assert_eq!(&ea.step_support, &eb.step_support);
-        prop_assert_eq!(&ea.step_gaps, &eb.step_gaps);
-        prop_assert_eq!(&ea.step_expected, &eb.step_expected);
-        prop_assert_eq!(&ea.step_weights, &eb.step_weights);
-        prop_assert_eq!(&ea.consensus, &eb.consensus);
-        let ra = resolve(&a, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
-        let rb = resolve(&b, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
-        prop_assert_eq!(ra.segment, rb.segment);
+        let c = case(&segs, segment(&cand_states, cand_actions[..cand_states.len()].to_vec(), 999), &enc);
+        prop_assume!(!c.has_similarity_ties()?);
+        check_insertion_order(&rule, &c, perm_seed)?;
+        check_decision(&rule, &c, support(&rule))?;
     }
 
     /// The noise-aware mode never substitutes or discards a block, and never moves a label past
@@ -229,7 +212,7 @@ proptest! {
             .collect();
         let rule = ConsensusRule::from_flat(config(8, 3, 1.0, kappa)).unwrap();
         let cand = segment(&cand_states, cand_actions[..cand_states.len()].to_vec(), 999);
-        let d = rule.decide(&cand, &enc.encode(&cand).unwrap(), &memory_of(&segs, &enc)).unwrap();
+        let d = check_decision(&rule, &case(&segs, cand.clone(), &enc), support(&rule))?;
         match &d {
             Decision::Keep { .. } => {}
             Decision::Correct { steps, replacement, evidence } => {

@@ -3,6 +3,7 @@
 mod common;
 
 use common::*;
+use consistency_core::testing::*;
 use consistency_core::*;
 use proptest::prelude::*;
 
@@ -13,6 +14,25 @@ fn decide(cfg: ConsistencyConfig, cand: &Segment, z: &[f32], m: &CosineMemory) -
         .expect("valid config")
         .decide(cand, z, m)
         .expect("valid inputs")
+}
+
+fn paper(cfg: ConsistencyConfig) -> ConsistencyRule {
+    ConsistencyRule::new(cfg).expect("valid config")
+}
+
+/// The paper rule's support: a decision other than Keep has a neighbour at or above τ_sim.
+fn support(cfg: ConsistencyConfig) -> Support {
+    Support::Similarity {
+        tau_sim: cfg.tau_sim,
+    }
+}
+
+fn case(entries: Vec<Entry>, candidate: Segment, embedding: Vec<f32>) -> Case {
+    Case {
+        entries,
+        candidate,
+        embedding,
+    }
 }
 
 /// The decision with memory ids stripped (they depend on insertion order).
@@ -40,21 +60,21 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 
     #[test]
-    fn empty_memory_keeps(cfg in config(), l in 1usize..8, cand in (1usize..8).prop_flat_map(|l| segment(l, 2, 2)), z in embedding(D)) {
-        let _ = l;
-        let m = CosineMemory::new(D).unwrap();
-        let d = decide(cfg, &cand, &z, &m);
+    fn empty_memory_keeps(cfg in config(), cand in (1usize..8).prop_flat_map(|l| segment(l, 2, 2)), z in embedding(D)) {
+        let d = check_unsupported_kept(&paper(cfg), &case(vec![], cand, z))?;
         prop_assert!(matches!(d, Decision::Keep { reason: KeepReason::EmptyMemory, .. }), "{:?}", d);
     }
 
     #[test]
     fn novel_context_keeps(cfg in config(), es in entries(1..20, D), cand in segment(4, 2, 2), z in embedding(D)) {
-        let m = memory_of(D, &es);
         let s_hat = es.iter().map(|(_, e)| cos64(&z, e)).fold(f64::MIN, f64::max);
         prop_assume!(s_hat < 0.99 - 1e-4);
         let cfg = ConsistencyConfig { tau_sim: (s_hat + 1e-4) as f32, ..cfg };
-        let d = decide(cfg, &cand, &z, &m);
+        let c = case(es, cand, z);
+        let d = check_unsupported_kept(&paper(cfg), &c)?;
         prop_assert!(matches!(d, Decision::Keep { reason: KeepReason::NovelContext, .. }), "{d:?}");
+        // The evidence check compares ŝ with the memory's; here also with an independent f64 one.
+        check_decision(&paper(cfg), &c, support(cfg))?;
         let reported = f64::from(d.evidence().max_similarity.unwrap());
         prop_assert!((reported - s_hat).abs() < 1e-5);
     }
@@ -63,21 +83,9 @@ proptest! {
     fn decision_is_invariant_to_insertion_order(
         cfg in config(), es in entries(1..16, D), cand in segment(5, 2, 2), z in embedding(D), seed in any::<u64>(),
     ) {
-        // No ties among similarities, and none within rounding of the threshold.
-        let mut sims: Vec<f64> = es.iter().map(|(_, e)| cos64(&z, e)).collect();
-        sims.sort_by(|a, b| b.partial_cmp(a).unwrap());
-        prop_assume!(sims.windows(2).all(|w| w[0] - w[1] > 1e-5));
-        prop_assume!(sims.iter().all(|s| (s - f64::from(cfg.tau_sim)).abs() > 1e-5));
-        let mut shuffled = es.clone();
-        // A seeded Fisher-Yates shuffle.
-        let mut x = seed | 1;
-        for i in (1..shuffled.len()).rev() {
-            x ^= x << 13; x ^= x >> 7; x ^= x << 17;
-            shuffled.swap(i, (x % (i as u64 + 1)) as usize);
-        }
-        let a = decide(cfg, &cand, &z, &memory_of(D, &es));
-        let b = decide(cfg, &cand, &z, &memory_of(D, &shuffled));
-        prop_assert_eq!(shape(&a), shape(&b));
+        let c = case(es, cand, z);
+        prop_assume!(!c.has_similarity_ties()?);
+        check_insertion_order(&paper(cfg), &c, seed)?;
     }
 
     #[test]
@@ -111,13 +119,12 @@ proptest! {
         let others = es.iter().map(|(_, e)| cos64(&z, e)).fold(-1.0f64, f64::max);
         prop_assume!(others < 0.999);
         let cfg = ConsistencyConfig { tau_sim: ((others + 1e-4).max(-1.0) as f32).min(0.9999), ..cfg };
-        let mut m = memory_of(D, &es);
-        let id = m.insert(cand.clone(), &z).unwrap();
-        let d = decide(cfg, &cand, &z, &m);
+        let mut es = es;
+        es.push((cand.clone(), z.clone()));
+        let id = SegmentId(es.len() as u64 - 1);
+        let d = check_clean_kept(&paper(cfg), &case(es, cand, z))?;
         prop_assert!(matches!(d, Decision::Keep { reason: KeepReason::Consistent, .. }), "{d:?}");
         prop_assert_eq!(d.evidence().reference, Some(id));
-        let r = resolve(&d, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
-        prop_assert_eq!(r.segment.as_ref(), Some(&cand));
     }
 
     #[test]
@@ -126,31 +133,23 @@ proptest! {
         cand in (1usize..10).prop_flat_map(|l| segment(l, 2, 2)), z in embedding(D),
     ) {
         // One stored segment, the same context: the reference is that segment.
-        let mut m = CosineMemory::new(D).unwrap();
-        m.insert(reference.clone(), &z).unwrap();
         let cfg = ConsistencyConfig { tau_frac: 1.0, tau_sim: 0.5, ..cfg };
-        let d = decide(cfg, &cand, &z, &m);
+        // The shapes, the steps changed, finiteness and support: the shared checks.
+        let d = check_decision(&paper(cfg), &case(vec![(reference.clone(), z.clone())], cand.clone(), z), support(cfg))?;
         let l = cand.len();
         let budget = ((cfg.rho * l as f32).floor() as usize).max(1);
         match &d {
-            Decision::Correct { steps, replacement, .. } => {
-                prop_assert!(!steps.is_empty() && steps.len() <= budget);
-                prop_assert_eq!(replacement.len(), steps.len() * 2);
+            Decision::Correct { steps, .. } => {
+                prop_assert!(steps.len() <= budget);
                 let r = resolve(&d, &cand, RequeryPolicy::Substitute, &mut NoOracle).unwrap();
                 let fixed = r.segment.unwrap();
                 for t in 0..l {
-                    let changed = fixed.action(t) != cand.action(t);
-                    prop_assert!(!changed || steps.contains(&t), "step {t} changed but not flagged");
                     let rt = if l == 1 { 0 } else { ((t * (reference.len() - 1)) as f64 / (l - 1) as f64 + 0.5).floor() as usize };
                     let gap: f32 = fixed.action(t).iter().zip(reference.action(rt)).map(|(a, b)| (a - b) * (a - b)).sum::<f32>().sqrt();
                     prop_assert!(gap <= cfg.tau_a + 1e-5, "step {t} is {gap} from the reference");
                 }
-                prop_assert_eq!(r.changed.iter().filter(|&&c| c).count(), steps.len());
             }
-            Decision::Requery { outliers, proposal, .. } => {
-                prop_assert!(outliers.len() > budget);
-                prop_assert_eq!(proposal.len(), l * 2);
-            }
+            Decision::Requery { outliers, .. } => prop_assert!(outliers.len() > budget),
             Decision::Keep { reason, evidence } => {
                 prop_assert!(matches!(reason, KeepReason::Consistent));
                 prop_assert!(evidence.step_gaps.iter().all(|&g| g <= cfg.tau_a));
@@ -161,8 +160,7 @@ proptest! {
 
     #[test]
     fn conflict_fraction_at_threshold_discards(cfg in config(), es in entries(1..10, D), cand in segment(4, 2, 2), z in embedding(D)) {
-        let m = memory_of(D, &es);
-        let d = decide(cfg, &cand, &z, &m);
+        let d = check_decision(&paper(cfg), &case(es, cand, z), support(cfg))?;
         let e = d.evidence();
         if let Some(s) = e.max_similarity {
             if s >= cfg.tau_sim && !e.neighbours.is_empty() {
@@ -175,8 +173,7 @@ proptest! {
 
     #[test]
     fn similarity_gate_discards_exactly_the_unsupported(tau in -1.0f32..=1.0, es in entries(1..10, D), cand in segment(3, 2, 2), z in embedding(D)) {
-        let m = memory_of(D, &es);
-        let d = SimilarityGate::new(tau).unwrap().decide(&cand, &z, &m).unwrap();
+        let d = check_decision(&SimilarityGate::new(tau).unwrap(), &case(es, cand, z), Support::None)?;
         let s = d.evidence().max_similarity.unwrap();
         prop_assert_eq!(d.kind() == DecisionKind::Discard, s < tau);
         prop_assert!(matches!(d.kind(), DecisionKind::Discard | DecisionKind::Keep));
@@ -184,7 +181,9 @@ proptest! {
 
     #[test]
     fn admit_all_keeps_everything(es in entries(0..5, D), cand in segment(3, 2, 2), z in embedding(D)) {
-        prop_assert_eq!(AdmitAll.decide(&cand, &z, &memory_of(D, &es)).unwrap().kind(), DecisionKind::Keep);
+        let c = case(es, cand, z);
+        prop_assert_eq!(check_decision(&AdmitAll, &c, Support::None)?.kind(), DecisionKind::Keep);
+        check_clean_kept(&AdmitAll, &c)?;
     }
 }
 

@@ -256,7 +256,13 @@ mod custom_rule {
     fn the_clamp_rule_holds_every_invariant_and_its_own_property() {
         let passed = check_rule(RULE, 64).expect("the clamp rule holds its properties");
         assert_eq!(passed.len(), 6, "{passed:?}");
-        assert!(passed.iter().all(|&(_, n)| n == 64), "{passed:?}");
+        assert!(passed.iter().all(|&(_, n, _)| n == 64), "{passed:?}");
+        // Clean and unsupported candidates are never corrected (the invariants); arbitrary and
+        // corrupted ones often are, so those properties see the rule at work.
+        let corrected: Vec<u32> = passed.iter().map(|p| p.2).collect();
+        assert_eq!(corrected[1..3], [0, 0], "{passed:?}");
+        assert!(corrected[0] >= 5, "{passed:?}");
+        assert!(corrected[3..].iter().all(|&n| n >= 16), "{passed:?}");
     }
 
     #[test]

@@ -69,7 +69,7 @@ pub struct InvariantViolation {
     /// [`Invariant::InsertionOrder`]: the decision with the memory filled in the shuffled order.
     pub other: Option<Box<Decision>>,
     /// [`Invariant::Decides`]: the error returned.
-    pub error: Option<Error>,
+    pub error: Option<Box<Error>>,
 }
 
 impl InvariantViolation {
@@ -96,7 +96,7 @@ impl InvariantViolation {
 
     fn error(detail: impl Into<String>, error: Error) -> Self {
         InvariantViolation {
-            error: Some(error),
+            error: Some(Box::new(error)),
             ..InvariantViolation::new(Invariant::Decides, detail)
         }
     }
@@ -126,7 +126,7 @@ impl std::error::Error for InvariantViolation {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         self.error
             .as_ref()
-            .map(|e| e as &(dyn std::error::Error + 'static))
+            .map(|e| &**e as &(dyn std::error::Error + 'static))
     }
 }
 
@@ -172,15 +172,19 @@ fn decide<R: AdmissionRule + ?Sized>(
 
 /// `decision` applied to `candidate` with the proposal substituted for a requery.
 fn apply(decision: &Decision, candidate: &Segment) -> Checked<Resolved> {
-    resolve(decision, candidate, RequeryPolicy::Substitute, &mut NoOracle).map_err(|e| {
-        InvariantViolation {
-            error: Some(e),
-            ..InvariantViolation::new(
-                Invariant::EvidenceConsistent,
-                "the decision cannot be applied to its candidate",
-            )
-            .of(decision)
-        }
+    resolve(
+        decision,
+        candidate,
+        RequeryPolicy::Substitute,
+        &mut NoOracle,
+    )
+    .map_err(|e| InvariantViolation {
+        error: Some(Box::new(e)),
+        ..InvariantViolation::new(
+            Invariant::EvidenceConsistent,
+            "the decision cannot be applied to its candidate",
+        )
+        .of(decision)
     })
 }
 
@@ -288,7 +292,10 @@ fn check_evidence_fields(
         ));
     }
     if !(0.0..=1.0).contains(&e.conflict_fraction) {
-        return Err(format!("conflict_fraction {} is outside [0, 1]", e.conflict_fraction));
+        return Err(format!(
+            "conflict_fraction {} is outside [0, 1]",
+            e.conflict_fraction
+        ));
     }
     if let Some(s) = e.max_similarity {
         let top = memory
@@ -435,8 +442,9 @@ pub fn check_evidence(
         }
         Decision::Requery { proposal, .. } => {
             if admitted.map(Segment::actions) != Some(proposal.as_slice()) {
-                return Err(fail("substituting the proposal admits other actions".into())
-                    .of(decision));
+                return Err(
+                    fail("substituting the proposal admits other actions".into()).of(decision),
+                );
             }
         }
     }
@@ -578,7 +586,10 @@ pub fn check_clean_steps_kept<R: AdmissionRule + ?Sized>(
     if noisy.corrupted.len() != l {
         return Err(InvariantViolation::new(
             Invariant::Decides,
-            format!("corrupted has {} flags for {l} steps", noisy.corrupted.len()),
+            format!(
+                "corrupted has {} flags for {l} steps",
+                noisy.corrupted.len()
+            ),
         ));
     }
     let memory = memory_of(case)?;
@@ -634,7 +645,11 @@ fn first_difference(a: &Decision, b: &Decision) -> Option<String> {
     let (ea, eb) = (a.evidence(), b.evidence());
     differs!("max_similarity", ea.max_similarity, eb.max_similarity);
     differs!("neighbours", &ea.neighbours, &eb.neighbours);
-    differs!("conflict_fraction", ea.conflict_fraction, eb.conflict_fraction);
+    differs!(
+        "conflict_fraction",
+        ea.conflict_fraction,
+        eb.conflict_fraction
+    );
     differs!("reference", ea.reference, eb.reference);
     differs!("step_gaps", &ea.step_gaps, &eb.step_gaps);
     differs!("step_support", &ea.step_support, &eb.step_support);

@@ -328,8 +328,11 @@ impl Corruption {
             .boxed(),
             Corruption::Gaussian { sigma } => gaussians(clean.len())
                 .prop_map(move |noise| {
-                    let labels: Vec<f32> =
-                        clean.iter().zip(&noise).map(|(a, z)| a + sigma * z).collect();
+                    let labels: Vec<f32> = clean
+                        .iter()
+                        .zip(&noise)
+                        .map(|(a, z)| a + sigma * z)
+                        .collect();
                     let corrupted = labels
                         .chunks(action_dim.max(1))
                         .zip(clean.chunks(action_dim.max(1)))
@@ -377,7 +380,7 @@ pub struct Noisy {
 /// use consistency_core::ContextEncoder;
 /// let scenes = Scenes::new(Shape::new(2, 2, 2..=8)?, smooth_expert, ContextEncoder::new(2, 1.4)?);
 /// let clean = scenes.clean(8..=12, 0..=5)?;        // 8-12 clean copies of the track, 0-5 elsewhere
-/// let lonely = scenes.unsupported(0..=4, 1..=5, 10.0)?; // at most 4 copies, the rest 10 away
+/// let lonely = scenes.unsupported(0..=0, 1..=5, 10.0)?; // no copy, the rest 10 away
 /// # let _ = (clean, lonely);
 /// # Ok::<(), consistency_core::Error>(())
 /// ```
@@ -425,10 +428,11 @@ impl<E: SegmentEncoder + Clone + fmt::Debug + 'static> Scenes<E> {
         self.scene(copies, others, 0.0, false)
     }
 
-    /// A candidate without support: at most `copies` clean segments on its track (fewer than
-    /// the rule's support threshold) and `others` clean segments whose states are moved by
-    /// `offset` in every dimension (beyond the rule's reach); the candidate's labels are
-    /// arbitrary values in [−1, 1]. The case of
+    /// A candidate without support: `copies` clean segments on its track (choose fewer than the
+    /// rule's support threshold; 0 for a rule that counts every nearby step, as the consensus
+    /// rule does, whose L steps each support every step of the candidate within its radius) and
+    /// `others` clean segments whose states are moved by `offset` in every dimension (beyond the
+    /// rule's reach); the candidate's labels are arbitrary values in [−1, 1]. The case of
     /// [`check_unsupported_kept`](super::check_unsupported_kept).
     ///
     /// # Errors
@@ -499,10 +503,8 @@ impl<E: SegmentEncoder + Clone + fmt::Debug + 'static> Scenes<E> {
         let others = bounds("others", &others, 0)?;
         let this = self.clone();
         let track = track(self.shape.clone());
-        let labels = prop::collection::vec(
-            -1.0f32..=1.0,
-            self.shape.max_steps * self.shape.action_dim,
-        );
+        let labels =
+            prop::collection::vec(-1.0f32..=1.0, self.shape.max_steps * self.shape.action_dim);
         Ok((
             track.clone(),
             copies.0..=copies.1,
@@ -512,8 +514,14 @@ impl<E: SegmentEncoder + Clone + fmt::Debug + 'static> Scenes<E> {
             .prop_filter_map(
                 "the expert's labels are finite and the encoder embeds every segment",
                 move |(states, copies, others, labels)| {
-                    this.build(&states, copies, &others, offset, arbitrary.then_some(labels))
-                        .ok()
+                    this.build(
+                        &states,
+                        copies,
+                        &others,
+                        offset,
+                        arbitrary.then_some(labels),
+                    )
+                    .ok()
                 },
             )
             .boxed())

@@ -53,3 +53,31 @@ pub fn memory_of(segments: &[Segment], enc: &ContextEncoder) -> CosineMemory {
     }
     m
 }
+
+/// The case of `candidate` against a memory of `segments`, all embedded by `enc`.
+pub fn case(segments: &[Segment], candidate: Segment, enc: &ContextEncoder) -> testing::Case {
+    testing::Case {
+        entries: segments
+            .iter()
+            .map(|s| (s.clone(), enc.encode(s).unwrap()))
+            .collect(),
+        embedding: enc.encode(&candidate).unwrap(),
+        candidate,
+    }
+}
+
+/// `candidate` with the clean labels `clean` at every step but those in `corrupted`.
+pub fn noisy(
+    segments: &[Segment],
+    candidate: Segment,
+    clean: Segment,
+    corrupted: &[usize],
+    enc: &ContextEncoder,
+) -> testing::Noisy {
+    let l = candidate.len();
+    testing::Noisy {
+        case: case(segments, candidate, enc),
+        clean,
+        corrupted: (0..l).map(|t| corrupted.contains(&t)).collect(),
+    }
+}
