@@ -7,7 +7,8 @@
 //! actions conflict with how the expert acted in similar contexts.
 //!
 //! The crate is for authors of imitation-learning systems who want that filter without adopting a
-//! framework: it depends only on `thiserror` (and `serde` behind the `serde` feature), knows nothing
+//! framework: it depends only on `thiserror` (`serde` behind the `serde` feature, `proptest`
+//! behind `testing`), knows nothing
 //! about tensors or simulators, and speaks in plain `f32` slices.
 //!
 //! ## Pieces
@@ -30,6 +31,10 @@
 //! - [`ConsistencyFilter`] runs the whole post-episode pipeline: it cuts expert blocks into
 //!   candidates ([`Episode::expert_segments`]) and [`admit`](ConsistencyFilter::admit)s each one
 //!   (decide → resolve → re-embed → store, tagged with its [`Admission`]).
+//! - `testing` (feature `testing`): proptest strategies and the invariants the crate checks on
+//!   its own rules, as functions that return a structured `InvariantViolation`, to property-test
+//!   an [`AdmissionRule`] of one's own (`consistency_core::testing`; the crate's own property
+//!   tests call the same functions).
 //!
 //! ## Calling the filter after each episode
 //!

@@ -24,26 +24,24 @@
 //! use proptest::prelude::*;
 //! use proptest::test_runner::{Config, TestRunner};
 //!
-//! // A rule of one's own: keep every step within 1 of the origin, clamp the others.
+//! // A rule of one's own: keep every label within 0.5 of the origin, clamp the others.
 //! struct Clamp;
 //! impl AdmissionRule for Clamp {
 //!     fn decide(&self, c: &Segment, _: &[f32], _: &dyn SegmentMemory) -> Result<Decision> {
-//!         let (steps, replacement): (Vec<usize>, Vec<f32>) = (0..c.len())
-//!             .filter(|&t| c.action(t).iter().any(|a| a.abs() > 1.0))
-//!             .flat_map(|t| c.action(t).iter().map(move |a| (t, a.clamp(-1.0, 1.0))))
-//!             .unzip();
-//!         let mut steps = steps;
-//!         steps.dedup();
-//!         Ok(if steps.is_empty() {
-//!             Decision::Keep { reason: KeepReason::Consistent, evidence: Evidence::default() }
-//!         } else {
-//!             Decision::Correct { evidence: Evidence::default(), steps, replacement }
+//!         let outside = |t: &usize| c.action(*t).iter().any(|a| a.abs() > 0.5);
+//!         let steps: Vec<usize> = (0..c.len()).filter(outside).collect();
+//!         let replacement = steps.iter().flat_map(|&t| c.action(t)).map(|a| a.clamp(-0.5, 0.5));
+//!         let replacement: Vec<f32> = replacement.collect();
+//!         let evidence = Evidence::default();
+//!         Ok(match steps.is_empty() {
+//!             true => Decision::Keep { reason: KeepReason::Consistent, evidence },
+//!             false => Decision::Correct { evidence, steps, replacement },
 //!         })
 //!     }
 //! }
 //!
-//! let shape = Shape::new(2, 2, 1..=6)?;
-//! let cases = shape.case(0..=8, 3)?;
+//! let shape = Shape::new(2, 2, 1..=6)?;   // 2-D states and actions, 1 to 6 steps
+//! let cases = shape.case(0..=8, 3)?;      // 0 to 8 stored segments, 3-D embeddings
 //! let mut runner = TestRunner::new(Config { cases: 64, ..Config::default() });
 //! runner
 //!     .run(&(cases, any::<u64>()), |(case, seed)| {
