@@ -337,6 +337,15 @@ fn bad_parameters_are_errors_not_panics() {
             matches!(bad.validate(), Err(Error::InvalidConfig { .. })),
             "{bad:?}"
         );
+        let clean = Segment::new(
+            vec![0.0; 2],
+            1,
+            vec![0.0; 4],
+            2,
+            vec![0.0; 2],
+            Origin::default(),
+        );
+        assert!(bad.corrupt(&clean.unwrap()).is_err());
         assert!(scenes().noisy(1..=2, 0..=1, bad).is_err());
     }
 }

@@ -16,7 +16,7 @@
 //! The cases: [`Shape`] makes arbitrary segments, memories ([`Entry`] lists) and [`Case`]s of
 //! chosen dimensions and sizes; [`Scenes`] makes structured ones from an [`Expert`] and an
 //! encoder: clean demonstrations with a clean candidate, unsupported candidates, and candidates
-//! with [`Corruption`] (sparse, gross or Gaussian).
+//! with [`Corruption`] (sparse, gross or Gaussian; [`Corruption::corrupt`] corrupts any segment).
 //!
 //! ```
 //! use consistency_core::testing::*;

@@ -283,6 +283,39 @@ impl Corruption {
         Ok(())
     }
 
+    /// Corrupted copies of `clean`, each with per-step flags (L) of the steps the corruption
+    /// changed: noisy candidates for a memory of one's own (with an expert and an encoder,
+    /// [`Scenes::noisy`] builds the whole case).
+    ///
+    /// ```
+    /// use consistency_core::testing::Corruption;
+    /// use consistency_core::{Origin, Segment};
+    /// use proptest::strategy::{Strategy, ValueTree};
+    /// let clean = Segment::new(vec![0.0; 4], 1, vec![0.5; 4], 1, vec![0.0; 4], Origin::default())?;
+    /// let noisy = Corruption::Sparse { steps: 1, magnitude: 2.0..=2.0 }.corrupt(&clean)?;
+    /// let mut runner = proptest::test_runner::TestRunner::deterministic();
+    /// let (segment, corrupted) = noisy.new_tree(&mut runner).unwrap().current();
+    /// let t = corrupted.iter().position(|&c| c).unwrap();          // the one corrupted step
+    /// assert_eq!((segment.action(t)[0] - 0.5).abs(), 2.0);
+    /// # Ok::<(), consistency_core::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] for a corruption out of range ([`Corruption::validate`]).
+    pub fn corrupt(&self, clean: &Segment) -> Result<BoxedStrategy<(Segment, Vec<bool>)>> {
+        self.validate()?;
+        Ok(self.corrupted(clean.clone()))
+    }
+
+    /// [`corrupt`](Corruption::corrupt) without the check of the parameters.
+    fn corrupted(&self, clean: Segment) -> BoxedStrategy<(Segment, Vec<bool>)> {
+        self.apply(clean.actions().to_vec(), clean.action_dim())
+            .prop_filter_map("finite corrupted labels", move |(labels, corrupted)| {
+                Some((clean.with_actions(labels).ok()?, corrupted))
+            })
+            .boxed()
+    }
+
     /// The corrupted labels of `clean` (L × `action_dim`) and which steps changed, drawn by
     /// proptest.
     fn apply(&self, clean: Vec<f32>, action_dim: usize) -> BoxedStrategy<(Vec<f32>, Vec<bool>)> {
@@ -464,18 +497,16 @@ impl<E: SegmentEncoder + Clone + fmt::Debug + 'static> Scenes<E> {
     ) -> Result<BoxedStrategy<Noisy>> {
         corruption.validate()?;
         let encoder = self.encoder.clone();
-        let a = self.shape.action_dim;
         Ok(self
             .scene(copies, others, 0.0, false)?
             .prop_flat_map(move |case| {
-                let labels = corruption.apply(case.candidate.actions().to_vec(), a);
-                (Just(case), labels)
+                let noisy = corruption.corrupted(case.candidate.clone());
+                (Just(case), noisy)
             })
             .prop_filter_map(
                 "the encoder embeds the corrupted candidate",
-                move |(case, (labels, corrupted))| {
+                move |(case, (candidate, corrupted))| {
                     let clean = case.candidate.clone();
-                    let candidate = clean.with_actions(labels).ok()?;
                     let embedding = encoder.encode(&candidate).ok()?;
                     Some(Noisy {
                         case: Case {
