@@ -7,7 +7,8 @@
 //! actions conflict with how the expert acted in similar contexts.
 //!
 //! The crate is for authors of imitation-learning systems who want that filter without adopting a
-//! framework: it depends only on `thiserror` (and `serde` behind the `serde` feature), knows nothing
+//! framework: it depends only on `thiserror` (`serde` behind the `serde` feature, `proptest`
+//! behind `testing`), knows nothing
 //! about tensors or simulators, and speaks in plain `f32` slices.
 //!
 //! ## Pieces
@@ -38,6 +39,10 @@
 //!   or missing oracle, takeovers shorter than the segment length), and its
 //!   [`snapshot`](ConsistencyFilter::snapshot) records the rule, encoder and segment length that
 //!   [`load_snapshot`](ConsistencyFilter::load_snapshot) checks.
+//! - `testing` (feature `testing`): proptest strategies and the invariants the crate checks on
+//!   its own rules, as functions that return a structured `InvariantViolation`, to property-test
+//!   an [`AdmissionRule`] of one's own (`consistency_core::testing`; the crate's own property
+//!   tests call the same functions).
 //!
 //! ## Calling the filter after each episode
 //!
@@ -104,6 +109,8 @@ pub mod memory;
 mod requery;
 pub mod rule;
 mod segment;
+#[cfg(feature = "testing")]
+pub mod testing;
 
 pub use any_rule::{AnyRule, RuleConfig};
 pub use consensus::{
