@@ -231,6 +231,7 @@ mod requery_name {
 #[cfg(test)]
 mod tests {
     use super::FilterSettings;
+    use consistency_core::consensus::{ConsensusConfig, Preset};
     use consistency_core::{RequeryPolicy, RuleConfig};
 
     #[test]
@@ -289,7 +290,12 @@ mod tests {
     fn the_default_is_the_consensus_rule_in_its_noise_aware_mode() {
         let s = FilterSettings::default();
         match s.rule_config().unwrap() {
-            RuleConfig::Consensus(c) => assert_eq!(c.mode(), "noise-aware"),
+            // The core's default, which is its `safe` preset (issue 31, item 1).
+            RuleConfig::Consensus(c) => {
+                assert_eq!(c.mode(), "noise-aware");
+                assert_eq!(c, ConsensusConfig::default());
+                assert_eq!(c, ConsensusConfig::preset(Preset::Safe));
+            }
             other => panic!("default rule {}", other.name()),
         }
         // The v0.1 name of the paper rule still reads.

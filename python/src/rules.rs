@@ -247,11 +247,22 @@ impl PyConsensusRule {
         .add_subclass(PyConsensusRule))
     }
 
-    /// A measured configuration: `"safe"` (the default), `"panda"` and `"lander"` (the harness's
-    /// defaults there: the demo variance measured on their demos), `"gross-errors-recorded"`
-    /// (recorded labels with occasional gross errors: fixed τ_a 0.75, radius 4, for
-    /// transition-aware contexts; its success gain on Panda did not replicate on a second seed
-    /// block, so calibrate it on your task) or `"noise-scaled"` (v0.1's default, for comparison).
+    /// A measured configuration (the core's `ConsensusConfig::preset`):
+    ///
+    /// - `"safe"`, the default (`ConsensusRule()`): noise-aware shrinkage, κ 2, block gate 120, no
+    ///   demo variance. Measured in the harness's learning loop (Panda and the lander, seeds
+    ///   1000-1004 to choose, 0-9 to evaluate): it alters about 0.5% of clean labels, and under
+    ///   Gaussian noise on every label it leaves them about as noisy as they came (admitted/raw
+    ///   about 1.00): no harm.
+    /// - `"panda"` and `"lander"`: `"safe"` with the demo label variance the pair estimate gives
+    ///   on those environments' noisy demos (0.09, 0.06): the harness's defaults there.
+    /// - `"gross-errors-recorded"`: recorded labels with occasional gross errors: a fixed τ_a of
+    ///   0.75 and radius 4, for transition-aware contexts (`TransitionContexts`). On Panda (σ 1.0
+    ///   on 25% of the labels, seeds 0-9) it made labels much cleaner (admitted/raw 0.41), but its
+    ///   success gain did not hold on a second seed block (+5.6 points, interval [-2.2, +13.6]):
+    ///   calibrate it on your task (`calibrate`).
+    /// - `"noise-scaled"`: v0.1's default (the noise-scaled z test), kept for comparison; measured
+    ///   to make labels worse under Gaussian noise on every label.
     #[staticmethod]
     fn preset(py: Python<'_>, name: &str) -> PyResult<Py<PyConsensusRule>> {
         let preset = match name {

@@ -29,39 +29,34 @@ def episode(rng, noise=0.0, p=0.0):
     return s, a, bad
 
 
-def contexts(states, std, std_d, gain=2.0):
-    c = std.apply(states)
-    return np.hstack([c[:-1], gain * std_d.apply(c[1:] - c[:-1])])
-
-
 def seeded_filter(rng):
+    """The README's recipe: transition contexts, the gross-errors-recorded preset, L 5."""
     demos = [episode(rng) for _ in range(30)]
-    std = cil.Standardizer.fit(np.vstack([s for s, _, _ in demos]))
-    std_d = cil.Standardizer.fit(np.vstack([np.diff(std.apply(s), axis=0) for s, _, _ in demos]))
+    tc = cil.TransitionContexts.fit([s for s, _, _ in demos])
     f = cil.ConsistencyFilter(
-        cil.ContextEncoder(2 * STATE_DIM, np.sqrt(2 * STATE_DIM)),
-        cil.ConsensusRule(radius=4.0, noise_kappa=0.0, tau_a=0.75),
+        cil.ContextEncoder(tc.dim, np.sqrt(tc.dim)),
+        cil.ConsensusRule.preset("gross-errors-recorded"),
         segment_len=5,
     )
     for s, a, _ in demos:
-        f.seed_demo(s[:-1], a, contexts=contexts(s, std, std_d))
-    return f, std, std_d
+        f.seed_demo(s, a, contexts=tc.apply(s))
+    return f, tc
 
 
-def changed_steps(f, std, std_d, states, actions):
+def changed_steps(f, tc, states, actions):
     expert = np.ones(len(actions), bool)
-    out = f.filter_episode(states[:-1], actions, expert, contexts=contexts(states, std, std_d))
+    out = f.filter_episode(states, actions, expert, contexts=tc.apply(states))
     assert list(out.indices) == list(range(T))  # nothing dropped
     return {int(i) for i, x in zip(out.indices, out.actions) if not np.array_equal(x, actions[i])}
 
 
 def test_gross_label_errors_are_corrected_and_clean_labels_kept():
     rng = np.random.default_rng(0)
-    f, std, std_d = seeded_filter(rng)
+    f, tc = seeded_filter(rng)
     caught = corrupted = false_alarms = 0
     for _ in range(10):
         states, actions, bad = episode(rng, noise=1.0, p=0.25)
-        changed = changed_steps(f, std, std_d, states, actions)
+        changed = changed_steps(f, tc, states, actions)
         corrupted += int(bad.sum())
         caught += len(changed & set(np.flatnonzero(bad).tolist()))
         false_alarms += len(changed - set(np.flatnonzero(bad).tolist()))
@@ -72,7 +67,7 @@ def test_gross_label_errors_are_corrected_and_clean_labels_kept():
 
 def test_clean_feedback_is_left_alone():
     rng = np.random.default_rng(1)
-    f, std, std_d = seeded_filter(rng)
+    f, tc = seeded_filter(rng)
     for _ in range(5):
         states, actions, _ = episode(rng)
-        assert changed_steps(f, std, std_d, states, actions) == set()
+        assert changed_steps(f, tc, states, actions) == set()

@@ -104,3 +104,28 @@ def test_calibrate_finds_a_setting_that_cleans_gross_errors():
         again = check.table[0]
         assert len(check.table) == 1 and again["config"] == best["config"]
         assert again["precision"] >= 0.8 and again["admitted_over_raw"] <= 0.7, again
+
+
+if __name__ == "__main__":
+    # The measured numbers behind the assertions: `python python/tests/test_no_harm_at_default.py`
+    # (from the repository root, with the package installed).
+    for name, rule in [("default", cil.ConsensusRule), ("noise-scaled", lambda: cil.ConsensusRule.preset("noise-scaled"))]:
+        for sigma in (0.2, 0.6):
+            rows = [readme_loop(seed, sigma, rule=rule) for seed in SEEDS]
+            print(
+                f"{name:12s} sigma {sigma}: clean altered "
+                + " ".join(f"{r[2]:.4f}" for r in rows)
+                + " | admitted/raw "
+                + " ".join(f"{r[1] / r[0]:.3f}" for r in rows)
+                + f" | raw {np.mean([r[0] for r in rows]):.3f} admitted {np.mean([r[1] for r in rows]):.3f}"
+            )
+    for seed in (1000, 1001):
+        report = cil.calibrate(
+            trusted_episodes(seed), [-U_MAX], [U_MAX], noise="gross", sigma=1.0, fraction=0.1, seed=seed
+        )
+        best = report.table[report.chosen]
+        print(
+            f"calibrate seed {seed}: chosen {best['config']} precision {best['precision']:.3f} "
+            f"recall {best['recall']:.3f} clean altered {best['clean_altered']:.4f} "
+            f"admitted/raw {best['admitted_over_raw']:.3f} raw {report.raw_error:.3f} ceiling {report.ceiling:.3f}"
+        )

@@ -549,6 +549,27 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_consensus_defaults_are_the_cores_presets() {
+        // One measured default (issue 31, item 1): the harness's consensus rule on each
+        // environment is the core's preset of that name, so a user who takes
+        // `ConsensusConfig::preset(Preset::Panda)` gets the rule the harness measured.
+        use consistency_core::consensus::{ConsensusConfig, Preset};
+        for (env, preset) in [
+            (EnvKind::Panda, Preset::Panda),
+            (EnvKind::Lander, Preset::Lander),
+        ] {
+            for profile in [Profile::Paper, Profile::Quick] {
+                let d = Settings::resolve(env, profile, &SettingOverrides::default()).unwrap();
+                assert_eq!(
+                    ConsensusConfig::from(&d.consensus),
+                    ConsensusConfig::preset(preset),
+                    "{env:?} {profile:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn dotted_names_reach_nested_settings() {
         let o = SettingOverrides::from_pairs(&["rule.tau_sim=0.97", "iterations=2"]).unwrap();
         let s = Settings::resolve(EnvKind::Lander, Profile::Paper, &o).unwrap();

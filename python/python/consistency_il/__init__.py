@@ -74,6 +74,82 @@ def unscale_actions(scaled: Any, low: Any, high: Any) -> Any:
     return (lo + (u + 1.0) * (hi - lo) / 2.0).astype(np.float32)
 
 
+class TransitionContexts:
+    """Transition-aware contexts (the harness's ``transition_context_gain``; the recipe for recorded
+    labels with occasional gross errors): each step's standardised observation followed by ``gain``
+    times its standardised change over the step. A rollout's ``T + 1`` observations (the one after
+    the last step too, as Gymnasium records them) give ``T`` context rows of ``2 C`` values, for
+    ``filter_episode(..., contexts=tc.apply(observations))`` and ``seed_demo`` alike; encode them
+    with ``ContextEncoder(tc.dim, ...)``.
+
+    Build it with :meth:`fit` on the demos' observation arrays (one ``(T_i + 1, C)`` array per
+    episode), or from two :class:`Standardizer` (of the observations, and of the standardised
+    observations' change over a step). It pickles.
+    """
+
+    def __init__(self, state: Standardizer, change: Standardizer, gain: float = 2.0) -> None:
+        gain = float(gain)
+        if not (gain >= 0.0 and gain < float("inf")):
+            raise ConsistencyError(f"gain must be a finite value >= 0, got {gain}")
+        if state.dim != change.dim:
+            raise ConsistencyError(
+                f"the change standardizer has dimension {change.dim}, expected the observations' {state.dim}"
+            )
+        self.state, self.change, self.gain = state, change, gain
+
+    @classmethod
+    def fit(cls, observations: Any, gain: float = 2.0) -> "TransitionContexts":
+        """Fit on a sequence of episodes' observation arrays, each ``(T_i + 1, C)``."""
+        import numpy as np
+
+        episodes = [_observations(o, f"observations[{i}]") for i, o in enumerate(observations)]
+        if not episodes:
+            raise ConsistencyError("observations: no episodes to fit on")
+        dims = {o.shape[1] for o in episodes}
+        if len(dims) > 1:
+            raise ConsistencyError(f"observations: episodes have different dimensions {sorted(dims)}")
+        state = Standardizer.fit(np.vstack(episodes))
+        change = Standardizer.fit(np.vstack([np.diff(state.apply(o), axis=0) for o in episodes]))
+        return cls(state, change, gain)
+
+    @property
+    def dim(self) -> int:
+        """Context values per step, ``2 C``."""
+        return 2 * self.state.dim
+
+    def apply(self, observations: Any) -> Any:
+        """The ``T`` context rows (float32, ``T x 2 C``) of an episode's ``T + 1`` observations."""
+        import numpy as np
+
+        o = _observations(observations, "observations")
+        if o.shape[1] != self.state.dim:
+            raise ConsistencyError(f"observations have {o.shape[1]} columns, expected {self.state.dim}")
+        c = self.state.apply(o)
+        change = self.change.apply(np.diff(c, axis=0)) * np.float32(self.gain)
+        return np.hstack([c[:-1], change]).astype(np.float32)
+
+    def __repr__(self) -> str:
+        return f"TransitionContexts(dim={self.dim}, gain={self.gain:g})"
+
+
+def _observations(rows: Any, name: str) -> Any:
+    import numpy as np
+
+    try:
+        o = np.asarray(rows, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConsistencyError(f"{name} is not an array of numbers") from None
+    if o.ndim != 2:
+        raise ConsistencyError(f"{name} must be a 2-D array (observations, dim), got shape {o.shape}")
+    if len(o) < 2:
+        raise ConsistencyError(
+            f"{name} has {len(o)} row(s): a transition needs T + 1 >= 2 observations (the one after the last step too)"
+        )
+    if not np.all(np.isfinite(o)):
+        raise ConsistencyError(f"{name} has a non-finite value")
+    return o.astype(np.float32)
+
+
 _SETTINGS = ("admission", "rule", "consensus", "encoder", "capacity", "requery", "segment_len")
 
 
@@ -137,6 +213,7 @@ __all__ = [
     "calibrate",
     "estimate_label_noise",
     "scale_actions",
+    "TransitionContexts",
     "unscale_actions",
     "AdmissionRule",
     "AdmitAll",
