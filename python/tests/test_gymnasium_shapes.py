@@ -53,6 +53,10 @@ def test_a_negative_episode_id_is_a_value_error_and_a_missing_file_names_its_pat
     f, states = make()
     with pytest.raises(cil.ConsistencyError, match="episode must be a non-negative integer, got -1"):
         f.filter_episode(states, np.full((12, 1), 0.5), np.ones(12, bool), episode=-1)
+    with pytest.raises(cil.ConsistencyError, match="episode must be a non-negative integer, got -3"):
+        f.seed_demo(states, np.full((12, 1), 0.5), episode=-3)
     missing = tmp_path / "nope.json"
     with pytest.raises(FileNotFoundError, match="nope.json"):
         f.load(str(missing))
+    with pytest.raises(FileNotFoundError, match="nope.json"):
+        cil.CosineMemory.load(missing)

@@ -36,7 +36,7 @@ def test_the_presets_are_documented_and_an_unknown_one_names_the_choices():
     doc = cil.ConsensusRule.preset.__doc__
     for name in PRESETS:
         assert f'"{name}"' in doc, name
-    with pytest.raises(cil.ConsistencyError, match="unknown preset 'safest' \\(expected safe, panda"):
+    with pytest.raises(cil.ConsistencyError, match=r'unknown preset "safest" \(expected safe, panda'):
         cil.ConsensusRule.preset("safest")
 
 
