@@ -122,7 +122,7 @@ pub struct Settings {
     #[serde(default, skip_serializing_if = "PandaApproach::is_switch")]
     pub panda_approach: PandaApproach,
     /// Per-action-dimension multipliers of the σ of every noise process (bootstrap demos and
-    /// online feedback): dimension `d` gets N(0, (σ · noise_scale[d])²). Empty, the default, is 1
+    /// online feedback): dimension `d` gets `N(0, (σ · noise_scale[d])²)`. Empty, the default, is 1
     /// on every dimension. Set to the clean expert's per-dimension action standard deviation, it
     /// reads σ as "on the normalised action" (actions standardised per dimension, as
     /// imitation-learning pipelines do): `cargo run --release -p harness --example
