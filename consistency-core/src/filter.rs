@@ -3,7 +3,7 @@
 use crate::decision::Decision;
 use crate::encoder::SegmentEncoder;
 use crate::error::{Error, Result};
-use crate::memory::{SegmentId, SegmentMemory};
+use crate::memory::{CosineMemory, MemorySnapshot, SegmentId, SegmentMemory, SnapshotSettings};
 use crate::requery::{resolve, Outcome, RequeryOracle, RequeryPolicy};
 use crate::rule::AdmissionRule;
 use crate::segment::{Admission, Episode, Segment, Source};
@@ -132,6 +132,65 @@ pub struct BlockReport {
     pub stored_as: Option<SegmentId>,
 }
 
+/// Something about a [`filter_episode`](ConsistencyFilter::filter_episode) call the caller
+/// probably did not intend, returned with its output ([`FilterOutput::diagnostics`]) instead of
+/// logged: the filter never prints.
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[cfg_attr(feature = "serde", serde(tag = "kind", rename_all = "snake_case"))]
+#[non_exhaustive]
+pub enum Diagnostic {
+    /// The memory was empty when the episode was filtered, so its candidates were judged against
+    /// nothing (the consensus rule keeps them all) or against the episode's own earlier blocks:
+    /// seed the memory ([`ConsistencyFilter::seed_demo`]) first.
+    EmptyMemory,
+    /// An oracle was passed, but the requery policy never asks it.
+    UnusedOracle {
+        /// The policy in use.
+        policy: RequeryPolicy,
+    },
+    /// The policy asks the expert ([`RequeryPolicy::AskExpert`]) but no oracle was passed
+    /// ([`NoOracle`](crate::NoOracle)): every requeried block is dropped.
+    NoOracle,
+    /// An expert block shorter than the segment length, admitted unfiltered.
+    ShortTakeover {
+        /// First step of the block.
+        start: usize,
+        /// Its length.
+        len: usize,
+        /// The filter's segment length L.
+        segment_len: usize,
+    },
+}
+
+impl std::fmt::Display for Diagnostic {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Diagnostic::EmptyMemory => write!(
+                f,
+                "the memory is empty: the episode was judged against nothing but its own blocks (seed the memory with demos first)"
+            ),
+            Diagnostic::UnusedOracle { policy } => write!(
+                f,
+                "an oracle was passed but the requery policy {:?} never calls it (use requery \"expert\" to ask it)",
+                policy.name()
+            ),
+            Diagnostic::NoOracle => write!(
+                f,
+                "requery policy \"expert\" without an oracle: every requeried block is dropped"
+            ),
+            Diagnostic::ShortTakeover {
+                start,
+                len,
+                segment_len,
+            } => write!(
+                f,
+                "the expert block at step {start} has {len} steps, fewer than segment_len {segment_len}: admitted unfiltered"
+            ),
+        }
+    }
+}
+
 /// The filter's output for one episode.
 #[derive(Debug, Clone, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
@@ -142,6 +201,10 @@ pub struct FilterOutput {
     pub blocks: Vec<BlockReport>,
     /// This episode's counts.
     pub stats: FilterStats,
+    /// What the caller probably did not intend (empty memory, an unused or missing oracle,
+    /// takeovers shorter than the segment length), in that order.
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Vec::is_empty"))]
+    pub diagnostics: Vec<Diagnostic>,
 }
 
 /// Encoder + memory + admission rule + requery policy: the post-episode filter of Consistency-IL.
@@ -249,6 +312,11 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
     /// Counts summed over every [`filter_episode`](ConsistencyFilter::filter_episode) call.
     pub fn stats(&self) -> FilterStats {
         self.stats
+    }
+
+    /// Replaces the summed counts (e.g. when rebuilding a filter from a saved state).
+    pub fn set_stats(&mut self, stats: FilterStats) {
+        self.stats = stats;
     }
 
     /// Stores a trusted segment in memory without deciding it.
@@ -399,7 +467,9 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
     /// Filters one episode (Algorithm 1): every expert block is cut into candidates of
     /// L ≤ length < 2L steps ([`Episode::expert_segments`]), each [`admit`](ConsistencyFilter::admit)ted
     /// in episode order (so a later candidate is compared with an earlier one admitted from the
-    /// same episode). Blocks shorter than L pass through unfiltered.
+    /// same episode). Blocks shorter than L pass through unfiltered. The output's
+    /// [`diagnostics`](FilterOutput::diagnostics) name what the caller probably did not intend
+    /// (an empty memory, an unused or missing oracle, short takeovers).
     ///
     /// # Errors
     /// Encoder, memory and rule errors; a misbehaving oracle ([`Error::BadRequery`]). On error,
@@ -411,8 +481,25 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
     ) -> Result<FilterOutput> {
         let mut out = FilterOutput::default();
         let a_dim = episode.action_dim();
-        for (start, len) in episode.expert_segments(self.config.segment_len) {
+        let candidates = episode.expert_segments(self.config.segment_len);
+        let l = self.config.segment_len;
+        if self.memory.is_empty() && candidates.iter().any(|&(_, len)| len >= l) {
+            out.diagnostics.push(Diagnostic::EmptyMemory);
+        }
+        match (self.config.requery, oracle.is_available()) {
+            (RequeryPolicy::AskExpert, false) => out.diagnostics.push(Diagnostic::NoOracle),
+            (policy, true) if policy != RequeryPolicy::AskExpert => {
+                out.diagnostics.push(Diagnostic::UnusedOracle { policy })
+            }
+            _ => {}
+        }
+        for (start, len) in candidates {
             if len < self.config.segment_len {
+                out.diagnostics.push(Diagnostic::ShortTakeover {
+                    start,
+                    len,
+                    segment_len: l,
+                });
                 out.admitted
                     .extend((start..start + len).map(|t| AdmittedStep {
                         index: t,
@@ -450,5 +537,64 @@ impl<E: SegmentEncoder, M: SegmentMemory, R: AdmissionRule> ConsistencyFilter<E,
             });
         }
         Ok(out)
+    }
+}
+
+impl<E: SegmentEncoder, R: AdmissionRule> ConsistencyFilter<E, CosineMemory, R> {
+    /// The settings a snapshot of this filter records: the rule's and the encoder's descriptions
+    /// and the segment length.
+    pub fn settings(&self) -> SnapshotSettings {
+        SnapshotSettings {
+            rule: self.rule.describe(),
+            encoder: self.encoder.describe(),
+            segment_len: self.config.segment_len,
+        }
+    }
+
+    /// The memory's snapshot with this filter's [`settings`](Self::settings).
+    pub fn snapshot(&self) -> MemorySnapshot {
+        MemorySnapshot {
+            settings: Some(self.settings()),
+            ..MemorySnapshot::from(&self.memory)
+        }
+        .with_checksum()
+    }
+
+    /// Replaces the memory with a snapshot's, after checking it: the settings it records (if any)
+    /// against this filter's ([`SnapshotSettings::check`]: a memory admitted under another rule,
+    /// embedded by another encoder or cut to another segment length is refused), then everything
+    /// [`CosineMemory::try_from`] checks, then its dimension against the encoder's. On error the
+    /// memory is unchanged. Counts are kept.
+    ///
+    /// ```
+    /// use consistency_core::*;
+    /// let mut f = ConsistencyFilter::new(ContextEncoder::new(1, 1.0)?, CosineMemory::new(2)?, ConsensusRule::default(), FilterConfig::default())?;
+    /// f.seed_demo(&Episode::demonstration(0, vec![0.5; 16], 1, vec![1.0; 16], 1, vec![0.0; 16])?)?;
+    /// let snapshot = f.snapshot();
+    /// let config = FilterConfig { segment_len: 4, ..FilterConfig::default() };
+    /// let mut other = ConsistencyFilter::new(ContextEncoder::new(1, 1.0)?, CosineMemory::new(2)?, ConsensusRule::default(), config)?;
+    /// let err = other.load_snapshot(snapshot.clone()).unwrap_err();
+    /// assert_eq!(err.to_string(), "snapshot segment length mismatch: the snapshot was written with 8, this filter has 4");
+    /// f.load_snapshot(snapshot)?; // the same settings load
+    /// # Ok::<(), Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::SnapshotMismatch`], [`Error::InvalidSnapshot`] and the other errors of
+    /// [`CosineMemory::try_from`], [`Error::DimensionMismatch`] for another embedding dimension.
+    pub fn load_snapshot(&mut self, snapshot: MemorySnapshot) -> Result<()> {
+        if let Some(saved) = &snapshot.settings {
+            saved.check(&self.settings())?;
+        }
+        let memory = CosineMemory::try_from(snapshot)?;
+        if memory.dim() != self.encoder.dim() {
+            return Err(Error::DimensionMismatch {
+                what: "memory snapshot",
+                expected: self.encoder.dim(),
+                got: memory.dim(),
+            });
+        }
+        self.memory = memory;
+        Ok(())
     }
 }

@@ -7,7 +7,8 @@
 //! actions conflict with how the expert acted in similar contexts.
 //!
 //! The crate is for authors of imitation-learning systems who want that filter without adopting a
-//! framework: it depends only on `thiserror` (and `serde` behind the `serde` feature), knows nothing
+//! framework: it depends only on `thiserror` (`serde` behind the `serde` feature, `proptest`
+//! behind `testing`), knows nothing
 //! about tensors or simulators, and speaks in plain `f32` slices.
 //!
 //! ## Pieces
@@ -27,9 +28,21 @@
 //!   holds the consensus rule's typed configuration ([`ConsensusConfig`], its
 //!   [`presets`](consensus::Preset)) and its noise tools.
 //! - [`resolve`] applies a decision with the caller's [`RequeryPolicy`] and [`RequeryOracle`].
+//! - [`calibrate`](mod@calibrate) tunes the consensus rule on the caller's own task: it injects a
+//!   known noise into trusted labels, sweeps a small grid of thresholds and reports precision,
+//!   recall, clean labels altered, admitted/raw error and the label ceiling per setting, with the
+//!   chosen config (actions scaled to [−1, 1] by [`ActionBounds`](calibrate::ActionBounds)).
 //! - [`ConsistencyFilter`] runs the whole post-episode pipeline: it cuts expert blocks into
 //!   candidates ([`Episode::expert_segments`]) and [`admit`](ConsistencyFilter::admit)s each one
-//!   (decide → resolve → re-embed → store, tagged with its [`Admission`]).
+//!   (decide → resolve → re-embed → store, tagged with its [`Admission`]). Its output carries
+//!   [`Diagnostic`]s for calls that are legal but probably not meant (an empty memory, an unused
+//!   or missing oracle, takeovers shorter than the segment length), and its
+//!   [`snapshot`](ConsistencyFilter::snapshot) records the rule, encoder and segment length that
+//!   [`load_snapshot`](ConsistencyFilter::load_snapshot) checks.
+//! - `testing` (feature `testing`): proptest strategies and the invariants the crate checks on
+//!   its own rules, as functions that return a structured `InvariantViolation`, to property-test
+//!   an [`AdmissionRule`] of one's own (`consistency_core::testing`; the crate's own property
+//!   tests call the same functions).
 //!
 //! ## Calling the filter after each episode
 //!
@@ -82,6 +95,7 @@
 #![deny(unsafe_code)]
 
 mod any_rule;
+pub mod calibrate;
 pub mod consensus;
 mod context;
 mod decision;
@@ -95,6 +109,8 @@ pub mod memory;
 mod requery;
 pub mod rule;
 mod segment;
+#[cfg(feature = "testing")]
+pub mod testing;
 
 pub use any_rule::{AnyRule, RuleConfig};
 pub use consensus::{
@@ -106,7 +122,8 @@ pub use decision::{Decision, DecisionKind, DiscardReason, Evidence, KeepReason, 
 pub use encoder::{MeanPoolEncoder, SegmentEncoder};
 pub use error::{Error, Result};
 pub use filter::{
-    Admitted, AdmittedStep, BlockReport, ConsistencyFilter, FilterConfig, FilterOutput, FilterStats,
+    Admitted, AdmittedStep, BlockReport, ConsistencyFilter, Diagnostic, FilterConfig, FilterOutput,
+    FilterStats,
 };
 pub use memory::{
     cosine_similarity, CosineMemory, MemorySnapshot, ScanStrategy, SegmentId, SegmentMemory,

@@ -465,14 +465,14 @@ pub(crate) fn mean_rows_into(values: &[f32], dim: usize, acc: &mut Vec<f64>, out
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Episode {
     id: u64,
-    states: Vec<f32>,
-    actions: Vec<f32>,
+    pub(crate) states: Vec<f32>,
+    pub(crate) actions: Vec<f32>,
     rewards: Vec<f32>,
     expert: Vec<bool>,
     state_dim: usize,
     action_dim: usize,
-    contexts: Vec<f32>,
-    context_dim: usize,
+    pub(crate) contexts: Vec<f32>,
+    pub(crate) context_dim: usize,
 }
 
 impl Episode {
@@ -540,6 +540,16 @@ impl Episode {
     ) -> Result<Self> {
         let expert = vec![true; rewards.len()];
         Episode::new(id, states, state_dim, actions, action_dim, rewards, expert)
+    }
+
+    /// The dimension C of the steps' contexts: that of the attached context features, or the
+    /// state dimension when none are attached (the states are then the context).
+    pub fn context_dim(&self) -> usize {
+        if self.context_dim == 0 {
+            self.state_dim
+        } else {
+            self.context_dim
+        }
     }
 
     /// The caller's episode identifier.

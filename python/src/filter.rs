@@ -2,14 +2,16 @@
 //! oracle.
 
 use crate::convert::{flags, flat, Steps};
-use crate::memory::{from_snapshot_json, read_file, snapshot_json, write_file, PyCosineMemory};
+use crate::memory::{read_file, write_file, PyCosineMemory};
 use crate::objects::{PyAdmitted, PyDecision, PyFilterOutput, PyFilterStats, PySegment};
-use crate::rules::{AnyEncoder, AnyRule, PyAdmissionRule, PySegmentEncoder};
+use crate::rules::{py_encoder, py_rule, AnyEncoder, AnyRule, PyAdmissionRule, PySegmentEncoder};
 use crate::{core_err, input_err};
 use consistency_core::{
-    ConsistencyFilter, CosineMemory, Episode, Error, FilterConfig, Origin, RequeryOracle,
-    RequeryPolicy, Segment, SegmentEncoder, SegmentMemory, Source,
+    ConsistencyFilter, CosineMemory, Diagnostic, Episode, FilterConfig, FilterStats,
+    MemorySnapshot, Origin, RequeryOracle, RequeryPolicy, RuleConfig, Segment, SegmentEncoder,
+    SegmentMemory, Source,
 };
+use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use std::path::PathBuf;
 
@@ -45,11 +47,22 @@ struct PyOracle {
 }
 
 impl PyOracle {
-    fn new(callable: Option<Bound<'_, PyAny>>) -> PyOracle {
-        PyOracle {
-            callable: callable.filter(|c| !c.is_none()).map(Bound::unbind),
-            error: None,
+    /// The oracle, checked to be callable up front (a `TypeError` otherwise, not only when a
+    /// requery happens).
+    fn new(callable: Option<Bound<'_, PyAny>>) -> PyResult<PyOracle> {
+        let callable = callable.filter(|c| !c.is_none());
+        if let Some(c) = &callable {
+            if !c.is_callable() {
+                return Err(PyTypeError::new_err(format!(
+                    "oracle must be callable as oracle(segment, proposal) -> actions or None, got {}",
+                    c.get_type().name()?
+                )));
+            }
         }
+        Ok(PyOracle {
+            callable: callable.map(Bound::unbind),
+            error: None,
+        })
     }
 
     /// The core's result, with an oracle exception taking precedence over the error it caused.
@@ -62,6 +75,10 @@ impl PyOracle {
 }
 
 impl RequeryOracle for PyOracle {
+    fn is_available(&self) -> bool {
+        self.callable.is_some()
+    }
+
     fn requery(&mut self, segment: &Segment, proposal: &[f32]) -> Option<Vec<f32>> {
         let callable = self.callable.as_ref()?;
         let answer = Python::attach(|py| -> PyResult<Option<Vec<f32>>> {
@@ -190,8 +207,15 @@ impl PyConsistencyFilter {
     /// is re-acquired to call the oracle.
     ///
     /// `oracle(segment, proposal)` gets the candidate `Segment` and the rule's proposal (L × A) and
-    /// returns fresh actions (L × A) or None to drop the block. If it raises, the exception
-    /// propagates; candidates before that block stay admitted (as for any error of the core).
+    /// returns fresh actions (L × A) or None to drop the block; a non-callable oracle is a
+    /// `TypeError` up front. If it raises, the exception propagates; candidates before that block
+    /// stay admitted (as for any error of the core). `expert` must be booleans (or integers 0/1;
+    /// floats are a `TypeError`).
+    ///
+    /// Calls that are legal but probably not meant raise a `ConsistencyWarning` (and are listed
+    /// in the output's `diagnostics`): an empty memory (no `seed_demo` yet), an oracle under a
+    /// requery policy that never calls it, `requery="expert"` without an oracle (requeried blocks
+    /// are dropped), takeovers shorter than `segment_len` (admitted unfiltered).
     #[pyo3(signature = (states, actions, expert, rewards=None, contexts=None, oracle=None, episode=0))]
     #[allow(clippy::too_many_arguments)]
     fn filter_episode(
@@ -208,13 +232,12 @@ impl PyConsistencyFilter {
         let steps = Self::steps(states, actions, rewards, contexts)?;
         let action_dim = steps.action_dim;
         let ep = steps.episode(episode_id(episode)?, flags(expert, "expert")?)?;
-        let mut oracle = PyOracle::new(oracle);
+        let mut oracle = PyOracle::new(oracle)?;
         let filter = &mut self.inner;
         let result = py.detach(|| filter.filter_episode(&ep, &mut oracle));
-        Ok(PyFilterOutput {
-            inner: oracle.finish(result)?,
-            action_dim,
-        })
+        let inner = oracle.finish(result)?;
+        warn(py, &inner.diagnostics)?;
+        Ok(PyFilterOutput { inner, action_dim })
     }
 
     /// Decides one candidate segment, resolves the decision and, when admitted, stores it: the
@@ -238,7 +261,7 @@ impl PyConsistencyFilter {
             source: Source::Online,
         };
         let seg = Self::steps(states, actions, rewards, contexts)?.segment(origin)?;
-        let mut oracle = PyOracle::new(oracle);
+        let mut oracle = PyOracle::new(oracle)?;
         let filter = &mut self.inner;
         let result = py.detach(|| filter.admit(&seg, &mut oracle));
         Ok(PyAdmitted {
@@ -286,6 +309,28 @@ impl PyConsistencyFilter {
         requery_name(self.inner.config().requery)
     }
 
+    /// The consensus rule's noise-aware block gate, or None for another rule or test.
+    #[getter]
+    fn noise_gate(&self) -> Option<f32> {
+        self.inner
+            .rule()
+            .as_consensus()
+            .and_then(|r| r.config().noise_gate())
+    }
+
+    /// Sets the noise-aware block gate between episodes (e.g. from a `ResidualTally`'s ratio); a
+    /// `ConsistencyError` for another rule or test.
+    fn set_noise_gate(&mut self, gate: f32) -> PyResult<()> {
+        let Some(rule) = self.inner.rule_mut().as_consensus_mut() else {
+            return Err(input_err(
+                "noise_gate is a setting of the consensus rule's noise-aware test; this filter has another rule",
+            ));
+        };
+        let mut config = *rule.config();
+        config.set_noise_gate(gate).map_err(core_err)?;
+        rule.set_config(config).map_err(core_err)
+    }
+
     /// A copy of the memory.
     #[getter]
     fn memory(&self) -> PyCosineMemory {
@@ -295,38 +340,93 @@ impl PyConsistencyFilter {
     }
 
     /// Writes the memory's snapshot JSON to `path` (the format of `CosineMemory.save` and of the
-    /// `filter` service's `save` op).
+    /// `filter` service's `save` op) with this filter's settings: its rule, its encoder and its
+    /// segment length, which `load` checks.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
-        write_file(py, path, snapshot_json(self.inner.memory())?)
+        let text =
+            serde_json::to_string(&self.inner.snapshot()).map_err(|e| input_err(e.to_string()))?;
+        write_file(py, path, text)
     }
 
-    /// Replaces the memory with the snapshot at `path`; its dimension must be the encoder's.
-    /// Counts are kept.
+    /// Replaces the memory with the snapshot at `path`. A snapshot a filter saved records its rule,
+    /// encoder and segment length: one made with other settings is a `ConsistencyError` naming the
+    /// setting and both values (a memory saved on its own, or by the service, records none and
+    /// loads unchecked). Its dimension must be the encoder's. Counts are kept; on error the memory
+    /// is unchanged.
     fn load(&mut self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
-        let memory = from_snapshot_json(&read_file(py, path)?)?;
-        if memory.dim() != self.inner.encoder().dim() {
-            return Err(core_err(Error::DimensionMismatch {
-                what: "memory snapshot",
-                expected: self.inner.encoder().dim(),
-                got: memory.dim(),
-            }));
-        }
-        *self.inner.memory_mut() = memory;
-        Ok(())
+        let snapshot = parse_snapshot(&read_file(py, path)?)?;
+        self.inner.load_snapshot(snapshot).map_err(core_err)
+    }
+
+    /// Pickling and `copy.deepcopy`: the encoder, the rule, the settings, the memory's snapshot
+    /// and the counts, as JSON.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let state = serde_json::json!({
+            "encoder": self.inner.encoder(),
+            "rule": self.inner.rule().config(),
+            "segment_len": self.inner.config().segment_len,
+            "requery": self.requery(),
+            "snapshot": self.inner.snapshot(),
+            "stats": self.inner.stats(),
+        });
+        Ok((
+            py.import("consistency_il._core")?
+                .getattr("_filter_from_json")?,
+            (state.to_string(),),
+        ))
     }
 
     fn __len__(&self) -> usize {
         self.inner.memory().len()
     }
 
-    fn __repr__(&self) -> String {
-        format!(
-            "ConsistencyFilter(segment_len={}, requery='{}', memory={})",
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let rule = py_rule(py, *self.inner.rule())?
+            .bind(py)
+            .repr()?
+            .to_string();
+        let encoder = py_encoder(py, self.inner.encoder().clone())?
+            .bind(py)
+            .repr()?
+            .to_string();
+        Ok(format!(
+            "ConsistencyFilter(rule={rule}, encoder={encoder}, segment_len={}, requery='{}', memory={})",
             self.inner.config().segment_len,
             self.requery(),
             self.inner.memory().len()
-        )
+        ))
     }
+}
+
+/// A snapshot from JSON (checked when loaded).
+fn parse_snapshot(text: &str) -> PyResult<MemorySnapshot> {
+    serde_json::from_str(text).map_err(|e| input_err(format!("invalid memory snapshot: {e}")))
+}
+
+/// A filter from the state `__reduce__` writes.
+#[pyfunction]
+pub fn _filter_from_json(text: &str) -> PyResult<PyConsistencyFilter> {
+    #[derive(serde::Deserialize)]
+    struct State {
+        encoder: AnyEncoder,
+        rule: RuleConfig,
+        segment_len: usize,
+        requery: String,
+        snapshot: MemorySnapshot,
+        stats: FilterStats,
+    }
+    let s: State =
+        serde_json::from_str(text).map_err(|e| input_err(format!("filter state: {e}")))?;
+    let memory = CosineMemory::new(s.encoder.dim()).map_err(core_err)?;
+    let config = FilterConfig {
+        segment_len: s.segment_len,
+        requery: requery_policy(&s.requery)?,
+    };
+    let rule = s.rule.build().map_err(core_err)?;
+    let mut inner = ConsistencyFilter::new(s.encoder, memory, rule, config).map_err(core_err)?;
+    inner.load_snapshot(s.snapshot).map_err(core_err)?;
+    inner.set_stats(s.stats);
+    Ok(PyConsistencyFilter { inner })
 }
 
 /// The filter's candidates for per-step "expert in control" flags: every maximal run of `True`
@@ -342,6 +442,37 @@ pub fn expert_segments(
     let ep = Episode::new(0, vec![0.0; t], 1, vec![0.0; t], 1, vec![0.0; t], expert)
         .map_err(core_err)?;
     Ok(ep.expert_segments(segment_len))
+}
+
+/// The core's diagnostics as `ConsistencyWarning`s: one per kind, short takeovers in one.
+fn warn(py: Python<'_>, diagnostics: &[Diagnostic]) -> PyResult<()> {
+    let category = py.get_type::<crate::ConsistencyWarning>();
+    let short: Vec<(usize, usize, usize)> = diagnostics
+        .iter()
+        .filter_map(|d| match *d {
+            Diagnostic::ShortTakeover {
+                start,
+                len,
+                segment_len,
+            } => Some((start, len, segment_len)),
+            _ => None,
+        })
+        .collect();
+    for d in diagnostics {
+        if !matches!(d, Diagnostic::ShortTakeover { .. }) {
+            PyErr::warn(py, &category, &std::ffi::CString::new(d.to_string())?, 2)?;
+        }
+    }
+    // One message per segment length (the blocks are in `diagnostics`), so that Python's default
+    // filter shows it once instead of once per episode.
+    if let Some(&(_, _, l)) = short.first() {
+        let message = format!(
+            "expert blocks shorter than segment_len {l} were admitted unfiltered (their steps are in \
+             FilterOutput.diagnostics); a smaller segment_len filters them"
+        );
+        PyErr::warn(py, &category, &std::ffi::CString::new(message)?, 2)?;
+    }
+    Ok(())
 }
 
 /// An episode id from Python: a negative one is a `ConsistencyError` (a `ValueError`) naming it,

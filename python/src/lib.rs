@@ -6,12 +6,14 @@
 //! Retrieval and deciding run with the GIL released.
 
 use pyo3::create_exception;
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyUserWarning, PyValueError};
 use pyo3::prelude::*;
 
+mod calibrate;
 mod convert;
 mod filter;
 mod memory;
+mod noise;
 mod objects;
 mod rules;
 
@@ -20,6 +22,15 @@ create_exception!(
     ConsistencyError,
     PyValueError,
     "An input or configuration the filter rejects; the message is the core's."
+);
+
+create_exception!(
+    consistency_il,
+    ConsistencyWarning,
+    PyUserWarning,
+    "A call the filter accepted but that was probably not meant: an empty memory, an oracle the \
+     requery policy never calls, requery=\"expert\" without an oracle, takeovers shorter than \
+     segment_len (admitted unfiltered)."
 );
 
 /// A core error as a Python exception.
@@ -35,6 +46,10 @@ pub(crate) fn input_err(message: impl Into<String>) -> PyErr {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ConsistencyError", m.py().get_type::<ConsistencyError>())?;
+    m.add(
+        "ConsistencyWarning",
+        m.py().get_type::<ConsistencyWarning>(),
+    )?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<rules::PyAdmissionRule>()?;
     m.add_class::<rules::PyConsistencyRule>()?;
@@ -55,6 +70,14 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<objects::PyBlockReport>()?;
     m.add_class::<objects::PyFilterStats>()?;
     m.add_class::<objects::PyFilterOutput>()?;
+    m.add_class::<calibrate::PyCalibration>()?;
+    m.add_class::<noise::PyLabelNoise>()?;
+    m.add_class::<noise::PyResidualTally>()?;
     m.add_function(wrap_pyfunction!(filter::expert_segments, m)?)?;
+    m.add_function(wrap_pyfunction!(calibrate::calibrate, m)?)?;
+    m.add_function(wrap_pyfunction!(noise::estimate_label_noise, m)?)?;
+    m.add_function(wrap_pyfunction!(rules::_rule_from_json, m)?)?;
+    m.add_function(wrap_pyfunction!(rules::_encoder_from_json, m)?)?;
+    m.add_function(wrap_pyfunction!(filter::_filter_from_json, m)?)?;
     Ok(())
 }

@@ -12,7 +12,8 @@ use consistency_core::consensus::{FlatConsensus, Preset};
 pub(crate) use consistency_core::AnyRule;
 use consistency_core::{
     AdmissionRule, AdmitAll, ConsensusConfig, ConsensusRule, ConsistencyConfig, ConsistencyRule,
-    ContextEncoder, MeanPoolEncoder, Origin, Segment, SegmentEncoder, SimilarityGate, Standardizer,
+    ContextEncoder, MeanPoolEncoder, Origin, RuleConfig, Segment, SegmentEncoder, SimilarityGate,
+    Standardizer,
 };
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::PyTypeError;
@@ -23,7 +24,7 @@ use serde::{de::DeserializeOwned, Serialize};
 /// `defaults` with the keyword arguments applied, through the core's serde form (so names, types
 /// and unknown keys are checked by the core's own definitions). `optional` names settings that the
 /// serde form leaves out at their default (the core's `exempt_dims`).
-fn configured<T: Serialize + DeserializeOwned>(
+pub(crate) fn configured<T: Serialize + DeserializeOwned>(
     defaults: T,
     kwargs: Option<&Bound<'_, PyDict>>,
     what: &str,
@@ -113,11 +114,77 @@ impl PyAdmissionRule {
         }
     }
 
-    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
-        let class = slf.get_type().name()?;
-        let config = slf.getattr("config")?.repr()?;
-        Ok(format!("{class}({config})"))
+    /// The rule's name, its test mode for the consensus rule, and the thresholds it reads, as
+    /// keyword arguments.
+    fn __repr__(&self) -> String {
+        let kwargs = |v: serde_json::Value| -> String {
+            v.as_object()
+                .map(|o| {
+                    o.iter()
+                        .map(|(k, v)| format!("{k}={}", py_literal(v)))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                })
+                .unwrap_or_default()
+        };
+        match self.rule {
+            AnyRule::Consensus(r) => format!(
+                "ConsensusRule(mode='{}', {})",
+                r.config().mode(),
+                kwargs(consensus_keys(r.config()))
+            ),
+            AnyRule::Paper(r) => format!(
+                "ConsistencyRule({})",
+                kwargs(serde_json::to_value(r.config()).unwrap_or_default())
+            ),
+            AnyRule::Similarity(g) => format!("SimilarityGate(tau_sim={})", g.tau_sim()),
+            _ => "AdmitAll()".into(),
+        }
     }
+
+    /// Pickling and `copy.deepcopy`: rebuilt from the rule's config (the core's `RuleConfig` as
+    /// JSON).
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let json =
+            serde_json::to_string(&self.rule.config()).map_err(|e| input_err(e.to_string()))?;
+        Ok((
+            py.import("consistency_il._core")?
+                .getattr("_rule_from_json")?,
+            (json,),
+        ))
+    }
+}
+
+/// What `__reduce__` returns: a callable and its arguments.
+pub(crate) type Reduced<'py, A> = (Bound<'py, PyAny>, A);
+
+/// A JSON value written as a Python literal (None, True/False, numbers as they are, lists).
+fn py_literal(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::Null => "None".into(),
+        serde_json::Value::Bool(b) => if *b { "True" } else { "False" }.into(),
+        other => other.to_string(),
+    }
+}
+
+/// A core rule as its Python class (`ConsensusRule`, `ConsistencyRule`, `SimilarityGate`,
+/// `AdmitAll`).
+pub(crate) fn py_rule(py: Python<'_>, rule: AnyRule) -> PyResult<Py<PyAny>> {
+    let base = PyClassInitializer::from(PyAdmissionRule { rule });
+    Ok(match rule {
+        AnyRule::Consensus(_) => Py::new(py, base.add_subclass(PyConsensusRule))?.into_any(),
+        AnyRule::Paper(_) => Py::new(py, base.add_subclass(PyConsistencyRule))?.into_any(),
+        AnyRule::Similarity(_) => Py::new(py, base.add_subclass(PySimilarityGate))?.into_any(),
+        _ => Py::new(py, base.add_subclass(PyAdmitAll))?.into_any(),
+    })
+}
+
+/// A rule from its `RuleConfig` JSON (what `__reduce__` writes).
+#[pyfunction]
+pub fn _rule_from_json(py: Python<'_>, text: &str) -> PyResult<Py<PyAny>> {
+    let config: RuleConfig =
+        serde_json::from_str(text).map_err(|e| input_err(format!("rule config: {e}")))?;
+    py_rule(py, config.build().map_err(core_err)?)
 }
 
 /// The paper's consistency rule (one time-aligned reference per candidate).
@@ -180,11 +247,22 @@ impl PyConsensusRule {
         .add_subclass(PyConsensusRule))
     }
 
-    /// A measured configuration: `"safe"` (the default), `"panda"` and `"lander"` (the harness's
-    /// defaults there: the demo variance measured on their demos), `"gross-errors-recorded"`
-    /// (recorded labels with occasional gross errors: fixed τ_a 0.75, radius 4, for
-    /// transition-aware contexts; its success gain on Panda did not replicate on a second seed
-    /// block, so calibrate it on your task) or `"noise-scaled"` (v0.1's default, for comparison).
+    /// A measured configuration (the core's `ConsensusConfig::preset`):
+    ///
+    /// - `"safe"`, the default (`ConsensusRule()`): noise-aware shrinkage, κ 2, block gate 120, no
+    ///   demo variance. Measured in the harness's learning loop (Panda and the lander, seeds
+    ///   1000-1004 to choose, 0-9 to evaluate): it alters about 0.5% of clean labels, and under
+    ///   Gaussian noise on every label it leaves them about as noisy as they came (admitted/raw
+    ///   about 1.00): no harm.
+    /// - `"panda"` and `"lander"`: `"safe"` with the demo label variance the pair estimate gives
+    ///   on those environments' noisy demos (0.09, 0.06): the harness's defaults there.
+    /// - `"gross-errors-recorded"`: recorded labels with occasional gross errors: a fixed τ_a of
+    ///   0.75 and radius 4, for transition-aware contexts (`TransitionContexts`). On Panda (σ 1.0
+    ///   on 25% of the labels, seeds 0-9) it made labels much cleaner (admitted/raw 0.41), but its
+    ///   success gain did not hold on a second seed block (+5.6 points, interval [-2.2, +13.6]):
+    ///   calibrate it on your task (`calibrate`).
+    /// - `"noise-scaled"`: v0.1's default (the noise-scaled z test), kept for comparison; measured
+    ///   to make labels worse under Gaussian noise on every label.
     #[staticmethod]
     fn preset(py: Python<'_>, name: &str) -> PyResult<Py<PyConsensusRule>> {
         let preset = match name {
@@ -200,14 +278,32 @@ impl PyConsensusRule {
             }
         };
         let rule = ConsensusRule::new(ConsensusConfig::preset(preset)).map_err(core_err)?;
-        Py::new(
-            py,
-            PyClassInitializer::from(PyAdmissionRule {
-                rule: AnyRule::Consensus(rule),
-            })
-            .add_subclass(PyConsensusRule),
-        )
+        consensus_rule(py, rule)
     }
+}
+
+/// The flat keyword arguments of `ConsensusRule` that `config`'s test reads (the others left out,
+/// so `ConsensusRule(**keys)` rebuilds it).
+pub(crate) fn consensus_keys(config: &ConsensusConfig) -> serde_json::Value {
+    let flat = FlatConsensus::from(config);
+    let mut v = serde_json::to_value(flat).unwrap_or_default();
+    if let Some(o) = v.as_object_mut() {
+        for k in flat.unused() {
+            o.remove(*k);
+        }
+    }
+    v
+}
+
+/// A core consensus rule as a Python `ConsensusRule`.
+pub(crate) fn consensus_rule(py: Python<'_>, rule: ConsensusRule) -> PyResult<Py<PyConsensusRule>> {
+    Py::new(
+        py,
+        PyClassInitializer::from(PyAdmissionRule {
+            rule: AnyRule::Consensus(rule),
+        })
+        .add_subclass(PyConsensusRule),
+    )
 }
 
 /// The similarity-only ablation: discard below `tau_sim`, keep otherwise.
@@ -242,7 +338,8 @@ impl PyAdmitAll {
 }
 
 /// One of the core's encoders.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub(crate) enum AnyEncoder {
     Context(ContextEncoder),
     MeanPool(MeanPoolEncoder),
@@ -261,6 +358,31 @@ impl SegmentEncoder for AnyEncoder {
             AnyEncoder::MeanPool(e) => e.encode(segment),
         }
     }
+    fn describe(&self) -> Option<String> {
+        match self {
+            AnyEncoder::Context(e) => e.describe(),
+            AnyEncoder::MeanPool(e) => e.describe(),
+        }
+    }
+}
+
+/// A core encoder as its Python class.
+pub(crate) fn py_encoder(py: Python<'_>, encoder: AnyEncoder) -> PyResult<Py<PyAny>> {
+    let base = PyClassInitializer::from(PySegmentEncoder {
+        encoder: encoder.clone(),
+    });
+    Ok(match encoder {
+        AnyEncoder::Context(_) => Py::new(py, base.add_subclass(PyContextEncoder))?.into_any(),
+        AnyEncoder::MeanPool(_) => Py::new(py, base.add_subclass(PyMeanPoolEncoder))?.into_any(),
+    })
+}
+
+/// An encoder from its JSON (what `__reduce__` writes).
+#[pyfunction]
+pub fn _encoder_from_json(py: Python<'_>, text: &str) -> PyResult<Py<PyAny>> {
+    let encoder: AnyEncoder =
+        serde_json::from_str(text).map_err(|e| input_err(format!("encoder: {e}")))?;
+    py_encoder(py, encoder)
 }
 
 /// The base class of the encoders: segments → embeddings compared by cosine similarity.
@@ -301,6 +423,16 @@ impl PySegmentEncoder {
             ),
             AnyEncoder::MeanPool(e) => format!("MeanPoolEncoder(dim={})", e.dim()),
         }
+    }
+
+    /// Pickling and `copy.deepcopy`.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let json = serde_json::to_string(&self.encoder).map_err(|e| input_err(e.to_string()))?;
+        Ok((
+            py.import("consistency_il._core")?
+                .getattr("_encoder_from_json")?,
+            (json,),
+        ))
     }
 }
 
@@ -420,5 +552,14 @@ impl PyStandardizer {
 
     fn __repr__(&self) -> String {
         format!("Standardizer(dim={})", self.inner.dim())
+    }
+
+    /// Pickling and `copy.deepcopy`: `Standardizer(mean, scale)`.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduced<'py, (Vec<f32>, Vec<f32>)>> {
+        let s = slf.get();
+        Ok((
+            slf.get_type().into_any(),
+            (s.inner.mean().to_vec(), s.inner.scale().to_vec()),
+        ))
     }
 }

@@ -142,9 +142,10 @@ pub struct Settings {
     #[serde(default, skip_serializing_if = "PandaApproach::is_switch")]
     pub panda_approach: PandaApproach,
     /// Per-action-dimension multipliers of the σ of every noise process (bootstrap demos and
-    /// online feedback): dimension `d` gets N(0, (σ · noise_scale[d])²). Empty is 1 on every
+    /// online feedback): dimension `d` gets `N(0, (σ · noise_scale[d])²)`. Empty is 1 on every
     /// dimension (the lander's default); Panda's default is [`PANDA_NOISE_SCALE`] on every
-    /// dimension, `[1, 1, 1, 1]` is the regime of reproduction v3.2. Set to the clean expert's per-dimension action standard deviation, it
+    /// dimension, `[1, 1, 1, 1]` is the regime of reproduction v3.2. Set to the clean expert's
+    /// per-dimension action standard deviation, it
     /// reads σ as "on the normalised action" (actions standardised per dimension, as
     /// imitation-learning pipelines do): `cargo run --release -p harness --example
     /// expert_action_scale -- panda` prints those (docs/environments.md).
@@ -593,6 +594,27 @@ fn apply_overrides(overrides: &SettingOverrides, base: Settings) -> Result<Setti
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_consensus_defaults_are_the_cores_presets() {
+        // One measured default (issue 31, item 1): the harness's consensus rule on each
+        // environment is the core's preset of that name, so a user who takes
+        // `ConsensusConfig::preset(Preset::Panda)` gets the rule the harness measured.
+        use consistency_core::consensus::{ConsensusConfig, Preset};
+        for (env, preset) in [
+            (EnvKind::Panda, Preset::Panda),
+            (EnvKind::Lander, Preset::Lander),
+        ] {
+            for profile in [Profile::Paper, Profile::Quick] {
+                let d = Settings::resolve(env, profile, &SettingOverrides::default()).unwrap();
+                assert_eq!(
+                    ConsensusConfig::from(&d.consensus),
+                    ConsensusConfig::preset(preset),
+                    "{env:?} {profile:?}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn dotted_names_reach_nested_settings() {
