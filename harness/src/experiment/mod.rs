@@ -15,9 +15,11 @@
 //!   interval, n), figures and hypothesis verdicts.
 //! - [`synthetic`] is a deterministic stand-in learner used as a test fixture; [`Learner`] says
 //!   which one a grid runs.
+//! - [`cost`] estimates how long a run takes, so the runner starts the longest runs first.
 //! - [`calibrate`] is the calibration procedure of α, L, τ_sim and τ_a.
 
 pub mod calibrate;
+pub mod cost;
 pub mod plan;
 pub mod report;
 pub mod runner;

@@ -566,7 +566,9 @@ fn execute_one<E: fmt::Display>(
 
 /// Runs the jobs of `shard` on `threads` worker threads, skipping jobs whose result exists.
 ///
-/// Jobs start in plan order. A run that fails (returns `Err`, panics, or returns a result for a
+/// Jobs start longest first, by [`estimated_seconds`](super::cost::estimated_seconds) (equal
+/// estimates in plan order), so that a grid does not end with one long run on one core; the order
+/// changes neither which jobs a shard holds nor any result. A run that fails (returns `Err`, panics, or returns a result for a
 /// different config) writes nothing and is listed in the summary; the other runs go on. Results of
 /// finished runs are never rewritten. Positions for sharding are indices into `jobs`, so every
 /// machine must pass the same plan.
@@ -617,6 +619,14 @@ pub fn run_jobs<E: fmt::Display>(
             observer.finished(job, &JobOutcome::Skipped);
         }
     }
+    let costs: Vec<f64> = todo
+        .iter()
+        .map(|(job, _)| super::cost::estimated_seconds(&job.config))
+        .collect();
+    let todo: Vec<(&Job, usize)> = super::cost::longest_first(&costs)
+        .into_iter()
+        .map(|i| todo[i])
+        .collect();
     let groups = Mutex::new(groups);
     let next = AtomicUsize::new(0);
     let workers = threads.min(todo.len()).max(1);
