@@ -568,10 +568,10 @@ fn execute_one<E: fmt::Display>(
 ///
 /// Jobs start longest first, by [`estimated_seconds`](super::cost::estimated_seconds) (equal
 /// estimates in plan order), so that a grid does not end with one long run on one core; the order
-/// changes neither which jobs a shard holds nor any result. A run that fails (returns `Err`, panics, or returns a result for a
-/// different config) writes nothing and is listed in the summary; the other runs go on. Results of
-/// finished runs are never rewritten. Positions for sharding are indices into `jobs`, so every
-/// machine must pass the same plan.
+/// changes neither which jobs a shard holds nor any result. A run that fails (returns `Err`,
+/// panics, or returns a result for a different config) writes nothing and is listed in the
+/// summary; the other runs go on. Results of finished runs are never rewritten. Positions for
+/// sharding are indices into `jobs`, so every machine must pass the same plan.
 pub fn run_jobs<E: fmt::Display>(
     jobs: &[Job],
     threads: usize,
