@@ -187,15 +187,6 @@ impl TwinCritic {
         )?;
         check_len("critic data actions", &data.actions, n * self.act_dim)?;
         check_len("critic data done flags", &data.done, n)?;
-        let mut next_act = Vec::with_capacity(n * self.act_dim);
-        for start in (0..n).step_by(4096) {
-            let end = (start + 4096).min(n);
-            next_act.extend(
-                policy
-                    .predict(&data.next_obs[start * self.obs_dim..end * self.obs_dim])?
-                    .mean,
-            );
-        }
         let success: Vec<usize> = (0..n).filter(|&i| data.rewards[i] > 0.5).collect();
         let b = self.config.batch;
         let n_succ = if success.is_empty() {
@@ -203,6 +194,20 @@ impl TwinCritic {
         } else {
             ((b as f32 * self.config.success_fraction).ceil() as usize).min(b)
         };
+        // Every batch's transitions, drawn up front in the order the steps draw them (the
+        // generator serves nothing else here), so that π̄(s') is computed only for the
+        // transitions some batch uses: a batched prediction equals the row-by-row one bit for
+        // bit, so the targets are those of predicting every s' of `data`.
+        let picks: Vec<usize> = (0..steps * b)
+            .map(|slot| {
+                if slot % b < n_succ {
+                    success[rng.random_range(0..success.len())]
+                } else {
+                    rng.random_range(0..n)
+                }
+            })
+            .collect();
+        let next_act = self.next_actions(data, policy, &picks)?;
         let (od, ad) = (self.obs_dim, self.act_dim);
         let mut s = vec![0f32; b * od];
         let mut a = vec![0f32; b * ad];
@@ -213,13 +218,8 @@ impl TwinCritic {
         let mut losses = Vec::with_capacity(steps);
         let gamma = self.config.gamma as f64;
         let polyak = self.config.polyak as f64;
-        for _ in 0..steps {
-            for j in 0..b {
-                let i = if j < n_succ {
-                    success[rng.random_range(0..success.len())]
-                } else {
-                    rng.random_range(0..n)
-                };
+        for batch in picks.chunks_exact(b) {
+            for (j, &i) in batch.iter().enumerate() {
                 s[j * od..(j + 1) * od].copy_from_slice(&data.obs[i * od..(i + 1) * od]);
                 s2[j * od..(j + 1) * od].copy_from_slice(&data.next_obs[i * od..(i + 1) * od]);
                 a[j * ad..(j + 1) * ad].copy_from_slice(&data.actions[i * ad..(i + 1) * ad]);
@@ -246,9 +246,90 @@ impl TwinCritic {
         Ok(losses)
     }
 
+    /// π̄(s') for the transitions `picks` of `data` (flat `N × act_dim`, in the rows of `data`;
+    /// rows no pick names stay zero), predicted in chunks of at most 4,096 rows.
+    fn next_actions(
+        &self,
+        data: &QData,
+        policy: &EnsemblePolicy,
+        picks: &[usize],
+    ) -> Result<Vec<f32>> {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let mut used = vec![false; data.len()];
+        for &i in picks {
+            used[i] = true;
+        }
+        let rows: Vec<usize> = (0..data.len()).filter(|&i| used[i]).collect();
+        let mut next_act = vec![0f32; data.len() * ad];
+        let mut obs = Vec::with_capacity(rows.len().min(4096) * od);
+        for chunk in rows.chunks(4096) {
+            obs.clear();
+            for &i in chunk {
+                obs.extend_from_slice(&data.next_obs[i * od..(i + 1) * od]);
+            }
+            let mean = policy.predict(&obs)?.mean;
+            for (k, &i) in chunk.iter().enumerate() {
+                next_act[i * ad..(i + 1) * ad].copy_from_slice(&mean[k * ad..(k + 1) * ad]);
+            }
+        }
+        Ok(next_act)
+    }
+
     /// Saves the online weights as safetensors.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
         self.varmap.save(path)?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::EnsembleConfig;
+    use rand::SeedableRng;
+
+    #[test]
+    fn targets_of_the_picked_transitions_equal_those_of_predicting_every_transition() {
+        // `train` predicts π̄(s') only for the transitions its batches use; the old code
+        // predicted all of them in chunks of 4,096 rows. Over more than one chunk, the picked
+        // rows must get the same bits.
+        let (od, ad, n) = (22usize, 4usize, 5000usize);
+        let mut rng = StdRng::seed_from_u64(21);
+        let config = EnsembleConfig {
+            hidden: 32,
+            ..EnsembleConfig::default()
+        };
+        let policy = EnsemblePolicy::new(od, ad, &[-1.0; 4], &[1.0; 4], config, &mut rng).unwrap();
+        let critic = TwinCritic::new(od, ad, CriticConfig::default(), &mut rng).unwrap();
+        let mut data = QData::default();
+        for i in 0..n {
+            let s: Vec<f32> = (0..od).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let s2: Vec<f32> = (0..od).map(|_| rng.random_range(-2.0..2.0)).collect();
+            data.push(&s, &[0.0; 4], (i % 97 == 0) as u8 as f32, &s2, i % 50 == 49);
+        }
+        let mut all = Vec::with_capacity(n * ad);
+        for start in (0..n).step_by(4096) {
+            let end = (start + 4096).min(n);
+            all.extend(
+                policy
+                    .predict(&data.next_obs[start * od..end * od])
+                    .unwrap()
+                    .mean,
+            );
+        }
+        let picks: Vec<usize> = (0..3000).map(|_| rng.random_range(0..n)).collect();
+        let picked = critic.next_actions(&data, &policy, &picks).unwrap();
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for &i in &picks {
+            assert_eq!(
+                bits(&picked[i * ad..(i + 1) * ad]),
+                bits(&all[i * ad..(i + 1) * ad]),
+                "row {i}"
+            );
+        }
+        assert!(
+            picks.iter().any(|&i| i >= 4096),
+            "the picks span both chunks"
+        );
     }
 }

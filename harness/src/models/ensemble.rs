@@ -273,7 +273,7 @@ mod tests {
                 &mut rng,
             )
             .unwrap();
-            for n in [1usize, 2, 3, 7, 16, 17, 50, 64, 65, 100] {
+            for n in [1usize, 2, 3, 7, 16, 17, 50, 64, 65, 100, 1000, 4096] {
                 let obs: Vec<f32> = (0..n * obs_dim)
                     .map(|_| rng.random_range(-2.0..2.0))
                     .collect();

@@ -51,12 +51,14 @@ pub(crate) fn bias_relu(x: &Tensor, b: &Tensor) -> candle_core::Result<Tensor> {
     let mut out = Vec::with_capacity(m * n * h);
     with_f32(x, "bias_relu input", |xs| {
         with_f32(b, "bias_relu bias", |bs| {
-            for (k, block) in xs.chunks_exact(n * h).enumerate() {
-                let bias = &bs[k * h..(k + 1) * h];
-                for row in block.chunks_exact(h) {
-                    out.extend(row.iter().zip(bias).map(|(&v, &c)| (v + c).max(0f32)));
+            with_fma(|| {
+                for (k, block) in xs.chunks_exact(n * h).enumerate() {
+                    let bias = &bs[k * h..(k + 1) * h];
+                    for row in block.chunks_exact(h) {
+                        out.extend(row.iter().zip(bias).map(|(&v, &c)| (v + c).max(0f32)));
+                    }
                 }
-            }
+            })
         })
     })??;
     Tensor::from_vec(out, (m, n, h), x.device())
@@ -78,20 +80,23 @@ pub(crate) fn relu_backward(g: &Tensor, h: &Tensor) -> candle_core::Result<(Tens
     let mut db = vec![0f32; m * hd];
     with_f32(g, "relu_backward gradient", |gs| {
         with_f32(h, "relu_backward activations", |hs| {
-            for (k, acc) in db.chunks_exact_mut(hd).enumerate() {
-                let block = k * n * hd..(k + 1) * n * hd;
-                for ((d, gr), hr) in dz[block.clone()]
-                    .chunks_exact_mut(hd)
-                    .zip(gs[block.clone()].chunks_exact(hd))
-                    .zip(hs[block].chunks_exact(hd))
-                {
-                    for (((d, &gv), &hv), a) in d.iter_mut().zip(gr).zip(hr).zip(acc.iter_mut()) {
-                        let v = gv * if hv > 0f32 { 1f32 } else { 0f32 };
-                        *d = v;
-                        *a += v;
+            with_fma(|| {
+                for (k, acc) in db.chunks_exact_mut(hd).enumerate() {
+                    let block = k * n * hd..(k + 1) * n * hd;
+                    for ((d, gr), hr) in dz[block.clone()]
+                        .chunks_exact_mut(hd)
+                        .zip(gs[block.clone()].chunks_exact(hd))
+                        .zip(hs[block].chunks_exact(hd))
+                    {
+                        for (((d, &gv), &hv), a) in d.iter_mut().zip(gr).zip(hr).zip(acc.iter_mut())
+                        {
+                            let v = gv * if hv > 0f32 { 1f32 } else { 0f32 };
+                            *d = v;
+                            *a += v;
+                        }
                     }
                 }
-            }
+            })
         })
     })??;
     Ok((
@@ -137,6 +142,7 @@ pub(crate) struct AdamHyper {
 
 impl AdamHyper {
     /// The update of one parameter slice; the arithmetic of the original per-index loop.
+    #[inline(always)]
     fn apply(&self, theta: &mut [f32], grad: &[f32], m: &mut [f32], v: &mut [f32]) {
         let AdamHyper {
             lr,
@@ -178,7 +184,9 @@ impl InplaceOp1 for AdamKernel<'_> {
                 v.len()
             )));
         }
-        self.hyper.apply(theta, self.grad, &mut m, &mut v);
+        // Compiled for AVX2 when the CPU has it: the same operations (Rust never fuses a product
+        // and a sum, and vector square roots and quotients round as scalar ones do), 8 lanes.
+        with_fma(|| self.hyper.apply(theta, self.grad, &mut m, &mut v));
         Ok(())
     }
 }
@@ -311,8 +319,11 @@ pub(crate) fn matmul_by_transposed(x: &Tensor, w: &Tensor) -> candle_core::Resul
     Tensor::from_vec(out, (b, n), x.device())
 }
 
-/// Runs `f` compiled with FMA instructions when the CPU has them; `f32::mul_add` is the same
-/// correctly rounded operation either way, only faster with them.
+/// Runs `f` compiled with AVX2 and FMA instructions when the CPU has them; `f32::mul_add` is the
+/// same correctly rounded operation either way, only faster with them, and plain arithmetic keeps
+/// its bits too (Rust never contracts a product and a sum into an FMA, and wider vectors of
+/// additions, products, quotients, square roots and maxima round each lane as the scalar
+/// operation does): `f` only runs on 8 lanes instead of 4.
 #[inline(always)]
 fn with_fma<R>(f: impl FnOnce() -> R) -> R {
     #[cfg(target_arch = "x86_64")]

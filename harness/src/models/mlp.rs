@@ -204,6 +204,79 @@ mod tests {
         assert_eq!(bits(z3), bits(reference_forward(&net, &x)));
     }
 
+    /// Member `k` of a stack as a stack of one.
+    fn member(net: &StackedMlp, k: usize) -> StackedMlp {
+        let vars = net
+            .vars()
+            .iter()
+            .map(|v| Var::from_tensor(&v.as_tensor().narrow(0, k, 1).unwrap().copy().unwrap()))
+            .collect::<candle_core::Result<Vec<_>>>()
+            .unwrap();
+        StackedMlp { vars }
+    }
+
+    #[test]
+    fn each_member_of_the_stack_computes_what_it_computes_alone() {
+        // The ensemble trains its members as one stack ([M, B, in] through [M, in, H] weights):
+        // each member's outputs and gradients must be the bits it gets as a stack of one, for
+        // both heads and for batch sizes on either side of gemm's 16-row microkernel.
+        let dev = Device::Cpu;
+        let bits = |t: &Tensor| -> Vec<u32> {
+            let v: Vec<f32> = t.flatten_all().unwrap().to_vec1().unwrap();
+            v.into_iter().map(f32::to_bits).collect()
+        };
+        let mut rng = StdRng::seed_from_u64(8);
+        let varmap = VarMap::new();
+        for (m, dims) in [(5usize, [22usize, 64, 64, 4]), (2, [26, 64, 64, 1])] {
+            let net = StackedMlp::new(&varmap, &format!("s{m}"), m, dims, &mut rng).unwrap();
+            for b in [1usize, 7, 16, 50, 100] {
+                let x = Tensor::randn(0f32, 1.0, (m, b, dims[0]), &dev).unwrap();
+                let out = net.forward(&x).unwrap();
+                let (grads, per_member): (Vec<Tensor>, Vec<Vec<Tensor>>) = if dims[3] == 1 {
+                    let y = Tensor::rand(0f32, 1.0, (b, 1), &dev).unwrap();
+                    let grads = net.sigmoid_mse_grads(&x, &y).unwrap().1;
+                    let alone = (0..m)
+                        .map(|k| {
+                            let xk = x.narrow(0, k, 1).unwrap();
+                            member(&net, k).sigmoid_mse_grads(&xk, &y).unwrap().1
+                        })
+                        .collect();
+                    (grads, alone)
+                } else {
+                    let t = Tensor::randn(0f32, 0.5, (m, b, dims[3]), &dev).unwrap();
+                    let scale = Tensor::new(&[[[2.0f32, 0.5, 1.0, 1.5]]], &dev).unwrap();
+                    let offset = Tensor::new(&[[[0.1f32, -0.2, 0.0, 0.3]]], &dev).unwrap();
+                    let grads = net.tanh_mse_grads(&x, &t, &scale, &offset).unwrap().1;
+                    let alone = (0..m)
+                        .map(|k| {
+                            let (xk, tk) = (x.narrow(0, k, 1).unwrap(), t.narrow(0, k, 1).unwrap());
+                            member(&net, k)
+                                .tanh_mse_grads(&xk, &tk, &scale, &offset)
+                                .unwrap()
+                                .1
+                        })
+                        .collect();
+                    (grads, alone)
+                };
+                for (k, alone) in per_member.iter().enumerate() {
+                    let xk = x.narrow(0, k, 1).unwrap();
+                    assert_eq!(
+                        bits(&out.narrow(0, k, 1).unwrap()),
+                        bits(&member(&net, k).forward(&xk).unwrap()),
+                        "forward, {m} members, batch {b}, member {k}"
+                    );
+                    for (i, (g, a)) in grads.iter().zip(alone).enumerate() {
+                        assert_eq!(
+                            bits(&g.narrow(0, k, 1).unwrap()),
+                            bits(a),
+                            "gradient {i}, {m} members, batch {b}, member {k}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn hand_written_gradients_match_autograd() {
         let mut rng = StdRng::seed_from_u64(3);
