@@ -372,6 +372,15 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
             println!("{}: {} runs planned", m.name, m.runs.len());
         }
         println!("shard {shard}: {} runs", mine.len());
+        let seconds: f64 = mine
+            .iter()
+            .map(|j| harness::experiment::cost::estimated_seconds(&j.config))
+            .sum();
+        println!(
+            "estimate: {seconds:.0} s of runs at the speed of the checked-in v3 grid (2 jobs on 2 \
+             cores, 2026-12-21): {:.0} min on 2 cores",
+            seconds / 2.0 / 60.0
+        );
         for j in mine {
             let c = &j.config;
             println!(
