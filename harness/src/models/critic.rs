@@ -12,6 +12,9 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Transitions drawn ahead of the critic's steps (see [`TwinCritic::train`]).
+const PICKS_AHEAD: usize = 1 << 20;
+
 /// Architecture and optimiser of the critic.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -194,20 +197,15 @@ impl TwinCritic {
         } else {
             ((b as f32 * self.config.success_fraction).ceil() as usize).min(b)
         };
-        // Every batch's transitions, drawn up front in the order the steps draw them (the
-        // generator serves nothing else here), so that π̄(s') is computed only for the
-        // transitions some batch uses: a batched prediction equals the row-by-row one bit for
-        // bit, so the targets are those of predicting every s' of `data`.
-        let picks: Vec<usize> = (0..steps * b)
-            .map(|slot| {
-                if slot % b < n_succ {
-                    success[rng.random_range(0..success.len())]
-                } else {
-                    rng.random_range(0..n)
-                }
-            })
-            .collect();
-        let next_act = self.next_actions(data, policy, &picks)?;
+        // The batches' transitions are drawn a block of steps ahead, in the order the steps use
+        // them (the generator serves nothing else here), so that π̄(s') is computed only for the
+        // transitions some batch uses, each once: a batched prediction equals the row-by-row one
+        // bit for bit, so the targets are those of predicting every s' of `data`. The block
+        // bounds the memory of the draws (about 2^20 of them) whatever `steps` and the batch are.
+        let block = (PICKS_AHEAD / b).max(1);
+        let mut next_act = vec![0f32; n * self.act_dim];
+        let mut predicted = vec![false; n];
+        let mut picks = Vec::with_capacity(block.min(steps) * b);
         let (od, ad) = (self.obs_dim, self.act_dim);
         let mut s = vec![0f32; b * od];
         let mut a = vec![0f32; b * ad];
@@ -218,7 +216,19 @@ impl TwinCritic {
         let mut losses = Vec::with_capacity(steps);
         let gamma = self.config.gamma as f64;
         let polyak = self.config.polyak as f64;
-        for batch in picks.chunks_exact(b) {
+        for step in 0..steps {
+            if step % block == 0 {
+                picks.clear();
+                for slot in 0..block.min(steps - step) * b {
+                    picks.push(if slot % b < n_succ {
+                        success[rng.random_range(0..success.len())]
+                    } else {
+                        rng.random_range(0..n)
+                    });
+                }
+                self.predict_next(data, policy, &picks, &mut predicted, &mut next_act)?;
+            }
+            let batch = &picks[(step % block) * b..(step % block + 1) * b];
             for (j, &i) in batch.iter().enumerate() {
                 s[j * od..(j + 1) * od].copy_from_slice(&data.obs[i * od..(i + 1) * od]);
                 s2[j * od..(j + 1) * od].copy_from_slice(&data.next_obs[i * od..(i + 1) * od]);
@@ -246,21 +256,25 @@ impl TwinCritic {
         Ok(losses)
     }
 
-    /// π̄(s') for the transitions `picks` of `data` (flat `N × act_dim`, in the rows of `data`;
-    /// rows no pick names stay zero), predicted in chunks of at most 4,096 rows.
-    fn next_actions(
+    /// Fills `next_act` (flat `N × act_dim`, in the rows of `data`) with π̄(s') for the
+    /// transitions of `picks` not yet `predicted`, in chunks of at most 4,096 rows.
+    fn predict_next(
         &self,
         data: &QData,
         policy: &EnsemblePolicy,
         picks: &[usize],
-    ) -> Result<Vec<f32>> {
+        predicted: &mut [bool],
+        next_act: &mut [f32],
+    ) -> Result<()> {
         let (od, ad) = (self.obs_dim, self.act_dim);
-        let mut used = vec![false; data.len()];
+        let mut rows = Vec::new();
         for &i in picks {
-            used[i] = true;
+            if !predicted[i] {
+                predicted[i] = true;
+                rows.push(i);
+            }
         }
-        let rows: Vec<usize> = (0..data.len()).filter(|&i| used[i]).collect();
-        let mut next_act = vec![0f32; data.len() * ad];
+        rows.sort_unstable();
         let mut obs = Vec::with_capacity(rows.len().min(4096) * od);
         for chunk in rows.chunks(4096) {
             obs.clear();
@@ -272,7 +286,7 @@ impl TwinCritic {
                 next_act[i * ad..(i + 1) * ad].copy_from_slice(&mean[k * ad..(k + 1) * ad]);
             }
         }
-        Ok(next_act)
+        Ok(())
     }
 
     /// Saves the online weights as safetensors.
@@ -318,7 +332,14 @@ mod tests {
             );
         }
         let picks: Vec<usize> = (0..3000).map(|_| rng.random_range(0..n)).collect();
-        let picked = critic.next_actions(&data, &policy, &picks).unwrap();
+        let mut picked = vec![0f32; n * ad];
+        let mut predicted = vec![false; n];
+        // In two blocks, as `train` draws them: the second predicts only rows the first did not.
+        for half in picks.chunks(1500) {
+            critic
+                .predict_next(&data, &policy, half, &mut predicted, &mut picked)
+                .unwrap();
+        }
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         for &i in &picks {
             assert_eq!(
