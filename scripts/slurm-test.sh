@@ -9,6 +9,9 @@
 #
 #   scripts/slurm-test.sh           # the real learner, --profile quick, 4 runs in 2 tasks
 #   scripts/slurm-test.sh --fake    # the synthetic test fixture (--learner synthetic), 20 runs in 3 tasks
+#   scripts/slurm-test.sh --fifty   # the 50-seed grid of all four experiments (8,100 runs) in 20
+#                                   # tasks, with the synthetic fixture (no sleep): the sharding,
+#                                   # the shared folder and the coverage check at full size
 #
 # Environment: CARGO_TARGET_DIR (where to build), SLURM_TEST_TASKS (array size),
 # SLURM_TEST_TIMEOUT (seconds to wait for the array, default 1800), SLURM_TEST_KEEP=1 (keep the
@@ -17,8 +20,10 @@ set -euo pipefail
 
 root=$(cd "$(dirname "$0")/.." && pwd)
 fake=0
+fifty=0
 [ "${1:-}" = "--fake" ] && fake=1
-tasks=${SLURM_TEST_TASKS:-$([ $fake = 1 ] && echo 3 || echo 2)}
+[ "${1:-}" = "--fifty" ] && fake=1 && fifty=1
+tasks=${SLURM_TEST_TASKS:-$([ $fifty = 1 ] && echo 20 || { [ $fake = 1 ] && echo 3 || echo 2; })}
 timeout=${SLURM_TEST_TIMEOUT:-1800}
 [ "$(id -u)" = 0 ] || { echo "slurm-test: must run as root (starts daemons)" >&2; exit 2; }
 
@@ -117,7 +122,14 @@ for _ in $(seq 200); do [ "$(sinfo -h -o %t)" = idle ] && break; sleep 0.1; done
 [ "$(sinfo -h -o %t)" = idle ] || { sinfo; cat "$work/log/slurmd.log"; exit 1; }
 
 echo "== submitting a $tasks-task array"
-if [ $fake = 1 ]; then
+if [ $fifty = 1 ]; then
+    # All four embedded experiments at 50 seeds, the paper profile (the synthetic learner ignores
+    # the budget; the plan and its shards are the real ones).
+    export CIL=$work/consistency-il OUT=$work/out EXPERIMENT=all SEEDS=50 PROFILE=paper \
+        EXTRA_ARGS="--learner synthetic --synthetic-sleep-ms 0"
+    plan_args=(all --seeds 50 --profile paper)
+    report_args="--allow-synthetic"
+elif [ $fake = 1 ]; then
     cat > "$work/grid.toml" <<'EOF'
 experiment = "ablation"
 name = "slurmgrid"
@@ -146,7 +158,10 @@ feedback_noise = ["medium"]
 EOF
     learner_args=""
 fi
-export CIL=$work/consistency-il OUT=$work/out EXPERIMENT=none PROFILE=quick EXTRA_ARGS="--config $work/grid.toml $learner_args"
+if [ $fifty = 0 ]; then
+    export CIL=$work/consistency-il OUT=$work/out EXPERIMENT=none PROFILE=quick EXTRA_ARGS="--config $work/grid.toml $learner_args"
+    plan_args=(--config "$work/grid.toml" --profile quick)
+fi
 job=$(sbatch --parsable --array=0-$((tasks - 1)) --cpus-per-task=1 --chdir="$work" \
     --output="$work/logs/task-%a.out" "$root/scripts/reproduce.sbatch")
 job=${job%%;*}
@@ -164,13 +179,19 @@ states=$(scontrol -o show job "$job" | grep -o 'JobState=[A-Z]*' | sort | uniq -
 echo "task states:$states"
 completed=$(scontrol -o show job "$job" | grep -c 'JobState=COMPLETED' || true)
 [ "$completed" = "$tasks" ] || { echo "slurm-test: $completed of $tasks tasks completed" >&2; exit 1; }
-total=$("$CIL" reproduce --config "$work/grid.toml" --profile quick --dry-run | awk '/runs planned/ {print $2}')
-planned=$("$CIL" reproduce --config "$work/grid.toml" --profile quick --dry-run | awk '$1 == "slurmgrid" {print $2}' | sort)
-ondisk=$(find "$work/out/slurmgrid" -maxdepth 1 -name '[0-9a-f]*.json' -printf '%f\n' | sed 's/\.json$//' | sort)
+"$CIL" reproduce "${plan_args[@]}" --dry-run --out "$work/out" > "$work/plan.txt"
+total=$(awk '/^shard 0\/1: [0-9]+ runs/ {print $3}' "$work/plan.txt")
+[ -n "$total" ] || { cat "$work/plan.txt"; echo "slurm-test: no run count in the dry run" >&2; exit 1; }
+# "<folder> <hash> env=..." lines: the planned result files, by folder.
+planned=$(awk '$3 ~ /^env=/ {print $1 "/" $2}' "$work/plan.txt" | sort)
+ondisk=$(cd "$work/out" && find . -mindepth 2 -maxdepth 2 -name '[0-9a-f]*.json' -printf '%P\n' | sed 's/\.json$//' | sort)
 [ "$planned" = "$ondisk" ] || { echo "slurm-test: result files differ from the plan" >&2; exit 1; }
 # Each run executed by exactly one task: the tasks' "finished now" counts add up to the plan.
 ran=$(grep -ho '[0-9]* finished now' "$work"/logs/task-*.out | awk '{s += $1} END {print s + 0}')
 [ "$ran" = "$total" ] || { echo "slurm-test: tasks executed $ran runs, plan has $total" >&2; exit 1; }
 "$CIL" report "$work/out" --require-complete ${report_args:-} | tee "$work/report.txt"
-grep -q "coverage slurmgrid (ablation): planned $total, found $total, missing 0, unplanned 0, duplicates 0, misnamed 0, unreadable 0" "$work/report.txt"
+# One coverage line per experiment folder, each complete; their planned counts add up to the plan.
+covered=$(grep -o 'coverage .*: planned [0-9]*, found [0-9]*, missing 0, unplanned 0, duplicates 0, misnamed 0, unreadable 0' "$work/report.txt" \
+    | sed -E 's/.*planned ([0-9]+), found ([0-9]+),.*/\1 \2/' | awk '$1 == $2 {s += $1} END {print s + 0}')
+[ "$covered" = "$total" ] || { echo "slurm-test: the report covers $covered complete runs, plan has $total" >&2; exit 1; }
 echo "slurm-test: OK ($total runs in $tasks array tasks, each run exactly once)"
