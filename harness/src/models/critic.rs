@@ -12,6 +12,9 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Transitions drawn ahead of the critic's steps (see [`TwinCritic::train`]).
+const PICKS_AHEAD: usize = 1 << 20;
+
 /// Architecture and optimiser of the critic.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -187,15 +190,6 @@ impl TwinCritic {
         )?;
         check_len("critic data actions", &data.actions, n * self.act_dim)?;
         check_len("critic data done flags", &data.done, n)?;
-        let mut next_act = Vec::with_capacity(n * self.act_dim);
-        for start in (0..n).step_by(4096) {
-            let end = (start + 4096).min(n);
-            next_act.extend(
-                policy
-                    .predict(&data.next_obs[start * self.obs_dim..end * self.obs_dim])?
-                    .mean,
-            );
-        }
         let success: Vec<usize> = (0..n).filter(|&i| data.rewards[i] > 0.5).collect();
         let b = self.config.batch;
         let n_succ = if success.is_empty() {
@@ -203,6 +197,15 @@ impl TwinCritic {
         } else {
             ((b as f32 * self.config.success_fraction).ceil() as usize).min(b)
         };
+        // The batches' transitions are drawn a block of steps ahead, in the order the steps use
+        // them (the generator serves nothing else here), so that π̄(s') is computed only for the
+        // transitions some batch uses, each once: a batched prediction equals the row-by-row one
+        // bit for bit, so the targets are those of predicting every s' of `data`. The block
+        // bounds the memory of the draws (about 2^20 of them) whatever `steps` and the batch are.
+        let block = (PICKS_AHEAD / b).max(1);
+        let mut next_act = vec![0f32; n * self.act_dim];
+        let mut predicted = vec![false; n];
+        let mut picks = Vec::with_capacity(block.min(steps) * b);
         let (od, ad) = (self.obs_dim, self.act_dim);
         let mut s = vec![0f32; b * od];
         let mut a = vec![0f32; b * ad];
@@ -213,13 +216,20 @@ impl TwinCritic {
         let mut losses = Vec::with_capacity(steps);
         let gamma = self.config.gamma as f64;
         let polyak = self.config.polyak as f64;
-        for _ in 0..steps {
-            for j in 0..b {
-                let i = if j < n_succ {
-                    success[rng.random_range(0..success.len())]
-                } else {
-                    rng.random_range(0..n)
-                };
+        for step in 0..steps {
+            if step % block == 0 {
+                picks.clear();
+                for slot in 0..block.min(steps - step) * b {
+                    picks.push(if slot % b < n_succ {
+                        success[rng.random_range(0..success.len())]
+                    } else {
+                        rng.random_range(0..n)
+                    });
+                }
+                self.predict_next(data, policy, &picks, &mut predicted, &mut next_act)?;
+            }
+            let batch = &picks[(step % block) * b..(step % block + 1) * b];
+            for (j, &i) in batch.iter().enumerate() {
                 s[j * od..(j + 1) * od].copy_from_slice(&data.obs[i * od..(i + 1) * od]);
                 s2[j * od..(j + 1) * od].copy_from_slice(&data.next_obs[i * od..(i + 1) * od]);
                 a[j * ad..(j + 1) * ad].copy_from_slice(&data.actions[i * ad..(i + 1) * ad]);
@@ -246,9 +256,101 @@ impl TwinCritic {
         Ok(losses)
     }
 
+    /// Fills `next_act` (flat `N × act_dim`, in the rows of `data`) with π̄(s') for the
+    /// transitions of `picks` not yet `predicted`, in chunks of at most 4,096 rows.
+    fn predict_next(
+        &self,
+        data: &QData,
+        policy: &EnsemblePolicy,
+        picks: &[usize],
+        predicted: &mut [bool],
+        next_act: &mut [f32],
+    ) -> Result<()> {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let mut rows = Vec::new();
+        for &i in picks {
+            if !predicted[i] {
+                predicted[i] = true;
+                rows.push(i);
+            }
+        }
+        rows.sort_unstable();
+        let mut obs = Vec::with_capacity(rows.len().min(4096) * od);
+        for chunk in rows.chunks(4096) {
+            obs.clear();
+            for &i in chunk {
+                obs.extend_from_slice(&data.next_obs[i * od..(i + 1) * od]);
+            }
+            let mean = policy.predict(&obs)?.mean;
+            for (k, &i) in chunk.iter().enumerate() {
+                next_act[i * ad..(i + 1) * ad].copy_from_slice(&mean[k * ad..(k + 1) * ad]);
+            }
+        }
+        Ok(())
+    }
+
     /// Saves the online weights as safetensors.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
         self.varmap.save(path)?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::EnsembleConfig;
+    use rand::SeedableRng;
+
+    #[test]
+    fn targets_of_the_picked_transitions_equal_those_of_predicting_every_transition() {
+        // `train` predicts π̄(s') only for the transitions its batches use; the old code
+        // predicted all of them in chunks of 4,096 rows. Over more than one chunk, the picked
+        // rows must get the same bits.
+        let (od, ad, n) = (22usize, 4usize, 5000usize);
+        let mut rng = StdRng::seed_from_u64(21);
+        let config = EnsembleConfig {
+            hidden: 32,
+            ..EnsembleConfig::default()
+        };
+        let policy = EnsemblePolicy::new(od, ad, &[-1.0; 4], &[1.0; 4], config, &mut rng).unwrap();
+        let critic = TwinCritic::new(od, ad, CriticConfig::default(), &mut rng).unwrap();
+        let mut data = QData::default();
+        for i in 0..n {
+            let s: Vec<f32> = (0..od).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let s2: Vec<f32> = (0..od).map(|_| rng.random_range(-2.0..2.0)).collect();
+            data.push(&s, &[0.0; 4], (i % 97 == 0) as u8 as f32, &s2, i % 50 == 49);
+        }
+        let mut all = Vec::with_capacity(n * ad);
+        for start in (0..n).step_by(4096) {
+            let end = (start + 4096).min(n);
+            all.extend(
+                policy
+                    .predict(&data.next_obs[start * od..end * od])
+                    .unwrap()
+                    .mean,
+            );
+        }
+        let picks: Vec<usize> = (0..3000).map(|_| rng.random_range(0..n)).collect();
+        let mut picked = vec![0f32; n * ad];
+        let mut predicted = vec![false; n];
+        // In two blocks, as `train` draws them: the second predicts only rows the first did not.
+        for half in picks.chunks(1500) {
+            critic
+                .predict_next(&data, &policy, half, &mut predicted, &mut picked)
+                .unwrap();
+        }
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for &i in &picks {
+            assert_eq!(
+                bits(&picked[i * ad..(i + 1) * ad]),
+                bits(&all[i * ad..(i + 1) * ad]),
+                "row {i}"
+            );
+        }
+        assert!(
+            picks.iter().any(|&i| i >= 4096),
+            "the picks span both chunks"
+        );
     }
 }
