@@ -14,6 +14,7 @@ pub mod labels;
 pub mod models;
 pub mod names;
 pub mod noise;
+pub mod play;
 /// The filter service, its own crate since v0.2 (re-exported under its old path).
 pub use consistency_service as protocol;
 pub mod provenance;

@@ -246,6 +246,29 @@ impl TwinCritic {
         Ok(losses)
     }
 
+    /// An independent copy with the current online and target weights and a fresh optimiser (the
+    /// same [`TwinCritic::q`] answers; training either leaves the other as it is): for acting on
+    /// one thread while another trains.
+    pub fn snapshot(&self) -> Result<Self> {
+        let varmap = VarMap::new();
+        let net = self.net.copy_into(&varmap, "critic")?;
+        let target = self
+            .target
+            .iter()
+            .map(Tensor::copy)
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        let opt = Adam::new(net.vars(), self.config.lr);
+        Ok(TwinCritic {
+            config: self.config,
+            varmap,
+            net,
+            target,
+            opt,
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+        })
+    }
+
     /// Saves the online weights as safetensors.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
         self.varmap.save(path)?;

@@ -239,6 +239,22 @@ impl EnsemblePolicy {
         Ok((total / n as f64) as f32)
     }
 
+    /// An independent copy with the current weights (training either leaves the other as it
+    /// is): for acting on one thread while another trains.
+    pub fn snapshot(&self) -> Result<Self> {
+        let varmap = VarMap::new();
+        let net = self.net.copy_into(&varmap, "policy")?;
+        Ok(EnsemblePolicy {
+            config: self.config,
+            varmap,
+            net,
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            scale: self.scale.copy()?,
+            offset: self.offset.copy()?,
+        })
+    }
+
     /// Saves the weights as safetensors.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
         self.varmap.save(path)?;
@@ -257,6 +273,33 @@ impl EnsemblePolicy {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    #[test]
+    fn a_snapshot_acts_like_the_original_and_stays_put_while_the_original_trains() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let config = EnsembleConfig {
+            hidden: 16,
+            ..EnsembleConfig::default()
+        };
+        let mut policy =
+            EnsemblePolicy::new(3, 2, &[-1.0; 2], &[1.0; 2], config, &mut rng).unwrap();
+        let obs = [0.3, -0.2, 0.9];
+        let before = policy.act(&obs).unwrap();
+        let copy = policy.snapshot().unwrap();
+        assert_eq!(copy.act(&obs).unwrap(), before);
+        let data: Vec<f32> = (0..30).map(|i| (i as f32 * 0.37).sin()).collect();
+        policy.train(&data, &[0.5; 20], 20, &mut rng).unwrap();
+        assert_ne!(
+            policy.act(&obs).unwrap(),
+            before,
+            "training moved the original"
+        );
+        assert_eq!(
+            copy.act(&obs).unwrap(),
+            before,
+            "the snapshot kept its weights"
+        );
+    }
 
     #[test]
     fn batched_prediction_equals_row_by_row_prediction_bit_for_bit() {

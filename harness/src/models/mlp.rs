@@ -54,6 +54,16 @@ impl StackedMlp {
         Ok(StackedMlp { vars })
     }
 
+    /// An independent copy of the current weights, registered in `varmap` under `prefix`.
+    pub(crate) fn copy_into(&self, varmap: &VarMap, prefix: &str) -> candle_core::Result<Self> {
+        let vars = NAMES
+            .iter()
+            .zip(&self.vars)
+            .map(|(n, v)| init::insert(varmap, &format!("{prefix}.{n}"), v.as_tensor().copy()?))
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        Ok(StackedMlp { vars })
+    }
+
     /// The trainable variables.
     pub(crate) fn vars(&self) -> Vec<Var> {
         self.vars.clone()

@@ -18,9 +18,9 @@ use super::{FilterKind, Method, RuleFamily, RunConfig, RunError};
 use crate::env::{Env, Expert};
 use crate::models::LstmEncoder;
 use consistency_core::{
-    AdmittedStep, AnyRule, ConsensusRule, ConsistencyFilter, ConsistencyRule, ContextEncoder,
-    CosineMemory, Episode, FilterConfig, FilterStats, RequeryOracle, RequeryPolicy, ResidualTally,
-    Segment, SegmentEncoder, SimilarityGate, Source, Standardizer,
+    AdmittedStep, AnyRule, BlockReport, ConsensusRule, ConsistencyFilter, ConsistencyRule,
+    ContextEncoder, CosineMemory, Episode, FilterConfig, FilterStats, RequeryOracle, RequeryPolicy,
+    ResidualTally, Segment, SegmentEncoder, SimilarityGate, Source, Standardizer,
 };
 
 type Filter = ConsistencyFilter<Box<dyn SegmentEncoder>, CosineMemory, AnyRule>;
@@ -178,6 +178,8 @@ pub(crate) struct Admitted {
     /// Consensus rule only: each step's consensus action where it was supported, by episode
     /// index (empty otherwise; for the label ceiling, [`crate::labels::CeilingTally`]).
     pub(crate) consensus: Vec<Option<Vec<f32>>>,
+    /// The filter's report of every expert block, in episode order (empty without a filter).
+    pub(crate) blocks: Vec<BlockReport>,
 }
 
 /// The contrastive loss of the encoder's first and last pre-training steps.
@@ -393,6 +395,7 @@ impl LabelGate {
         }
         out.stats = filtered.stats;
         out.steps = filtered.admitted;
+        out.blocks = filtered.blocks;
         match changed {
             ChangedLabels::Admit => {}
             ChangedLabels::Drop => out.steps.retain(|s| !s.changed),

@@ -44,7 +44,9 @@ pub use result::{
 pub use rollout::Rollout;
 pub use seeds::derive_seed;
 pub use settings::{ChangedLabels, CleanLabelProbe, RunGate, SettingOverrides, Settings};
+pub(crate) use switching::SwitchLog;
 pub use switching::{quantile, Thresholds};
+pub(crate) use trainer::label_gate;
 pub use trainer::{EpisodeLabels, Trainer};
 
 use crate::env::{Env, Expert};

@@ -63,6 +63,17 @@ pub(crate) struct SwitchLog {
     pub(crate) robot_steps: u64,
 }
 
+impl SwitchLog {
+    /// Appends `other` (a later episode's statistics) to this log.
+    pub(crate) fn merge(&mut self, other: SwitchLog) {
+        self.switches.add(&other.switches);
+        self.robot_novelty.extend(other.robot_novelty);
+        self.robot_q.extend(other.robot_q);
+        self.expert_steps += other.expert_steps;
+        self.robot_steps += other.robot_steps;
+    }
+}
+
 /// What the switching episode needs besides the environment.
 pub(crate) struct Switching<'a> {
     pub(crate) policy: &'a EnsemblePolicy,

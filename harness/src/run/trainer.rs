@@ -2,7 +2,7 @@
 
 use super::buffers::{l2, push_transitions, HumanBuffer};
 use super::evaluation::Evaluation;
-use super::filter_hook::{EncoderLoss, LabelGate};
+use super::filter_hook::{Admitted, EncoderLoss, LabelGate};
 use super::progress::{ProgressEvent, Stage};
 use super::rollout::{EnvDriver, Rollout};
 use super::seeds::{derive_seed, rng, stream};
@@ -13,7 +13,7 @@ use super::{
     Switches,
 };
 use crate::env::{Env, Expert};
-use crate::models::{EnsemblePolicy, QData};
+use crate::models::{EnsemblePolicy, QData, TwinCritic};
 use consistency_core::FilterStats;
 use rand::rngs::StdRng;
 use std::time::Instant;
@@ -149,19 +149,12 @@ impl<'a> Trainer<'a> {
         };
 
         report(Stage::Demos, None);
-        let mut demo_noise_rng = rng(seed, stream::DEMO_NOISE, 0);
-        let mut demos = Vec::with_capacity(config.demos);
+        let demos = bootstrap_demos(&mut driver, config)?;
         let mut human = HumanBuffer::default();
         let mut critic_data = QData::default();
-        for i in 0..config.demos {
-            let d = driver.demo(
-                derive_seed(seed, stream::DEMO_ENV, i as u64),
-                &config.demo_noise,
-                &mut demo_noise_rng,
-            )?;
-            human.push_demo(&d, dims.0, dims.1);
-            push_transitions(&mut critic_data, &d, dims.0, dims.1);
-            demos.push(d);
+        for d in &demos {
+            human.push_demo(d, dims.0, dims.1);
+            push_transitions(&mut critic_data, d, dims.0, dims.1);
         }
         if human.len() == 0 {
             return Err(RunError::Config(
@@ -320,17 +313,12 @@ impl<'a> Trainer<'a> {
     /// # Errors
     /// [`RunError::Offline`] for BC, environment and model errors.
     pub fn collect_episode(&mut self) -> Result<Rollout, RunError> {
-        if self.online.is_none() {
-            return Err(RunError::Offline(self.run.config().method));
-        }
-        if self.round.is_none() {
-            self.report(Stage::Collect, self.rounds_done + 1);
-        }
-        let settings = self.run.settings();
-        let round = self.round.get_or_insert_with(RoundLog::default);
+        self.start_round()?;
+        let seed = self.online_seed();
         let Some(online) = self.online.as_mut() else {
             return Err(RunError::Offline(self.run.config().method));
         };
+        let settings = self.run.settings();
         let sw = Switching {
             policy: &self.policy,
             critic: &online.critic.net,
@@ -339,21 +327,52 @@ impl<'a> Trainer<'a> {
             noise: &self.run.config().feedback_noise,
             recorded: self.run.config().noise_semantics == NoiseSemantics::Recorded,
         };
-        let seed = derive_seed(
+        let mut log = SwitchLog::default();
+        let r = self
+            .driver
+            .switching_episode(seed, &sw, &mut online.feedback_rng, &mut log)?;
+        self.absorb_episode(&r, log)?;
+        Ok(r)
+    }
+
+    /// Starts a round (and reports its collection stage) unless one is in progress.
+    fn start_round(&mut self) -> Result<(), RunError> {
+        if self.online.is_none() {
+            return Err(RunError::Offline(self.run.config().method));
+        }
+        if self.round.is_none() {
+            self.report(Stage::Collect, self.rounds_done + 1);
+            self.round = Some(RoundLog::default());
+        }
+        Ok(())
+    }
+
+    /// The environment seed of the next online episode.
+    pub(crate) fn online_seed(&self) -> u64 {
+        derive_seed(
             self.run.config().seed,
             stream::ONLINE_ENV,
             self.online_episodes,
-        );
-        let r =
-            self.driver
-                .switching_episode(seed, &sw, &mut online.feedback_rng, &mut round.log)?;
+        )
+    }
+
+    /// Counts an online episode collected by a switching loop (this trainer's own, or a live one
+    /// such as [`crate::play`]'s) with its switching statistics `log`: starts a round if none is in
+    /// progress, adds the episode's transitions to the critic's data and refits the thresholds
+    /// from the round's robot-mode statistics. Its expert labels wait for
+    /// [`Trainer::admit_episode`].
+    pub(crate) fn absorb_episode(&mut self, r: &Rollout, log: SwitchLog) -> Result<(), RunError> {
+        self.start_round()?;
+        let settings = self.run.settings();
+        let round = self.round.get_or_insert_with(RoundLog::default);
+        round.log.merge(log);
         self.online_episodes += 1;
         round.episodes += 1;
         round.successes += r.success as u64;
         round.steps += r.len();
         push_transitions(
             &mut self.critic_data,
-            &r,
+            r,
             self.driver.s_dim,
             self.driver.a_dim,
         );
@@ -364,7 +383,17 @@ impl<'a> Trainer<'a> {
                 settings.target_rate,
             );
         }
-        Ok(r)
+        Ok(())
+    }
+
+    /// The evaluation success rate of the latest round (iteration 0's after the bootstrap).
+    pub(crate) fn success_rate(&self) -> f64 {
+        self.success_rate
+    }
+
+    /// The risk critic (online methods only).
+    pub(crate) fn critic(&self) -> Option<&TwinCritic> {
+        self.online.as_ref().map(|o| &o.critic.net)
     }
 
     /// Sends the expert labels of `episode` (from [`Trainer::collect_episode`]) through the filter
@@ -374,6 +403,16 @@ impl<'a> Trainer<'a> {
     /// # Errors
     /// [`RunError::Offline`] for BC, filter and noise errors.
     pub fn admit_episode(&mut self, r: &Rollout) -> Result<EpisodeLabels, RunError> {
+        Ok(self.admit_episode_reporting(r)?.0)
+    }
+
+    /// [`Trainer::admit_episode`], also returning what the filter hook admitted: the labels and
+    /// the filter's report of every expert block (its decision with the evidence; no blocks
+    /// without a filter).
+    pub(crate) fn admit_episode_reporting(
+        &mut self,
+        r: &Rollout,
+    ) -> Result<(EpisodeLabels, Admitted), RunError> {
         let Some(online) = self.online.as_mut() else {
             return Err(RunError::Offline(self.run.config().method));
         };
@@ -485,7 +524,7 @@ impl<'a> Trainer<'a> {
         if let Some(round) = self.round.as_mut() {
             round.filter.add(&admitted.stats);
         }
-        Ok(out)
+        Ok((out, admitted))
     }
 
     /// Ends the round in progress: trains the policy `bc_steps_per_iteration` more steps on the whole
@@ -618,6 +657,44 @@ impl<'a> Trainer<'a> {
             wall_seconds: self.started.elapsed().as_secs_f64(),
         })
     }
+}
+
+/// The bootstrap demonstrations of `config` (iteration 0's, the same every time).
+fn bootstrap_demos(
+    driver: &mut EnvDriver<'_>,
+    config: &super::RunConfig,
+) -> Result<Vec<Rollout>, RunError> {
+    let mut demo_noise_rng = rng(config.seed, stream::DEMO_NOISE, 0);
+    (0..config.demos)
+        .map(|i| {
+            driver.demo(
+                derive_seed(config.seed, stream::DEMO_ENV, i as u64),
+                &config.demo_noise,
+                &mut demo_noise_rng,
+            )
+        })
+        .collect()
+}
+
+/// The filter hook of `run` as [`Trainer::bootstrap`] builds it (the same bootstrap demos, encoder
+/// and memory), without training a policy: what an offline replay of recorded episodes needs.
+pub(crate) fn label_gate(
+    run: &ResolvedRun,
+    env: &mut dyn Env,
+    expert: &dyn Expert,
+) -> Result<LabelGate, RunError> {
+    let mut driver = EnvDriver::new(env, expert);
+    let dims = (driver.s_dim, driver.a_dim);
+    let demos = bootstrap_demos(&mut driver, run.config())?;
+    Ok(LabelGate::build(
+        run.config(),
+        run.settings(),
+        &demos,
+        &*driver.env,
+        expert,
+        dims,
+    )?
+    .0)
 }
 
 /// `action` with `epsilon` added to its first dimension, or subtracted when adding would leave

@@ -4,6 +4,8 @@
 mod allocator;
 mod calibrate;
 mod filter;
+#[cfg(feature = "play")]
+mod play;
 mod reproduce;
 mod run;
 
@@ -55,6 +57,16 @@ enum Command {
     Run(run::RunArgs),
     /// Calibrate α, L, τ_sim and τ_a on seeds >= 1000 (the procedure of docs/method.md).
     Calibrate(calibrate::CalibrateArgs),
+    /// Supervise a learner from a browser: a local web server shows the scene live, the learner's
+    /// novelty and risk, and the filter's decisions on your takeovers; the session is saved as a
+    /// dataset (docs/play.md). Prints the page's URL.
+    #[cfg(feature = "play")]
+    Play(play::PlayArgs),
+    /// Rerun any rule on the takeovers of a session recorded by `play`; prints the label
+    /// statistics (what is knowable without ground truth) and whether the recorded rule's
+    /// decisions are reproduced. Exits non-zero when they are not.
+    #[cfg(feature = "play")]
+    Replay(play::ReplayArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -73,6 +85,25 @@ enum BenchWhat {
         /// Decisions timed per rule and size (default: 2,000,000 / size, within 200..=20,000).
         #[arg(long)]
         decisions: Option<usize>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Key-to-step latency of `play` on the loopback, and frames per second delivered to
+    /// concurrent viewers (a real server; the bench's client takes over).
+    #[cfg(feature = "play")]
+    Play {
+        /// Environment: lander or panda.
+        #[arg(long, default_value = "lander")]
+        env: EnvKind,
+        /// Seconds measured (after one second of warm-up).
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Read-only viewers.
+        #[arg(long, default_value_t = 8)]
+        viewers: usize,
+        #[command(flatten)]
+        learner: play::LearnerArgs,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
@@ -151,7 +182,36 @@ fn main() -> Result<()> {
                 print!("{}", harness::bench::learn_table(&rows));
             }
         }
+        #[cfg(feature = "play")]
+        Command::Bench {
+            what:
+                BenchWhat::Play {
+                    env,
+                    seconds,
+                    viewers,
+                    learner,
+                    json,
+                },
+        } => {
+            let r = harness::play::bench::bench_play(learner.config(env)?, seconds, viewers)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!(
+                    "play {} at {} Hz, {:.0} s: {} input changes, key-to-step latency p50 {:.1} ms, p95 {:.1} ms, max {:.1} ms",
+                    r.env, r.step_hz, r.seconds, r.inputs, r.latency_p50_ms, r.latency_p95_ms, r.latency_max_ms
+                );
+                println!(
+                    "{} viewers: {:.1} to {:.1} frames per second (the session steps at {} Hz)",
+                    r.viewers, r.viewer_fps_min, r.viewer_fps_max, r.step_hz
+                );
+            }
+        }
         Command::Run(args) => run::run(args)?,
+        #[cfg(feature = "play")]
+        Command::Play(args) => play::play(args)?,
+        #[cfg(feature = "play")]
+        Command::Replay(args) => play::replay(args)?,
         Command::Calibrate(args) => calibrate::calibrate(args)?,
     }
     Ok(())

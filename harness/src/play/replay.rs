@@ -1,0 +1,134 @@
+//! Offline replay of a recorded session: any rule on the recorded takeovers.
+//!
+//! The filter is rebuilt as the session's learner built it (the same bootstrap demos from the
+//! config's seed, encoder and memory), then every finished episode goes through it in recorded
+//! order with its recorded episode id: with the recorded config the decisions are the recorded
+//! ones exactly (the memory grows by the same admitted segments), with another rule they are what
+//! that rule would have done with the same takeovers. Only what is knowable without ground truth
+//! is reported: the filter's counts and how many labels were admitted, changed or dropped.
+
+use super::dataset::{DecisionRecord, Label, LabelCounts, SessionData};
+use super::learner::check_config;
+use super::session::rollout_of;
+use super::PlayError;
+use crate::run::{label_gate, RunConfig, RunError};
+use consistency_core::FilterStats;
+use serde::Serialize;
+
+/// How the replay's decisions compare with the recorded ones.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Comparison {
+    /// Episodes with recorded decisions that were compared.
+    pub compared: u64,
+    /// Episodes whose decisions (block reports, admitted labels, counts) are identical.
+    pub identical: u64,
+    /// The first episode whose decisions differ.
+    pub first_difference: Option<u64>,
+}
+
+/// What a replay found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReplayReport {
+    /// The config replayed.
+    pub config: RunConfig,
+    /// Episodes replayed.
+    pub episodes: u64,
+    /// Episodes with at least one supervised step.
+    pub with_takeovers: u64,
+    /// Label counts over the session.
+    pub labels: LabelCounts,
+    /// The filter's counts over the session.
+    pub filter: FilterStats,
+    /// The decisions on every episode.
+    pub decisions: Vec<DecisionRecord>,
+    /// Against the recorded decisions, when the config is the recorded one.
+    pub recorded: Option<Comparison>,
+}
+
+/// Reruns the filter of `config` on the finished episodes of `data` (`config.env` must be the
+/// session's). Partial episodes are skipped: they were never filtered.
+pub fn replay(data: &SessionData, config: &RunConfig) -> Result<ReplayReport, PlayError> {
+    if config.env != data.header.env {
+        return Err(PlayError::Config(format!(
+            "the session is on {}, the config on {}",
+            data.header.env, config.env
+        )));
+    }
+    check_config(config)?;
+    let run = config.resolve()?;
+    let (mut env, expert) = crate::run::environment(config.env)?;
+    let (s_dim, a_dim) = (env.policy_obs_dim(), env.act_dim());
+    let mut gate = label_gate(&run, env.as_mut(), expert.as_ref())?;
+    let mut report = ReplayReport {
+        config: config.clone(),
+        episodes: 0,
+        with_takeovers: 0,
+        labels: LabelCounts::default(),
+        filter: FilterStats::default(),
+        decisions: Vec::new(),
+        recorded: None,
+    };
+    let mut relabel = |t: usize| -> Result<Vec<f32>, RunError> {
+        Err(RunError::Config(format!(
+            "step {t}: a replay cannot ask the supervisor again"
+        )))
+    };
+    for ep in &data.episodes {
+        let rollout = rollout_of(ep, s_dim)?;
+        let admitted = gate.admit(
+            &rollout,
+            ep.episode_id,
+            (s_dim, a_dim),
+            env.as_ref(),
+            &mut relabel,
+        )?;
+        let offered = ep.supervised_steps() as u64;
+        let labels = LabelCounts {
+            offered,
+            admitted: admitted.steps.len() as u64,
+            changed: admitted.steps.iter().filter(|s| s.changed).count() as u64,
+            dropped: offered.saturating_sub(admitted.steps.len() as u64),
+        };
+        let blocks = super::dataset::block_values(&admitted.blocks)?;
+        report.episodes += 1;
+        report.with_takeovers += u64::from(offered > 0);
+        report.labels.add(&labels);
+        report.filter.add(&admitted.stats);
+        report.decisions.push(DecisionRecord {
+            index: ep.index,
+            episode_id: ep.episode_id,
+            blocks,
+            admitted: admitted
+                .steps
+                .iter()
+                .map(|s| Label {
+                    step: s.index,
+                    action: s.action.clone(),
+                    changed: s.changed,
+                })
+                .collect(),
+            labels,
+            filter: admitted.stats,
+        });
+    }
+    if *config == data.header.config {
+        let mut c = Comparison {
+            compared: 0,
+            identical: 0,
+            first_difference: None,
+        };
+        for recorded in &data.decisions {
+            let Some(mine) = report.decisions.iter().find(|d| d.index == recorded.index) else {
+                continue;
+            };
+            c.compared += 1;
+            if mine == recorded {
+                c.identical += 1;
+            } else if c.first_difference.is_none() {
+                c.first_difference = Some(recorded.index);
+            }
+        }
+        report.recorded = Some(c);
+    }
+    Ok(report)
+}

@@ -1,0 +1,322 @@
+//! The play session model without a browser: a robot supervisor's takeovers are filtered, the
+//! session file round-trips, and a replay with the recorded rule reproduces the recorded
+//! decisions exactly; a person's commands (take over, input, hand back, reset) and the learner's
+//! request for help behave as documented.
+
+use harness::env::EnvKind;
+use harness::models::{CriticConfig, EnsembleConfig, EnsemblePolicy, TwinCritic};
+use harness::noise::NoiseSpec;
+use harness::play::dataset::{read_session, Ended, Record, SwitchKind};
+use harness::play::input::{Command, Input, Supervisor};
+use harness::play::replay::replay;
+use harness::play::runner::{Runner, RunnerConfig};
+use harness::play::session::{Control, Session, Snapshot};
+use harness::run::{Method, Profile, RunConfig, SettingOverrides, Thresholds};
+use rand::SeedableRng;
+use std::path::PathBuf;
+
+fn temp_file(name: &str) -> PathBuf {
+    let p = std::env::temp_dir().join(format!("cil-play-test-{}-{name}.jsonl", std::process::id()));
+    let _ = std::fs::remove_file(&p);
+    p
+}
+
+/// A small, fast learner: the quick profile with small networks and short rounds.
+fn small_config(env: EnvKind, method: Method, seed: u64) -> RunConfig {
+    let mut c = RunConfig::new(env, method);
+    c.profile = Profile::Quick;
+    c.demos = 4;
+    c.seed = seed;
+    c.settings = SettingOverrides::from_pairs(&[
+        "ensemble.hidden=32",
+        "critic.hidden=32",
+        "eval_episodes=1",
+        "steps_per_iteration=200",
+        "bc_initial_steps=60",
+        "bc_steps_per_iteration=30",
+        "critic_initial_steps=20",
+        "critic_steps_per_iteration=10",
+        "encoder_steps=10",
+    ])
+    .unwrap();
+    c
+}
+
+fn robot_session(env: EnvKind, episodes: u64, out: &PathBuf) -> harness::play::runner::Totals {
+    let mut runner = Runner::start(RunnerConfig {
+        config: small_config(env, Method::Full, 1000),
+        robot: Some(NoiseSpec { sigma: 0.3, p: 1.0 }),
+        out: out.clone(),
+        synchronous: true,
+    })
+    .unwrap();
+    let mut ticks = 0;
+    while runner.totals().episodes < episodes {
+        runner.tick().unwrap();
+        ticks += 1;
+        assert!(ticks < 20_000, "the episodes never ended");
+    }
+    // Part of the next episode runs, then the session stops: it is kept as partial.
+    for _ in 0..10 {
+        runner.tick().unwrap();
+    }
+    runner.stop().unwrap()
+}
+
+#[test]
+fn robot_supervised_takeovers_are_filtered_recorded_and_replayed_exactly() {
+    let out = temp_file("lander-robot");
+    let totals = robot_session(EnvKind::Lander, 4, &out);
+    assert_eq!(totals.episodes, 4);
+    assert_eq!(totals.filtered, 4, "every finished episode is filtered");
+    assert!(totals.labels.offered > 0, "the learner asked for help");
+
+    let data = read_session(&out).unwrap();
+    assert_eq!(data.episodes.len(), 4);
+    assert_eq!(
+        data.partial.len(),
+        1,
+        "the running episode is kept as partial"
+    );
+    assert_eq!(data.partial[0].ended, Ended::Stopped);
+    assert_eq!(data.decisions.len(), 4);
+    let takeovers: usize = data.episodes.iter().map(|e| e.supervised_steps()).sum();
+    assert_eq!(takeovers as u64, totals.labels.offered);
+    // The learner asked for help (novelty or risk), and the robot handed back by the test.
+    let switches: Vec<SwitchKind> = data
+        .episodes
+        .iter()
+        .flat_map(|e| e.switches.iter().map(|s| s.kind))
+        .collect();
+    assert!(switches
+        .iter()
+        .any(|k| matches!(k, SwitchKind::Novelty | SwitchKind::Risk)));
+    // Some takeover was long enough to be decided by the rule (not passed through).
+    let decided = data
+        .decisions
+        .iter()
+        .flat_map(|d| &d.blocks)
+        .filter(|b| !b["decision"].is_null())
+        .count();
+    assert!(decided > 0, "no takeover reached the rule");
+    for (e, d) in data.episodes.iter().zip(&data.decisions) {
+        assert_eq!((e.index, e.episode_id), (d.index, d.episode_id));
+        assert_eq!(e.episode_id, 4 + e.index, "core ids follow the demos");
+        let truth = e
+            .truth
+            .as_ref()
+            .expect("a robot supervisor records its clean actions");
+        assert_eq!(truth.clean.len(), e.len());
+        assert!(
+            e.inputs.iter().all(Option::is_none),
+            "a robot sends no raw input"
+        );
+        assert_eq!(
+            d.labels.offered,
+            d.labels.admitted + d.labels.dropped,
+            "episode {}",
+            e.index
+        );
+        assert!(d.admitted.iter().all(|l| e.supervised[l.step]));
+        assert!(e.time_ms.windows(2).all(|w| w[0] <= w[1]));
+    }
+
+    // Every record reads back, and what it writes reads back the same.
+    let text = std::fs::read_to_string(&out).unwrap();
+    for line in text.lines() {
+        let record: Record = serde_json::from_str(line).unwrap();
+        let again: Record = serde_json::from_str(&serde_json::to_string(&record).unwrap()).unwrap();
+        assert_eq!(again, record);
+    }
+
+    // The recorded rule reproduces every decision; another rule is not compared.
+    let same = replay(&data, &data.header.config).unwrap();
+    let c = same.recorded.clone().unwrap();
+    assert_eq!((c.compared, c.identical, c.first_difference), (4, 4, None));
+    assert_eq!(same.labels, totals.labels);
+    assert_eq!(same.filter, totals.filter);
+    let mut thrifty = data.header.config.clone();
+    thrifty.method = Method::Thrifty;
+    let all = replay(&data, &thrifty).unwrap();
+    assert!(all.recorded.is_none());
+    assert_eq!(
+        all.labels.admitted, all.labels.offered,
+        "ThriftyDAgger admits every label"
+    );
+    assert_eq!(all.labels.changed, 0);
+
+    // The same robot-supervised session again: the same file, but for the timestamps.
+    let again = temp_file("lander-robot-again");
+    robot_session(EnvKind::Lander, 4, &again);
+    let second = read_session(&again).unwrap();
+    let strip = |mut e: harness::play::dataset::EpisodeRecord| {
+        e.time_ms.clear();
+        e
+    };
+    assert_eq!(
+        data.episodes.into_iter().map(strip).collect::<Vec<_>>(),
+        second.episodes.into_iter().map(strip).collect::<Vec<_>>()
+    );
+    assert_eq!(data.decisions, second.decisions);
+    let _ = std::fs::remove_file(&out);
+    let _ = std::fs::remove_file(&again);
+}
+
+#[test]
+fn a_panda_session_streams_the_arm_and_records_its_episodes() {
+    let out = temp_file("panda-robot");
+    let totals = robot_session(EnvKind::Panda, 2, &out);
+    assert_eq!(totals.filtered, 2);
+    let data = read_session(&out).unwrap();
+    assert_eq!(data.episodes.len(), 2);
+    assert!(data
+        .episodes
+        .iter()
+        .all(|e| e.len() <= 50 && e.obs[0].len() == 25));
+    let c = replay(&data, &data.header.config)
+        .unwrap()
+        .recorded
+        .unwrap();
+    assert_eq!(c.identical, c.compared);
+    let _ = std::fs::remove_file(&out);
+}
+
+fn snapshot(env: EnvKind, thresholds: Thresholds) -> Snapshot {
+    let e = harness::env::make_env(env).unwrap();
+    let (s, a) = (e.policy_obs_dim(), e.act_dim());
+    let (low, high) = e.action_bounds();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    let small = EnsembleConfig {
+        hidden: 16,
+        ..EnsembleConfig::default()
+    };
+    let critic = CriticConfig {
+        hidden: 16,
+        ..CriticConfig::default()
+    };
+    Snapshot {
+        policy: EnsemblePolicy::new(s, a, &low, &high, small, &mut rng).unwrap(),
+        critic: TwinCritic::new(s, a, critic, &mut rng).unwrap(),
+        thresholds,
+    }
+}
+
+fn keys(k: &[&str], seq: u64) -> Command {
+    Command::Input {
+        seq,
+        input: Input {
+            keys: k.iter().map(|s| s.to_string()).collect(),
+            axes: Vec::new(),
+        },
+    }
+}
+
+#[test]
+fn a_person_takes_over_steers_hands_back_and_resets() {
+    let never = Thresholds {
+        beta_h: f32::INFINITY,
+        beta_r: 0.0,
+        eps_h: f32::NEG_INFINITY,
+        eps_r: 0.5,
+    };
+    let config = RunConfig::new(EnvKind::Lander, Method::Full);
+    let mut s = Session::new(
+        config,
+        snapshot(EnvKind::Lander, never),
+        Supervisor::Person,
+        8,
+    )
+    .unwrap();
+    for _ in 0..3 {
+        assert!(s.tick().unwrap().stepped);
+    }
+    assert_eq!(s.control(), Control::Learner);
+    s.command(Command::Take { seq: 1 });
+    s.command(keys(&["ArrowUp", "ArrowRight"], 2));
+    for _ in 0..5 {
+        assert!(s.tick().unwrap().stepped);
+        assert_eq!(s.control(), Control::Supervisor);
+    }
+    assert_eq!(s.frame().ack, 2);
+    assert_eq!(s.frame().action, vec![1.0, 1.0]);
+    s.command(Command::HandBack { seq: 3 });
+    s.tick().unwrap();
+    assert_eq!(s.control(), Control::Learner);
+    s.tick().unwrap();
+    s.command(Command::Reset { seq: 4 });
+    let finished = s
+        .tick()
+        .unwrap()
+        .finished
+        .expect("a reset ends the episode");
+    let r = finished.record;
+    assert_eq!(r.ended, Ended::Reset);
+    assert_eq!(r.len(), 10);
+    assert_eq!(
+        r.supervised,
+        [false, false, false, true, true, true, true, true, true, false]
+    );
+    assert_eq!(
+        r.inputs[3].as_ref().unwrap().keys,
+        ["ArrowUp", "ArrowRight"]
+    );
+    assert!(r.inputs[2].is_none());
+    let kinds: Vec<(usize, SwitchKind)> = r.switches.iter().map(|e| (e.step, e.kind)).collect();
+    assert_eq!(kinds, [(3, SwitchKind::Take), (8, SwitchKind::HandBack)]);
+    assert_eq!(finished.rollout.len(), 10);
+    assert_eq!(finished.rollout.expert_flags(), &r.supervised[..]);
+    assert_eq!(s.episode_index(), 1, "the next episode started");
+}
+
+#[test]
+fn the_learner_waits_for_the_person_when_it_asks_for_help() {
+    let always = Thresholds {
+        beta_h: -1.0,
+        beta_r: 0.0,
+        eps_h: f32::NEG_INFINITY,
+        eps_r: 0.5,
+    };
+    let config = RunConfig::new(EnvKind::Panda, Method::Full);
+    let mut s = Session::new(
+        config,
+        snapshot(EnvKind::Panda, always),
+        Supervisor::Person,
+        5,
+    )
+    .unwrap();
+    for _ in 0..5 {
+        assert!(
+            !s.tick().unwrap().stepped,
+            "the scene holds still until the person answers"
+        );
+        assert_eq!(s.control(), Control::Asking);
+        assert_eq!(s.frame().asking, Some(SwitchKind::Novelty));
+    }
+    s.command(keys(&["w"], 1));
+    assert!(s.tick().unwrap().stepped);
+    assert_eq!(s.control(), Control::Supervisor);
+    assert_eq!(s.frame().action, vec![0.0, 0.0, 1.0, 0.0]);
+    match s.frame().scene {
+        harness::play::scene::Scene::Panda { arm, .. } => assert_eq!(arm.len(), 9),
+        other => panic!("not a Panda scene: {other:?}"),
+    }
+}
+
+#[test]
+fn the_right_arrow_pushes_the_lander_right() {
+    let vx_after = |k: &str| {
+        let mut env = harness::env::make_env(EnvKind::Lander).unwrap();
+        env.reset(3);
+        let input = Input {
+            keys: vec![k.to_string()],
+            axes: Vec::new(),
+        };
+        let action = harness::play::input::action_of(EnvKind::Lander, &input);
+        let mut obs = Vec::new();
+        for _ in 0..15 {
+            obs = env.step(&action).unwrap().obs;
+        }
+        obs[2]
+    };
+    assert!(vx_after("ArrowRight") > vx_after("ArrowLeft") + 0.05);
+}
