@@ -93,19 +93,39 @@ impl Cdp {
     }
 }
 
-/// `GET path` from 127.0.0.1:`port` (the body).
+/// `GET path` from 127.0.0.1:`port` (the body; empty when the server does not answer in time).
+/// Reads the headers, then exactly `Content-Length` bytes: Chromium's DevTools server keeps the
+/// connection open after its answer, so reading to the end would wait forever.
 fn http_get(port: u16, path: &str) -> String {
-    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
-    write!(
-        s,
-        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n"
-    )
-    .unwrap();
-    let mut out = String::new();
-    s.read_to_string(&mut out).unwrap();
-    out.split_once("\r\n\r\n")
-        .map(|(_, b)| b.to_string())
-        .unwrap_or_default()
+    let Ok(mut s) = std::net::TcpStream::connect(("127.0.0.1", port)) else {
+        return String::new();
+    };
+    let _ = s.set_read_timeout(Some(Duration::from_secs(5)));
+    if write!(s, "GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n").is_err() {
+        return String::new();
+    }
+    let mut buf = Vec::new();
+    let mut chunk = [0u8; 4096];
+    loop {
+        let text = String::from_utf8_lossy(&buf);
+        if let Some((head, body)) = text.split_once("\r\n\r\n") {
+            let length = head
+                .lines()
+                .find_map(|l| {
+                    let (k, v) = l.split_once(':')?;
+                    k.eq_ignore_ascii_case("content-length")
+                        .then(|| v.trim().parse::<usize>().ok())?
+                })
+                .unwrap_or(0);
+            if body.len() >= length {
+                return body[..length].to_string();
+            }
+        }
+        match s.read(&mut chunk) {
+            Ok(0) | Err(_) => return String::new(),
+            Ok(n) => buf.extend_from_slice(&chunk[..n]),
+        }
+    }
 }
 
 /// A screenshot's pixels: (width, height, RGBA).
@@ -244,7 +264,6 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
         std::thread::sleep(Duration::from_millis(200));
     };
     let page_ws = page["webSocketDebuggerUrl"].as_str().unwrap().to_string();
-    let page_id = page["id"].as_str().unwrap().to_string();
 
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
