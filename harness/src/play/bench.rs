@@ -116,9 +116,10 @@ async fn measure(
     let window = Duration::from_secs_f64(seconds.max(1.0));
     let mut counters = Vec::new();
     for _ in 0..viewers {
-        let (mut socket, _) = tokio_tungstenite::connect_async(format!("{ws_url}?view"))
-            .await
-            .map_err(fail)?;
+        let (mut socket, _) =
+            tokio_tungstenite::connect_async_with_config(format!("{ws_url}?view"), None, true)
+                .await
+                .map_err(fail)?;
         counters.push(tokio::spawn(async move {
             let start = Instant::now();
             let mut frames = 0u64;
@@ -138,7 +139,7 @@ async fn measure(
             frames
         }));
     }
-    let (socket, _) = tokio_tungstenite::connect_async(&ws_url)
+    let (socket, _) = tokio_tungstenite::connect_async_with_config(&ws_url, None, true)
         .await
         .map_err(fail)?;
     let (mut tx, mut rx) = socket.split();

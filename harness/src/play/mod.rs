@@ -79,6 +79,7 @@ pub enum PlayError {
 pub fn step_hz(kind: EnvKind) -> f64 {
     match kind {
         EnvKind::Lander => f64::from(crate::env::lander::FPS),
-        EnvKind::Panda => 1.0 / f64::from(crate::env::panda::STEP_SECONDS),
+        // 1/0.04 in f32 is 25 exactly; in f64, from the f32 0.04, it is 25.0000006.
+        EnvKind::Panda => f64::from(1.0 / crate::env::panda::STEP_SECONDS),
     }
 }

@@ -139,6 +139,11 @@ pub fn serve(
             }
             stopping.store(true, Ordering::Relaxed);
         };
+        // Frames and commands are small messages: without TCP_NODELAY, Nagle's algorithm and
+        // delayed acknowledgements hold them back by tens of milliseconds.
+        let listener = axum::serve::ListenerExt::tap_io(listener, |tcp: &mut tokio::net::TcpStream| {
+            let _ = tcp.set_nodelay(true);
+        });
         axum::serve(listener, app)
             .with_graceful_shutdown(shutdown)
             .await
