@@ -47,7 +47,9 @@ pub use settings::{
     ChangedLabels, CleanLabelProbe, RunGate, SettingOverrides, Settings, LANDER_WIND,
     PANDA_NOISE_SCALE,
 };
+pub(crate) use switching::SwitchLog;
 pub use switching::{quantile, Thresholds};
+pub(crate) use trainer::label_gate;
 pub use trainer::{EpisodeLabels, Trainer};
 
 use crate::env::{Env, Expert};
