@@ -13,7 +13,7 @@ use harness::play::runner::{Runner, RunnerConfig};
 use harness::play::session::{Control, Session, Snapshot};
 use harness::run::{Method, Profile, RunConfig, SettingOverrides, Thresholds};
 use rand::SeedableRng;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 fn temp_file(name: &str) -> PathBuf {
     let p = std::env::temp_dir().join(format!("cil-play-test-{}-{name}.jsonl", std::process::id()));
@@ -42,11 +42,11 @@ fn small_config(env: EnvKind, method: Method, seed: u64) -> RunConfig {
     c
 }
 
-fn robot_session(env: EnvKind, episodes: u64, out: &PathBuf) -> harness::play::runner::Totals {
+fn robot_session(env: EnvKind, episodes: u64, out: &Path) -> harness::play::runner::Totals {
     let mut runner = Runner::start(RunnerConfig {
         config: small_config(env, Method::Full, 1000),
         robot: Some(NoiseSpec { sigma: 0.3, p: 1.0 }),
-        out: out.clone(),
+        out: out.to_path_buf(),
         synchronous: true,
     })
     .unwrap();

@@ -172,7 +172,7 @@ async fn measure(
             }
             _ = tokio::time::sleep_until(next_send.into()) => {
                 seq += 1;
-                let held = if seq % 2 == 0 { format!("[\"{}\"]", keys[(seq / 2 % 2) as usize]) } else { "[]".into() };
+                let held = if seq.is_multiple_of(2) { format!("[\"{}\"]", keys[(seq / 2 % 2) as usize]) } else { "[]".into() };
                 let text = format!(r#"{{"op":"input","seq":{seq},"keys":{held}}}"#);
                 tx.send(Message::Text(text.into())).await.map_err(fail)?;
                 sent.push((seq, Instant::now()));

@@ -197,7 +197,7 @@ pub enum Supervisor {
     /// A person, through [`Command`]s.
     Person,
     /// The scripted expert with a noise model.
-    Robot(RobotSupervisor),
+    Robot(Box<RobotSupervisor>),
 }
 
 #[cfg(test)]

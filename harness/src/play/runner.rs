@@ -173,7 +173,7 @@ impl Runner {
                     0,
                 ));
                 (
-                    Supervisor::Robot(RobotSupervisor::new(kind, noise, rng)?),
+                    Supervisor::Robot(Box::new(RobotSupervisor::new(kind, noise, rng)?)),
                     SupervisorRecord::Robot { noise },
                 )
             }
