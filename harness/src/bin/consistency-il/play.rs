@@ -69,7 +69,7 @@ pub struct PlayArgs {
     /// sigma) instead of a person.
     #[arg(long, allow_hyphen_values = true, value_name = "NOISE")]
     robot_supervisor: Option<NoiseSpec>,
-    /// The session file (default: play-<env>-<unix time>.jsonl in the current folder; never
+    /// The session file (default: `play-ENV-UNIXSECONDS.jsonl` in the current folder; never
     /// overwritten).
     #[arg(long)]
     out: Option<PathBuf>,
