@@ -5,7 +5,7 @@
 use super::settings::{SettingOverrides, Settings};
 use super::RunError;
 use crate::env::EnvKind;
-use crate::noise::{NoiseLevel, NoiseSpec};
+use crate::noise::{Noise, NoiseLevel};
 use consistency_core::RequeryPolicy;
 use serde::{Deserialize, Serialize};
 
@@ -151,9 +151,9 @@ pub struct RunConfig {
     /// Number of bootstrap demonstrations (episodes).
     pub demos: usize,
     /// Noise on bootstrap demonstration labels.
-    pub demo_noise: NoiseSpec,
+    pub demo_noise: Noise,
     /// Noise on online expert feedback.
-    pub feedback_noise: NoiseSpec,
+    pub feedback_noise: Noise,
     /// How `full` resolves a Requery decision: `proposal` (default), `expert` or `drop`.
     #[serde(with = "requery", default = "default_requery")]
     pub requery: RequeryPolicy,
@@ -181,8 +181,8 @@ impl RunConfig {
             env,
             method,
             demos: 10,
-            demo_noise: NoiseLevel::Medium.spec(),
-            feedback_noise: NoiseLevel::Medium.spec(),
+            demo_noise: NoiseLevel::Medium.spec().into(),
+            feedback_noise: NoiseLevel::Medium.spec().into(),
             requery: RequeryPolicy::Substitute,
             rule: RuleFamily::Consensus,
             noise_semantics: NoiseSemantics::Executed,
@@ -192,7 +192,8 @@ impl RunConfig {
         }
     }
 
-    /// The one resolve-and-validate step of a run: checks the noise specs and the demo count (online
+    /// The one resolve-and-validate step of a run: checks the noise processes (ranges, and gripper
+    /// timing only where there is a gripper) and the demo count (online
     /// methods also need demos to train the first policy and to set the first thresholds), applies
     /// the setting overrides to the defaults of the environment and profile
     /// ([`Settings::resolve`]) and checks the result.
@@ -202,7 +203,7 @@ impl RunConfig {
             ("feedback", &self.feedback_noise),
         ] {
             noise
-                .validate()
+                .validate_for(self.env)
                 .map_err(|source| RunError::Noise { which, source })?;
         }
         if self.demos == 0 {

@@ -498,7 +498,7 @@ mod tests {
         use rand::SeedableRng;
         let mut env = make_env(EnvKind::Panda).unwrap();
         let expert = make_expert(EnvKind::Panda).unwrap();
-        let noise = NoiseSpec { sigma: 0.3, p: 1.0 };
+        let noise: crate::noise::Noise = NoiseSpec { sigma: 0.3, p: 1.0 }.into();
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
         let mut driver = EnvDriver::new(env.as_mut(), expert.as_ref());
         let demos: Vec<Rollout> = (0..3)

@@ -135,6 +135,7 @@ impl<'a> Trainer<'a> {
     ) -> Result<Self, RunError> {
         let started = Instant::now();
         let mut driver = EnvDriver::new(env, expert);
+        driver.gripper = crate::noise::gripper_dim(run.config().env);
         let dims = (driver.s_dim, driver.a_dim);
         let (config, settings) = (run.config(), run.settings());
         let (seed, online) = (config.seed, config.method.is_online());
@@ -401,7 +402,24 @@ impl<'a> Trainer<'a> {
             let obs = r.full_obs.get(t).ok_or_else(|| {
                 RunError::Config(format!("requery of step {t} outside the episode"))
             })?;
-            Ok(driver.label(obs, feedback, "feedback", rng)?.1)
+            // Asking again is a fresh one-step takeover of the feedback noise.
+            let noise_error = |source| RunError::Noise {
+                which: "feedback",
+                source,
+            };
+            let mut process = feedback.start(driver.gripper, rng).map_err(noise_error)?;
+            let prev = t.checked_sub(1).and_then(|p| r.full_obs.get(p));
+            let robot = r.policy.get(t * a_dim..(t + 1) * a_dim);
+            Ok(driver
+                .label(
+                    obs,
+                    prev.map(Vec::as_slice),
+                    robot,
+                    &mut process,
+                    "feedback",
+                    rng,
+                )?
+                .1)
         };
         let admitted =
             self.gate
