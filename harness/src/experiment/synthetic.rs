@@ -94,6 +94,7 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
         Method::NoRequery => 0.08,
         Method::Full => 0.1,
         Method::Oracle => 0.15,
+        Method::Huber | Method::SmallLoss | Method::EnsembleWeight | Method::IdmRelabel => 0.03,
     };
     let fb_cost = if config.method.is_online() {
         if filtered {

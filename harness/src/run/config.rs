@@ -26,6 +26,17 @@ crate::named_enum! {
         /// The ceiling: ThriftyDAgger whose human buffer receives the clean expert action for
         /// every expert step (ground truth no filter sees), the upper bound of any label filter.
         Oracle = "oracle",
+        /// ThriftyDAgger with a Huber loss on the online labels (threshold `huber_delta`).
+        Huber = "huber",
+        /// ThriftyDAgger leaving out, at each update, the fraction `small_loss_fraction` of online
+        /// labels with the highest loss.
+        SmallLoss = "small-loss",
+        /// ThriftyDAgger weighting each online label, at each update, by the share of ensemble
+        /// members within `ensemble_weight_radius` of it.
+        EnsembleWeight = "ensemble-weight",
+        /// ThriftyDAgger relabelling each online label from its observed transition with an
+        /// inverse-dynamics model of the robot's own steps (threshold `idm_relabel_tau`).
+        IdmRelabel = "idm-relabel",
     }
 }
 
@@ -38,7 +49,13 @@ impl Method {
     /// The filter between the expert's labels and the human buffer (`None`: every label admitted).
     pub fn filter(self) -> Option<FilterKind> {
         match self {
-            Method::Bc | Method::Thrifty | Method::Oracle => None,
+            Method::Bc
+            | Method::Thrifty
+            | Method::Oracle
+            | Method::Huber
+            | Method::SmallLoss
+            | Method::EnsembleWeight
+            | Method::IdmRelabel => None,
             Method::SimilarityOnly => Some(FilterKind::Similarity),
             Method::NoRequery => Some(FilterKind::Consistency { requery: false }),
             Method::Full => Some(FilterKind::Consistency { requery: true }),

@@ -19,6 +19,10 @@ pub fn method_label(m: Method) -> &'static str {
         Method::NoRequery => "Consistency-IL no requery",
         Method::Full => "Consistency-IL full",
         Method::Oracle => "Oracle (clean labels)",
+        Method::Huber => "Huber loss",
+        Method::SmallLoss => "Small-loss selection",
+        Method::EnsembleWeight => "Ensemble-agreement weights",
+        Method::IdmRelabel => "Inverse-dynamics relabelling",
     }
 }
 
@@ -31,6 +35,10 @@ pub fn method_short(m: Method) -> &'static str {
         Method::NoRequery => "No-requery",
         Method::Full => "Full",
         Method::Oracle => "Oracle",
+        Method::Huber => "Huber",
+        Method::SmallLoss => "Small-loss",
+        Method::EnsembleWeight => "Ens-weight",
+        Method::IdmRelabel => "IDM",
     }
 }
 

@@ -78,6 +78,10 @@ fn method_axis_name(m: Method) -> &'static str {
         Method::SimilarityOnly => "CIL sim. only",
         Method::NoRequery => "CIL no requery",
         Method::Full => "CIL full",
+        Method::Huber => "Huber",
+        Method::SmallLoss => "Small-loss",
+        Method::EnsembleWeight => "Ens. weight",
+        Method::IdmRelabel => "IDM relabel",
     }
 }
 
