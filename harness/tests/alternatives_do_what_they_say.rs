@@ -1,8 +1,8 @@
 //! The alternatives to the filter (docs/method.md, "The alternatives") do what their definitions
 //! say: small-loss drops exactly the stated fraction of the highest-loss labels, ensemble-weight
 //! weights a label by the members that agree with it, the Huber loss pulls less towards an
-//! outlier than the squared loss, and idm-relabel recovers clean actions from the transitions of
-//! a deterministic environment better than the noisy labels.
+//! outlier than the squared loss, an inverse-dynamics model recovers the actions of a deterministic
+//! system better than noisy labels, and idm-relabel replaces only labels farther than τ from it.
 
 use harness::env::EnvKind;
 use harness::models::{EnsembleConfig, EnsemblePolicy, RowLoss};
@@ -193,11 +193,7 @@ fn an_inverse_dynamics_model_recovers_the_action_of_a_deterministic_system() {
 }
 
 fn run(method: Method, noise: NoiseSpec, semantics: NoiseSemantics) -> RunResult {
-    run_on(EnvKind::Lander, method, noise, semantics)
-}
-
-fn run_on(env: EnvKind, method: Method, noise: NoiseSpec, semantics: NoiseSemantics) -> RunResult {
-    let mut c = RunConfig::new(env, method);
+    let mut c = RunConfig::new(EnvKind::Lander, method);
     c.profile = Profile::Quick;
     c.seed = 1000;
     c.feedback_noise = noise.into();
@@ -206,40 +202,31 @@ fn run_on(env: EnvKind, method: Method, noise: NoiseSpec, semantics: NoiseSemant
 }
 
 #[test]
-fn idm_relabel_recovers_clean_actions_from_recorded_transitions() {
-    // Panda: the end-effector target moves by 0.05·a, so a transition shows its action (the
-    // lander's engines have dead zones, where different actions give the same transition).
+fn idm_relabel_replaces_only_labels_farther_than_tau_from_the_model() {
+    // The in-run gain is not pinned: measured on seed 1000 (quick, recorded σ 0.3) the relabelled
+    // labels were barely better on the lander (0.331 against 0.343; its engines have dead zones)
+    // and worse on Panda (1.19 against 0.48; docs/notebook/2026-12-25-human-noise.md). What is
+    // pinned is the rule: with τ beyond any distance no label changes, with τ 0.2 some do.
     let noise = NoiseSpec { sigma: 0.3, p: 1.0 };
-    let r = run_on(
-        EnvKind::Panda,
-        Method::IdmRelabel,
-        noise,
-        NoiseSemantics::Recorded,
-    );
-    let online = r.labels.online;
-    let (raw, admitted) = (
-        online.online_error_raw.unwrap(),
-        online.online_error_admitted.unwrap(),
-    );
-    assert!(online.online_labels_seen > 0);
-    assert!(
-        admitted < 0.5 * raw,
-        "relabelled error {admitted} vs noisy labels {raw}"
-    );
-    // Under executed noise the transition shows the noisy command that ran: little to recover.
-    let e = run_on(
-        EnvKind::Panda,
-        Method::IdmRelabel,
-        noise,
-        NoiseSemantics::Executed,
-    );
-    let o = e.labels.online;
-    assert!(
-        o.online_error_admitted.unwrap() > 0.5 * o.online_error_raw.unwrap(),
-        "executed: {:?} vs {:?}",
-        o.online_error_admitted,
-        o.online_error_raw
-    );
+    let mut c = RunConfig::new(EnvKind::Lander, Method::IdmRelabel);
+    c.profile = Profile::Quick;
+    c.seed = 1000;
+    c.feedback_noise = noise.into();
+    c.noise_semantics = NoiseSemantics::Recorded;
+    let relabelled = execute(&c, &|_| {}).unwrap();
+    c.settings = harness::run::SettingOverrides::from_pairs(&["idm_relabel_tau=100"]).unwrap();
+    let kept = execute(&c, &|_| {}).unwrap();
+    let o = kept.labels.online;
+    assert!(o.online_labels_seen > 0);
+    assert_eq!(o.online_error_admitted, o.online_error_raw);
+    assert_eq!(kept.labels.noisy_corrected, 0);
+    let r = relabelled.labels;
+    assert!(r.noisy_corrected > 0, "{r:?}");
+    assert_ne!(r.online.online_error_admitted, r.online.online_error_raw);
+    // A threshold of another method is refused.
+    let mut t = RunConfig::new(EnvKind::Lander, Method::Thrifty);
+    t.settings = harness::run::SettingOverrides::from_pairs(&["idm_relabel_tau=1"]).unwrap();
+    assert!(execute(&t, &|_| {}).is_err());
 }
 
 #[test]
