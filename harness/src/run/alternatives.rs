@@ -48,7 +48,7 @@ pub fn vote_weights(
     a_dim: usize,
     radius: f32,
 ) -> Vec<f32> {
-    let n = if a_dim == 0 { 0 } else { labels.len() / a_dim };
+    let n = labels.len().checked_div(a_dim).unwrap_or(0);
     (0..n)
         .map(|i| {
             let label = &labels[i * a_dim..(i + 1) * a_dim];
