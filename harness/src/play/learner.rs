@@ -159,7 +159,7 @@ fn learn(
     episodes: &Receiver<Box<Finished>>,
     events: &Sender<LearnerEvent>,
 ) -> Result<(), PlayError> {
-    let (mut env, expert) = crate::run::environment(run.config().env)?;
+    let (mut env, expert) = crate::run::environment_for(&run)?;
     let segment_len = run.settings().segment_len;
     let progress = |_| {};
     let mut trainer = Trainer::bootstrap(run, env.as_mut(), expert.as_ref(), &progress)?;

@@ -56,7 +56,7 @@ pub fn replay(data: &SessionData, config: &RunConfig) -> Result<ReplayReport, Pl
     }
     check_config(config)?;
     let run = config.resolve()?;
-    let (mut env, expert) = crate::run::environment(config.env)?;
+    let (mut env, expert) = crate::run::environment_for(&run)?;
     let (s_dim, a_dim) = (env.policy_obs_dim(), env.act_dim());
     let mut gate = label_gate(&run, env.as_mut(), expert.as_ref())?;
     let mut report = ReplayReport {

@@ -168,7 +168,16 @@ impl Session {
         min_takeover: usize,
     ) -> Result<Self, PlayError> {
         let kind = config.env;
-        let env = PlayEnv::new(kind);
+        let mut env = PlayEnv::new(kind);
+        // The wind the learner's runs blow (the lander's default is windy).
+        let wind = config
+            .resolve()
+            .map_err(|e| PlayError::Config(e.to_string()))?
+            .settings()
+            .lander;
+        env.env_mut()
+            .set_wind(wind)
+            .map_err(|e| PlayError::Config(e.to_string()))?;
         let bounds = env.env().action_bounds();
         let s_dim = env.env().policy_obs_dim();
         let mut s = Session {

@@ -686,7 +686,10 @@ pub(crate) fn label_gate(
     env: &mut dyn Env,
     expert: &dyn Expert,
 ) -> Result<LabelGate, RunError> {
+    // As [`Trainer::bootstrap`] records them: the run's wind, then its noise scale.
+    env.set_wind(run.settings().lander)?;
     let mut driver = EnvDriver::new(env, expert);
+    driver.noise_scale.clone_from(&run.settings().noise_scale);
     let dims = (driver.s_dim, driver.a_dim);
     let demos = bootstrap_demos(&mut driver, run.config())?;
     Ok(LabelGate::build(
