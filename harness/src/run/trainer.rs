@@ -135,11 +135,9 @@ impl<'a> Trainer<'a> {
         progress: &'a dyn Fn(ProgressEvent),
     ) -> Result<Self, RunError> {
         let started = Instant::now();
-        env.set_wind(run.settings().lander)?;
-        let mut driver = EnvDriver::new(env, expert);
+        let mut driver = run_driver(&run, env, expert)?;
         let dims = (driver.s_dim, driver.a_dim);
         let (config, settings) = (run.config(), run.settings());
-        driver.noise_scale.clone_from(&settings.noise_scale);
         let (seed, online) = (config.seed, config.method.is_online());
         let iterations = if online { settings.iterations } else { 0 };
         let report = |stage, success_rate| {
@@ -679,6 +677,19 @@ fn bootstrap_demos(
         .collect()
 }
 
+/// The driver of `run` on `env`: the run's wind set on the environment ([`Env::set_wind`]) and its
+/// noise scale on every noisy label, as the bootstrap demos and every later episode use them.
+fn run_driver<'a>(
+    run: &ResolvedRun,
+    env: &'a mut dyn Env,
+    expert: &'a dyn Expert,
+) -> Result<EnvDriver<'a>, RunError> {
+    env.set_wind(run.settings().lander)?;
+    let mut driver = EnvDriver::new(env, expert);
+    driver.noise_scale.clone_from(&run.settings().noise_scale);
+    Ok(driver)
+}
+
 /// The filter hook of `run` as [`Trainer::bootstrap`] builds it (the same bootstrap demos, encoder
 /// and memory), without training a policy: what an offline replay of recorded episodes needs.
 pub(crate) fn label_gate(
@@ -686,10 +697,7 @@ pub(crate) fn label_gate(
     env: &mut dyn Env,
     expert: &dyn Expert,
 ) -> Result<LabelGate, RunError> {
-    // As [`Trainer::bootstrap`] records them: the run's wind, then its noise scale.
-    env.set_wind(run.settings().lander)?;
-    let mut driver = EnvDriver::new(env, expert);
-    driver.noise_scale.clone_from(&run.settings().noise_scale);
+    let mut driver = run_driver(run, env, expert)?;
     let dims = (driver.s_dim, driver.a_dim);
     let demos = bootstrap_demos(&mut driver, run.config())?;
     Ok(LabelGate::build(
