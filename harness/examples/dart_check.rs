@@ -457,7 +457,7 @@ fn check_alignment(seed: u64, sigma: f32) {
     let kind = EnvKind::Panda;
     let mut config = RunConfig::new(kind, Method::Oracle);
     config.seed = seed;
-    config.feedback_noise = NoiseSpec { sigma, p: 1.0 };
+    config.feedback_noise = NoiseSpec { sigma, p: 1.0 }.into();
     config.noise_semantics = NoiseSemantics::Executed;
     let run = config.resolve().expect("config");
     let (mut env, expert) = (make_env(kind).unwrap(), make_expert(kind).unwrap());

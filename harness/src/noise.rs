@@ -1,5 +1,17 @@
-//! Label noise injected into expert actions: with probability `p` each label gets N(0, σ²) added to
-//! every action dimension, then is clipped to the action bounds.
+//! Label noise injected into expert actions. Two families behind one type, [`Noise`]:
+//!
+//! - Gaussian ([`NoiseSpec`]): with probability `p` each label gets N(0, σ²) added to every action
+//!   dimension, then is clipped to the action bounds.
+//! - Human-like error models ([`HumanNoise`], module [`human`]): slips, gripper mistiming, reaction
+//!   lag, a drifting bias, overshoot, hesitation and their mixture.
+//!
+//! A run draws every label through one [`NoiseProcess`], started afresh at every takeover
+//! ([`Noise::start`]); the Gaussian process is stateless and draws exactly what
+//! [`NoiseSpec::corrupt`] draws.
+
+pub mod human;
+
+pub use human::{HumanModel, HumanNoise, Takeover};
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -138,6 +150,32 @@ pub enum NoiseError {
         /// Bounds length.
         bounds: usize,
     },
+    /// A human-like model's parameter is out of range.
+    #[error("noise model {model}: {name} = {value} is not {expected}")]
+    Parameter {
+        /// The model's name.
+        model: &'static str,
+        /// The parameter's name.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+        /// What it must be.
+        expected: &'static str,
+    },
+    /// A human-like model was given a parameter it does not have.
+    #[error("noise model {model} has no parameter {key:?}")]
+    UnknownParameter {
+        /// The model's name.
+        model: &'static str,
+        /// The key given.
+        key: String,
+    },
+    /// `gripper-timing` on an environment without a gripper (the lander).
+    #[error("noise model gripper-timing needs a gripper; this environment's actions have none (use it on panda)")]
+    NoGripper,
+    /// A probability override (`--feedback-p`, `--demo-p`) on a human-like model, which has no `p`.
+    #[error("noise model {0} has no probability p (p overrides apply to Gaussian noise only)")]
+    NotGaussian(&'static str),
 }
 
 /// One expert label after noise: the (possibly corrupted) action and whether noise was applied.
@@ -210,6 +248,271 @@ impl NoiseSpec {
             *a = a.clamp(lo, hi);
         }
         Ok(NoisyLabel { action, corrupted })
+    }
+}
+
+/// A noise process on expert labels: Gaussian or a human-like error model.
+///
+/// Written as a Gaussian level (`none`, `low`, `medium`, `high`), a magnitude σ, a model name
+/// (`slip`, `gripper-timing`, `lag`, `drift`, `overshoot`, `hesitation`, `mix`) optionally with
+/// parameters (`lag:steps=5`, `slip:rate=0.2,steps=1`), and in configs also as the tables
+/// `{ sigma = 0.3, p = 0.25 }` and `{ model = "lag", steps = 5 }`. A Gaussian process is
+/// serialised exactly as its [`NoiseSpec`] (`{ sigma, p }`), a human-like one as its tagged table
+/// with every parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum Noise {
+    /// N(0, σ²) on every dimension with probability p.
+    Gaussian(NoiseSpec),
+    /// A human-like error model.
+    Human(HumanNoise),
+}
+
+impl From<NoiseSpec> for Noise {
+    fn from(spec: NoiseSpec) -> Self {
+        Noise::Gaussian(spec)
+    }
+}
+
+impl From<HumanNoise> for Noise {
+    fn from(model: HumanNoise) -> Self {
+        Noise::Human(model)
+    }
+}
+
+impl PartialEq<NoiseSpec> for Noise {
+    fn eq(&self, other: &NoiseSpec) -> bool {
+        matches!(self, Noise::Gaussian(s) if s == other)
+    }
+}
+
+impl Default for Noise {
+    /// No noise.
+    fn default() -> Self {
+        Noise::Gaussian(NoiseSpec::CLEAN)
+    }
+}
+
+/// The gripper's action dimension of an environment's actions (`None`: no gripper). Panda's
+/// action is (dx, dy, dz, gripper).
+pub fn gripper_dim(env: crate::env::EnvKind) -> Option<usize> {
+    match env {
+        crate::env::EnvKind::Panda => Some(crate::env::panda::ACT_DIM - 1),
+        crate::env::EnvKind::Lander => None,
+    }
+}
+
+impl Noise {
+    /// The Gaussian spec, `None` for a human-like model.
+    pub fn gaussian(&self) -> Option<NoiseSpec> {
+        match self {
+            Noise::Gaussian(s) => Some(*s),
+            Noise::Human(_) => None,
+        }
+    }
+
+    /// The human-like model, `None` for Gaussian noise.
+    pub fn human(&self) -> Option<HumanNoise> {
+        match self {
+            Noise::Gaussian(_) => None,
+            Noise::Human(h) => Some(*h),
+        }
+    }
+
+    /// Checks the parameters' ranges ([`NoiseSpec::validate`], [`HumanNoise::validate`]).
+    pub fn validate(&self) -> Result<(), NoiseError> {
+        match self {
+            Noise::Gaussian(s) => s.validate(),
+            Noise::Human(h) => h.validate(),
+        }
+    }
+
+    /// [`Noise::validate`], and that the model can run with the environment's actions (gripper
+    /// timing needs a gripper, see [`gripper_dim`]).
+    pub fn validate_for(&self, env: crate::env::EnvKind) -> Result<(), NoiseError> {
+        self.validate()?;
+        match self {
+            Noise::Gaussian(_) => Ok(()),
+            Noise::Human(h) => h.check_gripper(gripper_dim(env)),
+        }
+    }
+
+    /// Whether this process never changes a label (only a Gaussian process can be clean).
+    pub fn is_clean(&self) -> bool {
+        self.gaussian().is_some_and(|s| s.is_clean())
+    }
+
+    /// The same process with Gaussian probability `p` (the `--feedback-p` override); an error for
+    /// a human-like model.
+    pub fn with_p(self, p: f32) -> Result<Self, NoiseError> {
+        match self {
+            Noise::Gaussian(s) => Ok(Noise::Gaussian(NoiseSpec { p, ..s })),
+            Noise::Human(h) => Err(NoiseError::NotGaussian(h.model().name())),
+        }
+    }
+
+    /// The process of a fresh takeover (every bootstrap demonstration is one). `gripper`: see
+    /// [`gripper_dim`]. The Gaussian process consumes no random number here.
+    pub fn start<R: rand::Rng + ?Sized>(
+        &self,
+        gripper: Option<usize>,
+        rng: &mut R,
+    ) -> Result<NoiseProcess, NoiseError> {
+        Ok(NoiseProcess(match self {
+            Noise::Gaussian(s) => Process::Gaussian(*s),
+            Noise::Human(h) => Process::Human(h.start(gripper, rng)?),
+        }))
+    }
+}
+
+/// What a noise process sees at one step besides the generator: the clean expert action and the
+/// references some models need.
+#[derive(Debug, Clone, Copy)]
+pub struct LabelInput<'a> {
+    /// The scripted expert's clean action at the visited state (the ground truth).
+    pub clean: &'a [f32],
+    /// The robot's proposed action at this step (`overshoot`'s reference; `None`: zero).
+    pub robot: Option<&'a [f32]>,
+    /// The expert's action at the state extrapolated [`NoiseProcess::lookahead`] steps ahead
+    /// (early gripper timing; `None`: not available, e.g. at an episode's first step).
+    pub ahead: Option<&'a [f32]>,
+    /// Per-dimension multipliers of every σ the process draws with (the run's `noise_scale`;
+    /// a dimension past the end has scale 1, so empty is 1 everywhere): Gaussian noise as
+    /// [`NoiseSpec::corrupt_scaled`], `drift`'s bias likewise.
+    pub scale: &'a [f32],
+}
+
+/// One takeover's noise process (made by [`Noise::start`]): the one code path every label of a
+/// run is drawn through.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoiseProcess(Process);
+
+#[derive(Debug, Clone, PartialEq)]
+enum Process {
+    Gaussian(NoiseSpec),
+    Human(Takeover),
+}
+
+impl NoiseProcess {
+    /// How many steps ahead to extrapolate the state for [`LabelInput::ahead`] (`None`: the
+    /// process does not read it).
+    pub fn lookahead(&self) -> Option<usize> {
+        match &self.0 {
+            Process::Gaussian(_) => None,
+            Process::Human(t) => t.lookahead(),
+        }
+    }
+
+    /// The label of the takeover's next step, clipped to `[low, high]`. Gaussian: exactly
+    /// [`NoiseSpec::corrupt_scaled`] with [`LabelInput::scale`] (same draws, same label). Errors when the bounds or references do
+    /// not match the action's length.
+    pub fn label<R: rand::Rng + ?Sized>(
+        &mut self,
+        input: &LabelInput<'_>,
+        low: &[f32],
+        high: &[f32],
+        rng: &mut R,
+    ) -> Result<NoisyLabel, NoiseError> {
+        let n = input.clean.len();
+        if low.len() != n || high.len() != n {
+            return Err(NoiseError::Bounds {
+                action: n,
+                bounds: low.len().min(high.len()),
+            });
+        }
+        for r in [input.robot, input.ahead].into_iter().flatten() {
+            if r.len() != n {
+                return Err(NoiseError::Bounds {
+                    action: n,
+                    bounds: r.len(),
+                });
+            }
+        }
+        match &mut self.0 {
+            Process::Gaussian(s) => s.corrupt_scaled(input.clean, input.scale, low, high, rng),
+            Process::Human(t) => human::label(t, input, low, high, rng),
+        }
+    }
+}
+
+impl FromStr for Noise {
+    type Err = NoiseError;
+    /// A Gaussian level or magnitude ([`NoiseSpec`]'s forms), or a model name with optional
+    /// `:key=value,key=value` parameters; the result is validated.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (name, params) = match s.split_once(':') {
+            Some((n, p)) => (n.trim(), Some(p)),
+            None => (s.trim(), None),
+        };
+        let Ok(model) = name.parse::<HumanModel>() else {
+            return s.parse::<NoiseSpec>().map(Noise::Gaussian);
+        };
+        let mut h = HumanNoise::default_of(model);
+        for pair in params.into_iter().flat_map(|p| p.split(',')) {
+            let pair = pair.trim();
+            if pair.is_empty() {
+                continue;
+            }
+            let (key, value) = pair
+                .split_once('=')
+                .ok_or_else(|| NoiseError::Parse(s.to_string()))?;
+            let value: f64 = value
+                .trim()
+                .parse()
+                .map_err(|_| NoiseError::Parse(s.to_string()))?;
+            h.set(key.trim(), value)?;
+        }
+        h.validate()?;
+        Ok(Noise::Human(h))
+    }
+}
+
+impl Serialize for Noise {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Noise::Gaussian(spec) => spec.serialize(s),
+            Noise::Human(h) => h.serialize(s),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Noise {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Repr {
+            Name(String),
+            Human(HumanNoise),
+            Gaussian(NoiseSpec),
+        }
+        match Repr::deserialize(d).map_err(|_| {
+            serde::de::Error::custom(
+                "noise must be a level (none, low, medium, high), a magnitude sigma, { sigma, p }, \
+                 a model (slip, gripper-timing, lag, drift, overshoot, hesitation, mix) or \
+                 { model = \"...\", <its parameters> }",
+            )
+        })? {
+            Repr::Name(name) => name.parse::<Noise>().map_err(serde::de::Error::custom),
+            Repr::Human(h) => Ok(Noise::Human(h)),
+            Repr::Gaussian(spec) => Ok(Noise::Gaussian(spec)),
+        }
+    }
+}
+
+impl fmt::Display for Noise {
+    /// A Gaussian process as [`NoiseSpec`]'s `sigma=… p=…`; a model as its command-line form,
+    /// `lag:steps=3` (`mix` alone).
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Noise::Gaussian(s) => s.fmt(f),
+            Noise::Human(h) => {
+                f.write_str(h.model().name())?;
+                for (i, (k, v)) in h.params().into_iter().enumerate() {
+                    write!(f, "{}{k}={v}", if i == 0 { ':' } else { ',' })?;
+                }
+                Ok(())
+            }
+        }
     }
 }
 

@@ -27,7 +27,8 @@ fn negative_sigma_is_rejected() {
     c.feedback_noise = NoiseSpec {
         sigma: -0.5,
         p: 1.0,
-    };
+    }
+    .into();
     let err = c.resolve().unwrap_err();
     assert!(
         matches!(
@@ -40,8 +41,8 @@ fn negative_sigma_is_rejected() {
         "{err}"
     );
     assert!(err.to_string().contains("sigma"), "{err}");
-    c.feedback_noise = NoiseSpec::CLEAN;
-    c.demo_noise = NoiseSpec { sigma: 0.1, p: 2.0 };
+    c.feedback_noise = NoiseSpec::CLEAN.into();
+    c.demo_noise = NoiseSpec { sigma: 0.1, p: 2.0 }.into();
     assert!(matches!(
         c.resolve(),
         Err(RunError::Noise { which: "demo", .. })

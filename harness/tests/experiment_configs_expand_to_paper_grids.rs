@@ -101,18 +101,20 @@ fn grids_hold_the_paper_settings() {
     assert!(bc.iter().all(|r| r.feedback_noise == NoiseSpec::CLEAN));
     let sigmas: HashSet<u32> = grid
         .iter()
-        .map(|r| r.feedback_noise.sigma.to_bits())
+        .map(|r| r.feedback_noise.gaussian().unwrap().sigma.to_bits())
         .collect();
     assert_eq!(sigmas.len(), 4);
     let freq = ExperimentPlan::builtin(ExperimentKind::Frequency)
         .unwrap()
         .runs(Some(1), Profile::Paper);
-    assert!(
-        freq.iter()
-            .all(|r| r.feedback_noise.sigma == 0.3
-                && r.demo_noise == NoiseSpec { sigma: 0.3, p: 1.0 })
-    );
-    let ps: HashSet<u32> = freq.iter().map(|r| r.feedback_noise.p.to_bits()).collect();
+    assert!(freq
+        .iter()
+        .all(|r| r.feedback_noise.gaussian().unwrap().sigma == 0.3
+            && r.demo_noise == NoiseSpec { sigma: 0.3, p: 1.0 }));
+    let ps: HashSet<u32> = freq
+        .iter()
+        .map(|r| r.feedback_noise.gaussian().unwrap().p.to_bits())
+        .collect();
     assert_eq!(
         ps,
         [0.25f32, 0.5, 0.75, 1.0]
@@ -217,7 +219,7 @@ fn config_hash_ignores_key_order_and_sees_every_field() {
     v.demos = 2;
     variants.push(v);
     let mut v = base.clone();
-    v.feedback_noise.p = 0.25;
+    v.feedback_noise = v.feedback_noise.with_p(0.25).unwrap();
     variants.push(v);
     let mut v = base.clone();
     v.profile = Profile::Quick;

@@ -7,8 +7,8 @@ use harness::run::{execute, Method, RunConfig, RunResult, SettingOverrides};
 
 fn run(method: Method) -> RunResult {
     let mut config = RunConfig::new(EnvKind::Lander, method);
-    config.demo_noise = NoiseSpec::CLEAN;
-    config.feedback_noise = NoiseSpec { sigma: 0.5, p: 0.5 };
+    config.demo_noise = NoiseSpec::CLEAN.into();
+    config.feedback_noise = NoiseSpec { sigma: 0.5, p: 0.5 }.into();
     config.seed = 1;
     config.settings = SettingOverrides::from_pairs(&[
         "iterations=2",

@@ -10,7 +10,7 @@ use harness::run::{execute, Method, RunConfig, RunResult, Trainer};
 fn config(method: Method) -> RunConfig {
     let mut config = RunConfig::new(EnvKind::Lander, method);
     config.seed = 4;
-    config.feedback_noise = NoiseSpec { sigma: 0.3, p: 0.5 };
+    config.feedback_noise = NoiseSpec { sigma: 0.3, p: 0.5 }.into();
     config.settings = support::short_run_settings();
     config
 }

@@ -10,7 +10,7 @@ use harness::run::{execute, Method, RunConfig, SettingOverrides};
 fn config(env: EnvKind, epsilon: Option<&str>) -> RunConfig {
     let mut config = RunConfig::new(env, Method::Thrifty);
     config.seed = 2;
-    config.feedback_noise = NoiseSpec::CLEAN;
+    config.feedback_noise = NoiseSpec::CLEAN.into();
     let mut settings = support::short_run_settings();
     if let Some(e) = epsilon {
         settings = settings

@@ -9,7 +9,7 @@ use harness::run::{execute, Method, RunConfig, RunResult};
 fn short_run(method: Method, seed: u64) -> RunResult {
     let mut config = RunConfig::new(EnvKind::Lander, method);
     config.seed = seed;
-    config.feedback_noise = NoiseSpec { sigma: 0.3, p: 0.5 };
+    config.feedback_noise = NoiseSpec { sigma: 0.3, p: 0.5 }.into();
     config.settings = support::short_run_settings();
     execute(&config, &|_| {}).unwrap()
 }

@@ -8,8 +8,8 @@ use harness::run::{execute, Method, RunConfig, SettingOverrides};
 #[test]
 fn thrifty_lands_the_lander_with_clean_feedback() {
     let mut config = RunConfig::new(EnvKind::Lander, Method::Thrifty);
-    config.demo_noise = NoiseSpec::CLEAN;
-    config.feedback_noise = NoiseSpec::CLEAN;
+    config.demo_noise = NoiseSpec::CLEAN.into();
+    config.feedback_noise = NoiseSpec::CLEAN.into();
     config.settings =
         SettingOverrides::from_pairs(&["iterations=1", "steps_per_iteration=600"]).unwrap();
     let r = execute(&config, &|_| {}).unwrap();

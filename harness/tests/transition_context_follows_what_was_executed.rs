@@ -22,7 +22,7 @@ use harness::run::{
 fn config(transition: bool, extra: &[&str]) -> RunConfig {
     let mut config = RunConfig::new(EnvKind::Panda, Method::Full);
     config.seed = 1003;
-    config.feedback_noise = NoiseSpec { sigma: 0.3, p: 1.0 };
+    config.feedback_noise = NoiseSpec { sigma: 0.3, p: 1.0 }.into();
     config.noise_semantics = NoiseSemantics::Recorded;
     // The noise-aware block gate, unless the run switches that test off (the gate would then be
     // an ignored setting, which the settings refuse).
@@ -219,7 +219,8 @@ fn a_fixed_threshold_catches_sparse_gross_errors_and_leaves_the_rest_alone() {
     c.feedback_noise = NoiseSpec {
         sigma: 1.0,
         p: 0.25,
-    };
+    }
+    .into();
     let r = execute(&c, &|_| {}).unwrap();
     let l = &r.labels.online;
     let (precision, ratio_) = (l.detection_precision.unwrap(), ratio(&r));
@@ -254,7 +255,8 @@ fn an_exempt_gripper_is_left_to_the_label_and_sharpens_the_test_under_executed_n
         c.feedback_noise = NoiseSpec {
             sigma: 1.0,
             p: 0.25,
-        };
+        }
+        .into();
         execute_recording_labels(&c, &|_| {}).unwrap()
     };
     let (exempt, records) = gross(&["consensus.exempt_dims=[3]"]);

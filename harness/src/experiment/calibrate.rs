@@ -7,8 +7,8 @@
 //! by the means over the calibration seeds of the runs' success rate, label error and expert steps.
 
 use crate::env::EnvKind;
+use crate::noise::Noise;
 use crate::noise::NoiseLevel;
-use crate::noise::NoiseSpec;
 use crate::run::{execute, Method, Profile, RunConfig, RunError, SettingOverrides};
 use serde_json::json;
 
@@ -27,9 +27,9 @@ pub struct Calibration {
     /// Budget profile of the calibration runs.
     pub profile: Profile,
     /// Bootstrap-demo noise of the calibration runs.
-    pub demo_noise: NoiseSpec,
+    pub demo_noise: Noise,
     /// Online-feedback noise of the calibration runs.
-    pub feedback_noise: NoiseSpec,
+    pub feedback_noise: Noise,
     /// Candidate target intervention rates α (stage 1).
     pub rates: Vec<f32>,
     /// Candidate segment lengths L (stage 1).
@@ -49,8 +49,8 @@ impl Calibration {
             first_seed: FIRST_CALIBRATION_SEED,
             seeds: 2,
             profile: Profile::Paper,
-            demo_noise: NoiseLevel::Medium.spec(),
-            feedback_noise: NoiseLevel::Medium.spec(),
+            demo_noise: NoiseLevel::Medium.spec().into(),
+            feedback_noise: NoiseLevel::Medium.spec().into(),
             rates: vec![0.02, 0.05, 0.1],
             lens: vec![5, 8],
             tau_sims: vec![0.9, 0.97, 0.99],

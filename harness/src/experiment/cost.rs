@@ -17,7 +17,16 @@ fn paper_seconds(env: EnvKind, method: Method, rule: RuleFamily) -> f64 {
     let paper_rule = rule == RuleFamily::Paper && method.filter().is_some();
     match (env, method, paper_rule) {
         (EnvKind::Lander, Method::Bc, _) => 3.3,
-        (EnvKind::Lander, Method::Thrifty, _) => 7.5,
+        // The alternatives are ThriftyDAgger with one change to the update (not measured yet).
+        (
+            EnvKind::Lander,
+            Method::Thrifty
+            | Method::Huber
+            | Method::SmallLoss
+            | Method::EnsembleWeight
+            | Method::IdmRelabel,
+            _,
+        ) => 7.5,
         (EnvKind::Lander, Method::Oracle, _) => 6.5,
         (EnvKind::Lander, Method::SimilarityOnly, false) => 6.2,
         (EnvKind::Lander, Method::SimilarityOnly, true) => 6.6,
@@ -26,7 +35,15 @@ fn paper_seconds(env: EnvKind, method: Method, rule: RuleFamily) -> f64 {
         (EnvKind::Lander, Method::Full, false) => 5.9,
         (EnvKind::Lander, Method::Full, true) => 9.3,
         (EnvKind::Panda, Method::Bc, _) => 4.4,
-        (EnvKind::Panda, Method::Thrifty, _) => 18.5,
+        (
+            EnvKind::Panda,
+            Method::Thrifty
+            | Method::Huber
+            | Method::SmallLoss
+            | Method::EnsembleWeight
+            | Method::IdmRelabel,
+            _,
+        ) => 18.5,
         (EnvKind::Panda, Method::Oracle, _) => 10.9,
         (EnvKind::Panda, Method::SimilarityOnly, false) => 20.2,
         (EnvKind::Panda, Method::SimilarityOnly, true) => 25.2,

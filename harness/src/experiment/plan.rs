@@ -5,7 +5,8 @@
 //! environments × methods × demo counts × demo noise × feedback noise; the seeds `seed_base ..
 //! seed_base + seeds` are crossed with every cell. Noise values are a level name (`"none"`: no
 //! noise; `"low"`, `"medium"`, `"high"`: σ of the level with p = 1), a magnitude σ (p = 1) or a
-//! table `{ sigma = 0.3, p = 0.25 }` ([`NoiseSpec`]). A `[settings]` table (and one per block,
+//! table `{ sigma = 0.3, p = 0.25 }` ([`NoiseSpec`](crate::noise::NoiseSpec)), or a human-like
+//! error model by name (`"lag"`) or table (`{ model = "lag", steps = 5 }`, [`Noise`]). A `[settings]` table (and one per block,
 //! `[grid.settings]`) overrides settings by the names of the result's `settings`
 //! (`rule.tau_sim = 0.97`); every run records them in its config. A block's `rules` and
 //! `noise_semantics` lists cross the filtering methods with rule families and the online methods
@@ -24,7 +25,7 @@
 
 use crate::env::EnvKind;
 use crate::names::UnknownName;
-use crate::noise::NoiseSpec;
+use crate::noise::Noise;
 use crate::run::{
     requery, Method, NoiseSemantics, Profile, RuleFamily, RunConfig, SettingOverrides, Settings,
 };
@@ -117,6 +118,15 @@ pub enum PlanError {
         /// The given p.
         p: f32,
     },
+    /// A human-like noise model with a parameter out of range, or one the block's environments
+    /// cannot run (gripper timing on the lander).
+    #[error("grid block {block}: {source}")]
+    BadNoiseModel {
+        /// Index of the block (0-based).
+        block: usize,
+        /// What is wrong.
+        source: crate::noise::NoiseError,
+    },
     /// A `[settings]` override names no setting, has the wrong type or is out of range.
     #[error("grid block {block}: {message}")]
     Settings {
@@ -155,9 +165,9 @@ pub struct GridBlock {
     /// Bootstrap demonstration counts (episodes, ≥ 1).
     pub demos: Vec<usize>,
     /// Noise on the bootstrap demonstrations (level names, magnitudes σ or `{ sigma, p }`).
-    pub demo_noise: Vec<NoiseSpec>,
+    pub demo_noise: Vec<Noise>,
     /// Noise on online feedback.
-    pub feedback_noise: Vec<NoiseSpec>,
+    pub feedback_noise: Vec<Noise>,
     /// Requery resolution for `full`: `proposal` (default), `expert` or `drop`.
     #[serde(with = "requery", default = "default_requery")]
     pub requery: RequeryPolicy,
@@ -292,13 +302,20 @@ impl ExperimentPlan {
             if let Some(&demos) = g.demos.iter().find(|&&d| d > crate::run::MAX_DEMOS) {
                 return Err(PlanError::TooManyDemos { block, demos });
             }
-            for s in g.demo_noise.iter().chain(&g.feedback_noise) {
-                if s.validate().is_err() {
-                    return Err(PlanError::BadNoise {
-                        block,
-                        sigma: s.sigma,
-                        p: s.p,
-                    });
+            for noise in g.demo_noise.iter().chain(&g.feedback_noise) {
+                if let Some(s) = noise.gaussian() {
+                    if s.validate().is_err() {
+                        return Err(PlanError::BadNoise {
+                            block,
+                            sigma: s.sigma,
+                            p: s.p,
+                        });
+                    }
+                }
+                for &env in &g.envs {
+                    noise
+                        .validate_for(env)
+                        .map_err(|source| PlanError::BadNoiseModel { block, source })?;
                 }
             }
             // The same resolve step as a run's, so a misspelt or mistyped setting fails here.

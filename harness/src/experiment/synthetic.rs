@@ -80,8 +80,8 @@ pub struct SyntheticError(pub String);
 /// The synthetic result of `config` (deterministic; `wall_seconds` is 0).
 pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError> {
     let mut rng = StdRng::seed_from_u64(seed_of(config));
-    let demo = f64::from(config.demo_noise.sigma) * f64::from(config.demo_noise.p);
-    let fb = f64::from(config.feedback_noise.sigma) * f64::from(config.feedback_noise.p);
+    let demo = nominal(&config.demo_noise).0;
+    let fb = nominal(&config.feedback_noise).0;
     let filtered = matches!(config.method, Method::NoRequery | Method::Full);
     let base = match config.env {
         EnvKind::Lander => 0.7,
@@ -94,6 +94,7 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
         Method::NoRequery => 0.08,
         Method::Full => 0.1,
         Method::Oracle => 0.15,
+        Method::Huber | Method::SmallLoss | Method::EnsembleWeight | Method::IdmRelabel => 0.03,
     };
     let fb_cost = if config.method.is_online() {
         if filtered {
@@ -154,7 +155,7 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
             }
         }
     };
-    let noisy = (expert_steps as f64 * f64::from(config.feedback_noise.p.min(1.0))) as u64;
+    let noisy = (expert_steps as f64 * nominal(&config.feedback_noise).1.min(1.0)) as u64;
     let noisy = if fb > 0.0 { noisy } else { 0 };
     let (noisy_discarded, noisy_corrected) =
         if config.method.is_online() && config.method != Method::Thrifty {
@@ -217,4 +218,13 @@ pub fn synthetic_result(config: &RunConfig) -> Result<RunResult, SyntheticError>
         "wall_seconds": 0.0,
     });
     serde_json::from_value(value).map_err(|e| SyntheticError(e.to_string()))
+}
+
+/// (σ·p, p) of a Gaussian process; a human-like model counts as the medium level it was
+/// calibrated against (0.3, 1).
+fn nominal(n: &crate::noise::Noise) -> (f64, f64) {
+    match n.gaussian() {
+        Some(s) => (f64::from(s.sigma) * f64::from(s.p), f64::from(s.p)),
+        None => (0.3, 1.0),
+    }
 }

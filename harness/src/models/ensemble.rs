@@ -45,6 +45,16 @@ pub struct EnsembleOutput {
     pub novelty: Vec<f32>,
 }
 
+/// Per-row loss of [`EnsemblePolicy::train_robust`]: one weight (≥ 0) and one Huber threshold
+/// (> 0, action units; `f32::INFINITY` for squared error) per data row.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RowLoss {
+    /// Loss weight of each row.
+    pub weight: Vec<f32>,
+    /// Huber threshold on the norm of each row's action error.
+    pub delta: Vec<f32>,
+}
+
 /// An ensemble of `obs → H → H → act` MLPs (ReLU hidden, tanh output scaled to the action bounds).
 /// The robot acts with the member mean; novelty is the across-member variance averaged over action
 /// dimensions (the reference's definition).
@@ -180,12 +190,55 @@ impl EnsemblePolicy {
         steps: usize,
         rng: &mut StdRng,
     ) -> Result<Vec<f32>> {
+        self.train_inner(obs, actions, None, steps, rng)
+    }
+
+    /// [`EnsemblePolicy::train`] with a weight and a Huber threshold per data row
+    /// ([`RowLoss`]): the same resamples and minibatches (the same draws from `rng`), each row's
+    /// loss w·h(‖e‖) with h the Huber function of threshold δ on the norm of the action error
+    /// (squared error up to δ, linear beyond). Weights 1 and thresholds ∞ give `train`'s
+    /// gradients.
+    pub fn train_robust(
+        &mut self,
+        obs: &[f32],
+        actions: &[f32],
+        rows: &RowLoss,
+        steps: usize,
+        rng: &mut StdRng,
+    ) -> Result<Vec<f32>> {
+        self.train_inner(obs, actions, Some(rows), steps, rng)
+    }
+
+    fn train_inner(
+        &mut self,
+        obs: &[f32],
+        actions: &[f32],
+        rows: Option<&RowLoss>,
+        steps: usize,
+        rng: &mut StdRng,
+    ) -> Result<Vec<f32>> {
         let n = obs.len() / self.obs_dim;
         if n == 0 {
             return Err(ModelError::Empty("behavioural cloning"));
         }
         check_len("training observations", obs, n * self.obs_dim)?;
         check_len("training actions", actions, n * self.act_dim)?;
+        if let Some(r) = rows {
+            check_len("row weights", &r.weight, n)?;
+            if r.delta.len() != n {
+                return Err(ModelError::Dim {
+                    what: "row Huber thresholds",
+                    expected: n,
+                    got: r.delta.len(),
+                });
+            }
+            if r.weight.iter().any(|w| *w < 0.0) || r.delta.iter().any(|d| d.is_nan() || *d <= 0.0)
+            {
+                return Err(ModelError::Config(
+                    "row weights must be >= 0 and Huber thresholds > 0".into(),
+                ));
+            }
+        }
         let m = self.config.members;
         let b = self.config.batch;
         let resamples: Vec<Vec<usize>> = (0..m)
@@ -195,6 +248,7 @@ impl EnsemblePolicy {
         let mut losses = Vec::with_capacity(steps);
         let mut xb = vec![0f32; m * b * self.obs_dim];
         let mut yb = vec![0f32; m * b * self.act_dim];
+        let (mut wb, mut db) = (vec![1f32; m * b], vec![f32::INFINITY; m * b]);
         for _ in 0..steps {
             for (k, res) in resamples.iter().enumerate() {
                 for j in 0..b {
@@ -204,17 +258,52 @@ impl EnsemblePolicy {
                         .copy_from_slice(&obs[i * self.obs_dim..(i + 1) * self.obs_dim]);
                     yb[row * self.act_dim..(row + 1) * self.act_dim]
                         .copy_from_slice(&actions[i * self.act_dim..(i + 1) * self.act_dim]);
+                    if let Some(r) = rows {
+                        wb[row] = r.weight[i];
+                        db[row] = r.delta[i];
+                    }
                 }
             }
             let x = Tensor::from_slice(&xb, (m, b, self.obs_dim), &Device::Cpu)?;
             let y = Tensor::from_slice(&yb, (m, b, self.act_dim), &Device::Cpu)?;
             // Sum over members of (batch mean of summed squared error); hand-written backward.
-            let (loss, grads) = self.net.tanh_mse_grads(&x, &y, &self.scale, &self.offset)?;
+            let (loss, grads) = match rows {
+                None => {
+                    let (loss, grads) =
+                        self.net.tanh_mse_grads(&x, &y, &self.scale, &self.offset)?;
+                    (loss.to_scalar::<f32>()?, grads)
+                }
+                Some(_) => {
+                    self.net
+                        .tanh_robust_grads(&x, &y, &self.scale, &self.offset, (&wb, &db))?
+                }
+            };
             let grads: Vec<Option<Tensor>> = grads.into_iter().map(Some).collect();
             opt.step_with(&grads)?;
-            losses.push(loss.to_scalar::<f32>()? / m as f32);
+            losses.push(loss / m as f32);
         }
         Ok(losses)
+    }
+
+    /// Every member's action at every observation (flat `N × obs_dim`): flat `M × N × act_dim`,
+    /// member-major.
+    pub fn member_actions(&self, obs: &[f32]) -> Result<Vec<f32>> {
+        if !obs.len().is_multiple_of(self.obs_dim) || obs.is_empty() {
+            return Err(ModelError::Dim {
+                what: "observation batch",
+                expected: self.obs_dim,
+                got: obs.len(),
+            });
+        }
+        check_len("observation batch", obs, obs.len())?;
+        let n = obs.len() / self.obs_dim;
+        let m = self.config.members;
+        let x = Tensor::from_slice(obs, (1, n, self.obs_dim), &Device::Cpu)?.broadcast_as((
+            m,
+            n,
+            self.obs_dim,
+        ))?;
+        Ok(self.members_forward(&x)?.flatten_all()?.to_vec1()?)
     }
 
     /// Mean over the data of ‖π̄(s) − a‖² (the reference's initial switch-back threshold β_R).

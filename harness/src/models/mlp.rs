@@ -147,6 +147,57 @@ impl StackedMlp {
         Ok((loss, self.backward(x, &h1, &h2, &dz3)?))
     }
 
+    /// The robust, weighted form of [`StackedMlp::tanh_mse_grads`]: row `r` of the flat `M × B`
+    /// batch has weight `weight[r]` and Huber threshold `delta[r]` on the norm of its action error
+    /// e (`f32::INFINITY`: squared error). Loss Σ_r w_r·h_r(‖e_r‖) / B with h(u) = u² for
+    /// u ≤ δ and 2δu − δ² beyond, whose gradient is the squared error's scaled by
+    /// w·min(1, δ/‖e‖).
+    pub(crate) fn tanh_robust_grads(
+        &self,
+        x: &Tensor,
+        target: &Tensor,
+        scale: &Tensor,
+        offset: &Tensor,
+        (weight, delta): (&[f32], &[f32]),
+    ) -> candle_core::Result<(f32, Vec<Tensor>)> {
+        let (m, b, a) = target.dims3()?;
+        let (h1, h2, z3) = self.forward_cached(x)?;
+        let th = z3.tanh()?;
+        let err = (th.broadcast_mul(scale)?.broadcast_add(offset)? - target)?;
+        let e: Vec<f32> = err.flatten_all()?.to_vec1()?;
+        let rows = m * b;
+        if weight.len() != rows || delta.len() != rows {
+            return Err(candle_core::Error::Msg(format!(
+                "robust loss: {rows} rows, {} weights, {} thresholds",
+                weight.len(),
+                delta.len()
+            )));
+        }
+        let (mut loss, mut factor) = (0f64, Vec::with_capacity(rows));
+        for r in 0..rows {
+            let u = e[r * a..(r + 1) * a]
+                .iter()
+                .map(|v| f64::from(*v).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let (w, d) = (f64::from(weight[r]), f64::from(delta[r]));
+            let (h, c) = if u <= d {
+                (u * u, 1.0)
+            } else {
+                (2.0 * d * u - d * d, d / u)
+            };
+            loss += w * h;
+            factor.push((w * c) as f32);
+        }
+        let factor = Tensor::from_vec(factor, (m, b, 1), x.device())?;
+        let dz3 = err
+            .broadcast_mul(&factor)?
+            .affine(2.0 / b as f64, 0.0)?
+            .broadcast_mul(scale)?
+            .mul(&th.sqr()?.affine(-1.0, 1.0)?)?;
+        Ok(((loss / b as f64) as f32, self.backward(x, &h1, &h2, &dz3)?))
+    }
+
     /// Loss Σ (sigmoid(z3) − target)² / B and its weight gradients (`target` broadcast to `[M, B, 1]`).
     pub(crate) fn sigmoid_mse_grads(
         &self,

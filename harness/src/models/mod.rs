@@ -16,7 +16,7 @@ mod lstm_encoder;
 mod mlp;
 
 pub use critic::{CriticConfig, QData, TwinCritic};
-pub use ensemble::{EnsembleConfig, EnsembleOutput, EnsemblePolicy};
+pub use ensemble::{EnsembleConfig, EnsembleOutput, EnsemblePolicy, RowLoss};
 pub use lstm_encoder::{LstmEncoder, LstmEncoderConfig};
 
 /// Errors of the models. Candle failures are wrapped; shape and data errors are structured.

@@ -5,7 +5,7 @@
 use super::settings::{SettingOverrides, Settings};
 use super::RunError;
 use crate::env::EnvKind;
-use crate::noise::{NoiseLevel, NoiseSpec};
+use crate::noise::{Noise, NoiseLevel};
 use consistency_core::RequeryPolicy;
 use serde::{Deserialize, Serialize};
 
@@ -26,6 +26,17 @@ crate::named_enum! {
         /// The ceiling: ThriftyDAgger whose human buffer receives the clean expert action for
         /// every expert step (ground truth no filter sees), the upper bound of any label filter.
         Oracle = "oracle",
+        /// ThriftyDAgger with a Huber loss on the online labels (threshold `huber_delta`).
+        Huber = "huber",
+        /// ThriftyDAgger leaving out, at each update, the fraction `small_loss_fraction` of online
+        /// labels with the highest loss.
+        SmallLoss = "small-loss",
+        /// ThriftyDAgger weighting each online label, at each update, by the share of ensemble
+        /// members within `ensemble_weight_radius` of it.
+        EnsembleWeight = "ensemble-weight",
+        /// ThriftyDAgger relabelling each online label from its observed transition with an
+        /// inverse-dynamics model of the robot's own steps (threshold `idm_relabel_tau`).
+        IdmRelabel = "idm-relabel",
     }
 }
 
@@ -38,7 +49,13 @@ impl Method {
     /// The filter between the expert's labels and the human buffer (`None`: every label admitted).
     pub fn filter(self) -> Option<FilterKind> {
         match self {
-            Method::Bc | Method::Thrifty | Method::Oracle => None,
+            Method::Bc
+            | Method::Thrifty
+            | Method::Oracle
+            | Method::Huber
+            | Method::SmallLoss
+            | Method::EnsembleWeight
+            | Method::IdmRelabel => None,
             Method::SimilarityOnly => Some(FilterKind::Similarity),
             Method::NoRequery => Some(FilterKind::Consistency { requery: false }),
             Method::Full => Some(FilterKind::Consistency { requery: true }),
@@ -151,9 +168,9 @@ pub struct RunConfig {
     /// Number of bootstrap demonstrations (episodes).
     pub demos: usize,
     /// Noise on bootstrap demonstration labels.
-    pub demo_noise: NoiseSpec,
+    pub demo_noise: Noise,
     /// Noise on online expert feedback.
-    pub feedback_noise: NoiseSpec,
+    pub feedback_noise: Noise,
     /// How `full` resolves a Requery decision: `proposal` (default), `expert` or `drop`.
     #[serde(with = "requery", default = "default_requery")]
     pub requery: RequeryPolicy,
@@ -181,8 +198,8 @@ impl RunConfig {
             env,
             method,
             demos: 10,
-            demo_noise: NoiseLevel::Medium.spec(),
-            feedback_noise: NoiseLevel::Medium.spec(),
+            demo_noise: NoiseLevel::Medium.spec().into(),
+            feedback_noise: NoiseLevel::Medium.spec().into(),
             requery: RequeryPolicy::Substitute,
             rule: RuleFamily::Consensus,
             noise_semantics: NoiseSemantics::Executed,
@@ -192,7 +209,8 @@ impl RunConfig {
         }
     }
 
-    /// The one resolve-and-validate step of a run: checks the noise specs and the demo count (online
+    /// The one resolve-and-validate step of a run: checks the noise processes (ranges, and gripper
+    /// timing only where there is a gripper) and the demo count (online
     /// methods also need demos to train the first policy and to set the first thresholds), applies
     /// the setting overrides to the defaults of the environment and profile
     /// ([`Settings::resolve`]) and checks the result.
@@ -202,7 +220,7 @@ impl RunConfig {
             ("feedback", &self.feedback_noise),
         ] {
             noise
-                .validate()
+                .validate_for(self.env)
                 .map_err(|source| RunError::Noise { which, source })?;
         }
         if self.demos == 0 {

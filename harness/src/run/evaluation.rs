@@ -1,6 +1,7 @@
 //! Robot-only evaluation on fixed episode seeds (the same seeds after every iteration, and for every
 //! method of one run seed).
 
+use super::alternatives::InverseDynamics;
 use super::buffers::push_transitions;
 use super::result::FinalEvaluation;
 use super::rollout::EnvDriver;
@@ -25,12 +26,14 @@ impl Evaluation {
     }
 
     /// Runs every evaluation episode with the ensemble mean and returns (success rate, mean
-    /// return). With `critic_data`, the rollouts join the critic's transitions.
+    /// return). With `critic_data`, the rollouts join the critic's transitions; with `idm`, the
+    /// inverse-dynamics model's (`idm-relabel`).
     pub(crate) fn run(
         &self,
         driver: &mut EnvDriver<'_>,
         policy: &EnsemblePolicy,
         mut critic_data: Option<&mut QData>,
+        mut idm: Option<&mut InverseDynamics>,
     ) -> Result<(f64, f64), RunError> {
         let (mut succ, mut ret) = (0usize, 0.0f64);
         for r in driver.robot_episodes(&self.seeds, policy)? {
@@ -38,6 +41,9 @@ impl Evaluation {
             ret += r.ret;
             if let Some(q) = critic_data.as_deref_mut() {
                 push_transitions(q, &r, driver.s_dim, driver.a_dim);
+            }
+            if let Some(m) = idm.as_deref_mut() {
+                m.push_robot_steps(&r);
             }
         }
         let n = self.seeds.len() as f64;

@@ -214,6 +214,38 @@ impl LabelGate {
                     .into(),
             ));
         }
+        use super::settings::{
+            ENSEMBLE_WEIGHT_RADIUS, HUBER_DELTA, IDM_RELABEL_TAU, SMALL_LOSS_FRACTION,
+        };
+        for (name, changed, method) in [
+            (
+                "huber_delta",
+                settings.huber_delta != HUBER_DELTA,
+                Method::Huber,
+            ),
+            (
+                "small_loss_fraction",
+                settings.small_loss_fraction != SMALL_LOSS_FRACTION,
+                Method::SmallLoss,
+            ),
+            (
+                "ensemble_weight_radius",
+                settings.ensemble_weight_radius != ENSEMBLE_WEIGHT_RADIUS,
+                Method::EnsembleWeight,
+            ),
+            (
+                "idm_relabel_tau",
+                settings.idm_relabel_tau != IDM_RELABEL_TAU,
+                Method::IdmRelabel,
+            ),
+        ] {
+            if changed && config.method != method {
+                return Err(RunError::Config(format!(
+                    "{name}: a setting of method {method}, not {}",
+                    config.method
+                )));
+            }
+        }
         let Some(kind) = config.method.filter() else {
             let gate = match config.method {
                 Method::Oracle => LabelGate::Oracle,
@@ -501,7 +533,7 @@ mod tests {
         use rand::SeedableRng;
         let mut env = make_env(EnvKind::Panda).unwrap();
         let expert = make_expert(EnvKind::Panda).unwrap();
-        let noise = NoiseSpec { sigma: 0.3, p: 1.0 };
+        let noise: crate::noise::Noise = NoiseSpec { sigma: 0.3, p: 1.0 }.into();
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
         let mut driver = EnvDriver::new(env.as_mut(), expert.as_ref());
         let demos: Vec<Rollout> = (0..3)

@@ -10,13 +10,15 @@
 //!
 //! Methods: `bc` stops after iteration 0; `thrifty` admits every expert label; `similarity-only`,
 //! `no-requery` and `full` send each takeover through the [`consistency_core::ConsistencyFilter`]
-//! (docs/method.md). Same config → same [`RunResult`] apart from `wall_seconds`.
+//! (docs/method.md); `huber`, `small-loss`, `ensemble-weight` and `idm-relabel` are the
+//! alternatives a user would try instead of a filter ([`alternatives`]). Same config → same [`RunResult`] apart from `wall_seconds`.
 //!
 //! Layout: `config` (what is run) and `settings` (budgets, thresholds), `seeds` (random
 //! streams), `rollout` (recorded episodes), `switching` (thresholds, the switching episode),
 //! `buffers` (human buffer, critic data), `filter_hook` (which labels are admitted), `training`,
 //! `evaluation`, `trainer` (the round-level API) and `result`.
 
+pub mod alternatives;
 mod buffers;
 mod config;
 mod error;

@@ -119,6 +119,10 @@ pub struct Diagnostics {
     pub raw_online_label_error_mean: f64,
     /// Switching thresholds at the end of the run (online methods).
     pub final_thresholds: Option<Thresholds>,
+    /// Methods `huber`, `small-loss` and `ensemble-weight`: what their last update did to the
+    /// online labels, clean against corrupted (absent for every other method).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub update_weights: Option<super::alternatives::UpdateWeights>,
 }
 
 /// One iteration of the interactive loop.

@@ -4,7 +4,7 @@
 use super::RunError;
 use crate::env::{Env, Expert, Step};
 use crate::models::EnsemblePolicy;
-use crate::noise::NoiseSpec;
+use crate::noise::{LabelInput, Noise, NoiseProcess};
 use consistency_core::Episode;
 use rand::rngs::StdRng;
 
@@ -153,6 +153,9 @@ pub(crate) struct EnvDriver<'a> {
     /// Per-dimension multipliers of every noise process's σ ([`super::Settings::noise_scale`];
     /// empty: 1 on every dimension).
     pub(crate) noise_scale: Vec<f32>,
+    /// The gripper's action dimension for the noise processes ([`crate::noise::gripper_dim`];
+    /// `None`: no gripper).
+    pub(crate) gripper: Option<usize>,
 }
 
 impl<'a> EnvDriver<'a> {
@@ -167,6 +170,7 @@ impl<'a> EnvDriver<'a> {
             env,
             expert,
             noise_scale: Vec::new(),
+            gripper: None,
         }
     }
 
@@ -177,35 +181,58 @@ impl<'a> EnvDriver<'a> {
         Ok(r)
     }
 
-    /// The (noisy) expert label at `obs`: the clean action corrupted by `noise` (`which` names the
-    /// noise in errors). Returns (clean, label, corrupted).
+    /// The (noisy) expert label at `obs`: the clean action through the takeover's `noise`
+    /// process (`which` names the noise in errors). `prev` is the observation before `obs` in the
+    /// episode (for a process that extrapolates the state), `robot` the robot's proposed action.
+    /// Returns (clean, label, corrupted).
     pub(crate) fn label(
         &self,
         obs: &[f32],
-        noise: &NoiseSpec,
+        prev: Option<&[f32]>,
+        robot: Option<&[f32]>,
+        noise: &mut NoiseProcess,
         which: &'static str,
         rng: &mut StdRng,
     ) -> Result<(Vec<f32>, Vec<f32>, bool), RunError> {
         let clean = self.expert.act(obs);
+        let ahead = match (noise.lookahead(), prev) {
+            (Some(d), Some(prev)) if prev.len() == obs.len() => {
+                let d = d as f32;
+                let future: Vec<f32> = obs.iter().zip(prev).map(|(o, p)| o + d * (o - p)).collect();
+                Some(self.expert.act(&future))
+            }
+            _ => None,
+        };
+        let input = LabelInput {
+            clean: &clean,
+            robot,
+            ahead: ahead.as_deref(),
+            scale: &self.noise_scale,
+        };
         let label = noise
-            .corrupt_scaled(&clean, &self.noise_scale, &self.low, &self.high, rng)
+            .label(&input, &self.low, &self.high, rng)
             .map_err(|source| RunError::Noise { which, source })?;
         Ok((clean, label.action, label.corrupted))
     }
 
-    /// One expert-controlled step: the (noisy) label at `obs`, executed, and recorded in `r` with the
-    /// clean action beside it. Returns the executed label and the step.
-    /// With `recorded`, the clean action is executed and only the recorded label is noisy.
+    /// One expert-controlled step at the last observation of `r`: the (noisy) label from the
+    /// takeover's `noise` process, executed, and recorded in `r` with the clean action beside it.
+    /// `robot` is the robot's proposed action at the step. Returns the executed label and the
+    /// step. With `recorded`, the clean action is executed and only the recorded label is noisy.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn expert_step(
         &mut self,
         r: &mut Rollout,
-        obs: &[f32],
-        noise: &NoiseSpec,
+        robot: Option<&[f32]>,
+        noise: &mut NoiseProcess,
         which: &'static str,
         rng: &mut StdRng,
         recorded: bool,
     ) -> Result<(Vec<f32>, Step), RunError> {
-        let (clean, label, corrupted) = self.label(obs, noise, which, rng)?;
+        let n = r.full_obs.len();
+        let obs = r.full_obs.last().cloned().unwrap_or_default();
+        let prev = n.checked_sub(2).map(|i| r.full_obs[i].as_slice());
+        let (clean, label, corrupted) = self.label(&obs, prev, robot, noise, which, rng)?;
         let executed = if recorded { &clean } else { &label };
         let step = self.env.step(executed)?;
         r.push(&label, executed, &clean, corrupted, true, &step, self.s_dim)?;
@@ -216,17 +243,23 @@ impl<'a> EnvDriver<'a> {
         finish_on(&*self.env, r, last);
     }
 
-    /// An expert demonstration; the executed action is the (noisy) label.
+    /// An expert demonstration, one takeover of `noise`; the executed action is the (noisy)
+    /// label.
     pub(crate) fn demo(
         &mut self,
         seed: u64,
-        noise: &NoiseSpec,
+        noise: &Noise,
         rng: &mut StdRng,
     ) -> Result<Rollout, RunError> {
         let mut r = self.reset(seed)?;
+        let mut process = noise
+            .start(self.gripper, rng)
+            .map_err(|source| RunError::Noise {
+                which: "demo",
+                source,
+            })?;
         for _ in 0..self.max_steps {
-            let obs = r.full_obs.last().cloned().unwrap_or_default();
-            let (_, step) = self.expert_step(&mut r, &obs, noise, "demo", rng, false)?;
+            let (_, step) = self.expert_step(&mut r, None, &mut process, "demo", rng, false)?;
             if step.terminated || step.truncated {
                 self.finish(&mut r, &step);
                 break;

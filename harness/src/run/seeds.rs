@@ -19,6 +19,8 @@ pub(crate) mod stream {
     pub const ENCODER: u64 = 10;
     pub const HOLDOUT: u64 = 11;
     pub const FINAL_EVAL_ENV: u64 = 12;
+    pub const IDM_INIT: u64 = 13;
+    pub const IDM_TRAIN: u64 = 14;
 }
 
 fn splitmix64(mut z: u64) -> u64 {

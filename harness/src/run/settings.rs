@@ -156,6 +156,70 @@ pub struct Settings {
     /// lander (every other environment's only value), which leaves the key out of the result.
     #[serde(default, skip_serializing_if = "Wind::is_calm")]
     pub lander: Wind,
+    /// Method `huber`: the Huber threshold δ on the norm of an online label's action error
+    /// (action units; > 0): squared error up to δ, linear beyond (docs/method.md, "The
+    /// alternatives"). Written in a result only when it is not the default [`HUBER_DELTA`].
+    #[serde(default = "huber_delta", skip_serializing_if = "is_huber_delta")]
+    pub huber_delta: f32,
+    /// Method `small-loss`: the fraction q of online labels, in [0, 1), left out of each update,
+    /// those with the highest squared error under the policy before the update. Written only when
+    /// not the default [`SMALL_LOSS_FRACTION`].
+    #[serde(
+        default = "small_loss_fraction",
+        skip_serializing_if = "is_small_loss_fraction"
+    )]
+    pub small_loss_fraction: f32,
+    /// Method `ensemble-weight`: the radius r (action units; ≥ 0) within which an ensemble
+    /// member agrees with an online label; the label's weight at each update is the share of
+    /// members that agree. Written only when not the default [`ENSEMBLE_WEIGHT_RADIUS`].
+    #[serde(
+        default = "ensemble_weight_radius",
+        skip_serializing_if = "is_ensemble_weight_radius"
+    )]
+    pub ensemble_weight_radius: f32,
+    /// Method `idm-relabel`: an online label is replaced by the inverse-dynamics model's action
+    /// for its transition when the two differ by more than τ (action units; ≥ 0; 0 relabels
+    /// every label). Written only when not the default [`IDM_RELABEL_TAU`].
+    #[serde(
+        default = "idm_relabel_tau",
+        skip_serializing_if = "is_idm_relabel_tau"
+    )]
+    pub idm_relabel_tau: f32,
+}
+
+/// Default of [`Settings::huber_delta`] (calibrated on seeds 1000-1001,
+/// harness/configs/calibration/alternatives.toml).
+pub const HUBER_DELTA: f32 = 0.3;
+/// Default of [`Settings::small_loss_fraction`] (calibrated likewise).
+pub const SMALL_LOSS_FRACTION: f32 = 0.2;
+/// Default of [`Settings::ensemble_weight_radius`] (calibrated likewise).
+pub const ENSEMBLE_WEIGHT_RADIUS: f32 = 0.5;
+/// Default of [`Settings::idm_relabel_tau`] (calibrated likewise).
+pub const IDM_RELABEL_TAU: f32 = 0.2;
+
+fn huber_delta() -> f32 {
+    HUBER_DELTA
+}
+fn is_huber_delta(v: &f32) -> bool {
+    *v == HUBER_DELTA
+}
+fn small_loss_fraction() -> f32 {
+    SMALL_LOSS_FRACTION
+}
+fn is_small_loss_fraction(v: &f32) -> bool {
+    *v == SMALL_LOSS_FRACTION
+}
+fn ensemble_weight_radius() -> f32 {
+    ENSEMBLE_WEIGHT_RADIUS
+}
+fn is_ensemble_weight_radius(v: &f32) -> bool {
+    *v == ENSEMBLE_WEIGHT_RADIUS
+}
+fn idm_relabel_tau() -> f32 {
+    IDM_RELABEL_TAU
+}
+fn is_idm_relabel_tau(v: &f32) -> bool {
+    *v == IDM_RELABEL_TAU
 }
 
 /// What becomes of the labels a consistency filter changed ([`Settings::changed_labels`]).
@@ -239,6 +303,10 @@ impl Settings {
             panda_approach: PandaApproach::Switch,
             noise_scale: Vec::new(),
             lander: Wind::CALM,
+            huber_delta: HUBER_DELTA,
+            small_loss_fraction: SMALL_LOSS_FRACTION,
+            ensemble_weight_radius: ENSEMBLE_WEIGHT_RADIUS,
+            idm_relabel_tau: IDM_RELABEL_TAU,
         };
         // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
         // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002; the consensus
@@ -461,6 +529,36 @@ impl Settings {
                 ),
             );
         }
+        for (what, v, ok, expected) in [
+            (
+                "huber_delta",
+                self.huber_delta,
+                self.huber_delta > 0.0,
+                "finite and > 0",
+            ),
+            (
+                "small_loss_fraction",
+                self.small_loss_fraction,
+                (0.0..1.0).contains(&self.small_loss_fraction),
+                "in [0, 1)",
+            ),
+            (
+                "ensemble_weight_radius",
+                self.ensemble_weight_radius,
+                self.ensemble_weight_radius >= 0.0,
+                "finite and >= 0",
+            ),
+            (
+                "idm_relabel_tau",
+                self.idm_relabel_tau,
+                self.idm_relabel_tau >= 0.0,
+                "finite and >= 0",
+            ),
+        ] {
+            if !(ok && v.is_finite()) {
+                return bad(what, format!("must be {expected}, got {v}"));
+            }
+        }
         self.rule
             .validate()
             .map_err(|e| RunError::Config(format!("consistency rule: {e}")))?;
@@ -557,6 +655,13 @@ fn apply_overrides(overrides: &SettingOverrides, base: Settings) -> Result<Setti
             "changed_labels",
             serde_json::to_value(base.changed_labels).unwrap_or(Value::Null),
         ),
+        ("huber_delta", Value::from(base.huber_delta)),
+        ("small_loss_fraction", Value::from(base.small_loss_fraction)),
+        (
+            "ensemble_weight_radius",
+            Value::from(base.ensemble_weight_radius),
+        ),
+        ("idm_relabel_tau", Value::from(base.idm_relabel_tau)),
         (
             "consensus.exempt_dims",
             serde_json::to_value(base.consensus.exempt_dims).unwrap_or(Value::Null),

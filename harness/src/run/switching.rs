@@ -5,7 +5,7 @@
 use super::rollout::{EnvDriver, Rollout};
 use super::{RunError, Switches};
 use crate::models::{EnsemblePolicy, TwinCritic};
-use crate::noise::NoiseSpec;
+use crate::noise::{Noise, NoiseProcess};
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 
@@ -81,15 +81,16 @@ pub(crate) struct Switching<'a> {
     pub(crate) thresholds: &'a Thresholds,
     /// Minimum takeover length before the switch-back test (= L).
     pub(crate) min_takeover: usize,
-    pub(crate) noise: &'a NoiseSpec,
+    /// The feedback noise; its process restarts at every takeover.
+    pub(crate) noise: &'a Noise,
     /// Feedback noise only recorded (the clean action is executed).
     pub(crate) recorded: bool,
 }
 
 impl EnvDriver<'_> {
     /// One online episode with ThriftyDAgger switching. In robot mode, switch to the expert when
-    /// novelty > β_H (novelty switch) or else Q < ε_H (risk switch); in expert mode the noisy label is
-    /// executed, and after at least `min_takeover` steps control returns when ‖π̄(s) − label‖² < β_R
+    /// novelty > β_H (novelty switch) or else Q < ε_H (risk switch), which starts a fresh process of
+    /// the feedback noise (a takeover); in expert mode the noisy label is executed, and after at least `min_takeover` steps control returns when ‖π̄(s) − label‖² < β_R
     /// and Q > ε_R.
     pub(crate) fn switching_episode(
         &mut self,
@@ -102,6 +103,7 @@ impl EnvDriver<'_> {
         let mut r = self.reset(seed)?;
         let mut expert_mode = false;
         let mut takeover = 0usize;
+        let mut process: Option<NoiseProcess> = None;
         let zeros = vec![0.0; self.a_dim];
         for t in 0..self.max_steps {
             let s = r.pobs[t * self.s_dim..(t + 1) * self.s_dim].to_vec();
@@ -115,17 +117,35 @@ impl EnvDriver<'_> {
                 if novelty > th.beta_h {
                     log.switches.novelty += 1;
                     expert_mode = true;
-                    takeover = 0;
                 } else if q < th.eps_h {
                     log.switches.risk += 1;
                     expert_mode = true;
+                }
+                if expert_mode {
                     takeover = 0;
+                    process = None;
                 }
             }
             let step = if expert_mode {
-                let obs = r.full_obs[t].clone();
-                let (label, step) =
-                    self.expert_step(&mut r, &obs, sw.noise, "feedback", rng, sw.recorded)?;
+                let noise = match process.as_mut() {
+                    Some(p) => p,
+                    None => {
+                        process.insert(sw.noise.start(self.gripper, rng).map_err(|source| {
+                            RunError::Noise {
+                                which: "feedback",
+                                source,
+                            }
+                        })?)
+                    }
+                };
+                let (label, step) = self.expert_step(
+                    &mut r,
+                    Some(&robot_action),
+                    noise,
+                    "feedback",
+                    rng,
+                    sw.recorded,
+                )?;
                 log.expert_steps += 1;
                 takeover += 1;
                 let gap: f32 = robot_action

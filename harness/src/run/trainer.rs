@@ -1,5 +1,6 @@
 //! The round-level API of the interactive loop: [`Trainer`].
 
+use super::alternatives::{InverseDynamics, Update, UpdateWeights};
 use super::buffers::{l2, push_transitions, HumanBuffer};
 use super::evaluation::Evaluation;
 use super::filter_hook::{Admitted, EncoderLoss, LabelGate};
@@ -9,8 +10,8 @@ use super::seeds::{derive_seed, rng, stream};
 use super::switching::{SwitchLog, Switching, Thresholds};
 use super::training::{bootstrap_policy, retrain_policy, Critic};
 use super::{
-    Diagnostics, IterationRecord, LabelQuality, NoiseSemantics, ResolvedRun, RunError, RunResult,
-    Switches,
+    Diagnostics, IterationRecord, LabelQuality, Method, NoiseSemantics, ResolvedRun, RunError,
+    RunResult, Switches,
 };
 use crate::env::{Env, Expert};
 use crate::models::{EnsemblePolicy, QData, TwinCritic};
@@ -75,6 +76,12 @@ pub struct Trainer<'a> {
     label_records: Option<Vec<crate::labels::LabelRecord>>,
     /// Whether `probe_label_epsilon` has been applied (it is, to one label per run).
     probed: bool,
+    /// `huber`, `small-loss`, `ensemble-weight`: how each retraining treats the online labels.
+    update: Option<Update>,
+    /// What the last such retraining did.
+    update_weights: Option<UpdateWeights>,
+    /// `idm-relabel`: the inverse-dynamics model and its training generator.
+    idm: Option<(InverseDynamics, StdRng)>,
 }
 
 struct Online {
@@ -179,13 +186,37 @@ impl<'a> Trainer<'a> {
             dims,
         )?;
 
+        let update = match config.method {
+            Method::Huber => Some(Update::Huber(settings.huber_delta)),
+            Method::SmallLoss => Some(Update::SmallLoss(settings.small_loss_fraction)),
+            Method::EnsembleWeight => Some(Update::EnsembleWeight(settings.ensemble_weight_radius)),
+            _ => None,
+        };
+        let mut idm = match config.method {
+            Method::IdmRelabel => Some((
+                InverseDynamics::new(
+                    dims.0,
+                    dims.1,
+                    (&driver.low, &driver.high),
+                    settings.ensemble,
+                    &mut rng(seed, stream::IDM_INIT, 0),
+                )?,
+                rng(seed, stream::IDM_TRAIN, 0),
+            )),
+            _ => None,
+        };
+
         let evaluation = Evaluation::new(seed, settings.eval_episodes);
         report(Stage::Evaluate, None);
         let (sr0, ret0) = evaluation.run(
             &mut driver,
             &boot.policy,
             online.then_some(&mut critic_data),
+            idm.as_mut().map(|(m, _)| m),
         )?;
+        if let Some((m, r)) = idm.as_mut() {
+            m.train(settings.bc_initial_steps, r)?;
+        }
         let record = IterationRecord {
             iteration: 0,
             episodes: config.demos as u64,
@@ -235,6 +266,9 @@ impl<'a> Trainer<'a> {
             mean_return: ret0,
             label_records: None,
             probed: false,
+            update,
+            update_weights: None,
+            idm,
             run,
         })
     }
@@ -367,6 +401,9 @@ impl<'a> Trainer<'a> {
         let settings = self.run.settings();
         let round = self.round.get_or_insert_with(RoundLog::default);
         round.log.merge(log);
+        if let Some((m, _)) = self.idm.as_mut() {
+            m.push_robot_steps(r);
+        }
         self.online_episodes += 1;
         round.episodes += 1;
         round.successes += r.success as u64;
@@ -441,11 +478,39 @@ impl<'a> Trainer<'a> {
             let obs = r.full_obs.get(t).ok_or_else(|| {
                 RunError::Config(format!("requery of step {t} outside the episode"))
             })?;
-            Ok(driver.label(obs, feedback, "feedback", rng)?.1)
+            // Asking again is a fresh one-step takeover of the feedback noise.
+            let noise_error = |source| RunError::Noise {
+                which: "feedback",
+                source,
+            };
+            let mut process = feedback.start(driver.gripper, rng).map_err(noise_error)?;
+            let prev = t.checked_sub(1).and_then(|p| r.full_obs.get(p));
+            let robot = r.policy.get(t * a_dim..(t + 1) * a_dim);
+            Ok(driver
+                .label(
+                    obs,
+                    prev.map(Vec::as_slice),
+                    robot,
+                    &mut process,
+                    "feedback",
+                    rng,
+                )?
+                .1)
         };
-        let admitted =
+        let mut admitted =
             self.gate
                 .admit(r, episode_id, (s_dim, a_dim), &*driver.env, &mut relabel)?;
+        if let Some((idm, _)) = self.idm.as_ref() {
+            let tau = self.run.settings().idm_relabel_tau;
+            idm_relabel(
+                idm,
+                r,
+                &mut admitted.steps,
+                tau,
+                (s_dim, a_dim),
+                (&driver.low, &driver.high),
+            )?;
+        }
         let mut admitted_at: Vec<Option<&[f32]>> = vec![None; r.len()];
         for step in &admitted.steps {
             admitted_at[step.index] = Some(&step.action);
@@ -546,17 +611,32 @@ impl<'a> Trainer<'a> {
         let seed = self.run.config().seed;
         let settings = self.run.settings().clone();
         self.report(Stage::Train, it);
-        retrain_policy(
+        let weights = retrain_policy(
             &mut self.policy,
             &self.human,
-            settings.bc_steps_per_iteration,
+            self.update,
+            (
+                settings.bc_steps_per_iteration,
+                (self.driver.s_dim, self.driver.a_dim),
+            ),
             seed,
             it,
         )?;
+        if weights.is_some() {
+            self.update_weights = weights;
+        }
         self.report(Stage::Evaluate, it);
-        let (sr, ret) =
-            self.evaluation
-                .run(&mut self.driver, &self.policy, Some(&mut self.critic_data))?;
+        let (sr, ret) = self.evaluation.run(
+            &mut self.driver,
+            &self.policy,
+            Some(&mut self.critic_data),
+            self.idm.as_mut().map(|(m, _)| m),
+        )?;
+        if it < settings.iterations {
+            if let Some((m, r)) = self.idm.as_mut() {
+                m.train(settings.bc_steps_per_iteration, r)?;
+            }
+        }
         if it < settings.iterations {
             if let Some(online) = self.online.as_mut() {
                 online.critic.train(
@@ -646,6 +726,7 @@ impl<'a> Trainer<'a> {
                 online_labels: n_online,
                 raw_online_label_error_mean: totals.raw_error_sum / totals.raw_labels.max(1) as f64,
                 final_thresholds: self.online.is_some().then_some(self.thresholds),
+                update_weights: self.update_weights,
             }),
             settings: Some(self.run.settings().clone()),
             final_eval: Some(final_eval),
@@ -677,8 +758,9 @@ fn bootstrap_demos(
         .collect()
 }
 
-/// The driver of `run` on `env`: the run's wind set on the environment ([`Env::set_wind`]) and its
-/// noise scale on every noisy label, as the bootstrap demos and every later episode use them.
+/// The driver of `run` on `env`: the run's wind set on the environment ([`Env::set_wind`]), its
+/// noise scale on every noisy label and the environment's gripper dimension for the noise
+/// processes, as the bootstrap demos and every later episode use them.
 fn run_driver<'a>(
     run: &ResolvedRun,
     env: &'a mut dyn Env,
@@ -687,6 +769,7 @@ fn run_driver<'a>(
     env.set_wind(run.settings().lander)?;
     let mut driver = EnvDriver::new(env, expert);
     driver.noise_scale.clone_from(&run.settings().noise_scale);
+    driver.gripper = crate::noise::gripper_dim(run.config().env);
     Ok(driver)
 }
 
@@ -709,6 +792,45 @@ pub(crate) fn label_gate(
         dims,
     )?
     .0)
+}
+
+/// `idm-relabel`: each admitted online label of `r` is replaced by `idm`'s action for its
+/// observed transition (clipped to the bounds) when the two differ by more than `tau`. Before the
+/// model's first training the labels stay as they are.
+fn idm_relabel(
+    idm: &InverseDynamics,
+    r: &Rollout,
+    steps: &mut [consistency_core::AdmittedStep],
+    tau: f32,
+    (s_dim, a_dim): (usize, usize),
+    (low, high): (&[f32], &[f32]),
+) -> Result<(), RunError> {
+    let mut o = Vec::with_capacity(steps.len() * s_dim);
+    let mut next = Vec::with_capacity(steps.len() * s_dim);
+    for step in steps.iter() {
+        let t = step.index;
+        let rows = r.pobs.get(t * s_dim..(t + 2) * s_dim).ok_or_else(|| {
+            RunError::Config(format!("idm-relabel: step {t} has no next observation"))
+        })?;
+        o.extend_from_slice(&rows[..s_dim]);
+        next.extend_from_slice(&rows[s_dim..]);
+    }
+    let Some(guess) = idm.predict(&o, &next)? else {
+        return Ok(());
+    };
+    for (step, g) in steps.iter_mut().zip(guess.chunks(a_dim)) {
+        let g: Vec<f32> = g
+            .iter()
+            .zip(low.iter().zip(high))
+            .map(|(v, (lo, hi))| v.clamp(*lo, *hi))
+            .collect();
+        if l2(&g, &step.action) > f64::from(tau) {
+            let raw = &r.actions[step.index * a_dim..(step.index + 1) * a_dim];
+            step.changed = g[..] != raw[..];
+            step.action = g;
+        }
+    }
+    Ok(())
 }
 
 /// `action` with `epsilon` added to its first dimension, or subtracted when adding would leave

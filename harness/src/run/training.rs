@@ -1,6 +1,7 @@
 //! Training: the bootstrap BC of iteration 0 (with the novelty hold-out and the first switching
 //! thresholds), the warm-started retraining after each round, and the risk critic.
 
+use super::alternatives::{Update, UpdateWeights};
 use super::buffers::HumanBuffer;
 use super::seeds::{rng, stream};
 use super::settings::Settings;
@@ -78,21 +79,28 @@ pub(crate) fn bootstrap_policy(
 }
 
 /// Warm-starts the policy on the whole human buffer after round `round` (fresh bootstrap
-/// resamples from the round's own generator).
+/// resamples from the round's own generator). With an alternative's `update`, on the rows and
+/// with the per-row loss it plans under the current policy ([`Update::plan`]); returns what the
+/// update did to the online labels.
 pub(crate) fn retrain_policy(
     policy: &mut EnsemblePolicy,
     human: &HumanBuffer,
-    steps: usize,
+    update: Option<Update>,
+    (steps, dims): (usize, (usize, usize)),
     seed: u64,
     round: usize,
-) -> Result<(), RunError> {
-    policy.train(
-        &human.obs,
-        &human.labels,
-        steps,
-        &mut rng(seed, stream::POLICY_TRAIN, round as u64),
-    )?;
-    Ok(())
+) -> Result<Option<UpdateWeights>, RunError> {
+    let mut train_rng = rng(seed, stream::POLICY_TRAIN, round as u64);
+    let Some(update) = update else {
+        policy.train(&human.obs, &human.labels, steps, &mut train_rng)?;
+        return Ok(None);
+    };
+    let plan = update.plan(policy, human, dims)?;
+    match &plan.rows {
+        None => policy.train(&plan.obs, &plan.labels, steps, &mut train_rng)?,
+        Some(rows) => policy.train_robust(&plan.obs, &plan.labels, rows, steps, &mut train_rng)?,
+    };
+    Ok(Some(plan.weights))
 }
 
 /// The risk critic with its own training generator.

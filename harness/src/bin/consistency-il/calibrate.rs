@@ -4,7 +4,7 @@ use anyhow::Result;
 use clap::Args;
 use harness::env::EnvKind;
 use harness::experiment::calibrate::Calibration;
-use harness::noise::NoiseSpec;
+use harness::noise::Noise;
 use harness::run::Profile;
 
 /// Arguments of `consistency-il calibrate`.
@@ -24,10 +24,10 @@ pub struct CalibrateArgs {
     profile: Profile,
     /// Bootstrap-demo noise of the calibration runs.
     #[arg(long, default_value = "medium")]
-    demo_noise: NoiseSpec,
+    demo_noise: Noise,
     /// Online-feedback noise of the calibration runs.
     #[arg(long, default_value = "medium")]
-    feedback_noise: NoiseSpec,
+    feedback_noise: Noise,
     /// Candidate target intervention rates α (stage 1).
     #[arg(long, value_delimiter = ',', default_value = "0.02,0.05,0.1")]
     rates: Vec<f32>,

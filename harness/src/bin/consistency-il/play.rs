@@ -46,7 +46,7 @@ impl LearnerArgs {
         c.rule = self.rule;
         c.requery = self.requery;
         c.demos = self.demos;
-        c.demo_noise = self.demo_noise;
+        c.demo_noise = self.demo_noise.into();
         c.profile = self.profile;
         c.seed = self.seed;
         c.settings = SettingOverrides::from_pairs(&self.set).context("--set")?;

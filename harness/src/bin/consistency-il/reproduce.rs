@@ -250,6 +250,14 @@ fn run_label(c: &RunConfig) -> String {
     )
 }
 
+/// `sigma,p` of a Gaussian process, a human-like model's command-line form (`lag:steps=3`).
+fn noise_pair(n: &harness::noise::Noise) -> String {
+    match n.gaussian() {
+        Some(s) => format!("{},{}", s.sigma, s.p),
+        None => n.to_string(),
+    }
+}
+
 /// `1h02m`, `3m05s` or `12s`.
 fn human_duration(d: std::time::Duration) -> String {
     let s = d.as_secs();
@@ -384,16 +392,14 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
         for j in mine {
             let c = &j.config;
             println!(
-                "{} {} env={} method={} demos={} demo_noise=({},{}) feedback_noise=({},{}) seed={}",
+                "{} {} env={} method={} demos={} demo_noise=({}) feedback_noise=({}) seed={}",
                 j.group,
                 config_hash(c),
                 c.env,
                 c.method,
                 c.demos,
-                c.demo_noise.sigma,
-                c.demo_noise.p,
-                c.feedback_noise.sigma,
-                c.feedback_noise.p,
+                noise_pair(&c.demo_noise),
+                noise_pair(&c.feedback_noise),
                 c.seed
             );
         }

@@ -4,7 +4,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use harness::env::EnvKind;
 use harness::labels::LabelRecord;
-use harness::noise::NoiseSpec;
+use harness::noise::Noise;
 use harness::run::{
     execute, execute_recording_labels, requery, Method, NoiseSemantics, Profile, ProgressEvent,
     RuleFamily, RunConfig, SettingOverrides, Stage,
@@ -26,17 +26,22 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 10)]
     demos: usize,
     /// Bootstrap-demo noise: none, low, medium, high, or a magnitude sigma (p = 1 unless --demo-p;
-    /// none is sigma 0, p 0).
+    /// none is sigma 0, p 0), or a human-like error model (slip, gripper-timing, lag, drift,
+    /// overshoot, hesitation, mix; parameters as lag:steps=5; docs/method.md).
     #[arg(long, default_value = "medium", allow_hyphen_values = true)]
-    demo_noise: NoiseSpec,
-    /// Probability that a demo label is corrupted (overrides the level's p).
+    demo_noise: Noise,
+    /// Probability that a Gaussian demo label is corrupted (overrides the level's p; an error with
+    /// a human-like model).
     #[arg(long, allow_hyphen_values = true)]
     demo_p: Option<f32>,
     /// Online-feedback noise: none, low, medium, high, or a magnitude sigma (p = 1 unless
-    /// --feedback-p; none is sigma 0, p 0).
+    /// --feedback-p; none is sigma 0, p 0), or a human-like error model (slip, gripper-timing,
+    /// lag, drift, overshoot, hesitation, mix; parameters as slip:rate=0.2,steps=1;
+    /// docs/method.md).
     #[arg(long, default_value = "medium", allow_hyphen_values = true)]
-    feedback_noise: NoiseSpec,
-    /// Probability that a feedback label is corrupted (overrides the level's p).
+    feedback_noise: Noise,
+    /// Probability that a Gaussian feedback label is corrupted (overrides the level's p; an error
+    /// with a human-like model).
     #[arg(long, allow_hyphen_values = true)]
     feedback_p: Option<f32>,
     /// Requery resolution of the full method: proposal (substitute the memory chunk), expert (ask
@@ -78,11 +83,11 @@ impl RunArgs {
         config.demos = self.demos;
         config.demo_noise = self.demo_noise;
         if let Some(p) = self.demo_p {
-            config.demo_noise.p = p;
+            config.demo_noise = config.demo_noise.with_p(p).context("--demo-p")?;
         }
         config.feedback_noise = self.feedback_noise;
         if let Some(p) = self.feedback_p {
-            config.feedback_noise.p = p;
+            config.feedback_noise = config.feedback_noise.with_p(p).context("--feedback-p")?;
         }
         config.requery = self.requery;
         config.rule = self.rule;

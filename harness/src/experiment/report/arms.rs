@@ -5,7 +5,7 @@
 use super::stats::{summarize, Summary};
 use crate::env::EnvKind;
 use crate::experiment::runner::config_hash;
-use crate::noise::{NoiseLevel, NoiseSpec};
+use crate::noise::{Noise, NoiseLevel, NoiseSpec};
 use crate::run::{Method, NoiseSemantics, RuleFamily, RunResult};
 use std::cmp::Ordering;
 use std::collections::HashMap;
@@ -19,6 +19,10 @@ pub fn method_label(m: Method) -> &'static str {
         Method::NoRequery => "Consistency-IL no requery",
         Method::Full => "Consistency-IL full",
         Method::Oracle => "Oracle (clean labels)",
+        Method::Huber => "Huber loss",
+        Method::SmallLoss => "Small-loss selection",
+        Method::EnsembleWeight => "Ensemble-agreement weights",
+        Method::IdmRelabel => "Inverse-dynamics relabelling",
     }
 }
 
@@ -31,6 +35,10 @@ pub fn method_short(m: Method) -> &'static str {
         Method::NoRequery => "No-requery",
         Method::Full => "Full",
         Method::Oracle => "Oracle",
+        Method::Huber => "Huber",
+        Method::SmallLoss => "Small-loss",
+        Method::EnsembleWeight => "Ens-weight",
+        Method::IdmRelabel => "IDM",
     }
 }
 
@@ -42,23 +50,29 @@ pub fn env_label(e: EnvKind) -> &'static str {
     }
 }
 
-/// A noise specification as an orderable key (σ, then p).
+/// A noise process as an orderable key: Gaussian ones by (σ, p), then the human-like models in
+/// the order of [`HumanModel::ALL`](crate::noise::HumanModel) and by their parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NoiseKey(pub NoiseSpec);
+pub struct NoiseKey(pub Noise);
 
 impl NoiseKey {
-    fn effective(self) -> (f32, f32) {
-        // σ = 0 or p = 0 are the same (clean) process.
-        if self.0.sigma == 0.0 || self.0.p == 0.0 {
-            (0.0, 0.0)
-        } else {
-            (self.0.sigma, self.0.p)
-        }
+    /// (σ, p) of a Gaussian process, σ = 0 and p = 0 being the same (clean) process.
+    fn effective(self) -> Option<(f32, f32)> {
+        self.0.gaussian().map(|s| {
+            if s.sigma == 0.0 || s.p == 0.0 {
+                (0.0, 0.0)
+            } else {
+                (s.sigma, s.p)
+            }
+        })
     }
 
-    /// Human-readable label: a level name when it is one (`medium (σ=0.3)`), else `σ=…, p=…`.
+    /// Human-readable label: a level name when it is one (`medium (σ=0.3)`), else `σ=…, p=…`;
+    /// a human-like model as its command-line form (`lag:steps=3`).
     pub fn label(self) -> String {
-        let (sigma, p) = self.effective();
+        let Some((sigma, p)) = self.effective() else {
+            return self.0.to_string();
+        };
         if sigma == 0.0 {
             return "none".to_string();
         }
@@ -71,9 +85,11 @@ impl NoiseKey {
         }
     }
 
-    /// Short label (level name, or `p=…` / `σ=…,p=…`).
+    /// Short label (level name, or `p=…` / `σ=…,p=…`; a model's command-line form).
     pub fn short(self) -> String {
-        let (sigma, p) = self.effective();
+        let Some((sigma, p)) = self.effective() else {
+            return self.0.to_string();
+        };
         if sigma == 0.0 {
             return "none".to_string();
         }
@@ -97,8 +113,17 @@ impl PartialOrd for NoiseKey {
 
 impl Ord for NoiseKey {
     fn cmp(&self, other: &Self) -> Ordering {
-        let (a, b) = (self.effective(), other.effective());
-        a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1))
+        match (self.effective(), other.effective()) {
+            (Some(a), Some(b)) => a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)),
+            (Some(_), None) => Ordering::Less,
+            (None, Some(_)) => Ordering::Greater,
+            (None, None) => {
+                let model = |k: &NoiseKey| k.0.human().map(|h| h.model());
+                model(self)
+                    .cmp(&model(other))
+                    .then_with(|| self.0.to_string().cmp(&other.0.to_string()))
+            }
+        }
     }
 }
 
@@ -273,7 +298,7 @@ pub fn pair_key_offline(r: &RunResult) -> String {
     let mut c = r.config.clone();
     c.method = Method::Bc;
     c.rule = RuleFamily::default();
-    c.feedback_noise = NoiseSpec::CLEAN;
+    c.feedback_noise = NoiseSpec::CLEAN.into();
     c.noise_semantics = NoiseSemantics::default();
     config_hash(&c)
 }

@@ -187,7 +187,11 @@ fn succ(r: &RunResult) -> f64 {
 }
 
 fn is_noisy_feedback(r: &RunResult) -> bool {
-    f64::from(r.config.feedback_noise.sigma) * f64::from(r.config.feedback_noise.p) >= 0.3 - 1e-6
+    // The paper's grid is Gaussian; a human-like model is not part of it.
+    r.config
+        .feedback_noise
+        .gaussian()
+        .is_some_and(|s| f64::from(s.sigma) * f64::from(s.p) >= 0.3 - 1e-6)
 }
 
 /// The paired comparison `a − b` on `env` over the runs matching `keep`.
@@ -378,14 +382,14 @@ pub fn h1(inputs: &Inputs<'_>) -> Verdict {
 /// feedback levels.
 fn key_but_feedback(r: &RunResult) -> String {
     let mut c = r.config.clone();
-    c.feedback_noise = crate::noise::NoiseSpec::CLEAN;
+    c.feedback_noise = crate::noise::NoiseSpec::CLEAN.into();
     config_hash(&c)
 }
 
 /// The runs' config without its demo noise.
 fn key_but_demo(r: &RunResult) -> String {
     let mut c = r.config.clone();
-    c.demo_noise = crate::noise::NoiseSpec::CLEAN;
+    c.demo_noise = crate::noise::NoiseSpec::CLEAN.into();
     config_hash(&c)
 }
 

@@ -275,10 +275,10 @@ pub fn runs_csv(exps: &[LoadedExperiment]) -> String {
                 crate::run::requery::name(c.requery).into(),
                 c.profile.name().into(),
                 c.demos.to_string(),
-                c.demo_noise.sigma.to_string(),
-                c.demo_noise.p.to_string(),
-                c.feedback_noise.sigma.to_string(),
-                c.feedback_noise.p.to_string(),
+                noise_column(&c.demo_noise, true),
+                noise_column(&c.demo_noise, false),
+                noise_column(&c.feedback_noise, true),
+                noise_column(&c.feedback_noise, false),
                 c.seed.to_string(),
                 r.success_rate.to_string(),
                 opt(fe.map(|f| f.success_ci[0])),
@@ -524,4 +524,15 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportSummary, ReportError
     write_atomic(&md_path, md.as_bytes())?;
     summary.files.push(md_path);
     Ok(summary)
+}
+
+/// The `*_sigma` (`sigma`) or `*_p` column of a noise process: a Gaussian process's σ or p; a
+/// human-like model's command-line form (`lag:steps=3`) in the σ column and nothing in the p one.
+fn noise_column(n: &crate::noise::Noise, sigma: bool) -> String {
+    match (n.gaussian(), sigma) {
+        (Some(s), true) => s.sigma.to_string(),
+        (Some(s), false) => s.p.to_string(),
+        (None, true) => n.to_string(),
+        (None, false) => String::new(),
+    }
 }

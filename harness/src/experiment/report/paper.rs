@@ -37,7 +37,7 @@ pub fn ablation(env: EnvKind, arm: Arm) -> Option<f64> {
 }
 
 fn is(level: NoiseKey, sigma: f32, p: f32) -> bool {
-    level == NoiseKey(NoiseSpec { sigma, p })
+    level == NoiseKey(NoiseSpec { sigma, p }.into())
 }
 
 /// Table 3 (Panda): success by feedback level, averaged over the demo-noise levels.
@@ -114,7 +114,7 @@ mod tests {
         let close = |v: Option<f64>, want: f64| v.is_some_and(|v| (v - want).abs() < 1e-12);
         let full = Arm::default_of(Method::Full);
         assert!(close(ablation(EnvKind::Panda, full), 0.283));
-        let medium = NoiseKey(NoiseSpec { sigma: 0.3, p: 1.0 });
+        let medium = NoiseKey(NoiseSpec { sigma: 0.3, p: 1.0 }.into());
         assert!(close(noise_grid(EnvKind::Panda, full, medium), 0.296));
         assert!(close(frequency(EnvKind::Panda, full, medium), 0.217));
         assert!(close(demo_count(EnvKind::Panda, full, 1), 0.317));

@@ -78,6 +78,10 @@ fn method_axis_name(m: Method) -> &'static str {
         Method::SimilarityOnly => "CIL sim. only",
         Method::NoRequery => "CIL no requery",
         Method::Full => "CIL full",
+        Method::Huber => "Huber",
+        Method::SmallLoss => "Small-loss",
+        Method::EnsembleWeight => "Ens. weight",
+        Method::IdmRelabel => "IDM relabel",
     }
 }
 
@@ -356,12 +360,9 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                         ),
                         |r| NoiseKey(r.config.feedback_noise),
                         // A clean level (σ or p = 0) is "none", not its nominal p.
-                        |k| {
-                            if k.0.sigma == 0.0 || k.0.p == 0.0 {
-                                k.short()
-                            } else {
-                                trim_float(k.0.p)
-                            }
+                        |k| match k.0.gaussian() {
+                            Some(s) if s.sigma != 0.0 && s.p != 0.0 => trim_float(s.p),
+                            _ => k.short(),
                         },
                         |a, k| paper::frequency(env, a, k),
                     )
