@@ -223,6 +223,23 @@ fn idm_relabel_replaces_only_labels_farther_than_tau_from_the_model() {
     let r = relabelled.labels;
     assert!(r.noisy_corrected > 0, "{r:?}");
     assert_ne!(r.online.online_error_admitted, r.online.online_error_raw);
+    // The model learns from the bootstrap demos too (their executed actions are known): trained
+    // on the robot's own steps alone it relabelled Panda's labels 5x worse than the noise (0.84
+    // against 0.16 mean error, seed 1000, quick, recorded medium; notebook 2026-12-25), with the
+    // demos 1.9x (0.32 against 0.165: the gripper command is not visible in a transition). The
+    // bound sits between the two.
+    let mut p = RunConfig::new(EnvKind::Panda, Method::IdmRelabel);
+    p.profile = Profile::Quick;
+    p.seed = 1000;
+    p.noise_semantics = NoiseSemantics::Recorded;
+    p.settings = harness::run::SettingOverrides::from_pairs(&["idm_relabel_tau=0"]).unwrap();
+    let d = execute(&p, &|_| {}).unwrap().diagnostics.unwrap();
+    assert!(
+        d.online_label_error_mean < 3.0 * d.raw_online_label_error_mean,
+        "relabelled {} vs raw {}",
+        d.online_label_error_mean,
+        d.raw_online_label_error_mean
+    );
     // A threshold of another method is refused.
     let mut t = RunConfig::new(EnvKind::Lander, Method::Thrifty);
     t.settings = harness::run::SettingOverrides::from_pairs(&["idm_relabel_tau=1"]).unwrap();
@@ -273,4 +290,30 @@ fn small_loss_and_ensemble_weight_report_what_they_did_in_a_run() {
     assert_eq!(again.labels, e.labels);
     assert_eq!(again.success_rate, e.success_rate);
     assert_eq!(again.iterations, e.iterations);
+}
+
+#[test]
+fn at_thresholds_that_change_nothing_each_alternative_is_thriftydagger() {
+    // Radius, δ and τ beyond any action distance: every weight 1, every Huber factor 1, no
+    // relabel. The runs are then ThriftyDAgger's bit for bit (labels, every iteration, the final
+    // evaluation): what the alternatives add is only their one change to the update.
+    let mut c = RunConfig::new(EnvKind::Lander, Method::Thrifty);
+    c.profile = Profile::Quick;
+    c.seed = 1001;
+    c.noise_semantics = NoiseSemantics::Recorded;
+    let thrifty = execute(&c, &|_| {}).unwrap();
+    for (method, setting) in [
+        (Method::Huber, "huber_delta=100"),
+        (Method::EnsembleWeight, "ensemble_weight_radius=100"),
+        (Method::IdmRelabel, "idm_relabel_tau=100"),
+        (Method::SmallLoss, "small_loss_fraction=0"),
+    ] {
+        let mut a = c.clone();
+        a.method = method;
+        a.settings = harness::run::SettingOverrides::from_pairs(&[setting]).unwrap();
+        let r = execute(&a, &|_| {}).unwrap();
+        assert_eq!(r.labels, thrifty.labels, "{method}");
+        assert_eq!(r.iterations, thrifty.iterations, "{method}");
+        assert_eq!(r.final_eval, thrifty.final_eval, "{method}");
+    }
 }

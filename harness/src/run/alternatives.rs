@@ -224,8 +224,9 @@ impl Update {
 
 /// `idm-relabel`'s inverse-dynamics model: an MLP from (o, o′ − o), both standardised by the
 /// statistics of its first training set, to the action that took o to o′, trained by BC on the
-/// robot's own autonomous steps (robot-mode steps of online episodes and the robot-only
-/// evaluation rollouts), whose executed actions are known exactly.
+/// steps whose executed actions are known exactly: the bootstrap demonstrations' and the robot's
+/// own autonomous steps (robot-mode steps of online episodes and the robot-only evaluation
+/// rollouts).
 pub struct InverseDynamics {
     net: EnsemblePolicy,
     s_dim: usize,
@@ -294,9 +295,22 @@ impl InverseDynamics {
 
     /// Adds the robot-controlled steps of a rollout (every step of a robot-only one).
     pub fn push_robot_steps(&mut self, r: &Rollout) {
+        self.push_steps(r, false);
+    }
+
+    /// Adds every step of a bootstrap demonstration: its executed action is the label that ran
+    /// (demos execute their labels under either semantics), so it too is known exactly. These are
+    /// the only transitions of expert-like actions in expert-visited states the model sees;
+    /// trained on robot steps alone it relabelled Panda's online labels 5× worse than the noise
+    /// (docs/notebook/2026-12-25-human-noise.md).
+    pub fn push_demo(&mut self, r: &Rollout) {
+        self.push_steps(r, true);
+    }
+
+    fn push_steps(&mut self, r: &Rollout, expert_too: bool) {
         let (s, a) = (self.s_dim, self.a_dim);
         for t in 0..r.len() {
-            if r.expert.get(t).copied().unwrap_or(false) {
+            if !expert_too && r.expert.get(t).copied().unwrap_or(false) {
                 continue;
             }
             let (o, next) = (
@@ -370,4 +384,40 @@ fn standardise(x: &[f32], (mean, inv): &(Vec<f32>, Vec<f32>)) -> Vec<f32> {
     x.chunks(w)
         .flat_map(|row| row.iter().zip(mean).zip(inv).map(|((v, m), i)| (v - m) * i))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn the_inverse_dynamics_model_learns_from_demos_and_the_robots_own_steps() {
+        // A two-step episode, the first step the expert's: a demo adds both steps (its executed
+        // actions are known), a switching episode only the robot's.
+        let r = Rollout {
+            pobs: vec![0.0, 1.0, 2.0],
+            executed: vec![0.5, -0.5],
+            expert: vec![true, false],
+            ..Rollout::default()
+        };
+        let new = || {
+            InverseDynamics::new(
+                1,
+                1,
+                (&[-1.0], &[1.0]),
+                EnsembleConfig::default(),
+                &mut StdRng::seed_from_u64(0),
+            )
+            .unwrap()
+        };
+        let mut demo = new();
+        demo.push_demo(&r);
+        assert_eq!(demo.len(), 2);
+        assert_eq!(demo.actions, [0.5, -0.5]);
+        assert_eq!(demo.inputs, [0.0, 1.0, 1.0, 1.0]);
+        let mut robot = new();
+        robot.push_robot_steps(&r);
+        assert_eq!(robot.actions, [-0.5]);
+    }
 }

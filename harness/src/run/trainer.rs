@@ -206,6 +206,12 @@ impl<'a> Trainer<'a> {
             _ => None,
         };
 
+        if let Some((m, _)) = idm.as_mut() {
+            for d in &demos {
+                m.push_demo(d);
+            }
+        }
+
         let evaluation = Evaluation::new(seed, settings.eval_episodes);
         report(Stage::Evaluate, None);
         let (sr0, ret0) = evaluation.run(
