@@ -187,15 +187,19 @@ pub struct Settings {
     pub idm_relabel_tau: f32,
 }
 
-/// Default of [`Settings::huber_delta`] (calibrated on seeds 1000-1001,
-/// harness/configs/calibration/alternatives.toml).
-pub const HUBER_DELTA: f32 = 0.3;
-/// Default of [`Settings::small_loss_fraction`] (calibrated likewise).
-pub const SMALL_LOSS_FRACTION: f32 = 0.2;
-/// Default of [`Settings::ensemble_weight_radius`] (calibrated likewise).
-pub const ENSEMBLE_WEIGHT_RADIUS: f32 = 0.5;
-/// Default of [`Settings::idm_relabel_tau`] (calibrated likewise).
-pub const IDM_RELABEL_TAU: f32 = 0.2;
+/// Default of [`Settings::huber_delta`]: the best of 0.1, 0.3 and 1.0 by mean success on both
+/// environments (recorded `mix` noise, seeds 1000-1001, harness/configs/calibration/alternatives.toml;
+/// 56.0 / 58.0 / 58.5%, docs/notebook/2026-12-25-human-noise.md).
+pub const HUBER_DELTA: f32 = 1.0;
+/// Default of [`Settings::small_loss_fraction`]: the best of 0.1, 0.2 and 0.4 (56.5 / 40.5 /
+/// 36.5%; calibrated likewise).
+pub const SMALL_LOSS_FRACTION: f32 = 0.1;
+/// Default of [`Settings::ensemble_weight_radius`]: the best of 0.2, 0.5 and 1.0 (33.0 / 36.0 /
+/// 46.5%, below ThriftyDAgger's 50.0%; calibrated likewise).
+pub const ENSEMBLE_WEIGHT_RADIUS: f32 = 1.0;
+/// Default of [`Settings::idm_relabel_tau`]: the best of 0, 0.2 and 0.5 (62.0 / 65.5 / 67.0%;
+/// calibrated likewise).
+pub const IDM_RELABEL_TAU: f32 = 0.5;
 
 fn huber_delta() -> f32 {
     HUBER_DELTA

@@ -19,7 +19,9 @@ pub struct RunArgs {
     /// Environment: lander or panda.
     #[arg(long)]
     env: EnvKind,
-    /// Method: bc, thrifty, similarity-only, no-requery, full or oracle (clean labels: the ceiling).
+    /// Method: bc, thrifty, similarity-only, no-requery, full, oracle (clean labels: the ceiling),
+    /// or an alternative to the filter: huber, small-loss, ensemble-weight, idm-relabel
+    /// (docs/method.md; thresholds by --set, e.g. huber_delta=0.3).
     #[arg(long)]
     method: Method,
     /// Bootstrap demonstrations.
