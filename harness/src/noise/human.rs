@@ -34,6 +34,9 @@
 //! (`scripts/human-noise.py calibrate`; docs/notebook/2026-12-25-human-noise.md). Drift's σ is the
 //! Gaussian's by construction; `mix` and gripper timing are not matched (gripper timing's error
 //! lives on the few steps around a switch).
+//! That match was measured with σ in panda-gym's action unit; at Panda's default `noise_scale`
+//! 1/3 the Gaussian's and drift's RMS shrink by 3 and the models without a σ are 2.5–4.7× theirs
+//! there (same notebook).
 
 use super::{LabelInput, NoiseError, NoisyLabel};
 use rand::Rng;

@@ -399,6 +399,7 @@ mod tests {
             pobs: vec![0.0, 1.0, 2.0],
             executed: vec![0.5, -0.5],
             expert: vec![true, false],
+            rewards: vec![0.0; 2],
             ..Rollout::default()
         };
         let new = || {
