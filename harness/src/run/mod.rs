@@ -46,8 +46,8 @@ pub use result::{
 pub use rollout::Rollout;
 pub use seeds::derive_seed;
 pub use settings::{
-    ChangedLabels, CleanLabelProbe, RunGate, SettingOverrides, Settings, LANDER_WIND,
-    PANDA_NOISE_SCALE,
+    ChangedLabels, CleanLabelProbe, RunGate, SettingOverrides, Settings, ENSEMBLE_WEIGHT_RADIUS,
+    HUBER_DELTA, IDM_RELABEL_TAU, LANDER_WIND, PANDA_NOISE_SCALE, SMALL_LOSS_FRACTION,
 };
 pub(crate) use switching::SwitchLog;
 pub use switching::{quantile, Thresholds};
