@@ -76,13 +76,21 @@ def label(d):
                 extra += f"; probe: clean labels where {probe}"
             return (
                 f"{m} (consensus, noise κ {cons['noise_kappa']:g}, "
-                f"σ_d² {cons.get('noise_demo_var', 0.0):g}, gate {cons.get('noise_gate', 0.0):g}{run}{extra}{ablation})"
+                f"σ_d² {cons.get('noise_demo_var', 0.0):g}, gate {cons.get('noise_gate', 0.0):g}{run}{extra}{truth_probe(d)}{ablation})"
             )
         if rule == "consensus" and cons.get("tau_a") is not None:
             # a fixed outlier threshold instead of the noise-scaled one
-            return f"{m} (consensus, fixed τ_a {cons['tau_a']:g}{context}{ablation})"
-        return f"{m} ({rule}{ablation})"
-    return m
+            return f"{m} (consensus, fixed τ_a {cons['tau_a']:g}{context}{truth_probe(d)}{ablation})"
+        if rule == "auto":
+            return f"{m} (auto{context}{truth_probe(d)}{ablation})"
+        return f"{m} ({rule}{truth_probe(d)}{ablation})"
+    return m + truth_probe(d)
+
+
+def truth_probe(d):
+    """The truth-based probe of a run (`probe_truth`, absent when off)."""
+    probe = d.get("settings", {}).get("probe_truth", "off")
+    return "" if probe == "off" else f" [probe: {probe}]"
 
 
 def regime(c):

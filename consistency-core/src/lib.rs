@@ -95,6 +95,7 @@
 #![deny(unsafe_code)]
 
 mod any_rule;
+pub mod auto;
 pub mod calibrate;
 pub mod consensus;
 mod context;

@@ -6,8 +6,8 @@
 
 use consistency_core::consensus::FlatConsensus;
 use consistency_core::{
-    AdmissionRule, ConsensusRule, ConsistencyConfig, ConsistencyRule, CosineMemory, Origin,
-    Segment, SegmentMemory, Source,
+    auto::AutoTally, AdmissionRule, ConsensusRule, ConsistencyConfig, ConsistencyRule,
+    CosineMemory, Origin, Segment, SegmentMemory, Source,
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -16,7 +16,9 @@ use std::time::{Duration, Instant};
 /// One row of the core benchmark.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct CoreRow {
-    /// The rule timed: `paper` ([`ConsistencyRule`]) or `consensus` ([`ConsensusRule`]).
+    /// The rule timed: `paper` ([`ConsistencyRule`]), `consensus` ([`ConsensusRule`]) or `auto`
+    /// (the consensus rule in `auto`'s gross-error branch, each decision observed by an
+    /// [`AutoTally`]).
     pub rule: &'static str,
     /// Segments in memory.
     pub memory_size: usize,
@@ -78,14 +80,15 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[i]
 }
 
-/// Decision latency of the paper's [`ConsistencyRule`] (k neighbours) and of the [`ConsensusRule`]
+/// Decision latency of the paper's [`ConsistencyRule`] (k neighbours), of the [`ConsensusRule`]
 /// (its defaults, with a radius that makes every pool step a supporter: the rule's most expensive
-/// path) against a [`CosineMemory`] of each size (segments of 8 steps, 22-D states, 9-D contexts,
+/// path) and of `auto` (the same with the fixed test of its gross-error branch, each decision also
+/// observed by an [`AutoTally`]; its per-episode choice is not timed) against a [`CosineMemory`] of each size (segments of 8 steps, 22-D states, 9-D contexts,
 /// 4-D actions: the Panda shape), and insert throughput.
 ///
-/// Both rules decide on the same memory and the same queries, taking turns (paper, consensus,
-/// paper, …), so a change in the machine's speed during the run affects both rules alike and their
-/// ratio (issue 10's latency target) stays comparable. `decisions` overrides the number of decisions
+/// The rules decide on the same memory and the same queries, taking turns (paper, consensus, auto,
+/// paper, …), so a change in the machine's speed during the run affects them alike and their
+/// ratios (issue 10's and issue 30's latency targets) stay comparable. `decisions` overrides the number of decisions
 /// timed per rule and size (default: 2,000,000 / size, clamped to 200..=20,000).
 pub fn bench_core(
     sizes: &[usize],
@@ -109,8 +112,20 @@ pub fn bench_core(
     })
     .expect("valid config");
     let k_consensus = consensus.config().retrieval.k_segments;
-    let rules: [(&'static str, &dyn AdmissionRule, usize); 2] =
-        [("paper", &paper, k), ("consensus", &consensus, k_consensus)];
+    // `auto` (`--rule auto`) in its costlier branch: the fixed test its gross-error branch
+    // chooses, plus the tally's observation of every decision.
+    let auto = ConsensusRule::from_flat(FlatConsensus {
+        radius: 100.0,
+        tau_a: Some(0.75),
+        ..FlatConsensus::default()
+    })
+    .expect("valid config");
+    let rules: [(&'static str, &dyn AdmissionRule, usize); 3] = [
+        ("paper", &paper, k),
+        ("consensus", &consensus, k_consensus),
+        ("auto", &auto, k_consensus),
+    ];
+    let mut tally = AutoTally::default();
     let mut rows = Vec::new();
     for &n in sizes {
         let mut rng = StdRng::seed_from_u64(seed ^ n as u64);
@@ -139,12 +154,22 @@ pub fn bench_core(
         // The rules take turns; at each turn they decide different queries (half the sequence
         // apart), so neither finds the segments of its query already in cache from the other's
         // decision on the same query.
-        let mut lat = [Vec::with_capacity(count), Vec::with_capacity(count)];
+        let mut lat = [
+            Vec::with_capacity(count),
+            Vec::with_capacity(count),
+            Vec::with_capacity(count),
+        ];
         for i in 0..count {
-            for (r, ((_, rule, _), lat)) in rules.iter().zip(&mut lat).enumerate() {
-                let q = &queries[(i + r * count / 2) % count];
+            for (r, ((name, rule, _), lat)) in rules.iter().zip(&mut lat).enumerate() {
+                let q = &queries[(i + r * count / rules.len()) % count];
                 let t = Instant::now();
-                std::hint::black_box(rule.decide(&cand, q, &memory).expect("valid query"));
+                let d = rule.decide(&cand, q, &memory).expect("valid query");
+                if *name == "auto" {
+                    tally
+                        .observe(cand.actions(), d.evidence())
+                        .expect("the candidate's own actions");
+                }
+                std::hint::black_box(d);
                 lat.push(t.elapsed().as_secs_f64() * 1e6);
             }
         }
@@ -169,8 +194,14 @@ pub fn bench_core(
 /// The consensus rule's median latency over the paper rule's, per memory size, from
 /// [`bench_core`]'s rows (issue 10's target: at most 2 at 10k segments).
 pub fn latency_ratios(rows: &[CoreRow]) -> Vec<(usize, f64)> {
+    ratios_of(rows, "consensus")
+}
+
+/// `rule`'s median latency over the paper rule's, per memory size (issue 30's target for
+/// `auto`: at most 2 at 10k segments).
+pub fn ratios_of(rows: &[CoreRow], rule: &str) -> Vec<(usize, f64)> {
     rows.iter()
-        .filter(|r| r.rule == "consensus")
+        .filter(|r| r.rule == rule)
         .filter_map(|c| {
             rows.iter()
                 .find(|p| p.rule == "paper" && p.memory_size == c.memory_size)
@@ -201,6 +232,11 @@ pub fn core_table(rows: &[CoreRow]) -> String {
     for (size, ratio) in &ratios {
         s.push_str(&format!(
             "\nconsensus / paper median at {size} segments: {ratio:.2}×"
+        ));
+    }
+    for (size, ratio) in ratios_of(rows, "auto") {
+        s.push_str(&format!(
+            "\nauto / paper median at {size} segments: {ratio:.2}×"
         ));
     }
     if !ratios.is_empty() {
@@ -305,7 +341,7 @@ pub fn learn_table(rows: &[LearnRow]) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::{bench_core, core_table, latency_ratios, learn_table, LearnRow};
+    use super::{bench_core, core_table, latency_ratios, learn_table, ratios_of, LearnRow};
     use crate::env::EnvKind;
 
     #[test]
@@ -318,19 +354,27 @@ mod tests {
             [
                 ("paper", 40, 3),
                 ("consensus", 40, 32),
+                ("auto", 40, 32),
                 ("paper", 300, 3),
-                ("consensus", 300, 32)
+                ("consensus", 300, 32),
+                ("auto", 300, 32)
             ]
         );
         assert!(rows.iter().all(|r| r.decisions == 4 && r.median_us > 0.0));
-        // One memory per size, shared by both rules: the same insert throughput.
-        assert_eq!(rows[0].inserts_per_second, rows[1].inserts_per_second);
+        // One memory per size, shared by every rule: the same insert throughput.
+        assert_eq!(rows[0].inserts_per_second, rows[2].inserts_per_second);
         let ratios = latency_ratios(&rows);
         assert_eq!(ratios.len(), 2);
-        assert_eq!(ratios[1].1, rows[3].median_us / rows[2].median_us);
+        assert_eq!(ratios[1].1, rows[4].median_us / rows[3].median_us);
+        let auto = ratios_of(&rows, "auto");
+        assert_eq!(auto[1].1, rows[5].median_us / rows[3].median_us);
         let table = core_table(&rows);
         assert!(
             table.contains("consensus / paper median at 300 segments: "),
+            "{table}"
+        );
+        assert!(
+            table.contains("auto / paper median at 300 segments: "),
             "{table}"
         );
     }

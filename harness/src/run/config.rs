@@ -71,6 +71,9 @@ crate::named_enum! {
         /// on it / `ConsensusRule`.
         #[default]
         Consensus = "consensus",
+        /// The project's rule with its configuration chosen per run from the data
+        /// (`harness::run::auto`, [`consistency_core::auto`]).
+        Auto = "auto",
     }
 }
 

@@ -11,6 +11,7 @@
 //! [`Settings::transition_context_gain`] each step's context is followed by its change over the
 //! step ([`ContextMap`]). A requery asks the caller's `relabel` function for fresh (noisy) labels.
 
+use super::auto::AutoState;
 use super::rollout::Rollout;
 use super::seeds::{rng, stream};
 use super::settings::{ChangedLabels, CleanLabelProbe, Settings};
@@ -44,6 +45,8 @@ pub(crate) enum LabelGate {
         probe: CleanLabelProbe,
         /// [`Settings::changed_labels`].
         changed: ChangedLabels,
+        /// `--rule auto`: the configuration chosen from the data ([`super::auto`]).
+        auto: Option<AutoState>,
     },
 }
 
@@ -198,7 +201,10 @@ impl LabelGate {
     ) -> Result<(LabelGate, EncoderLoss), RunError> {
         let consensus_filter = matches!(
             (config.rule, config.method.filter()),
-            (RuleFamily::Consensus, Some(FilterKind::Consistency { .. }))
+            (
+                RuleFamily::Consensus | RuleFamily::Auto,
+                Some(FilterKind::Consistency { .. })
+            )
         );
         if settings.probe_clean_labels != CleanLabelProbe::Off && !consensus_filter {
             return Err(RunError::Config(
@@ -257,8 +263,12 @@ impl LabelGate {
                 let f = ConsistencyFilter::new(encoder, CosineMemory::new(dim)?, rule, config_of)?;
                 (f, None, encoder_loss)
             }
-            RuleFamily::Consensus => {
-                let map = ContextMap::fit(demos, env, settings.transition_context_gain)?;
+            RuleFamily::Consensus | RuleFamily::Auto => {
+                let gain = match config.rule {
+                    RuleFamily::Auto => settings.auto.transition_context_gain,
+                    _ => settings.transition_context_gain,
+                };
+                let map = ContextMap::fit(demos, env, gain)?;
                 let c_dim = map.dim();
                 let length_scale = (c_dim as f32).sqrt();
                 let encoder = ContextEncoder::new(c_dim, length_scale)?;
@@ -292,6 +302,12 @@ impl LabelGate {
             }
             _ => None,
         };
+        let auto = match (config.rule, kind, f.rule().as_consensus()) {
+            (RuleFamily::Auto, FilterKind::Consistency { .. }, Some(rule)) => {
+                Some(AutoState::new(settings, *rule.config())?)
+            }
+            _ => None,
+        };
         for (i, d) in demos.iter().enumerate() {
             f.seed_demo(&filter_episode_of(
                 d,
@@ -308,6 +324,7 @@ impl LabelGate {
                 run_gate,
                 probe: settings.probe_clean_labels,
                 changed: settings.changed_labels,
+                auto,
             },
             encoder_loss,
         ))
@@ -328,7 +345,7 @@ impl LabelGate {
     ) -> Result<Admitted, RunError> {
         let mut out = Admitted::default();
         let expert_steps = (0..r.len()).filter(|&t| r.expert[t]);
-        let (f, contexts, run_gate, probe, changed) = match self {
+        let (f, contexts, run_gate, probe, changed, auto) = match self {
             LabelGate::AdmitAll | LabelGate::Oracle => {
                 let labels = if matches!(self, LabelGate::Oracle) {
                     &r.clean
@@ -353,8 +370,12 @@ impl LabelGate {
                 run_gate,
                 probe,
                 changed,
-            } => (filter, contexts.as_ref(), run_gate, *probe, *changed),
+                auto,
+            } => (filter, contexts.as_ref(), run_gate, *probe, *changed, auto),
         };
+        if let (Some(a), Some(rule)) = (auto.as_mut(), f.rule_mut().as_consensus_mut()) {
+            a.configure(rule)?;
+        }
         if let (Some(g), Some(rule)) = (run_gate.as_ref(), f.rule_mut().as_consensus_mut()) {
             let mut config = *rule.config();
             config.set_noise_gate(g.block_gate())?;
@@ -384,6 +405,9 @@ impl LabelGate {
             for d in filtered.blocks.iter().filter_map(|b| b.decision.as_ref()) {
                 g.tally.observe(d.evidence());
             }
+        }
+        if let Some(a) = auto.as_mut() {
+            a.observe(r, a_dim, &filtered.blocks)?;
         }
         if let Some(rule) = f.rule().as_consensus() {
             out.consensus = crate::labels::supported_consensus(

@@ -17,6 +17,7 @@
 //! `buffers` (human buffer, critic data), `filter_hook` (which labels are admitted), `training`,
 //! `evaluation`, `trainer` (the round-level API) and `result`.
 
+mod auto;
 mod buffers;
 mod config;
 mod error;
@@ -30,7 +31,9 @@ mod settings;
 mod switching;
 mod trainer;
 mod training;
+mod truth_probe;
 
+pub use auto::{AutoRecord, AutoSettings};
 pub use config::{
     requery, FilterKind, Method, NoiseSemantics, Profile, ResolvedRun, RuleFamily, RunConfig,
     MAX_DEMOS,
@@ -51,6 +54,7 @@ pub(crate) use switching::SwitchLog;
 pub use switching::{quantile, Thresholds};
 pub(crate) use trainer::label_gate;
 pub use trainer::{EpisodeLabels, Trainer};
+pub use truth_probe::TruthProbe;
 
 use crate::env::{Env, Expert};
 

@@ -206,6 +206,10 @@ pub struct RunResult {
     /// Which code, settings and learner made the result ([`crate::provenance`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub provenance: Option<crate::provenance::Provenance>,
+    /// `--rule auto` only: the branch of its decision table taken before each online episode and
+    /// the last statistics ([`super::AutoRecord`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub auto: Option<super::AutoRecord>,
     /// Wall-clock seconds of the run (the only field that differs between identical runs).
     pub wall_seconds: f64,
 }

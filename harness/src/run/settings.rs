@@ -8,6 +8,8 @@
 //! (`rule.tau_sim = 0.97`, or `tau_sim = 0.97` under `[settings.rule]`). Adding a field to
 //! [`Settings`] (and its default to [`Settings::defaults`]) is all it takes to add a setting.
 
+use super::auto::AutoSettings;
+use super::truth_probe::TruthProbe;
 use super::{Profile, RunError};
 use crate::env::panda::PandaApproach;
 use crate::env::{EnvKind, Wind};
@@ -156,6 +158,16 @@ pub struct Settings {
     /// lander (every other environment's only value), which leaves the key out of the result.
     #[serde(default, skip_serializing_if = "Wind::is_calm")]
     pub lander: Wind,
+    /// A probe, not part of any method ([`TruthProbe::Off`], the default, is off): a truth-based
+    /// ceiling of one filter decision applied to every online episode's admitted labels (drop
+    /// exactly the corrupted labels, clean one action dimension, every supported label to its
+    /// consensus; [`TruthProbe`]).
+    #[serde(default, skip_serializing_if = "TruthProbe::is_off")]
+    pub probe_truth: TruthProbe,
+    /// `--rule auto`'s decision table (`auto.tail_share`, …; [`AutoSettings`]); read by that rule
+    /// only.
+    #[serde(default, skip_serializing_if = "AutoSettings::is_default")]
+    pub auto: AutoSettings,
 }
 
 /// What becomes of the labels a consistency filter changed ([`Settings::changed_labels`]).
@@ -239,6 +251,8 @@ impl Settings {
             panda_approach: PandaApproach::Switch,
             noise_scale: Vec::new(),
             lander: Wind::CALM,
+            probe_truth: TruthProbe::Off,
+            auto: AutoSettings::default(),
         };
         // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
         // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002; the consensus

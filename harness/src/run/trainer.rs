@@ -443,9 +443,13 @@ impl<'a> Trainer<'a> {
             })?;
             Ok(driver.label(obs, feedback, "feedback", rng)?.1)
         };
-        let admitted =
+        let mut admitted =
             self.gate
                 .admit(r, episode_id, (s_dim, a_dim), &*driver.env, &mut relabel)?;
+        self.run
+            .settings()
+            .probe_truth
+            .apply(r, a_dim, &mut admitted);
         let mut admitted_at: Vec<Option<&[f32]>> = vec![None; r.len()];
         for step in &admitted.steps {
             admitted_at[step.index] = Some(&step.action);
@@ -655,6 +659,7 @@ impl<'a> Trainer<'a> {
                 self.run.settings(),
                 "real",
             )),
+            auto: self.gate.auto_record(),
             wall_seconds: self.started.elapsed().as_secs_f64(),
         })
     }

@@ -198,6 +198,7 @@ impl Arm {
         match self.rule {
             Some(RuleFamily::Paper) => parts.push("paper rule"),
             Some(RuleFamily::Consensus) => parts.push("consensus"),
+            Some(RuleFamily::Auto) => parts.push("auto"),
             None => {}
         }
         if self.semantics == NoiseSemantics::Recorded {
@@ -217,6 +218,9 @@ impl Arm {
         let mut s = method_short(self.method).to_string();
         if self.rule == Some(RuleFamily::Paper) {
             s.push_str(" (paper)");
+        }
+        if self.rule == Some(RuleFamily::Auto) {
+            s.push_str(" (auto)");
         }
         if self.semantics == NoiseSemantics::Recorded {
             s.push_str(", rec.");

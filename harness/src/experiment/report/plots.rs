@@ -95,10 +95,13 @@ fn ablation_panel(runs: &[RunResult], env: EnvKind) -> Panel {
     let sems = distinct(&sub, |r| Arm::of(r).semantics);
     let rules = distinct(&sub, |r| r.config.method.filter().map(|_| r.config.rule));
     let has_paper_rule = rules.contains(&Some(RuleFamily::Paper));
+    let has_auto_rule = rules.contains(&Some(RuleFamily::Auto));
     let mut series = Vec::new();
     for &sem in &sems {
-        for rule in [RuleFamily::Consensus, RuleFamily::Paper] {
-            if rule == RuleFamily::Paper && !has_paper_rule {
+        for rule in [RuleFamily::Consensus, RuleFamily::Paper, RuleFamily::Auto] {
+            if (rule == RuleFamily::Paper && !has_paper_rule)
+                || (rule == RuleFamily::Auto && !has_auto_rule)
+            {
                 continue;
             }
             let arm_of = |m: Method| -> Option<Arm> {
@@ -123,6 +126,7 @@ fn ablation_panel(runs: &[RunResult], env: EnvKind) -> Panel {
             let rule_name = match rule {
                 RuleFamily::Consensus => "consensus rule (CIL)",
                 RuleFamily::Paper => "paper rule (CIL)",
+                RuleFamily::Auto => "auto rule (CIL)",
             };
             let paper_slot = if has_paper_rule {
                 |m: Method, r: RuleFamily| {
@@ -139,6 +143,8 @@ fn ablation_panel(runs: &[RunResult], env: EnvKind) -> Panel {
                     (NoiseSemantics::Executed, RuleFamily::Paper) => 1,
                     (NoiseSemantics::Recorded, RuleFamily::Consensus) => 16,
                     (NoiseSemantics::Recorded, RuleFamily::Paper) => 13,
+                    (NoiseSemantics::Executed, RuleFamily::Auto) => 2,
+                    (NoiseSemantics::Recorded, RuleFamily::Auto) => 18,
                 },
                 values: methods
                     .iter()

@@ -1,0 +1,299 @@
+//! The consensus rule's configuration chosen from the data (`auto`): per run, from statistics of
+//! the online labels' residuals against their consensus that any caller can see, with no
+//! knowledge of the noise model.
+//!
+//! A caller runs the rule in its measured-safe base configuration ([`AutoPolicy::base`]), feeds
+//! every decision to an [`AutoTally`] ([`AutoTally::observe`]) and, between episodes, sets the
+//! rule's configuration to the one [`AutoPolicy::choose`] returns
+//! ([`ConsistencyFilter::rule_mut`](crate::ConsistencyFilter::rule_mut) and
+//! [`ConsensusRule::set_config`](crate::ConsensusRule::set_config)). Every choice carries its
+//! evidence: the statistics it was made from and the thresholds they were compared with
+//! ([`AutoChoice`]).
+//!
+//! The statistics, over the supported steps seen so far (a step is supported when its consensus
+//! had at least `min_support` supporters; its residual is g_t = ‖a_t − c_t‖):
+//!
+//! - the **median residual** m, the scale of what the consensus and the bulk of the labels
+//!   disagree by (context bias, plus the label noise when every label is noisy);
+//! - the **tail share**: the share of residuals above [`AutoPolicy::tail_factor`] × m. Gaussian
+//!   noise on every label, and clean labels, put a few percent there; sparse gross errors put
+//!   their own share there;
+//! - the **lag-1 correlation** of consecutive residual vectors within a block: near 0 when the
+//!   residuals are label noise drawn per step, near 1 when they are the consensus's own bias
+//!   (which persists along a trajectory); reported, and used by the table to refuse a correction
+//!   whose residuals are mostly the reference's bias;
+//! - the **support share**: supported steps over every step seen.
+//!
+//! The decision table and the measurements behind each branch are in docs/consensus.md ("auto")
+//! and docs/notebook/2026-12-25-auto-mode.md.
+
+use crate::consensus::{ConsensusConfig, FixedTest, Test};
+use crate::decision::Evidence;
+use crate::error::{Error, Result};
+
+/// Residual statistics of the decisions of one run (see the [module docs](self)).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AutoTally {
+    /// Residuals g_t of the supported steps seen, in the order seen.
+    gaps: Vec<f32>,
+    /// Steps seen, supported or not.
+    steps: usize,
+    /// Σ r_t · r_{t+1}, Σ ‖r_t‖², Σ ‖r_{t+1}‖² over consecutive supported steps of a block.
+    lag: [f64; 3],
+}
+
+impl AutoTally {
+    /// Adds one decision: `actions` are the candidate's labels as judged (L × A, flat) and
+    /// `evidence` the decision's evidence. A decision without per-step consensus (not made by the
+    /// consensus rule) adds nothing.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] when `actions` does not have the evidence's L × A values.
+    pub fn observe(&mut self, actions: &[f32], evidence: &Evidence) -> Result<()> {
+        let len = evidence.step_support.len();
+        if len == 0 || evidence.consensus.is_empty() {
+            return Ok(());
+        }
+        if actions.len() != evidence.consensus.len() || evidence.consensus.len() % len != 0 {
+            return Err(Error::config(
+                "actions",
+                actions.len(),
+                "the candidate's L x A labels, as many as the evidence's consensus",
+            ));
+        }
+        let a_dim = evidence.consensus.len() / len;
+        let residual = |t: usize| -> Vec<f32> {
+            actions[t * a_dim..(t + 1) * a_dim]
+                .iter()
+                .zip(&evidence.consensus[t * a_dim..(t + 1) * a_dim])
+                .map(|(a, c)| a - c)
+                .collect()
+        };
+        self.steps += len;
+        let supported = |t: usize| {
+            evidence.step_thresholds.get(t).is_some_and(|&x| x > 0.0)
+                || evidence.step_expected.get(t).is_some_and(|&v| v > 0.0)
+                || evidence.step_gaps.get(t).is_some_and(|&g| g > 0.0)
+        };
+        let mut prev: Option<Vec<f32>> = None;
+        for t in 0..len {
+            if !supported(t) {
+                prev = None;
+                continue;
+            }
+            let r = residual(t);
+            self.gaps.push(norm(&r));
+            if let Some(p) = &prev {
+                let dot: f64 = p.iter().zip(&r).map(|(a, b)| f64::from(a * b)).sum();
+                self.lag[0] += dot;
+                self.lag[1] += p.iter().map(|a| f64::from(a * a)).sum::<f64>();
+                self.lag[2] += r.iter().map(|b| f64::from(b * b)).sum::<f64>();
+            }
+            prev = Some(r);
+        }
+        Ok(())
+    }
+
+    /// The statistics so far, the tail taken beyond `tail_factor` × the median residual.
+    pub fn stats(&self, tail_factor: f32) -> AutoStats {
+        let mut sorted = self.gaps.clone();
+        sorted.sort_unstable_by(f32::total_cmp);
+        let n = sorted.len();
+        let median = if n == 0 { 0.0 } else { sorted[n / 2] };
+        let cut = tail_factor * median;
+        let tail = sorted.iter().filter(|&&g| g > cut).count();
+        let lag1 = (self.lag[1] > 0.0 && self.lag[2] > 0.0)
+            .then(|| (self.lag[0] / (self.lag[1] * self.lag[2]).sqrt()) as f32);
+        AutoStats {
+            steps: self.steps,
+            supported: n,
+            median_residual: median,
+            tail_cut: cut,
+            tail_share: if n == 0 { 0.0 } else { tail as f32 / n as f32 },
+            lag1,
+        }
+    }
+}
+
+fn norm(v: &[f32]) -> f32 {
+    v.iter().map(|x| x * x).sum::<f32>().sqrt()
+}
+
+/// What [`AutoTally::stats`] measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct AutoStats {
+    /// Steps seen, supported or not.
+    pub steps: usize,
+    /// Supported steps seen (the residuals the statistics are over).
+    pub supported: usize,
+    /// The median residual m (action units).
+    pub median_residual: f32,
+    /// The tail's lower edge, `tail_factor` × m.
+    pub tail_cut: f32,
+    /// Share of the supported residuals above the tail's edge, in [0, 1].
+    pub tail_share: f32,
+    /// Lag-1 correlation of consecutive residual vectors within blocks (`None` before two
+    /// consecutive supported steps).
+    pub lag1: Option<f32>,
+}
+
+/// Which branch of the decision table a choice took, with the comparison that decided it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(tag = "branch", rename_all = "kebab-case"))]
+#[non_exhaustive]
+pub enum AutoBranch {
+    /// Too few supported steps to judge: the base configuration.
+    Gathering {
+        /// Supported steps seen.
+        supported: usize,
+        /// Supported steps needed.
+        needed: usize,
+    },
+    /// No tail beyond what clean or densely noisy labels give: the base configuration, which
+    /// leaves such labels about as they came.
+    NoTail {
+        /// The tail share seen.
+        tail_share: f32,
+        /// The share above which the tail counts.
+        threshold: f32,
+    },
+    /// A tail, but consecutive residuals are so correlated that the consensus's own bias, not
+    /// the labels, explains them: the base configuration.
+    BiasedReference {
+        /// The lag-1 correlation seen.
+        lag1: f32,
+        /// The correlation above which a tail is attributed to the reference.
+        threshold: f32,
+    },
+    /// Sparse gross errors: a tail beyond what clean labels give. The fixed test at the tail's
+    /// edge corrects (or discards) exactly the labels in the tail.
+    GrossErrors {
+        /// The tail share seen.
+        tail_share: f32,
+        /// The fixed τ_a chosen (the tail's edge, at least [`AutoPolicy::min_tau_a`]).
+        tau_a: f32,
+    },
+}
+
+/// A configuration chosen by [`AutoPolicy::choose`], with its evidence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutoChoice {
+    /// The branch of the decision table and the comparison that decided it.
+    pub branch: AutoBranch,
+    /// The statistics it was chosen from.
+    pub stats: AutoStats,
+    /// The rule's configuration for the next episode.
+    pub config: ConsensusConfig,
+}
+
+/// The decision table of `auto` and its thresholds (defaults: measured on the harness's
+/// calibration seeds, docs/notebook/2026-12-25-auto-mode.md).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
+pub struct AutoPolicy {
+    /// The configuration before any evidence and on every branch but
+    /// [`AutoBranch::GrossErrors`] (the rule's measured-safe default by default).
+    #[cfg_attr(feature = "serde", serde(skip))]
+    pub base: ConsensusConfig,
+    /// Supported steps needed before the table leaves the base configuration (≥ 1).
+    pub min_supported: usize,
+    /// The tail's edge in multiples of the median residual (> 1).
+    pub tail_factor: f32,
+    /// The tail share above which the labels are taken to carry sparse gross errors, in (0, 1).
+    pub tail_share: f32,
+    /// The lag-1 correlation above which a tail is attributed to the reference's bias, in
+    /// (0, 1]; 1 never refuses.
+    pub max_lag1: f32,
+    /// The smallest τ_a the gross-error branch uses (> 0, action units).
+    pub min_tau_a: f32,
+}
+
+impl Default for AutoPolicy {
+    fn default() -> Self {
+        AutoPolicy {
+            base: ConsensusConfig::default(),
+            min_supported: 200,
+            tail_factor: 3.0,
+            tail_share: 0.10,
+            max_lag1: 0.8,
+            min_tau_a: 0.1,
+        }
+    }
+}
+
+impl AutoPolicy {
+    /// Checks every threshold's range and the base configuration.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        self.base.validate()?;
+        if self.min_supported == 0 {
+            return Err(Error::config("min_supported", self.min_supported, ">= 1"));
+        }
+        if !(self.tail_factor.is_finite() && self.tail_factor > 1.0) {
+            return Err(Error::config(
+                "tail_factor",
+                self.tail_factor,
+                "finite and > 1",
+            ));
+        }
+        if !(self.tail_share > 0.0 && self.tail_share < 1.0) {
+            return Err(Error::config("tail_share", self.tail_share, "in (0, 1)"));
+        }
+        if !(self.max_lag1 > 0.0 && self.max_lag1 <= 1.0) {
+            return Err(Error::config("max_lag1", self.max_lag1, "in (0, 1]"));
+        }
+        if !(self.min_tau_a.is_finite() && self.min_tau_a > 0.0) {
+            return Err(Error::config("min_tau_a", self.min_tau_a, "finite and > 0"));
+        }
+        Ok(())
+    }
+
+    /// The configuration for the next episode from `tally`'s statistics (the table in the
+    /// [module docs](self)).
+    pub fn choose(&self, tally: &AutoTally) -> AutoChoice {
+        let stats = tally.stats(self.tail_factor);
+        let base = |branch| AutoChoice {
+            branch,
+            stats,
+            config: self.base,
+        };
+        if stats.supported < self.min_supported {
+            return base(AutoBranch::Gathering {
+                supported: stats.supported,
+                needed: self.min_supported,
+            });
+        }
+        if stats.tail_share <= self.tail_share {
+            return base(AutoBranch::NoTail {
+                tail_share: stats.tail_share,
+                threshold: self.tail_share,
+            });
+        }
+        if let Some(lag1) = stats.lag1.filter(|&l| l > self.max_lag1) {
+            return base(AutoBranch::BiasedReference {
+                lag1,
+                threshold: self.max_lag1,
+            });
+        }
+        let tau_a = stats.tail_cut.max(self.min_tau_a);
+        AutoChoice {
+            branch: AutoBranch::GrossErrors {
+                tail_share: stats.tail_share,
+                tau_a,
+            },
+            stats,
+            config: ConsensusConfig {
+                test: Test::Fixed(FixedTest {
+                    tau_a,
+                    ..FixedTest::default()
+                }),
+                ..self.base
+            },
+        }
+    }
+}

@@ -1,0 +1,163 @@
+//! `--rule auto`: the consensus rule with its configuration chosen per run from the data
+//! ([`consistency_core::auto`]). The filter starts in the run's consensus settings (the
+//! measured-safe default), observes every decision, and before each episode takes the
+//! configuration [`AutoPolicy::choose`] returns; the run's result records every choice's branch
+//! and the last choice's statistics ([`AutoRecord`]). The decision table and its measurements:
+//! docs/consensus.md ("Settings chosen from the data") and docs/notebook/2026-12-25-auto-mode.md.
+
+use super::filter_hook::LabelGate;
+use super::rollout::Rollout;
+use super::settings::Settings;
+use super::RunError;
+use consistency_core::auto::{AutoBranch, AutoChoice, AutoPolicy, AutoStats, AutoTally};
+use consistency_core::{BlockReport, ConsensusConfig, ConsensusRule};
+use serde::{Deserialize, Serialize};
+
+/// The thresholds of `auto`'s decision table (`auto.*` settings; read by `--rule auto` only).
+/// Defaults: [`AutoPolicy::default`], measured on calibration seeds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AutoSettings {
+    /// The transition-aware context's gain `auto` filters with (as
+    /// [`Settings::transition_context_gain`] for `--rule consensus`; > 0): the residuals'
+    /// tail separates sparse gross errors from dense noise only there
+    /// (docs/notebook/2026-12-25-auto-mode.md).
+    pub transition_context_gain: f32,
+    /// The consensus radius `auto` filters with (replaces `consensus.radius`; the transition-aware
+    /// context has twice the features, so its distances are larger).
+    pub radius: f32,
+    /// [`AutoPolicy::min_supported`].
+    pub min_supported: usize,
+    /// [`AutoPolicy::tail_factor`].
+    pub tail_factor: f32,
+    /// [`AutoPolicy::tail_share`].
+    pub tail_share: f32,
+    /// [`AutoPolicy::max_lag1`].
+    pub max_lag1: f32,
+    /// [`AutoPolicy::min_tau_a`].
+    pub min_tau_a: f32,
+}
+
+impl Default for AutoSettings {
+    fn default() -> Self {
+        let p = AutoPolicy::default();
+        AutoSettings {
+            transition_context_gain: 2.0,
+            radius: 4.0,
+            min_supported: p.min_supported,
+            tail_factor: p.tail_factor,
+            tail_share: p.tail_share,
+            max_lag1: p.max_lag1,
+            min_tau_a: p.min_tau_a,
+        }
+    }
+}
+
+impl AutoSettings {
+    pub(crate) fn is_default(&self) -> bool {
+        *self == AutoSettings::default()
+    }
+
+    /// The policy with `base` as its base configuration, checked.
+    pub(crate) fn policy(&self, mut base: ConsensusConfig) -> Result<AutoPolicy, RunError> {
+        if !(self.transition_context_gain.is_finite() && self.transition_context_gain > 0.0) {
+            return Err(RunError::Config(format!(
+                "auto.transition_context_gain: must be finite and > 0, got {}",
+                self.transition_context_gain
+            )));
+        }
+        base.retrieval.radius = self.radius;
+        let p = AutoPolicy {
+            base,
+            min_supported: self.min_supported,
+            tail_factor: self.tail_factor,
+            tail_share: self.tail_share,
+            max_lag1: self.max_lag1,
+            min_tau_a: self.min_tau_a,
+        };
+        p.validate()?;
+        Ok(p)
+    }
+}
+
+/// What `auto` chose over a run, in its result (`auto`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AutoRecord {
+    /// The branch taken before each online episode, in order (`gathering`, `no-tail`,
+    /// `biased-reference`, `gross-errors`).
+    pub branches: Vec<String>,
+    /// The last choice's branch with its comparison.
+    pub last: Option<AutoBranch>,
+    /// The statistics at the end of the run (over every decision).
+    pub stats: Option<AutoStats>,
+}
+
+/// `auto`'s state in a run's filter hook.
+pub(crate) struct AutoState {
+    policy: AutoPolicy,
+    tally: AutoTally,
+    record: AutoRecord,
+}
+
+impl AutoState {
+    /// The state of a run whose base consensus configuration is `base`.
+    pub(crate) fn new(settings: &Settings, base: ConsensusConfig) -> Result<Self, RunError> {
+        Ok(AutoState {
+            policy: settings.auto.policy(base)?,
+            tally: AutoTally::default(),
+            record: AutoRecord {
+                branches: Vec::new(),
+                last: None,
+                stats: None,
+            },
+        })
+    }
+
+    /// Sets `rule`'s configuration for the next episode.
+    pub(crate) fn configure(&mut self, rule: &mut ConsensusRule) -> Result<(), RunError> {
+        let AutoChoice { branch, config, .. } = self.policy.choose(&self.tally);
+        self.record.branches.push(branch_name(&branch).into());
+        self.record.last = Some(branch);
+        rule.set_config(config)?;
+        Ok(())
+    }
+
+    /// Adds an episode's decisions (`r`'s labels as judged, `a_dim` values a step).
+    pub(crate) fn observe(
+        &mut self,
+        r: &Rollout,
+        a_dim: usize,
+        blocks: &[BlockReport],
+    ) -> Result<(), RunError> {
+        for b in blocks {
+            if let (Some(d), Some(actions)) = (
+                b.decision.as_ref(),
+                r.actions.get(b.start * a_dim..(b.start + b.len) * a_dim),
+            ) {
+                self.tally.observe(actions, d.evidence())?;
+            }
+        }
+        self.record.stats = Some(self.tally.stats(self.policy.tail_factor));
+        Ok(())
+    }
+}
+
+fn branch_name(b: &AutoBranch) -> &'static str {
+    match b {
+        AutoBranch::Gathering { .. } => "gathering",
+        AutoBranch::NoTail { .. } => "no-tail",
+        AutoBranch::BiasedReference { .. } => "biased-reference",
+        AutoBranch::GrossErrors { .. } => "gross-errors",
+        _ => "other",
+    }
+}
+
+impl LabelGate {
+    /// What `auto` chose over the run (`None` for every other rule).
+    pub(crate) fn auto_record(&self) -> Option<AutoRecord> {
+        match self {
+            LabelGate::Filter { auto: Some(a), .. } => Some(a.record.clone()),
+            _ => None,
+        }
+    }
+}
