@@ -27,7 +27,7 @@
 //! The decision table and the measurements behind each branch are in docs/consensus.md ("auto")
 //! and docs/notebook/2026-12-25-auto-mode.md.
 
-use crate::consensus::{ConsensusConfig, FixedTest, Test};
+use crate::consensus::{ConsensusConfig, FixedTest, NoiseAwareTest, Test};
 use crate::decision::Evidence;
 use crate::error::{Error, Result};
 
@@ -195,7 +195,10 @@ pub struct AutoChoice {
 #[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct AutoPolicy {
     /// The configuration before any evidence and on every branch but
-    /// [`AutoBranch::GrossErrors`] (the rule's measured-safe default by default).
+    /// [`AutoBranch::GrossErrors`]: by default the rule's default with its block gate closed
+    /// ([`AutoPolicy::observing`]), which leaves every label as it came and still reports every
+    /// step's residual. (The open gate 120 in the transition-aware context altered 1.2% of clean
+    /// labels on a calibration seed; docs/notebook/2026-12-25-auto-mode.md.)
     #[cfg_attr(feature = "serde", serde(skip))]
     pub base: ConsensusConfig,
     /// Supported steps needed before the table leaves the base configuration (≥ 1).
@@ -212,19 +215,41 @@ pub struct AutoPolicy {
 }
 
 impl Default for AutoPolicy {
+    /// Base [`AutoPolicy::observing`] of the rule's default; 200 supported steps; tail beyond 3×
+    /// the median residual; gross errors above a 15% tail with a lag-1 correlation of at most 0.3;
+    /// τ_a at least 0.1. Chosen on the harness's calibration seeds 1000-1002 (Panda;
+    /// docs/notebook/2026-12-25-auto-mode.md).
     fn default() -> Self {
         AutoPolicy {
-            base: ConsensusConfig::default(),
+            base: AutoPolicy::observing(ConsensusConfig::default()),
             min_supported: 200,
             tail_factor: 3.0,
-            tail_share: 0.10,
-            max_lag1: 0.8,
+            tail_share: 0.15,
+            max_lag1: 0.3,
             min_tau_a: 0.1,
         }
     }
 }
 
 impl AutoPolicy {
+    /// `config` with a noise-aware test whose block gate is closed (`f32::MAX`): the rule
+    /// reports every supported step's residual and expected residual in its evidence and alters
+    /// no label. A noise-aware test keeps its other thresholds; any other test becomes the
+    /// default noise-aware one.
+    pub fn observing(config: ConsensusConfig) -> ConsensusConfig {
+        let aware = match config.test {
+            Test::NoiseAware(t) => t,
+            _ => NoiseAwareTest::default(),
+        };
+        ConsensusConfig {
+            test: Test::NoiseAware(NoiseAwareTest {
+                gate: f32::MAX,
+                ..aware
+            }),
+            ..config
+        }
+    }
+
     /// Checks every threshold's range and the base configuration.
     ///
     /// # Errors

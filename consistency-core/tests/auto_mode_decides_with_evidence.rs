@@ -38,8 +38,8 @@ fn states(id: u64) -> Vec<f32> {
 }
 
 /// Episode `id` with clean labels, plus on a `gross` share of its steps an error of size 1 in
-/// a pseudo-random direction; returns the episode and its clean labels.
-fn episode(id: u64, gross: f32, demo: bool) -> (Episode, Vec<f32>) {
+/// a pseudo-random direction; returns the episode, its clean labels and its labels.
+fn episode(id: u64, gross: f32, demo: bool) -> (Episode, Vec<f32>, Vec<f32>) {
     let s = states(id);
     let clean: Vec<f32> = s.chunks(2).flat_map(expert).collect();
     let mut noisy = clean.clone();
@@ -52,13 +52,21 @@ fn episode(id: u64, gross: f32, demo: bool) -> (Episode, Vec<f32>) {
         }
     }
     let ep = if demo {
-        Episode::demonstration(id, s.clone(), 2, noisy, 2, vec![0.0; LEN])
+        Episode::demonstration(id, s.clone(), 2, noisy.clone(), 2, vec![0.0; LEN])
     } else {
-        Episode::new(id, s.clone(), 2, noisy, 2, vec![0.0; LEN], vec![true; LEN])
+        Episode::new(
+            id,
+            s.clone(),
+            2,
+            noisy.clone(),
+            2,
+            vec![0.0; LEN],
+            vec![true; LEN],
+        )
     }
     .and_then(|e| e.with_contexts(s, 2))
     .expect("valid episode");
-    (ep, clean)
+    (ep, clean, noisy)
 }
 
 /// A run of `episodes` online episodes with `gross` errors after `demos` clean demos, in the
@@ -94,21 +102,18 @@ fn run(
             .set_config(choice.config)
             .expect("valid choice");
         choices.push(choice);
-        let (ep, clean) = episode(10_000 + e, gross, false);
+        let (ep, clean, labels) = episode(10_000 + e, gross, false);
         let out = f.filter_episode(&ep, &mut NoOracle).expect("filtered");
         for b in &out.blocks {
             if let Some(d) = &b.decision {
                 tally
-                    .observe(
-                        &ep.actions()[b.start * 2..(b.start + b.len) * 2],
-                        d.evidence(),
-                    )
+                    .observe(&labels[b.start * 2..(b.start + b.len) * 2], d.evidence())
                     .expect("consistent evidence");
             }
         }
         seen += LEN;
         for t in 0..LEN {
-            raw += l2(&ep.actions()[2 * t..2 * t + 2], &clean[2 * t..2 * t + 2]);
+            raw += l2(&labels[2 * t..2 * t + 2], &clean[2 * t..2 * t + 2]);
         }
         let kept: Vec<&AdmittedStep> = out.admitted.iter().collect();
         altered += LEN - kept.len() + kept.iter().filter(|s| s.changed).count();
@@ -192,25 +197,25 @@ proptest! {
     #[test]
     fn sparse_gross_errors_are_recognised_and_cleaned(
         demos in 8u64..14,
-        gross in 0.15f32..0.35,
+        gross in 0.25f32..0.4,
     ) {
         let p = AutoPolicy { min_supported: 100, ..AutoPolicy::default() };
         let (choices, raw, admitted, _, _) = run(demos, 12, gross, p);
         for c in &choices {
             check_evidence(c, &p);
         }
-        prop_assert!(matches!(choices[0].branch, AutoBranch::Gathering { .. }));
-        prop_assert!(
-            matches!(choices.last().map(|c| c.branch), Some(AutoBranch::GrossErrors { .. })),
-            "last branch {:?}", choices.last().map(|c| c.branch)
-        );
+        let first_gathers = matches!(choices[0].branch, AutoBranch::Gathering { .. });
+        prop_assert!(first_gathers);
+        let last = choices.last().map(|c| c.branch);
+        let gross_last = matches!(last, Some(AutoBranch::GrossErrors { .. }));
+        prop_assert!(gross_last, "last branch {:?}", last);
         prop_assert!(admitted < 0.7 * raw, "admitted {admitted} raw {raw}");
     }
 }
 
 #[test]
 fn observe_refuses_actions_that_do_not_match_the_evidence() {
-    let (ep, _) = episode(1, 0.0, false);
+    let (ep, _, _) = episode(1, 0.0, false);
     let rule = ConsensusRule::new(consensus::ConsensusConfig::default()).expect("valid");
     let mut memory = CosineMemory::new(3).expect("valid");
     let enc = ContextEncoder::new(2, 1.4).expect("valid");

@@ -1,6 +1,7 @@
 //! `--rule auto`: the consensus rule with its configuration chosen per run from the data
-//! ([`consistency_core::auto`]). The filter starts in the run's consensus settings (the
-//! measured-safe default), observes every decision, and before each episode takes the
+//! ([`consistency_core::auto`]). The filter starts in the run's consensus settings with the radius
+//! `auto.radius`, in the transition-aware context of gain `auto.transition_context_gain`, and its
+//! block gate closed ([`AutoPolicy::observing`]: no label altered), observes every decision, and before each episode takes the
 //! configuration [`AutoPolicy::choose`] returns; the run's result records every choice's branch
 //! and the last choice's statistics ([`AutoRecord`]). The decision table and its measurements:
 //! docs/consensus.md ("Settings chosen from the data") and docs/notebook/2026-12-25-auto-mode.md.
@@ -68,7 +69,7 @@ impl AutoSettings {
         }
         base.retrieval.radius = self.radius;
         let p = AutoPolicy {
-            base,
+            base: AutoPolicy::observing(base),
             min_supported: self.min_supported,
             tail_factor: self.tail_factor,
             tail_share: self.tail_share,

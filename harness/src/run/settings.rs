@@ -587,6 +587,14 @@ fn apply_overrides(overrides: &SettingOverrides, base: Settings) -> Result<Setti
             "lander",
             serde_json::to_value(base.lander).unwrap_or(Value::Null),
         ),
+        (
+            "probe_truth",
+            serde_json::to_value(base.probe_truth).unwrap_or(Value::Null),
+        ),
+        (
+            "auto",
+            serde_json::to_value(base.auto).unwrap_or(Value::Null),
+        ),
     ];
     let settings = overrides.apply_with(base, &omitted)?;
     let keys = overrides.keys_in("consensus");
