@@ -54,7 +54,9 @@ impl AutoTally {
         if len == 0 || evidence.consensus.is_empty() {
             return Ok(());
         }
-        if actions.len() != evidence.consensus.len() || evidence.consensus.len() % len != 0 {
+        if actions.len() != evidence.consensus.len()
+            || !evidence.consensus.len().is_multiple_of(len)
+        {
             return Err(Error::config(
                 "actions",
                 actions.len(),
