@@ -46,7 +46,7 @@ pub(crate) enum LabelGate {
         /// [`Settings::changed_labels`].
         changed: ChangedLabels,
         /// `--rule auto`: the configuration chosen from the data ([`super::auto`]).
-        auto: Option<AutoState>,
+        auto: Option<Box<AutoState>>,
     },
 }
 
@@ -304,7 +304,7 @@ impl LabelGate {
         };
         let auto = match (config.rule, kind, f.rule().as_consensus()) {
             (RuleFamily::Auto, FilterKind::Consistency { .. }, Some(rule)) => {
-                Some(AutoState::new(settings, *rule.config())?)
+                Some(Box::new(AutoState::new(settings, *rule.config())?))
             }
             _ => None,
         };
