@@ -43,7 +43,8 @@ pub struct RunArgs {
     /// again) or drop.
     #[arg(long, default_value = "proposal", value_parser = requery::parse)]
     requery: consistency_core::RequeryPolicy,
-    /// Rule family of the consistency methods: consensus (the project's) or paper (literal).
+    /// Rule family of the consistency methods: consensus (the project's), paper (literal) or auto
+    /// (the consensus rule configured per run from the data, docs/consensus.md).
     #[arg(long, default_value = "consensus")]
     rule: RuleFamily,
     /// Feedback noise semantics: executed (the noisy label is what the robot does) or recorded
