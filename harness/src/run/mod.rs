@@ -19,6 +19,7 @@
 //! `evaluation`, `trainer` (the round-level API) and `result`.
 
 pub mod alternatives;
+mod auto;
 mod buffers;
 mod config;
 mod error;
@@ -32,7 +33,9 @@ mod settings;
 mod switching;
 mod trainer;
 mod training;
+mod truth_probe;
 
+pub use auto::{AutoRecord, AutoSettings};
 pub use config::{
     requery, FilterKind, Method, NoiseSemantics, Profile, ResolvedRun, RuleFamily, RunConfig,
     MAX_DEMOS,
@@ -53,6 +56,7 @@ pub(crate) use switching::SwitchLog;
 pub use switching::{quantile, Thresholds};
 pub(crate) use trainer::label_gate;
 pub use trainer::{EpisodeLabels, Trainer};
+pub use truth_probe::TruthProbe;
 
 use crate::env::{Env, Expert};
 

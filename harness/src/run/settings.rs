@@ -8,6 +8,8 @@
 //! (`rule.tau_sim = 0.97`, or `tau_sim = 0.97` under `[settings.rule]`). Adding a field to
 //! [`Settings`] (and its default to [`Settings::defaults`]) is all it takes to add a setting.
 
+use super::auto::AutoSettings;
+use super::truth_probe::TruthProbe;
 use super::{Profile, RunError};
 use crate::env::panda::PandaApproach;
 use crate::env::{EnvKind, Wind};
@@ -185,6 +187,16 @@ pub struct Settings {
         skip_serializing_if = "is_idm_relabel_tau"
     )]
     pub idm_relabel_tau: f32,
+    /// A probe, not part of any method ([`TruthProbe::Off`], the default, is off): a truth-based
+    /// ceiling of one filter decision applied to every online episode's admitted labels (drop
+    /// exactly the corrupted labels, clean one action dimension, every supported label to its
+    /// consensus; [`TruthProbe`]).
+    #[serde(default, skip_serializing_if = "TruthProbe::is_off")]
+    pub probe_truth: TruthProbe,
+    /// `--rule auto`'s decision table (`auto.tail_share`, …; [`AutoSettings`]); read by that rule
+    /// only.
+    #[serde(default, skip_serializing_if = "AutoSettings::is_default")]
+    pub auto: AutoSettings,
 }
 
 /// Default of [`Settings::huber_delta`]: the best of 0.1, 0.3 and 1.0 by mean success on both
@@ -311,6 +323,8 @@ impl Settings {
             small_loss_fraction: SMALL_LOSS_FRACTION,
             ensemble_weight_radius: ENSEMBLE_WEIGHT_RADIUS,
             idm_relabel_tau: IDM_RELABEL_TAU,
+            probe_truth: TruthProbe::Off,
+            auto: AutoSettings::default(),
         };
         // α, L, τ_sim and τ_a: `consistency-il calibrate` on seeds 1000-1001 (docs/method.md); the
         // consensus radius and z: scripts/calibrate-consensus.sh on seeds 1000-1002; the consensus
@@ -681,6 +695,14 @@ fn apply_overrides(overrides: &SettingOverrides, base: Settings) -> Result<Setti
         (
             "lander",
             serde_json::to_value(base.lander).unwrap_or(Value::Null),
+        ),
+        (
+            "probe_truth",
+            serde_json::to_value(base.probe_truth).unwrap_or(Value::Null),
+        ),
+        (
+            "auto",
+            serde_json::to_value(base.auto).unwrap_or(Value::Null),
         ),
     ];
     let settings = overrides.apply_with(base, &omitted)?;

@@ -517,6 +517,10 @@ impl<'a> Trainer<'a> {
                 (&driver.low, &driver.high),
             )?;
         }
+        self.run
+            .settings()
+            .probe_truth
+            .apply(r, a_dim, &mut admitted);
         let mut admitted_at: Vec<Option<&[f32]>> = vec![None; r.len()];
         for step in &admitted.steps {
             admitted_at[step.index] = Some(&step.action);
@@ -742,6 +746,7 @@ impl<'a> Trainer<'a> {
                 self.run.settings(),
                 "real",
             )),
+            auto: self.gate.auto_record(),
             wall_seconds: self.started.elapsed().as_secs_f64(),
         })
     }
