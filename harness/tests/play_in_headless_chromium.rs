@@ -269,7 +269,7 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
         .enable_all()
         .build()
         .unwrap();
-    let screenshot = runtime.block_on(async {
+    let (screenshot, relabelled) = runtime.block_on(async {
         let (ws, _) = tokio_tungstenite::connect_async(&page_ws).await.unwrap();
         let mut cdp = Cdp { ws, id: 0 };
         cdp.wait_for(
@@ -279,6 +279,7 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
         )
         .await;
         // Three takeovers of about 20 steps, each ended by a reset: three finished episodes.
+        let mut relabelled = 0;
         for round in 0..3 {
             cdp.press("t", "KeyT", 84).await;
             cdp.wait_for(
@@ -296,12 +297,37 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
             cdp.press("h", "KeyH", 72).await;
             tokio::time::sleep(Duration::from_millis(100)).await;
             cdp.press("r", "KeyR", 82).await;
-            cdp.wait_for(
-                &format!("lastDecision !== null && lastDecision.index >= {round}"),
-                "the filter's decisions on the episode",
-                Duration::from_secs(60),
-            )
-            .await;
+            // The filter's decisions on the episode; first, the filter may ask to relabel a
+            // requeried block: its replay waits, holding a control key starts it, and the
+            // held key labels every replayed step.
+            loop {
+                cdp.wait_for(
+                    &format!(
+                        "(lastDecision !== null && lastDecision.index >= {round}) || frame.control === 'relabel'"
+                    ),
+                    "the filter's decisions on the episode",
+                    Duration::from_secs(60),
+                )
+                .await;
+                if cdp.eval("frame.control === 'relabel'").await.as_bool() != Some(true) {
+                    break;
+                }
+                cdp.wait_for(
+                    "frame.relabel.waiting && document.getElementById('cue').textContent.includes('relabel steps')",
+                    "the relabel cue",
+                    Duration::from_secs(10),
+                )
+                .await;
+                cdp.key("keyDown", "ArrowRight", "ArrowRight", 39).await;
+                cdp.wait_for(
+                    "frame.control !== 'relabel'",
+                    "the end of the replay",
+                    Duration::from_secs(10),
+                )
+                .await;
+                cdp.key("keyUp", "ArrowRight", "ArrowRight", 39).await;
+                relabelled += 1;
+            }
         }
         let shown = cdp
             .eval("document.getElementById('decinfo').textContent")
@@ -328,7 +354,7 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
             .unwrap();
         // Close the tab.
         let _ = cdp.call("Page.close", json!({})).await;
-        png
+        (png, relabelled)
     });
     let shot_path: PathBuf = dir.join("screenshot.png");
     std::fs::write(&shot_path, &screenshot).unwrap();
@@ -407,6 +433,25 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
         decided >= 3,
         "{decided} episodes with takeovers were filtered"
     );
+
+    // Every requeried block the page replayed was relabelled with the held key, recorded beside
+    // the original labels, and admitted instead of them.
+    assert_eq!(after.relabels.len(), relabelled, "one record per replay");
+    assert!(relabelled >= 1, "no block was requeried for relabelling");
+    for r in &after.relabels {
+        let labels = r.actions.as_ref().expect("relabelled, not declined");
+        assert_eq!(labels.len(), r.len);
+        assert!(labels.iter().all(|a| a == &[-1.0, 1.0]), "{labels:?}");
+        assert!(r
+            .inputs
+            .iter()
+            .all(|i| i.as_ref().is_some_and(|i| i.keys == ["ArrowRight"])));
+        let d = after.decisions.iter().find(|d| d.index == r.index).unwrap();
+        assert!(d
+            .blocks
+            .iter()
+            .any(|b| b["start"] == r.start && b["outcome"] == "requery_answered"));
+    }
 
     let replay = Command::new(BIN)
         .arg("replay")

@@ -3,6 +3,7 @@
 //! decisions exactly; a person's commands (take over, input, hand back, reset) and the learner's
 //! request for help behave as documented.
 
+use consistency_core::RequeryPolicy;
 use harness::env::EnvKind;
 use harness::models::{CriticConfig, EnsembleConfig, EnsemblePolicy, TwinCritic};
 use harness::noise::NoiseSpec;
@@ -319,4 +320,100 @@ fn the_right_arrow_pushes_the_lander_right() {
         obs[2]
     };
     assert!(vx_after("ArrowRight") > vx_after("ArrowLeft") + 0.05);
+}
+
+#[test]
+fn a_robot_relabels_requeried_blocks_on_a_replay_and_replay_reproduces_them() {
+    let out = temp_file("lander-relabel");
+    let mut config = small_config(EnvKind::Lander, Method::Full, 1001);
+    config.requery = RequeryPolicy::AskExpert;
+    // A fixed step threshold below the noise, and a requery from the first outlier on: most
+    // supported blocks of zero-mean noisy labels are requeried.
+    config.settings = config.settings.merged(
+        &SettingOverrides::from_pairs(&[
+            "consensus.noise_kappa=0",
+            "consensus.tau_a=0.3",
+            "consensus.chunk_frac=0.01",
+            "consensus.chunk_support=1",
+        ])
+        .unwrap(),
+    );
+    let mut runner = Runner::start(RunnerConfig {
+        config,
+        robot: Some(NoiseSpec { sigma: 0.3, p: 1.0 }),
+        out: out.clone(),
+        synchronous: true,
+    })
+    .unwrap();
+    let (mut ticks, mut replay_frames) = (0, 0);
+    let mut shown = Vec::new();
+    while runner.totals().episodes < 4 || !runner.settled() {
+        let messages = runner.tick().unwrap();
+        if runner.relabelling() {
+            replay_frames += 1;
+        }
+        for m in messages {
+            if let harness::play::runner::Message::Frame(f) = m {
+                if let Some(r) = f.relabel {
+                    assert_eq!(f.control, Control::Relabel);
+                    assert!(!r.waiting, "a robot starts the replay at once");
+                    shown.push((r.episode, f.step));
+                }
+            }
+        }
+        ticks += 1;
+        assert!(ticks < 40_000, "the episodes never ended");
+    }
+    let totals = runner.stop().unwrap();
+    let data = read_session(&out).unwrap();
+    assert_eq!(data.header.format, harness::play::FORMAT);
+    assert!(!data.relabels.is_empty(), "no block was requeried");
+    assert!(replay_frames > 0);
+    // Every relabelled block was replayed on the page step by step, at one step per tick.
+    let mut expected = Vec::new();
+    for r in &data.relabels {
+        let labels = r.actions.as_ref().expect("a robot never declines");
+        assert_eq!(labels.len(), r.len);
+        assert_eq!(r.time_ms.len(), r.len);
+        assert_eq!(r.truth.as_ref().unwrap().clean.len(), r.len);
+        expected.extend((r.start..r.start + r.len).map(|t| (r.index, t)));
+        // The filter admitted the new labels for the block, not the originals.
+        let d = data.decisions.iter().find(|d| d.index == r.index).unwrap();
+        let block = d
+            .blocks
+            .iter()
+            .find(|b| b["start"] == r.start && b["len"] == r.len)
+            .unwrap();
+        assert_eq!(block["outcome"], "requery_answered", "{block}");
+        for (i, label) in labels.iter().enumerate() {
+            let admitted = d.admitted.iter().find(|l| l.step == r.start + i).unwrap();
+            assert_eq!(&admitted.action, label);
+        }
+        let ep = data.episodes.iter().find(|e| e.index == r.index).unwrap();
+        assert_ne!(
+            &ep.actions[r.start..r.start + r.len],
+            &labels[..],
+            "the episode keeps its original labels"
+        );
+    }
+    // Each replayed state is shown once before it is labelled, and once more after the last.
+    shown.dedup();
+    assert_eq!(shown, expected);
+    let relabelled: usize = data.relabels.iter().map(|r| r.len).sum();
+    assert_eq!(totals.filter.requery_expert_steps, relabelled as u64);
+
+    // The recorded rule, with the recorded relabels, reproduces every decision.
+    let same = replay(&data, &data.header.config).unwrap();
+    let c = same.recorded.clone().unwrap();
+    assert_eq!((c.identical, c.first_difference), (c.compared, None));
+    assert_eq!(same.relabels.answered, data.relabels.len() as u64);
+    assert_eq!(same.relabels.unrecorded, 0);
+    // Without them the requeried blocks are dropped: the decisions differ.
+    let mut stripped = data.clone();
+    stripped.relabels.clear();
+    let dropped = replay(&stripped, &data.header.config).unwrap();
+    assert!(dropped.relabels.unrecorded > 0);
+    let c = dropped.recorded.unwrap();
+    assert!(c.identical < c.compared);
+    let _ = std::fs::remove_file(&out);
 }

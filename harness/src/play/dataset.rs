@@ -4,8 +4,9 @@
 //! learner was built from, who supervised). Then, in the order they happened: an [`EpisodeRecord`]
 //! per finished episode (states, the supervisor's raw inputs, executed actions, who was in control,
 //! the learner's action, novelty and risk, switches, timestamps), a [`DecisionRecord`] per
-//! filtered episode (the filter's report of every takeover and the admitted labels) and a
-//! [`RoundRecord`] per training round. The file is flushed and synced after every episode, so a
+//! filtered episode (the filter's report of every takeover and the admitted labels), a
+//! [`RelabelRecord`] per requeried block the supervisor relabelled on a replay (format version 2)
+//! and a [`RoundRecord`] per training round. The file is flushed and synced after every episode, so a
 //! closed tab, a dropped connection or a killed server loses no finished episode; an episode
 //! still running when the session stops is written with `partial: true` (it was never filtered,
 //! and [`read_session`] keeps it apart). Numbers are written by serde_json: an `f32` reads back
@@ -21,8 +22,13 @@ use serde::{Deserialize, Serialize};
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
-/// The format name in [`SessionHeader::format`].
-pub const FORMAT: &str = "consistency-il-play/1";
+/// The format name in [`SessionHeader::format`]. Version 2 added [`RelabelRecord`]s (a requery
+/// answered by the supervisor on a replay); [`read_session`] also reads version 1 files
+/// ([`FORMAT_V1`]), which have none.
+pub const FORMAT: &str = "consistency-il-play/2";
+
+/// The first version of the format (no relabel records), still read.
+pub const FORMAT_V1: &str = "consistency-il-play/1";
 
 /// One line of a session file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,6 +44,8 @@ pub enum Record {
     Decisions(DecisionRecord),
     /// One training round.
     Round(RoundRecord),
+    /// A requeried block relabelled (or declined) by the supervisor on a replay.
+    Relabel(RelabelRecord),
 }
 
 /// Who supervised the session.
@@ -295,6 +303,42 @@ pub fn block_values(
         .collect()
 }
 
+/// A requeried block of a finished episode, replayed to the supervisor, and their new labels:
+/// steps `start..start + len` of episode `index`, the recorded states shown again at the
+/// session's rate, and what the supervisor commanded at each. The episode's own record keeps
+/// the original labels; the filter admitted these instead (outcome `requery_answered`), or
+/// dropped the block when the supervisor declined (`actions` is `None`, outcome
+/// `requery_dropped`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RelabelRecord {
+    /// The episode's index.
+    pub index: u64,
+    /// The filter's episode id.
+    pub episode_id: u64,
+    /// The block's first step in the episode.
+    pub start: usize,
+    /// Its steps.
+    pub len: usize,
+    /// The new labels, `len` rows (`None`: declined).
+    pub actions: Option<Vec<Vec<f32>>>,
+    /// The person's raw input at each relabelled step (`null` for a robot), as many as labelled.
+    pub inputs: Vec<Option<Input>>,
+    /// When each step was labelled, ms since the session started.
+    pub time_ms: Vec<f64>,
+    /// Robot supervisor only: the clean actions and corruption flags of the new labels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth: Option<Truth>,
+}
+
+impl RelabelRecord {
+    /// The new labels flat (`len` × A), as the filter takes them; `None` when declined or when
+    /// the rows do not make `len` labels of `a_dim` values.
+    pub fn labels(&self, a_dim: usize) -> Option<Vec<f32>> {
+        let rows = self.actions.as_ref()?;
+        (rows.len() == self.len && rows.iter().all(|r| r.len() == a_dim)).then(|| rows.concat())
+    }
+}
+
 /// One training round.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RoundRecord {
@@ -374,6 +418,8 @@ pub struct SessionData {
     pub decisions: Vec<DecisionRecord>,
     /// Training rounds, in order.
     pub rounds: Vec<RoundRecord>,
+    /// Requeried blocks relabelled (or declined) by the supervisor, in order.
+    pub relabels: Vec<RelabelRecord>,
 }
 
 /// Reads a session file. A last line without its newline (a write cut short) is ignored; any
@@ -406,10 +452,13 @@ pub fn read_session(path: &Path) -> Result<SessionData, PlayError> {
             serde_json::from_str(buf.trim_end()).map_err(|e| format(line, e.to_string()))?;
         match (record, data.as_mut()) {
             (Record::Session(h), None) if header.is_none() => {
-                if h.format != FORMAT {
+                if h.format != FORMAT && h.format != FORMAT_V1 {
                     return Err(format(
                         line,
-                        format!("format {:?}, expected {FORMAT:?}", h.format),
+                        format!(
+                            "format {:?}, expected {FORMAT:?} or {FORMAT_V1:?}",
+                            h.format
+                        ),
                     ));
                 }
                 header = Some(h.clone());
@@ -419,6 +468,7 @@ pub fn read_session(path: &Path) -> Result<SessionData, PlayError> {
                     partial: Vec::new(),
                     decisions: Vec::new(),
                     rounds: Vec::new(),
+                    relabels: Vec::new(),
                 });
             }
             (Record::Session(_), _) => return Err(format(line, "a second session header".into())),
@@ -438,6 +488,7 @@ pub fn read_session(path: &Path) -> Result<SessionData, PlayError> {
             }
             (Record::Decisions(r), Some(d)) => d.decisions.push(r),
             (Record::Round(r), Some(d)) => d.rounds.push(r),
+            (Record::Relabel(r), Some(d)) => d.relabels.push(r),
         }
     }
     data.ok_or_else(|| format(1, "an empty file".into()))

@@ -4,8 +4,7 @@
 use super::dataset::{DecisionRecord, Label, LabelCounts, RoundRecord};
 use super::session::{Finished, Snapshot};
 use super::PlayError;
-use crate::run::{ChangedLabels, CleanLabelProbe, Method, RunConfig, Trainer};
-use consistency_core::RequeryPolicy;
+use crate::run::{ChangedLabels, CleanLabelProbe, Method, RunConfig, RunError, Trainer};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::thread::JoinHandle;
 
@@ -38,25 +37,39 @@ pub enum LearnerEvent {
         /// What to act with from the next episode on.
         snapshot: Snapshot,
     },
+    /// A block of an episode was requeried (`requery = expert`): the learner waits for the
+    /// supervisor's new labels on `reply` (`None`, or a dropped sender, declines: the block is
+    /// dropped).
+    Requery(RelabelRequest),
     /// The learner failed and stopped.
     Failed(String),
 }
 
+/// A requeried block waiting for the supervisor's new labels.
+#[derive(Debug)]
+pub struct RelabelRequest {
+    /// The episode's index.
+    pub index: u64,
+    /// The filter's episode id.
+    pub episode_id: u64,
+    /// The block's first step.
+    pub start: usize,
+    /// Its steps.
+    pub len: usize,
+    /// Where the new labels go (flat, `len` × A; `None` declines).
+    pub reply: Sender<Option<Vec<f32>>>,
+}
+
 /// Checks that `config` can run with a live supervisor: an online method that never needs the
 /// expert's clean action (not `bc`, not `oracle`, no clean-label probe) and never asks the
-/// supervisor again after the episode (no `requery = expert`, no `changed_labels = ask`).
+/// supervisor about single changed labels (no `changed_labels = ask`). `requery = expert` is
+/// allowed: a requeried block is replayed to the supervisor, who relabels it.
 pub fn check_config(config: &RunConfig) -> Result<(), PlayError> {
     if matches!(config.method, Method::Bc | Method::Oracle) {
         return Err(PlayError::Config(format!(
             "method {} cannot take a live supervisor (use thrifty, similarity-only, no-requery or full)",
             config.method
         )));
-    }
-    if config.requery == RequeryPolicy::AskExpert {
-        return Err(PlayError::Config(
-            "requery = expert would ask the supervisor again after the episode; use proposal or drop"
-                .into(),
-        ));
     }
     let run = config.resolve()?;
     let s = run.settings();
@@ -135,19 +148,36 @@ impl Learner {
     }
 
     /// Stops taking episodes and waits until every episode sent so far is filtered; returns the
-    /// events not read yet.
+    /// events not read yet. A requery asked from now on is declined (its block dropped, as a
+    /// replay does without a recorded relabel).
     pub fn finish(mut self) -> Vec<LearnerEvent> {
         self.episodes = None;
+        let events = self.drain();
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
-        self.events.try_iter().collect()
+        events
+    }
+
+    /// Every event until the thread has stopped, requeries declined (their reply dropped).
+    fn drain(&mut self) -> Vec<LearnerEvent> {
+        let mut out = Vec::new();
+        if self.thread.is_none() {
+            return out;
+        }
+        while let Ok(e) = self.events.recv() {
+            if !matches!(e, LearnerEvent::Requery(_)) {
+                out.push(e);
+            }
+        }
+        out
     }
 }
 
 impl Drop for Learner {
     fn drop(&mut self) {
         self.episodes = None;
+        self.drain();
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
@@ -181,7 +211,20 @@ fn learn(
             log,
         } = *finished;
         trainer.absorb_episode(&rollout, log)?;
-        let (labels, report) = trainer.admit_episode_reporting(&rollout)?;
+        let mut relabel = |start: usize, len: usize| -> Result<Option<Vec<f32>>, RunError> {
+            let (reply, answer) = channel();
+            let asked = events.send(LearnerEvent::Requery(RelabelRequest {
+                index: record.index,
+                episode_id: record.episode_id,
+                start,
+                len,
+                reply,
+            }));
+            // Nobody to ask (the session stopped): declined.
+            Ok(asked.ok().and_then(|()| answer.recv().ok().flatten()))
+        };
+        let relabel: &mut crate::run::Relabel<'_> = &mut relabel;
+        let (labels, report) = trainer.admit_episode_reporting(&rollout, Some(relabel))?;
         let admitted: Vec<Label> = report
             .steps
             .iter()

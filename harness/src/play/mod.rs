@@ -16,13 +16,17 @@
 //!   flushed per episode). A clock that calls [`Runner::tick`](runner::Runner::tick) at the
 //!   environment's rate (50 Hz lander, 25 Hz Panda) is the web server's job (`server`, feature
 //!   `play`), or a test's.
-//! - [`replay`] reruns any rule on the takeovers of a recorded session.
+//! - [`relabel::Relabelling`] replays a requeried block (`requery = expert`) for the supervisor
+//!   to relabel, while the live episode holds still.
+//! - [`replay`] reruns any rule on the takeovers of a recorded session, relabelled blocks
+//!   answered from the file.
 
 #[cfg(feature = "play")]
 pub mod bench;
 pub mod dataset;
 pub mod input;
 pub mod learner;
+pub mod relabel;
 pub mod replay;
 pub mod runner;
 pub mod scene;

@@ -4,8 +4,11 @@
 //! config's seed, encoder and memory), then every finished episode goes through it in recorded
 //! order with its recorded episode id: with the recorded config the decisions are the recorded
 //! ones exactly (the memory grows by the same admitted segments), with another rule they are what
-//! that rule would have done with the same takeovers. Only what is knowable without ground truth
-//! is reported: the filter's counts and how many labels were admitted, changed or dropped.
+//! that rule would have done with the same takeovers. A requeried block (`requery = expert`) is
+//! answered with the supervisor's recorded new labels for it, or dropped when the session has
+//! none (another rule may requery blocks nobody relabelled). Only what is knowable without
+//! ground truth is reported: the filter's counts and how many labels were admitted, changed or
+//! dropped.
 
 use super::dataset::{DecisionRecord, Label, LabelCounts, SessionData};
 use super::learner::check_config;
@@ -41,8 +44,24 @@ pub struct ReplayReport {
     pub filter: FilterStats,
     /// The decisions on every episode.
     pub decisions: Vec<DecisionRecord>,
+    /// Requeries answered from the session's relabel records (`requery = expert`).
+    pub relabels: RelabelCounts,
     /// Against the recorded decisions, when the config is the recorded one.
     pub recorded: Option<Comparison>,
+}
+
+/// How the replay's requeries were answered.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct RelabelCounts {
+    /// Blocks the filter requeried (and asked the supervisor about).
+    pub asked: u64,
+    /// Answered with the supervisor's recorded new labels.
+    pub answered: u64,
+    /// Declined by the supervisor (recorded without labels): dropped.
+    pub declined: u64,
+    /// Without a relabel record (another rule requeries other blocks, or the session stopped
+    /// during the replay): dropped.
+    pub unrecorded: u64,
 }
 
 /// Reruns the filter of `config` on the finished episodes of `data` (`config.env` must be the
@@ -66,15 +85,26 @@ pub fn replay(data: &SessionData, config: &RunConfig) -> Result<ReplayReport, Pl
         labels: LabelCounts::default(),
         filter: FilterStats::default(),
         decisions: Vec::new(),
+        relabels: RelabelCounts::default(),
         recorded: None,
-    };
-    let mut relabel = |t: usize| -> Result<Vec<f32>, RunError> {
-        Err(RunError::Config(format!(
-            "step {t}: a replay cannot ask the supervisor again"
-        )))
     };
     for ep in &data.episodes {
         let rollout = rollout_of(ep, s_dim)?;
+        let counts = &mut report.relabels;
+        let mut relabel = |start: usize, len: usize| -> Result<Option<Vec<f32>>, RunError> {
+            counts.asked += 1;
+            let found = data
+                .relabels
+                .iter()
+                .find(|r| r.index == ep.index && r.start == start && r.len == len);
+            let labels = found.and_then(|r| r.labels(a_dim));
+            match (found, &labels) {
+                (None, _) => counts.unrecorded += 1,
+                (Some(_), None) => counts.declined += 1,
+                (Some(_), Some(_)) => counts.answered += 1,
+            }
+            Ok(labels)
+        };
         let admitted = gate.admit(
             &rollout,
             ep.episode_id,

@@ -7,6 +7,7 @@ use super::dataset::{
 };
 use super::input::{Command, RobotSupervisor, Supervisor};
 use super::learner::{Learner, LearnerEvent};
+use super::relabel::Relabelling;
 use super::session::{Frame, Session};
 use super::PlayError;
 use crate::noise::NoiseSpec;
@@ -124,8 +125,15 @@ pub struct Runner {
     writer: SessionWriter,
     header: SessionHeader,
     synchronous: bool,
-    /// Finished episodes waiting for their decisions (for the page's view).
+    /// Finished episodes waiting for their decisions (for the page's view and replays).
     waiting: Vec<EpisodeRecord>,
+    /// Episodes handed to the learner and not filtered yet.
+    outstanding: usize,
+    /// A round's end announced and not reported yet.
+    round_pending: bool,
+    /// A requeried block being replayed for the supervisor.
+    relabel: Option<Relabelling>,
+    config: RunConfig,
     totals: Totals,
     learner_state: String,
 }
@@ -188,7 +196,7 @@ impl Runner {
             harness_version: env!("CARGO_PKG_VERSION").into(),
         };
         let writer = SessionWriter::create(&rc.out, &header)?;
-        let session = Session::new(rc.config, snapshot, supervisor, segment_len)?;
+        let session = Session::new(rc.config.clone(), snapshot, supervisor, segment_len)?;
         Ok(Runner {
             session,
             learner,
@@ -196,6 +204,10 @@ impl Runner {
             header,
             synchronous: rc.synchronous,
             waiting: Vec::new(),
+            outstanding: 0,
+            round_pending: false,
+            relabel: None,
+            config: rc.config,
             totals: Totals::default(),
             learner_state: "ready".into(),
         })
@@ -226,26 +238,49 @@ impl Runner {
         &self.learner_state
     }
 
-    /// Passes a supervisor's command to the session.
+    /// Passes a supervisor's command to the session, or to the replay of a requeried block
+    /// while one runs (the held input still reaches the session).
     pub fn command(&mut self, command: Command) {
-        self.session.command(command);
+        match self.relabel.as_mut() {
+            Some(r) => {
+                if let Command::Input { input, .. } = &command {
+                    self.session.hold(input.clone());
+                }
+                r.command(&command);
+            }
+            None => self.session.command(command),
+        }
     }
 
-    /// The current frame.
+    /// Whether the learner has filtered every finished episode, retrained after every round
+    /// that ended, and no requeried block waits for its replay.
+    pub fn settled(&self) -> bool {
+        self.outstanding == 0 && !self.round_pending && self.relabel.is_none()
+    }
+
+    /// Whether a requeried block is being replayed for the supervisor.
+    pub fn relabelling(&self) -> bool {
+        self.relabel.is_some()
+    }
+
+    /// The current frame (the replay's while a requeried block is replayed).
     pub fn frame(&self) -> Frame {
-        self.session.frame()
+        match &self.relabel {
+            Some(r) => r.frame(&self.session),
+            None => self.session.frame(),
+        }
     }
 
-    /// Handles one learner event; returns whether a round's end follows it.
-    fn handle(&mut self, event: LearnerEvent, out: &mut Vec<Message>) -> Result<bool, PlayError> {
-        let mut round_follows = false;
+    /// Handles one learner event.
+    fn handle(&mut self, event: LearnerEvent, out: &mut Vec<Message>) -> Result<(), PlayError> {
         match event {
             LearnerEvent::Filtered {
                 decisions,
                 thresholds,
                 round_follows: r,
             } => {
-                round_follows = r;
+                self.outstanding = self.outstanding.saturating_sub(1);
+                self.round_pending |= r;
                 self.session.update_thresholds(thresholds);
                 self.writer.write(&Record::Decisions(decisions.clone()))?;
                 self.totals.filtered += 1;
@@ -263,6 +298,7 @@ impl Runner {
                 }
             }
             LearnerEvent::Round { record, snapshot } => {
+                self.round_pending = false;
                 self.session.update(snapshot);
                 self.writer.write(&Record::Round(record.clone()))?;
                 self.writer.sync()?;
@@ -273,13 +309,20 @@ impl Runner {
                     learner: self.learner_state.clone(),
                 });
             }
+            LearnerEvent::Requery(request) => {
+                let person = self.header.supervisor == SupervisorRecord::Person;
+                // Without its episode (never the case) the request is dropped: declined.
+                if let Some(ep) = self.waiting.iter().find(|e| e.index == request.index) {
+                    self.relabel = Some(Relabelling::start(request, ep, &self.config, person)?);
+                }
+            }
             LearnerEvent::Ready { .. } => {}
             LearnerEvent::Failed(e) => {
                 self.learner_state = format!("failed: {e}");
                 return Err(PlayError::Learner(e));
             }
         }
-        Ok(round_follows)
+        Ok(())
     }
 
     /// Handles the learner's events that have arrived.
@@ -292,10 +335,28 @@ impl Runner {
     }
 
     /// One control step: the learner's events, then the session's step; a finished episode is
-    /// written (flushed and synced) and handed to the learner. Returns the messages for the page,
-    /// the frame last.
+    /// written (flushed and synced) and handed to the learner. While a requeried block is
+    /// replayed, the tick is one step of the replay instead (the live episode holds still).
+    /// Returns the messages for the page, the frame last.
     pub fn tick(&mut self) -> Result<Vec<Message>, PlayError> {
+        let replaying = self.relabel.is_some();
         let mut out = self.poll()?;
+        if self.synchronous && self.relabel.is_none() {
+            self.settle(&mut out)?;
+        }
+        if let Some(r) = self.relabel.as_mut() {
+            // A replay that starts now shows its first state first.
+            let done = replaying && r.tick(&mut self.session)?;
+            out.push(Message::Frame(r.frame(&self.session)));
+            if done {
+                if let Some(r) = self.relabel.take() {
+                    let record = r.finish();
+                    self.writer.write(&Record::Relabel(record))?;
+                    self.writer.sync()?;
+                }
+            }
+            return Ok(out);
+        }
         let tick = self.session.tick()?;
         if let Some(finished) = tick.finished {
             let record = &finished.record;
@@ -309,39 +370,35 @@ impl Runner {
                 episode_return: record.episode_return,
                 success: record.success,
             });
-            let mut kept = record.clone();
-            kept.obs.clear();
-            self.waiting.push(kept);
+            self.waiting.push(record.clone());
+            self.outstanding += 1;
             self.learner.send(finished)?;
             if self.synchronous {
                 self.settle(&mut out)?;
             }
         }
-        out.push(Message::Frame(self.session.frame()));
+        out.push(Message::Frame(self.frame()));
         Ok(out)
     }
 
-    /// Waits for the learner to filter the latest episode (and to retrain when its round ended).
+    /// Waits for the learner to filter every episode sent (and to retrain when a round ended),
+    /// or until it asks for a requeried block's new labels (the replay runs on the next ticks).
     fn settle(&mut self, out: &mut Vec<Message>) -> Result<(), PlayError> {
-        let mut round_pending = false;
-        loop {
+        while (self.outstanding > 0 || self.round_pending) && self.relabel.is_none() {
             let e = self
                 .learner
                 .wait_event()
                 .ok_or_else(|| PlayError::Learner("the learner stopped".into()))?;
-            let is_round = matches!(e, LearnerEvent::Round { .. });
-            let is_filtered = matches!(e, LearnerEvent::Filtered { .. });
-            let follows = self.handle(e, out)?;
-            round_pending = (round_pending || follows) && !is_round;
-            if (is_filtered || is_round) && !round_pending {
-                return Ok(());
-            }
+            self.handle(e, out)?;
         }
+        Ok(())
     }
 
     /// Stops: the running episode is written as partial, the learner filters every finished
     /// episode it has (their decisions are written) and stops. Returns the totals.
     pub fn stop(mut self) -> Result<Totals, PlayError> {
+        // A replay still running is declined (no record: a replay declines it too).
+        self.relabel = None;
         let partial = self.session.partial();
         if !partial.is_empty() {
             self.writer.write(&Record::Episode(partial))?;

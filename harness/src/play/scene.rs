@@ -60,6 +60,21 @@ impl PlayEnv {
         }
     }
 
+    /// A fresh environment of `config.env` with the settings the learner's runs use (the
+    /// lander's wind).
+    pub fn for_config(config: &crate::run::RunConfig) -> Result<Self, super::PlayError> {
+        let mut env = PlayEnv::new(config.env);
+        let wind = config
+            .resolve()
+            .map_err(|e| super::PlayError::Config(e.to_string()))?
+            .settings()
+            .lander;
+        env.env_mut()
+            .set_wind(wind)
+            .map_err(|e| super::PlayError::Config(e.to_string()))?;
+        Ok(env)
+    }
+
     /// The environment as the learning loop sees it.
     pub fn env_mut(&mut self) -> &mut dyn Env {
         match self {

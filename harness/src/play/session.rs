@@ -44,6 +44,9 @@ pub enum Control {
     Asking,
     /// The supervisor.
     Supervisor,
+    /// A requeried block of a finished episode is replayed for the supervisor to relabel (the
+    /// live episode holds still).
+    Relabel,
 }
 
 /// The learner's view of the current step.
@@ -86,6 +89,26 @@ pub struct Frame {
     pub episode_return: f64,
     /// Supervised steps so far in the episode.
     pub supervised: usize,
+    /// While a requeried block is replayed ([`Control::Relabel`]): which, and how far.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub relabel: Option<RelabelView>,
+}
+
+/// The replay of a requeried block, for the page.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RelabelView {
+    /// The episode.
+    pub episode: u64,
+    /// The block's first step.
+    pub start: usize,
+    /// Its steps.
+    pub len: usize,
+    /// Steps relabelled so far.
+    pub done: usize,
+    /// Whether the replay waits for the person to start it.
+    pub waiting: bool,
+    /// The original label at the step shown.
+    pub original: Vec<f32>,
 }
 
 /// A finished (or stopped) episode: its record, and the rollout and switching statistics the
@@ -168,16 +191,7 @@ impl Session {
         min_takeover: usize,
     ) -> Result<Self, PlayError> {
         let kind = config.env;
-        let mut env = PlayEnv::new(kind);
-        // The wind the learner's runs blow (the lander's default is windy).
-        let wind = config
-            .resolve()
-            .map_err(|e| PlayError::Config(e.to_string()))?
-            .settings()
-            .lander;
-        env.env_mut()
-            .set_wind(wind)
-            .map_err(|e| PlayError::Config(e.to_string()))?;
+        let env = PlayEnv::for_config(&config)?;
         let bounds = env.env().action_bounds();
         let s_dim = env.env().policy_obs_dim();
         let mut s = Session {
@@ -246,6 +260,29 @@ impl Session {
             Some(next) => next.thresholds = thresholds,
             None => self.pending_thresholds = Some(thresholds),
         }
+    }
+
+    /// The robot supervisor's label at full observation `obs` (`None` for a person): what it
+    /// answers when a requeried block is replayed.
+    pub fn robot_label(
+        &mut self,
+        obs: &[f32],
+    ) -> Option<Result<super::input::RobotLabel, PlayError>> {
+        match &mut self.supervisor {
+            Supervisor::Robot(robot) => Some(robot.label(obs, (&self.bounds.0, &self.bounds.1))),
+            Supervisor::Person => None,
+        }
+    }
+
+    /// Milliseconds since the session started.
+    pub fn elapsed_ms(&self) -> f64 {
+        self.clock.elapsed().as_secs_f64() * 1e3
+    }
+
+    /// Keeps the person's held `input` (while a replay takes the commands) without answering a
+    /// request for help.
+    pub fn hold(&mut self, input: Input) {
+        self.input = input;
     }
 
     /// Applies a supervisor's command (it takes effect at the next tick). Any command answers a
@@ -482,6 +519,7 @@ impl Session {
             ack: self.ack,
             episode_return: r.episode_return,
             supervised: r.supervised_steps(),
+            relabel: None,
         }
     }
 }

@@ -168,6 +168,10 @@ fn filter_episode_of(
     })
 }
 
+/// Fresh labels for steps `start..start + len` of an episode (flat, `len` × A), or `None` to
+/// decline: what [`LabelGate::admit`] asks when it requeries.
+pub(crate) type Relabel<'a> = dyn FnMut(usize, usize) -> Result<Option<Vec<f32>>, RunError> + 'a;
+
 /// The expert labels of one episode that reach the human buffer, with the filter's counts.
 #[derive(Debug, Default)]
 pub(crate) struct Admitted {
@@ -313,10 +317,11 @@ impl LabelGate {
         ))
     }
 
-    /// The admitted labels of episode `r` (core id `episode_id`). `relabel(t)` gives a fresh label
-    /// for step `t` when a segment is requeried with [`RequeryPolicy::AskExpert`] or a changed
-    /// label is asked again ([`ChangedLabels::Ask`]); its first error
-    /// ends the call.
+    /// The admitted labels of episode `r` (core id `episode_id`). `relabel(start, len)` gives
+    /// fresh labels for steps `start..start + len` (flat, `len` × A) when a segment is requeried
+    /// with [`RequeryPolicy::AskExpert`] or a changed label is asked again
+    /// ([`ChangedLabels::Ask`], one step at a time); `None` declines (the segment, or the
+    /// label, is dropped); its first error ends the call.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn admit(
         &mut self,
@@ -324,7 +329,7 @@ impl LabelGate {
         episode_id: u64,
         (s_dim, a_dim): (usize, usize),
         env: &dyn Env,
-        relabel: &mut dyn FnMut(usize) -> Result<Vec<f32>, RunError>,
+        relabel: &mut Relabel<'_>,
     ) -> Result<Admitted, RunError> {
         let mut out = Admitted::default();
         let expert_steps = (0..r.len()).filter(|&t| r.expert[t]);
@@ -363,18 +368,13 @@ impl LabelGate {
         let episode = filter_episode_of(r, episode_id, (s_dim, a_dim), env, contexts)?;
         let mut failure: Option<RunError> = None;
         let mut oracle = |seg: &Segment, _proposal: &[f32]| -> Option<Vec<f32>> {
-            let start = seg.origin().start;
-            let mut labels = Vec::with_capacity(seg.len() * a_dim);
-            for t in start..start + seg.len() {
-                match relabel(t) {
-                    Ok(a) => labels.extend(a),
-                    Err(e) => {
-                        failure = Some(e);
-                        return None;
-                    }
+            match relabel(seg.origin().start, seg.len()) {
+                Ok(labels) => labels,
+                Err(e) => {
+                    failure = Some(e);
+                    None
                 }
             }
-            Some(labels)
         };
         let filtered = f.filter_episode(&episode, &mut oracle as &mut dyn RequeryOracle)?;
         if let Some(e) = failure {
@@ -400,13 +400,18 @@ impl LabelGate {
             ChangedLabels::Admit => {}
             ChangedLabels::Drop => out.steps.retain(|s| !s.changed),
             ChangedLabels::Ask => {
+                let mut declined = Vec::new();
                 for s in out.steps.iter_mut().filter(|s| s.changed) {
-                    let fresh = relabel(s.index)?;
+                    let Some(fresh) = relabel(s.index, 1)? else {
+                        declined.push(s.index);
+                        continue;
+                    };
                     s.changed =
                         r.actions.get(s.index * a_dim..(s.index + 1) * a_dim) != Some(&fresh[..]);
                     s.action = fresh;
                     out.stats.requery_expert_steps += 1;
                 }
+                out.steps.retain(|s| !declined.contains(&s.index));
             }
         }
         if probe != CleanLabelProbe::Off {

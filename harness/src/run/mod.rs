@@ -36,6 +36,7 @@ pub use config::{
     MAX_DEMOS,
 };
 pub use error::RunError;
+pub(crate) use filter_hook::Relabel;
 pub use filter_hook::{scale_transition, transition_rows};
 pub use progress::{ProgressEvent, Stage};
 pub use result::{

@@ -2,7 +2,7 @@
 
 use super::buffers::{l2, push_transitions, HumanBuffer};
 use super::evaluation::Evaluation;
-use super::filter_hook::{Admitted, EncoderLoss, LabelGate};
+use super::filter_hook::{Admitted, EncoderLoss, LabelGate, Relabel};
 use super::progress::{ProgressEvent, Stage};
 use super::rollout::{EnvDriver, Rollout};
 use super::seeds::{derive_seed, rng, stream};
@@ -404,15 +404,17 @@ impl<'a> Trainer<'a> {
     /// # Errors
     /// [`RunError::Offline`] for BC, filter and noise errors.
     pub fn admit_episode(&mut self, r: &Rollout) -> Result<EpisodeLabels, RunError> {
-        Ok(self.admit_episode_reporting(r)?.0)
+        Ok(self.admit_episode_reporting(r, None)?.0)
     }
 
     /// [`Trainer::admit_episode`], also returning what the filter hook admitted: the labels and
     /// the filter's report of every expert block (its decision with the evidence; no blocks
-    /// without a filter).
+    /// without a filter). A requery asks `relabel` when given (a live supervisor), else the
+    /// run's noisy expert.
     pub(crate) fn admit_episode_reporting(
         &mut self,
         r: &Rollout,
+        relabel: Option<&mut Relabel<'_>>,
     ) -> Result<(EpisodeLabels, Admitted), RunError> {
         let Some(online) = self.online.as_mut() else {
             return Err(RunError::Offline(self.run.config().method));
@@ -437,15 +439,23 @@ impl<'a> Trainer<'a> {
         let episode_id = self.run.config().demos as u64 + self.online_episodes.saturating_sub(1);
         let (driver, feedback) = (&self.driver, &self.run.config().feedback_noise);
         let rng = &mut online.feedback_rng;
-        let mut relabel = |t: usize| -> Result<Vec<f32>, RunError> {
-            let obs = r.full_obs.get(t).ok_or_else(|| {
-                RunError::Config(format!("requery of step {t} outside the episode"))
-            })?;
-            Ok(driver.label(obs, feedback, "feedback", rng)?.1)
+        let mut expert = |start: usize, len: usize| -> Result<Option<Vec<f32>>, RunError> {
+            let mut labels = Vec::with_capacity(len * a_dim);
+            for t in start..start + len {
+                let obs = r.full_obs.get(t).ok_or_else(|| {
+                    RunError::Config(format!("requery of step {t} outside the episode"))
+                })?;
+                labels.extend(driver.label(obs, feedback, "feedback", rng)?.1);
+            }
+            Ok(Some(labels))
         };
-        let admitted =
-            self.gate
-                .admit(r, episode_id, (s_dim, a_dim), &*driver.env, &mut relabel)?;
+        let relabel: &mut Relabel<'_> = match relabel {
+            Some(f) => f,
+            None => &mut expert,
+        };
+        let admitted = self
+            .gate
+            .admit(r, episode_id, (s_dim, a_dim), &*driver.env, relabel)?;
         let mut admitted_at: Vec<Option<&[f32]>> = vec![None; r.len()];
         for step in &admitted.steps {
             admitted_at[step.index] = Some(&step.action);

@@ -19,7 +19,8 @@ pub struct LearnerArgs {
     /// Rule family of the consistency methods: consensus or paper.
     #[arg(long, default_value = "consensus")]
     rule: RuleFamily,
-    /// Requery resolution of `full`: proposal or drop (a person is not asked again).
+    /// Requery resolution of `full`: proposal (substitute the consensus), expert (replay the
+    /// block for the supervisor to relabel) or drop.
     #[arg(long, default_value = "proposal", value_parser = requery::parse)]
     requery: consistency_core::RequeryPolicy,
     /// Bootstrap demonstrations by the scripted expert.
@@ -208,6 +209,13 @@ fn print_report(path: &std::path::Path, partial: &usize, r: &ReplayReport) {
         "blocks   kept {}, corrected {}, requeried {}, discarded {}, passed through {}; steps changed {}, requeries dropped {}",
         f.kept, f.corrected, f.requeried, f.discarded, f.passed_through, f.steps_changed, f.requery_dropped
     );
+    let q = &r.relabels;
+    if q.asked > 0 {
+        println!(
+            "requeries asked {}: relabelled from the session {}, declined {}, not relabelled in the session {} (dropped)",
+            q.asked, q.answered, q.declined, q.unrecorded
+        );
+    }
     match &r.recorded {
         Some(c) => println!(
             "recorded decisions: {} of {} episodes identical{}",

@@ -5,7 +5,7 @@
 "use strict";
 const $ = (id) => document.getElementById(id);
 const view = new URLSearchParams(location.search).has("view");
-let ws, env = null, frame = null, seq = 0, rounds = [], lastDecision = null;
+let ws, env = null, frame = null, seq = 0, rounds = [], lastDecision = null, robot = false;
 const held = new Set();
 let padAxes = [];
 let camAz = -0.9, camEl = 0.45, dragging = null;
@@ -14,7 +14,7 @@ const KEYS = {
   lander: "<kbd>↑</kbd>/<kbd>W</kbd> main engine · <kbd>←</kbd><kbd>→</kbd> (<kbd>A</kbd><kbd>D</kbd>) side engines",
   panda: "<kbd>↑</kbd><kbd>↓</kbd> away from / towards the robot · <kbd>←</kbd><kbd>→</kbd> left / right · <kbd>W</kbd><kbd>S</kbd> up / down · <kbd>E</kbd> open, <kbd>Q</kbd> close the fingers · drag the view to turn it",
 };
-const COMMON = "<br><kbd>T</kbd> or <kbd>Space</kbd> take over (and answer a request for help; any control key answers too) · <kbd>H</kbd> hand back · <kbd>R</kbd> reset the episode. Gamepad: left stick (and right stick y for the arm's height), button A take over, B hand back, Y reset.";
+const COMMON = "<br><kbd>T</kbd> or <kbd>Space</kbd> take over (and answer a request for help; any control key answers too) · <kbd>H</kbd> hand back · <kbd>R</kbd> reset the episode. When the filter asks you to relabel a block: <kbd>T</kbd> starts its replay, <kbd>H</kbd> declines. Gamepad: left stick (and right stick y for the arm's height), button A take over, B hand back, Y reset.";
 
 function send(obj) {
   if (view || !ws || ws.readyState !== 1) return;
@@ -39,7 +39,9 @@ function connect() {
 
 function hello(m) {
   env = m.env;
-  const sup = m.supervisor.kind === "robot" ? `robot supervisor (noise σ ${m.supervisor.noise.sigma})` : "person";
+  const n = m.supervisor.noise, short = (v) => Number(Number(v).toPrecision(3));
+  const sup = m.supervisor.kind === "robot" ? `robot supervisor (noise σ ${short(n.sigma)}${n.p < 1 ? ` on ${Math.round(100 * n.p)}% of labels` : ""})` : "person";
+  robot = m.supervisor.kind === "robot";
   $("meta").textContent = `${m.env} · ${m.method} (${m.rule} rule) · ${sup} · ${m.step_hz} Hz · ${m.session}`;
   $("keys").innerHTML = (KEYS[m.env] || "") + COMMON;
   rounds = []; plotRounds();
@@ -198,18 +200,21 @@ function initThree() {
   const grid = new THREE.GridHelper(0.8, 8, 0x55657a, 0x4a5868); grid.rotation.x = Math.PI / 2; grid.position.set(-0.3, 0, 0.001); scene.add(grid);
   const white = new THREE.MeshStandardMaterial({ color: 0xe8ecf1, roughness: 0.5 });
   const joint = new THREE.MeshStandardMaterial({ color: 0x4c8bf5, roughness: 0.4 });
+  // Links thinning towards the hand; a joint sphere at the base and at joint frames 1 to 7 (the
+  // grasp target, the arm's last point, gets none: the hand and fingers sit above it).
   const links = [], joints = [];
-  for (let i = 0; i < 8; i++) { const m = new THREE.Mesh(new THREE.CylinderGeometry(0.035, 0.035, 1, 16), white); scene.add(m); links.push(m); }
-  for (let i = 0; i < 9; i++) { const m = new THREE.Mesh(new THREE.SphereGeometry(i === 0 ? 0.07 : 0.045, 16, 12), i === 0 ? white : joint); scene.add(m); joints.push(m); }
+  for (let i = 0; i < 8; i++) { const r = i < 3 ? 0.032 : i < 6 ? 0.027 : 0.02; const m = new THREE.Mesh(new THREE.CylinderGeometry(r, r, 1, 16), white); scene.add(m); links.push(m); }
+  for (let i = 0; i < 8; i++) { const m = new THREE.Mesh(new THREE.SphereGeometry(i === 0 ? 0.07 : i < 6 ? 0.038 : 0.03, 16, 12), i === 0 ? white : joint); scene.add(m); joints.push(m); }
   const fingerMat = new THREE.MeshStandardMaterial({ color: 0xffd166, roughness: 0.4 });
-  const fingers = [0, 1].map(() => { const m = new THREE.Mesh(new THREE.BoxGeometry(0.012, 0.012, 0.05), fingerMat); scene.add(m); return m; });
+  const hand = new THREE.Mesh(new THREE.BoxGeometry(0.05, 0.2, 0.045), white); scene.add(hand);
+  const fingers = [0, 1].map(() => { const m = new THREE.Mesh(new THREE.BoxGeometry(0.018, 0.012, 0.05), fingerMat); scene.add(m); return m; });
   const cube = new THREE.Mesh(new THREE.BoxGeometry(0.04, 0.04, 0.04), new THREE.MeshStandardMaterial({ color: 0xd04848, roughness: 0.6 }));
   scene.add(cube);
   const goal = new THREE.Mesh(new THREE.SphereGeometry(0.02, 20, 14), new THREE.MeshStandardMaterial({ color: 0x50dc78, transparent: true, opacity: 0.55 }));
   scene.add(goal);
   const shadowMat = new THREE.MeshBasicMaterial({ color: 0x000000, transparent: true, opacity: 0.35 });
   const shadows = [0.025, 0.03, 0.02].map((r) => { const m = new THREE.Mesh(new THREE.CylinderGeometry(r, r, 0.001, 24), shadowMat); m.rotation.x = Math.PI / 2; scene.add(m); return m; });
-  return { renderer, scene, camera, links, joints, fingers, cube, goal, shadows };
+  return { renderer, scene, camera, links, joints, hand, fingers, cube, goal, shadows };
 }
 
 const Y_AXIS = typeof THREE === "undefined" ? null : new THREE.Vector3(0, 1, 0);
@@ -218,8 +223,13 @@ function drawPanda3d(s) {
   const target = [-0.25, 0, 0.15], dist = 1.7;
   t.camera.position.set(target[0] + dist * Math.cos(camEl) * Math.cos(camAz), target[1] + dist * Math.cos(camEl) * Math.sin(camAz), target[2] + dist * Math.sin(camEl));
   t.camera.lookAt(target[0], target[1], target[2]);
+  // The arm's last point is the grasp target between the fingertips; the hand sits HAND_UP above
+  // it (the gripper points down) and the last link ends there.
+  const HAND_UP = 0.075;
   const pts = s.arm.map((p) => new THREE.Vector3(p[0], p[1], p[2]));
-  t.joints.forEach((m, i) => { m.visible = i < pts.length; if (m.visible) m.position.copy(pts[i]); });
+  const tcp = s.arm[s.arm.length - 1];
+  if (pts.length > 1) pts[pts.length - 1] = new THREE.Vector3(tcp[0], tcp[1], tcp[2] + HAND_UP);
+  t.joints.forEach((m, i) => { m.visible = i < pts.length - 1 || pts.length === 1; if (m.visible) m.position.copy(pts[i]); });
   t.links.forEach((m, i) => {
     m.visible = i + 1 < pts.length;
     if (!m.visible) return;
@@ -230,8 +240,9 @@ function drawPanda3d(s) {
     m.quaternion.setFromUnitVectors(Y_AXIS, d.divideScalar(len));
     m.scale.set(1, len, 1);
   });
-  const tcp = s.arm[s.arm.length - 1];
-  t.fingers.forEach((m, i) => { m.visible = s.arm.length > 1; m.position.set(tcp[0], tcp[1] + (i ? 1 : -1) * (s.width / 2 + 0.006), tcp[2] + 0.015); });
+  t.hand.visible = s.arm.length > 1;
+  t.hand.position.set(tcp[0], tcp[1], tcp[2] + HAND_UP);
+  t.fingers.forEach((m, i) => { m.visible = s.arm.length > 1; m.position.set(tcp[0], tcp[1] + (i ? 1 : -1) * (s.width / 2 + 0.006), tcp[2] + 0.028); });
   t.cube.position.set(s.cube[0], s.cube[1], s.cube[2]);
   // The observation's Euler angles are extrinsic x, y, z rotations (PyBullet's convention).
   t.cube.rotation.set(s.cube_rot[0], s.cube_rot[1], s.cube_rot[2], "ZYX");
@@ -248,13 +259,19 @@ const fmt = (v, d = 3) => (v === undefined || v === null || !isFinite(v) ? "–"
 const fmtA = (a) => (a && a.length ? `[${a.map((v) => fmt(v, 2)).join(", ")}]` : "–");
 
 function panels(f) {
-  const cue = $("cue");
-  cue.className = f.control;
-  cue.textContent = f.control === "asking"
+  const cue = $("cue"), R = f.relabel;
+  cue.className = f.control + (R && R.waiting ? " waiting" : "");
+  cue.textContent = R
+    ? (R.waiting
+      ? `The filter asks you to relabel steps ${R.start}–${R.start + R.len - 1} of episode ${R.episode}: a replay of its ${R.len} recorded states at the real rate. Hold the keys you would press, T starts; H declines (the block is dropped)`
+      : `Relabelling episode ${R.episode}, steps ${R.start}–${R.start + R.len - 1}: step ${Math.min(R.done + 1, R.len)} of ${R.len}; the keys you hold are the labels (recorded: ${fmtA(R.original)})`)
+    : f.control === "asking"
     ? `The learner asks for help (${f.asking === "risk" ? "risk: Q below ε_H" : "novelty above β_H"}): press T or a control key to take over`
     : f.control === "supervisor" ? "You are in control: H hands back to the learner" : "Learner in control (T takes over)";
   const th = f.thresholds, L = f.learner;
-  $("epinfo").textContent = `episode ${f.episode}, step ${f.step}, return ${fmt(f.return, 1)}, your steps ${f.supervised}`;
+  $("epinfo").textContent = R
+    ? `replay of episode ${f.episode}, step ${f.step}, relabelled ${R.done} of ${R.len}`
+    : `episode ${f.episode}, step ${f.step}, return ${fmt(f.return, 1)}, ${robot ? "supervised" : "your"} steps ${f.supervised}`;
   $("nov").textContent = fmt(L.novelty, 4); $("betah").textContent = fmt(th.beta_h, 4);
   meter("novfill", "novmark", L.novelty, th.beta_h, Math.max(th.beta_h * 2, L.novelty, 1e-6));
   $("q").textContent = fmt(L.q); $("epsh").textContent = fmt(th.eps_h); $("epsr").textContent = fmt(th.eps_r);
