@@ -200,10 +200,21 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
                 "critic_steps_per_iteration=10",
             ])
             .args(["--set", "encoder_steps=10", "--set", "segment_len=8"])
+            // Requeried blocks are replayed for relabelling; a fixed step threshold and a
+            // requery from the first outlier on make one likely on the first takeovers.
+            .args(["--requery", "expert", "--set", "consensus.noise_kappa=0"])
+            .args([
+                "--set",
+                "consensus.tau_a=1.5",
+                "--set",
+                "consensus.chunk_frac=0.01",
+            ])
+            .args(["--set", "consensus.chunk_support=1"])
             .arg("--out")
             .arg(&session)
             .stdout(Stdio::piped())
-            .stderr(Stdio::null())
+            // The server's log stays beside the session when the test fails.
+            .stderr(std::fs::File::create(dir.join("server.log")).unwrap())
             .spawn()
             .unwrap(),
     );
@@ -278,9 +289,13 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
             Duration::from_secs(60),
         )
         .await;
-        // Three takeovers of about 20 steps, each ended by a reset: three finished episodes.
+        // Three takeovers of about 20 steps, each ended by a reset: three finished episodes
+        // (up to three more until the filter has requeried a block for relabelling).
         let mut relabelled = 0;
-        for round in 0..3 {
+        for round in 0..6 {
+            if round >= 3 && relabelled > 0 {
+                break;
+            }
             cdp.press("t", "KeyT", 84).await;
             cdp.wait_for(
                 "frame.control === 'supervisor'",
@@ -288,6 +303,7 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
                 Duration::from_secs(10),
             )
             .await;
+            let episode = cdp.eval("frame.episode").await.as_u64().unwrap();
             cdp.key("keyDown", "ArrowUp", "ArrowUp", 38).await;
             tokio::time::sleep(Duration::from_millis(250)).await;
             cdp.key("keyUp", "ArrowUp", "ArrowUp", 38).await;
@@ -303,7 +319,7 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
             loop {
                 cdp.wait_for(
                     &format!(
-                        "(lastDecision !== null && lastDecision.index >= {round}) || frame.control === 'relabel'"
+                        "(lastDecision !== null && lastDecision.index >= {episode}) || frame.control === 'relabel'"
                     ),
                     "the filter's decisions on the episode",
                     Duration::from_secs(60),

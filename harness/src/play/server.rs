@@ -48,8 +48,27 @@ pub struct ServerOptions {
 struct History {
     hello: String,
     status: Option<Arc<str>>,
-    decisions: Vec<Arc<str>>,
+    /// The latest frame.
+    frame: Option<Arc<str>>,
+    /// The latest episode's decisions (the page shows the last episode's only).
+    decisions: Option<Arc<str>>,
     rounds: Vec<Arc<str>>,
+}
+
+impl History {
+    /// What a viewer receives on connecting, before the stream: hello, the learner's status and
+    /// the latest frame first (the scene at once, however long the session has run), then the
+    /// rounds and the latest episode's decisions. A decisions message of a long takeover is
+    /// hundreds of kilobytes; the backlog once held the last 20 of them before any frame, and a
+    /// page looked at in its first seconds (a one-shot headless screenshot) showed no scene.
+    fn backlog(&self) -> Vec<Arc<str>> {
+        std::iter::once(Arc::from(self.hello.as_str()))
+            .chain(self.status.iter().cloned())
+            .chain(self.frame.iter().cloned())
+            .chain(self.rounds.iter().cloned())
+            .chain(self.decisions.iter().cloned())
+            .collect()
+    }
 }
 
 #[derive(Clone)]
@@ -187,11 +206,8 @@ fn run_clock(
             let Some(text) = publish(m) else { continue };
             if let Ok(mut h) = shared.history.lock() {
                 match m {
-                    Message::Decisions(_) => {
-                        h.decisions.push(text);
-                        let extra = h.decisions.len().saturating_sub(20);
-                        h.decisions.drain(..extra);
-                    }
+                    Message::Frame(_) => h.frame = Some(text),
+                    Message::Decisions(_) => h.decisions = Some(text),
                     Message::Round(_) => h.rounds.push(text),
                     Message::Status { .. } => h.status = Some(text),
                     _ => {}
@@ -254,17 +270,17 @@ async fn ws_handler(
 async fn viewer(socket: WebSocket, shared: Shared, view_only: bool) {
     let (mut tx, mut rx) = socket.split();
     let mut stream = shared.stream.subscribe();
-    let backlog: Vec<String> = match shared.history.lock() {
-        Ok(h) => std::iter::once(h.hello.clone())
-            .chain(h.status.iter().map(|s| s.to_string()))
-            .chain(h.rounds.iter().map(|s| s.to_string()))
-            .chain(h.decisions.iter().map(|s| s.to_string()))
-            .collect(),
+    let backlog = match shared.history.lock() {
+        Ok(h) => h.backlog(),
         Err(_) => Vec::new(),
     };
     let send = async move {
         for text in backlog {
-            if tx.send(WsMessage::Text(text.into())).await.is_err() {
+            if tx
+                .send(WsMessage::Text(text.as_ref().into()))
+                .await
+                .is_err()
+            {
                 return;
             }
         }
@@ -309,5 +325,53 @@ async fn viewer(socket: WebSocket, shared: Shared, view_only: bool) {
     tokio::select! {
         _ = send => {},
         _ = receive => {},
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_late_viewer_gets_the_scene_before_a_large_backlog() {
+        // A long session: many rounds, many large decisions, a frame after each.
+        let big = format!(
+            r#"{{"type":"decisions","blocks":"{}"}}"#,
+            "x".repeat(400_000)
+        );
+        let mut h = History {
+            hello: r#"{"type":"hello"}"#.into(),
+            ..History::default()
+        };
+        for i in 0..120 {
+            h.status = Some(Arc::from(r#"{"type":"status"}"#));
+            if i % 6 == 0 {
+                h.rounds
+                    .push(Arc::from(format!(r#"{{"type":"round","i":{i}}}"#)));
+            }
+            h.decisions = Some(Arc::from(big.as_str()));
+            h.frame = Some(Arc::from(format!(r#"{{"type":"frame","episode":{i}}}"#)));
+        }
+        let backlog = h.backlog();
+        let kind = |m: &str| {
+            serde_json::from_str::<serde_json::Value>(m).unwrap()["type"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        };
+        let kinds: Vec<String> = backlog.iter().map(|m| kind(m)).collect();
+        assert_eq!(kinds[..3], ["hello", "status", "frame"]);
+        assert!(backlog[2].contains(r#""episode":119"#), "the latest frame");
+        let before_frame: usize = backlog[..2].iter().map(|m| m.len()).sum();
+        assert!(
+            before_frame < 1_000,
+            "{before_frame} bytes before the scene"
+        );
+        assert_eq!(
+            kinds.iter().filter(|k| *k == "decisions").count(),
+            1,
+            "only the latest decisions: the page shows the last episode"
+        );
+        assert_eq!(kinds.iter().filter(|k| *k == "round").count(), 20);
     }
 }

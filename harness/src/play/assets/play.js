@@ -29,7 +29,7 @@ function connect() {
   ws.onclose = () => { $("conn").textContent = "disconnected: retrying"; setTimeout(connect, 1000); };
   ws.onmessage = (ev) => {
     const m = JSON.parse(ev.data);
-    if (m.type === "frame") frame = m;
+    if (m.type === "frame") { frame = m; if (!drawnOnce) drawFrame(); }
     else if (m.type === "hello") hello(m);
     else if (m.type === "decisions") { lastDecision = m; decisions(m); }
     else if (m.type === "round") { rounds.push(m); plotRounds(); }
@@ -267,7 +267,7 @@ function panels(f) {
       : `Relabelling episode ${R.episode}, steps ${R.start}–${R.start + R.len - 1}: step ${Math.min(R.done + 1, R.len)} of ${R.len}; the keys you hold are the labels (recorded: ${fmtA(R.original)})`)
     : f.control === "asking"
     ? `The learner asks for help (${f.asking === "risk" ? "risk: Q below ε_H" : "novelty above β_H"}): press T or a control key to take over`
-    : f.control === "supervisor" ? "You are in control: H hands back to the learner" : "Learner in control (T takes over)";
+    : f.control === "supervisor" ? (robot ? "The robot supervisor is in control (it hands back by ThriftyDAgger's test)" : "You are in control: H hands back to the learner") : "Learner in control (T takes over)";
   const th = f.thresholds, L = f.learner;
   $("epinfo").textContent = R
     ? `replay of episode ${f.episode}, step ${f.step}, relabelled ${R.done} of ${R.len}`
@@ -330,8 +330,14 @@ function plotRounds() {
   x.fillStyle = "#8a97a6"; x.fillText(`round ${rounds[0].round.iteration}`, 5, c.height - 1); x.fillText(`${rounds[n - 1].round.iteration}`, c.width - 20, c.height - 1);
 }
 
-function draw() {
-  pollPad();
+// The scene and the learner's panel are drawn at the browser's frame rate (requestAnimationFrame),
+// and also when a frame arrives while the page has drawn none yet or when no animation frame has
+// come for 250 ms: a page that runs no animation frames (a one-shot headless screenshot, a
+// throttled tab) still shows the latest frame.
+let drawnOnce = false, lastDraw = 0;
+setInterval(() => { if (frame && performance.now() - lastDraw > 250) drawFrame(); }, 250);
+function drawFrame() {
+  drawnOnce = true; lastDraw = performance.now();
   if (frame) {
     const panda = frame.scene.kind === "panda";
     if (panda && three === undefined) three = initThree();
@@ -340,6 +346,10 @@ function draw() {
     if (!panda) drawLander(frame.scene, frame.action); else if (webgl) drawPanda3d(frame.scene); else drawPanda(frame.scene);
     panels(frame);
   }
+}
+function draw() {
+  pollPad();
+  drawFrame();
   requestAnimationFrame(draw);
 }
 plotRounds();
