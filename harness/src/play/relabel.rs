@@ -9,7 +9,7 @@
 //! or the robot supervisor's noisy expert action. A person first sees the block's first state and
 //! starts the replay with `T` or a control key, or declines with `H` (the block is dropped). The
 //! labels go back to the learner and into the session file as a
-//! [`RelabelRecord`](super::dataset::RelabelRecord); the episode's record keeps the originals.
+//! [`RelabelRecord`]; the episode's record keeps the originals.
 
 use super::dataset::{EpisodeRecord, RelabelRecord, Truth};
 use super::input::{action_of, Command, Input};
