@@ -334,9 +334,12 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
                     Duration::from_secs(10),
                 )
                 .await;
+                cdp.eval("window.replayed = frame.relabel.episode + ':' + frame.relabel.start")
+                    .await;
                 cdp.key("keyDown", "ArrowRight", "ArrowRight", 39).await;
+                // The replay ends, or the next requeried block's replay starts waiting.
                 cdp.wait_for(
-                    "frame.control !== 'relabel'",
+                    "frame.control !== 'relabel' || frame.relabel.episode + ':' + frame.relabel.start !== window.replayed",
                     "the end of the replay",
                     Duration::from_secs(10),
                 )
