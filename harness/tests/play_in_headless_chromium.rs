@@ -313,6 +313,10 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
             cdp.press("h", "KeyH", 72).await;
             tokio::time::sleep(Duration::from_millis(100)).await;
             cdp.press("r", "KeyR", 82).await;
+            // Every finished episode (the takeover's may have ended before the reset, and the
+            // reset then ended the next one) up to the one now running.
+            tokio::time::sleep(Duration::from_millis(150)).await;
+            let episode = cdp.eval("frame.episode").await.as_u64().unwrap().max(episode + 1) - 1;
             // The filter's decisions on the episode; first, the filter may ask to relabel a
             // requeried block: its replay waits, holding a control key starts it, and the
             // held key labels every replayed step.
@@ -455,10 +459,22 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
 
     // Every requeried block the page replayed was relabelled with the held key, recorded beside
     // the original labels, and admitted instead of them.
-    assert_eq!(after.relabels.len(), relabelled, "one record per replay");
+    // (A replay that waited while the script pressed H, handing back after a takeover the
+    // episode's end had cut short, was declined: recorded without labels, its block dropped.)
+    let (answered, declined): (Vec<_>, Vec<_>) =
+        after.relabels.iter().partition(|r| r.actions.is_some());
+    assert_eq!(answered.len(), relabelled, "one record per replay");
     assert!(relabelled >= 1, "no block was requeried for relabelling");
-    for r in &after.relabels {
-        let labels = r.actions.as_ref().expect("relabelled, not declined");
+    for r in declined {
+        assert!(r.inputs.is_empty(), "declined before it started");
+        let d = after.decisions.iter().find(|d| d.index == r.index).unwrap();
+        assert!(d
+            .blocks
+            .iter()
+            .any(|b| b["start"] == r.start && b["outcome"] == "requery_dropped"));
+    }
+    for r in answered {
+        let labels = r.actions.as_ref().unwrap();
         assert_eq!(labels.len(), r.len);
         assert!(labels.iter().all(|a| a == &[-1.0, 1.0]), "{labels:?}");
         assert!(r

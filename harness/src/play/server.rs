@@ -77,6 +77,10 @@ struct Shared {
     stream: broadcast::Sender<Arc<str>>,
     history: Arc<Mutex<History>>,
     totals: Arc<Mutex<Totals>>,
+    /// Set when the session stops: every viewer's socket is closed then, so that a peer that
+    /// never closes its end (a browser's network process outliving a killed browser) cannot keep
+    /// the graceful shutdown waiting.
+    stop: Arc<AtomicBool>,
 }
 
 /// The URL of a server on `addr`.
@@ -118,6 +122,7 @@ pub fn serve(
             ..History::default()
         })),
         totals: Arc::new(Mutex::new(Totals::default())),
+        stop: options.stop.clone(),
     };
     let stop = options.stop.clone();
     let clock = {
@@ -322,9 +327,16 @@ async fn viewer(socket: WebSocket, shared: Shared, view_only: bool) {
             }
         }
     };
+    let stopping = async {
+        let mut tick = tokio::time::interval(Duration::from_millis(100));
+        while !shared.stop.load(Ordering::Relaxed) {
+            tick.tick().await;
+        }
+    };
     tokio::select! {
         _ = send => {},
         _ = receive => {},
+        _ = stopping => {},
     }
 }
 
