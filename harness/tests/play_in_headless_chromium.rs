@@ -200,10 +200,21 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
                 "critic_steps_per_iteration=10",
             ])
             .args(["--set", "encoder_steps=10", "--set", "segment_len=8"])
+            // Requeried blocks are replayed for relabelling; a fixed step threshold and a
+            // requery from the first outlier on make one likely on the first takeovers.
+            .args(["--requery", "expert", "--set", "consensus.noise_kappa=0"])
+            .args([
+                "--set",
+                "consensus.tau_a=1.5",
+                "--set",
+                "consensus.chunk_frac=0.01",
+            ])
+            .args(["--set", "consensus.chunk_support=1"])
             .arg("--out")
             .arg(&session)
             .stdout(Stdio::piped())
-            .stderr(Stdio::null())
+            // The server's log stays beside the session when the test fails.
+            .stderr(std::fs::File::create(dir.join("server.log")).unwrap())
             .spawn()
             .unwrap(),
     );
@@ -269,7 +280,7 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
         .enable_all()
         .build()
         .unwrap();
-    let screenshot = runtime.block_on(async {
+    let (screenshot, relabelled) = runtime.block_on(async {
         let (ws, _) = tokio_tungstenite::connect_async(&page_ws).await.unwrap();
         let mut cdp = Cdp { ws, id: 0 };
         cdp.wait_for(
@@ -278,8 +289,13 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
             Duration::from_secs(60),
         )
         .await;
-        // Three takeovers of about 20 steps, each ended by a reset: three finished episodes.
-        for round in 0..3 {
+        // Three takeovers of about 20 steps, each ended by a reset: three finished episodes
+        // (up to three more until the filter has requeried a block for relabelling).
+        let mut relabelled = 0;
+        for round in 0..6 {
+            if round >= 3 && relabelled > 0 {
+                break;
+            }
             cdp.press("t", "KeyT", 84).await;
             cdp.wait_for(
                 "frame.control === 'supervisor'",
@@ -287,6 +303,7 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
                 Duration::from_secs(10),
             )
             .await;
+            let episode = cdp.eval("frame.episode").await.as_u64().unwrap();
             cdp.key("keyDown", "ArrowUp", "ArrowUp", 38).await;
             tokio::time::sleep(Duration::from_millis(250)).await;
             cdp.key("keyUp", "ArrowUp", "ArrowUp", 38).await;
@@ -296,12 +313,44 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
             cdp.press("h", "KeyH", 72).await;
             tokio::time::sleep(Duration::from_millis(100)).await;
             cdp.press("r", "KeyR", 82).await;
-            cdp.wait_for(
-                &format!("lastDecision !== null && lastDecision.index >= {round}"),
-                "the filter's decisions on the episode",
-                Duration::from_secs(60),
-            )
-            .await;
+            // Every finished episode (the takeover's may have ended before the reset, and the
+            // reset then ended the next one) up to the one now running.
+            tokio::time::sleep(Duration::from_millis(150)).await;
+            let episode = cdp.eval("frame.episode").await.as_u64().unwrap().max(episode + 1) - 1;
+            // The filter's decisions on the episode; first, the filter may ask to relabel a
+            // requeried block: its replay waits, holding a control key starts it, and the
+            // held key labels every replayed step.
+            loop {
+                cdp.wait_for(
+                    &format!(
+                        "(lastDecision !== null && lastDecision.index >= {episode}) || frame.control === 'relabel'"
+                    ),
+                    "the filter's decisions on the episode",
+                    Duration::from_secs(60),
+                )
+                .await;
+                if cdp.eval("frame.control === 'relabel'").await.as_bool() != Some(true) {
+                    break;
+                }
+                cdp.wait_for(
+                    "frame.relabel.waiting && document.getElementById('cue').textContent.includes('relabel steps')",
+                    "the relabel cue",
+                    Duration::from_secs(10),
+                )
+                .await;
+                cdp.eval("window.replayed = frame.relabel.episode + ':' + frame.relabel.start")
+                    .await;
+                cdp.key("keyDown", "ArrowRight", "ArrowRight", 39).await;
+                // The replay ends, or the next requeried block's replay starts waiting.
+                cdp.wait_for(
+                    "frame.control !== 'relabel' || frame.relabel.episode + ':' + frame.relabel.start !== window.replayed",
+                    "the end of the replay",
+                    Duration::from_secs(10),
+                )
+                .await;
+                cdp.key("keyUp", "ArrowRight", "ArrowRight", 39).await;
+                relabelled += 1;
+            }
         }
         let shown = cdp
             .eval("document.getElementById('decinfo').textContent")
@@ -328,7 +377,7 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
             .unwrap();
         // Close the tab.
         let _ = cdp.call("Page.close", json!({})).await;
-        png
+        (png, relabelled)
     });
     let shot_path: PathBuf = dir.join("screenshot.png");
     std::fs::write(&shot_path, &screenshot).unwrap();
@@ -407,6 +456,37 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
         decided >= 3,
         "{decided} episodes with takeovers were filtered"
     );
+
+    // Every requeried block the page replayed was relabelled with the held key, recorded beside
+    // the original labels, and admitted instead of them.
+    // (A replay that waited while the script pressed H, handing back after a takeover the
+    // episode's end had cut short, was declined: recorded without labels, its block dropped.)
+    let (answered, declined): (Vec<_>, Vec<_>) =
+        after.relabels.iter().partition(|r| r.actions.is_some());
+    assert_eq!(answered.len(), relabelled, "one record per replay");
+    assert!(relabelled >= 1, "no block was requeried for relabelling");
+    for r in declined {
+        assert!(r.inputs.is_empty(), "declined before it started");
+        let d = after.decisions.iter().find(|d| d.index == r.index).unwrap();
+        assert!(d
+            .blocks
+            .iter()
+            .any(|b| b["start"] == r.start && b["outcome"] == "requery_dropped"));
+    }
+    for r in answered {
+        let labels = r.actions.as_ref().unwrap();
+        assert_eq!(labels.len(), r.len);
+        assert!(labels.iter().all(|a| a == &[-1.0, 1.0]), "{labels:?}");
+        assert!(r
+            .inputs
+            .iter()
+            .all(|i| i.as_ref().is_some_and(|i| i.keys == ["ArrowRight"])));
+        let d = after.decisions.iter().find(|d| d.index == r.index).unwrap();
+        assert!(d
+            .blocks
+            .iter()
+            .any(|b| b["start"] == r.start && b["outcome"] == "requery_answered"));
+    }
 
     let replay = Command::new(BIN)
         .arg("replay")

@@ -3,7 +3,7 @@
 use super::alternatives::{InverseDynamics, Update, UpdateWeights};
 use super::buffers::{l2, push_transitions, HumanBuffer};
 use super::evaluation::Evaluation;
-use super::filter_hook::{Admitted, EncoderLoss, LabelGate};
+use super::filter_hook::{Admitted, EncoderLoss, LabelGate, Relabel};
 use super::progress::{ProgressEvent, Stage};
 use super::rollout::{EnvDriver, Rollout};
 use super::seeds::{derive_seed, rng, stream};
@@ -447,15 +447,17 @@ impl<'a> Trainer<'a> {
     /// # Errors
     /// [`RunError::Offline`] for BC, filter and noise errors.
     pub fn admit_episode(&mut self, r: &Rollout) -> Result<EpisodeLabels, RunError> {
-        Ok(self.admit_episode_reporting(r)?.0)
+        Ok(self.admit_episode_reporting(r, None)?.0)
     }
 
     /// [`Trainer::admit_episode`], also returning what the filter hook admitted: the labels and
     /// the filter's report of every expert block (its decision with the evidence; no blocks
-    /// without a filter).
+    /// without a filter). A requery asks `relabel` when given (a live supervisor), else the
+    /// run's noisy expert.
     pub(crate) fn admit_episode_reporting(
         &mut self,
         r: &Rollout,
+        relabel: Option<&mut Relabel<'_>>,
     ) -> Result<(EpisodeLabels, Admitted), RunError> {
         let Some(online) = self.online.as_mut() else {
             return Err(RunError::Offline(self.run.config().method));
@@ -480,32 +482,42 @@ impl<'a> Trainer<'a> {
         let episode_id = self.run.config().demos as u64 + self.online_episodes.saturating_sub(1);
         let (driver, feedback) = (&self.driver, &self.run.config().feedback_noise);
         let rng = &mut online.feedback_rng;
-        let mut relabel = |t: usize| -> Result<Vec<f32>, RunError> {
-            let obs = r.full_obs.get(t).ok_or_else(|| {
-                RunError::Config(format!("requery of step {t} outside the episode"))
-            })?;
-            // Asking again is a fresh one-step takeover of the feedback noise.
-            let noise_error = |source| RunError::Noise {
-                which: "feedback",
-                source,
-            };
-            let mut process = feedback.start(driver.gripper, rng).map_err(noise_error)?;
-            let prev = t.checked_sub(1).and_then(|p| r.full_obs.get(p));
-            let robot = r.policy.get(t * a_dim..(t + 1) * a_dim);
-            Ok(driver
-                .label(
-                    obs,
-                    prev.map(Vec::as_slice),
-                    robot,
-                    &mut process,
-                    "feedback",
-                    rng,
-                )?
-                .1)
+        let mut expert = |start: usize, len: usize| -> Result<Option<Vec<f32>>, RunError> {
+            let mut labels = Vec::with_capacity(len * a_dim);
+            for t in start..start + len {
+                let obs = r.full_obs.get(t).ok_or_else(|| {
+                    RunError::Config(format!("requery of step {t} outside the episode"))
+                })?;
+                // Asking again is a fresh one-step takeover of the feedback noise.
+                let noise_error = |source| RunError::Noise {
+                    which: "feedback",
+                    source,
+                };
+                let mut process = feedback.start(driver.gripper, rng).map_err(noise_error)?;
+                let prev = t.checked_sub(1).and_then(|p| r.full_obs.get(p));
+                let robot = r.policy.get(t * a_dim..(t + 1) * a_dim);
+                labels.extend(
+                    driver
+                        .label(
+                            obs,
+                            prev.map(Vec::as_slice),
+                            robot,
+                            &mut process,
+                            "feedback",
+                            rng,
+                        )?
+                        .1,
+                );
+            }
+            Ok(Some(labels))
         };
-        let mut admitted =
-            self.gate
-                .admit(r, episode_id, (s_dim, a_dim), &*driver.env, &mut relabel)?;
+        let relabel: &mut Relabel<'_> = match relabel {
+            Some(f) => f,
+            None => &mut expert,
+        };
+        let mut admitted = self
+            .gate
+            .admit(r, episode_id, (s_dim, a_dim), &*driver.env, relabel)?;
         if let Some((idm, _)) = self.idm.as_ref() {
             let tau = self.run.settings().idm_relabel_tau;
             idm_relabel(
