@@ -13,7 +13,7 @@ fn config(method: Method, feedback: NoiseSpec, extra: &[&str]) -> RunConfig {
     let mut config = RunConfig::new(EnvKind::Panda, method);
     config.seed = 1001;
     config.rule = RuleFamily::Auto;
-    config.feedback_noise = feedback;
+    config.feedback_noise = feedback.into();
     config.noise_semantics = NoiseSemantics::Recorded;
     // Enough evidence for the table within a short run.
     let mut pairs = vec!["auto.min_supported=60".to_string()];
