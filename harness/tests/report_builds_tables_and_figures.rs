@@ -155,6 +155,77 @@ fn report_writes_tables_figures_and_verdicts() {
         csv(out.join("tables/label_quality_ablation.csv")).len(),
         1 + 2 * 16
     );
+    // Headroom (the ablation has ThriftyDAgger and the oracle): one row (its one cell) per
+    // environment and semantics; the headroom is the mean paired oracle − ThriftyDAgger success,
+    // and a shown share is the method's mean paired difference over it.
+    let runs_csv = csv(out.join("runs.csv"));
+    let field = |name: &str| column(&runs_csv, name);
+    let (ex, en, me, ru, se, sd, su) = (
+        field("experiment"),
+        field("env"),
+        field("method"),
+        field("rule"),
+        field("noise_semantics"),
+        field("seed"),
+        field("success_rate"),
+    );
+    for sem in ["executed", "recorded"] {
+        let h = csv(out.join(format!("tables/headroom_ablation_panda_{sem}.csv")));
+        assert_eq!(h.len(), 1 + 1, "{sem}");
+        let success_of = |method: &str, rule: &str| -> Vec<(String, f64)> {
+            let mut v: Vec<(String, f64)> = runs_csv[1..]
+                .iter()
+                .filter(|r| {
+                    r[ex] == "ablation"
+                        && r[en] == "panda"
+                        && r[me] == method
+                        && r[se] == sem
+                        && (rule.is_empty() || r[ru] == rule)
+                })
+                .map(|r| (r[sd].clone(), r[su].parse::<f64>().unwrap()))
+                .collect();
+            v.sort_by(|a, b| a.0.cmp(&b.0));
+            v
+        };
+        let paired_mean = |a: &[(String, f64)], b: &[(String, f64)]| -> f64 {
+            assert_eq!(a.len(), 5, "{sem}: one run per seed");
+            let d: Vec<f64> = a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| {
+                    assert_eq!(x.0, y.0);
+                    100.0 * (x.1 - y.1)
+                })
+                .collect();
+            d.iter().sum::<f64>() / d.len() as f64
+        };
+        let thrifty = success_of("thrifty", "");
+        let head = paired_mean(&success_of("oracle", ""), &thrifty);
+        let got: f64 = h[1][column(&h, "headroom_pts_mean")].parse().unwrap();
+        assert!((got - head).abs() < 1e-9, "{sem}: headroom {got} vs {head}");
+        let full = paired_mean(&success_of("full", "consensus"), &thrifty);
+        let key = if sem == "recorded" {
+            "full_consensus_recorded"
+        } else {
+            "full_consensus"
+        };
+        let d: f64 = h[1][column(&h, &format!("{key}_delta_pts_mean"))]
+            .parse()
+            .unwrap();
+        assert!((d - full).abs() < 1e-9, "{sem}: Δ {d} vs {full}");
+        let share = &h[1][column(&h, &format!("{key}_share_of_headroom_pct_mean"))];
+        let lo: f64 = h[1][column(&h, "headroom_pts_lo")].parse().unwrap();
+        if lo > 0.0 {
+            let share: f64 = share.parse().unwrap();
+            assert!(
+                (share - 100.0 * full / head).abs() < 1e-6,
+                "{sem}: share {share}"
+            );
+        } else {
+            assert!(share.is_empty(), "{sem}: a share without headroom: {share}");
+        }
+    }
+
     // Long format: one line per non-empty cell.
     let long = csv(out.join("tables/long/table2_ablation_panda.csv"));
     assert_eq!(long[0], ["table", "row", "column", "mean", "lo", "hi", "n"]);
@@ -175,6 +246,8 @@ fn report_writes_tables_figures_and_verdicts() {
         "figure2_noise_grid_lander_full_consensus",
         "label_quality_ablation",
         "label_quality_frequency",
+        "headroom_ablation_executed",
+        "headroom_ablation_recorded",
     ] {
         for ext in ["svg", "png"] {
             let p = out.join(format!("figures/{stem}.{ext}"));

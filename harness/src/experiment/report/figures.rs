@@ -364,8 +364,19 @@ fn draw_cats<DB: DrawingBackend>(
             1.0
         }
     };
+    // Below 0 only when a value is (paired differences): the axis then spans the lowest interval.
+    let y_min = if c.percent {
+        0.0
+    } else {
+        let bottom = c
+            .series
+            .iter()
+            .flat_map(|s| s.values.iter().flatten().map(|v| v.lo))
+            .fold(0.0f64, f64::min);
+        1.1 * bottom
+    };
     let mut chart = builder(area, &c.title, text)
-        .build_cartesian_2d(0.0..n as f64, 0.0..y_max)
+        .build_cartesian_2d(0.0..n as f64, y_min..y_max)
         .map_err(s)?;
     if text {
         let names = centre_names(c.x_names.clone());
@@ -378,7 +389,7 @@ fn draw_cats<DB: DrawingBackend>(
             .x_desc(c.x_desc.as_str())
             .y_desc(c.y_desc.as_str())
             .y_label_formatter(&move |v| {
-                if percent {
+                if percent || y_max - y_min > 5.0 {
                     format!("{v:.0}")
                 } else {
                     format!("{v:.2}")
@@ -387,6 +398,14 @@ fn draw_cats<DB: DrawingBackend>(
             .bold_line_style(RGBColor(225, 225, 225))
             .light_line_style(WHITE)
             .draw()
+            .map_err(s)?;
+    }
+    if y_min < 0.0 {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(0.0, 0.0), (n as f64, 0.0)],
+                ShapeStyle::from(BLACK).stroke_width(1),
+            )))
             .map_err(s)?;
     }
     let group_w = match c.style {

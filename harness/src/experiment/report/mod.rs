@@ -71,6 +71,7 @@ pub fn experiment_tables(e: &LoadedExperiment) -> Vec<Table> {
         ExperimentKind::Frequency => tables::frequency(&e.runs),
         ExperimentKind::DemoCount => tables::demo_count(&e.runs),
     };
+    t.extend(tables::headroom(&e.name, &e.runs));
     if !e.runs.is_empty() {
         t.push(tables::label_quality(&e.name, &e.runs));
     }

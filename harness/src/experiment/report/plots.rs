@@ -269,6 +269,93 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
     })
 }
 
+/// The headroom figures of an experiment with ThriftyDAgger and the oracle, one per noise
+/// semantics (a panel per environment, Panda first): per cell of the headroom table, the oracle's
+/// paired gain over ThriftyDAgger (the headroom) beside every other online method's, in points
+/// with 95% intervals — how much of the headroom each method captures.
+fn headroom_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
+    let tables = tables::headroom(&e.name, &e.runs);
+    let mut by_sem: Vec<(String, Vec<Panel>)> = Vec::new();
+    let stem = format!("headroom_{}_", super::arms::snake(&e.name));
+    for t in &tables {
+        // ids are `headroom_<experiment>_<env>[_<semantics>]`; one figure per semantics.
+        let env_sem = t.id.trim_start_matches(stem.as_str());
+        let sem = env_sem.split_once('_').map_or("", |(_, s)| s).to_string();
+        let arms_of = |col: &str| -> Option<String> { col.strip_prefix("Δ ").map(str::to_string) };
+        // Colours by position: the arms of one panel are few, and two rules of one method
+        // (consensus, auto) must not share a colour as they do in the arm palette.
+        let mut series = vec![Series {
+            name: "Oracle: the headroom".into(),
+            color: 5,
+            values: t.cells.iter().map(|row| points(row[0])).collect(),
+            paper: vec![],
+        }];
+        for (j, c) in t.columns.iter().enumerate() {
+            let Some(name) = arms_of(&c.name) else {
+                continue;
+            };
+            let arm = tables::arms(&e.runs)
+                .into_iter()
+                .find(|a| a.short() == name)
+                .unwrap_or(Arm::default_of(Method::Full));
+            let color = [0, 1, 2, 3, 4, 6, 7, 8, 9, 10][(series.len() - 1) % 10];
+            series.push(Series {
+                name: arm.label(),
+                color,
+                values: t.cells.iter().map(|row| points(row[j])).collect(),
+                paper: vec![],
+            });
+        }
+        let panel = Panel::Cats(Cats {
+            title: t.title.replace(
+                ": the oracle's gain over ThriftyDAgger and each method's share of it",
+                "",
+            ),
+            x_desc: t.row_header.clone(),
+            y_desc: "Δ success vs ThriftyDAgger (points)".into(),
+            percent: false,
+            x_names: t.rows.iter().map(|r| short_noise(r)).collect(),
+            series,
+            style: Style::Bars,
+        });
+        match by_sem.iter_mut().find(|(s, _)| *s == sem) {
+            Some((_, panels)) => panels.push(panel),
+            None => by_sem.push((sem, vec![panel])),
+        }
+    }
+    by_sem
+        .into_iter()
+        .map(|(sem, panels)| Figure {
+            // `headroom_ablation_recorded`, or `<folder>_headroom_recorded` for another name.
+            stem: match (prefix.is_empty(), sem.is_empty()) {
+                (true, true) => format!("headroom_{}", e.name.replace('-', "_")),
+                (true, false) => format!("headroom_{}_{sem}", e.name.replace('-', "_")),
+                (false, true) => format!("{prefix}headroom"),
+                (false, false) => format!("{prefix}headroom_{sem}"),
+            },
+            panels,
+        })
+        .collect()
+}
+
+/// A paired difference in points (the headroom figure's unit).
+fn points(s: Option<stats::Summary>) -> Option<stats::Summary> {
+    s.map(|s| stats::Summary {
+        mean: 100.0 * s.mean,
+        lo: 100.0 * s.lo,
+        hi: 100.0 * s.hi,
+        ..s
+    })
+}
+
+/// A row label of the headroom table cut for an axis: a human-like model's name without its
+/// parameters (`slip:rate=0.07,steps=2` → `slip`), a level without its σ.
+fn short_noise(label: &str) -> String {
+    let head = label.split(';').next().unwrap_or(label);
+    let head = head.split(':').next().unwrap_or(head);
+    head.split(" (σ").next().unwrap_or(head).to_string()
+}
+
 fn trim_float(v: f32) -> String {
     let s = format!("{v}");
     s.strip_suffix(".0").map(str::to_string).unwrap_or(s)
@@ -395,6 +482,7 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                 .collect(),
         }],
     };
+    figures.extend(headroom_figures(e, &prefix));
     figures.extend(label_quality_figure(e, &prefix));
     figures
 }

@@ -560,3 +560,129 @@ pub fn admitted_over_raw(r: &RunResult) -> Option<f64> {
         _ => None,
     }
 }
+
+/// A row of the headroom table: the cell's demo count, demo noise and feedback noise.
+type HeadroomRow = (usize, NoiseKey, NoiseKey);
+
+fn headroom_row(r: &RunResult) -> HeadroomRow {
+    (
+        r.config.demos,
+        NoiseKey(r.config.demo_noise),
+        NoiseKey(r.config.feedback_noise),
+    )
+}
+
+/// The oracle's headroom over ThriftyDAgger, per environment (Panda first) and noise semantics,
+/// and how much of it each other online method captures: one row per cell (feedback noise, and
+/// demo count and demo noise where the experiment varies them), columns the headroom (the
+/// oracle's paired difference to ThriftyDAgger), then per method its paired difference and its
+/// share of the headroom (mean difference / mean headroom, shown only where the headroom's
+/// interval excludes 0). Only for experiments with both ThriftyDAgger and the oracle. Ids
+/// `headroom_<experiment>_<env>[_<semantics>]`.
+pub fn headroom(experiment: &str, runs: &[RunResult]) -> Vec<Table> {
+    use crate::run::Method;
+    let online: Vec<RunResult> = runs
+        .iter()
+        .filter(|r| r.config.method.is_online())
+        .cloned()
+        .collect();
+    let mut envs = distinct(&online, |r| r.config.env);
+    envs.sort_by_key(|e| *e != EnvKind::Panda);
+    let sems = online_semantics(&online);
+    let mut tables = Vec::new();
+    for &e in &envs {
+        for &sem in &sems {
+            let sub: Vec<RunResult> = online
+                .iter()
+                .filter(|r| r.config.env == e && Arm::of(r).semantics == sem)
+                .cloned()
+                .collect();
+            let all = arms(&sub);
+            let Some(&oracle) = all.iter().find(|a| a.method == Method::Oracle) else {
+                continue;
+            };
+            if !all.iter().any(|a| a.method == Method::Thrifty) {
+                continue;
+            }
+            let compared: Vec<Arm> = all
+                .iter()
+                .copied()
+                .filter(|a| !matches!(a.method, Method::Thrifty | Method::Oracle))
+                .collect();
+            let rows = distinct(&sub, headroom_row);
+            let vary = |f: fn(&HeadroomRow) -> String| {
+                let mut v: Vec<String> = rows.iter().map(f).collect();
+                v.dedup();
+                v.len() > 1
+            };
+            let (vary_demos, vary_demo_noise) = (vary(|r| r.0.to_string()), vary(|r| r.1.label()));
+            let row_name = |r: &HeadroomRow| {
+                let mut s = r.2.label();
+                if vary_demo_noise {
+                    s = format!("{s}; demo noise {}", r.1.short());
+                }
+                if vary_demos {
+                    s = format!("{s}; {} demos", r.0);
+                }
+                s
+            };
+            let mut columns = vec![col(
+                "Headroom: oracle − ThriftyDAgger".into(),
+                "headroom_pts".into(),
+                Metric::Points,
+            )];
+            for &a in &compared {
+                columns.push(col(
+                    format!("Δ {}", a.short()),
+                    format!("{}_delta_pts", a.key()),
+                    Metric::Points,
+                ));
+                columns.push(col(
+                    format!("{} share of headroom", a.short()),
+                    format!("{}_share_of_headroom_pct", a.key()),
+                    Metric::Share,
+                ));
+            }
+            let cells = rows
+                .iter()
+                .map(|&row| {
+                    let at = move |r: &RunResult| headroom_row(r) == row;
+                    let head = delta_vs_baseline(&sub, oracle, at);
+                    let mut out = vec![head];
+                    for &a in &compared {
+                        let d = delta_vs_baseline(&sub, a, at);
+                        let share = match (d, head) {
+                            (Some(d), Some(h)) if h.lo > 0.0 => {
+                                Some(Summary::published(d.mean / h.mean))
+                            }
+                            _ => None,
+                        };
+                        out.push(d);
+                        out.push(share);
+                    }
+                    out
+                })
+                .collect();
+            let (id, title) = semantics_suffix(&sems, sem);
+            tables.push(Table {
+                id: format!("headroom_{}_{}{id}", snake(experiment), e.name()),
+                title: format!(
+                    "Headroom captured ({}{title}): the oracle's gain over ThriftyDAgger and each method's share of it",
+                    env_label(e)
+                ),
+                notes: vec![
+                    PAIRED_NOTE.into(),
+                    "Share of headroom: the method's mean paired difference over the oracle's \
+                     (no interval), shown only where the oracle's interval excludes 0; 100% is \
+                     all of it, below 0 worse than ThriftyDAgger."
+                        .into(),
+                ],
+                row_header: "Feedback noise".into(),
+                rows: rows.iter().map(row_name).collect(),
+                columns,
+                cells,
+            });
+        }
+    }
+    tables
+}
