@@ -27,7 +27,8 @@
 //!    encoder, a copy of the seeded memory, requery by substitution) filters the noisy episodes
 //!    in order, each admitted into memory before the next, as in a learning loop.
 //! 5. every label is scored as the harness scores it: *corrupted* when the noise moved it by more
-//!    than δ = 0.1·√A (L2, scaled units), *altered* when the filter changed or dropped it.
+//!    than δ = 0.1·√A (L2, scaled units; [`label_noise`]), *altered* when the filter changed or
+//!    dropped it.
 //!    Precision = corrupted share of the altered labels; recall = altered share of the corrupted
 //!    ones; clean altered = altered share of the uncorrupted ones; label error = mean
 //!    ‖label − clean‖₂ (raw: over every label; admitted: over the admitted ones).
@@ -530,6 +531,23 @@ impl SplitMix64 {
     }
 }
 
+/// How far noise moved a label from its clean value, ‖label − clean‖₂ (in f64), and whether that
+/// makes the label *corrupted*: moved by more than δ = 0.1·√A, A the label's length (its action
+/// dimensions). The one definition of a corrupted label: [`calibrate`] scores with it (in scaled
+/// action units), and so does the `harness` crate's label tally (in the environment's units).
+///
+/// ```
+/// use consistency_core::calibrate::label_noise;
+/// // A 4-dimensional label: δ = 0.2.
+/// assert!(!label_noise(&[0.1, 0.0, 0.0, 0.0], &[0.0; 4]).1);
+/// let (moved, corrupted) = label_noise(&[0.3, 0.0, 0.0, 0.0], &[0.0; 4]);
+/// assert!(corrupted && (moved - 0.3).abs() < 1e-6);
+/// ```
+pub fn label_noise(label: &[f32], clean: &[f32]) -> (f64, bool) {
+    let noise = l2(label, clean);
+    (noise, noise > 0.1 * (label.len() as f64).sqrt())
+}
+
 fn l2(a: &[f32], b: &[f32]) -> f64 {
     a.iter()
         .zip(b)
@@ -736,13 +754,12 @@ pub fn calibrate<E: SegmentEncoder>(
 
     // What the noise did, the same for every setting.
     let (mut labels, mut corrupted, mut raw_sum, mut ceiling_sum) = (0u64, 0u64, 0f64, 0f64);
-    let delta = 0.1 * (bounds.dim() as f64).sqrt();
     for (c, n) in filtered.iter().zip(&noisy) {
         for t in (0..c.len()).filter(|&t| c.expert_flags()[t]) {
-            let e = l2(n.action(t), c.action(t));
+            let (e, is_corrupted) = label_noise(n.action(t), c.action(t));
             labels += 1;
             raw_sum += e;
-            if e > delta {
+            if is_corrupted {
                 corrupted += 1;
             } else {
                 ceiling_sum += e;
@@ -767,7 +784,7 @@ pub fn calibrate<E: SegmentEncoder>(
                 admitted_at[step.index] = Some(&step.action);
             }
             for t in (0..c.len()).filter(|&t| c.expert_flags()[t]) {
-                let is_corrupted = l2(n.action(t), c.action(t)) > delta;
+                let is_corrupted = label_noise(n.action(t), c.action(t)).1;
                 if admitted_at[t] != Some(n.action(t)) {
                     altered += 1;
                     altered_corrupted += u64::from(is_corrupted);

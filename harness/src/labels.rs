@@ -116,11 +116,8 @@ fn l2(a: &[f32], b: &[f32]) -> f64 {
 }
 
 /// How far the noise moved a label, ‖raw − clean‖, and whether that makes it *corrupted*
-/// (more than δ = 0.1·√A).
-pub fn label_noise(raw: &[f32], clean: &[f32]) -> (f64, bool) {
-    let noise = l2(raw, clean);
-    (noise, noise > 0.1 * (raw.len() as f64).sqrt())
-}
+/// (more than δ = 0.1·√A): the core's definition, which its calibration scores with too.
+pub use consistency_core::calibrate::label_noise;
 
 fn ratio(num: u64, den: u64) -> Option<f64> {
     (den > 0).then(|| num as f64 / den as f64)

@@ -6,13 +6,16 @@
 use consistency_core::RequeryPolicy;
 use harness::env::EnvKind;
 use harness::models::{CriticConfig, EnsembleConfig, EnsemblePolicy, TwinCritic};
-use harness::noise::NoiseSpec;
+use harness::noise::{gripper_dim, LabelInput, Noise, NoiseSpec};
 use harness::play::dataset::{read_session, Ended, Record, SwitchKind};
 use harness::play::input::{Command, Input, Supervisor};
 use harness::play::replay::replay;
 use harness::play::runner::{Runner, RunnerConfig};
 use harness::play::session::{Control, Session, Snapshot};
-use harness::run::{Method, Profile, RunConfig, SettingOverrides, Thresholds};
+use harness::run::{
+    derive_seed, Method, Profile, RunConfig, SettingOverrides, Thresholds, PANDA_NOISE_SCALE,
+};
+use rand::rngs::StdRng;
 use rand::SeedableRng;
 use std::path::{Path, PathBuf};
 
@@ -46,7 +49,7 @@ fn small_config(env: EnvKind, method: Method, seed: u64) -> RunConfig {
 fn robot_session(env: EnvKind, episodes: u64, out: &Path) -> harness::play::runner::Totals {
     let mut runner = Runner::start(RunnerConfig {
         config: small_config(env, Method::Full, 1000),
-        robot: Some(NoiseSpec { sigma: 0.3, p: 1.0 }),
+        robot: Some(NoiseSpec { sigma: 0.3, p: 1.0 }.into()),
         out: out.to_path_buf(),
         synchronous: true,
     })
@@ -179,6 +182,112 @@ fn a_panda_session_streams_the_arm_and_records_its_episodes() {
         .recorded
         .unwrap();
     assert_eq!(c.identical, c.compared);
+    let _ = std::fs::remove_file(&out);
+}
+
+#[test]
+fn a_robot_supervisor_on_panda_labels_with_the_runs_feedback_noise_and_its_noise_scale() {
+    let out = temp_file("panda-robot-noise");
+    let config = small_config(EnvKind::Panda, Method::Thrifty, 1002);
+    let spec = NoiseSpec { sigma: 0.3, p: 1.0 };
+    let mut runner = Runner::start(RunnerConfig {
+        config: config.clone(),
+        robot: Some(spec.into()),
+        out: out.clone(),
+        synchronous: true,
+    })
+    .unwrap();
+    let mut ticks = 0;
+    while runner.totals().episodes < 3 {
+        runner.tick().unwrap();
+        ticks += 1;
+        assert!(ticks < 20_000, "the episodes never ended");
+    }
+    runner.stop().unwrap();
+    let data = read_session(&out).unwrap();
+
+    // Panda's default noise scale (1/3 on every dimension), as a run of this config has it.
+    let run = config.resolve().unwrap();
+    let scale = run.settings().noise_scale.clone();
+    assert_eq!(scale, vec![PANDA_NOISE_SCALE; 4]);
+    // A run's feedback noise: one process per takeover from the run's feedback-noise stream
+    // (3) of the seed, the run's scale, the learner's action as the robot's reference. `plain` is
+    // the same process without the scale, drawing the same numbers.
+    let (low, high) = harness::env::make_env(EnvKind::Panda)
+        .unwrap()
+        .action_bounds();
+    let noise: Noise = spec.into();
+    let feedback_rng = || StdRng::seed_from_u64(derive_seed(config.seed, 3, 0));
+    let (mut rng, mut plain_rng) = (feedback_rng(), feedback_rng());
+    let gripper = gripper_dim(EnvKind::Panda);
+    let (mut labels, mut compared_dims) = (0, 0);
+    for e in &data.episodes {
+        let truth = e.truth.as_ref().unwrap();
+        let mut process = None;
+        let mut plain_process = None;
+        for t in 0..e.len() {
+            let starts = e.switches.iter().any(|s| {
+                s.step == t
+                    && matches!(
+                        s.kind,
+                        SwitchKind::Novelty | SwitchKind::Risk | SwitchKind::Take
+                    )
+            });
+            if starts {
+                process = Some(noise.start(gripper, &mut rng).unwrap());
+                plain_process = Some(noise.start(gripper, &mut plain_rng).unwrap());
+            }
+            if !e.supervised[t] {
+                continue;
+            }
+            let clean = &truth.clean[t];
+            let input = LabelInput {
+                clean,
+                robot: Some(&e.learner.action[t]),
+                ahead: None,
+                scale: &scale,
+            };
+            let expected = process
+                .as_mut()
+                .unwrap()
+                .label(&input, &low, &high, &mut rng)
+                .unwrap();
+            assert_eq!(
+                e.actions[t], expected.action,
+                "episode {} step {t}",
+                e.index
+            );
+            assert_eq!(truth.corrupted[t], expected.corrupted);
+            let unscaled = plain_process
+                .as_mut()
+                .unwrap()
+                .label(
+                    &LabelInput {
+                        scale: &[],
+                        ..input
+                    },
+                    &low,
+                    &high,
+                    &mut plain_rng,
+                )
+                .unwrap();
+            // Where neither label was clipped, the robot's error is a third of the unscaled one.
+            for d in 0..4 {
+                let (a, u) = (e.actions[t][d], unscaled.action[d]);
+                if a > low[d] && a < high[d] && u > low[d] && u < high[d] {
+                    let (err, plain_err) = (a - clean[d], u - clean[d]);
+                    assert!(
+                        (3.0 * err - plain_err).abs() < 1e-5,
+                        "dimension {d}: error {err}, unscaled {plain_err}"
+                    );
+                    compared_dims += usize::from(plain_err.abs() > 1e-3);
+                }
+            }
+            labels += 1;
+        }
+    }
+    assert!(labels > 0, "the learner never asked for help");
+    assert!(compared_dims > 0, "every label was clipped");
     let _ = std::fs::remove_file(&out);
 }
 
@@ -340,7 +449,7 @@ fn a_robot_relabels_requeried_blocks_on_a_replay_and_replay_reproduces_them() {
     );
     let mut runner = Runner::start(RunnerConfig {
         config,
-        robot: Some(NoiseSpec { sigma: 0.3, p: 1.0 }),
+        robot: Some(NoiseSpec { sigma: 0.3, p: 1.0 }.into()),
         out: out.clone(),
         synchronous: true,
     })

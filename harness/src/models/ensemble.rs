@@ -145,8 +145,9 @@ impl EnsemblePolicy {
             .broadcast_add(&self.offset)
     }
 
-    /// Evaluates every member on a batch of observations (flat `N × obs_dim`).
-    pub fn predict(&self, obs: &[f32]) -> Result<EnsembleOutput> {
+    /// Every member's output `[M, N, act]` (action units) on a batch of observations (flat
+    /// `N × obs_dim`, N ≥ 1, finite), the batch broadcast to every member.
+    fn members_on_batch(&self, obs: &[f32]) -> Result<Tensor> {
         if !obs.len().is_multiple_of(self.obs_dim) || obs.is_empty() {
             return Err(ModelError::Dim {
                 what: "observation batch",
@@ -162,7 +163,12 @@ impl EnsemblePolicy {
             n,
             self.obs_dim,
         ))?;
-        let out = self.members_forward(&x)?; // [M, N, A]
+        Ok(self.members_forward(&x)?)
+    }
+
+    /// Evaluates every member on a batch of observations (flat `N × obs_dim`).
+    pub fn predict(&self, obs: &[f32]) -> Result<EnsembleOutput> {
+        let out = self.members_on_batch(obs)?; // [M, N, A]
         let mean = out.mean(0)?; // [N, A]
         let var = out.broadcast_sub(&mean.unsqueeze(0)?)?.sqr()?.mean(0)?; // [N, A]
         let novelty = var.mean(1)?;
@@ -288,22 +294,7 @@ impl EnsemblePolicy {
     /// Every member's action at every observation (flat `N × obs_dim`): flat `M × N × act_dim`,
     /// member-major.
     pub fn member_actions(&self, obs: &[f32]) -> Result<Vec<f32>> {
-        if !obs.len().is_multiple_of(self.obs_dim) || obs.is_empty() {
-            return Err(ModelError::Dim {
-                what: "observation batch",
-                expected: self.obs_dim,
-                got: obs.len(),
-            });
-        }
-        check_len("observation batch", obs, obs.len())?;
-        let n = obs.len() / self.obs_dim;
-        let m = self.config.members;
-        let x = Tensor::from_slice(obs, (1, n, self.obs_dim), &Device::Cpu)?.broadcast_as((
-            m,
-            n,
-            self.obs_dim,
-        ))?;
-        Ok(self.members_forward(&x)?.flatten_all()?.to_vec1()?)
+        Ok(self.members_on_batch(obs)?.flatten_all()?.to_vec1()?)
     }
 
     /// Mean over the data of ‖π̄(s) − a‖² (the reference's initial switch-back threshold β_R).

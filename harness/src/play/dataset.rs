@@ -15,7 +15,7 @@
 use super::input::Input;
 use super::PlayError;
 use crate::env::EnvKind;
-use crate::noise::NoiseSpec;
+use crate::noise::Noise;
 use crate::run::{IterationRecord, RunConfig, Thresholds};
 use consistency_core::FilterStats;
 use serde::{Deserialize, Serialize};
@@ -55,10 +55,12 @@ pub enum Record {
 pub enum SupervisorRecord {
     /// A person at the page.
     Person,
-    /// The scripted expert with feedback noise `noise`.
+    /// The scripted expert with feedback noise `noise` (drawn as a run of the header's config
+    /// draws its feedback noise, `noise_scale` included).
     Robot {
-        /// The noise model.
-        noise: NoiseSpec,
+        /// The noise model: Gaussian `{ sigma, p }` or a human-like model's table
+        /// (`{ model, <its parameters> }`), as a run's `feedback_noise`.
+        noise: Noise,
     },
 }
 

@@ -2,7 +2,8 @@
 //! gamepad's axes) mapped per environment, or the robot supervisor's noisy expert action.
 
 use crate::env::{EnvKind, Expert};
-use crate::noise::NoiseSpec;
+use crate::noise::{Noise, NoiseProcess};
+use crate::run::{ExpertLabels, ResolvedRun};
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 
@@ -127,9 +128,22 @@ pub fn action_of(kind: EnvKind, input: &Input) -> Vec<f32> {
 /// The scripted expert with a noise model, standing in for a person: it answers every request
 /// for help at once, labels with the (noisy) expert action and hands back by ThriftyDAgger's
 /// switch-back test, as the simulated expert of `consistency-il run` does.
+///
+/// Its labels are drawn exactly as a run's feedback labels are: any feedback noise a run takes (a
+/// Gaussian level or σ, or a human-like model of [`crate::noise::human`]), one noise process per
+/// takeover ([`Noise::start`], with the environment's gripper), every σ multiplied by the run's
+/// per-dimension `noise_scale` (Panda's default 1/3), the model's references (the learner's
+/// proposed action, the previous observation) as in a run, and the draws from the run's
+/// feedback-noise stream of its seed. A relabelled requery is a fresh one-step takeover, as a
+/// run's requery is.
 pub struct RobotSupervisor {
     expert: Box<dyn Expert>,
-    noise: NoiseSpec,
+    noise: Noise,
+    /// The run's `noise_scale` (empty: 1 on every dimension).
+    scale: Vec<f32>,
+    gripper: Option<usize>,
+    /// The takeover's noise process (`None`: the next label starts a takeover).
+    process: Option<NoiseProcess>,
     rng: StdRng,
 }
 
@@ -137,6 +151,7 @@ impl std::fmt::Debug for RobotSupervisor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("RobotSupervisor")
             .field("noise", &self.noise)
+            .field("scale", &self.scale)
             .finish_non_exhaustive()
     }
 }
@@ -153,35 +168,70 @@ pub struct RobotLabel {
     pub corrupted: bool,
 }
 
+fn noise_error(e: crate::noise::NoiseError) -> super::PlayError {
+    super::PlayError::Config(format!("robot supervisor noise: {e}"))
+}
+
 impl RobotSupervisor {
-    /// The scripted expert of `kind` with feedback `noise`, its draws from `rng`.
-    pub fn new(kind: EnvKind, noise: NoiseSpec, rng: StdRng) -> Result<Self, super::PlayError> {
-        noise
-            .validate()
-            .map_err(|e| super::PlayError::Config(format!("robot supervisor noise: {e}")))?;
+    /// The scripted expert of `run`'s environment with feedback `noise` (checked against the
+    /// environment: `gripper-timing` needs a gripper), its σ scaled by `run`'s `noise_scale`, its
+    /// draws from `run`'s feedback-noise stream (the generator a run of the same seed labels its
+    /// feedback with).
+    pub fn new(run: &ResolvedRun, noise: Noise) -> Result<Self, super::PlayError> {
+        let kind = run.config().env;
+        noise.validate_for(kind).map_err(noise_error)?;
         Ok(RobotSupervisor {
             expert: crate::env::make_expert(kind)?,
             noise,
-            rng,
+            scale: run.settings().noise_scale.clone(),
+            gripper: crate::noise::gripper_dim(kind),
+            process: None,
+            rng: crate::run::rng(run.config().seed, crate::run::stream::FEEDBACK_NOISE, 0),
         })
     }
 
     /// The noise model.
-    pub fn noise(&self) -> NoiseSpec {
+    pub fn noise(&self) -> Noise {
         self.noise
     }
 
-    /// The label at full observation `obs` within the action bounds `(low, high)`.
+    /// The per-dimension multipliers of its σ (the run's `noise_scale`; empty: 1).
+    pub fn scale(&self) -> &[f32] {
+        &self.scale
+    }
+
+    /// Starts a takeover: the next label is the first of a fresh noise process.
+    pub fn start_takeover(&mut self) {
+        self.process = None;
+    }
+
+    /// The label at full observation `obs` within the action bounds `(low, high)`, the next
+    /// step of the takeover: `prev` is the observation before `obs` in the episode, `robot` the
+    /// learner's proposed action at `obs` (the references a noise model may read).
     pub fn label(
         &mut self,
         obs: &[f32],
+        prev: Option<&[f32]>,
+        robot: Option<&[f32]>,
         (low, high): (&[f32], &[f32]),
     ) -> Result<RobotLabel, super::PlayError> {
-        let clean = self.expert.act(obs);
-        let noisy = self
-            .noise
-            .corrupt(&clean, low, high, &mut self.rng)
-            .map_err(|e| super::PlayError::Config(format!("robot supervisor noise: {e}")))?;
+        let process = match self.process.as_mut() {
+            Some(p) => p,
+            None => self.process.insert(
+                self.noise
+                    .start(self.gripper, &mut self.rng)
+                    .map_err(noise_error)?,
+            ),
+        };
+        let labels = ExpertLabels {
+            expert: self.expert.as_ref(),
+            scale: &self.scale,
+            low,
+            high,
+        };
+        let (clean, noisy) = labels
+            .label(obs, prev, robot, process, &mut self.rng)
+            .map_err(noise_error)?;
         Ok(RobotLabel {
             action: noisy.action,
             clean,

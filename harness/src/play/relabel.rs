@@ -28,6 +28,8 @@ pub struct Relabelling {
     person: bool,
     /// The recorded full observations o_start .. o_{start+len−1}.
     obs: Vec<Vec<f32>>,
+    /// The observation before the block, o_{start−1} (`None` when the block starts the episode).
+    before: Option<Vec<f32>>,
     /// The recorded (original) actions of the block.
     originals: Vec<Vec<f32>>,
     /// The learner's recorded view at each step of the block.
@@ -97,6 +99,7 @@ impl Relabelling {
             env,
             person,
             obs: episode.obs[block.clone()].to_vec(),
+            before: start.checked_sub(1).map(|t| episode.obs[t].clone()),
             originals: episode.actions[block].to_vec(),
             learner,
             waiting: person,
@@ -151,7 +154,12 @@ impl Relabelling {
             return Ok(false);
         }
         let i = self.labels.len();
-        let (label, input) = match session.robot_label(&self.obs[i]) {
+        let prev = match i.checked_sub(1) {
+            Some(p) => Some(self.obs[p].as_slice()),
+            None => self.before.as_deref(),
+        };
+        let robot = Some(self.learner[i].action.as_slice());
+        let (label, input) = match session.robot_label(&self.obs[i], prev, robot) {
             Some(robot) => {
                 let l = robot?;
                 if let Some(tr) = self.truth.as_mut() {

@@ -10,23 +10,20 @@ use super::learner::{Learner, LearnerEvent};
 use super::relabel::Relabelling;
 use super::session::{Frame, Session};
 use super::PlayError;
-use crate::noise::NoiseSpec;
+use crate::noise::Noise;
 use crate::run::RunConfig;
 use consistency_core::FilterStats;
-use rand::SeedableRng;
 use serde::Serialize;
 use std::path::PathBuf;
-
-/// The feedback-noise stream of a run (`FEEDBACK_NOISE`): the robot supervisor's draws.
-const FEEDBACK_NOISE_STREAM: u64 = 3;
 
 /// How to start a session.
 #[derive(Debug, Clone)]
 pub struct RunnerConfig {
     /// The learner's run config (method, rule, seed, demos, profile, settings).
     pub config: RunConfig,
-    /// `None`: a person; `Some(noise)`: the robot supervisor with this feedback noise.
-    pub robot: Option<NoiseSpec>,
+    /// `None`: a person; `Some(noise)`: the robot supervisor with this feedback noise, drawn as
+    /// a run of `config` draws its feedback noise ([`RobotSupervisor`]).
+    pub robot: Option<Noise>,
     /// The session file (must not exist).
     pub out: PathBuf,
     /// Wait for the learner after every episode (filtering, and retraining when a round ends)
@@ -174,17 +171,13 @@ impl Runner {
         let kind = rc.config.env;
         let (supervisor, record) = match rc.robot {
             None => (Supervisor::Person, SupervisorRecord::Person),
-            Some(noise) => {
-                let rng = rand::rngs::StdRng::seed_from_u64(crate::run::derive_seed(
-                    rc.config.seed,
-                    FEEDBACK_NOISE_STREAM,
-                    0,
-                ));
-                (
-                    Supervisor::Robot(Box::new(RobotSupervisor::new(kind, noise, rng)?)),
-                    SupervisorRecord::Robot { noise },
-                )
-            }
+            Some(noise) => (
+                Supervisor::Robot(Box::new(RobotSupervisor::new(
+                    &rc.config.resolve()?,
+                    noise,
+                )?)),
+                SupervisorRecord::Robot { noise },
+            ),
         };
         let header = SessionHeader {
             format: FORMAT.into(),

@@ -20,9 +20,6 @@ use crate::run::{derive_seed, Rollout, RunConfig, SwitchLog, Thresholds};
 use serde::Serialize;
 use std::time::Instant;
 
-/// The environment-seed stream of online episodes (the run's `ONLINE_ENV`).
-const ONLINE_ENV_STREAM: u64 = 4;
-
 /// What the session acts with: copies of the learner's policy and critic and the thresholds.
 #[derive(Debug)]
 pub struct Snapshot {
@@ -263,13 +260,20 @@ impl Session {
     }
 
     /// The robot supervisor's label at full observation `obs` (`None` for a person): what it
-    /// answers when a requeried block is replayed.
+    /// answers when a requeried block is replayed, a fresh one-step takeover as a run's requery
+    /// is. `prev` is the observation before `obs` in the episode, `robot` the learner's recorded
+    /// action at `obs`.
     pub fn robot_label(
         &mut self,
         obs: &[f32],
+        prev: Option<&[f32]>,
+        robot: Option<&[f32]>,
     ) -> Option<Result<super::input::RobotLabel, PlayError>> {
         match &mut self.supervisor {
-            Supervisor::Robot(robot) => Some(robot.label(obs, (&self.bounds.0, &self.bounds.1))),
+            Supervisor::Robot(supervisor) => {
+                supervisor.start_takeover();
+                Some(supervisor.label(obs, prev, robot, (&self.bounds.0, &self.bounds.1)))
+            }
             Supervisor::Person => None,
         }
     }
@@ -307,7 +311,7 @@ impl Session {
         if let Some(t) = self.pending_thresholds.take() {
             self.snapshot.thresholds = t;
         }
-        let seed = derive_seed(self.config.seed, ONLINE_ENV_STREAM, index);
+        let seed = derive_seed(self.config.seed, crate::run::stream::ONLINE_ENV, index);
         let obs = self.env.env_mut().reset(seed);
         let mut record = empty_record(index, self.config.demos as u64 + index, seed);
         record.obs.push(obs);
@@ -391,7 +395,6 @@ impl Session {
         self.take = false;
         let view = self.ep.pending.take().unwrap_or_default();
         let supervised = self.control == Control::Supervisor;
-        let obs = self.obs().to_vec();
         let (action, input, truth) = match (&mut self.supervisor, supervised) {
             (_, false) => (view.action.clone(), None, None),
             (Supervisor::Person, true) => (
@@ -400,7 +403,16 @@ impl Session {
                 None,
             ),
             (Supervisor::Robot(robot), true) => {
-                let l = robot.label(&obs, (&self.bounds.0, &self.bounds.1))?;
+                // A run's switching episode: the first step of a takeover starts its noise
+                // process; the previous observation and the learner's action are the references.
+                if self.ep.takeover == 0 {
+                    robot.start_takeover();
+                }
+                let obs = &self.ep.record.obs;
+                let prev = obs.len().checked_sub(2).map(|i| obs[i].as_slice());
+                let now = obs.last().map(Vec::as_slice).unwrap_or(&[]);
+                let bounds = (self.bounds.0.as_slice(), self.bounds.1.as_slice());
+                let l = robot.label(now, prev, Some(&view.action), bounds)?;
                 (l.action, None, Some((l.clean, l.corrupted)))
             }
         };

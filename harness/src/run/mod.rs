@@ -47,8 +47,10 @@ pub use progress::{ProgressEvent, Stage};
 pub use result::{
     Diagnostics, FinalEvaluation, IterationRecord, LabelQuality, RunResult, Switches,
 };
+pub(crate) use rollout::ExpertLabels;
 pub use rollout::Rollout;
 pub use seeds::derive_seed;
+pub(crate) use seeds::{rng, stream};
 pub use settings::{
     ChangedLabels, CleanLabelProbe, RunGate, SettingOverrides, Settings, ENSEMBLE_WEIGHT_RADIUS,
     HUBER_DELTA, IDM_RELABEL_TAU, LANDER_WIND, PANDA_NOISE_SCALE, SMALL_LOSS_FRACTION,

@@ -4,7 +4,7 @@
 use super::RunError;
 use crate::env::{Env, Expert, Step};
 use crate::models::EnsemblePolicy;
-use crate::noise::{LabelInput, Noise, NoiseProcess};
+use crate::noise::{LabelInput, Noise, NoiseError, NoiseProcess, NoisyLabel};
 use consistency_core::Episode;
 use rand::rngs::StdRng;
 
@@ -141,6 +141,54 @@ impl Rollout {
     }
 }
 
+/// How the simulated expert labels a step: its clean action through a takeover's noise process
+/// ([`Noise::start`]), every σ multiplied per dimension by the run's noise scale, clipped to the
+/// action bounds. The one code path of a run's demos, its feedback and its requeries, and of
+/// `play`'s robot supervisor ([`crate::play::RobotSupervisor`]).
+pub(crate) struct ExpertLabels<'a> {
+    /// The scripted expert.
+    pub(crate) expert: &'a dyn Expert,
+    /// Per-dimension multipliers of every σ ([`super::Settings::noise_scale`]; empty: 1).
+    pub(crate) scale: &'a [f32],
+    /// Lower action bounds.
+    pub(crate) low: &'a [f32],
+    /// Upper action bounds.
+    pub(crate) high: &'a [f32],
+}
+
+impl ExpertLabels<'_> {
+    /// The label at full observation `obs` from the takeover's `noise` process: `prev` is the
+    /// observation before `obs` in the episode (for a process that extrapolates the state,
+    /// [`NoiseProcess::lookahead`]), `robot` the robot's proposed action. Returns the clean action
+    /// and the label.
+    pub(crate) fn label(
+        &self,
+        obs: &[f32],
+        prev: Option<&[f32]>,
+        robot: Option<&[f32]>,
+        noise: &mut NoiseProcess,
+        rng: &mut StdRng,
+    ) -> Result<(Vec<f32>, NoisyLabel), NoiseError> {
+        let clean = self.expert.act(obs);
+        let ahead = match (noise.lookahead(), prev) {
+            (Some(d), Some(prev)) if prev.len() == obs.len() => {
+                let d = d as f32;
+                let future: Vec<f32> = obs.iter().zip(prev).map(|(o, p)| o + d * (o - p)).collect();
+                Some(self.expert.act(&future))
+            }
+            _ => None,
+        };
+        let input = LabelInput {
+            clean: &clean,
+            robot,
+            ahead: ahead.as_deref(),
+            scale: self.scale,
+        };
+        let label = noise.label(&input, self.low, self.high, rng)?;
+        Ok((clean, label))
+    }
+}
+
 /// An environment with its expert, their dimensions and action bounds: records episodes.
 pub(crate) struct EnvDriver<'a> {
     pub(crate) env: &'a mut dyn Env,
@@ -182,7 +230,8 @@ impl<'a> EnvDriver<'a> {
     }
 
     /// The (noisy) expert label at `obs`: the clean action through the takeover's `noise`
-    /// process (`which` names the noise in errors). `prev` is the observation before `obs` in the
+    /// process (`which` names the noise in errors), as [`ExpertLabels::label`] draws it with this
+    /// driver's expert, noise scale and bounds. `prev` is the observation before `obs` in the
     /// episode (for a process that extrapolates the state), `robot` the robot's proposed action.
     /// Returns (clean, label, corrupted).
     pub(crate) fn label(
@@ -194,23 +243,14 @@ impl<'a> EnvDriver<'a> {
         which: &'static str,
         rng: &mut StdRng,
     ) -> Result<(Vec<f32>, Vec<f32>, bool), RunError> {
-        let clean = self.expert.act(obs);
-        let ahead = match (noise.lookahead(), prev) {
-            (Some(d), Some(prev)) if prev.len() == obs.len() => {
-                let d = d as f32;
-                let future: Vec<f32> = obs.iter().zip(prev).map(|(o, p)| o + d * (o - p)).collect();
-                Some(self.expert.act(&future))
-            }
-            _ => None,
-        };
-        let input = LabelInput {
-            clean: &clean,
-            robot,
-            ahead: ahead.as_deref(),
+        let labels = ExpertLabels {
+            expert: self.expert,
             scale: &self.noise_scale,
+            low: &self.low,
+            high: &self.high,
         };
-        let label = noise
-            .label(&input, &self.low, &self.high, rng)
+        let (clean, label) = labels
+            .label(obs, prev, robot, noise, rng)
             .map_err(|source| RunError::Noise { which, source })?;
         Ok((clean, label.action, label.corrupted))
     }

@@ -4,7 +4,7 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use harness::env::EnvKind;
-use harness::noise::NoiseSpec;
+use harness::noise::{Noise, NoiseSpec};
 use harness::play::dataset::read_session;
 use harness::play::replay::{replay as replay_session, ReplayReport};
 use harness::run::{requery, Method, Profile, RuleFamily, RunConfig, SettingOverrides};
@@ -66,10 +66,13 @@ pub struct PlayArgs {
     /// Port on 127.0.0.1 (0: any free port).
     #[arg(long, default_value_t = 8034)]
     port: u16,
-    /// Let the scripted expert with this feedback noise supervise (none, low, medium, high or a
-    /// sigma) instead of a person.
+    /// Let the scripted expert with this feedback noise supervise instead of a person: any
+    /// `run --feedback-noise` (none, low, medium, high, a sigma, or a human-like error model such
+    /// as slip or lag:steps=5), drawn as a run's feedback noise is: sigma times the run's
+    /// noise_scale per dimension (Panda: 1/3 by default), one noise process per takeover, from
+    /// the run's feedback-noise stream of --seed.
     #[arg(long, allow_hyphen_values = true, value_name = "NOISE")]
-    robot_supervisor: Option<NoiseSpec>,
+    robot_supervisor: Option<Noise>,
     /// The session file (default: `play-ENV-UNIXSECONDS.jsonl` in the current folder; never
     /// overwritten).
     #[arg(long)]
