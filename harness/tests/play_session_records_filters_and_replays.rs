@@ -291,6 +291,44 @@ fn a_robot_supervisor_on_panda_labels_with_the_runs_feedback_noise_and_its_noise
     let _ = std::fs::remove_file(&out);
 }
 
+#[test]
+fn a_robot_supervisor_takes_a_runs_noise_models_and_refuses_one_the_env_cannot_run() {
+    // Gripper timing needs a gripper: refused on the lander, before any bootstrap.
+    let out = temp_file("lander-gripper-timing");
+    let refused = Runner::start(RunnerConfig {
+        config: small_config(EnvKind::Lander, Method::Full, 1003),
+        robot: Some("gripper-timing".parse().unwrap()),
+        out: out.clone(),
+        synchronous: true,
+    });
+    let err = refused.unwrap_err().to_string();
+    assert!(err.contains("gripper-timing needs a gripper"), "{err}");
+    assert!(!out.exists(), "no session file for a refused session");
+    // A human-like model supervises, and the header records it as a run's feedback noise.
+    let noise: Noise = "lag:steps=3".parse().unwrap();
+    let mut runner = Runner::start(RunnerConfig {
+        config: small_config(EnvKind::Lander, Method::Thrifty, 1003),
+        robot: Some(noise),
+        out: out.clone(),
+        synchronous: true,
+    })
+    .unwrap();
+    for _ in 0..20_000 {
+        if runner.totals().episodes >= 1 {
+            break;
+        }
+        runner.tick().unwrap();
+    }
+    assert_eq!(runner.totals().episodes, 1, "the episode never ended");
+    runner.stop().unwrap();
+    let data = read_session(&out).unwrap();
+    assert_eq!(
+        data.header.supervisor,
+        harness::play::dataset::SupervisorRecord::Robot { noise }
+    );
+    let _ = std::fs::remove_file(&out);
+}
+
 fn snapshot(env: EnvKind, thresholds: Thresholds) -> Snapshot {
     let e = harness::env::make_env(env).unwrap();
     let (s, a) = (e.policy_obs_dim(), e.act_dim());

@@ -152,8 +152,20 @@ fn unix_ms() -> u64 {
 
 impl Runner {
     /// Starts the learner, waits for its bootstrap (demos, BC, critic: seconds to minutes by
-    /// profile), writes the session header and starts the first episode.
+    /// profile), writes the session header and starts the first episode. A robot supervisor's
+    /// noise is checked first, before the bootstrap.
     pub fn start(rc: RunnerConfig) -> Result<Self, PlayError> {
+        let kind = rc.config.env;
+        let (supervisor, record) = match rc.robot {
+            None => (Supervisor::Person, SupervisorRecord::Person),
+            Some(noise) => (
+                Supervisor::Robot(Box::new(RobotSupervisor::new(
+                    &rc.config.resolve()?,
+                    noise,
+                )?)),
+                SupervisorRecord::Robot { noise },
+            ),
+        };
         let learner = Learner::start(rc.config.clone())?;
         let (snapshot, segment_len) = match learner.wait_event() {
             Some(LearnerEvent::Ready {
@@ -167,17 +179,6 @@ impl Runner {
                     "the learner stopped during bootstrap".into(),
                 ))
             }
-        };
-        let kind = rc.config.env;
-        let (supervisor, record) = match rc.robot {
-            None => (Supervisor::Person, SupervisorRecord::Person),
-            Some(noise) => (
-                Supervisor::Robot(Box::new(RobotSupervisor::new(
-                    &rc.config.resolve()?,
-                    noise,
-                )?)),
-                SupervisorRecord::Robot { noise },
-            ),
         };
         let header = SessionHeader {
             format: FORMAT.into(),
