@@ -10,14 +10,23 @@ fn git(args: &[&str]) -> Option<String> {
 }
 
 fn main() {
-    for path in [
-        "../.git/HEAD",
-        "../.git/index",
-        "src",
-        "../consistency-core/src",
-        "../Cargo.lock",
-    ] {
+    for path in ["src", "../consistency-core/src", "../Cargo.lock"] {
         println!("cargo:rerun-if-changed={path}");
+    }
+    // Git's own files, where git says they are: in a worktree `.git` is a file and HEAD, the
+    // index and the branch's ref live elsewhere (a path that does not exist would make cargo
+    // rerun this script, and rebuild the harness, on every invocation).
+    let mut watched = vec![
+        git(&["rev-parse", "--git-path", "HEAD"]),
+        git(&["rev-parse", "--git-path", "index"]),
+    ];
+    if let Some(head_ref) = git(&["symbolic-ref", "-q", "HEAD"]) {
+        watched.push(git(&["rev-parse", "--git-path", &head_ref]));
+    }
+    for path in watched.into_iter().flatten() {
+        if std::path::Path::new(&path).exists() {
+            println!("cargo:rerun-if-changed={path}");
+        }
     }
     let commit = git(&["rev-parse", "HEAD"]).unwrap_or_default();
     let dirty = match git(&["status", "--porcelain", "--untracked-files=no"]) {
