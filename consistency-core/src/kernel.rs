@@ -63,13 +63,31 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     dot_body(a, b)
 }
 
+/// Points per block of [`sq_dists_body`]: their sums stay in registers across the dimensions.
+const DIST_BLOCK: usize = 16;
+
 #[inline(always)]
 fn sq_dists_body(x: &[f32], columns: &[f32], out: &mut [f64]) {
     let n = out.len();
-    out.fill(0.0);
+    let full = n / DIST_BLOCK * DIST_BLOCK;
+    // Blocks of points: each sum starts at 0 and adds the dimensions in order, as below.
+    for j0 in (0..full).step_by(DIST_BLOCK) {
+        let mut acc = [0f64; DIST_BLOCK];
+        for (&x, col) in x.iter().zip(columns.chunks_exact(n)) {
+            let x = f64::from(x);
+            let col = &col[j0..j0 + DIST_BLOCK];
+            for (acc, &y) in acc.iter_mut().zip(col) {
+                let diff = x - f64::from(y);
+                *acc += diff * diff;
+            }
+        }
+        out[j0..j0 + DIST_BLOCK].copy_from_slice(&acc);
+    }
+    let tail = &mut out[full..];
+    tail.fill(0.0);
     for (&x, col) in x.iter().zip(columns.chunks_exact(n.max(1))) {
         let x = f64::from(x);
-        for (acc, &y) in out.iter_mut().zip(col) {
+        for (acc, &y) in tail.iter_mut().zip(&col[full..]) {
             let diff = x - f64::from(y);
             *acc += diff * diff;
         }
@@ -82,13 +100,24 @@ fn sq_dists_avx2(x: &[f32], columns: &[f32], out: &mut [f64]) {
     sq_dists_body(x, columns, out)
 }
 
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn sq_dists_avx512(x: &[f32], columns: &[f32], out: &mut [f64]) {
+    sq_dists_body(x, columns, out)
+}
+
 /// Squared Euclidean distances of the point `x` (d values) to `out.len()` points stored
 /// dimension-major in `columns` (d × `out.len()`): `out[j] = Σ_i (x_i − columns[i][j])²`, each value
 /// widened to f64 and summed in dimension order, exactly as one point at a time would be (no fused
-/// multiply-add).
+/// multiply-add). AVX-512, AVX2 or portable, the same operations on each point.
 pub(crate) fn sq_dists(x: &[f32], columns: &[f32], out: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked just above); no other precondition.
+            unsafe { sq_dists_avx512(x, columns, out) };
+            return;
+        }
         if has_avx2() {
             // SAFETY: the CPU supports AVX2 (checked just above); there is no other precondition.
             unsafe { sq_dists_avx2(x, columns, out) };
@@ -98,6 +127,73 @@ pub(crate) fn sq_dists(x: &[f32], columns: &[f32], out: &mut [f64]) {
     sq_dists_body(x, columns, out)
 }
 
+/// Rows sorted by [`sort_rows`] (the consensus rule's supporting labels: at most 16).
+pub(crate) const SORT_ROWS: usize = 16;
+
+/// Lanes (action dimensions) sorted together by [`sort_rows`].
+pub(crate) const SORT_LANES: usize = 4;
+
+/// Applies the comparators `(i, j)` to `$rows` in order, written out so that every row index is
+/// a constant and the rows can stay in registers.
+macro_rules! compare_exchange {
+    ($rows:ident; $(($i:literal, $j:literal)),* $(,)?) => {{
+        $(
+            let (a, b) = ($rows[$i], $rows[$j]);
+            let (mut lo, mut hi) = ([0i32; SORT_LANES], [0i32; SORT_LANES]);
+            for l in 0..SORT_LANES {
+                lo[l] = a[l].min(b[l]);
+                hi[l] = a[l].max(b[l]);
+            }
+            $rows[$i] = lo;
+            $rows[$j] = hi;
+        )*
+        [$(($i, $j)),*]
+    }};
+}
+
+/// Sorts the lanes of `rows` with Batcher's odd–even merge sort of [`SORT_ROWS`] rows (the 63
+/// comparators the consensus rule's `sorting_network(16)` lists, in its order; a test checks
+/// them) and returns the comparators.
+#[inline(always)]
+fn sort_rows_body(rows: &mut [[i32; SORT_LANES]; SORT_ROWS]) -> [(usize, usize); 63] {
+    compare_exchange!(rows;
+        (0, 1), (2, 3), (4, 5), (6, 7), (8, 9), (10, 11), (12, 13), (14, 15), (0, 2), (1, 3),
+        (4, 6), (5, 7), (8, 10), (9, 11), (12, 14), (13, 15), (1, 2), (5, 6), (9, 10), (13, 14),
+        (0, 4), (1, 5), (2, 6), (3, 7), (8, 12), (9, 13), (10, 14), (11, 15), (2, 4), (3, 5),
+        (10, 12), (11, 13), (1, 2), (3, 4), (5, 6), (9, 10), (11, 12), (13, 14), (0, 8), (1, 9),
+        (2, 10), (3, 11), (4, 12), (5, 13), (6, 14), (7, 15), (4, 8), (5, 9), (6, 10), (7, 11),
+        (2, 4), (3, 5), (6, 8), (7, 9), (10, 12), (11, 13), (1, 2), (3, 4), (5, 6), (7, 8), (9,
+        10), (11, 12), (13, 14)
+    )
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse4.1")]
+fn sort_rows_sse41(rows: &mut [[i32; SORT_LANES]; SORT_ROWS]) {
+    sort_rows_body(rows);
+}
+
+/// Sorts every lane (column) of `rows` ascending: [`sort_lanes`] with the network fixed at
+/// compile time, so the same minima and maxima.
+pub(crate) fn sort_rows(rows: &mut [[i32; SORT_LANES]; SORT_ROWS]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("sse4.1") {
+            // SAFETY: the CPU supports SSE4.1 (checked just above); there is no other precondition.
+            unsafe { sort_rows_sse41(rows) };
+            return;
+        }
+    }
+    sort_rows_body(rows);
+}
+
+/// The comparators of [`sort_rows`], in order.
+#[cfg(test)]
+pub(crate) fn sort_rows_network() -> Vec<(usize, usize)> {
+    sort_rows_body(&mut [[0; SORT_LANES]; SORT_ROWS]).to_vec()
+}
+
+#[cfg(test)]
 #[inline(always)]
 fn sort_lanes_body<const R: usize>(rows: &mut [[i32; 4]; R], network: &[(usize, usize)]) {
     for &(i, j) in network {
@@ -112,7 +208,7 @@ fn sort_lanes_body<const R: usize>(rows: &mut [[i32; 4]; R], network: &[(usize, 
     }
 }
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(test, target_arch = "x86_64"))]
 #[target_feature(enable = "sse4.1")]
 fn sort_lanes_sse41<const R: usize>(rows: &mut [[i32; 4]; R], network: &[(usize, usize)]) {
     sort_lanes_body(rows, network)
@@ -122,6 +218,7 @@ fn sort_lanes_sse41<const R: usize>(rows: &mut [[i32; 4]; R], network: &[(usize,
 /// the four lanes (columns) of `rows`: row `i` gets the lane-wise minimum, row `j` the maximum.
 /// With SSE4.1 each compare-exchange is one `pminsd` and one `pmaxsd`; integer minima and maxima
 /// are the same whichever instructions compute them.
+#[cfg(test)]
 pub(crate) fn sort_lanes<const R: usize>(rows: &mut [[i32; 4]; R], network: &[(usize, usize)]) {
     #[cfg(target_arch = "x86_64")]
     {
@@ -391,6 +488,46 @@ unsafe fn approx_scores_vnni(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The blocked distance loop (blocks of 16 points, then a tail) against one point at a time,
+    /// for every point count around the block size and every dispatched kernel.
+    #[test]
+    fn blocked_distances_equal_one_point_at_a_time() {
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        let mut rnd = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 40) as f32 / (1u64 << 20) as f32 - 8.0
+        };
+        for dim in [1usize, 4, 9] {
+            for n in [0usize, 1, 15, 16, 17, 31, 32, 33, 256, 257] {
+                let u: Vec<f32> = (0..dim).map(|_| rnd()).collect();
+                let pts: Vec<f32> = (0..dim * n).map(|_| rnd()).collect();
+                let want: Vec<u64> = (0..n)
+                    .map(|j| {
+                        let mut acc = 0f64;
+                        for (i, &x) in u.iter().enumerate() {
+                            acc += (f64::from(x) - f64::from(pts[i * n + j])).powi(2);
+                        }
+                        acc.to_bits()
+                    })
+                    .collect();
+                let (mut d1, mut d2) = (vec![f64::NAN; n], vec![f64::NAN; n]);
+                sq_dists(&u, &pts, &mut d1);
+                sq_dists_body(&u, &pts, &mut d2);
+                assert_eq!(d1.iter().map(|d| d.to_bits()).collect::<Vec<_>>(), want);
+                assert_eq!(d2.iter().map(|d| d.to_bits()).collect::<Vec<_>>(), want);
+                #[cfg(target_arch = "x86_64")]
+                if has_avx2() {
+                    let mut d3 = vec![f64::NAN; n];
+                    // SAFETY: AVX2 is present.
+                    unsafe { sq_dists_avx2(&u, &pts, &mut d3) };
+                    assert_eq!(d3.iter().map(|d| d.to_bits()).collect::<Vec<_>>(), want);
+                }
+            }
+        }
+    }
 
     #[test]
     fn dispatched_and_portable_scans_agree_bit_for_bit() {

@@ -20,8 +20,11 @@ use crate::kernel::{self, from_order_key, order_key, sq_dists};
 use crate::memory::SegmentMemory;
 use crate::rule::{retrieve, AdmissionRule};
 use crate::segment::{mean_rows_into, Segment};
+use kernel::sort_rows;
 use ridge::Fit;
-use stats::{median_of_keys, nearest_candidates, sorting_network, LANES, NETWORK_ROWS};
+#[cfg(test)]
+use stats::sorting_network;
+use stats::{median_of_keys, nearest_candidates, LANES, NETWORK_ROWS};
 
 /// The project's admission rule (the default in the harness): a per-step, context-aligned robust
 /// consensus with explicit support, instead of the paper's single time-aligned reference.
@@ -169,6 +172,87 @@ impl AdmissionRule for ConsensusRule {
         embedding: &[f32],
         memory: &dyn SegmentMemory,
     ) -> Result<Decision> {
+        // The thread's scratch buffers, or fresh ones if they are in use or already gone.
+        SCRATCH
+            .try_with(|cell| match cell.try_borrow_mut() {
+                Ok(mut scratch) => self.decide_in(candidate, embedding, memory, &mut scratch),
+                Err(_) => self.decide_in(candidate, embedding, memory, &mut Scratch::default()),
+            })
+            .unwrap_or_else(|_| {
+                self.decide_in(candidate, embedding, memory, &mut Scratch::default())
+            })
+    }
+}
+
+/// Working buffers of [`ConsensusRule::decide`], kept per thread so that a decision does not
+/// allocate them again. Only their capacity carries over: every buffer is cleared, or every entry
+/// that is read overwritten, before a decision uses it.
+#[derive(Default)]
+struct Scratch {
+    ctx: Vec<f32>,
+    acts: Vec<f32>,
+    owner: Vec<(usize, usize)>,
+    first: Vec<usize>,
+    acc: Vec<f64>,
+    mean: Vec<f32>,
+    by_id: Vec<usize>,
+    rank: Vec<usize>,
+    dist: Vec<f64>,
+    bits: Vec<u64>,
+    ties: Vec<(usize, usize)>,
+    cands: Vec<usize>,
+    near: Vec<(f64, u64, usize, usize)>,
+    sel: Vec<usize>,
+    column: Vec<i32>,
+    dev: Vec<i32>,
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    supported: Vec<usize>,
+    shrunk: Vec<f32>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
+/// Sets `v`'s length to `len` without clearing it: for a buffer whose every entry is written
+/// before it is read.
+fn set_len<T: Copy + Default>(v: &mut Vec<T>, len: usize) {
+    v.truncate(len);
+    v.resize(len, T::default());
+}
+
+impl ConsensusRule {
+    /// [`AdmissionRule::decide`] with working buffers `s`.
+    fn decide_in(
+        &self,
+        candidate: &Segment,
+        embedding: &[f32],
+        memory: &dyn SegmentMemory,
+        s: &mut Scratch,
+    ) -> Result<Decision> {
+        let Scratch {
+            ctx,
+            acts,
+            owner,
+            first,
+            acc,
+            mean,
+            by_id,
+            rank,
+            dist,
+            bits,
+            ties,
+            cands,
+            near,
+            sel,
+            column,
+            dev,
+            xs,
+            ys,
+            supported,
+            shrunk,
+        } = s;
         let c = &self.flat;
         // Every constructor (and deserialisation, through `new`) validated `flat`.
         // Before retrieval, so that a bad set is an error even against an empty memory.
@@ -185,13 +269,21 @@ impl AdmissionRule for ConsensusRule {
         let exempt = c.exempt_dims;
         // (1) the reference pool. The retrieved segments lie anywhere in a large memory: start
         // loading their contexts and actions for all of them before reading any (a hint only).
+        // Headers first (finding a header reads nothing of it), so that they arrive together.
+        for &(id, _) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
+            if let Some(seg) = memory.get(id) {
+                kernel::prefetch(std::slice::from_ref(seg));
+            }
+        }
         for &(id, _) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
             if let Some(seg) = memory.get(id) {
                 kernel::prefetch(seg.contexts());
                 kernel::prefetch(seg.actions());
+                kernel::prefetch(seg.rewards());
             }
         }
         let mut pool: Vec<(u64, &Segment)> = Vec::with_capacity(retrieved.len());
+        evidence.neighbours.reserve(retrieved.len());
         let cand_mean_a = candidate.mean_action();
         let cand_mean_r = candidate.mean_reward();
         for &(id, similarity) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
@@ -228,10 +320,11 @@ impl AdmissionRule for ConsensusRule {
         // runs over steps and vectorises; actions row-major; and each step's rank in (segment id,
         // step) order, the tie-break between equal distances.
         let total: usize = pool.iter().map(|(_, seg)| seg.len()).sum();
-        let mut ctx = vec![0f32; total * c_dim];
-        let mut acts: Vec<f32> = Vec::with_capacity(total * a_dim);
-        let mut owner: Vec<(usize, usize)> = Vec::with_capacity(total);
-        let mut first = Vec::with_capacity(pool.len());
+        // Every entry is written below.
+        set_len(ctx, total * c_dim);
+        acts.clear();
+        owner.clear();
+        first.clear();
         for (p, &(_, seg)) in pool.iter().enumerate() {
             first.push(owner.len());
             for j in 0..seg.len() {
@@ -243,18 +336,18 @@ impl AdmissionRule for ConsensusRule {
                 owner.push((p, j));
             }
         }
-        let (mut acc, mut mean) = (Vec::with_capacity(a_dim), Vec::with_capacity(a_dim));
         for (p, (nb, &(_, seg))) in evidence.neighbours.iter_mut().zip(&pool).enumerate() {
             let rows = &acts[first[p] * a_dim..(first[p] + seg.len()) * a_dim];
-            mean_rows_into(rows, a_dim, &mut acc, &mut mean);
-            nb.action_gap = exempt.l2(&cand_mean_a, &mean);
+            mean_rows_into(rows, a_dim, acc, mean);
+            nb.action_gap = exempt.l2(&cand_mean_a, mean);
             nb.reward_gap = (cand_mean_r - seg.mean_reward()).abs();
         }
-        let mut by_id: Vec<usize> = (0..pool.len()).collect();
+        by_id.clear();
+        by_id.extend(0..pool.len());
         by_id.sort_by_key(|&p| pool[p].0);
         // rank[g]: the step's position in (segment id, step) order, the tie-break of equal
-        // distances.
-        let mut rank = vec![0usize; total];
+        // distances. Every entry is written.
+        set_len(rank, total);
         for (r, g) in by_id
             .iter()
             .flat_map(|&p| first[p]..first[p] + pool[p].1.len())
@@ -264,32 +357,31 @@ impl AdmissionRule for ConsensusRule {
         }
         let r2 = f64::from(c.radius).powi(2);
         // Squared distances of one candidate step to every pool step (`sq_dists` overwrites it).
-        let mut dist: Vec<f64> = vec![0.0; total];
+        // Every entry is written by `sq_dists`.
+        set_len(dist, total);
         // Bit patterns of the candidate steps' distances (`nearest_candidates`): distances are
         // ≥ +0, so their bit patterns order like their values.
-        let mut bits: Vec<u64> = Vec::with_capacity(total);
-        let mut ties: Vec<(usize, usize)> = Vec::new();
-        let mut cands: Vec<usize> = Vec::with_capacity(total);
-        let mut near: Vec<(f64, u64, usize, usize)> = Vec::new();
-        let mut sel: Vec<usize> = Vec::with_capacity(c.k_steps);
-        let network = sorting_network(NETWORK_ROWS);
-        let mut column: Vec<i32> = Vec::with_capacity(c.k_steps);
-        let mut dev: Vec<i32> = Vec::with_capacity(c.k_steps);
-        let (mut xs, mut ys, mut fit) = (Vec::new(), Vec::new(), Fit::default());
+        let mut fit = Fit::default();
         let mut consensus = Vec::with_capacity(l * a_dim);
         let mut outliers = Vec::new();
-        let mut supported = Vec::new();
+        supported.clear();
         let noise_aware = c.noise_kappa > 0.0;
         // Noise-aware mode: the candidate's actions with the altered steps shrunk.
-        let mut shrunk = if noise_aware {
-            candidate.actions().to_vec()
-        } else {
-            Vec::new()
-        };
+        shrunk.clear();
+        if noise_aware {
+            shrunk.extend_from_slice(candidate.actions());
+        }
+        evidence.step_support.reserve(l);
+        evidence.step_gaps.reserve(l);
+        evidence.step_thresholds.reserve(l);
+        if noise_aware {
+            evidence.step_expected.reserve(l);
+            evidence.step_weights.reserve(l);
+        }
         for t in 0..l {
             let x_t = candidate.context(t);
             // Squared distances summed in f64 dimension by dimension, as one step at a time would.
-            sq_dists(x_t, &ctx, &mut dist);
+            sq_dists(x_t, ctx, dist);
             let in_radius = dist.iter().filter(|&&d| d <= r2).count();
             let n = in_radius.min(c.k_steps);
             let a_t = candidate.action(t);
@@ -326,19 +418,23 @@ impl AdmissionRule for ConsensusRule {
             } else {
                 // Every step nearer than the n-th smallest distance, then the steps at exactly that
                 // distance by rank.
-                nearest_candidates(&dist, r2, n, &mut cands);
+                nearest_candidates(dist, r2, n, cands);
                 bits.clear();
                 bits.extend(cands.iter().map(|&g| dist[g].to_bits()));
                 let nth = *bits.select_nth_unstable(n - 1).1;
-                ties.clear();
-                for &g in &cands {
+                // Branch-free: every candidate is written to both lists, and kept by the count.
+                set_len(sel, cands.len());
+                set_len(ties, cands.len());
+                let (mut below, mut at) = (0, 0);
+                for &g in cands.iter() {
                     let b = dist[g].to_bits();
-                    if b < nth {
-                        sel.push(g);
-                    } else if b == nth {
-                        ties.push((rank[g], g));
-                    }
+                    sel[below] = g;
+                    ties[at] = (rank[g], g);
+                    below += usize::from(b < nth);
+                    at += usize::from(b == nth);
                 }
+                sel.truncate(below);
+                ties.truncate(at);
                 let need = n - sel.len();
                 if ties.len() > need {
                     ties.select_nth_unstable(need.max(1) - 1);
@@ -350,7 +446,7 @@ impl AdmissionRule for ConsensusRule {
             if let Some(lambda) = c.ridge {
                 xs.clear();
                 ys.clear();
-                for &g in &sel {
+                for &g in sel.iter() {
                     xs.extend(
                         x_t.iter()
                             .enumerate()
@@ -362,7 +458,7 @@ impl AdmissionRule for ConsensusRule {
                             .map(|&v| f64::from(v)),
                     );
                 }
-                fitted = fit.solve(&xs, &ys, n, c_dim, a_dim, f64::from(lambda) * n as f64);
+                fitted = fit.solve(xs, ys, n, c_dim, a_dim, f64::from(lambda) * n as f64);
             }
             let se = match fitted {
                 Some((intercept, leverage, scale)) => {
@@ -391,7 +487,7 @@ impl AdmissionRule for ConsensusRule {
                     for d0 in (0..a_dim).step_by(LANES) {
                         let lanes = (a_dim - d0).min(LANES);
                         let mut rows = [[i32::MAX; LANES]; NETWORK_ROWS];
-                        for (row, &g) in rows.iter_mut().zip(&sel) {
+                        for (row, &g) in rows.iter_mut().zip(sel.iter()) {
                             for (key, &v) in row
                                 .iter_mut()
                                 .zip(&acts[g * a_dim + d0..g * a_dim + d0 + lanes])
@@ -399,7 +495,7 @@ impl AdmissionRule for ConsensusRule {
                                 *key = order_key(v);
                             }
                         }
-                        kernel::sort_lanes(&mut rows, &network);
+                        sort_rows(&mut rows);
                         let mut devs = [[i32::MAX; LANES]; NETWORK_ROWS];
                         let mut meds = [0f32; LANES];
                         for (l, m) in meds.iter_mut().enumerate().take(lanes) {
@@ -410,7 +506,7 @@ impl AdmissionRule for ConsensusRule {
                                 dev_row[l] = order_key((from_order_key(row[l]) - meds[l]).abs());
                             }
                         }
-                        kernel::sort_lanes(&mut devs, &network);
+                        sort_rows(&mut devs);
                         for (l, &med) in meds.iter().enumerate().take(lanes) {
                             let sigma = 1.4826 * f64::from(middle(&devs, l));
                             if !exempt.contains(d0 + l) {
@@ -426,14 +522,14 @@ impl AdmissionRule for ConsensusRule {
                     for d in 0..a_dim {
                         column.clear();
                         column.extend(sel.iter().map(|&g| order_key(acts[g * a_dim + d])));
-                        let med = median_of_keys(&mut column);
+                        let med = median_of_keys(column);
                         dev.clear();
                         dev.extend(
                             column
                                 .iter()
                                 .map(|&k| order_key((from_order_key(k) - med).abs())),
                         );
-                        let sigma = 1.4826 * f64::from(median_of_keys(&mut dev));
+                        let sigma = 1.4826 * f64::from(median_of_keys(dev));
                         if !exempt.contains(d) {
                             spread2 += sigma * sigma;
                         }
@@ -536,7 +632,7 @@ impl AdmissionRule for ConsensusRule {
         // (3)-(5): the block's decision.
         let shrunk = noise_aware.then_some(shrunk.as_slice());
         Ok(block::judge(
-            candidate, evidence, consensus, &supported, outliers, shrunk, c,
+            candidate, evidence, consensus, supported, outliers, shrunk, c,
         ))
     }
 }

@@ -71,13 +71,35 @@ fn middle_keys<const N: usize>(keys: &[i32]) -> (i32, i32) {
 pub(super) fn nearest_candidates(dist: &[f64], r2: f64, n: usize, out: &mut Vec<usize>) {
     let size = dist.len() / n.max(1);
     let bound = if size >= 2 {
-        dist.chunks(size)
-            .map(|ch| {
-                ch.iter()
-                    .fold(f64::INFINITY, |m, &d| if d <= r2 { m.min(d) } else { m })
-            })
-            .fold(0f64, f64::max)
-            .min(r2)
+        // Distances are never NaN (sums of squares of finite values), so a minimum or maximum
+        // is the same value whatever the order of the comparisons: each chunk's in-radius
+        // minimum is taken over four interleaved lanes, which vectorises.
+        let mut bound = 0f64;
+        for ch in dist.chunks(size) {
+            let mut m = [f64::INFINITY; 4];
+            let quads = ch.chunks_exact(4);
+            for (i, &d) in quads.remainder().iter().enumerate() {
+                m[i] = if d <= r2 && d < m[i] { d } else { m[i] };
+            }
+            for q in quads {
+                for l in 0..4 {
+                    m[l] = if q[l] <= r2 && q[l] < m[l] {
+                        q[l]
+                    } else {
+                        m[l]
+                    };
+                }
+            }
+            let m = m
+                .iter()
+                .fold(f64::INFINITY, |a, &b| if b < a { b } else { a });
+            bound = if m > bound { m } else { bound };
+        }
+        if r2 < bound {
+            r2
+        } else {
+            bound
+        }
     } else {
         r2
     };
@@ -93,12 +115,14 @@ pub(super) fn nearest_candidates(dist: &[f64], r2: f64, n: usize, out: &mut Vec<
 }
 
 /// Rows of the sorting network of the per-step medians (at most this many supporting labels).
-pub(super) const NETWORK_ROWS: usize = 16;
+pub(super) const NETWORK_ROWS: usize = crate::kernel::SORT_ROWS;
 
 /// Action dimensions sorted together by one pass of the network.
-pub(super) const LANES: usize = 4;
+pub(super) const LANES: usize = crate::kernel::SORT_LANES;
 
-/// Comparators (i < j) of Batcher's odd–even merge sort of `n` rows (a power of two).
+/// Comparators (i < j) of Batcher's odd–even merge sort of `n` rows (a power of two): the
+/// construction of [`kernel::NETWORK`](crate::kernel::NETWORK), checked against it.
+#[cfg(test)]
 pub(super) fn sorting_network(n: usize) -> Vec<(usize, usize)> {
     let mut pairs = Vec::new();
     let mut p = 1;

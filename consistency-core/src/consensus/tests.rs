@@ -509,3 +509,27 @@ fn median_of_keys_equals_the_sorting_median() {
         }
     }
 }
+
+#[test]
+fn the_fixed_network_is_the_constructed_one_and_sorts_alike() {
+    let network = sorting_network(NETWORK_ROWS);
+    assert_eq!(kernel::sort_rows_network(), network);
+    let mut x = 0x9E37_79B9_7F4A_7C15u64;
+    for _ in 0..2000 {
+        let mut rows = [[0i32; LANES]; NETWORK_ROWS];
+        for v in rows.iter_mut().flatten() {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            *v = match x % 4 {
+                0 => i32::MAX,
+                1 => (x >> 32) as i32,
+                _ => (x % 5) as i32 - 2,
+            };
+        }
+        let mut want = rows;
+        kernel::sort_lanes(&mut want, &network);
+        kernel::sort_rows(&mut rows);
+        assert_eq!(rows, want);
+    }
+}
