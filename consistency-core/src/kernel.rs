@@ -240,10 +240,14 @@ pub(crate) fn prefetch<T>(data: &[T]) {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
         let bytes = std::mem::size_of_val(data);
         let base = data.as_ptr() as *const i8;
-        for offset in (0..bytes).step_by(64) {
+        // From the start of the first cache line: data that does not start on a line boundary
+        // reaches into one more line than its size in lines.
+        let skew = base as usize % 64;
+        let first = base.wrapping_sub(skew);
+        for offset in (0..bytes + skew).step_by(64) {
             // SAFETY: a prefetch never faults and reads nothing into the program; the address is
-            // inside `data` (offset < its size in bytes).
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(base.add(offset)) };
+            // in a cache line that holds a byte of `data`.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(first.wrapping_add(offset)) };
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
