@@ -152,10 +152,11 @@ impl QuantisedIndex {
             // above it is a candidate) minus the band.
             let floor = kth_best(approx, cands, k, kth) - band;
             cands.retain(|&slot| approx[slot] >= floor);
-            // The survivors' embeddings lie anywhere in the memory: start loading all of them
-            // before the first exact score waits for one (a hint only).
+            // The survivors' embeddings (and ids) lie anywhere in the memory: start loading all of
+            // them before the first exact score waits for one (a hint only).
             for &slot in cands.iter() {
                 kernel::prefetch(&memory.embeddings[slot * dim..(slot + 1) * dim]);
+                kernel::prefetch(&memory.ids[slot..slot + 1]);
             }
             select(
                 cands.iter().map(|&slot| {
