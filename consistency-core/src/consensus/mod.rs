@@ -320,33 +320,20 @@ impl ConsensusRule {
         // runs over steps and vectorises; actions row-major; and each step's rank in (segment id,
         // step) order, the tie-break between equal distances.
         let total: usize = pool.iter().map(|(_, seg)| seg.len()).sum();
-        // Every entry is written below.
-        set_len(ctx, total * c_dim);
-        acts.clear();
-        owner.clear();
+        // What the headers alone give first, while the steps' data are still arriving: each
+        // segment's first step, each step's owner, and each step's rank in (segment id, step)
+        // order, the tie-break of equal distances.
         first.clear();
+        owner.clear();
         for (p, &(_, seg)) in pool.iter().enumerate() {
             first.push(owner.len());
-            for j in 0..seg.len() {
-                let g = owner.len();
-                for (d, &v) in seg.context(j).iter().enumerate() {
-                    ctx[d * total + g] = v;
-                }
-                acts.extend_from_slice(seg.action(j));
-                owner.push((p, j));
-            }
-        }
-        for (p, (nb, &(_, seg))) in evidence.neighbours.iter_mut().zip(&pool).enumerate() {
-            let rows = &acts[first[p] * a_dim..(first[p] + seg.len()) * a_dim];
-            mean_rows_into(rows, a_dim, acc, mean);
-            nb.action_gap = exempt.l2(&cand_mean_a, mean);
-            nb.reward_gap = (cand_mean_r - seg.mean_reward()).abs();
+            owner.extend((0..seg.len()).map(|j| (p, j)));
         }
         by_id.clear();
         by_id.extend(0..pool.len());
-        by_id.sort_by_key(|&p| pool[p].0);
-        // rank[g]: the step's position in (segment id, step) order, the tie-break of equal
-        // distances. Every entry is written.
+        // The same order as a stable sort by id.
+        by_id.sort_unstable_by_key(|&p| (pool[p].0, p));
+        // Every entry is written.
         set_len(rank, total);
         for (r, g) in by_id
             .iter()
@@ -354,6 +341,26 @@ impl ConsensusRule {
             .enumerate()
         {
             rank[g] = r;
+        }
+        // Every entry is written below.
+        set_len(ctx, total * c_dim);
+        acts.clear();
+        for (&g0, &(_, seg)) in first.iter().zip(pool.iter()) {
+            // Segment by segment: its contexts (rows of `c_dim`) transposed into the columns.
+            let (contexts, len) = (seg.contexts(), seg.len());
+            for d in 0..c_dim {
+                let column = &mut ctx[d * total + g0..d * total + g0 + len];
+                for (v, row) in column.iter_mut().zip(contexts.chunks_exact(c_dim)) {
+                    *v = row[d];
+                }
+            }
+            acts.extend_from_slice(seg.actions());
+        }
+        for (p, (nb, &(_, seg))) in evidence.neighbours.iter_mut().zip(&pool).enumerate() {
+            let rows = &acts[first[p] * a_dim..(first[p] + seg.len()) * a_dim];
+            mean_rows_into(rows, a_dim, acc, mean);
+            nb.action_gap = exempt.l2(&cand_mean_a, mean);
+            nb.reward_gap = (cand_mean_r - seg.mean_reward()).abs();
         }
         let r2 = f64::from(c.radius).powi(2);
         // Squared distances of one candidate step to every pool step (`sq_dists` overwrites it).
