@@ -139,6 +139,12 @@ impl QuantisedIndex {
                 {
                     if a >= floor {
                         cands.push(slot);
+                        // A candidate at or above the current estimate of the k-th best
+                        // approximate score is likely to be scored exactly: start loading its row
+                        // while the scan goes on (a hint only).
+                        if a >= floor + band {
+                            kernel::prefetch(&memory.embeddings[slot * dim..(slot + 1) * dim]);
+                        }
                     }
                 }
                 if cands.len() >= cap {
