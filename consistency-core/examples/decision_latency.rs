@@ -70,7 +70,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
-    let arg = |i: usize, default: usize| args.get(i).and_then(|s| s.parse().ok()).unwrap_or(default);
+    let arg =
+        |i: usize, default: usize| args.get(i).and_then(|s| s.parse().ok()).unwrap_or(default);
     let (size, count) = (arg(1, 10_000), arg(2, 3000).max(1));
     let mode = args.get(3).map_or("all", String::as_str);
     let dim = 64;
@@ -148,7 +149,11 @@ fn main() -> Result<()> {
             let rules: Vec<(&str, &dyn AdmissionRule)> = match mode {
                 "paper" => vec![("paper", &paper)],
                 "consensus" => vec![("consensus", &consensus)],
-                _ => vec![("paper", &paper), ("consensus", &consensus), ("auto", &auto)],
+                _ => vec![
+                    ("paper", &paper),
+                    ("consensus", &consensus),
+                    ("auto", &auto),
+                ],
             };
             for q in queries.iter().take(10) {
                 for (_, rule) in &rules {
