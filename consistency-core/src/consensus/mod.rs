@@ -215,6 +215,16 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
 }
 
+/// The pool's actions (rows of the action dimension), segment by segment, into the empty `acts`;
+/// nothing if they are there already.
+fn gather_actions(acts: &mut Vec<f32>, pool: &[(u64, &Segment)]) {
+    if acts.is_empty() {
+        for &(_, seg) in pool {
+            acts.extend_from_slice(seg.actions());
+        }
+    }
+}
+
 /// Sets `v`'s length to `len` without clearing it: for a buffer whose every entry is written
 /// before it is read.
 fn set_len<T: Copy + Default>(v: &mut Vec<T>, len: usize) {
@@ -268,24 +278,23 @@ impl ConsensusRule {
         );
         let exempt = c.exempt_dims;
         // (1) the reference pool. The retrieved segments lie anywhere in a large memory: start
-        // loading their contexts and actions for all of them before reading any (a hint only).
-        // Headers first (finding a header reads nothing of it), so that they arrive together.
+        // loading their contexts for all of them before reading any (a hint only). Headers first
+        // (finding a header reads nothing of it), so that they arrive together, while the
+        // candidate's own means are computed.
         for &(id, _) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
             if let Some(seg) = memory.get(id) {
                 kernel::prefetch(std::slice::from_ref(seg));
             }
         }
+        let cand_mean_a = candidate.mean_action();
+        let cand_mean_r = candidate.mean_reward();
         for &(id, _) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
             if let Some(seg) = memory.get(id) {
                 kernel::prefetch(seg.contexts());
-                kernel::prefetch(seg.actions());
-                kernel::prefetch(seg.rewards());
             }
         }
         let mut pool: Vec<(u64, &Segment)> = Vec::with_capacity(retrieved.len());
         evidence.neighbours.reserve(retrieved.len());
-        let cand_mean_a = candidate.mean_action();
-        let cand_mean_r = candidate.mean_reward();
         for &(id, similarity) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
             let Some(seg) = memory.get(id) else { continue };
             if seg.action_dim() != a_dim {
@@ -354,13 +363,12 @@ impl ConsensusRule {
                     *v = row[d];
                 }
             }
-            acts.extend_from_slice(seg.actions());
         }
-        for (p, (nb, &(_, seg))) in evidence.neighbours.iter_mut().zip(&pool).enumerate() {
-            let rows = &acts[first[p] * a_dim..(first[p] + seg.len()) * a_dim];
-            mean_rows_into(rows, a_dim, acc, mean);
-            nb.action_gap = exempt.l2(&cand_mean_a, mean);
-            nb.reward_gap = (cand_mean_r - seg.mean_reward()).abs();
+        // The actions are first read once the first step's nearest steps are chosen, the rewards
+        // after the per-step consensus: their misses overlap the arithmetic before.
+        for &(_, seg) in &pool {
+            kernel::prefetch(seg.actions());
+            kernel::prefetch(seg.rewards());
         }
         let r2 = f64::from(c.radius).powi(2);
         // Squared distances of one candidate step to every pool step (`sq_dists` overwrites it).
@@ -448,6 +456,7 @@ impl ConsensusRule {
                 }
                 sel.extend(ties.iter().take(need).map(|&(_, g)| g));
             }
+            gather_actions(acts, &pool);
             let start = consensus.len();
             let mut fitted = None;
             if let Some(lambda) = c.ridge {
@@ -623,6 +632,13 @@ impl ConsensusRule {
             if gap > tau && (c.min_agree == 0 || agreeing() < c.min_agree) {
                 outliers.push(t);
             }
+        }
+        gather_actions(acts, &pool);
+        for (p, (nb, &(_, seg))) in evidence.neighbours.iter_mut().zip(&pool).enumerate() {
+            let rows = &acts[first[p] * a_dim..(first[p] + seg.len()) * a_dim];
+            mean_rows_into(rows, a_dim, acc, mean);
+            nb.action_gap = exempt.l2(&cand_mean_a, mean);
+            nb.reward_gap = (cand_mean_r - seg.mean_reward()).abs();
         }
         if noise_aware && c.noise_gate > 0.0 && !outliers.is_empty() {
             let (g2, v): (f64, f64) = supported.iter().fold((0.0, 0.0), |(g2, v), &t| {
