@@ -126,6 +126,9 @@ impl QuantisedIndex {
                 f32::NEG_INFINITY
             };
             let mut cap = (4 * k).max(64);
+            // Rows prefetched during the scan, at most 2·k (about as many as are scored exactly
+            // when the first floor is close; a loose one would otherwise prefetch many in vain).
+            let mut early = 2 * k;
             for (b, &m) in block_max.iter().enumerate() {
                 if m < floor {
                     continue;
@@ -142,8 +145,9 @@ impl QuantisedIndex {
                         // A candidate at or above the current estimate of the k-th best
                         // approximate score is likely to be scored exactly: start loading its row
                         // while the scan goes on (a hint only).
-                        if a >= floor + band {
+                        if a >= floor + band && early > 0 {
                             kernel::prefetch(&memory.embeddings[slot * dim..(slot + 1) * dim]);
+                            early -= 1;
                         }
                     }
                 }
