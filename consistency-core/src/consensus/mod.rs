@@ -20,8 +20,11 @@ use crate::kernel::{self, from_order_key, order_key, sq_dists};
 use crate::memory::SegmentMemory;
 use crate::rule::{retrieve, AdmissionRule};
 use crate::segment::{mean_rows_into, Segment};
+use kernel::sort_rows;
 use ridge::Fit;
-use stats::{median_of_keys, nearest_candidates, sorting_network, LANES, NETWORK_ROWS};
+#[cfg(test)]
+use stats::sorting_network;
+use stats::{median_of_keys, nearest_candidates, LANES, NETWORK_ROWS};
 
 /// The project's admission rule (the default in the harness): a per-step, context-aligned robust
 /// consensus with explicit support, instead of the paper's single time-aligned reference.
@@ -169,6 +172,97 @@ impl AdmissionRule for ConsensusRule {
         embedding: &[f32],
         memory: &dyn SegmentMemory,
     ) -> Result<Decision> {
+        // The thread's scratch buffers, or fresh ones if they are in use or already gone.
+        SCRATCH
+            .try_with(|cell| match cell.try_borrow_mut() {
+                Ok(mut scratch) => self.decide_in(candidate, embedding, memory, &mut scratch),
+                Err(_) => self.decide_in(candidate, embedding, memory, &mut Scratch::default()),
+            })
+            .unwrap_or_else(|_| {
+                self.decide_in(candidate, embedding, memory, &mut Scratch::default())
+            })
+    }
+}
+
+/// Working buffers of [`ConsensusRule::decide`], kept per thread so that a decision does not
+/// allocate them again. Only their capacity carries over: every buffer is cleared, or every entry
+/// that is read overwritten, before a decision uses it.
+#[derive(Default)]
+struct Scratch {
+    ctx: Vec<f32>,
+    acts: Vec<f32>,
+    owner: Vec<(usize, usize)>,
+    first: Vec<usize>,
+    acc: Vec<f64>,
+    mean: Vec<f32>,
+    by_id: Vec<usize>,
+    rank: Vec<usize>,
+    dist: Vec<f64>,
+    bits: Vec<u64>,
+    ties: Vec<(usize, usize)>,
+    cands: Vec<usize>,
+    near: Vec<(f64, u64, usize, usize)>,
+    sel: Vec<usize>,
+    column: Vec<i32>,
+    dev: Vec<i32>,
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    supported: Vec<usize>,
+    shrunk: Vec<f32>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
+/// The pool's actions (rows of the action dimension), segment by segment, into the empty `acts`;
+/// nothing if they are there already.
+fn gather_actions(acts: &mut Vec<f32>, pool: &[(u64, &Segment)]) {
+    if acts.is_empty() {
+        for &(_, seg) in pool {
+            acts.extend_from_slice(seg.actions());
+        }
+    }
+}
+
+/// Sets `v`'s length to `len` without clearing it: for a buffer whose every entry is written
+/// before it is read.
+fn set_len<T: Copy + Default>(v: &mut Vec<T>, len: usize) {
+    v.truncate(len);
+    v.resize(len, T::default());
+}
+
+impl ConsensusRule {
+    /// [`AdmissionRule::decide`] with working buffers `s`.
+    fn decide_in(
+        &self,
+        candidate: &Segment,
+        embedding: &[f32],
+        memory: &dyn SegmentMemory,
+        s: &mut Scratch,
+    ) -> Result<Decision> {
+        let Scratch {
+            ctx,
+            acts,
+            owner,
+            first,
+            acc,
+            mean,
+            by_id,
+            rank,
+            dist,
+            bits,
+            ties,
+            cands,
+            near,
+            sel,
+            column,
+            dev,
+            xs,
+            ys,
+            supported,
+            shrunk,
+        } = s;
         let c = &self.flat;
         // Every constructor (and deserialisation, through `new`) validated `flat`.
         // Before retrieval, so that a bad set is an error even against an empty memory.
@@ -184,16 +278,23 @@ impl AdmissionRule for ConsensusRule {
         );
         let exempt = c.exempt_dims;
         // (1) the reference pool. The retrieved segments lie anywhere in a large memory: start
-        // loading their contexts and actions for all of them before reading any (a hint only).
+        // loading their contexts for all of them before reading any (a hint only). Headers first
+        // (finding a header reads nothing of it), so that they arrive together, while the
+        // candidate's own means are computed.
+        for &(id, _) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
+            if let Some(seg) = memory.get(id) {
+                kernel::prefetch(std::slice::from_ref(seg));
+            }
+        }
+        let cand_mean_a = candidate.mean_action();
+        let cand_mean_r = candidate.mean_reward();
         for &(id, _) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
             if let Some(seg) = memory.get(id) {
                 kernel::prefetch(seg.contexts());
-                kernel::prefetch(seg.actions());
             }
         }
         let mut pool: Vec<(u64, &Segment)> = Vec::with_capacity(retrieved.len());
-        let cand_mean_a = candidate.mean_action();
-        let cand_mean_r = candidate.mean_reward();
+        evidence.neighbours.reserve(retrieved.len());
         for &(id, similarity) in retrieved.iter().take_while(|(_, s)| *s >= c.tau_sim) {
             let Some(seg) = memory.get(id) else { continue };
             if seg.action_dim() != a_dim {
@@ -228,33 +329,21 @@ impl AdmissionRule for ConsensusRule {
         // runs over steps and vectorises; actions row-major; and each step's rank in (segment id,
         // step) order, the tie-break between equal distances.
         let total: usize = pool.iter().map(|(_, seg)| seg.len()).sum();
-        let mut ctx = vec![0f32; total * c_dim];
-        let mut acts: Vec<f32> = Vec::with_capacity(total * a_dim);
-        let mut owner: Vec<(usize, usize)> = Vec::with_capacity(total);
-        let mut first = Vec::with_capacity(pool.len());
+        // What the headers alone give first, while the steps' data are still arriving: each
+        // segment's first step, each step's owner, and each step's rank in (segment id, step)
+        // order, the tie-break of equal distances.
+        first.clear();
+        owner.clear();
         for (p, &(_, seg)) in pool.iter().enumerate() {
             first.push(owner.len());
-            for j in 0..seg.len() {
-                let g = owner.len();
-                for (d, &v) in seg.context(j).iter().enumerate() {
-                    ctx[d * total + g] = v;
-                }
-                acts.extend_from_slice(seg.action(j));
-                owner.push((p, j));
-            }
+            owner.extend((0..seg.len()).map(|j| (p, j)));
         }
-        let (mut acc, mut mean) = (Vec::with_capacity(a_dim), Vec::with_capacity(a_dim));
-        for (p, (nb, &(_, seg))) in evidence.neighbours.iter_mut().zip(&pool).enumerate() {
-            let rows = &acts[first[p] * a_dim..(first[p] + seg.len()) * a_dim];
-            mean_rows_into(rows, a_dim, &mut acc, &mut mean);
-            nb.action_gap = exempt.l2(&cand_mean_a, &mean);
-            nb.reward_gap = (cand_mean_r - seg.mean_reward()).abs();
-        }
-        let mut by_id: Vec<usize> = (0..pool.len()).collect();
-        by_id.sort_by_key(|&p| pool[p].0);
-        // rank[g]: the step's position in (segment id, step) order, the tie-break of equal
-        // distances.
-        let mut rank = vec![0usize; total];
+        by_id.clear();
+        by_id.extend(0..pool.len());
+        // The same order as a stable sort by id.
+        by_id.sort_unstable_by_key(|&p| (pool[p].0, p));
+        // Every entry is written.
+        set_len(rank, total);
         for (r, g) in by_id
             .iter()
             .flat_map(|&p| first[p]..first[p] + pool[p].1.len())
@@ -262,34 +351,52 @@ impl AdmissionRule for ConsensusRule {
         {
             rank[g] = r;
         }
+        // Every entry is written below.
+        set_len(ctx, total * c_dim);
+        acts.clear();
+        for (&g0, &(_, seg)) in first.iter().zip(pool.iter()) {
+            // Segment by segment: its contexts (rows of `c_dim`) transposed into the columns.
+            let (contexts, len) = (seg.contexts(), seg.len());
+            for d in 0..c_dim {
+                let column = &mut ctx[d * total + g0..d * total + g0 + len];
+                for (v, row) in column.iter_mut().zip(contexts.chunks_exact(c_dim)) {
+                    *v = row[d];
+                }
+            }
+        }
+        // The actions are first read once the first step's nearest steps are chosen, the rewards
+        // after the per-step consensus: their misses overlap the arithmetic before.
+        for &(_, seg) in &pool {
+            kernel::prefetch(seg.actions());
+            kernel::prefetch(seg.rewards());
+        }
         let r2 = f64::from(c.radius).powi(2);
         // Squared distances of one candidate step to every pool step (`sq_dists` overwrites it).
-        let mut dist: Vec<f64> = vec![0.0; total];
+        // Every entry is written by `sq_dists`.
+        set_len(dist, total);
         // Bit patterns of the candidate steps' distances (`nearest_candidates`): distances are
         // ≥ +0, so their bit patterns order like their values.
-        let mut bits: Vec<u64> = Vec::with_capacity(total);
-        let mut ties: Vec<(usize, usize)> = Vec::new();
-        let mut cands: Vec<usize> = Vec::with_capacity(total);
-        let mut near: Vec<(f64, u64, usize, usize)> = Vec::new();
-        let mut sel: Vec<usize> = Vec::with_capacity(c.k_steps);
-        let network = sorting_network(NETWORK_ROWS);
-        let mut column: Vec<i32> = Vec::with_capacity(c.k_steps);
-        let mut dev: Vec<i32> = Vec::with_capacity(c.k_steps);
-        let (mut xs, mut ys, mut fit) = (Vec::new(), Vec::new(), Fit::default());
+        let mut fit = Fit::default();
         let mut consensus = Vec::with_capacity(l * a_dim);
         let mut outliers = Vec::new();
-        let mut supported = Vec::new();
+        supported.clear();
         let noise_aware = c.noise_kappa > 0.0;
         // Noise-aware mode: the candidate's actions with the altered steps shrunk.
-        let mut shrunk = if noise_aware {
-            candidate.actions().to_vec()
-        } else {
-            Vec::new()
-        };
+        shrunk.clear();
+        if noise_aware {
+            shrunk.extend_from_slice(candidate.actions());
+        }
+        evidence.step_support.reserve(l);
+        evidence.step_gaps.reserve(l);
+        evidence.step_thresholds.reserve(l);
+        if noise_aware {
+            evidence.step_expected.reserve(l);
+            evidence.step_weights.reserve(l);
+        }
         for t in 0..l {
             let x_t = candidate.context(t);
             // Squared distances summed in f64 dimension by dimension, as one step at a time would.
-            sq_dists(x_t, &ctx, &mut dist);
+            sq_dists(x_t, ctx, dist);
             let in_radius = dist.iter().filter(|&&d| d <= r2).count();
             let n = in_radius.min(c.k_steps);
             let a_t = candidate.action(t);
@@ -326,31 +433,36 @@ impl AdmissionRule for ConsensusRule {
             } else {
                 // Every step nearer than the n-th smallest distance, then the steps at exactly that
                 // distance by rank.
-                nearest_candidates(&dist, r2, n, &mut cands);
+                nearest_candidates(dist, r2, n, cands);
                 bits.clear();
                 bits.extend(cands.iter().map(|&g| dist[g].to_bits()));
                 let nth = *bits.select_nth_unstable(n - 1).1;
-                ties.clear();
-                for &g in &cands {
+                // Branch-free: every candidate is written to both lists, and kept by the count.
+                set_len(sel, cands.len());
+                set_len(ties, cands.len());
+                let (mut below, mut at) = (0, 0);
+                for &g in cands.iter() {
                     let b = dist[g].to_bits();
-                    if b < nth {
-                        sel.push(g);
-                    } else if b == nth {
-                        ties.push((rank[g], g));
-                    }
+                    sel[below] = g;
+                    ties[at] = (rank[g], g);
+                    below += usize::from(b < nth);
+                    at += usize::from(b == nth);
                 }
+                sel.truncate(below);
+                ties.truncate(at);
                 let need = n - sel.len();
                 if ties.len() > need {
                     ties.select_nth_unstable(need.max(1) - 1);
                 }
                 sel.extend(ties.iter().take(need).map(|&(_, g)| g));
             }
+            gather_actions(acts, &pool);
             let start = consensus.len();
             let mut fitted = None;
             if let Some(lambda) = c.ridge {
                 xs.clear();
                 ys.clear();
-                for &g in &sel {
+                for &g in sel.iter() {
                     xs.extend(
                         x_t.iter()
                             .enumerate()
@@ -362,7 +474,7 @@ impl AdmissionRule for ConsensusRule {
                             .map(|&v| f64::from(v)),
                     );
                 }
-                fitted = fit.solve(&xs, &ys, n, c_dim, a_dim, f64::from(lambda) * n as f64);
+                fitted = fit.solve(xs, ys, n, c_dim, a_dim, f64::from(lambda) * n as f64);
             }
             let se = match fitted {
                 Some((intercept, leverage, scale)) => {
@@ -391,7 +503,7 @@ impl AdmissionRule for ConsensusRule {
                     for d0 in (0..a_dim).step_by(LANES) {
                         let lanes = (a_dim - d0).min(LANES);
                         let mut rows = [[i32::MAX; LANES]; NETWORK_ROWS];
-                        for (row, &g) in rows.iter_mut().zip(&sel) {
+                        for (row, &g) in rows.iter_mut().zip(sel.iter()) {
                             for (key, &v) in row
                                 .iter_mut()
                                 .zip(&acts[g * a_dim + d0..g * a_dim + d0 + lanes])
@@ -399,7 +511,7 @@ impl AdmissionRule for ConsensusRule {
                                 *key = order_key(v);
                             }
                         }
-                        kernel::sort_lanes(&mut rows, &network);
+                        sort_rows(&mut rows);
                         let mut devs = [[i32::MAX; LANES]; NETWORK_ROWS];
                         let mut meds = [0f32; LANES];
                         for (l, m) in meds.iter_mut().enumerate().take(lanes) {
@@ -410,7 +522,7 @@ impl AdmissionRule for ConsensusRule {
                                 dev_row[l] = order_key((from_order_key(row[l]) - meds[l]).abs());
                             }
                         }
-                        kernel::sort_lanes(&mut devs, &network);
+                        sort_rows(&mut devs);
                         for (l, &med) in meds.iter().enumerate().take(lanes) {
                             let sigma = 1.4826 * f64::from(middle(&devs, l));
                             if !exempt.contains(d0 + l) {
@@ -426,14 +538,14 @@ impl AdmissionRule for ConsensusRule {
                     for d in 0..a_dim {
                         column.clear();
                         column.extend(sel.iter().map(|&g| order_key(acts[g * a_dim + d])));
-                        let med = median_of_keys(&mut column);
+                        let med = median_of_keys(column);
                         dev.clear();
                         dev.extend(
                             column
                                 .iter()
                                 .map(|&k| order_key((from_order_key(k) - med).abs())),
                         );
-                        let sigma = 1.4826 * f64::from(median_of_keys(&mut dev));
+                        let sigma = 1.4826 * f64::from(median_of_keys(dev));
                         if !exempt.contains(d) {
                             spread2 += sigma * sigma;
                         }
@@ -521,6 +633,13 @@ impl AdmissionRule for ConsensusRule {
                 outliers.push(t);
             }
         }
+        gather_actions(acts, &pool);
+        for (p, (nb, &(_, seg))) in evidence.neighbours.iter_mut().zip(&pool).enumerate() {
+            let rows = &acts[first[p] * a_dim..(first[p] + seg.len()) * a_dim];
+            mean_rows_into(rows, a_dim, acc, mean);
+            nb.action_gap = exempt.l2(&cand_mean_a, mean);
+            nb.reward_gap = (cand_mean_r - seg.mean_reward()).abs();
+        }
         if noise_aware && c.noise_gate > 0.0 && !outliers.is_empty() {
             let (g2, v): (f64, f64) = supported.iter().fold((0.0, 0.0), |(g2, v), &t| {
                 (
@@ -536,7 +655,7 @@ impl AdmissionRule for ConsensusRule {
         // (3)-(5): the block's decision.
         let shrunk = noise_aware.then_some(shrunk.as_slice());
         Ok(block::judge(
-            candidate, evidence, consensus, &supported, outliers, shrunk, c,
+            candidate, evidence, consensus, supported, outliers, shrunk, c,
         ))
     }
 }

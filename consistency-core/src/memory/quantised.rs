@@ -126,6 +126,9 @@ impl QuantisedIndex {
                 f32::NEG_INFINITY
             };
             let mut cap = (4 * k).max(64);
+            // Rows prefetched during the scan, at most 2·k (about as many as are scored exactly
+            // when the first floor is close; a loose one would otherwise prefetch many in vain).
+            let mut early = 2 * k;
             for (b, &m) in block_max.iter().enumerate() {
                 if m < floor {
                     continue;
@@ -139,6 +142,13 @@ impl QuantisedIndex {
                 {
                     if a >= floor {
                         cands.push(slot);
+                        // A candidate at or above the current estimate of the k-th best
+                        // approximate score is likely to be scored exactly: start loading its row
+                        // while the scan goes on (a hint only).
+                        if a >= floor + band && early > 0 {
+                            kernel::prefetch(&memory.embeddings[slot * dim..(slot + 1) * dim]);
+                            early -= 1;
+                        }
                     }
                 }
                 if cands.len() >= cap {
@@ -152,10 +162,11 @@ impl QuantisedIndex {
             // above it is a candidate) minus the band.
             let floor = kth_best(approx, cands, k, kth) - band;
             cands.retain(|&slot| approx[slot] >= floor);
-            // The survivors' embeddings lie anywhere in the memory: start loading all of them
-            // before the first exact score waits for one (a hint only).
+            // The survivors' embeddings (and ids) lie anywhere in the memory: start loading all of
+            // them before the first exact score waits for one (a hint only).
             for &slot in cands.iter() {
                 kernel::prefetch(&memory.embeddings[slot * dim..(slot + 1) * dim]);
+                kernel::prefetch(&memory.ids[slot..slot + 1]);
             }
             select(
                 cands.iter().map(|&slot| {
