@@ -7,7 +7,8 @@ Usage: scripts/headroom-summary.py REPORT_DIR [--min-headroom 8] [--all]
 
 REPORT_DIR is `report`'s output (it reads tables/*headroom*.csv). By default only rows whose
 headroom is at least --min-headroom points with an interval excluding 0 (issue 30's bar); --all
-prints every row. A cell with fewer than 10 pairs is marked with its n.
+prints every row (shares only where the headroom's interval excludes 0). A cell with fewer than
+10 pairs is marked with its n.
 """
 import csv
 import glob
@@ -27,6 +28,7 @@ def cell(row, key):
 
 
 def fmt(c, head):
+    """A paired gain with its interval, and its share of `head` (None: no share shown)."""
     if c is None:
         return "—"
     m, lo, hi, n = c
@@ -57,13 +59,15 @@ def main():
                     continue
                 if not show_all and not (head[0] >= min_head and head[1] > 0):
                     continue
-                filters = [fmt(cell(row, f"{k}{suffix}_delta_pts"), head[0]) for k in FILTERS]
+                # A share only of a headroom whose interval excludes 0 (as report's tables).
+                of = head[0] if head[1] > 0 else None
+                filters = [fmt(cell(row, f"{k}{suffix}_delta_pts"), of) for k in FILTERS]
                 best = None
                 for k, name in ALTERNATIVES.items():
                     c = cell(row, f"{k}{suffix}_delta_pts")
                     if c is not None and (best is None or c[0] > best[1][0]):
                         best = (name, c)
-                alt = "—" if best is None else f"{best[0]} {fmt(best[1], head[0])}"
+                alt = "—" if best is None else f"{best[0]} {fmt(best[1], of)}"
                 noise = row[list(row)[0]].split(":")[0]
                 h = f"{head[0]:+.1f} [{head[1]:+.1f}, {head[2]:+.1f}]"
                 print(f"| {env} | {noise} | {sem} | {h} | {filters[0]} | {filters[1]} | {alt} |")

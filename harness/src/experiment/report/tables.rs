@@ -93,6 +93,12 @@ fn delta_vs_baseline(
     )
 }
 
+/// An arm's short name within a table of one semantics: the method and a rule other than the
+/// default (`Full (auto)`, `Full (paper)`), so two rules of one method get two column names.
+fn rule_short(a: Arm) -> String {
+    a.short().trim_end_matches(", rec.").to_string()
+}
+
 /// Rows keyed by feedback noise, for the online arms of one semantics: success per arm, paired
 /// differences to ThriftyDAgger, expert share and return per arm, and the paper's success.
 #[allow(clippy::too_many_arguments)]
@@ -129,21 +135,21 @@ fn by_feedback(
         .collect();
     for &a in &compared {
         columns.push(col(
-            format!("Δ {} − ThriftyDAgger", method_short(a.method)),
+            format!("Δ {} − ThriftyDAgger", rule_short(a)),
             format!("{}_delta_pts", a.key()),
             Metric::Points,
         ));
     }
     for &a in &arms {
         columns.push(col(
-            format!("{} expert share", method_short(a.method)),
+            format!("{} expert share", rule_short(a)),
             format!("{}_expert_share_pct", a.key()),
             Metric::Share,
         ));
     }
     for &a in &arms {
         columns.push(col(
-            format!("{} return", method_short(a.method)),
+            format!("{} return", rule_short(a)),
             format!("{}_return", a.key()),
             Metric::Return,
         ));
