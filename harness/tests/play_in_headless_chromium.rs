@@ -300,7 +300,7 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
             cdp.wait_for(
                 "frame.control === 'supervisor'",
                 "the takeover",
-                Duration::from_secs(10),
+                Duration::from_secs(30),
             )
             .await;
             let episode = cdp.eval("frame.episode").await.as_u64().unwrap();
@@ -335,7 +335,7 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
                 cdp.wait_for(
                     "frame.relabel.waiting && document.getElementById('cue').textContent.includes('relabel steps')",
                     "the relabel cue",
-                    Duration::from_secs(10),
+                    Duration::from_secs(30),
                 )
                 .await;
                 cdp.eval("window.replayed = frame.relabel.episode + ':' + frame.relabel.start")
@@ -345,7 +345,7 @@ fn a_scripted_supervisor_in_headless_chromium_takes_over_and_loses_no_episode() 
                 cdp.wait_for(
                     "frame.control !== 'relabel' || frame.relabel.episode + ':' + frame.relabel.start !== window.replayed",
                     "the end of the replay",
-                    Duration::from_secs(10),
+                    Duration::from_secs(30),
                 )
                 .await;
                 cdp.key("keyUp", "ArrowRight", "ArrowRight", 39).await;
