@@ -274,47 +274,48 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
 /// paired gain over ThriftyDAgger (the headroom) beside every other online method's, in points
 /// with 95% intervals — how much of the headroom each method captures.
 fn headroom_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
-    let tables = tables::headroom(&e.name, &e.runs);
+    let panels = tables::headroom_panels(&e.runs);
+    let online: Vec<RunResult> = e
+        .runs
+        .iter()
+        .filter(|r| r.config.method.is_online())
+        .cloned()
+        .collect();
+    let sems = distinct(&online, |r| Arm::of(r).semantics);
     let mut by_sem: Vec<(String, Vec<Panel>)> = Vec::new();
-    let stem = format!("headroom_{}_", super::arms::snake(&e.name));
-    for t in &tables {
-        // ids are `headroom_<experiment>_<env>[_<semantics>]`; one figure per semantics.
-        let env_sem = t.id.trim_start_matches(stem.as_str());
-        let sem = env_sem.split_once('_').map_or("", |(_, s)| s).to_string();
-        let arms_of = |col: &str| -> Option<String> { col.strip_prefix("Δ ").map(str::to_string) };
+    for p in panels {
+        // As the tables name them: the semantics only where it is not the one default.
+        let sem = if sems.len() > 1 || p.semantics != crate::run::NoiseSemantics::default() {
+            p.semantics.name().to_string()
+        } else {
+            String::new()
+        };
         // Colours by position: the arms of one panel are few, and two rules of one method
         // (consensus, auto) must not share a colour as they do in the arm palette.
         let mut series = vec![Series {
             name: "Oracle: the headroom".into(),
             color: 5,
-            values: t.cells.iter().map(|row| points(row[0])).collect(),
+            values: p.headroom.iter().map(|&h| points(h)).collect(),
             paper: vec![],
         }];
-        for (j, c) in t.columns.iter().enumerate() {
-            let Some(name) = arms_of(&c.name) else {
-                continue;
-            };
-            let arm = tables::arms(&e.runs)
-                .into_iter()
-                .find(|a| a.short() == name)
-                .unwrap_or(Arm::default_of(Method::Full));
-            let color = [0, 1, 2, 3, 4, 6, 7, 8, 9, 10][(series.len() - 1) % 10];
+        for (i, (arm, deltas)) in p.arms.iter().enumerate() {
             series.push(Series {
                 name: arm.label(),
-                color,
-                values: t.cells.iter().map(|row| points(row[j])).collect(),
+                color: [0, 1, 2, 3, 4, 6, 7, 8, 9, 10][i % 10],
+                values: deltas.iter().map(|&d| points(d)).collect(),
                 paper: vec![],
             });
         }
         let panel = Panel::Cats(Cats {
-            title: t.title.replace(
-                ": the oracle's gain over ThriftyDAgger and each method's share of it",
-                "",
-            ),
-            x_desc: t.row_header.clone(),
+            title: if sem.is_empty() {
+                format!("Headroom captured ({})", env_label(p.env))
+            } else {
+                format!("Headroom captured ({}, {sem} noise)", env_label(p.env))
+            },
+            x_desc: "Feedback noise".into(),
             y_desc: "Δ success vs ThriftyDAgger (points)".into(),
             percent: false,
-            x_names: t.rows.iter().map(|r| short_noise(r)).collect(),
+            x_names: p.rows.iter().map(|r| short_noise(r)).collect(),
             series,
             style: Style::Bars,
         });

@@ -578,14 +578,24 @@ fn headroom_row(r: &RunResult) -> HeadroomRow {
     )
 }
 
-/// The oracle's headroom over ThriftyDAgger, per environment (Panda first) and noise semantics,
-/// and how much of it each other online method captures: one row per cell (feedback noise, and
-/// demo count and demo noise where the experiment varies them), columns the headroom (the
-/// oracle's paired difference to ThriftyDAgger), then per method its paired difference and its
-/// share of the headroom (mean difference / mean headroom, shown only where the headroom's
-/// interval excludes 0). Only for experiments with both ThriftyDAgger and the oracle. Ids
-/// `headroom_<experiment>_<env>[_<semantics>]`.
-pub fn headroom(experiment: &str, runs: &[RunResult]) -> Vec<Table> {
+/// The paired differences behind one headroom table: one environment and noise semantics.
+#[derive(Debug, Clone)]
+pub struct HeadroomPanel {
+    /// The environment.
+    pub env: EnvKind,
+    /// The noise semantics.
+    pub semantics: NoiseSemantics,
+    /// Row labels (the feedback noise; demo noise and count where the experiment varies them).
+    pub rows: Vec<String>,
+    /// The oracle's paired difference to ThriftyDAgger per row.
+    pub headroom: Vec<Option<Summary>>,
+    /// Every other online arm with its paired difference to ThriftyDAgger per row.
+    pub arms: Vec<(Arm, Vec<Option<Summary>>)>,
+}
+
+/// The headroom panels of `runs` (Panda first, then by semantics): only environment and
+/// semantics pairs with both ThriftyDAgger and the oracle.
+pub fn headroom_panels(runs: &[RunResult]) -> Vec<HeadroomPanel> {
     use crate::run::Method;
     let online: Vec<RunResult> = runs
         .iter()
@@ -594,13 +604,12 @@ pub fn headroom(experiment: &str, runs: &[RunResult]) -> Vec<Table> {
         .collect();
     let mut envs = distinct(&online, |r| r.config.env);
     envs.sort_by_key(|e| *e != EnvKind::Panda);
-    let sems = online_semantics(&online);
-    let mut tables = Vec::new();
-    for &e in &envs {
-        for &sem in &sems {
+    let mut panels = Vec::new();
+    for &env in &envs {
+        for semantics in online_semantics(&online) {
             let sub: Vec<RunResult> = online
                 .iter()
-                .filter(|r| r.config.env == e && Arm::of(r).semantics == sem)
+                .filter(|r| r.config.env == env && Arm::of(r).semantics == semantics)
                 .cloned()
                 .collect();
             let all = arms(&sub);
@@ -610,11 +619,6 @@ pub fn headroom(experiment: &str, runs: &[RunResult]) -> Vec<Table> {
             if !all.iter().any(|a| a.method == Method::Thrifty) {
                 continue;
             }
-            let compared: Vec<Arm> = all
-                .iter()
-                .copied()
-                .filter(|a| !matches!(a.method, Method::Thrifty | Method::Oracle))
-                .collect();
             let rows = distinct(&sub, headroom_row);
             let vary = |f: fn(&HeadroomRow) -> String| {
                 let mut v: Vec<String> = rows.iter().map(f).collect();
@@ -632,12 +636,51 @@ pub fn headroom(experiment: &str, runs: &[RunResult]) -> Vec<Table> {
                 }
                 s
             };
+            let deltas = |a: Arm| -> Vec<Option<Summary>> {
+                rows.iter()
+                    .map(|&row| delta_vs_baseline(&sub, a, move |r| headroom_row(r) == row))
+                    .collect()
+            };
+            panels.push(HeadroomPanel {
+                env,
+                semantics,
+                rows: rows.iter().map(row_name).collect(),
+                headroom: deltas(oracle),
+                arms: all
+                    .iter()
+                    .copied()
+                    .filter(|a| !matches!(a.method, Method::Thrifty | Method::Oracle))
+                    .map(|a| (a, deltas(a)))
+                    .collect(),
+            });
+        }
+    }
+    panels
+}
+
+/// The oracle's headroom over ThriftyDAgger, per environment (Panda first) and noise semantics,
+/// and how much of it each other online method captures ([`headroom_panels`]): one row per cell
+/// (feedback noise, and demo count and demo noise where the experiment varies them), columns the
+/// headroom (the oracle's paired difference to ThriftyDAgger), then per method its paired
+/// difference and its share of the headroom (mean difference / mean headroom, shown only where
+/// the headroom's interval excludes 0). Only for experiments with both ThriftyDAgger and the
+/// oracle. Ids `headroom_<experiment>_<env>[_<semantics>]`.
+pub fn headroom(experiment: &str, runs: &[RunResult]) -> Vec<Table> {
+    let online: Vec<RunResult> = runs
+        .iter()
+        .filter(|r| r.config.method.is_online())
+        .cloned()
+        .collect();
+    let sems = online_semantics(&online);
+    headroom_panels(runs)
+        .into_iter()
+        .map(|p| {
             let mut columns = vec![col(
                 "Headroom: oracle − ThriftyDAgger".into(),
                 "headroom_pts".into(),
                 Metric::Points,
             )];
-            for &a in &compared {
+            for (a, _) in &p.arms {
                 columns.push(col(
                     format!("Δ {}", a.short()),
                     format!("{}_delta_pts", a.key()),
@@ -649,32 +692,29 @@ pub fn headroom(experiment: &str, runs: &[RunResult]) -> Vec<Table> {
                     Metric::Share,
                 ));
             }
-            let cells = rows
-                .iter()
-                .map(|&row| {
-                    let at = move |r: &RunResult| headroom_row(r) == row;
-                    let head = delta_vs_baseline(&sub, oracle, at);
+            let cells = (0..p.rows.len())
+                .map(|i| {
+                    let head = p.headroom[i];
                     let mut out = vec![head];
-                    for &a in &compared {
-                        let d = delta_vs_baseline(&sub, a, at);
-                        let share = match (d, head) {
+                    for (_, d) in &p.arms {
+                        let share = match (d[i], head) {
                             (Some(d), Some(h)) if h.lo > 0.0 => {
                                 Some(Summary::published(d.mean / h.mean))
                             }
                             _ => None,
                         };
-                        out.push(d);
+                        out.push(d[i]);
                         out.push(share);
                     }
                     out
                 })
                 .collect();
-            let (id, title) = semantics_suffix(&sems, sem);
-            tables.push(Table {
-                id: format!("headroom_{}_{}{id}", snake(experiment), e.name()),
+            let (id, title) = semantics_suffix(&sems, p.semantics);
+            Table {
+                id: format!("headroom_{}_{}{id}", snake(experiment), p.env.name()),
                 title: format!(
                     "Headroom captured ({}{title}): the oracle's gain over ThriftyDAgger and each method's share of it",
-                    env_label(e)
+                    env_label(p.env)
                 ),
                 notes: vec![
                     PAIRED_NOTE.into(),
@@ -684,11 +724,10 @@ pub fn headroom(experiment: &str, runs: &[RunResult]) -> Vec<Table> {
                         .into(),
                 ],
                 row_header: "Feedback noise".into(),
-                rows: rows.iter().map(row_name).collect(),
+                rows: p.rows,
                 columns,
                 cells,
-            });
-        }
-    }
-    tables
+            }
+        })
+        .collect()
 }
