@@ -24,6 +24,25 @@
 //!   whose residuals are mostly the reference's bias;
 //! - the **support share**: supported steps over every step seen.
 //!
+//! **The transition check** (optional: only a caller with models of its dynamics feeds it). Its
+//! residual h_t says how much worse a label a_t explains its step's observed transition
+//! o_t → o_{t+1} than the action â_t that transition implies does. The harness uses
+//! h_t = F(a_t) − F(â_t) with F(a) = ‖(o_{t+1} − o_t) − f(o_t, a)‖ for a forward model f and â_t
+//! an inverse-dynamics model's action, both fitted to the transitions whose executed actions are
+//! known (the demonstrations' and the robot's own): the contrast cancels what f gets wrong about
+//! the state, which is large where a person takes over. The models' own error e_t is the same
+//! quantity for the executed action of steps whose executed action is known exactly and that
+//! neither model was fitted to (the robot's latest steps); it sets the scale:
+//! τ_h = [`AutoPolicy::transition_factor`] × the [`AutoPolicy::transition_quantile`] quantile of
+//! |e_t|. Where labels are what was executed, a label explains its transition better than the
+//! implied action (h_t < −τ_h) about as often as worse (h_t > τ_h), or more often; wrongly
+//! recorded labels (a logging lag, a mistimed or slipped record) only add to the worse side. When
+//! the worse share exceeds the better share by more than [`AutoPolicy::transition_excess`], the
+//! caller replaces each label with h_t > τ_h by â_t ([`TransitionBranch::Inconsistent`]); else
+//! every label stays as it came. (A one-sided test against the e_t alone mistook executed
+//! overshoot, whose large actions neither model has seen, for wrong records;
+//! docs/notebook/2026-12-25-transition-check.md.)
+//!
 //! The decision table and the measurements behind each branch are in docs/consensus.md ("auto")
 //! and docs/notebook/2026-12-25-auto-mode.md.
 
@@ -40,6 +59,11 @@ pub struct AutoTally {
     steps: usize,
     /// Σ r_t · r_{t+1}, Σ ‖r_t‖², Σ ‖r_{t+1}‖² over consecutive supported steps of a block.
     lag: [f64; 3],
+    /// Transition residuals h_t of the labels seen ([`AutoTally::observe_transitions`]).
+    transitions: Vec<f32>,
+    /// The reference's errors e_t on exactly known steps
+    /// ([`AutoTally::observe_reference_errors`]).
+    reference_errors: Vec<f32>,
 }
 
 impl AutoTally {
@@ -96,6 +120,47 @@ impl AutoTally {
         Ok(())
     }
 
+    /// Adds the transition residuals h_t of labels (one per label: how much worse each label
+    /// explains its step's observed transition than the implied action does, in the unit of
+    /// [`AutoTally::observe_reference_errors`]). Non-finite values are skipped.
+    pub fn observe_transitions(&mut self, residuals: &[f32]) {
+        self.transitions
+            .extend(residuals.iter().copied().filter(|v| v.is_finite()));
+    }
+
+    /// Adds the models' errors e_t: the same residual for the executed actions of steps whose
+    /// executed actions are known exactly and that the models were not fitted to (one per step,
+    /// the unit of
+    /// [`AutoTally::observe_transitions`]). Non-finite values are skipped.
+    pub fn observe_reference_errors(&mut self, errors: &[f32]) {
+        self.reference_errors
+            .extend(errors.iter().copied().filter(|v| v.is_finite()));
+    }
+
+    /// The transition check's statistics with τ_h `factor` × the `quantile` quantile of the
+    /// models' absolute errors (`None` before any label and any model error were observed).
+    pub fn transition_stats(&self, quantile: f32, factor: f32) -> Option<TransitionStats> {
+        if self.transitions.is_empty() || self.reference_errors.is_empty() {
+            return None;
+        }
+        let mut errors: Vec<f32> = self.reference_errors.iter().map(|e| e.abs()).collect();
+        errors.sort_unstable_by(f32::total_cmp);
+        let n = errors.len();
+        let k = ((quantile.clamp(0.0, 1.0) as f64 * n as f64).ceil() as usize).clamp(1, n) - 1;
+        let tau = factor * errors[k];
+        let m = self.transitions.len() as f32;
+        let share = |keep: &dyn Fn(f32) -> bool| {
+            self.transitions.iter().filter(|&&h| keep(h)).count() as f32 / m
+        };
+        Some(TransitionStats {
+            labels: self.transitions.len(),
+            references: n,
+            tau,
+            worse_share: share(&|h| h > tau),
+            better_share: share(&|h| h < -tau),
+        })
+    }
+
     /// The statistics so far, the tail taken beyond `tail_factor` × the median residual.
     pub fn stats(&self, tail_factor: f32) -> AutoStats {
         let mut sorted = self.gaps.clone();
@@ -119,6 +184,66 @@ impl AutoTally {
 
 fn norm(v: &[f32]) -> f32 {
     v.iter().map(|x| x * x).sum::<f32>().sqrt()
+}
+
+/// The transition check's statistics ([`AutoTally::transition_stats`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct TransitionStats {
+    /// Labels seen with a reference.
+    pub labels: usize,
+    /// Model errors seen (exactly known steps).
+    pub references: usize,
+    /// τ_h: [`AutoPolicy::transition_factor`] × the quantile of the models' absolute errors (the
+    /// residuals' unit).
+    pub tau: f32,
+    /// Share of the labels that explain their transitions worse than the implied action by more
+    /// than τ_h (h_t > τ_h), in [0, 1].
+    pub worse_share: f32,
+    /// Share of the labels that explain them better by more than τ_h (h_t < −τ_h), in [0, 1].
+    pub better_share: f32,
+}
+
+impl TransitionStats {
+    /// `worse_share − better_share`. Where labels are what was executed, a label explains its
+    /// transition better than the models' guess about as often as worse (more often, measured),
+    /// so this is at most a few percent; wrongly recorded labels add to the first share only.
+    pub fn excess(&self) -> f32 {
+        self.worse_share - self.better_share
+    }
+}
+
+/// The transition check's branch ([`AutoChoice::transition`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(tag = "branch", rename_all = "kebab-case"))]
+#[non_exhaustive]
+pub enum TransitionBranch {
+    /// No references observed, or too few of either kind to judge: no label is replaced.
+    Unchecked {
+        /// Labels seen with a reference.
+        labels: usize,
+        /// Reference errors seen.
+        references: usize,
+        /// Of each, the number needed ([`AutoPolicy::min_references`]).
+        needed: usize,
+    },
+    /// The labels disagree with their transitions no more than the reference's error explains:
+    /// no label is replaced.
+    Consistent {
+        /// The excess share seen ([`TransitionStats::excess`]).
+        excess: f32,
+        /// The excess above which labels count as inconsistent.
+        threshold: f32,
+    },
+    /// More labels disagree with their transitions than the model's error explains: replace each
+    /// label whose transition residual exceeds `tau` by the action its transition implies.
+    Inconsistent {
+        /// The excess share seen.
+        excess: f32,
+        /// τ_h.
+        tau: f32,
+    },
 }
 
 /// What [`AutoTally::stats`] measured.
@@ -188,6 +313,22 @@ pub struct AutoChoice {
     pub stats: AutoStats,
     /// The rule's configuration for the next episode.
     pub config: ConsensusConfig,
+    /// The transition check's branch (always [`TransitionBranch::Unchecked`] for a caller that
+    /// feeds no references), with its statistics when there are any.
+    pub transition: TransitionBranch,
+    /// The transition check's statistics (`None` before references were observed).
+    pub transition_stats: Option<TransitionStats>,
+}
+
+impl AutoChoice {
+    /// τ_h when the transition check says to replace labels (the caller replaces each label whose
+    /// transition residual exceeds it by its reference), `None` otherwise.
+    pub fn transition_tau(&self) -> Option<f32> {
+        match self.transition {
+            TransitionBranch::Inconsistent { tau, .. } => Some(tau),
+            _ => None,
+        }
+    }
 }
 
 /// The decision table of `auto` and its thresholds (defaults: measured on the harness's
@@ -214,13 +355,26 @@ pub struct AutoPolicy {
     pub max_lag1: f32,
     /// The smallest τ_a the gross-error branch uses (> 0, action units).
     pub min_tau_a: f32,
+    /// Labels with a reference and reference errors needed (each) before the transition check
+    /// judges (≥ 1).
+    pub min_references: usize,
+    /// The quantile of the models' absolute errors τ_h is a multiple of, in (0, 1).
+    pub transition_quantile: f32,
+    /// τ_h in multiples of that quantile (≥ 1).
+    pub transition_factor: f32,
+    /// The excess share ([`TransitionStats::excess`]) above which labels count as inconsistent
+    /// with their transitions, in [0, 1).
+    pub transition_excess: f32,
 }
 
 impl Default for AutoPolicy {
     /// Base [`AutoPolicy::observing`] of the rule's default; 200 supported steps; tail beyond 3×
     /// the median residual; gross errors above a 15% tail with a lag-1 correlation of at most 0.3;
-    /// τ_a at least 0.1. Chosen on the harness's calibration seeds 1000-1002 (Panda;
-    /// docs/notebook/2026-12-25-auto-mode.md).
+    /// τ_a at least 0.1 (calibration seeds 1000-1002, Panda; docs/notebook/2026-12-25-auto-mode.md).
+    /// The transition check: 200 of each kind of residual, τ_h = 4 × the 95th percentile of the
+    /// models' absolute errors, labels inconsistent above an excess of 4% (the same seeds, every
+    /// human-like error model under both semantics;
+    /// docs/notebook/2026-12-25-transition-check.md).
     fn default() -> Self {
         AutoPolicy {
             base: AutoPolicy::observing(ConsensusConfig::default()),
@@ -229,6 +383,10 @@ impl Default for AutoPolicy {
             tail_share: 0.15,
             max_lag1: 0.3,
             min_tau_a: 0.1,
+            min_references: 200,
+            transition_quantile: 0.95,
+            transition_factor: 4.0,
+            transition_excess: 0.04,
         }
     }
 }
@@ -277,6 +435,30 @@ impl AutoPolicy {
         if !(self.min_tau_a.is_finite() && self.min_tau_a > 0.0) {
             return Err(Error::config("min_tau_a", self.min_tau_a, "finite and > 0"));
         }
+        if self.min_references == 0 {
+            return Err(Error::config("min_references", self.min_references, ">= 1"));
+        }
+        if !(self.transition_quantile > 0.0 && self.transition_quantile < 1.0) {
+            return Err(Error::config(
+                "transition_quantile",
+                self.transition_quantile,
+                "in (0, 1)",
+            ));
+        }
+        if !(self.transition_factor.is_finite() && self.transition_factor >= 1.0) {
+            return Err(Error::config(
+                "transition_factor",
+                self.transition_factor,
+                "finite and >= 1",
+            ));
+        }
+        if !(self.transition_excess >= 0.0 && self.transition_excess < 1.0) {
+            return Err(Error::config(
+                "transition_excess",
+                self.transition_excess,
+                "in [0, 1)",
+            ));
+        }
         Ok(())
     }
 
@@ -284,10 +466,15 @@ impl AutoPolicy {
     /// [module docs](self)).
     pub fn choose(&self, tally: &AutoTally) -> AutoChoice {
         let stats = tally.stats(self.tail_factor);
+        let transition_stats =
+            tally.transition_stats(self.transition_quantile, self.transition_factor);
+        let transition = self.transition_branch(tally, transition_stats);
         let base = |branch| AutoChoice {
             branch,
             stats,
             config: self.base,
+            transition,
+            transition_stats,
         };
         if stats.supported < self.min_supported {
             return base(AutoBranch::Gathering {
@@ -320,6 +507,35 @@ impl AutoPolicy {
                     ..FixedTest::default()
                 }),
                 ..self.base
+            },
+            transition,
+            transition_stats,
+        }
+    }
+
+    fn transition_branch(
+        &self,
+        tally: &AutoTally,
+        stats: Option<TransitionStats>,
+    ) -> TransitionBranch {
+        let (labels, references) = (tally.transitions.len(), tally.reference_errors.len());
+        let needed = self.min_references;
+        match stats {
+            Some(s) if labels >= needed && references >= needed => {
+                let excess = s.excess();
+                if excess > self.transition_excess {
+                    TransitionBranch::Inconsistent { excess, tau: s.tau }
+                } else {
+                    TransitionBranch::Consistent {
+                        excess,
+                        threshold: self.transition_excess,
+                    }
+                }
+            }
+            _ => TransitionBranch::Unchecked {
+                labels,
+                references,
+                needed,
             },
         }
     }

@@ -5,7 +5,7 @@
 //!   branch (the comparison it names holds for the statistics it carries);
 //! - sparse gross errors are recognised (the gross-error branch) and leave the labels cleaner.
 
-use consistency_core::auto::{AutoBranch, AutoChoice, AutoPolicy, AutoTally};
+use consistency_core::auto::{AutoBranch, AutoChoice, AutoPolicy, AutoTally, TransitionBranch};
 use consistency_core::*;
 use proptest::prelude::*;
 
@@ -238,4 +238,140 @@ fn observe_refuses_actions_that_do_not_match_the_evidence() {
         .observe(cand.actions(), d.evidence())
         .expect("consistent");
     assert_eq!(tally.stats(3.0).steps, 5);
+}
+
+/// The transition check on residuals drawn like the harness's: the models' errors e_t (robot
+/// steps) and the labels' residuals come from one distribution, symmetric about 0 (jitter ×
+/// `scale`; the labels' `spread` times wider, as where a person takes over); a `share` of the
+/// labels are recorded wrong and explain their transitions worse by `gap`.
+fn transition_tally(
+    n: usize,
+    scale: f32,
+    spread: f32,
+    share: f32,
+    gap: f32,
+    salt: u64,
+) -> AutoTally {
+    let mut tally = AutoTally::default();
+    let errors: Vec<f32> = (0..n).map(|i| jitter(salt + i as u64) * scale).collect();
+    let residuals: Vec<f32> = (0..n)
+        .map(|i| {
+            let k = salt + 10_000 + i as u64;
+            let base = jitter(k) * scale * spread;
+            if (jitter(k + 7) + 1.0) / 2.0 < share {
+                base + gap
+            } else {
+                base
+            }
+        })
+        .collect();
+    tally.observe_reference_errors(&errors);
+    tally.observe_transitions(&residuals);
+    tally
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Labels that explain their transitions as well as the executed actions do are never
+    /// replaced; a share of wrongly recorded labels well above the excess threshold is recognised,
+    /// and τ_h separates them (it lies between the clean residuals and the wrong ones); every
+    /// branch carries the comparison that decided it.
+    #[test]
+    fn the_transition_check_tells_recorded_errors_from_the_models_error(
+        scale in 0.01f32..1.0,
+        spread in 1.0f32..8.0,
+        share in 0.2f32..0.6,
+        salt in 0u64..1_000_000,
+    ) {
+        let policy = AutoPolicy::default();
+        let n = 2_000;
+        // Labels explain their transitions as the executed actions do, even when the models'
+        // errors there are `spread` times wider (the excess is symmetric about 0).
+        let consistent = transition_tally(n, scale, spread, 0.0, 0.0, salt);
+        let c = policy.choose(&consistent);
+        prop_assert_eq!(c.transition_tau(), None);
+        match c.transition {
+            TransitionBranch::Consistent { excess, threshold } => {
+                prop_assert!(excess <= threshold);
+                let s = c.transition_stats.expect("stats");
+                prop_assert!((s.excess() - excess).abs() < 1e-6);
+            }
+            other => prop_assert!(false, "expected consistent, got {:?}", other),
+        }
+        // Wrong records explain their transitions worse by 10x τ_h.
+        let gap = 10.0 * scale * policy.transition_factor;
+        let recorded = transition_tally(n, scale, 1.0, share, gap, salt);
+        let c = policy.choose(&recorded);
+        let tau = c.transition_tau().expect("inconsistent");
+        prop_assert!(tau >= scale * 0.9 && tau < gap, "tau {} scale {} gap {}", tau, scale, gap);
+        let s = c.transition_stats.expect("stats");
+        prop_assert!(s.worse_share >= s.better_share);
+        match c.transition {
+            TransitionBranch::Inconsistent { excess, .. } => {
+                prop_assert!(excess > policy.transition_excess);
+                prop_assert!(excess > share - 0.1);
+            }
+            other => prop_assert!(false, "expected inconsistent, got {:?}", other),
+        }
+    }
+}
+
+/// Before `min_references` of each kind, the check waits; it ignores non-finite residuals; its
+/// thresholds are validated.
+#[test]
+fn the_transition_check_waits_for_evidence_and_checks_its_thresholds() {
+    let policy = AutoPolicy::default();
+    let mut tally = AutoTally::default();
+    assert!(matches!(
+        policy.choose(&tally).transition,
+        TransitionBranch::Unchecked {
+            labels: 0,
+            references: 0,
+            ..
+        }
+    ));
+    tally.observe_reference_errors(&vec![0.1; policy.min_references]);
+    tally.observe_transitions(&[f32::NAN, f32::INFINITY]);
+    tally.observe_transitions(&vec![5.0; policy.min_references - 1]);
+    match policy.choose(&tally).transition {
+        TransitionBranch::Unchecked {
+            labels,
+            references,
+            needed,
+        } => {
+            assert_eq!(
+                (labels, references, needed),
+                (
+                    policy.min_references - 1,
+                    policy.min_references,
+                    policy.min_references
+                )
+            );
+        }
+        other => panic!("expected unchecked, got {other:?}"),
+    }
+    tally.observe_transitions(&[5.0]);
+    let c = policy.choose(&tally);
+    assert_eq!(c.transition_tau(), Some(policy.transition_factor * 0.1));
+    for bad in [
+        AutoPolicy {
+            min_references: 0,
+            ..policy
+        },
+        AutoPolicy {
+            transition_quantile: 1.0,
+            ..policy
+        },
+        AutoPolicy {
+            transition_factor: 0.5,
+            ..policy
+        },
+        AutoPolicy {
+            transition_excess: 1.0,
+            ..policy
+        },
+    ] {
+        assert!(bad.validate().is_err());
+    }
 }

@@ -6,17 +6,20 @@
 mod support;
 
 use harness::env::EnvKind;
-use harness::noise::NoiseSpec;
+use harness::noise::{Noise, NoiseSpec};
 use harness::run::{execute, Method, NoiseSemantics, RuleFamily, RunConfig, SettingOverrides};
 
-fn config(method: Method, feedback: NoiseSpec, extra: &[&str]) -> RunConfig {
+fn config(method: Method, feedback: impl Into<Noise>, extra: &[&str]) -> RunConfig {
     let mut config = RunConfig::new(EnvKind::Panda, method);
     config.seed = 1001;
     config.rule = RuleFamily::Auto;
     config.feedback_noise = feedback.into();
     config.noise_semantics = NoiseSemantics::Recorded;
     // Enough evidence for the table within a short run.
-    let mut pairs = vec!["auto.min_supported=60".to_string()];
+    let mut pairs = vec![
+        "auto.min_supported=60".to_string(),
+        "auto.min_references=60".to_string(),
+    ];
     pairs.extend(extra.iter().map(|p| p.to_string()));
     config.settings =
         support::short_run_settings().merged(&SettingOverrides::from_pairs(&pairs).unwrap());
@@ -84,4 +87,60 @@ fn the_drop_corrupted_probe_admits_no_corrupted_label() {
     assert!(r.labels.noisy_labels > 0);
     assert_eq!(r.labels.noisy_admitted + r.labels.noisy_corrected, 0);
     assert!(r.auto.is_none());
+}
+
+fn lag(semantics: NoiseSemantics, extra: &[&str]) -> RunConfig {
+    let mut c = config(Method::Full, "lag".parse::<Noise>().unwrap(), extra);
+    c.noise_semantics = semantics;
+    c
+}
+
+#[test]
+fn labels_recorded_late_are_replaced_by_what_their_transitions_show() {
+    // The dynamics models need more fitting than the short run's 40 + 20 steps.
+    let r = execute(
+        &lag(
+            NoiseSemantics::Recorded,
+            &["bc_initial_steps=400", "bc_steps_per_iteration=200"],
+        ),
+        &|_| {},
+    )
+    .unwrap();
+    let auto = r.auto.as_ref().expect("auto records its choices");
+    assert!(
+        auto.transition_branches.iter().any(|b| b == "inconsistent"),
+        "{:?} {:?}",
+        auto.transition_branches,
+        auto.transition_stats
+    );
+    let stats = auto.transition_stats.expect("transition statistics");
+    assert!(stats.excess() > 0.04 && stats.worse_share > stats.better_share);
+    // From the episode the check opens, the replaced labels are nearer the clean ones.
+    assert!(r.labels.noisy_corrected > 0);
+    let l = &r.labels.online;
+    let ratio = l.online_error_admitted.unwrap() / l.online_error_raw.unwrap();
+    assert!(ratio < 1.0, "admitted/raw {ratio}");
+}
+
+#[test]
+fn labels_that_ran_pass_the_transition_check_and_stay_as_they_came() {
+    // Under executed lag every label is what the robot did: the check stays consistent and the
+    // run is bit for bit the run without it.
+    let r = execute(&lag(NoiseSemantics::Executed, &[]), &|_| {}).unwrap();
+    let auto = r.auto.as_ref().expect("auto records its choices");
+    assert!(auto.transition_branches.iter().any(|b| b == "consistent"));
+    assert!(
+        !auto.transition_branches.iter().any(|b| b == "inconsistent"),
+        "{:?} {:?}",
+        auto.transition_branches,
+        auto.transition_stats
+    );
+    let off = execute(
+        &lag(NoiseSemantics::Executed, &["auto.transition_check=false"]),
+        &|_| {},
+    )
+    .unwrap();
+    assert!(off.auto.as_ref().unwrap().transition_branches.is_empty());
+    assert_eq!(r.success_rate, off.success_rate);
+    assert_eq!(r.labels, off.labels);
 }

@@ -111,6 +111,8 @@ pub fn replay(data: &SessionData, config: &RunConfig) -> Result<ReplayReport, Pl
             (s_dim, a_dim),
             env.as_ref(),
             &mut relabel,
+            // No inverse-dynamics model in a replay: `auto`'s transition check stays unchecked.
+            None,
         )?;
         let offered = ep.supervised_steps() as u64;
         let labels = LabelCounts {

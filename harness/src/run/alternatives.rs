@@ -235,7 +235,13 @@ pub struct InverseDynamics {
     actions: Vec<f32>,
     /// Per-feature (mean, 1/sd) of the inputs, fixed at the first training.
     norm: Option<(Vec<f32>, Vec<f32>)>,
+    /// `auto`'s transition check: a forward model (o, a) → o′ − o on the same transitions, both
+    /// observation parts standardised as the inputs, with its training generator.
+    forward: Option<(EnsemblePolicy, StdRng)>,
 }
+
+/// The forward model's standardised output bound (its tanh's scale).
+const FORWARD_BOUND: f32 = 8.0;
 
 impl std::fmt::Debug for InverseDynamics {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -266,7 +272,36 @@ impl InverseDynamics {
             inputs: Vec::new(),
             actions: Vec::new(),
             norm: None,
+            forward: None,
         })
+    }
+
+    /// Also fits a forward model (o, a) → o′ − o on the same transitions (initialised from
+    /// `init`, trained with `train`'s draws), for [`InverseDynamics::forward_errors`].
+    pub fn with_forward(
+        mut self,
+        ensemble: EnsembleConfig,
+        init: &mut StdRng,
+        train: StdRng,
+    ) -> Result<Self, ModelError> {
+        let config = EnsembleConfig {
+            members: 1,
+            ..ensemble
+        };
+        let bound = vec![FORWARD_BOUND; self.s_dim];
+        let low: Vec<f32> = bound.iter().map(|b| -b).collect();
+        self.forward = Some((
+            EnsemblePolicy::new(
+                self.s_dim + self.a_dim,
+                self.s_dim,
+                &low,
+                &bound,
+                config,
+                init,
+            )?,
+            train,
+        ));
+        Ok(self)
     }
 
     /// Transitions collected.
@@ -357,7 +392,71 @@ impl InverseDynamics {
         });
         let x: Vec<f32> = standardise(&self.inputs, norm);
         self.net.train(&x, &self.actions, steps, rng)?;
+        if let Some((net, r)) = self.forward.as_mut() {
+            let (s, a) = (self.s_dim, self.a_dim);
+            let mut fx = Vec::with_capacity(x.len() / 2 + self.actions.len());
+            let mut fy = Vec::with_capacity(x.len() / 2);
+            for (row, act) in x.chunks(2 * s).zip(self.actions.chunks(a)) {
+                fx.extend_from_slice(&row[..s]);
+                fx.extend_from_slice(act);
+                fy.extend(
+                    row[s..]
+                        .iter()
+                        .map(|v| v.clamp(-FORWARD_BOUND, FORWARD_BOUND)),
+                );
+            }
+            net.train(&fx, &fy, steps, r)?;
+        }
         Ok(())
+    }
+
+    /// The forward model's error for each transition `(o[i], next[i])` (flat `N × s_dim` each)
+    /// under `actions[i]` (flat `N × a_dim`): the Euclidean norm of the standardised observed
+    /// o′ − o minus the model's prediction from (o, a), divided by √s_dim. `None` without a
+    /// forward model or before the first training.
+    pub fn forward_errors(
+        &self,
+        o: &[f32],
+        next: &[f32],
+        actions: &[f32],
+    ) -> Result<Option<Vec<f32>>, ModelError> {
+        let (Some(norm), Some((net, _))) = (&self.norm, &self.forward) else {
+            return Ok(None);
+        };
+        if o.is_empty() {
+            return Ok(Some(Vec::new()));
+        }
+        let (s, a) = (self.s_dim, self.a_dim);
+        let f: Vec<f32> = o
+            .chunks(s)
+            .zip(next.chunks(s))
+            .flat_map(|(o, n)| self.features(o, n))
+            .collect();
+        let z = standardise(&f, norm);
+        let mut x = Vec::with_capacity(z.len() / 2 + actions.len());
+        for (row, act) in z.chunks(2 * s).zip(actions.chunks(a)) {
+            x.extend_from_slice(&row[..s]);
+            x.extend_from_slice(act);
+        }
+        let guess = net.predict(&x)?.mean;
+        let scale = (s as f32).sqrt();
+        Ok(Some(
+            z.chunks(2 * s)
+                .zip(guess.chunks(s))
+                .map(|(row, g)| {
+                    row[s..]
+                        .iter()
+                        .zip(g)
+                        .map(|(v, p)| {
+                            let d = v.clamp(-FORWARD_BOUND, FORWARD_BOUND) - p;
+                            d * d
+                        })
+                        .sum::<f32>()
+                        .sqrt()
+                        / scale
+                })
+                .collect(),
+        ))
     }
 
     /// The model's action for each transition `(o[i], next[i])` (flat `N × s_dim` each); `None`

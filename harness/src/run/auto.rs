@@ -3,14 +3,20 @@
 //! `auto.radius`, in the transition-aware context of gain `auto.transition_context_gain`, and its
 //! block gate closed ([`AutoPolicy::observing`]: no label altered), observes every decision, and before each episode takes the
 //! configuration [`AutoPolicy::choose`] returns; the run's result records every choice's branch
-//! and the last choice's statistics ([`AutoRecord`]). The decision table and its measurements:
+//! and the last choice's statistics ([`AutoRecord`]). With `auto.transition_check` (the default)
+//! the run also fits `idm-relabel`'s inverse-dynamics model and a forward model to the
+//! demonstrations' and the robot's own steps, gives the core's transition check every online
+//! episode's evidence ([`super::filter_hook::Transitions`]) and, when the check finds labels that
+//! do not explain their transitions, replaces them by the implied action. The decision table and its measurements:
 //! docs/consensus.md ("Settings chosen from the data") and docs/notebook/2026-12-25-auto-mode.md.
 
-use super::filter_hook::LabelGate;
+use super::filter_hook::{LabelGate, Transitions};
 use super::rollout::Rollout;
 use super::settings::Settings;
 use super::RunError;
-use consistency_core::auto::{AutoBranch, AutoChoice, AutoPolicy, AutoStats, AutoTally};
+use consistency_core::auto::{
+    AutoBranch, AutoChoice, AutoPolicy, AutoStats, AutoTally, TransitionBranch, TransitionStats,
+};
 use consistency_core::{BlockReport, ConsensusConfig, ConsensusRule};
 use serde::{Deserialize, Serialize};
 
@@ -37,6 +43,20 @@ pub struct AutoSettings {
     pub max_lag1: f32,
     /// [`AutoPolicy::min_tau_a`].
     pub min_tau_a: f32,
+    /// The transition check ([`consistency_core::auto`]): an inverse-dynamics model of the
+    /// demonstrations' and the robot's own steps (as `idm-relabel`'s) gives each online label's
+    /// reference, and labels are replaced by it when more of them disagree with their transitions
+    /// than the model's error on the robot's own, not yet fitted steps explains. `false` is
+    /// `auto` without it.
+    pub transition_check: bool,
+    /// [`AutoPolicy::min_references`].
+    pub min_references: usize,
+    /// [`AutoPolicy::transition_quantile`].
+    pub transition_quantile: f32,
+    /// [`AutoPolicy::transition_factor`].
+    pub transition_factor: f32,
+    /// [`AutoPolicy::transition_excess`].
+    pub transition_excess: f32,
 }
 
 impl Default for AutoSettings {
@@ -50,6 +70,11 @@ impl Default for AutoSettings {
             tail_share: p.tail_share,
             max_lag1: p.max_lag1,
             min_tau_a: p.min_tau_a,
+            transition_check: true,
+            min_references: p.min_references,
+            transition_quantile: p.transition_quantile,
+            transition_factor: p.transition_factor,
+            transition_excess: p.transition_excess,
         }
     }
 }
@@ -75,6 +100,10 @@ impl AutoSettings {
             tail_share: self.tail_share,
             max_lag1: self.max_lag1,
             min_tau_a: self.min_tau_a,
+            min_references: self.min_references,
+            transition_quantile: self.transition_quantile,
+            transition_factor: self.transition_factor,
+            transition_excess: self.transition_excess,
         };
         p.validate()?;
         Ok(p)
@@ -91,6 +120,16 @@ pub struct AutoRecord {
     pub last: Option<AutoBranch>,
     /// The statistics at the end of the run (over every decision).
     pub stats: Option<AutoStats>,
+    /// The transition check's branch before each online episode (`unchecked`, `consistent`,
+    /// `inconsistent`); empty without the check.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub transition_branches: Vec<String>,
+    /// The last choice's transition branch with its comparison (without the check: `None`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub transition_last: Option<TransitionBranch>,
+    /// The transition check's statistics at the end of the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub transition_stats: Option<TransitionStats>,
 }
 
 /// `auto`'s state in a run's filter hook.
@@ -98,6 +137,10 @@ pub(crate) struct AutoState {
     policy: AutoPolicy,
     tally: AutoTally,
     record: AutoRecord,
+    /// Whether the run feeds the transition check ([`AutoSettings::transition_check`]).
+    pub(crate) check: bool,
+    /// τ_h of the current choice when it says to replace labels.
+    transition_tau: Option<f32>,
 }
 
 impl AutoState {
@@ -110,15 +153,57 @@ impl AutoState {
                 branches: Vec::new(),
                 last: None,
                 stats: None,
+                transition_branches: Vec::new(),
+                transition_last: None,
+                transition_stats: None,
             },
+            check: settings.auto.transition_check,
+            transition_tau: None,
         })
+    }
+
+    /// τ_h when the current choice says to replace labels that disagree with their transitions.
+    pub(crate) fn transition_tau(&self) -> Option<f32> {
+        self.transition_tau
+    }
+
+    /// Adds an episode's transition evidence (every step of `r`): expert steps give the labels'
+    /// residuals, robot steps (executed actions known exactly, not yet fitted) the model's errors.
+    pub(crate) fn observe_transitions(&mut self, r: &Rollout, evidence: &Transitions) {
+        let (mut labels, mut errors) = (Vec::new(), Vec::new());
+        for t in 0..r.len() {
+            match r.expert.get(t) {
+                Some(true) => labels.extend(evidence.label_contrast(t)),
+                Some(false) => errors.extend(evidence.executed_contrast(t)),
+                None => {}
+            }
+        }
+        self.tally.observe_transitions(&labels);
+        self.tally.observe_reference_errors(&errors);
+        self.record.transition_stats = self.tally.transition_stats(
+            self.policy.transition_quantile,
+            self.policy.transition_factor,
+        );
     }
 
     /// Sets `rule`'s configuration for the next episode.
     pub(crate) fn configure(&mut self, rule: &mut ConsensusRule) -> Result<(), RunError> {
-        let AutoChoice { branch, config, .. } = self.policy.choose(&self.tally);
+        let choice = self.policy.choose(&self.tally);
+        let AutoChoice {
+            branch,
+            config,
+            transition,
+            ..
+        } = choice;
         self.record.branches.push(branch_name(&branch).into());
         self.record.last = Some(branch);
+        if self.check {
+            self.record
+                .transition_branches
+                .push(transition_name(&transition).into());
+            self.record.transition_last = Some(transition);
+            self.transition_tau = choice.transition_tau();
+        }
         rule.set_config(config)?;
         Ok(())
     }
@@ -153,6 +238,15 @@ fn branch_name(b: &AutoBranch) -> &'static str {
     }
 }
 
+fn transition_name(b: &TransitionBranch) -> &'static str {
+    match b {
+        TransitionBranch::Unchecked { .. } => "unchecked",
+        TransitionBranch::Consistent { .. } => "consistent",
+        TransitionBranch::Inconsistent { .. } => "inconsistent",
+        _ => "other",
+    }
+}
+
 impl LabelGate {
     /// What `auto` chose over the run (`None` for every other rule).
     pub(crate) fn auto_record(&self) -> Option<AutoRecord> {
@@ -160,5 +254,11 @@ impl LabelGate {
             LabelGate::Filter { auto: Some(a), .. } => Some(a.record.clone()),
             _ => None,
         }
+    }
+
+    /// Whether this gate's `auto` feeds the transition check (it needs every online episode's
+    /// references, [`LabelGate::admit`]).
+    pub(crate) fn checks_transitions(&self) -> bool {
+        matches!(self, LabelGate::Filter { auto: Some(a), .. } if a.check)
     }
 }

@@ -50,6 +50,58 @@ pub(crate) enum LabelGate {
     },
 }
 
+/// The transition evidence of every step of an episode (flat, step-major), from the run's
+/// dynamics models ([`super::alternatives::InverseDynamics`]).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Transitions {
+    /// The action each observed transition implies (inverse dynamics), `a_dim` values a step.
+    pub(crate) implied: Vec<f32>,
+    /// How badly the recorded label explains the transition (forward-model error), one a step.
+    pub(crate) label_fit: Vec<f32>,
+    /// The same for the executed action, one a step.
+    pub(crate) executed_fit: Vec<f32>,
+    /// The same for the implied action, one a step.
+    pub(crate) implied_fit: Vec<f32>,
+}
+
+impl Transitions {
+    /// How much worse step `t`'s recorded label explains its transition than the implied action
+    /// (`auto`'s h_t).
+    pub(crate) fn label_contrast(&self, t: usize) -> Option<f32> {
+        Some(self.label_fit.get(t)? - self.implied_fit.get(t)?)
+    }
+
+    /// The same for the executed action (`auto`'s e_t on the robot's steps).
+    pub(crate) fn executed_contrast(&self, t: usize) -> Option<f32> {
+        Some(self.executed_fit.get(t)? - self.implied_fit.get(t)?)
+    }
+}
+
+/// Replaces each of `steps` whose recorded label explains its transition worse than the implied
+/// action by more than `tau` ([`Transitions::label_contrast`]) by the implied action.
+fn replace_by_implied(
+    steps: &mut [AdmittedStep],
+    evidence: &Transitions,
+    r: &Rollout,
+    a_dim: usize,
+    tau: f32,
+) {
+    for s in steps.iter_mut() {
+        let row = s.index * a_dim..(s.index + 1) * a_dim;
+        let (Some(fit), Some(implied), Some(raw)) = (
+            evidence.label_contrast(s.index),
+            evidence.implied.get(row.clone()),
+            r.actions.get(row),
+        ) else {
+            continue;
+        };
+        if fit > tau {
+            s.changed = implied != raw;
+            s.action = implied.to_vec();
+        }
+    }
+}
+
 /// The state of a run-level noise gate: the configured block gate, the gate's thresholds and the
 /// tally of every decision so far (the rest of the rule's config lives in the rule).
 pub(crate) struct RunGateState {
@@ -370,7 +422,10 @@ impl LabelGate {
     /// fresh labels for steps `start..start + len` (flat, `len` × A) when a segment is requeried
     /// with [`RequeryPolicy::AskExpert`] or a changed label is asked again
     /// ([`ChangedLabels::Ask`], one step at a time); `None` declines (the segment, or the
-    /// label, is dropped); its first error ends the call.
+    /// label, is dropped); its first error ends the call. `references` (when
+    /// [`LabelGate::checks_transitions`]) is every step's transition evidence: `auto`'s transition
+    /// check observes it and, when its choice says so, replaces each admitted label that explains
+    /// its transition worse than τ_h by the action the transition implies.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn admit(
         &mut self,
@@ -379,6 +434,7 @@ impl LabelGate {
         (s_dim, a_dim): (usize, usize),
         env: &dyn Env,
         relabel: &mut Relabel<'_>,
+        references: Option<&Transitions>,
     ) -> Result<Admitted, RunError> {
         let mut out = Admitted::default();
         let expert_steps = (0..r.len()).filter(|&t| r.expert[t]);
@@ -438,8 +494,13 @@ impl LabelGate {
                 g.tally.observe(d.evidence());
             }
         }
+        let mut transition_tau = None;
         if let Some(a) = auto.as_mut() {
             a.observe(r, a_dim, &filtered.blocks)?;
+            if let Some(refs) = references.filter(|_| a.check) {
+                transition_tau = a.transition_tau();
+                a.observe_transitions(r, refs);
+            }
         }
         if let Some(rule) = f.rule().as_consensus() {
             out.consensus = crate::labels::supported_consensus(
@@ -452,6 +513,9 @@ impl LabelGate {
         out.stats = filtered.stats;
         out.steps = filtered.admitted;
         out.blocks = filtered.blocks;
+        if let (Some(tau), Some(refs)) = (transition_tau, references) {
+            replace_by_implied(&mut out.steps, refs, r, a_dim, tau);
+        }
         match changed {
             ChangedLabels::Admit => {}
             ChangedLabels::Drop => out.steps.retain(|s| !s.changed),

@@ -21,6 +21,8 @@ pub(crate) mod stream {
     pub const FINAL_EVAL_ENV: u64 = 12;
     pub const IDM_INIT: u64 = 13;
     pub const IDM_TRAIN: u64 = 14;
+    pub const FORWARD_INIT: u64 = 15;
+    pub const FORWARD_TRAIN: u64 = 16;
 }
 
 fn splitmix64(mut z: u64) -> u64 {

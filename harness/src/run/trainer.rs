@@ -3,7 +3,7 @@
 use super::alternatives::{InverseDynamics, Update, UpdateWeights};
 use super::buffers::{l2, push_transitions, HumanBuffer};
 use super::evaluation::Evaluation;
-use super::filter_hook::{Admitted, EncoderLoss, LabelGate, Relabel};
+use super::filter_hook::{Admitted, EncoderLoss, LabelGate, Relabel, Transitions};
 use super::progress::{ProgressEvent, Stage};
 use super::rollout::{EnvDriver, Rollout};
 use super::seeds::{derive_seed, rng, stream};
@@ -192,18 +192,26 @@ impl<'a> Trainer<'a> {
             Method::EnsembleWeight => Some(Update::EnsembleWeight(settings.ensemble_weight_radius)),
             _ => None,
         };
-        let mut idm = match config.method {
-            Method::IdmRelabel => Some((
-                InverseDynamics::new(
-                    dims.0,
-                    dims.1,
-                    (&driver.low, &driver.high),
+        // `idm-relabel` relabels with the inverse-dynamics model; `auto`'s transition check
+        // compares labels with it.
+        let mut idm = if config.method == Method::IdmRelabel || gate.checks_transitions() {
+            let mut m = InverseDynamics::new(
+                dims.0,
+                dims.1,
+                (&driver.low, &driver.high),
+                settings.ensemble,
+                &mut rng(seed, stream::IDM_INIT, 0),
+            )?;
+            if gate.checks_transitions() {
+                m = m.with_forward(
                     settings.ensemble,
-                    &mut rng(seed, stream::IDM_INIT, 0),
-                )?,
-                rng(seed, stream::IDM_TRAIN, 0),
-            )),
-            _ => None,
+                    &mut rng(seed, stream::FORWARD_INIT, 0),
+                    rng(seed, stream::FORWARD_TRAIN, 0),
+                )?;
+            }
+            Some((m, rng(seed, stream::IDM_TRAIN, 0)))
+        } else {
+            None
         };
 
         if let Some((m, _)) = idm.as_mut() {
@@ -515,10 +523,25 @@ impl<'a> Trainer<'a> {
             Some(f) => f,
             None => &mut expert,
         };
-        let mut admitted = self
-            .gate
-            .admit(r, episode_id, (s_dim, a_dim), &*driver.env, relabel)?;
-        if let Some((idm, _)) = self.idm.as_ref() {
+        let references = match self.idm.as_ref() {
+            Some((idm, _)) if self.gate.checks_transitions() => {
+                transition_references(idm, r, (s_dim, a_dim), (&driver.low, &driver.high))?
+            }
+            _ => None,
+        };
+        let mut admitted = self.gate.admit(
+            r,
+            episode_id,
+            (s_dim, a_dim),
+            &*driver.env,
+            relabel,
+            references.as_ref(),
+        )?;
+        if let Some((idm, _)) = self
+            .idm
+            .as_ref()
+            .filter(|_| self.run.config().method == Method::IdmRelabel)
+        {
             let tau = self.run.settings().idm_relabel_tau;
             idm_relabel(
                 idm,
@@ -854,6 +877,43 @@ fn idm_relabel(
         }
     }
     Ok(())
+}
+
+/// `idm`'s transition evidence for every step of `r` (`None` before the models' first training):
+/// the action each observed transition implies (clipped to the bounds) and how well the recorded
+/// and the executed action explain it (forward-model errors).
+fn transition_references(
+    idm: &InverseDynamics,
+    r: &Rollout,
+    (s_dim, a_dim): (usize, usize),
+    (low, high): (&[f32], &[f32]),
+) -> Result<Option<Transitions>, RunError> {
+    let n = r.len();
+    let rows = r.pobs.get(..(n + 1) * s_dim).ok_or_else(|| {
+        RunError::Config("transition check: the episode has no final observation".into())
+    })?;
+    let (o, next) = (&rows[..n * s_dim], &rows[s_dim..]);
+    let Some(mut implied) = idm.predict(o, next)? else {
+        return Ok(None);
+    };
+    for row in implied.chunks_mut(a_dim) {
+        for (v, (lo, hi)) in row.iter_mut().zip(low.iter().zip(high)) {
+            *v = v.clamp(*lo, *hi);
+        }
+    }
+    let (Some(label_fit), Some(executed_fit), Some(implied_fit)) = (
+        idm.forward_errors(o, next, &r.actions[..n * a_dim])?,
+        idm.forward_errors(o, next, &r.executed[..n * a_dim])?,
+        idm.forward_errors(o, next, &implied)?,
+    ) else {
+        return Ok(None);
+    };
+    Ok(Some(Transitions {
+        implied,
+        label_fit,
+        executed_fit,
+        implied_fit,
+    }))
 }
 
 /// `action` with `epsilon` added to its first dimension, or subtracted when adding would leave
