@@ -38,8 +38,8 @@
 //! implied action (h_t < −τ_h) about as often as worse (h_t > τ_h), or more often; wrongly
 //! recorded labels (a logging lag, a mistimed or slipped record) only add to the worse side. When
 //! the worse share exceeds the better share by more than [`AutoPolicy::transition_excess`], the
-//! caller replaces each label with h_t > τ_h by â_t ([`TransitionBranch::Inconsistent`]); else
-//! every label stays as it came. (A one-sided test against the e_t alone mistook executed
+//! caller replaces each label whose h_t exceeds [`AutoPolicy::transition_replace_factor`] × the
+//! quantile by â_t ([`TransitionBranch::Inconsistent`]); else every label stays as it came. (A one-sided test against the e_t alone mistook executed
 //! overshoot, whose large actions neither model has seen, for wrong records;
 //! docs/notebook/2026-12-25-transition-check.md.)
 //!
@@ -238,6 +238,7 @@ pub enum TransitionBranch {
     },
     /// More labels disagree with their transitions than the model's error explains: replace each
     /// label whose transition residual exceeds `tau` by the action its transition implies.
+    /// (`tau` is [`AutoPolicy::transition_replace_factor`] × the quantile.)
     Inconsistent {
         /// The excess share seen.
         excess: f32,
@@ -362,6 +363,10 @@ pub struct AutoPolicy {
     pub transition_quantile: f32,
     /// τ_h in multiples of that quantile (≥ 1).
     pub transition_factor: f32,
+    /// Once labels are found inconsistent, those with h_t above this multiple of the quantile are
+    /// replaced (in (0, `transition_factor`]): lower than τ_h, since under wrong records the
+    /// implied action is the better label even where the contrast is small.
+    pub transition_replace_factor: f32,
     /// The excess share ([`TransitionStats::excess`]) above which labels count as inconsistent
     /// with their transitions, in [0, 1).
     pub transition_excess: f32,
@@ -372,8 +377,8 @@ impl Default for AutoPolicy {
     /// the median residual; gross errors above a 15% tail with a lag-1 correlation of at most 0.3;
     /// τ_a at least 0.1 (calibration seeds 1000-1002, Panda; docs/notebook/2026-12-25-auto-mode.md).
     /// The transition check: 200 of each kind of residual, τ_h = 4 × the 95th percentile of the
-    /// models' absolute errors, labels inconsistent above an excess of 4% (the same seeds, every
-    /// human-like error model under both semantics;
+    /// models' absolute errors, labels inconsistent above an excess of 4%, then replaced above
+    /// 1 × that percentile (the same seeds, every human-like error model under both semantics;
     /// docs/notebook/2026-12-25-transition-check.md).
     fn default() -> Self {
         AutoPolicy {
@@ -386,6 +391,7 @@ impl Default for AutoPolicy {
             min_references: 200,
             transition_quantile: 0.95,
             transition_factor: 4.0,
+            transition_replace_factor: 1.0,
             transition_excess: 0.04,
         }
     }
@@ -450,6 +456,15 @@ impl AutoPolicy {
                 "transition_factor",
                 self.transition_factor,
                 "finite and >= 1",
+            ));
+        }
+        if !(self.transition_replace_factor > 0.0
+            && self.transition_replace_factor <= self.transition_factor)
+        {
+            return Err(Error::config(
+                "transition_replace_factor",
+                self.transition_replace_factor,
+                "in (0, transition_factor]",
             ));
         }
         if !(self.transition_excess >= 0.0 && self.transition_excess < 1.0) {
@@ -524,7 +539,10 @@ impl AutoPolicy {
             Some(s) if labels >= needed && references >= needed => {
                 let excess = s.excess();
                 if excess > self.transition_excess {
-                    TransitionBranch::Inconsistent { excess, tau: s.tau }
+                    TransitionBranch::Inconsistent {
+                        excess,
+                        tau: s.tau * self.transition_replace_factor / self.transition_factor,
+                    }
                 } else {
                     TransitionBranch::Consistent {
                         excess,

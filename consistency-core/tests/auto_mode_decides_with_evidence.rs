@@ -353,7 +353,13 @@ fn the_transition_check_waits_for_evidence_and_checks_its_thresholds() {
     }
     tally.observe_transitions(&[5.0]);
     let c = policy.choose(&tally);
-    assert_eq!(c.transition_tau(), Some(policy.transition_factor * 0.1));
+    // Replaced above the replace factor × the quantile of the models' errors (all 0.1 here).
+    assert_eq!(
+        c.transition_tau(),
+        Some(policy.transition_replace_factor * 0.1)
+    );
+    let stats = c.transition_stats.expect("stats");
+    assert_eq!(stats.tau, policy.transition_factor * 0.1);
     for bad in [
         AutoPolicy {
             min_references: 0,
@@ -369,6 +375,10 @@ fn the_transition_check_waits_for_evidence_and_checks_its_thresholds() {
         },
         AutoPolicy {
             transition_excess: 1.0,
+            ..policy
+        },
+        AutoPolicy {
+            transition_replace_factor: policy.transition_factor * 2.0,
             ..policy
         },
     ] {

@@ -55,6 +55,8 @@ pub struct AutoSettings {
     pub transition_quantile: f32,
     /// [`AutoPolicy::transition_factor`].
     pub transition_factor: f32,
+    /// [`AutoPolicy::transition_replace_factor`].
+    pub transition_replace_factor: f32,
     /// [`AutoPolicy::transition_excess`].
     pub transition_excess: f32,
 }
@@ -74,6 +76,7 @@ impl Default for AutoSettings {
             min_references: p.min_references,
             transition_quantile: p.transition_quantile,
             transition_factor: p.transition_factor,
+            transition_replace_factor: p.transition_replace_factor,
             transition_excess: p.transition_excess,
         }
     }
@@ -103,6 +106,7 @@ impl AutoSettings {
             min_references: self.min_references,
             transition_quantile: self.transition_quantile,
             transition_factor: self.transition_factor,
+            transition_replace_factor: self.transition_replace_factor,
             transition_excess: self.transition_excess,
         };
         p.validate()?;
