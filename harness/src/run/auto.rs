@@ -59,6 +59,10 @@ pub struct AutoSettings {
     pub transition_replace_factor: f32,
     /// [`AutoPolicy::transition_excess`].
     pub transition_excess: f32,
+    /// When the check first finds labels inconsistent, also replace the online labels admitted
+    /// before it opened (in the human buffer) whose transition residual exceeds τ, by the implied
+    /// action of the models at that moment. Off by default (calibration only so far).
+    pub transition_relabel_buffer: bool,
 }
 
 impl Default for AutoSettings {
@@ -78,6 +82,7 @@ impl Default for AutoSettings {
             transition_factor: p.transition_factor,
             transition_replace_factor: p.transition_replace_factor,
             transition_excess: p.transition_excess,
+            transition_relabel_buffer: false,
         }
     }
 }
@@ -143,6 +148,8 @@ pub(crate) struct AutoState {
     record: AutoRecord,
     /// Whether the run feeds the transition check ([`AutoSettings::transition_check`]).
     pub(crate) check: bool,
+    /// [`AutoSettings::transition_relabel_buffer`].
+    relabel_buffer: bool,
     /// τ_h of the current choice when it says to replace labels.
     transition_tau: Option<f32>,
 }
@@ -162,6 +169,7 @@ impl AutoState {
                 transition_stats: None,
             },
             check: settings.auto.transition_check,
+            relabel_buffer: settings.auto.transition_relabel_buffer,
             transition_tau: None,
         })
     }
@@ -256,6 +264,15 @@ impl LabelGate {
     pub(crate) fn auto_record(&self) -> Option<AutoRecord> {
         match self {
             LabelGate::Filter { auto: Some(a), .. } => Some(a.record.clone()),
+            _ => None,
+        }
+    }
+
+    /// τ_h of `auto`'s current choice when its transition check replaces labels and
+    /// `auto.transition_relabel_buffer` is on (`None` otherwise).
+    pub(crate) fn buffer_relabel_tau(&self) -> Option<f32> {
+        match self {
+            LabelGate::Filter { auto: Some(a), .. } if a.relabel_buffer => a.transition_tau,
             _ => None,
         }
     }

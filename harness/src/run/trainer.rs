@@ -82,6 +82,9 @@ pub struct Trainer<'a> {
     update_weights: Option<UpdateWeights>,
     /// `idm-relabel`: the inverse-dynamics model and its training generator.
     idm: Option<(InverseDynamics, StdRng)>,
+    /// `auto.transition_relabel_buffer`: the online labels admitted before the transition check
+    /// opened, to be judged when it does.
+    unjudged: Vec<Unjudged>,
 }
 
 struct Online {
@@ -283,6 +286,7 @@ impl<'a> Trainer<'a> {
             update,
             update_weights: None,
             idm,
+            unjudged: Vec::new(),
             run,
         })
     }
@@ -434,6 +438,79 @@ impl<'a> Trainer<'a> {
                 &round.log.robot_q,
                 settings.target_rate,
             );
+        }
+        Ok(())
+    }
+
+    /// `auto.transition_relabel_buffer`: while the transition check has not opened, remembers the
+    /// online labels just admitted (from buffer index `start`); when it first opens, replaces
+    /// each remembered label whose transition residual under the current models exceeds τ_h by
+    /// the implied action, and forgets them (each label is judged once). The run's label metrics
+    /// count labels as they were admitted; the buffer's errors (`buffer_error_online`) see the
+    /// replacements.
+    fn judge_buffer(
+        &mut self,
+        r: &Rollout,
+        admitted: &Admitted,
+        start: usize,
+    ) -> Result<(), RunError> {
+        if !self.gate.checks_transitions()
+            || !self.run.settings().auto.transition_relabel_buffer
+            || (self.unjudged.is_empty() && self.gate.buffer_relabel_tau().is_some())
+        {
+            return Ok(());
+        }
+        let (s_dim, a_dim) = (self.driver.s_dim, self.driver.a_dim);
+        if self.gate.buffer_relabel_tau().is_none() {
+            for (k, step) in admitted.steps.iter().enumerate() {
+                let t = step.index;
+                let rows = r.pobs.get(t * s_dim..(t + 2) * s_dim).ok_or_else(|| {
+                    RunError::Config(format!(
+                        "transition check: step {t} has no next observation"
+                    ))
+                })?;
+                self.unjudged.push(Unjudged {
+                    index: start + k,
+                    o: rows[..s_dim].to_vec(),
+                    next: rows[s_dim..].to_vec(),
+                    raw: r.actions[t * a_dim..(t + 1) * a_dim].to_vec(),
+                });
+            }
+            return Ok(());
+        }
+        let (Some(tau), Some((idm, _))) = (self.gate.buffer_relabel_tau(), self.idm.as_ref())
+        else {
+            return Ok(());
+        };
+        let pending = std::mem::take(&mut self.unjudged);
+        let o: Vec<f32> = pending.iter().flat_map(|u| u.o.iter().copied()).collect();
+        let next: Vec<f32> = pending
+            .iter()
+            .flat_map(|u| u.next.iter().copied())
+            .collect();
+        let raw: Vec<f32> = pending.iter().flat_map(|u| u.raw.iter().copied()).collect();
+        let Some(mut implied) = idm.predict(&o, &next)? else {
+            return Ok(());
+        };
+        let (low, high) = (&self.driver.low, &self.driver.high);
+        for row in implied.chunks_mut(a_dim) {
+            for (v, (lo, hi)) in row.iter_mut().zip(low.iter().zip(high)) {
+                *v = v.clamp(*lo, *hi);
+            }
+        }
+        let (Some(label_fit), Some(implied_fit)) = (
+            idm.forward_errors(&o, &next, &raw)?,
+            idm.forward_errors(&o, &next, &implied)?,
+        ) else {
+            return Ok(());
+        };
+        for (k, u) in pending.iter().enumerate() {
+            if label_fit[k] - implied_fit[k] > tau {
+                let dst = u.index * a_dim..(u.index + 1) * a_dim;
+                if let Some(slot) = self.human.labels.get_mut(dst) {
+                    slot.copy_from_slice(&implied[k * a_dim..(k + 1) * a_dim]);
+                }
+            }
         }
         Ok(())
     }
@@ -604,6 +681,7 @@ impl<'a> Trainer<'a> {
             ..Default::default()
         };
         let mut kept = vec![false; r.len()];
+        let buffer_start = self.human.len();
         let epsilon = self.run.settings().probe_label_epsilon;
         for step in &admitted.steps {
             let t = step.index;
@@ -632,6 +710,7 @@ impl<'a> Trainer<'a> {
             .iter()
             .filter(|&&t| r.corrupted[t] && !kept[t])
             .count() as u64;
+        self.judge_buffer(r, &admitted, buffer_start)?;
         if let Some(round) = self.round.as_mut() {
             round.filter.add(&admitted.stats);
         }
@@ -877,6 +956,18 @@ fn idm_relabel(
         }
     }
     Ok(())
+}
+
+/// An online label in the human buffer not yet judged by `auto`'s transition check
+/// ([`Trainer::judge_buffer`]).
+struct Unjudged {
+    /// Its index in the human buffer.
+    index: usize,
+    /// Its step's observation and the next one.
+    o: Vec<f32>,
+    next: Vec<f32>,
+    /// The label as recorded.
+    raw: Vec<f32>,
 }
 
 /// `idm`'s transition evidence for every step of `r` (`None` before the models' first training):
