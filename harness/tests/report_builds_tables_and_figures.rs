@@ -14,31 +14,35 @@ use std::path::{Path, PathBuf};
 
 fn grid(dir: &Path) {
     for kind in ExperimentKind::ALL {
-        let plan = ExperimentPlan::builtin(kind).unwrap();
-        // Five seeds at the paper profile: a report that gives verdicts and the paper column (a
-        // smoke run holds them back: smoke_reports_hold_back_verdicts.rs).
-        let runs = plan.runs(Some(5), Profile::Paper);
-        let manifest = PlanManifest {
-            experiment: kind,
-            name: plan.name().into(),
-            seeds: 5,
-            profile: Profile::Paper,
-            runs: runs.iter().map(config_hash).collect(),
-        };
-        write_manifest(dir, &manifest).unwrap();
-        let runner = |c: &RunConfig| -> Result<RunResult, String> {
-            synthetic_result(c).map_err(|e| e.to_string())
-        };
-        let s = run_jobs(
-            &plan_jobs(dir, plan.name(), &runs),
-            2,
-            Shard::ALL,
-            &runner,
-            &Silent,
-        )
-        .unwrap();
-        assert_eq!(s.failures(), 0);
+        folder(dir, &ExperimentPlan::builtin(kind).unwrap());
     }
+}
+
+/// Synthetic results of `plan` under `dir/<name>`, with its manifest. Five seeds at the paper
+/// profile: a report that gives verdicts and the paper column (a smoke run holds them back:
+/// smoke_reports_hold_back_verdicts.rs).
+fn folder(dir: &Path, plan: &ExperimentPlan) {
+    let runs = plan.runs(Some(5), Profile::Paper);
+    let manifest = PlanManifest {
+        experiment: plan.kind(),
+        name: plan.name().into(),
+        seeds: 5,
+        profile: Profile::Paper,
+        runs: runs.iter().map(config_hash).collect(),
+    };
+    write_manifest(dir, &manifest).unwrap();
+    let runner = |c: &RunConfig| -> Result<RunResult, String> {
+        synthetic_result(c).map_err(|e| e.to_string())
+    };
+    let s = run_jobs(
+        &plan_jobs(dir, plan.name(), &runs),
+        2,
+        Shard::ALL,
+        &runner,
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!(s.failures(), 0);
 }
 
 fn csv(path: PathBuf) -> Vec<Vec<String>> {
@@ -311,6 +315,82 @@ fn report_writes_tables_figures_and_verdicts() {
         .unwrap();
     assert_eq!((c.planned, c.found, c.missing), (Some(160), 159, 1));
     assert!(!c.is_complete());
+    let _ = fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_sweep_over_error_models_is_drawn_as_bars_per_semantics() {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("models-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    let plan = ExperimentPlan::from_toml(
+        r#"
+experiment = "frequency"
+name = "models"
+
+[[grid]]
+envs = ["lander", "panda"]
+methods = ["thrifty", "full", "oracle"]
+demos = [10]
+demo_noise = ["medium"]
+feedback_noise = ["slip", "gripper-timing", "lag", { model = "lag", steps = 5 }, "mix"]
+noise_semantics = ["executed", "recorded"]
+"#,
+    )
+    .unwrap();
+    folder(&dir, &plan);
+    let out = dir.join("report");
+    write_report(&dir, &out).unwrap();
+
+    // One bar figure per semantics instead of the probability sweep's line figure.
+    let figures = out.join("figures");
+    assert!(!figures.join("models_figure3_frequency.svg").exists());
+    assert!(!figures.join("models_figure3_frequency.png").exists());
+    for sem in ["executed", "recorded"] {
+        for ext in ["svg", "png"] {
+            let p = figures.join(format!("models_figure3_models_{sem}.{ext}"));
+            assert!(
+                fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false),
+                "{}",
+                p.display()
+            );
+        }
+        let svg =
+            fs::read_to_string(figures.join(format!("models_figure3_models_{sem}.svg"))).unwrap();
+        if harness::experiment::report::figures::font().is_some() {
+            assert!(svg.contains("Feedback error model"), "{sem}: the x label");
+            assert!(svg.contains(&format!(
+                "Figure 3: success by feedback error model (Panda, {sem} noise)"
+            )));
+            // The models by name; the two lag models, which would read the same, in full.
+            for name in [
+                ">slip<",
+                ">gripper-timing<",
+                ">lag:steps=2<",
+                ">lag:steps=5<",
+                ">mix<",
+            ] {
+                assert!(svg.contains(name), "{sem}: no axis name {name}");
+            }
+            assert!(!svg.contains("probability"), "{sem}");
+        }
+        // Bars, one colour per arm (3 arms; white is the background): no two arms share one.
+        let fills: std::collections::BTreeSet<&str> = svg
+            .split("<rect")
+            .skip(1)
+            .filter_map(|r| r.split("fill=\"").nth(1)?.split('"').next())
+            .filter(|c| !c.eq_ignore_ascii_case("#FFFFFF"))
+            .collect();
+        assert_eq!(fills.len(), 3, "{sem}: {fills:?}");
+    }
+    let md = fs::read_to_string(out.join("report.md")).unwrap();
+    for sem in ["executed", "recorded"] {
+        for env in ["Panda", "Lunar"] {
+            let title =
+                format!("[models] Table 4 ({env}, {sem} noise): success by feedback error model");
+            assert!(md.contains(&title), "report.md lacks {title}");
+        }
+    }
+    assert!(!md.contains("probability sweep"));
     let _ = fs::remove_dir_all(&dir);
 }
 

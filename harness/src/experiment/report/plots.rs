@@ -339,6 +339,98 @@ fn headroom_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
         .collect()
 }
 
+/// Figure 3 of a sweep over the human-like error models ([`tables::model_sweep`]), one figure per
+/// noise semantics of the online arms (`<prefix>figure3_models_<semantics>`), a panel per
+/// environment (Panda first): success by error model as bars with 95% intervals, one series per
+/// arm of that semantics. The models have no order, so no line joins them; the axis names them
+/// without their parameters (`slip`), in full only where two would read the same (`lag:steps=2`,
+/// `lag:steps=5`). Colours go by
+/// the position of the arm's method and rule among the experiment's (as in the headroom figures,
+/// not the arm palette, where ThriftyDAgger and the recorded oracle share one), so an arm keeps
+/// its colour in both semantics' figures and no two arms of a panel share one (up to 24 arms).
+fn model_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
+    const ORDER: [usize; 24] = [
+        1, 5, 4, 3, 0, 2, 7, 11, 10, 9, 6, 8, 13, 17, 16, 15, 12, 14, 19, 23, 22, 21, 18, 20,
+    ];
+    let online: Vec<RunResult> = e
+        .runs
+        .iter()
+        .filter(|r| r.config.method.is_online())
+        .cloned()
+        .collect();
+    let methods_rules = distinct(&online, |r| (r.config.method, Arm::of(r).rule));
+    let color = |a: Arm| {
+        let i = methods_rules
+            .iter()
+            .position(|&m| m == (a.method, a.rule))
+            .unwrap_or(0);
+        ORDER[i % ORDER.len()]
+    };
+    let mut figures = Vec::new();
+    for sem in distinct(&online, |r| Arm::of(r).semantics) {
+        let panels = envs_panda_first(&online)
+            .into_iter()
+            .filter_map(|env| {
+                let sub: Vec<RunResult> = online
+                    .iter()
+                    .filter(|r| r.config.env == env && Arm::of(r).semantics == sem)
+                    .cloned()
+                    .collect();
+                if sub.is_empty() {
+                    return None;
+                }
+                let models = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
+                let short: Vec<String> = models.iter().map(|k| short_noise(&k.label())).collect();
+                let names = models
+                    .iter()
+                    .zip(&short)
+                    .map(|(k, s)| match short.iter().filter(|t| *t == s).count() {
+                        1 => s.clone(),
+                        _ => k.short(),
+                    })
+                    .collect();
+                let series = tables::arms(&sub)
+                    .into_iter()
+                    .map(|a| Series {
+                        name: a.label(),
+                        color: color(a),
+                        values: models
+                            .iter()
+                            .map(|&k| {
+                                success_summary(&sub, |r| {
+                                    a.matches(r) && NoiseKey(r.config.feedback_noise) == k
+                                })
+                            })
+                            .collect(),
+                        paper: models
+                            .iter()
+                            .map(|&k| paper::frequency(env, a, k))
+                            .collect(),
+                    })
+                    .collect();
+                Some(Panel::Cats(Cats {
+                    title: format!(
+                        "Figure 3: success by feedback error model ({}, {} noise)",
+                        env_label(env),
+                        sem.name()
+                    ),
+                    x_desc: "Feedback error model".into(),
+                    y_desc: "Success (%)".into(),
+                    percent: true,
+                    x_names: names,
+                    series,
+                    style: Style::Bars,
+                }))
+            })
+            .collect();
+        figures.push(Figure {
+            stem: format!("{prefix}figure3_models_{}", sem.name()),
+            panels,
+        });
+    }
+    figures
+}
+
 /// A paired difference in points (the headroom figure's unit).
 fn points(s: Option<stats::Summary>) -> Option<stats::Summary> {
     s.map(|s| stats::Summary {
@@ -440,6 +532,8 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
             }
             out
         }
+        // A sweep over the human-like error models is categorical: bars, one figure per semantics.
+        ExperimentKind::Frequency if tables::model_sweep(runs) => model_figures(e, &prefix),
         ExperimentKind::Frequency => vec![Figure {
             stem: format!("{prefix}figure3_frequency"),
             panels: envs

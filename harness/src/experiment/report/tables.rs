@@ -318,15 +318,24 @@ pub fn noise_grid(runs: &[RunResult]) -> Vec<Table> {
     tables
 }
 
-/// Table 4 per environment (Panda first) and noise semantics.
+/// Whether a frequency experiment sweeps the human-like error models rather than the Gaussian
+/// probability p: some feedback noise is not Gaussian (its keys are then categories, not levels).
+pub fn model_sweep(runs: &[RunResult]) -> bool {
+    runs.iter()
+        .any(|r| r.config.feedback_noise.gaussian().is_none())
+}
+
+/// Table 4 per environment (Panda first) and noise semantics (titled by error model for a
+/// [`model_sweep`]).
 pub fn frequency(runs: &[RunResult]) -> Vec<Table> {
+    let rest = if model_sweep(runs) {
+        ": success by feedback error model"
+    } else {
+        ": feedback-noise probability sweep"
+    };
     feedback_tables(
         runs,
-        (
-            "table4_frequency",
-            "Table 4",
-            ": feedback-noise probability sweep",
-        ),
+        ("table4_frequency", "Table 4", rest),
         "",
         paper::frequency,
     )
