@@ -328,11 +328,20 @@ experiment = "frequency"
 name = "models"
 
 [[grid]]
-envs = ["lander", "panda"]
+envs = ["panda"]
 methods = ["thrifty", "full", "oracle"]
 demos = [10]
 demo_noise = ["medium"]
 feedback_noise = ["slip", "gripper-timing", "lag", { model = "lag", steps = 5 }, "mix"]
+noise_semantics = ["executed", "recorded"]
+
+# The lander has no gripper.
+[[grid]]
+envs = ["lander"]
+methods = ["thrifty", "full", "oracle"]
+demos = [10]
+demo_noise = ["medium"]
+feedback_noise = ["slip", "lag", "mix"]
 noise_semantics = ["executed", "recorded"]
 "#,
     )
@@ -363,13 +372,14 @@ noise_semantics = ["executed", "recorded"]
             )));
             // The models by name; the two lag models, which would read the same, in full.
             for name in [
-                ">slip<",
-                ">gripper-timing<",
-                ">lag:steps=2<",
-                ">lag:steps=5<",
-                ">mix<",
+                "slip",
+                "gripper-timing",
+                "lag:steps=2",
+                "lag:steps=5",
+                "mix",
             ] {
-                assert!(svg.contains(name), "{sem}: no axis name {name}");
+                let text = format!("\n{name}\n</text>");
+                assert!(svg.contains(&text), "{sem}: no axis name {name}");
             }
             assert!(!svg.contains("probability"), "{sem}");
         }

@@ -23,6 +23,14 @@ fn envs_panda_first(runs: &[RunResult]) -> Vec<EnvKind> {
     e
 }
 
+/// The runs of online methods (ThriftyDAgger and the rest; not BC).
+fn online_runs(runs: &[RunResult]) -> Vec<RunResult> {
+    runs.iter()
+        .filter(|r| r.config.method.is_online())
+        .cloned()
+        .collect()
+}
+
 fn success_summary(
     runs: &[RunResult],
     keep: impl Fn(&RunResult) -> bool,
@@ -30,15 +38,16 @@ fn success_summary(
     tables::cell(runs, keep, tables::success)
 }
 
-/// A categorical line panel of success for `env`: one series per arm, one category per distinct
-/// `x` (sorted), the paper's values from `paper`.
-fn success_lines<K: Ord + Copy>(
+/// A categorical panel of success for `env`: one series per arm (coloured by `color`), one
+/// category per distinct `x` (sorted), the paper's values from `paper`.
+fn success_panel<K: Ord + Copy>(
     runs: &[RunResult],
     env: EnvKind,
-    (title, x_desc): (String, &str),
+    (title, x_desc, style): (String, &str, Style),
     x: impl Fn(&RunResult) -> K,
     x_name: impl Fn(K) -> String,
     paper: impl Fn(Arm, K) -> Option<f64>,
+    color: impl Fn(Arm) -> usize,
 ) -> Panel {
     let sub: Vec<RunResult> = runs
         .iter()
@@ -50,7 +59,7 @@ fn success_lines<K: Ord + Copy>(
         .into_iter()
         .map(|a| Series {
             name: a.label(),
-            color: arm_color(a),
+            color: color(a),
             values: cats
                 .iter()
                 .map(|&k| success_summary(&sub, |r| a.matches(r) && x(r) == k))
@@ -65,7 +74,7 @@ fn success_lines<K: Ord + Copy>(
         percent: true,
         x_names: cats.into_iter().map(x_name).collect(),
         series,
-        style: Style::Lines,
+        style,
     })
 }
 
@@ -186,12 +195,7 @@ fn ablation_panel(runs: &[RunResult], env: EnvKind) -> Panel {
 /// of every online arm by feedback noise (ThriftyDAgger admits the raw labels; the oracle admits
 /// clean ones).
 fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
-    let online: Vec<RunResult> = e
-        .runs
-        .iter()
-        .filter(|r| r.config.method.is_online())
-        .cloned()
-        .collect();
+    let online = online_runs(&e.runs);
     if online.is_empty() {
         return None;
     }
@@ -275,12 +279,7 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
 /// with 95% intervals — how much of the headroom each method captures.
 fn headroom_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
     let panels = tables::headroom_panels(&e.runs);
-    let online: Vec<RunResult> = e
-        .runs
-        .iter()
-        .filter(|r| r.config.method.is_online())
-        .cloned()
-        .collect();
+    let online = online_runs(&e.runs);
     let sems = distinct(&online, |r| Arm::of(r).semantics);
     let mut by_sem: Vec<(String, Vec<Panel>)> = Vec::new();
     for p in panels {
@@ -352,12 +351,7 @@ fn model_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
     const ORDER: [usize; 24] = [
         1, 5, 4, 3, 0, 2, 7, 11, 10, 9, 6, 8, 13, 17, 16, 15, 12, 14, 19, 23, 22, 21, 18, 20,
     ];
-    let online: Vec<RunResult> = e
-        .runs
-        .iter()
-        .filter(|r| r.config.method.is_online())
-        .cloned()
-        .collect();
+    let online = online_runs(&e.runs);
     let methods_rules = distinct(&online, |r| (r.config.method, Arm::of(r).rule));
     let color = |a: Arm| {
         let i = methods_rules
@@ -381,46 +375,29 @@ fn model_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
                 }
                 let models = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
                 let short: Vec<String> = models.iter().map(|k| short_noise(&k.label())).collect();
-                let names = models
-                    .iter()
-                    .zip(&short)
-                    .map(|(k, s)| match short.iter().filter(|t| *t == s).count() {
-                        1 => s.clone(),
-                        _ => k.short(),
-                    })
-                    .collect();
-                let series = tables::arms(&sub)
-                    .into_iter()
-                    .map(|a| Series {
-                        name: a.label(),
-                        color: color(a),
-                        values: models
-                            .iter()
-                            .map(|&k| {
-                                success_summary(&sub, |r| {
-                                    a.matches(r) && NoiseKey(r.config.feedback_noise) == k
-                                })
-                            })
-                            .collect(),
-                        paper: models
-                            .iter()
-                            .map(|&k| paper::frequency(env, a, k))
-                            .collect(),
-                    })
-                    .collect();
-                Some(Panel::Cats(Cats {
-                    title: format!(
-                        "Figure 3: success by feedback error model ({}, {} noise)",
-                        env_label(env),
-                        sem.name()
+                let name = |k: NoiseKey| match models.iter().position(|&m| m == k) {
+                    Some(i) if short.iter().filter(|t| **t == short[i]).count() == 1 => {
+                        short[i].clone()
+                    }
+                    _ => k.short(),
+                };
+                Some(success_panel(
+                    &sub,
+                    env,
+                    (
+                        format!(
+                            "Figure 3: success by feedback error model ({}, {} noise)",
+                            env_label(env),
+                            sem.name()
+                        ),
+                        "Feedback error model",
+                        Style::Bars,
                     ),
-                    x_desc: "Feedback error model".into(),
-                    y_desc: "Success (%)".into(),
-                    percent: true,
-                    x_names: names,
-                    series,
-                    style: Style::Bars,
-                }))
+                    |r| NoiseKey(r.config.feedback_noise),
+                    name,
+                    |a, k| paper::frequency(env, a, k),
+                    color,
+                ))
             })
             .collect();
         figures.push(Figure {
@@ -539,12 +516,13 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
             panels: envs
                 .iter()
                 .map(|&env| {
-                    success_lines(
+                    success_panel(
                         runs,
                         env,
                         (
                             format!("Figure 3: {}", env_label(env)),
                             "Feedback noise probability p (σ = 0.3)",
+                            Style::Lines,
                         ),
                         |r| NoiseKey(r.config.feedback_noise),
                         // A clean level (σ or p = 0) is "none", not its nominal p.
@@ -553,6 +531,7 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                             _ => k.short(),
                         },
                         |a, k| paper::frequency(env, a, k),
+                        arm_color,
                     )
                 })
                 .collect(),
@@ -562,16 +541,18 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
             panels: envs
                 .iter()
                 .map(|&env| {
-                    success_lines(
+                    success_panel(
                         runs,
                         env,
                         (
                             format!("Figure 4: {}", env_label(env)),
                             "Bootstrap demonstrations",
+                            Style::Lines,
                         ),
                         |r| r.config.demos,
                         |d| d.to_string(),
                         |a, d| paper::demo_count(env, a, d),
+                        arm_color,
                     )
                 })
                 .collect(),
