@@ -489,26 +489,16 @@ impl<'a> Trainer<'a> {
             .flat_map(|u| u.next.iter().copied())
             .collect();
         let raw: Vec<f32> = pending.iter().flat_map(|u| u.raw.iter().copied()).collect();
-        let Some(mut implied) = idm.predict(&o, &next)? else {
-            return Ok(());
-        };
-        let (low, high) = (&self.driver.low, &self.driver.high);
-        for row in implied.chunks_mut(a_dim) {
-            for (v, (lo, hi)) in row.iter_mut().zip(low.iter().zip(high)) {
-                *v = v.clamp(*lo, *hi);
-            }
-        }
-        let (Some(label_fit), Some(implied_fit)) = (
-            idm.forward_errors(&o, &next, &raw)?,
-            idm.forward_errors(&o, &next, &implied)?,
-        ) else {
+        let bounds = (&self.driver.low[..], &self.driver.high[..]);
+        let Some(evidence) = transition_evidence(idm, (&o, &next), &raw, None, a_dim, bounds)?
+        else {
             return Ok(());
         };
         for (k, u) in pending.iter().enumerate() {
-            if label_fit[k] - implied_fit[k] > tau {
+            if evidence.label_contrast(k).is_some_and(|h| h > tau) {
                 let dst = u.index * a_dim..(u.index + 1) * a_dim;
                 if let Some(slot) = self.human.labels.get_mut(dst) {
-                    slot.copy_from_slice(&implied[k * a_dim..(k + 1) * a_dim]);
+                    slot.copy_from_slice(&evidence.implied[k * a_dim..(k + 1) * a_dim]);
                 }
             }
         }
@@ -977,13 +967,32 @@ fn transition_references(
     idm: &InverseDynamics,
     r: &Rollout,
     (s_dim, a_dim): (usize, usize),
-    (low, high): (&[f32], &[f32]),
+    bounds: (&[f32], &[f32]),
 ) -> Result<Option<Transitions>, RunError> {
     let n = r.len();
     let rows = r.pobs.get(..(n + 1) * s_dim).ok_or_else(|| {
         RunError::Config("transition check: the episode has no final observation".into())
     })?;
-    let (o, next) = (&rows[..n * s_dim], &rows[s_dim..]);
+    transition_evidence(
+        idm,
+        (&rows[..n * s_dim], &rows[s_dim..]),
+        &r.actions[..n * a_dim],
+        Some(&r.executed[..n * a_dim]),
+        a_dim,
+        bounds,
+    )
+}
+
+/// `idm`'s evidence for the transitions `o[i] → next[i]` (flat) recorded with `labels[i]` and,
+/// when known, executed as `executed[i]` (without it, `executed_fit` is empty).
+fn transition_evidence(
+    idm: &InverseDynamics,
+    (o, next): (&[f32], &[f32]),
+    labels: &[f32],
+    executed: Option<&[f32]>,
+    a_dim: usize,
+    (low, high): (&[f32], &[f32]),
+) -> Result<Option<Transitions>, RunError> {
     let Some(mut implied) = idm.predict(o, next)? else {
         return Ok(None);
     };
@@ -992,9 +1001,13 @@ fn transition_references(
             *v = v.clamp(*lo, *hi);
         }
     }
+    let executed_fit = match executed {
+        Some(e) => idm.forward_errors(o, next, e)?,
+        None => Some(Vec::new()),
+    };
     let (Some(label_fit), Some(executed_fit), Some(implied_fit)) = (
-        idm.forward_errors(o, next, &r.actions[..n * a_dim])?,
-        idm.forward_errors(o, next, &r.executed[..n * a_dim])?,
+        idm.forward_errors(o, next, labels)?,
+        executed_fit,
         idm.forward_errors(o, next, &implied)?,
     ) else {
         return Ok(None);
