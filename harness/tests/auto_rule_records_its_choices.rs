@@ -144,3 +144,35 @@ fn labels_that_ran_pass_the_transition_check_and_stay_as_they_came() {
     assert_eq!(r.success_rate, off.success_rate);
     assert_eq!(r.labels, off.labels);
 }
+
+#[test]
+fn labels_admitted_before_the_check_opens_are_judged_when_it_does() {
+    // The same recorded-lag run with and without judging the buffer's earlier labels: the labels
+    // admitted before the check opened are replaced too, so the buffer's online labels end nearer
+    // the clean ones.
+    let run = |judge: &str| {
+        execute(
+            &lag(
+                NoiseSemantics::Recorded,
+                &["bc_initial_steps=400", "bc_steps_per_iteration=200", judge],
+            ),
+            &|_| {},
+        )
+        .unwrap()
+    };
+    let (on, off) = (
+        run("auto.transition_relabel_buffer=true"),
+        run("auto.transition_relabel_buffer=false"),
+    );
+    let branches = &off.auto.as_ref().unwrap().transition_branches;
+    let first_open = branches.iter().position(|b| b == "inconsistent");
+    assert!(first_open.is_some_and(|i| i > 0), "{branches:?}");
+    let buffer_error =
+        |r: &harness::run::RunResult| r.diagnostics.as_ref().unwrap().online_label_error_mean;
+    assert!(
+        buffer_error(&on) < buffer_error(&off),
+        "{} vs {}",
+        buffer_error(&on),
+        buffer_error(&off)
+    );
+}

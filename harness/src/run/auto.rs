@@ -60,8 +60,10 @@ pub struct AutoSettings {
     /// [`AutoPolicy::transition_excess`].
     pub transition_excess: f32,
     /// When the check first finds labels inconsistent, also replace the online labels admitted
-    /// before it opened (in the human buffer) whose transition residual exceeds τ, by the implied
-    /// action of the models at that moment. Off by default (calibration only so far).
+    /// before it opened (in the human buffer) whose transition residual exceeds τ by the implied
+    /// action of the models at that moment (on by default: +24.0 points over the observing `auto`
+    /// on average over the recorded rows of the calibration seeds, against +16.2 without;
+    /// docs/notebook/2026-12-25-transition-check.md).
     pub transition_relabel_buffer: bool,
 }
 
@@ -82,7 +84,7 @@ impl Default for AutoSettings {
             transition_factor: p.transition_factor,
             transition_replace_factor: p.transition_replace_factor,
             transition_excess: p.transition_excess,
-            transition_relabel_buffer: false,
+            transition_relabel_buffer: true,
         }
     }
 }
