@@ -318,6 +318,30 @@ fn report_writes_tables_figures_and_verdicts() {
     let _ = fs::remove_dir_all(&dir);
 }
 
+/// The model sweep's x-axis names are its models by name; the two lag models, which would read
+/// the same, in full.
+fn assert_model_names(svg: &str, what: &str) {
+    for name in [
+        "slip",
+        "gripper-timing",
+        "lag:steps=2",
+        "lag:steps=5",
+        "mix",
+    ] {
+        let text = format!("\n{name}\n</text>");
+        assert!(svg.contains(&text), "{what}: no axis name {name}");
+    }
+}
+
+/// The fill colours of an SVG's rectangles (bars and legend boxes) but the white background.
+fn bar_fills(svg: &str) -> std::collections::BTreeSet<&str> {
+    svg.split("<rect")
+        .skip(1)
+        .filter_map(|r| r.split("fill=\"").nth(1)?.split('"').next())
+        .filter(|c| !c.eq_ignore_ascii_case("#FFFFFF"))
+        .collect()
+}
+
 #[test]
 fn a_sweep_over_error_models_is_drawn_as_bars_per_semantics() {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("models-{}", std::process::id()));
@@ -370,29 +394,48 @@ noise_semantics = ["executed", "recorded"]
             assert!(svg.contains(&format!(
                 "Figure 3: success by feedback error model (Panda, {sem} noise)"
             )));
-            // The models by name; the two lag models, which would read the same, in full.
-            for name in [
-                "slip",
-                "gripper-timing",
-                "lag:steps=2",
-                "lag:steps=5",
-                "mix",
-            ] {
-                let text = format!("\n{name}\n</text>");
-                assert!(svg.contains(&text), "{sem}: no axis name {name}");
-            }
+            assert_model_names(&svg, sem);
             assert!(!svg.contains("probability"), "{sem}");
         }
         // Bars, one colour per arm (3 arms; white is the background): no two arms share one.
-        let fills: std::collections::BTreeSet<&str> = svg
-            .split("<rect")
-            .skip(1)
-            .filter_map(|r| r.split("fill=\"").nth(1)?.split('"').next())
-            .filter(|c| !c.eq_ignore_ascii_case("#FFFFFF"))
-            .collect();
+        let fills = bar_fills(&svg);
         assert_eq!(fills.len(), 3, "{sem}: {fills:?}");
     }
+    // The label-quality figure (both semantics in one panel per environment): the models by the
+    // same names, and six arms in six colours (the recorded ones lighter, none shared).
+    let svg = fs::read_to_string(figures.join("models_label_quality.svg")).unwrap();
+    if harness::experiment::report::figures::font().is_some() {
+        assert!(
+            svg.contains("Feedback error model"),
+            "label quality: the x label"
+        );
+        assert!(
+            !svg.contains("Feedback noise"),
+            "label quality: the x label"
+        );
+        assert_model_names(&svg, "label quality");
+        // No full parameter lists on the axis (only the lag models, which need them).
+        assert!(!svg.contains("slip:"), "label quality: slip in full");
+    }
+    let fills = bar_fills(&svg);
+    assert_eq!(fills.len(), 6, "label quality: {fills:?}");
     let md = fs::read_to_string(out.join("report.md")).unwrap();
+    // Table 4's rows are headed by error model, not by noise level.
+    let headers: Vec<&str> = md
+        .lines()
+        .filter(|l| l.contains("| ThriftyDAgger"))
+        .collect();
+    assert_eq!(
+        headers.len(),
+        4,
+        "one Table 4 per environment and semantics"
+    );
+    for line in headers {
+        assert!(line.starts_with("| Feedback error model |"), "{line}");
+    }
+    let csv =
+        fs::read_to_string(out.join("tables/models_table4_frequency_panda_executed.csv")).unwrap();
+    assert!(csv.starts_with("Feedback error model,"), "{}", &csv[..60]);
     for sem in ["executed", "recorded"] {
         for env in ["Panda", "Lunar"] {
             let title =

@@ -193,12 +193,38 @@ fn ablation_panel(runs: &[RunResult], env: EnvKind) -> Panel {
 
 /// The label-quality figure of an experiment: per environment, the admitted online label error
 /// of every online arm by feedback noise (ThriftyDAgger admits the raw labels; the oracle admits
-/// clean ones).
+/// clean ones). For a frequency experiment over the error models ([`tables::model_sweep`]) the axis names the error models as Figure 3 does
+/// ([`model_axis_names`]) and each arm keeps its Figure 3 colour ([`model_colors`]), lighter for
+/// the second semantics of a method and rule that ran in both, so no two arms share one (up to 12
+/// methods and rules).
 fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
     let online = online_runs(&e.runs);
     if online.is_empty() {
         return None;
     }
+    // The experiment's own factor on the x axis: demo counts for the demo-count sweep (at one
+    // feedback level), feedback noise (or error model) otherwise.
+    let by_demos = e.kind == ExperimentKind::DemoCount;
+    let by_model = e.kind == ExperimentKind::Frequency && tables::model_sweep(&e.runs);
+    let model_color = model_colors(&online);
+    // Which semantics each method and rule ran in: an arm is drawn lighter only where the same
+    // method and rule also ran in an earlier semantics.
+    let sems = distinct(&online, |r| {
+        let a = Arm::of(r);
+        ((a.method, a.rule), a.semantics)
+    });
+    let color = |a: Arm| {
+        if by_model {
+            let shift = sems
+                .iter()
+                .filter(|(m, _)| *m == (a.method, a.rule))
+                .position(|&(_, s)| s == a.semantics)
+                .unwrap_or(0);
+            model_color(a) + 12 * shift
+        } else {
+            arm_color(a)
+        }
+    };
     let panels = envs_panda_first(&online)
         .into_iter()
         .map(|env| {
@@ -207,9 +233,6 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
                 .filter(|r| r.config.env == env)
                 .cloned()
                 .collect();
-            // The experiment's own factor on the x axis: demo counts for the demo-count sweep
-            // (at one feedback level), feedback noise otherwise.
-            let by_demos = e.kind == ExperimentKind::DemoCount;
             let key = |r: &RunResult| {
                 if by_demos {
                     (r.config.demos, None)
@@ -222,7 +245,7 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
                 .into_iter()
                 .map(|a| Series {
                     name: a.label(),
-                    color: arm_color(a),
+                    color: color(a),
                     values: levels
                         .iter()
                         .map(|&l| {
@@ -237,6 +260,18 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
                     paper: vec![],
                 })
                 .collect();
+            let x_names = if by_model {
+                let models: Vec<NoiseKey> = levels.iter().filter_map(|l| l.1).collect();
+                model_axis_names(&models)
+            } else {
+                levels
+                    .iter()
+                    .map(|(demos, fb)| match fb {
+                        Some(l) => l.short(),
+                        None => demos.to_string(),
+                    })
+                    .collect()
+            };
             Panel::Cats(Cats {
                 title: format!(
                     "Admitted online label error, {} ({})",
@@ -245,18 +280,14 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
                 ),
                 x_desc: if by_demos {
                     "Bootstrap demos".into()
+                } else if by_model {
+                    "Feedback error model".into()
                 } else {
                     "Feedback noise".into()
                 },
                 y_desc: "Mean ‖label − clean action‖ (admitted)".into(),
                 percent: false,
-                x_names: levels
-                    .iter()
-                    .map(|(demos, fb)| match fb {
-                        Some(l) => l.short(),
-                        None => demos.to_string(),
-                    })
-                    .collect(),
+                x_names,
                 series,
                 style: Style::Bars,
             })
@@ -338,28 +369,49 @@ fn headroom_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
         .collect()
 }
 
-/// Figure 3 of a sweep over the human-like error models ([`tables::model_sweep`]), one figure per
-/// noise semantics of the online arms (`<prefix>figure3_models_<semantics>`), a panel per
-/// environment (Panda first): success by error model as bars with 95% intervals, one series per
-/// arm of that semantics. The models have no order, so no line joins them; the axis names them
-/// without their parameters (`slip`), in full only where two would read the same (`lag:steps=2`,
-/// `lag:steps=5`). Colours go by
-/// the position of the arm's method and rule among the experiment's (as in the headroom figures,
-/// not the arm palette, where ThriftyDAgger and the recorded oracle share one), so an arm keeps
-/// its colour in both semantics' figures and no two arms of a panel share one (up to 24 arms).
-fn model_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
+/// Colours of a [`tables::model_sweep`]'s arms: by the position of the arm's method and rule among
+/// the online runs' (as in the headroom figures, not the arm palette, where ThriftyDAgger and the
+/// recorded oracle share one), so an arm keeps its colour in both semantics' Figure 3 and no two
+/// arms of one semantics share one (up to 24 methods and rules).
+fn model_colors(online: &[RunResult]) -> impl Fn(Arm) -> usize {
     const ORDER: [usize; 24] = [
         1, 5, 4, 3, 0, 2, 7, 11, 10, 9, 6, 8, 13, 17, 16, 15, 12, 14, 19, 23, 22, 21, 18, 20,
     ];
-    let online = online_runs(&e.runs);
-    let methods_rules = distinct(&online, |r| (r.config.method, Arm::of(r).rule));
-    let color = |a: Arm| {
+    let methods_rules = distinct(online, |r| (r.config.method, Arm::of(r).rule));
+    move |a: Arm| {
         let i = methods_rules
             .iter()
             .position(|&m| m == (a.method, a.rule))
             .unwrap_or(0);
         ORDER[i % ORDER.len()]
-    };
+    }
+}
+
+/// Axis names of error models (distinct keys, in order): each model's name without its parameters
+/// (`slip`), in full only where two would read the same (`lag:steps=2`, `lag:steps=5`).
+fn model_axis_names(models: &[NoiseKey]) -> Vec<String> {
+    let short: Vec<String> = models.iter().map(|k| short_noise(&k.label())).collect();
+    models
+        .iter()
+        .zip(&short)
+        .map(|(k, s)| {
+            if short.iter().filter(|t| *t == s).count() == 1 {
+                s.clone()
+            } else {
+                k.short()
+            }
+        })
+        .collect()
+}
+
+/// Figure 3 of a sweep over the human-like error models ([`tables::model_sweep`]), one figure per
+/// noise semantics of the online arms (`<prefix>figure3_models_<semantics>`), a panel per
+/// environment (Panda first): success by error model as bars with 95% intervals, one series per
+/// arm of that semantics. The models have no order, so no line joins them; the axis names them
+/// as [`model_axis_names`] does, the arms are coloured as [`model_colors`] does.
+fn model_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
+    let online = online_runs(&e.runs);
+    let color = model_colors(&online);
     let mut figures = Vec::new();
     for sem in distinct(&online, |r| Arm::of(r).semantics) {
         let panels = envs_panda_first(&online)
@@ -374,12 +426,10 @@ fn model_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
                     return None;
                 }
                 let models = distinct(&sub, |r| NoiseKey(r.config.feedback_noise));
-                let short: Vec<String> = models.iter().map(|k| short_noise(&k.label())).collect();
+                let names = model_axis_names(&models);
                 let name = |k: NoiseKey| match models.iter().position(|&m| m == k) {
-                    Some(i) if short.iter().filter(|t| **t == short[i]).count() == 1 => {
-                        short[i].clone()
-                    }
-                    _ => k.short(),
+                    Some(i) => names[i].clone(),
+                    None => k.short(),
                 };
                 Some(success_panel(
                     &sub,
@@ -396,7 +446,7 @@ fn model_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
                     |r| NoiseKey(r.config.feedback_noise),
                     name,
                     |a, k| paper::frequency(env, a, k),
-                    color,
+                    &color,
                 ))
             })
             .collect();

@@ -325,20 +325,27 @@ pub fn model_sweep(runs: &[RunResult]) -> bool {
         .any(|r| r.config.feedback_noise.gaussian().is_none())
 }
 
-/// Table 4 per environment (Panda first) and noise semantics (titled by error model for a
-/// [`model_sweep`]).
+/// Table 4 per environment (Panda first) and noise semantics (titled and with rows headed by error
+/// model for a [`model_sweep`]).
 pub fn frequency(runs: &[RunResult]) -> Vec<Table> {
-    let rest = if model_sweep(runs) {
+    let models = model_sweep(runs);
+    let rest = if models {
         ": success by feedback error model"
     } else {
         ": feedback-noise probability sweep"
     };
-    feedback_tables(
+    let mut tables = feedback_tables(
         runs,
         ("table4_frequency", "Table 4", rest),
         "",
         paper::frequency,
-    )
+    );
+    if models {
+        for t in &mut tables {
+            t.row_header = "Feedback error model".into();
+        }
+    }
+    tables
 }
 
 /// Table 5 per environment (Panda first): success (with the paper's rows), the paired difference
