@@ -193,10 +193,10 @@ fn ablation_panel(runs: &[RunResult], env: EnvKind) -> Panel {
 
 /// The label-quality figure of an experiment: per environment, the admitted online label error
 /// of every online arm by feedback noise (ThriftyDAgger admits the raw labels; the oracle admits
-/// clean ones). For a frequency experiment over the error models ([`tables::model_sweep`]) the axis names the error models as Figure 3 does
-/// ([`model_axis_names`]) and each arm keeps its Figure 3 colour ([`model_colors`]), lighter for
-/// the second semantics of a method and rule that ran in both, so no two arms share one (up to 12
-/// methods and rules).
+/// clean ones). For a frequency experiment over the error models ([`tables::model_sweep`]) the
+/// axis names the models as Figure 3 does ([`model_axis_names`]) and each arm keeps its Figure 3
+/// colour ([`model_colors`]), lighter for the second semantics of a method and rule that ran in
+/// both, so no two arms share one (up to 12 methods and rules).
 fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
     let online = online_runs(&e.runs);
     if online.is_empty() {
