@@ -374,6 +374,12 @@ noise_semantics = ["executed", "recorded"]
     let out = dir.join("report");
     write_report(&dir, &out).unwrap();
 
+    // runs.csv stays rectangular: a model's comma-separated parameters are quoted.
+    let csv = fs::read_to_string(out.join("runs.csv")).unwrap();
+    let widths: Vec<usize> = csv.lines().map(csv_width).collect();
+    assert!(widths.iter().all(|&w| w == widths[0]), "{widths:?}");
+    assert!(csv.contains("\"slip:rate="), "the slip model quoted");
+
     // One bar figure per semantics instead of the probability sweep's line figure.
     let figures = out.join("figures");
     assert!(!figures.join("models_figure3_frequency.svg").exists());
@@ -498,4 +504,17 @@ fn without_a_font_figures_are_still_written_and_the_report_says_so() {
         .unwrap()
         .contains("no TrueType font found"));
     let _ = fs::remove_dir_all(&dir);
+}
+
+/// The number of fields of a CSV line, quotes respected.
+fn csv_width(line: &str) -> usize {
+    let (mut fields, mut quoted) = (1, false);
+    for c in line.chars() {
+        match c {
+            '"' => quoted = !quoted,
+            ',' if !quoted => fields += 1,
+            _ => {}
+        }
+    }
+    fields
 }

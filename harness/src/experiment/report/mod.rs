@@ -533,7 +533,8 @@ fn noise_column(n: &crate::noise::Noise, sigma: bool) -> String {
     match (n.gaussian(), sigma) {
         (Some(s), true) => s.sigma.to_string(),
         (Some(s), false) => s.p.to_string(),
-        (None, true) => n.to_string(),
+        // A human-like model's parameters are comma-separated (`slip:rate=0.07,steps=2`).
+        (None, true) => tables::csv_field(&n.to_string()),
         (None, false) => String::new(),
     }
 }
