@@ -39,9 +39,9 @@
 //! recorded labels (a logging lag, a mistimed or slipped record) only add to the worse side. When
 //! the worse share exceeds the better share by more than [`AutoPolicy::transition_excess`], the
 //! caller replaces each label whose h_t exceeds [`AutoPolicy::transition_replace_factor`] × the
-//! quantile by â_t ([`TransitionBranch::Inconsistent`]); else every label stays as it came. (A one-sided test against the e_t alone mistook executed
-//! overshoot, whose large actions neither model has seen, for wrong records;
-//! docs/notebook/2026-12-25-transition-check.md.)
+//! quantile by â_t ([`TransitionBranch::Inconsistent`]); else every label stays as it came. (A
+//! one-sided test against the e_t alone mistook executed overshoot, whose large actions neither
+//! model has seen, for wrong records; docs/notebook/2026-12-25-transition-check.md.)
 //!
 //! The decision table and the measurements behind each branch are in docs/consensus.md ("auto")
 //! and docs/notebook/2026-12-25-auto-mode.md.

@@ -393,70 +393,57 @@ impl InverseDynamics {
         let x: Vec<f32> = standardise(&self.inputs, norm);
         self.net.train(&x, &self.actions, steps, rng)?;
         if let Some((net, r)) = self.forward.as_mut() {
-            let (s, a) = (self.s_dim, self.a_dim);
-            let mut fx = Vec::with_capacity(x.len() / 2 + self.actions.len());
-            let mut fy = Vec::with_capacity(x.len() / 2);
-            for (row, act) in x.chunks(2 * s).zip(self.actions.chunks(a)) {
-                fx.extend_from_slice(&row[..s]);
-                fx.extend_from_slice(act);
-                fy.extend(
-                    row[s..]
-                        .iter()
-                        .map(|v| v.clamp(-FORWARD_BOUND, FORWARD_BOUND)),
-                );
-            }
+            let (fx, fy) = forward_rows(&x, &self.actions, (self.s_dim, self.a_dim));
             net.train(&fx, &fy, steps, r)?;
         }
         Ok(())
     }
 
     /// The forward model's error for each transition `(o[i], next[i])` (flat `N × s_dim` each)
-    /// under `actions[i]` (flat `N × a_dim`): the Euclidean norm of the standardised observed
-    /// o′ − o minus the model's prediction from (o, a), divided by √s_dim. `None` without a
-    /// forward model or before the first training.
+    /// under each of `actions` (every set flat `N × a_dim`): the Euclidean norm of the
+    /// standardised observed o′ − o minus the model's prediction from (o, a), divided by √s_dim;
+    /// one vector per action set. `None` without a forward model or before the first training.
     pub fn forward_errors(
         &self,
         o: &[f32],
         next: &[f32],
-        actions: &[f32],
-    ) -> Result<Option<Vec<f32>>, ModelError> {
+        actions: &[&[f32]],
+    ) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
         let (Some(norm), Some((net, _))) = (&self.norm, &self.forward) else {
             return Ok(None);
         };
-        if o.is_empty() {
-            return Ok(Some(Vec::new()));
-        }
-        let (s, a) = (self.s_dim, self.a_dim);
+        let s = self.s_dim;
         let f: Vec<f32> = o
             .chunks(s)
             .zip(next.chunks(s))
             .flat_map(|(o, n)| self.features(o, n))
             .collect();
         let z = standardise(&f, norm);
-        let mut x = Vec::with_capacity(z.len() / 2 + actions.len());
-        for (row, act) in z.chunks(2 * s).zip(actions.chunks(a)) {
-            x.extend_from_slice(&row[..s]);
-            x.extend_from_slice(act);
-        }
-        let guess = net.predict(&x)?.mean;
         let scale = (s as f32).sqrt();
-        Ok(Some(
-            z.chunks(2 * s)
-                .zip(guess.chunks(s))
-                .map(|(row, g)| {
-                    row[s..]
-                        .iter()
-                        .zip(g)
-                        .map(|(v, p)| {
-                            let d = v.clamp(-FORWARD_BOUND, FORWARD_BOUND) - p;
-                            d * d
-                        })
-                        .sum::<f32>()
-                        .sqrt()
-                        / scale
-                })
-                .collect(),
-        ))
+        let mut out = Vec::with_capacity(actions.len());
+        for set in actions {
+            if o.is_empty() {
+                out.push(Vec::new());
+                continue;
+            }
+            let (x, observed) = forward_rows(&z, set, (s, self.a_dim));
+            let guess = net.predict(&x)?.mean;
+            out.push(
+                observed
+                    .chunks(s)
+                    .zip(guess.chunks(s))
+                    .map(|(v, g)| {
+                        v.iter()
+                            .zip(g)
+                            .map(|(v, p)| (v - p) * (v - p))
+                            .sum::<f32>()
+                            .sqrt()
+                            / scale
+                    })
+                    .collect(),
+            );
+        }
+        Ok(Some(out))
     }
 
     /// The model's action for each transition `(o[i], next[i])` (flat `N × s_dim` each); `None`
@@ -475,6 +462,32 @@ impl InverseDynamics {
             .flat_map(|(o, n)| self.features(o, n))
             .collect();
         Ok(Some(self.net.predict(&standardise(&f, norm))?.mean))
+    }
+}
+
+/// The forward model's rows from standardised transition features `z` (rows (o, o′ − o)) and
+/// `actions`: its inputs (o, a) and its targets o′ − o clamped to ±[`FORWARD_BOUND`].
+fn forward_rows(z: &[f32], actions: &[f32], (s, a): (usize, usize)) -> (Vec<f32>, Vec<f32>) {
+    let mut x = Vec::with_capacity(z.len() / 2 + actions.len());
+    let mut y = Vec::with_capacity(z.len() / 2);
+    for (row, act) in z.chunks(2 * s).zip(actions.chunks(a)) {
+        x.extend_from_slice(&row[..s]);
+        x.extend_from_slice(act);
+        y.extend(
+            row[s..]
+                .iter()
+                .map(|v| v.clamp(-FORWARD_BOUND, FORWARD_BOUND)),
+        );
+    }
+    (x, y)
+}
+
+/// Clamps every row of `rows` (`low.len()` values each) to `[low, high]`.
+pub(crate) fn clip_rows(rows: &mut [f32], (low, high): (&[f32], &[f32])) {
+    for row in rows.chunks_mut(low.len().max(1)) {
+        for (v, (lo, hi)) in row.iter_mut().zip(low.iter().zip(high)) {
+            *v = v.clamp(*lo, *hi);
+        }
     }
 }
 

@@ -43,11 +43,12 @@ pub struct AutoSettings {
     pub max_lag1: f32,
     /// [`AutoPolicy::min_tau_a`].
     pub min_tau_a: f32,
-    /// The transition check ([`consistency_core::auto`]): an inverse-dynamics model of the
-    /// demonstrations' and the robot's own steps (as `idm-relabel`'s) gives each online label's
-    /// reference, and labels are replaced by it when more of them disagree with their transitions
-    /// than the model's error on the robot's own, not yet fitted steps explains. `false` is
-    /// `auto` without it.
+    /// The transition check ([`consistency_core::auto`]): an inverse-dynamics model (as
+    /// `idm-relabel`'s) and a forward model of the demonstrations' and the robot's own steps say
+    /// how much worse each online label explains its transition than the implied action does;
+    /// when labels that explain it worse outnumber those that explain it better (beyond the
+    /// thresholds below), the worse ones are replaced by the implied action. `false` is `auto`
+    /// without it.
     pub transition_check: bool,
     /// [`AutoPolicy::min_references`].
     pub min_references: usize,
@@ -150,8 +151,6 @@ pub(crate) struct AutoState {
     record: AutoRecord,
     /// Whether the run feeds the transition check ([`AutoSettings::transition_check`]).
     pub(crate) check: bool,
-    /// [`AutoSettings::transition_relabel_buffer`].
-    relabel_buffer: bool,
     /// τ_h of the current choice when it says to replace labels.
     transition_tau: Option<f32>,
 }
@@ -171,7 +170,6 @@ impl AutoState {
                 transition_stats: None,
             },
             check: settings.auto.transition_check,
-            relabel_buffer: settings.auto.transition_relabel_buffer,
             transition_tau: None,
         })
     }
@@ -270,11 +268,11 @@ impl LabelGate {
         }
     }
 
-    /// τ_h of `auto`'s current choice when its transition check replaces labels and
-    /// `auto.transition_relabel_buffer` is on (`None` otherwise).
-    pub(crate) fn buffer_relabel_tau(&self) -> Option<f32> {
+    /// τ_h of `auto`'s current choice when its transition check replaces labels (`None`
+    /// otherwise, and for every other rule).
+    pub(crate) fn transition_tau(&self) -> Option<f32> {
         match self {
-            LabelGate::Filter { auto: Some(a), .. } if a.relabel_buffer => a.transition_tau,
+            LabelGate::Filter { auto: Some(a), .. } => a.transition_tau,
             _ => None,
         }
     }

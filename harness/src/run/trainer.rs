@@ -1,6 +1,6 @@
 //! The round-level API of the interactive loop: [`Trainer`].
 
-use super::alternatives::{InverseDynamics, Update, UpdateWeights};
+use super::alternatives::{clip_rows, InverseDynamics, Update, UpdateWeights};
 use super::buffers::{l2, push_transitions, HumanBuffer};
 use super::evaluation::Evaluation;
 use super::filter_hook::{Admitted, EncoderLoss, LabelGate, Relabel, Transitions};
@@ -446,40 +446,40 @@ impl<'a> Trainer<'a> {
     /// online labels just admitted (from buffer index `start`); when it first opens, replaces
     /// each remembered label whose transition residual under the current models exceeds τ_h by
     /// the implied action, and forgets them (each label is judged once). The run's label metrics
-    /// count labels as they were admitted; the buffer's errors (`buffer_error_online`) see the
-    /// replacements.
+    /// count labels as they were admitted; the buffer's errors
+    /// (`diagnostics.online_label_error_mean`) see the replacements.
     fn judge_buffer(
         &mut self,
         r: &Rollout,
         admitted: &Admitted,
         start: usize,
     ) -> Result<(), RunError> {
-        if !self.gate.checks_transitions()
-            || !self.run.settings().auto.transition_relabel_buffer
-            || (self.unjudged.is_empty() && self.gate.buffer_relabel_tau().is_some())
-        {
+        if !self.gate.checks_transitions() || !self.run.settings().auto.transition_relabel_buffer {
             return Ok(());
         }
         let (s_dim, a_dim) = (self.driver.s_dim, self.driver.a_dim);
-        if self.gate.buffer_relabel_tau().is_none() {
-            for (k, step) in admitted.steps.iter().enumerate() {
-                let t = step.index;
-                let rows = r.pobs.get(t * s_dim..(t + 2) * s_dim).ok_or_else(|| {
-                    RunError::Config(format!(
-                        "transition check: step {t} has no next observation"
-                    ))
-                })?;
-                self.unjudged.push(Unjudged {
-                    index: start + k,
-                    o: rows[..s_dim].to_vec(),
-                    next: rows[s_dim..].to_vec(),
-                    raw: r.actions[t * a_dim..(t + 1) * a_dim].to_vec(),
-                });
+        let tau = match self.gate.transition_tau() {
+            None => {
+                for (k, step) in admitted.steps.iter().enumerate() {
+                    let t = step.index;
+                    let rows = r.pobs.get(t * s_dim..(t + 2) * s_dim).ok_or_else(|| {
+                        RunError::Config(format!(
+                            "transition check: step {t} has no next observation"
+                        ))
+                    })?;
+                    self.unjudged.push(Unjudged {
+                        index: start + k,
+                        o: rows[..s_dim].to_vec(),
+                        next: rows[s_dim..].to_vec(),
+                        raw: r.actions[t * a_dim..(t + 1) * a_dim].to_vec(),
+                    });
+                }
+                return Ok(());
             }
-            return Ok(());
-        }
-        let (Some(tau), Some((idm, _))) = (self.gate.buffer_relabel_tau(), self.idm.as_ref())
-        else {
+            Some(tau) if !self.unjudged.is_empty() => tau,
+            Some(_) => return Ok(()),
+        };
+        let Some((idm, _)) = self.idm.as_ref() else {
             return Ok(());
         };
         let pending = std::mem::take(&mut self.unjudged);
@@ -490,8 +490,7 @@ impl<'a> Trainer<'a> {
             .collect();
         let raw: Vec<f32> = pending.iter().flat_map(|u| u.raw.iter().copied()).collect();
         let bounds = (&self.driver.low[..], &self.driver.high[..]);
-        let Some(evidence) = transition_evidence(idm, (&o, &next), &raw, None, a_dim, bounds)?
-        else {
+        let Some(evidence) = transition_evidence(idm, (&o, &next), &raw, None, bounds)? else {
             return Ok(());
         };
         for (k, u) in pending.iter().enumerate() {
@@ -930,15 +929,12 @@ fn idm_relabel(
         o.extend_from_slice(&rows[..s_dim]);
         next.extend_from_slice(&rows[s_dim..]);
     }
-    let Some(guess) = idm.predict(&o, &next)? else {
+    let Some(mut guess) = idm.predict(&o, &next)? else {
         return Ok(());
     };
+    clip_rows(&mut guess, (low, high));
     for (step, g) in steps.iter_mut().zip(guess.chunks(a_dim)) {
-        let g: Vec<f32> = g
-            .iter()
-            .zip(low.iter().zip(high))
-            .map(|(v, (lo, hi))| v.clamp(*lo, *hi))
-            .collect();
+        let g = g.to_vec();
         if l2(&g, &step.action) > f64::from(tau) {
             let raw = &r.actions[step.index * a_dim..(step.index + 1) * a_dim];
             step.changed = g[..] != raw[..];
@@ -978,7 +974,6 @@ fn transition_references(
         (&rows[..n * s_dim], &rows[s_dim..]),
         &r.actions[..n * a_dim],
         Some(&r.executed[..n * a_dim]),
-        a_dim,
         bounds,
     )
 }
@@ -990,28 +985,24 @@ fn transition_evidence(
     (o, next): (&[f32], &[f32]),
     labels: &[f32],
     executed: Option<&[f32]>,
-    a_dim: usize,
-    (low, high): (&[f32], &[f32]),
+    bounds: (&[f32], &[f32]),
 ) -> Result<Option<Transitions>, RunError> {
     let Some(mut implied) = idm.predict(o, next)? else {
         return Ok(None);
     };
-    for row in implied.chunks_mut(a_dim) {
-        for (v, (lo, hi)) in row.iter_mut().zip(low.iter().zip(high)) {
-            *v = v.clamp(*lo, *hi);
-        }
-    }
-    let executed_fit = match executed {
-        Some(e) => idm.forward_errors(o, next, e)?,
-        None => Some(Vec::new()),
-    };
-    let (Some(label_fit), Some(executed_fit), Some(implied_fit)) = (
-        idm.forward_errors(o, next, labels)?,
-        executed_fit,
-        idm.forward_errors(o, next, &implied)?,
-    ) else {
+    clip_rows(&mut implied, bounds);
+    let mut sets: Vec<&[f32]> = vec![labels, &implied];
+    sets.extend(executed);
+    let Some(mut fits) = idm.forward_errors(o, next, &sets)? else {
         return Ok(None);
     };
+    let executed_fit = if executed.is_some() {
+        fits.pop().unwrap_or_default()
+    } else {
+        Vec::new()
+    };
+    let implied_fit = fits.pop().unwrap_or_default();
+    let label_fit = fits.pop().unwrap_or_default();
     Ok(Some(Transitions {
         implied,
         label_fit,
