@@ -58,16 +58,23 @@ pub fn font() -> Option<&'static Path> {
     .as_deref()
 }
 
-/// Colour of the i-th series: six method hues, then the same hues darker (paper rule), lighter
-/// (recorded noise) and both.
+/// Colour of the i-th series: twelve hues, then the same hues lighter, darker and a little lighter
+/// (i / 12 picks the shade), so a figure's arms can take distinct hues and a second noise semantics
+/// of an arm its hue lighter (+12).
 pub fn color(i: usize) -> RGBColor {
-    const C: [RGBColor; 6] = [
+    const C: [RGBColor; 12] = [
         RGBColor(110, 110, 110),
         RGBColor(230, 120, 20),
         RGBColor(120, 170, 220),
         RGBColor(60, 160, 80),
         RGBColor(30, 70, 180),
         RGBColor(180, 40, 120),
+        RGBColor(200, 30, 30),
+        RGBColor(140, 86, 60),
+        RGBColor(150, 150, 20),
+        RGBColor(20, 160, 160),
+        RGBColor(120, 80, 190),
+        RGBColor(30, 30, 30),
     ];
     let RGBColor(r, g, b) = C[i % C.len()];
     let shade = |v: u8, f: f64| -> u8 {
@@ -79,8 +86,8 @@ pub fn color(i: usize) -> RGBColor {
     };
     let f = match (i / C.len()) % 4 {
         0 => 1.0,
-        1 => 0.6,
-        2 => 1.45,
+        1 => 1.45,
+        2 => 0.6,
         _ => 1.25,
     };
     RGBColor(shade(r, f), shade(g, f), shade(b, f))

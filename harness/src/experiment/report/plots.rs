@@ -9,14 +9,6 @@ use super::tables::{self};
 use crate::env::EnvKind;
 use crate::experiment::plan::ExperimentKind;
 use crate::run::{Method, RunResult};
-/// Colour index of an arm: its method's, shifted for the paper rule and for recorded noise.
-fn arm_color(a: Arm) -> usize {
-    let m = Method::ALL.iter().position(|x| *x == a.method).unwrap_or(0);
-    let paper = usize::from(a.rule == Some(crate::run::RuleFamily::Paper));
-    let recorded = usize::from(a.semantics == crate::run::NoiseSemantics::Recorded);
-    m + Method::ALL.len() * paper + 2 * Method::ALL.len() * recorded
-}
-
 fn envs_panda_first(runs: &[RunResult]) -> Vec<EnvKind> {
     let mut e = distinct(runs, |r| r.config.env);
     e.sort_by_key(|e| *e != EnvKind::Panda);
@@ -194,9 +186,8 @@ fn ablation_panel(runs: &[RunResult], env: EnvKind) -> Panel {
 /// The label-quality figure of an experiment: per environment, the admitted online label error
 /// of every online arm by feedback noise (ThriftyDAgger admits the raw labels; the oracle admits
 /// clean ones). For a frequency experiment over the error models ([`tables::model_sweep`]) the
-/// axis names the models as Figure 3 does ([`model_axis_names`]) and each arm keeps its Figure 3
-/// colour ([`model_colors`]), lighter for the second semantics of a method and rule that ran in
-/// both, so no two arms share one (up to 12 methods and rules).
+/// axis names the models as Figure 3 does ([`model_axis_names`]). Each arm keeps its colour of
+/// the report's other figures ([`arm_colors`]).
 fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
     let online = online_runs(&e.runs);
     if online.is_empty() {
@@ -206,25 +197,7 @@ fn label_quality_figure(e: &LoadedExperiment, prefix: &str) -> Option<Figure> {
     // feedback level), feedback noise (or error model) otherwise.
     let by_demos = e.kind == ExperimentKind::DemoCount;
     let by_model = e.kind == ExperimentKind::Frequency && tables::model_sweep(&e.runs);
-    let model_color = model_colors(&online);
-    // Which semantics each method and rule ran in: an arm is drawn lighter only where the same
-    // method and rule also ran in an earlier semantics.
-    let sems = distinct(&online, |r| {
-        let a = Arm::of(r);
-        ((a.method, a.rule), a.semantics)
-    });
-    let color = |a: Arm| {
-        if by_model {
-            let shift = sems
-                .iter()
-                .filter(|(m, _)| *m == (a.method, a.rule))
-                .position(|&(_, s)| s == a.semantics)
-                .unwrap_or(0);
-            model_color(a) + 12 * shift
-        } else {
-            arm_color(a)
-        }
-    };
+    let color = arm_colors(&e.runs);
     let panels = envs_panda_first(&online)
         .into_iter()
         .map(|env| {
@@ -312,6 +285,12 @@ fn headroom_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
     let panels = tables::headroom_panels(&e.runs);
     let online = online_runs(&e.runs);
     let sems = distinct(&online, |r| Arm::of(r).semantics);
+    let color = arm_colors(&e.runs);
+    let x_desc = if tables::model_sweep(&e.runs) {
+        "Feedback error model"
+    } else {
+        "Feedback noise"
+    };
     let mut by_sem: Vec<(String, Vec<Panel>)> = Vec::new();
     for p in panels {
         // As the tables name them: the semantics only where it is not the one default.
@@ -320,18 +299,21 @@ fn headroom_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
         } else {
             String::new()
         };
-        // Colours by position: the arms of one panel are few, and two rules of one method
-        // (consensus, auto) must not share a colour as they do in the arm palette.
+        let oracle = Arm {
+            method: Method::Oracle,
+            rule: None,
+            semantics: p.semantics,
+        };
         let mut series = vec![Series {
             name: "Oracle: the headroom".into(),
-            color: 5,
+            color: color(oracle),
             values: p.headroom.iter().map(|&h| points(h)).collect(),
             paper: vec![],
         }];
-        for (i, (arm, deltas)) in p.arms.iter().enumerate() {
+        for (arm, deltas) in &p.arms {
             series.push(Series {
                 name: arm.label(),
-                color: [0, 1, 2, 3, 4, 6, 7, 8, 9, 10][i % 10],
+                color: color(*arm),
                 values: deltas.iter().map(|&d| points(d)).collect(),
                 paper: vec![],
             });
@@ -342,7 +324,7 @@ fn headroom_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
             } else {
                 format!("Headroom captured ({}, {sem} noise)", env_label(p.env))
             },
-            x_desc: "Feedback noise".into(),
+            x_desc: x_desc.into(),
             y_desc: "Δ success vs ThriftyDAgger (points)".into(),
             percent: false,
             x_names: p.rows.iter().map(|r| short_noise(r)).collect(),
@@ -369,21 +351,30 @@ fn headroom_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
         .collect()
 }
 
-/// Colours of a [`tables::model_sweep`]'s arms: by the position of the arm's method and rule among
-/// the online runs' (as in the headroom figures, not the arm palette, where ThriftyDAgger and the
-/// recorded oracle share one), so an arm keeps its colour in both semantics' Figure 3 and no two
-/// arms of one semantics share one (up to 24 methods and rules).
-fn model_colors(online: &[RunResult]) -> impl Fn(Arm) -> usize {
-    const ORDER: [usize; 24] = [
-        1, 5, 4, 3, 0, 2, 7, 11, 10, 9, 6, 8, 13, 17, 16, 15, 12, 14, 19, 23, 22, 21, 18, 20,
-    ];
-    let methods_rules = distinct(online, |r| (r.config.method, Arm::of(r).rule));
+/// The colour of every arm of `runs` (the same in each figure of a report): a hue per method and
+/// rule (consensus and auto of one method apart), by position among the arms that ran, and that
+/// hue lighter for each further noise semantics the method and rule ran in.
+fn arm_colors(runs: &[RunResult]) -> impl Fn(Arm) -> usize {
+    const ORDER: [usize; 12] = [1, 5, 4, 3, 0, 2, 6, 9, 10, 7, 8, 11];
+    let keys = distinct(runs, |r| {
+        let b = Arm::of(r);
+        (b.method, b.rule)
+    });
+    let sems = distinct(runs, |r| {
+        let b = Arm::of(r);
+        ((b.method, b.rule), b.semantics)
+    });
     move |a: Arm| {
-        let i = methods_rules
+        let i = keys
             .iter()
-            .position(|&m| m == (a.method, a.rule))
+            .position(|&k| k == (a.method, a.rule))
             .unwrap_or(0);
-        ORDER[i % ORDER.len()]
+        let shift = sems
+            .iter()
+            .filter(|(k, _)| *k == (a.method, a.rule))
+            .position(|&(_, s)| s == a.semantics)
+            .unwrap_or(0);
+        ORDER[i % ORDER.len()] + ORDER.len() * shift
     }
 }
 
@@ -408,10 +399,10 @@ fn model_axis_names(models: &[NoiseKey]) -> Vec<String> {
 /// noise semantics of the online arms (`<prefix>figure3_models_<semantics>`), a panel per
 /// environment (Panda first): success by error model as bars with 95% intervals, one series per
 /// arm of that semantics. The models have no order, so no line joins them; the axis names them
-/// as [`model_axis_names`] does, the arms are coloured as [`model_colors`] does.
+/// as [`model_axis_names`] does, the arms are coloured as [`arm_colors`] does.
 fn model_figures(e: &LoadedExperiment, prefix: &str) -> Vec<Figure> {
     let online = online_runs(&e.runs);
-    let color = model_colors(&online);
+    let color = arm_colors(&e.runs);
     let mut figures = Vec::new();
     for sem in distinct(&online, |r| Arm::of(r).semantics) {
         let panels = envs_panda_first(&online)
@@ -487,6 +478,7 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
     if runs.is_empty() {
         return vec![];
     }
+    let arm_color = arm_colors(runs);
     let prefix = if e.name != e.kind.name() {
         format!("{}_", e.name)
     } else {
@@ -581,7 +573,7 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                             _ => k.short(),
                         },
                         |a, k| paper::frequency(env, a, k),
-                        arm_color,
+                        &arm_color,
                     )
                 })
                 .collect(),
@@ -602,7 +594,7 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
                         |r| r.config.demos,
                         |d| d.to_string(),
                         |a, d| paper::demo_count(env, a, d),
-                        arm_color,
+                        &arm_color,
                     )
                 })
                 .collect(),
@@ -611,4 +603,64 @@ pub fn experiment_figures(e: &LoadedExperiment) -> Vec<Figure> {
     figures.extend(headroom_figures(e, &prefix));
     figures.extend(label_quality_figure(e, &prefix));
     figures
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::synthetic::synthetic_result;
+    use crate::run::{NoiseSemantics, RuleFamily, RunConfig};
+
+    /// Every arm of a report gets its own colour: the consensus and auto rules of one method, and
+    /// ThriftyDAgger and the oracle under recorded noise, collided in the palette this replaced.
+    #[test]
+    fn arms_never_share_a_colour() {
+        let mut runs = Vec::new();
+        for sem in [NoiseSemantics::Executed, NoiseSemantics::Recorded] {
+            for (method, rule) in [
+                (Method::Thrifty, RuleFamily::Consensus),
+                (Method::Oracle, RuleFamily::Consensus),
+                (Method::Full, RuleFamily::Consensus),
+                (Method::Full, RuleFamily::Auto),
+                (Method::Full, RuleFamily::Paper),
+                (Method::Huber, RuleFamily::Consensus),
+                (Method::SmallLoss, RuleFamily::Consensus),
+                (Method::EnsembleWeight, RuleFamily::Consensus),
+                (Method::IdmRelabel, RuleFamily::Consensus),
+                (Method::NoRequery, RuleFamily::Paper),
+                (Method::SimilarityOnly, RuleFamily::Consensus),
+            ] {
+                let mut c = RunConfig::new(EnvKind::Panda, method);
+                c.rule = rule;
+                c.noise_semantics = sem;
+                runs.push(synthetic_result(&c).unwrap());
+            }
+        }
+        runs.push(synthetic_result(&RunConfig::new(EnvKind::Panda, Method::Bc)).unwrap());
+        let color = arm_colors(&runs);
+        let arms: Vec<Arm> = distinct(&runs, |r| {
+            let a = Arm::of(r);
+            (a.method, a.rule, a.semantics)
+        })
+        .into_iter()
+        .map(|(method, rule, semantics)| Arm {
+            method,
+            rule,
+            semantics,
+        })
+        .collect();
+        assert_eq!(arms.len(), 23);
+        let rgb: Vec<_> = arms
+            .iter()
+            .map(|&a| {
+                let c = super::super::figures::color(color(a));
+                (c.0, c.1, c.2)
+            })
+            .collect();
+        for i in 0..rgb.len() {
+            for j in i + 1..rgb.len() {
+                assert_ne!(rgb[i], rgb[j], "{:?} and {:?}", arms[i], arms[j]);
+            }
+        }
+    }
 }
