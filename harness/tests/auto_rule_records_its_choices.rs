@@ -176,3 +176,56 @@ fn labels_admitted_before_the_check_opens_are_judged_when_it_does() {
         buffer_error(&off)
     );
 }
+
+#[test]
+fn a_margin_keeps_the_labels_no_farther_from_their_implied_action_than_the_models_err() {
+    // Recorded lag opens the check; with a margin no label can pass, nothing is replaced and the
+    // run is the run without the check, bit for bit, while the result says why.
+    let run = |extra: &str| {
+        execute(
+            &lag(
+                NoiseSemantics::Recorded,
+                &["bc_initial_steps=400", "bc_steps_per_iteration=200", extra],
+            ),
+            &|_| {},
+        )
+        .unwrap()
+    };
+    let (wide, off) = (
+        run("auto.transition_margin=1000000"),
+        run("auto.transition_check=false"),
+    );
+    let auto = wide.auto.as_ref().unwrap();
+    assert!(auto.transition_branches.iter().any(|b| b == "inconsistent"));
+    let rule = auto.transition_replace.expect("the replacement rule");
+    assert!(rule.min_distance > 0.0 && rule.tau > 0.0, "{rule:?}");
+    assert_eq!(wide.labels, off.labels);
+    assert_eq!(wide.success_rate, off.success_rate);
+}
+
+#[test]
+fn a_huber_delta_bounds_the_online_loss_after_the_filter() {
+    let with = execute(
+        &lag(NoiseSemantics::Executed, &["auto.huber_delta=0.3"]),
+        &|_| {},
+    )
+    .unwrap();
+    let w = with.diagnostics.as_ref().unwrap().update_weights;
+    let w = w.expect("the Huber update records its gradient factors");
+    assert!(w.online_labels > 0);
+    // Labels far from the policy get a gradient factor below 1.
+    assert!(w.weight_corrupted.unwrap() < 1.0, "{w:?}");
+    let without = execute(
+        &lag(NoiseSemantics::Executed, &["auto.huber_delta=0"]),
+        &|_| {},
+    )
+    .unwrap();
+    assert!(without
+        .diagnostics
+        .as_ref()
+        .unwrap()
+        .update_weights
+        .is_none());
+    let bad = lag(NoiseSemantics::Executed, &["auto.huber_delta=-1"]);
+    assert!(execute(&bad, &|_| {}).is_err());
+}

@@ -66,6 +66,21 @@ pub struct AutoSettings {
     /// on average over the recorded rows of the calibration seeds, against +16.2 without;
     /// docs/notebook/2026-12-25-transition-check.md).
     pub transition_relabel_buffer: bool,
+    /// The margin k of a replacement (≥ 0): once the check says to replace, a label is replaced
+    /// only if its squared distance to the implied action exceeds k × the median of that distance
+    /// over the labels that explain their transitions (transition residual ≤ τ), whose distance is
+    /// the models' own error there. 0 (the default) replaces every label past τ: on the
+    /// calibration seeds k = 4 changed success by −0.2 (lander) and +0.3 (Panda) points on
+    /// average over the recorded rows, k = 8 by +1.6 and −2.3 (Panda's recorded lag −12.4;
+    /// docs/notebook/2026-12-25-auto-margin-huber.md).
+    pub transition_margin: f32,
+    /// When > 0, the online labels' BC loss is the Huber function of threshold δ of the action
+    /// error's norm (as method `huber`'s, `huber_delta`), after the filter has judged them: a
+    /// bounded loss for the gross errors the filter cannot see (slips that were executed) and for
+    /// the errors its replacements make. 0: the squared error, as ThriftyDAgger's. Default 1.0
+    /// (method `huber`'s calibrated δ): on the calibration seeds +5.8 points on average over ten
+    /// rows of both environments, none below −2.0 (docs/notebook/2026-12-25-auto-margin-huber.md).
+    pub huber_delta: f32,
 }
 
 impl Default for AutoSettings {
@@ -86,6 +101,8 @@ impl Default for AutoSettings {
             transition_replace_factor: p.transition_replace_factor,
             transition_excess: p.transition_excess,
             transition_relabel_buffer: true,
+            transition_margin: 0.0,
+            huber_delta: 1.0,
         }
     }
 }
@@ -101,6 +118,18 @@ impl AutoSettings {
             return Err(RunError::Config(format!(
                 "auto.transition_context_gain: must be finite and > 0, got {}",
                 self.transition_context_gain
+            )));
+        }
+        if !(self.transition_margin.is_finite() && self.transition_margin >= 0.0) {
+            return Err(RunError::Config(format!(
+                "auto.transition_margin: must be finite and >= 0, got {}",
+                self.transition_margin
+            )));
+        }
+        if !(self.huber_delta.is_finite() && self.huber_delta >= 0.0) {
+            return Err(RunError::Config(format!(
+                "auto.huber_delta: must be finite and >= 0, got {}",
+                self.huber_delta
             )));
         }
         base.retrieval.radius = self.radius;
@@ -142,6 +171,30 @@ pub struct AutoRecord {
     /// The transition check's statistics at the end of the run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub transition_stats: Option<TransitionStats>,
+    /// The last replacement's rule (with `auto.transition_margin` > 0: the squared distance to
+    /// the implied action a label had to exceed as well).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub transition_replace: Option<Replace>,
+}
+
+/// When `auto`'s transition check replaces a label by the action its transition implies: its
+/// transition residual exceeds `tau` and its squared distance to the implied action exceeds
+/// `min_distance`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Replace {
+    /// τ_h of the choice ([`AutoChoice::transition_tau`]).
+    pub tau: f32,
+    /// `auto.transition_margin` × the median squared distance of the consistent labels (0
+    /// without a margin).
+    pub min_distance: f32,
+}
+
+impl Replace {
+    /// Whether a label of transition residual `h` and squared distance `distance` to its implied
+    /// action is replaced.
+    pub(crate) fn replaces(&self, h: f32, distance: f32) -> bool {
+        h > self.tau && distance > self.min_distance
+    }
 }
 
 /// `auto`'s state in a run's filter hook.
@@ -151,8 +204,12 @@ pub(crate) struct AutoState {
     record: AutoRecord,
     /// Whether the run feeds the transition check ([`AutoSettings::transition_check`]).
     pub(crate) check: bool,
-    /// τ_h of the current choice when it says to replace labels.
-    transition_tau: Option<f32>,
+    /// The current choice's replacement rule when it says to replace labels.
+    replace: Option<Replace>,
+    /// `auto.transition_margin`.
+    margin: f32,
+    /// Each label's transition residual h and squared distance to its implied action.
+    distances: Vec<(f32, f32)>,
 }
 
 impl AutoState {
@@ -168,15 +225,19 @@ impl AutoState {
                 transition_branches: Vec::new(),
                 transition_last: None,
                 transition_stats: None,
+                transition_replace: None,
             },
             check: settings.auto.transition_check,
-            transition_tau: None,
+            replace: None,
+            margin: settings.auto.transition_margin,
+            distances: Vec::new(),
         })
     }
 
-    /// τ_h when the current choice says to replace labels that disagree with their transitions.
-    pub(crate) fn transition_tau(&self) -> Option<f32> {
-        self.transition_tau
+    /// The replacement rule when the current choice says to replace labels that disagree with
+    /// their transitions.
+    pub(crate) fn replace(&self) -> Option<Replace> {
+        self.replace
     }
 
     /// Adds an episode's transition evidence (every step of `r`): expert steps give the labels'
@@ -185,7 +246,14 @@ impl AutoState {
         let (mut labels, mut errors) = (Vec::new(), Vec::new());
         for t in 0..r.len() {
             match r.expert.get(t) {
-                Some(true) => labels.extend(evidence.label_contrast(t)),
+                Some(true) => {
+                    if let Some(h) = evidence.label_contrast(t) {
+                        labels.push(h);
+                        if let Some(d) = evidence.label_distance(t, &r.actions) {
+                            self.distances.push((h, d));
+                        }
+                    }
+                }
                 Some(false) => errors.extend(evidence.executed_contrast(t)),
                 None => {}
             }
@@ -214,10 +282,35 @@ impl AutoState {
                 .transition_branches
                 .push(transition_name(&transition).into());
             self.record.transition_last = Some(transition);
-            self.transition_tau = choice.transition_tau();
+            self.replace = choice.transition_tau().map(|tau| Replace {
+                tau,
+                min_distance: self.margin * self.consistent_distance(tau),
+            });
+            if self.replace.is_some() {
+                self.record.transition_replace = self.replace;
+            }
         }
         rule.set_config(config)?;
         Ok(())
+    }
+
+    /// The median squared distance to the implied action of the labels seen whose transition
+    /// residual is at most `tau` (0 when there are none or without a margin).
+    fn consistent_distance(&self, tau: f32) -> f32 {
+        if self.margin == 0.0 {
+            return 0.0;
+        }
+        let mut d: Vec<f32> = self
+            .distances
+            .iter()
+            .filter(|(h, _)| *h <= tau)
+            .map(|&(_, d)| d)
+            .collect();
+        if d.is_empty() {
+            return 0.0;
+        }
+        let mid = d.len() / 2;
+        *d.select_nth_unstable_by(mid, f32::total_cmp).1
     }
 
     /// Adds an episode's decisions (`r`'s labels as judged, `a_dim` values a step).
@@ -268,11 +361,11 @@ impl LabelGate {
         }
     }
 
-    /// τ_h of `auto`'s current choice when its transition check replaces labels (`None`
-    /// otherwise, and for every other rule).
-    pub(crate) fn transition_tau(&self) -> Option<f32> {
+    /// The replacement rule of `auto`'s current choice when its transition check replaces labels
+    /// (`None` otherwise, and for every other rule).
+    pub(crate) fn transition_replace(&self) -> Option<Replace> {
         match self {
-            LabelGate::Filter { auto: Some(a), .. } => a.transition_tau,
+            LabelGate::Filter { auto: Some(a), .. } => a.replace,
             _ => None,
         }
     }

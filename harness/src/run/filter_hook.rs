@@ -11,7 +11,7 @@
 //! [`Settings::transition_context_gain`] each step's context is followed by its change over the
 //! step ([`ContextMap`]). A requery asks the caller's `relabel` function for fresh (noisy) labels.
 
-use super::auto::AutoState;
+use super::auto::{AutoState, Replace};
 use super::rollout::Rollout;
 use super::seeds::{rng, stream};
 use super::settings::{ChangedLabels, CleanLabelProbe, Settings};
@@ -71,6 +71,15 @@ impl Transitions {
         Some(self.label_fit.get(t)? - self.implied_fit.get(t)?)
     }
 
+    /// The squared distance of step `t`'s label (`labels`, `a_dim` values a step as
+    /// [`Transitions::implied`]) to the implied action.
+    pub(crate) fn label_distance(&self, t: usize, labels: &[f32]) -> Option<f32> {
+        let a_dim = self.implied.len().checked_div(self.label_fit.len())?;
+        let row = t * a_dim..(t + 1) * a_dim;
+        let (l, i) = (labels.get(row.clone())?, self.implied.get(row)?);
+        Some(l.iter().zip(i).map(|(l, i)| (l - i) * (l - i)).sum())
+    }
+
     /// The same for the executed action (`auto`'s e_t on the robot's steps).
     pub(crate) fn executed_contrast(&self, t: usize) -> Option<f32> {
         Some(self.executed_fit.get(t)? - self.implied_fit.get(t)?)
@@ -78,13 +87,14 @@ impl Transitions {
 }
 
 /// Replaces each of `steps` whose recorded label explains its transition worse than the implied
-/// action by more than `tau` ([`Transitions::label_contrast`]) by the implied action.
+/// action by more than the rule's τ ([`Transitions::label_contrast`]), and lies farther from it
+/// than its minimum distance, by the implied action.
 fn replace_by_implied(
     steps: &mut [AdmittedStep],
     evidence: &Transitions,
     r: &Rollout,
     a_dim: usize,
-    tau: f32,
+    rule: Replace,
 ) {
     for s in steps.iter_mut() {
         let row = s.index * a_dim..(s.index + 1) * a_dim;
@@ -95,7 +105,12 @@ fn replace_by_implied(
         ) else {
             continue;
         };
-        if fit > tau {
+        let distance: f32 = raw
+            .iter()
+            .zip(implied)
+            .map(|(l, i)| (l - i) * (l - i))
+            .sum();
+        if rule.replaces(fit, distance) {
             s.changed = implied != raw;
             s.action = implied.to_vec();
         }
@@ -494,11 +509,11 @@ impl LabelGate {
                 g.tally.observe(d.evidence());
             }
         }
-        let mut transition_tau = None;
+        let mut replace = None;
         if let Some(a) = auto.as_mut() {
             a.observe(r, a_dim, &filtered.blocks)?;
             if let Some(refs) = references.filter(|_| a.check) {
-                transition_tau = a.transition_tau();
+                replace = a.replace();
                 a.observe_transitions(r, refs);
             }
         }
@@ -513,8 +528,8 @@ impl LabelGate {
         out.stats = filtered.stats;
         out.steps = filtered.admitted;
         out.blocks = filtered.blocks;
-        if let (Some(tau), Some(refs)) = (transition_tau, references) {
-            replace_by_implied(&mut out.steps, refs, r, a_dim, tau);
+        if let (Some(rule), Some(refs)) = (replace, references) {
+            replace_by_implied(&mut out.steps, refs, r, a_dim, rule);
         }
         match changed {
             ChangedLabels::Admit => {}

@@ -35,7 +35,7 @@ mod trainer;
 mod training;
 mod truth_probe;
 
-pub use auto::{AutoRecord, AutoSettings};
+pub use auto::{AutoRecord, AutoSettings, Replace};
 pub use config::{
     requery, FilterKind, Method, NoiseSemantics, Profile, ResolvedRun, RuleFamily, RunConfig,
     MAX_DEMOS,

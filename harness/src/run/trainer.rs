@@ -10,8 +10,8 @@ use super::seeds::{derive_seed, rng, stream};
 use super::switching::{SwitchLog, Switching, Thresholds};
 use super::training::{bootstrap_policy, retrain_policy, Critic};
 use super::{
-    Diagnostics, IterationRecord, LabelQuality, Method, NoiseSemantics, ResolvedRun, RunError,
-    RunResult, Switches,
+    Diagnostics, IterationRecord, LabelQuality, Method, NoiseSemantics, ResolvedRun, RuleFamily,
+    RunError, RunResult, Switches,
 };
 use crate::env::{Env, Expert};
 use crate::models::{EnsemblePolicy, QData, TwinCritic};
@@ -193,6 +193,10 @@ impl<'a> Trainer<'a> {
             Method::Huber => Some(Update::Huber(settings.huber_delta)),
             Method::SmallLoss => Some(Update::SmallLoss(settings.small_loss_fraction)),
             Method::EnsembleWeight => Some(Update::EnsembleWeight(settings.ensemble_weight_radius)),
+            m if m.filter().is_some() && config.rule == RuleFamily::Auto => {
+                let d = settings.auto.huber_delta;
+                (d > 0.0).then_some(Update::Huber(d))
+            }
             _ => None,
         };
         // `idm-relabel` relabels with the inverse-dynamics model; `auto`'s transition check
@@ -458,7 +462,7 @@ impl<'a> Trainer<'a> {
             return Ok(());
         }
         let (s_dim, a_dim) = (self.driver.s_dim, self.driver.a_dim);
-        let tau = match self.gate.transition_tau() {
+        let rule = match self.gate.transition_replace() {
             None => {
                 for (k, step) in admitted.steps.iter().enumerate() {
                     let t = step.index;
@@ -476,7 +480,7 @@ impl<'a> Trainer<'a> {
                 }
                 return Ok(());
             }
-            Some(tau) if !self.unjudged.is_empty() => tau,
+            Some(rule) if !self.unjudged.is_empty() => rule,
             Some(_) => return Ok(()),
         };
         let Some((idm, _)) = self.idm.as_ref() else {
@@ -494,7 +498,11 @@ impl<'a> Trainer<'a> {
             return Ok(());
         };
         for (k, u) in pending.iter().enumerate() {
-            if evidence.label_contrast(k).is_some_and(|h| h > tau) {
+            let replaces = match (evidence.label_contrast(k), evidence.label_distance(k, &raw)) {
+                (Some(h), Some(d)) => rule.replaces(h, d),
+                _ => false,
+            };
+            if replaces {
                 let dst = u.index * a_dim..(u.index + 1) * a_dim;
                 if let Some(slot) = self.human.labels.get_mut(dst) {
                     slot.copy_from_slice(&evidence.implied[k * a_dim..(k + 1) * a_dim]);
