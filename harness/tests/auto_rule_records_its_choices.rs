@@ -97,11 +97,17 @@ fn lag(semantics: NoiseSemantics, extra: &[&str]) -> RunConfig {
 
 #[test]
 fn labels_recorded_late_are_replaced_by_what_their_transitions_show() {
-    // The dynamics models need more fitting than the short run's 40 + 20 steps.
+    // The dynamics models need more fitting than the short run's 40 + 20 steps. The check alone:
+    // the Huber loss changes the policy, hence which labels a short run collects and when the
+    // check opens (with it, this run's admitted/raw is 1.03; at the paper budget 0.45-0.70).
     let r = execute(
         &lag(
             NoiseSemantics::Recorded,
-            &["bc_initial_steps=400", "bc_steps_per_iteration=200"],
+            &[
+                "bc_initial_steps=400",
+                "bc_steps_per_iteration=200",
+                "auto.huber_delta=0",
+            ],
         ),
         &|_| {},
     )
