@@ -95,23 +95,20 @@ fn lag(semantics: NoiseSemantics, extra: &[&str]) -> RunConfig {
     c
 }
 
+/// A recorded-lag run long enough for the dynamics models (the short run's 40 + 20 steps are
+/// too few to fit them), with `extra` settings.
+fn fitted_recorded_lag(extra: &[&str]) -> harness::run::RunResult {
+    let mut pairs = vec!["bc_initial_steps=400", "bc_steps_per_iteration=200"];
+    pairs.extend_from_slice(extra);
+    execute(&lag(NoiseSemantics::Recorded, &pairs), &|_| {}).unwrap()
+}
+
 #[test]
 fn labels_recorded_late_are_replaced_by_what_their_transitions_show() {
-    // The dynamics models need more fitting than the short run's 40 + 20 steps. The check alone:
-    // the Huber loss changes the policy, hence which labels a short run collects and when the
-    // check opens (with it, this run's admitted/raw is 1.03; at the paper budget 0.45-0.70).
-    let r = execute(
-        &lag(
-            NoiseSemantics::Recorded,
-            &[
-                "bc_initial_steps=400",
-                "bc_steps_per_iteration=200",
-                "auto.huber_delta=0",
-            ],
-        ),
-        &|_| {},
-    )
-    .unwrap();
+    // The check alone: the Huber loss changes the policy, hence which labels a short run collects
+    // and when the check opens (with it, this run's admitted/raw is 1.03; at the paper budget
+    // 0.45-0.70).
+    let r = fitted_recorded_lag(&["auto.huber_delta=0"]);
     let auto = r.auto.as_ref().expect("auto records its choices");
     assert!(
         auto.transition_branches.iter().any(|b| b == "inconsistent"),
@@ -156,19 +153,9 @@ fn labels_admitted_before_the_check_opens_are_judged_when_it_does() {
     // The same recorded-lag run with and without judging the buffer's earlier labels: the labels
     // admitted before the check opened are replaced too, so the buffer's online labels end nearer
     // the clean ones.
-    let run = |judge: &str| {
-        execute(
-            &lag(
-                NoiseSemantics::Recorded,
-                &["bc_initial_steps=400", "bc_steps_per_iteration=200", judge],
-            ),
-            &|_| {},
-        )
-        .unwrap()
-    };
     let (on, off) = (
-        run("auto.transition_relabel_buffer=true"),
-        run("auto.transition_relabel_buffer=false"),
+        fitted_recorded_lag(&["auto.transition_relabel_buffer=true"]),
+        fitted_recorded_lag(&["auto.transition_relabel_buffer=false"]),
     );
     let branches = &off.auto.as_ref().unwrap().transition_branches;
     let first_open = branches.iter().position(|b| b == "inconsistent");
@@ -187,19 +174,9 @@ fn labels_admitted_before_the_check_opens_are_judged_when_it_does() {
 fn a_margin_keeps_the_labels_no_farther_from_their_implied_action_than_the_models_err() {
     // Recorded lag opens the check; with a margin no label can pass, nothing is replaced and the
     // run is the run without the check, bit for bit, while the result says why.
-    let run = |extra: &str| {
-        execute(
-            &lag(
-                NoiseSemantics::Recorded,
-                &["bc_initial_steps=400", "bc_steps_per_iteration=200", extra],
-            ),
-            &|_| {},
-        )
-        .unwrap()
-    };
     let (wide, off) = (
-        run("auto.transition_margin=1000000"),
-        run("auto.transition_check=false"),
+        fitted_recorded_lag(&["auto.transition_margin=1000000"]),
+        fitted_recorded_lag(&["auto.transition_check=false"]),
     );
     let auto = wide.auto.as_ref().unwrap();
     assert!(auto.transition_branches.iter().any(|b| b == "inconsistent"));

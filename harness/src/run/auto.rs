@@ -208,7 +208,8 @@ pub(crate) struct AutoState {
     replace: Option<Replace>,
     /// `auto.transition_margin`.
     margin: f32,
-    /// Each label's transition residual h and squared distance to its implied action.
+    /// Each label's transition residual h and squared distance to its implied action (kept only
+    /// with a margin).
     distances: Vec<(f32, f32)>,
 }
 
@@ -249,8 +250,10 @@ impl AutoState {
                 Some(true) => {
                     if let Some(h) = evidence.label_contrast(t) {
                         labels.push(h);
-                        if let Some(d) = evidence.label_distance(t, &r.actions) {
-                            self.distances.push((h, d));
+                        // Read only by a margin (`consistent_distance`).
+                        if self.margin > 0.0 {
+                            self.distances
+                                .extend(evidence.label_distance(t, &r.actions).map(|d| (h, d)));
                         }
                     }
                 }

@@ -98,18 +98,14 @@ fn replace_by_implied(
 ) {
     for s in steps.iter_mut() {
         let row = s.index * a_dim..(s.index + 1) * a_dim;
-        let (Some(fit), Some(implied), Some(raw)) = (
+        let (Some(fit), Some(distance), Some(implied), Some(raw)) = (
             evidence.label_contrast(s.index),
+            evidence.label_distance(s.index, &r.actions),
             evidence.implied.get(row.clone()),
             r.actions.get(row),
         ) else {
             continue;
         };
-        let distance: f32 = raw
-            .iter()
-            .zip(implied)
-            .map(|(l, i)| (l - i) * (l - i))
-            .sum();
         if rule.replaces(fit, distance) {
             s.changed = implied != raw;
             s.action = implied.to_vec();

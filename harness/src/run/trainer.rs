@@ -942,11 +942,10 @@ fn idm_relabel(
     };
     clip_rows(&mut guess, (low, high));
     for (step, g) in steps.iter_mut().zip(guess.chunks(a_dim)) {
-        let g = g.to_vec();
-        if l2(&g, &step.action) > f64::from(tau) {
+        if l2(g, &step.action) > f64::from(tau) {
             let raw = &r.actions[step.index * a_dim..(step.index + 1) * a_dim];
-            step.changed = g[..] != raw[..];
-            step.action = g;
+            step.changed = g != raw;
+            step.action = g.to_vec();
         }
     }
     Ok(())
